@@ -1,0 +1,1 @@
+"""Ground control: CLI, MAVLink links, mission upload, flight, exports."""

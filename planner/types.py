@@ -1,0 +1,388 @@
+"""Value types shared by every part of the project.
+
+All types are frozen, keyword-only dataclasses that validate themselves in
+``__post_init__`` and raise :class:`planner.errors.InvalidScenarioError` (a
+``ValueError``) with a plain sentence. Stored numpy arrays are float64 and
+read-only. Units are in the names: metres (``_m``), degrees (``_deg``), joules
+(``_j``), seconds (``_s``), dBm (``_dbm``); ``_enu`` arrays are local East,
+North, Up metres around the home station (see :mod:`planner.geo`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.errors import InvalidScenarioError
+
+__all__ = [
+    "AnchorMode",
+    "Beacon",
+    "EnergyModel",
+    "FloatArray",
+    "Firmware",
+    "GeoPoint",
+    "GroupTour",
+    "LowerBound",
+    "Method",
+    "Mission",
+    "MissionItem",
+    "PathLossModel",
+    "Plan",
+    "PlanParams",
+    "Scenario",
+    "Target",
+    "VehicleRoute",
+    "Visit",
+    "World",
+    "readonly",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Method = Literal["tdca", "tdca-rand"]
+AnchorMode = Literal["circle", "random"]
+Firmware = Literal["ardupilot", "px4"]
+
+METHODS: tuple[Method, ...] = ("tdca", "tdca-rand")
+ANCHOR_MODES: tuple[AnchorMode, ...] = ("circle", "random")
+
+
+def readonly(values: npt.ArrayLike, shape: tuple[int | None, ...]) -> FloatArray:
+    """A float64 copy of ``values``, checked against ``shape`` (None = any), read-only."""
+    arr = np.array(values, dtype=np.float64)
+    if arr.ndim != len(shape) or any(
+        want is not None and got != want
+        for got, want in zip(arr.shape, shape, strict=True)
+    ):
+        raise InvalidScenarioError(f"array of shape {arr.shape}, expected {shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _finite(name: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise InvalidScenarioError(f"{name} must be a finite number, got {value!r}")
+
+
+def _positive(name: str, value: float) -> None:
+    _finite(name, value)
+    if value <= 0:
+        raise InvalidScenarioError(f"{name} must be > 0, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GeoPoint:
+    """A WGS84 position. What ``alt_m`` is measured from is stated by its owner."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("lat_deg", "lon_deg", "alt_m"):
+            _finite(name, getattr(self, name))
+        if not -90.0 <= self.lat_deg <= 90.0:
+            raise InvalidScenarioError(
+                f"latitude {self.lat_deg} is outside -90..90 degrees"
+            )
+        if not -180.0 <= self.lon_deg <= 180.0:
+            raise InvalidScenarioError(
+                f"longitude {self.lon_deg} is outside -180..180 degrees"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Target:
+    """A radio emitter to locate.
+
+    ``position`` is the coarse position; its ``alt_m`` is metres above home.
+    ``anchors`` is empty (the planner places three measurement positions) or
+    holds exactly the three given coarse positions (paper Sec. III-A), alt above
+    home. ``beacon`` is the target's 1-based row order among the CSV's targets:
+    the number in the ``RSSI<beacon>`` NAMED_VALUE_FLOAT names.
+    """
+
+    name: str
+    beacon: int
+    position: GeoPoint
+    anchors: tuple[GeoPoint, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.name or self.name != self.name.strip():
+            raise InvalidScenarioError(f"target name {self.name!r} is empty or padded")
+        if self.beacon < 1:
+            raise InvalidScenarioError(f"beacon number {self.beacon} must be >= 1")
+        if len(self.anchors) not in (0, 3):
+            raise InvalidScenarioError(
+                f"target {self.name} has {len(self.anchors)} anchors; give exactly 3 or none"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Scenario:
+    """What the operator asked for: a home station (alt AMSL) and targets."""
+
+    home: GeoPoint
+    targets: tuple[Target, ...]
+
+    def __post_init__(self) -> None:
+        names = [t.name for t in self.targets]
+        if len(set(names)) != len(names):
+            raise InvalidScenarioError("target names must be unique")
+        beacons = [t.beacon for t in self.targets]
+        if len(set(beacons)) != len(beacons):
+            raise InvalidScenarioError("beacon numbers must be unique")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EnergyModel:
+    """The paper's energy model, eqs. 3-5, with Table 2 defaults.
+
+    ``move_j_per_m`` is e_mo (J per horizontal metre), ``measure_j`` is e_p (J per
+    measurement), ``budget_j`` is the battery e_eta.
+    """
+
+    move_j_per_m: float = 13.19
+    measure_j: float = 308.71
+    budget_j: float = 300_000.0
+
+    def __post_init__(self) -> None:
+        _positive("e_mo (move_j_per_m)", self.move_j_per_m)
+        _finite("e_p (measure_j)", self.measure_j)
+        if self.measure_j < 0:
+            raise InvalidScenarioError(f"e_p must be >= 0, got {self.measure_j}")
+        _positive("e_eta (budget_j)", self.budget_j)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlanParams:
+    """Mission parameters (CLI flags or ``--config mission.toml``, same names)."""
+
+    n_uavs: int = 12
+    altitude_m: float = 100.0
+    energy: EnergyModel = field(default_factory=EnergyModel)
+    anchor_radius_m: float = 100.0
+    anchor_mode: AnchorMode = "circle"
+    method: Method = "tdca"
+    speed_m_s: float = 10.0
+    hover_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.n_uavs < 3 or self.n_uavs % 3:
+            raise InvalidScenarioError(
+                f"--uavs {self.n_uavs} is not a positive multiple of 3; "
+                "UAVs fly in groups of three (for example --uavs 12)"
+            )
+        _positive("altitude_m", self.altitude_m)
+        _positive("anchor_radius_m", self.anchor_radius_m)
+        _positive("speed_m_s", self.speed_m_s)
+        _finite("hover_s", self.hover_s)
+        if self.hover_s < 0:
+            raise InvalidScenarioError(f"hover_s must be >= 0, got {self.hover_s}")
+        if self.anchor_mode not in ANCHOR_MODES:
+            raise InvalidScenarioError(
+                f"anchor mode {self.anchor_mode!r}; choose one of {ANCHOR_MODES}"
+            )
+        if self.method not in METHODS:
+            raise InvalidScenarioError(
+                f"method {self.method!r}; choose one of {METHODS}"
+            )
+
+    @property
+    def n_groups(self) -> int:
+        """N' = N / 3."""
+        return self.n_uavs // 3
+
+
+Visit = tuple[int, int]
+"""``(target index, anchor index)``: one measurement."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GroupTour:
+    """Subproblem 1 output: a group's target order (indices into the scenario).
+
+    The tour is closed through home: home -> targets in order -> home.
+    """
+
+    group: int
+    target_order: tuple[int, ...]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class VehicleRoute:
+    """Subproblem 2 output for one UAV.
+
+    ``slot`` is the UAV's index 0..2 inside its group; ``visits`` the
+    measurements in flying order; ``waypoints_enu`` (K, 3) the measurement
+    positions (x east, y north, z = flight altitude above home).
+    """
+
+    sysid: int
+    group: int
+    slot: int
+    visits: tuple[Visit, ...]
+    waypoints_enu: FloatArray
+    tour_length_m: float
+    energy_j: float
+
+    def __post_init__(self) -> None:
+        if self.sysid < 1 or self.sysid > 255:
+            raise InvalidScenarioError(f"sysid {self.sysid} outside 1..255")
+        object.__setattr__(
+            self, "waypoints_enu", readonly(self.waypoints_enu, (len(self.visits), 3))
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LowerBound:
+    """A valid lower bound on any feasible plan's max energy, with why it holds."""
+
+    name: str
+    energy_j: float
+    why: str
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Plan:
+    """A complete plan; everything written to ``plan.json`` derives from it.
+
+    ``targets_enu`` (M, 3) are the coarse target positions and ``anchors_enu``
+    (M, 3, 3) the three measurement positions of each target, horizontal
+    components in metres around home and z = flight altitude.
+    """
+
+    scenario: Scenario
+    params: PlanParams
+    seed: int
+    targets_enu: FloatArray
+    anchors_enu: FloatArray
+    tours: tuple[GroupTour, ...]
+    routes: tuple[VehicleRoute, ...]
+    lower_bounds: tuple[LowerBound, ...]
+
+    def __post_init__(self) -> None:
+        m = len(self.scenario.targets)
+        object.__setattr__(self, "targets_enu", readonly(self.targets_enu, (m, 3)))
+        object.__setattr__(self, "anchors_enu", readonly(self.anchors_enu, (m, 3, 3)))
+
+    @property
+    def max_energy_j(self) -> float:
+        return max(r.energy_j for r in self.routes)
+
+    @property
+    def mean_energy_j(self) -> float:
+        return sum(r.energy_j for r in self.routes) / len(self.routes)
+
+    @property
+    def min_energy_j(self) -> float:
+        return min(r.energy_j for r in self.routes)
+
+    @property
+    def best_lower_bound(self) -> LowerBound:
+        return max(self.lower_bounds, key=lambda b: b.energy_j)
+
+    def route(self, sysid: int) -> VehicleRoute:
+        for r in self.routes:
+            if r.sysid == sysid:
+                return r
+        raise KeyError(sysid)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MissionItem:
+    """One mission item, field for field a MISSION_ITEM_INT.
+
+    ``x_e7``/``y_e7`` are latitude/longitude as ``round(deg * 1e7)`` (int32) for
+    global frames; ``z_m`` is the altitude in the item's frame. Params may be NaN
+    (QGC writes those as ``null``).
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x_e7: int = 0
+    y_e7: int = 0
+    z_m: float = 0.0
+    mission_type: int = 0
+
+    def __post_init__(self) -> None:
+        if self.seq < 0:
+            raise InvalidScenarioError(f"mission item seq {self.seq} is negative")
+        for name in ("x_e7", "y_e7"):
+            v = getattr(self, name)
+            if not -(2**31) <= v < 2**31:
+                raise InvalidScenarioError(f"{name}={v} does not fit an int32")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Mission:
+    """The mission of one vehicle; ``items[i].seq == i``."""
+
+    sysid: int
+    items: tuple[MissionItem, ...]
+
+    def __post_init__(self) -> None:
+        for i, item in enumerate(self.items):
+            if item.seq != i:
+                raise InvalidScenarioError(
+                    f"mission for sysid {self.sysid}: item {i} has seq {item.seq}"
+                )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PathLossModel:
+    """Log-distance path loss, paper eq. 1: ``P_r(d) = P0 - 10 λ log10(d / d0)``."""
+
+    p0_dbm: float = -40.0
+    d0_m: float = 1.0
+    exponent: float = 2.0
+
+    def __post_init__(self) -> None:
+        _finite("p0_dbm", self.p0_dbm)
+        _positive("d0_m", self.d0_m)
+        _positive("exponent", self.exponent)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Beacon:
+    """A true emitter position in the simulated world (alt above home, metres)."""
+
+    number: int
+    name: str
+    position: GeoPoint
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class World:
+    """Ground truth for the simulator's RSSI payload (``out/world.json``)."""
+
+    home: GeoPoint
+    beacons: tuple[Beacon, ...]
+    radio: PathLossModel = field(default_factory=PathLossModel)
+    shadowing_sigma_db: float = 0.0
+    quantization_db: float | None = None
+    range_m: float = 1_000.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        numbers = [b.number for b in self.beacons]
+        if len(set(numbers)) != len(numbers):
+            raise InvalidScenarioError("beacon numbers in a world must be unique")
+        _finite("shadowing_sigma_db", self.shadowing_sigma_db)
+        if self.shadowing_sigma_db < 0:
+            raise InvalidScenarioError("shadowing_sigma_db must be >= 0")
+        if self.quantization_db is not None:
+            _positive("quantization_db", self.quantization_db)
+        _positive("range_m", self.range_m)
+

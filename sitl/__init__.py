@@ -1,0 +1,1 @@
+"""A lightweight multi-vehicle MAVLink simulator with an RSSI payload."""
