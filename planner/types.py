@@ -110,6 +110,9 @@ class Target:
     beacon: int
     position: GeoPoint
     anchors: tuple[GeoPoint, ...] = ()
+    line: int | None = field(default=None, compare=False)
+    """CSV line of the target row, for error messages (not compared)."""
+    anchor_lines: tuple[int, ...] = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         if not self.name or self.name != self.name.strip():
@@ -385,4 +388,3 @@ class World:
         if self.quantization_db is not None:
             _positive("quantization_db", self.quantization_db)
         _positive("range_m", self.range_m)
-

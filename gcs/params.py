@@ -1,0 +1,151 @@
+"""Mission parameters from flags and ``--config mission.toml`` (same names).
+
+Precedence: a flag given on the command line, then the config file, then the
+paper's Table 2 defaults (:class:`planner.types.PlanParams`). TOML keys are
+the flag names without the dashes (``uavs = 12``, ``e-eta = 300000`` or
+``e_eta = 300000``); an unknown key is an error naming the file and line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from planner.errors import InvalidScenarioError
+from planner.types import ANCHOR_MODES, METHODS, EnergyModel, GeoPoint, PlanParams
+
+__all__ = ["add_plan_arguments", "params_from_args", "parse_home"]
+
+_DEFAULT = PlanParams()
+
+# flag name -> (type, help). argparse defaults stay None so a config file can
+# fill what the command line left out.
+_FLAGS: dict[str, tuple[type, str]] = {
+    "uavs": (int, f"number of UAVs, a multiple of 3 (default {_DEFAULT.n_uavs})"),
+    "seed": (int, "random seed for anchor placement and random allocation (default 0)"),
+    "method": (str, f"planner: {' | '.join(METHODS)} (default {_DEFAULT.method})"),
+    "altitude": (float, f"flight altitude above home, m (default {_DEFAULT.altitude_m:g})"),
+    "e-mo": (float, f"e_mo, energy per horizontal metre, J/m (default {_DEFAULT.energy.move_j_per_m})"),
+    "e-p": (float, f"e_p, energy per measurement, J (default {_DEFAULT.energy.measure_j})"),
+    "e-eta": (float, f"e_eta, battery energy per UAV, J (default {_DEFAULT.energy.budget_j:g})"),
+    "anchor-radius": (
+        float,
+        f"radius of planner-placed measurement positions around a target, m "
+        f"(default {_DEFAULT.anchor_radius_m:g})",
+    ),
+    "anchors": (
+        str,
+        f"placement for targets without anchor rows: {' | '.join(ANCHOR_MODES)} "
+        f"(default {_DEFAULT.anchor_mode}: triangle on the circle; random = paper's "
+        "uniform in the disk)",
+    ),
+    "speed": (float, f"cruise speed for flight-time estimates, m/s (default {_DEFAULT.speed_m_s:g})"),
+    "hover-s": (float, f"hover time per measurement, s (default {_DEFAULT.hover_s:g})"),
+}
+
+
+def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
+    """The mission-parameter flags shared by the commands that plan."""
+    group = parser.add_argument_group("mission parameters (flags override --config)")
+    group.add_argument(
+        "--config", type=Path, metavar="TOML", help="mission.toml with the same names"
+    )
+    group.add_argument(
+        "--home",
+        metavar="LAT,LON[,ALT]",
+        help="home station, overriding the CSV's home row (ALT m AMSL, default 0)",
+    )
+    for name, (kind, text) in _FLAGS.items():
+        choices = METHODS if name == "method" else ANCHOR_MODES if name == "anchors" else None
+        group.add_argument(f"--{name}", type=kind, default=None, help=text, choices=choices)
+
+
+def parse_home(text: str) -> GeoPoint:
+    """``LAT,LON[,ALT]`` -> GeoPoint (ALT metres AMSL)."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        if len(parts) not in (2, 3):
+            raise ValueError
+        values = [float(p) for p in parts]
+        return GeoPoint(
+            lat_deg=values[0], lon_deg=values[1], alt_m=values[2] if len(values) == 3 else 0.0
+        )
+    except (ValueError, InvalidScenarioError) as err:
+        detail = f" ({err})" if isinstance(err, InvalidScenarioError) else ""
+        raise InvalidScenarioError(
+            f"--home {text!r} is not LAT,LON[,ALT] in decimal degrees and metres{detail}"
+        ) from None
+
+
+def _load_config(path: Path) -> dict[str, Any]:
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise InvalidScenarioError(f"cannot read the config ({err.strerror})", source=source) from None
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InvalidScenarioError("not UTF-8 text; save it as UTF-8", source=source) from None
+    except tomllib.TOMLDecodeError as err:
+        # tomllib puts "(at line L, column C)" in its message.
+        raise InvalidScenarioError(f"not valid TOML: {err}", source=source) from None
+    text = raw.decode("utf-8").splitlines()
+    out: dict[str, Any] = {}
+    for key, value in doc.items():
+        name = key.replace("_", "-")
+        line = next((i for i, t in enumerate(text, 1) if t.strip().startswith(key)), None)
+        if name not in _FLAGS and name != "home":
+            known = ", ".join(sorted([*_FLAGS, "home"]))
+            raise InvalidScenarioError(
+                f"unknown setting {key!r}; known: {known}", source=source, line=line
+            )
+        kind = _FLAGS[name][0] if name in _FLAGS else str
+        ok = isinstance(value, kind) and not isinstance(value, bool)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if not ok:
+            raise InvalidScenarioError(
+                f"{key} = {value!r} should be {'a number' if kind is not str else 'a string'}",
+                source=source,
+                line=line,
+            )
+        out[name] = value
+    return out
+
+
+def params_from_args(args: argparse.Namespace) -> tuple[PlanParams, int, GeoPoint | None]:
+    """Merge flags, config and defaults into ``(params, seed, home override)``."""
+    config = _load_config(args.config) if args.config is not None else {}
+
+    def pick(name: str, default: Any) -> Any:
+        value = getattr(args, name.replace("-", "_"))
+        if value is not None:
+            return value
+        return config.get(name, default)
+
+    home_text = pick("home", None)
+    home = parse_home(home_text) if home_text is not None else None
+    seed = int(pick("seed", 0))
+    if seed < 0:
+        raise InvalidScenarioError(f"--seed {seed} must be >= 0")
+    method = pick("method", _DEFAULT.method)
+    anchors = pick("anchors", _DEFAULT.anchor_mode)
+    params = PlanParams(
+        n_uavs=int(pick("uavs", _DEFAULT.n_uavs)),
+        altitude_m=float(pick("altitude", _DEFAULT.altitude_m)),
+        energy=EnergyModel(
+            move_j_per_m=float(pick("e-mo", _DEFAULT.energy.move_j_per_m)),
+            measure_j=float(pick("e-p", _DEFAULT.energy.measure_j)),
+            budget_j=float(pick("e-eta", _DEFAULT.energy.budget_j)),
+        ),
+        anchor_radius_m=float(pick("anchor-radius", _DEFAULT.anchor_radius_m)),
+        anchor_mode=anchors,
+        method=method,
+        speed_m_s=float(pick("speed", _DEFAULT.speed_m_s)),
+        hover_s=float(pick("hover-s", _DEFAULT.hover_s)),
+    )
+    return dataclasses.replace(params), seed, home

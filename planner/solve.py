@@ -1,0 +1,207 @@
+"""The one orchestrator: ``plan(scenario, params, seed=...) -> Plan``.
+
+Flow: project to local ENU around home (:class:`planner.geo.LocalFrame`) ->
+anchors (given, random, or a circle per target) -> centroids -> Subproblem 1
+(:func:`planner.tdca.tdca`) -> per group, circle anchors oriented
+(:func:`planner.anchors.best_orientation`) -> Subproblem 2 (two-step greedy,
+or random for ``tdca-rand``) -> energies (eqs. 3-5) -> lower bounds.
+
+Randomness comes from two independent streams of ``seed`` (anchor placement,
+allocation), so ``tdca`` and ``tdca-rand`` see the same anchors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from planner.allocate import allocation_lengths_m, greedy, local_adjustment
+from planner.allocate import random_allocation
+from planner.anchors import best_orientation, circle_anchors, random_anchors
+from planner.bounds import lower_bounds
+from planner.energy import route_energy_j
+from planner.errors import InvalidScenarioError, OverBudget
+from planner.geo import LocalFrame
+from planner.tdca import tdca
+from planner.types import FloatArray, Plan, PlanParams, Scenario, VehicleRoute
+
+__all__ = [
+    "check_reachable",
+    "over_budget",
+    "plan",
+    "smallest_feasible_groups",
+]
+
+_ANCHOR_STREAM = 0
+_ALLOCATION_STREAM = 1
+
+
+def _project(
+    scenario: Scenario,
+) -> tuple[LocalFrame, FloatArray, list[FloatArray | None]]:
+    frame = LocalFrame(scenario.home)
+    h0 = scenario.home.alt_m
+    targets = frame.to_enu(
+        np.array(
+            [
+                [t.position.lat_deg, t.position.lon_deg, h0 + t.position.alt_m]
+                for t in scenario.targets
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 3)
+    )
+    given: list[FloatArray | None] = []
+    for t in scenario.targets:
+        if t.anchors:
+            pts = np.array([[a.lat_deg, a.lon_deg, h0 + a.alt_m] for a in t.anchors])
+            given.append(frame.to_enu(pts)[:, :2])
+        else:
+            given.append(None)
+    return frame, targets.reshape(-1, 3), given
+
+
+def check_reachable(
+    scenario: Scenario, params: PlanParams, *, source: str | None = None
+) -> None:
+    """Refuse targets no vehicle could ever reach and return from on one battery.
+
+    A target with given anchors needs each anchor within reach
+    (``2 e_mo |a| + e_p <= e_eta``); a target whose anchors the planner places
+    needs its nearest possible anchor, ``|c| - r`` away, within reach.
+    """
+    _, targets, given = _project(scenario)
+    e = params.energy
+    for t, c, g in zip(scenario.targets, targets, given, strict=True):
+        if g is None:
+            dists = [max(float(np.linalg.norm(c[:2])) - params.anchor_radius_m, 0.0)]
+            lines = [t.line]
+        else:
+            dists = [float(d) for d in np.linalg.norm(g, axis=1)]
+            lines = list(t.anchor_lines) or [t.line] * 3
+        for d, line in zip(dists, lines, strict=True):
+            need = 2.0 * e.move_j_per_m * d + e.measure_j
+            if need > e.budget_j:
+                raise InvalidScenarioError(
+                    f"target {t.name} is {d / 1000:.1f} km from home: a round trip "
+                    f"needs {need / 1000:.1f} kJ but the battery holds "
+                    f"{e.budget_j / 1000:.1f} kJ; remove it or raise --e-eta",
+                    source=source,
+                    line=line,
+                    col=1 if line is not None else None,
+                )
+
+
+def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
+    """Plan every vehicle's route (the paper's TDCA-MinMax or TDCA-Rand).
+
+    Parameters
+    ----------
+    scenario
+        Home and targets (WGS84).
+    params
+        Mission parameters; ``params.method`` picks the allocation.
+    seed
+        Seeds anchor placement (``--anchors random``) and random allocation.
+    """
+    if seed < 0:
+        raise InvalidScenarioError(f"seed {seed} must be >= 0")
+    _, targets_enu, given = _project(scenario)
+    m = len(scenario.targets)
+    r = params.anchor_radius_m
+    rng_anchor = np.random.default_rng([seed, _ANCHOR_STREAM])
+    rng_alloc = np.random.default_rng([seed, _ALLOCATION_STREAM])
+    anchors_xy = np.zeros((m, 3, 2))
+    placed = np.zeros(m, dtype=bool)  # True once a target's anchors are fixed
+    centers = targets_enu[:, :2]
+    for i, g in enumerate(given):
+        if g is not None:
+            anchors_xy[i], placed[i] = g, True
+    if params.anchor_mode == "random":
+        free = ~placed
+        anchors_xy[free] = random_anchors(centers[free], r, rng_anchor)
+        placed[:] = True
+    centroids = np.where(placed[:, None], anchors_xy.mean(axis=1), centers)
+
+    tours = tdca(centroids, params.n_groups, params.energy)
+
+    routes: list[VehicleRoute] = []
+    for tour in tours:
+        order = list(tour.target_order)
+        circle = [i for i in order if not placed[i]]
+        if circle:
+            theta = best_orientation(centroids[order[0]], centroids[order[-1]], r)
+            anchors_xy[circle] = circle_anchors(centers[circle], r, theta)
+        group_anchors = anchors_xy[order]
+        if params.method == "tdca":
+            alloc = local_adjustment(group_anchors, greedy(group_anchors))
+        else:
+            alloc = random_allocation(len(order), rng_alloc)
+        lengths = allocation_lengths_m(group_anchors, alloc)
+        for slot in range(3):
+            visits = tuple((order[i], int(alloc[i, slot])) for i in range(len(order)))
+            wp = np.array(
+                [[*anchors_xy[t, a], params.altitude_m] for t, a in visits]
+            ).reshape(-1, 3)
+            length = float(lengths[slot])
+            routes.append(
+                VehicleRoute(
+                    sysid=3 * tour.group + slot + 1,
+                    group=tour.group,
+                    slot=slot,
+                    visits=visits,
+                    waypoints_enu=wp,
+                    tour_length_m=length,
+                    energy_j=route_energy_j(length, len(visits), params.energy),
+                )
+            )
+    anchors_enu = np.concatenate(
+        [anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
+    )
+    return Plan(
+        scenario=scenario,
+        params=params,
+        seed=seed,
+        targets_enu=targets_enu,
+        anchors_enu=anchors_enu,
+        tours=tours,
+        routes=tuple(routes),
+        lower_bounds=lower_bounds(anchors_xy, params.n_uavs, params.energy),
+    )
+
+
+def over_budget(p: Plan) -> tuple[OverBudget, ...]:
+    """The vehicles whose planned energy exceeds the battery e_eta (C6-4)."""
+    budget = p.params.energy.budget_j
+    return tuple(
+        OverBudget(sysid=r.sysid, energy_j=r.energy_j, budget_j=budget)
+        for r in p.routes
+        if r.energy_j > budget
+    )
+
+
+def smallest_feasible_groups(
+    scenario: Scenario,
+    params: PlanParams,
+    *,
+    seed: int = 0,
+    max_groups: int | None = None,
+) -> int | None:
+    """The smallest group count above ``params.n_groups`` whose plan fits, or None.
+
+    Found by planning each count in turn, up to one group per target (more
+    groups than targets only add idle ones) or ``max_groups``.
+    """
+    limit = max_groups if max_groups is not None else max(len(scenario.targets), 1)
+    for groups in range(params.n_groups + 1, limit + 1):
+        candidate = plan(
+            scenario, dataclasses.replace(params, n_uavs=3 * groups), seed=seed
+        )
+        if candidate.best_lower_bound.energy_j > params.energy.budget_j:
+            # The farthest-anchor bound does not shrink with more groups.
+            far = next(b for b in candidate.lower_bounds if b.name == "farthest-anchor")
+            if far.energy_j > params.energy.budget_j:
+                return None
+        if not over_budget(candidate):
+            return groups
+    return None
