@@ -44,5 +44,3 @@ def atomic_write_files(files: Mapping[Path, bytes]) -> None:
     """
     for path, data in files.items():
         atomic_write_bytes(path, data)
-
-

@@ -27,10 +27,22 @@ _FLAGS: dict[str, tuple[type, str]] = {
     "uavs": (int, f"number of UAVs, a multiple of 3 (default {_DEFAULT.n_uavs})"),
     "seed": (int, "random seed for anchor placement and random allocation (default 0)"),
     "method": (str, f"planner: {' | '.join(METHODS)} (default {_DEFAULT.method})"),
-    "altitude": (float, f"flight altitude above home, m (default {_DEFAULT.altitude_m:g})"),
-    "e-mo": (float, f"e_mo, energy per horizontal metre, J/m (default {_DEFAULT.energy.move_j_per_m})"),
-    "e-p": (float, f"e_p, energy per measurement, J (default {_DEFAULT.energy.measure_j})"),
-    "e-eta": (float, f"e_eta, battery energy per UAV, J (default {_DEFAULT.energy.budget_j:g})"),
+    "altitude": (
+        float,
+        f"flight altitude above home, m (default {_DEFAULT.altitude_m:g})",
+    ),
+    "e-mo": (
+        float,
+        f"e_mo, energy per horizontal metre, J/m (default {_DEFAULT.energy.move_j_per_m})",
+    ),
+    "e-p": (
+        float,
+        f"e_p, energy per measurement, J (default {_DEFAULT.energy.measure_j})",
+    ),
+    "e-eta": (
+        float,
+        f"e_eta, battery energy per UAV, J (default {_DEFAULT.energy.budget_j:g})",
+    ),
     "anchor-radius": (
         float,
         f"radius of planner-placed measurement positions around a target, m "
@@ -42,7 +54,10 @@ _FLAGS: dict[str, tuple[type, str]] = {
         f"(default {_DEFAULT.anchor_mode}: triangle on the circle; random = paper's "
         "uniform in the disk)",
     ),
-    "speed": (float, f"cruise speed for flight-time estimates, m/s (default {_DEFAULT.speed_m_s:g})"),
+    "speed": (
+        float,
+        f"cruise speed for flight-time estimates, m/s (default {_DEFAULT.speed_m_s:g})",
+    ),
     "hover-s": (float, f"hover time per measurement, s (default {_DEFAULT.hover_s:g})"),
 }
 
@@ -59,8 +74,12 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         help="home station, overriding the CSV's home row (ALT m AMSL, default 0)",
     )
     for name, (kind, text) in _FLAGS.items():
-        choices = METHODS if name == "method" else ANCHOR_MODES if name == "anchors" else None
-        group.add_argument(f"--{name}", type=kind, default=None, help=text, choices=choices)
+        choices = (
+            METHODS if name == "method" else ANCHOR_MODES if name == "anchors" else None
+        )
+        group.add_argument(
+            f"--{name}", type=kind, default=None, help=text, choices=choices
+        )
 
 
 def parse_home(text: str) -> GeoPoint:
@@ -71,7 +90,9 @@ def parse_home(text: str) -> GeoPoint:
             raise ValueError
         values = [float(p) for p in parts]
         return GeoPoint(
-            lat_deg=values[0], lon_deg=values[1], alt_m=values[2] if len(values) == 3 else 0.0
+            lat_deg=values[0],
+            lon_deg=values[1],
+            alt_m=values[2] if len(values) == 3 else 0.0,
         )
     except (ValueError, InvalidScenarioError) as err:
         detail = f" ({err})" if isinstance(err, InvalidScenarioError) else ""
@@ -85,11 +106,15 @@ def _load_config(path: Path) -> dict[str, Any]:
     try:
         raw = path.read_bytes()
     except OSError as err:
-        raise InvalidScenarioError(f"cannot read the config ({err.strerror})", source=source) from None
+        raise InvalidScenarioError(
+            f"cannot read the config ({err.strerror})", source=source
+        ) from None
     try:
         doc = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
-        raise InvalidScenarioError("not UTF-8 text; save it as UTF-8", source=source) from None
+        raise InvalidScenarioError(
+            "not UTF-8 text; save it as UTF-8", source=source
+        ) from None
     except tomllib.TOMLDecodeError as err:
         # tomllib puts "(at line L, column C)" in its message.
         raise InvalidScenarioError(f"not valid TOML: {err}", source=source) from None
@@ -97,7 +122,9 @@ def _load_config(path: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in doc.items():
         name = key.replace("_", "-")
-        line = next((i for i, t in enumerate(text, 1) if t.strip().startswith(key)), None)
+        line = next(
+            (i for i, t in enumerate(text, 1) if t.strip().startswith(key)), None
+        )
         if name not in _FLAGS and name != "home":
             known = ", ".join(sorted([*_FLAGS, "home"]))
             raise InvalidScenarioError(
@@ -117,7 +144,9 @@ def _load_config(path: Path) -> dict[str, Any]:
     return out
 
 
-def params_from_args(args: argparse.Namespace) -> tuple[PlanParams, int, GeoPoint | None]:
+def params_from_args(
+    args: argparse.Namespace,
+) -> tuple[PlanParams, int, GeoPoint | None]:
     """Merge flags, config and defaults into ``(params, seed, home override)``."""
     config = _load_config(args.config) if args.config is not None else {}
 

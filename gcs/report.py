@@ -7,7 +7,9 @@ from planner.types import Plan
 __all__ = ["flight_minutes", "plan_table"]
 
 
-def flight_minutes(length_m: float, n_measurements: int, speed_m_s: float, hover_s: float) -> float:
+def flight_minutes(
+    length_m: float, n_measurements: int, speed_m_s: float, hover_s: float
+) -> float:
     """Cruise time of the closed tour plus the hovers, minutes (climb not counted)."""
     return (length_m / speed_m_s + n_measurements * hover_s) / 60.0
 
@@ -31,7 +33,11 @@ def plan_table(plan: Plan) -> str:
             f"{flight_minutes(r.tour_length_m, len(r.visits), p.speed_m_s, p.hover_s):>6.1f}"
         )
     best = plan.best_lower_bound
-    gap = 100 * (plan.max_energy_j - best.energy_j) / best.energy_j if best.energy_j else 0.0
+    gap = (
+        100 * (plan.max_energy_j - best.energy_j) / best.energy_j
+        if best.energy_j
+        else 0.0
+    )
     rows += [
         "-" * len(head),
         f"energy kJ: max {plan.max_energy_j / 1000:.1f}  mean {plan.mean_energy_j / 1000:.1f}  "

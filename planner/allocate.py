@@ -56,7 +56,8 @@ def allocation_lengths_m(anchors_xy: FloatArray, alloc: IntArray) -> FloatArray:
     pos = _positions(anchors_xy, alloc)
     home = np.zeros((3, 1, 2))
     path = np.concatenate([home, pos, home], axis=1)
-    return np.linalg.norm(np.diff(path, axis=1), axis=2).sum(axis=1)
+    lengths: FloatArray = np.linalg.norm(np.diff(path, axis=1), axis=2).sum(axis=1)
+    return lengths
 
 
 def greedy(anchors_xy: FloatArray) -> IntArray:
@@ -94,7 +95,7 @@ def local_adjustment(anchors_xy: FloatArray, start: IntArray) -> IntArray:
             after[None] - cand, axis=2
         )
         worst = (total[None, :] - old[None, :] + new).max(axis=1)  # (6,)
-        current = int(np.flatnonzero((PERMUTATIONS == alloc[i]).all(axis=1))[0])
+        current = int(np.flatnonzero((alloc[i] == PERMUTATIONS).all(axis=1))[0])
         best = int(np.argmin(worst))
         if worst[best] < worst[current]:
             alloc[i] = PERMUTATIONS[best]

@@ -249,8 +249,9 @@ def read_scenario(
         if len(given) != 3:
             row = given[3][0] if len(given) > 3 else targets[name][0]
             lines = ", ".join(str(r.line) for r, _ in given)
+            rows_word = "row (line" if len(given) == 1 else "rows (lines"
             raise InvalidScenarioError(
-                f"target {name!r} has {len(given)} anchor rows (lines {lines}); "
+                f"target {name!r} has {len(given)} anchor {rows_word} {lines}); "
                 "give exactly 3 or none",
                 source=source,
                 line=row.line,

@@ -16,8 +16,12 @@ import dataclasses
 
 import numpy as np
 
-from planner.allocate import allocation_lengths_m, greedy, local_adjustment
-from planner.allocate import random_allocation
+from planner.allocate import (
+    allocation_lengths_m,
+    greedy,
+    local_adjustment,
+    random_allocation,
+)
 from planner.anchors import best_orientation, circle_anchors, random_anchors
 from planner.bounds import lower_bounds
 from planner.energy import route_energy_j

@@ -31,8 +31,12 @@ def register(sub: Any) -> None:
             "success, 1 if the plan exceeds the battery, 2 on bad input."
         ),
     )
-    p.add_argument("csv", type=Path, metavar="CSV", help="targets file (see missions/README.md)")
-    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default out/)")
+    p.add_argument(
+        "csv", type=Path, metavar="CSV", help="targets file (see missions/README.md)"
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("out"), help="output folder (default out/)"
+    )
     p.add_argument(
         "--allow-infeasible",
         action="store_true",

@@ -25,10 +25,16 @@ def register(sub: Any) -> None:
             "as in the paper's Sec. VII-A. Same --targets and --seed give the same file."
         ),
     )
-    p.add_argument("--targets", type=int, required=True, metavar="M", help="number of targets")
+    p.add_argument(
+        "--targets", type=int, required=True, metavar="M", help="number of targets"
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--side", type=float, default=5000.0, help="square side, m (default 5000)")
-    p.add_argument("--disk", type=float, default=100.0, help="anchor disk radius, m (default 100)")
+    p.add_argument(
+        "--side", type=float, default=5000.0, help="square side, m (default 5000)"
+    )
+    p.add_argument(
+        "--disk", type=float, default=100.0, help="anchor disk radius, m (default 100)"
+    )
     p.add_argument(
         "--no-anchors",
         action="store_true",
@@ -39,7 +45,9 @@ def register(sub: Any) -> None:
         metavar="LAT,LON[,ALT]",
         help=f"home (default {DEFAULT_HOME.lat_deg},{DEFAULT_HOME.lon_deg},{DEFAULT_HOME.alt_m:g})",
     )
-    p.add_argument("-o", "--output", type=Path, help="write here instead of standard output")
+    p.add_argument(
+        "-o", "--output", type=Path, help="write here instead of standard output"
+    )
     p.set_defaults(func=run)
 
 

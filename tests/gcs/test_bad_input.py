@@ -1,0 +1,101 @@
+"""Every malformed input: one line FILE:LINE:COL: what; what to do, exit 2, no files."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from gcs.cli import main
+from tests.conftest import DATA, MISSIONS
+
+BAD = sorted((DATA / "bad").glob("*.csv"))
+# Files that cannot carry their own "# expect:" comment.
+EXPECT_OUTSIDE = {
+    "empty.csv": "1:1: the file is empty",
+    "utf16_encoding.csv": "1:1: byte 0xff is not valid UTF-8",
+}
+
+
+def _expected(path: Path) -> str:
+    if path.name in EXPECT_OUTSIDE:
+        return EXPECT_OUTSIDE[path.name]
+    first = path.read_bytes().split(b"\n", 1)[0].decode("ascii")
+    assert first.startswith("# expect: "), f"{path.name} lacks its expectation"
+    return first.removeprefix("# expect: ")
+
+
+def test_every_case_has_a_file() -> None:
+    names = {p.stem for p in BAD}
+    for case in (
+        "missing_column", "extra_column", "lat_not_number", "lat_out_of_range",
+        "lon_out_of_range", "no_home", "two_homes", "duplicate_names", "one_anchor",
+        "two_anchors", "four_anchors", "orphan_anchor", "out_of_battery_reach",
+        "empty", "latin1_encoding",
+    ):  # fmt: skip
+        assert case in names
+
+
+@pytest.mark.parametrize("path", BAD, ids=[p.name for p in BAD])
+def test_bad_csv_exits_2_with_one_located_line(
+    path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    code = main(["plan", str(path), "--uavs", "12", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    where, fragment = _expected(path).split(": ", 1)
+    assert lines[0].startswith(f"gcs: error: {path}:{where}: ")
+    assert fragment in lines[0]
+    assert re.search(r": .+; .+", lines[0]), "message must say what and what to do"
+    assert not out.exists(), "no partial output"
+
+
+@pytest.mark.parametrize(
+    ("flags", "fragment"),
+    [
+        (["--uavs", "10"], "not a positive multiple of 3"),
+        (["--uavs", "0"], "not a positive multiple of 3"),
+        (["--e-eta", "-5"], "e_eta"),
+        (["--speed", "0"], "speed_m_s"),
+        (["--home", "47.1"], "--home"),
+        (["--home", "95,8"], "--home"),
+        (["--seed", "-1"], "seed"),
+    ],
+)
+def test_bad_parameters_exit_2(
+    flags: list[str], fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    code = main(["plan", str(MISSIONS / "small.csv"), "--out", str(out), *flags])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert fragment in err
+    assert not out.exists()
+
+
+def test_unknown_config_key_names_file_and_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "mission.toml"
+    cfg.write_text("uavs = 6\nbatery = 5\n")
+    out = tmp_path / "out"
+    code = main(
+        ["plan", str(MISSIONS / "small.csv"), "--config", str(cfg), "--out", str(out)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{cfg}:2: unknown setting 'batery'" in err
+    assert not out.exists()
+
+
+def test_missing_file_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["plan", str(tmp_path / "nope.csv"), "--out", str(tmp_path / "o")])
+    assert code == 2
+    assert "no such file" in capsys.readouterr().err

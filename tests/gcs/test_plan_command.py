@@ -1,0 +1,155 @@
+"""`gcs plan` end to end, in process."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.cli import main
+from tests.conftest import MISSIONS
+
+
+def test_plan_prints_table_and_writes_plan_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert (
+        main(["plan", str(MISSIONS / "area.csv"), "--uavs", "12", "--out", str(out)])
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "sysid" in text
+    assert "lower bound" in text
+    assert "gap" in text
+    rows = [
+        line.split()
+        for line in text.splitlines()
+        if line.split()[:1] and line.split()[0].isdigit()
+    ]
+    assert [int(r[0]) for r in rows] == list(range(1, 13))
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["parameters"]["n_uavs"] == 12
+    assert sum(len(v["visits"]) for v in doc["vehicles"]) == 3 * 60
+    # the table's kJ column equals plan.json's energy
+    assert [float(r[4]) for r in rows] == [
+        round(v["energy_j"] / 1000, 1) for v in doc["vehicles"]
+    ]
+
+
+def test_same_input_and_seed_give_byte_identical_plan_json(tmp_path: Path) -> None:
+    args = ["plan", str(MISSIONS / "with-anchors.csv"), "--uavs", "6", "--seed", "3"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    assert (tmp_path / "a" / "plan.json").read_bytes() == (
+        tmp_path / "b" / "plan.json"
+    ).read_bytes()
+
+
+def test_infeasible_exits_1_writes_nothing_and_suggests_groups(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    code = main(
+        [
+            "plan",
+            str(MISSIONS / "area.csv"),
+            "--uavs",
+            "3",
+            "--e-eta",
+            "150000",
+            "--out",
+            str(out),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "exceed the battery" in err
+    assert "sysid 1 needs" in err
+    assert "--uavs" in err
+    assert "fits" in err
+    assert not out.exists()
+    code = main(
+        ["plan", str(MISSIONS / "area.csv"), "--uavs", "3", "--e-eta", "150000",
+         "--out", str(out), "--allow-infeasible"]
+    )  # fmt: skip
+    assert code == 0
+    assert json.loads((out / "plan.json").read_text())["summary"]["feasible"] is False
+
+
+def test_config_file_and_flag_precedence(tmp_path: Path) -> None:
+    cfg = tmp_path / "mission.toml"
+    cfg.write_text('uavs = 6\nmethod = "tdca-rand"\naltitude = 80\nhover_s = 3\n')
+    out = tmp_path / "out"
+    assert (
+        main(
+            [
+                "plan",
+                str(MISSIONS / "small.csv"),
+                "--config",
+                str(cfg),
+                "--altitude",
+                "60",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    params = json.loads((out / "plan.json").read_text())["parameters"]
+    assert params["n_uavs"] == 6
+    assert params["method"] == "tdca-rand"
+    assert params["altitude_m"] == 60.0
+    assert params["hover_s"] == 3.0
+
+
+def test_scenario_command_is_seeded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["scenario", "--targets", "12", "--seed", "9"]) == 0
+    first = capsys.readouterr().out
+    assert (
+        main(
+            [
+                "scenario",
+                "--targets",
+                "12",
+                "--seed",
+                "9",
+                "-o",
+                str(tmp_path / "s.csv"),
+            ]
+        )
+        == 0
+    )
+    assert (tmp_path / "s.csv").read_text() == first
+    assert first.count("\ntarget,") == 12
+    assert first.count("\nanchor,") == 36
+    assert (
+        main(
+            [
+                "plan",
+                str(tmp_path / "s.csv"),
+                "--uavs",
+                "6",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 0
+    )
+
+
+def test_console_script_help_runs() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "gcs", "plan", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0
+    assert "--uavs" in done.stdout
+    assert "--config" in done.stdout

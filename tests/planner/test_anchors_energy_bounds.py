@@ -1,0 +1,60 @@
+"""Anchor placement, eq. 3-5 energy by hand, and lower-bound validity."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from planner.allocate import PERMUTATIONS, allocation_lengths_m
+from planner.anchors import best_orientation, circle_anchors, random_anchors
+from planner.bounds import lower_bounds
+from planner.energy import closed_tour_length_m, route_energy_j
+from planner.types import EnergyModel
+
+
+def test_one_km_out_and_back_costs_e_mo_times_2000_plus_e_p() -> None:
+    e = EnergyModel()
+    length = closed_tour_length_m([[1000.0, 0.0, 100.0]])
+    assert length == pytest.approx(2000.0)
+    assert route_energy_j(length, 1, e) == pytest.approx(13.19 * 2000 + 308.71)
+
+
+def test_random_anchors_uniform_in_disk() -> None:
+    pts = random_anchors(np.zeros((4000, 2)), 100.0, np.random.default_rng(0))
+    r = np.linalg.norm(pts, axis=2)
+    assert (r <= 100.0).all()
+    # uniform in area: half the points inside radius 100/sqrt(2)
+    assert np.mean(r < 100 / np.sqrt(2)) == pytest.approx(0.5, abs=0.02)
+
+
+def test_best_orientation_beats_every_grid_angle() -> None:
+    first, last = np.array([1200.0, 300.0]), np.array([-400.0, 2500.0])
+
+    def worst(theta: float) -> float:
+        tri = circle_anchors(np.array([first, last]), 100.0, theta)
+        return float(
+            (np.linalg.norm(tri[0], axis=1) + np.linalg.norm(tri[1], axis=1)).max()
+        )
+
+    best = worst(best_orientation(first, last, 100.0))
+    assert all(best <= worst(t) + 1e-6 for t in np.linspace(0, 2 * np.pi, 721))
+
+
+def _brute_min_max(anchors: np.ndarray) -> float:
+    best = np.inf
+    for rows in itertools.product(range(6), repeat=len(anchors)):
+        alloc = PERMUTATIONS[list(rows)]
+        best = min(best, float(allocation_lengths_m(anchors, alloc).max()))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_bounds_hold_against_the_exact_optimum_of_a_single_group(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    anchors = rng.random((4, 1, 2)) * 3000 + rng.normal(0, 100, size=(4, 3, 2))
+    e = EnergyModel()
+    opt = e.move_j_per_m * _brute_min_max(anchors) + e.measure_j * 4
+    for b in lower_bounds(anchors, 3, e):
+        assert b.energy_j <= opt + 1e-6, b.name

@@ -1,0 +1,59 @@
+"""Reading and writing the targets CSV."""
+
+from __future__ import annotations
+
+import pytest
+
+from planner.errors import InvalidScenarioError
+from planner.io import read_scenario, write_scenario
+from planner.scenario_gen import paper_scenario
+from planner.types import GeoPoint
+
+
+def test_comments_bom_crlf_inline_comments_and_default_alt() -> None:
+    text = (
+        "\ufeff# a comment\r\n"
+        "kind,name,lat,lon,alt\r\n"
+        "\r\n"
+        "home,base,47.397742,8.545594,488.0\r\n"
+        "target,T01,47.4012,8.5521,  # alt left empty\r\n"
+        "target, T02 ,47.4020,8.5530,5\r\n"
+        "anchor,T02,47.4021,8.5529,\r\n"
+        "anchor,T02,47.4019,8.5531,0\r\n"
+        "anchor,T02,47.4020,8.5528,0   # optional anchor rows\r\n"
+        "target,T03,47.4030,8.5540"
+    )
+    sc = read_scenario(text.encode("utf-8"), source="x.csv")
+    assert sc.home == GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    assert [t.name for t in sc.targets] == ["T01", "T02", "T03"]
+    assert [t.beacon for t in sc.targets] == [1, 2, 3]
+    assert sc.targets[0].position.alt_m == 0.0
+    assert sc.targets[1].position.alt_m == 5.0
+    assert len(sc.targets[1].anchors) == 3
+    assert sc.targets[1].anchor_lines == (7, 8, 9)
+    assert sc.targets[0].anchors == ()
+    assert sc.targets[1].line == 6
+
+
+def test_home_override_replaces_and_makes_home_optional() -> None:
+    data = b"kind,name,lat,lon,alt\ntarget,T01,47.4,8.5,0\n"
+    override = GeoPoint(lat_deg=47.39, lon_deg=8.49, alt_m=400.0)
+    assert read_scenario(data, home=override).home == override
+    with pytest.raises(InvalidScenarioError, match="no home row"):
+        read_scenario(data)
+
+
+def test_error_carries_location() -> None:
+    with pytest.raises(InvalidScenarioError) as info:
+        read_scenario(
+            b"kind,name,lat,lon,alt\nhome,h,47,8,0\ntarget,T,x,8,0\n", source="f.csv"
+        )
+    err = info.value
+    assert (err.source, err.line, err.col) == ("f.csv", 3, 10)
+    assert str(err).startswith("f.csv:3:10: latitude 'x' is not a number; ")
+
+
+def test_write_then_read_is_the_same_scenario() -> None:
+    sc = paper_scenario(15, seed=4)
+    back = read_scenario(write_scenario(sc, comment="two\nlines").encode("utf-8"))
+    assert back == sc

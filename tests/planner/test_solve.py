@@ -1,0 +1,219 @@
+"""Properties of every plan (Hypothesis over random scenarios) and plan() details."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from planner.errors import InvalidScenarioError
+from planner.geo import LocalFrame
+from planner.planfile import dump_plan
+from planner.scenario_gen import paper_scenario
+from planner.solve import check_reachable, over_budget, plan, smallest_feasible_groups
+from planner.types import EnergyModel, GeoPoint, Plan, PlanParams, Scenario, Target
+
+HOME = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+
+
+def _scenario(xy: np.ndarray, anchors: np.ndarray | None = None) -> Scenario:
+    frame = LocalFrame(HOME)
+    geo = frame.to_geodetic(np.column_stack([xy, np.zeros(len(xy))]))
+    targets = []
+    for i, (lat, lon, _) in enumerate(geo):
+        given: tuple[GeoPoint, ...] = ()
+        if anchors is not None:
+            a = frame.to_geodetic(np.column_stack([anchors[i], np.zeros(3)]))
+            given = tuple(GeoPoint(lat_deg=p[0], lon_deg=p[1]) for p in a)
+        targets.append(
+            Target(
+                name=f"T{i}",
+                beacon=i + 1,
+                position=GeoPoint(lat_deg=lat, lon_deg=lon),
+                anchors=given,
+            )
+        )
+    return Scenario(home=HOME, targets=tuple(targets))
+
+
+@st.composite
+def scenarios(draw: st.DrawFn) -> tuple[Scenario, PlanParams, int]:
+    m = draw(st.integers(1, 24))
+    layout = draw(st.sampled_from(["uniform", "collinear", "duplicates", "far"]))
+    seed = draw(st.integers(0, 2**16))
+    rng = np.random.default_rng(seed)
+    if layout == "collinear":
+        t = rng.random(m) * 6000
+        xy = np.column_stack([t, 0.5 * t - 1000])
+    elif layout == "duplicates":
+        base = rng.random((max(1, m // 3), 2)) * 4000 - 2000
+        xy = base[rng.integers(0, len(base), size=m)]
+    elif layout == "far":
+        xy = rng.random((m, 2)) * 2000 + 6000
+    else:
+        xy = rng.random((m, 2)) * 8000 - 4000
+    mode = draw(st.sampled_from(["circle", "random", "given"]))
+    anchors = None
+    if mode == "given":
+        r = 100 * np.sqrt(rng.random((m, 3)))
+        a = rng.random((m, 3)) * 2 * np.pi
+        anchors = xy[:, None, :] + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
+    params = PlanParams(
+        n_uavs=3 * draw(st.integers(1, 6)),
+        method=draw(st.sampled_from(["tdca", "tdca-rand"])),
+        anchor_mode="random" if mode == "random" else "circle",
+        anchor_radius_m=draw(st.sampled_from([50.0, 100.0])),
+    )
+    return _scenario(xy, anchors), params, seed
+
+
+def _check_plan(p: Plan) -> None:
+    m = len(p.scenario.targets)
+    n = p.params.n_uavs
+    assert sorted(r.sysid for r in p.routes) == list(range(1, n + 1))
+    by_target: dict[int, list[tuple[int, int, int]]] = {i: [] for i in range(m)}
+    for r in p.routes:
+        assert r.sysid == 3 * r.group + r.slot + 1
+        for t, a in r.visits:
+            by_target[t].append((r.sysid, r.group, a))
+    for t, measurements in by_target.items():
+        # exactly three times, by three distinct vehicles of one group, at
+        # three distinct anchors
+        assert len(measurements) == 3, t
+        assert len({s for s, _, _ in measurements}) == 3
+        assert len({g for _, g, _ in measurements}) == 1
+        assert sorted(a for _, _, a in measurements) == [0, 1, 2]
+    tours = {g.group: g.target_order for g in p.tours}
+    assert len(tours) == p.params.n_groups
+    assert sorted(i for order in tours.values() for i in order) == list(range(m))
+    for r in p.routes:
+        # a group's three vehicles follow the group's target sequence
+        assert tuple(t for t, _ in r.visits) == tours[r.group]
+        # waypoints are the visited anchors, at flight altitude
+        for (t, a), wp in zip(r.visits, r.waypoints_enu, strict=True):
+            assert np.allclose(wp[:2], p.anchors_enu[t, a, :2])
+            assert wp[2] == p.params.altitude_m
+        # energy, recomputed independently: closed tour from and to home
+        pts = [
+            (0.0, 0.0),
+            *((float(w[0]), float(w[1])) for w in r.waypoints_enu),
+            (0.0, 0.0),
+        ]
+        length = sum(
+            ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5
+            for (x0, y0), (x1, y1) in itertools.pairwise(pts)
+        )
+        e = p.params.energy
+        assert r.tour_length_m == pytest.approx(length, rel=1e-9, abs=1e-6)
+        assert r.energy_j == pytest.approx(
+            e.move_j_per_m * length + e.measure_j * len(r.visits), rel=1e-9, abs=1e-6
+        )
+    for b in p.lower_bounds:
+        assert p.max_energy_j >= b.energy_j - 1e-6, b.name
+
+
+@given(scenarios())
+def test_every_plan_satisfies_the_invariants(
+    case: tuple[Scenario, PlanParams, int],
+) -> None:
+    scenario, params, seed = case
+    _check_plan(plan(scenario, params, seed=seed))
+
+
+@given(scenarios())
+def test_same_seed_same_plan_json(case: tuple[Scenario, PlanParams, int]) -> None:
+    scenario, params, seed = case
+    assert dump_plan(plan(scenario, params, seed=seed)) == dump_plan(
+        plan(scenario, params, seed=seed)
+    )
+
+
+def test_area_plan_passes_the_invariants(area: Scenario) -> None:
+    _check_plan(plan(area, PlanParams(n_uavs=12), seed=0))
+
+
+def test_fewer_targets_than_groups_leave_groups_idle() -> None:
+    sc = _scenario(np.array([[1000.0, 0.0], [0.0, 1500.0]]))
+    p = plan(sc, PlanParams(n_uavs=12), seed=0)
+    _check_plan(p)
+    idle = [g for g in p.tours if not g.target_order]
+    assert len(idle) == 2
+    for r in p.routes:
+        if r.group in {g.group for g in idle}:
+            assert r.visits == ()
+            assert r.energy_j == 0.0
+
+
+def test_random_anchor_mode_depends_on_seed_and_stays_in_disk() -> None:
+    sc = _scenario(np.array([[1000.0, 0.0], [0.0, 1500.0], [800.0, 900.0]]))
+    params = PlanParams(n_uavs=3, anchor_mode="random", anchor_radius_m=100.0)
+    a, b = plan(sc, params, seed=1), plan(sc, params, seed=2)
+    assert not np.allclose(a.anchors_enu, b.anchors_enu)
+    d = np.linalg.norm(a.anchors_enu[:, :, :2] - a.targets_enu[:, None, :2], axis=2)
+    assert (d <= 100.0 + 1e-6).all()
+
+
+def test_circle_anchors_are_equilateral_at_the_radius(small: Scenario) -> None:
+    p = plan(small, PlanParams(n_uavs=6, anchor_radius_m=80.0), seed=0)
+    d = np.linalg.norm(p.anchors_enu[:, :, :2] - p.targets_enu[:, None, :2], axis=2)
+    assert np.allclose(d, 80.0)
+    sides = np.linalg.norm(
+        p.anchors_enu[:, [0, 1, 2], :2] - p.anchors_enu[:, [1, 2, 0], :2], axis=2
+    )
+    assert np.allclose(sides, 80.0 * np.sqrt(3.0))
+
+
+def test_given_anchors_are_used_as_given(with_anchors: Scenario) -> None:
+    p = plan(with_anchors, PlanParams(n_uavs=12), seed=0)
+    frame = LocalFrame(with_anchors.home)
+    for i, t in enumerate(with_anchors.targets):
+        for k, a in enumerate(t.anchors):
+            enu = frame.point_to_enu(
+                GeoPoint(
+                    lat_deg=a.lat_deg, lon_deg=a.lon_deg, alt_m=with_anchors.home.alt_m
+                )
+            )
+            assert np.allclose(p.anchors_enu[i, k, :2], enu[:2], atol=1e-6)
+
+
+def test_minmax_beats_random_allocation_on_average() -> None:
+    """The acceptance comparison, on 10 fixed paper-style scenarios."""
+    ratios = []
+    for seed in range(10):
+        sc = paper_scenario(60, seed=seed)
+        mm = plan(sc, PlanParams(n_uavs=12, method="tdca"), seed=seed)
+        rnd = plan(sc, PlanParams(n_uavs=12, method="tdca-rand"), seed=seed)
+        assert [g.target_order for g in mm.tours] == [g.target_order for g in rnd.tours]
+        ratios.append(mm.max_energy_j / rnd.max_energy_j)
+    assert float(np.mean(ratios)) < 1.0
+
+
+def test_infeasible_plan_reports_vehicles_and_a_group_count_that_fits() -> None:
+    sc = paper_scenario(40, seed=3)
+    tight = PlanParams(n_uavs=3, energy=EnergyModel(budget_j=200_000.0))
+    p = plan(sc, tight, seed=0)
+    over = over_budget(p)
+    assert over
+    assert all(o.energy_j > 200_000.0 for o in over)
+    fits = smallest_feasible_groups(sc, tight, seed=0)
+    assert fits is not None
+    assert fits > 1
+    bigger = plan(sc, dataclasses.replace(tight, n_uavs=3 * fits), seed=0)
+    assert not over_budget(bigger)
+    smaller = plan(sc, dataclasses.replace(tight, n_uavs=3 * (fits - 1)), seed=0)
+    assert over_budget(smaller)
+
+
+def test_unreachable_target_is_bad_input() -> None:
+    sc = _scenario(np.array([[1000.0, 0.0], [0.0, 20_000.0]]))
+    with pytest.raises(InvalidScenarioError, match=r"T1 is 19\.9 km"):
+        check_reachable(sc, PlanParams(n_uavs=3))
+
+
+def test_negative_seed_is_refused(small: Scenario) -> None:
+    with pytest.raises(InvalidScenarioError):
+        plan(small, PlanParams(n_uavs=6), seed=-1)

@@ -1,0 +1,95 @@
+"""TDCA pieces: Delaunay MST, Alg. 1 decomposition, Christofides, degenerate input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.sparse.csgraph import minimum_spanning_tree as dense_mst
+from scipy.spatial.distance import cdist
+
+from planner.tdca import christofides_order, decompose_tree, minimum_spanning_tree, tdca
+from planner.types import EnergyModel
+
+E = EnergyModel()
+
+
+@given(st.integers(2, 80), st.integers(0, 10_000))
+def test_delaunay_mst_weighs_the_same_as_the_dense_mst(n: int, seed: int) -> None:
+    pts = np.random.default_rng(seed).random((n, 2)) * 5000
+    ours = sum(w for _, _, w in minimum_spanning_tree(pts))
+    ref = dense_mst(cdist(pts, pts)).sum()
+    assert ours == pytest.approx(ref, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "pts",
+    [
+        np.array([[0.0, 0.0]]),
+        np.array([[0.0, 0.0], [10.0, 0.0]]),
+        np.array(
+            [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0], [7.0, 7.0]]
+        ),  # collinear
+        np.array([[5.0, 5.0]] * 4 + [[9.0, 1.0]]),  # duplicates
+    ],
+    ids=["one", "two", "collinear", "duplicates"],
+)
+def test_mst_spans_degenerate_inputs(pts: np.ndarray) -> None:
+    edges = minimum_spanning_tree(pts)
+    assert len(edges) == len(pts) - 1
+    # scipy's dense MST treats a zero distance as "no edge", so the oracle
+    # runs on the distinct points (duplicates join their twin at weight 0).
+    distinct = np.unique(pts, axis=0)
+    ref = dense_mst(cdist(distinct, distinct)).sum() if len(distinct) > 1 else 0.0
+    assert sum(w for _, _, w in edges) == pytest.approx(ref)
+    nodes = {v for a, b, _ in edges for v in (a, b)}
+    assert len(pts) == 1 or nodes == set(range(len(pts)))
+
+
+def test_two_groups_keep_the_first_cut() -> None:
+    # Two clusters joined by one long edge: Alg. 1 cuts the heaviest MST edge.
+    pts = np.array(
+        [[0.0, 0.0], [100.0, 0.0], [200.0, 0.0], [5000.0, 0.0], [5100.0, 0.0]]
+    )
+    parts = decompose_tree(pts, minimum_spanning_tree(pts), 2, E)
+    assert sorted(parts) == [[0, 1, 2], [3, 4]]
+
+
+def test_unbalanced_first_round_raises_the_size_floor() -> None:
+    # One far outlier: round 1 cuts it off alone (unbalanced for N' = 3), so
+    # the next rounds forbid single-vertex subtrees.
+    line = [[100.0 * i, 0.0] for i in range(12)]
+    pts = np.array([*line, [100_000.0, 0.0]])
+    parts = decompose_tree(pts, minimum_spanning_tree(pts), 3, E)
+    assert min(len(p) for p in parts) >= 2
+    assert sorted(v for p in parts for v in p) == list(range(13))
+
+
+@given(st.integers(1, 40), st.integers(1, 8), st.integers(0, 1000))
+def test_decomposition_partitions_the_targets(m: int, groups: int, seed: int) -> None:
+    pts = np.random.default_rng(seed).random((m, 2)) * 5000
+    parts = decompose_tree(pts, minimum_spanning_tree(pts), groups, E)
+    assert 1 <= len(parts) <= groups
+    assert sorted(v for p in parts for v in p) == list(range(m))
+    if m >= groups:
+        assert len(parts) == groups or min(len(p) for p in parts) > 1
+
+
+def test_christofides_visits_every_member_once() -> None:
+    pts = np.random.default_rng(4).random((15, 2)) * 3000
+    members = [1, 3, 4, 7, 8, 9, 14]
+    order = christofides_order(pts, members)
+    assert sorted(order) == members
+
+
+def test_christofides_is_optimal_on_a_square() -> None:
+    pts = np.array([[0.0, 1000.0], [1000.0, 1000.0], [1000.0, 0.0]])
+    order = christofides_order(pts, [0, 1, 2])
+    assert order in ((0, 1, 2), (2, 1, 0))
+
+
+def test_tdca_idle_groups_when_fewer_targets() -> None:
+    tours = tdca(np.array([[10.0, 0.0], [0.0, 10.0]]), 4, E)
+    assert len(tours) == 4
+    assert sorted(len(t.target_order) for t in tours) == [0, 0, 1, 1]

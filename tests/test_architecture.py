@@ -1,0 +1,32 @@
+"""Package boundaries that import-linter cannot see at run time."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import planner
+
+
+def test_import_planner_loads_no_mavlink_or_plotting() -> None:
+    # Sockets and asyncio are kept out of planner's own code by import-linter;
+    # pyproj's dependencies load the socket module, so it is not checked here.
+    code = (
+        "import sys, planner, planner.solve, planner.planfile, planner.io\n"
+        "bad = [m for m in ('pymavlink', 'mavsdk', 'matplotlib', 'gcs', 'sitl')"
+        " if m in sys.modules]\n"
+        "print(','.join(bad))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == ""
+
+
+def test_public_api_matches_all() -> None:
+    exported = {name for name in dir(planner) if not name.startswith("_")}
+    modules = {"allocate", "anchors", "bounds", "energy", "errors", "geo", "io", "planfile",
+               "scenario_gen", "solve", "tdca", "types", "mission", "missionfile", "timing"}  # fmt: skip
+    assert set(planner.__all__) == exported - modules
+    assert planner.__all__ == sorted(planner.__all__)
