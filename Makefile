@@ -32,6 +32,7 @@ test: lint
 	exit $$rc
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python -m pytest -q -m bench tests/bench
 
 clean:

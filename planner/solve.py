@@ -6,8 +6,9 @@ anchors (given, random, or a circle per target) -> centroids -> Subproblem 1
 (:func:`planner.anchors.best_orientation`) -> Subproblem 2 (two-step greedy,
 or random for ``tdca-rand``) -> energies (eqs. 3-5) -> lower bounds.
 
-Randomness comes from two independent streams of ``seed`` (anchor placement,
-allocation), so ``tdca`` and ``tdca-rand`` see the same anchors.
+Randomness comes from independent streams of ``seed`` (anchor placement,
+allocation, routing), so every method sees the same anchors for a seed.
+Methods are ``<routing>`` or ``<routing>-rand`` (:mod:`planner.routing`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from planner.bounds import lower_bounds
 from planner.energy import route_energy_j
 from planner.errors import InvalidScenarioError, OverBudget
 from planner.geo import LocalFrame
-from planner.tdca import tdca
+from planner.routing import ROUTING, split_method
 from planner.types import FloatArray, Plan, PlanParams, Scenario, VehicleRoute
 
 __all__ = [
@@ -39,6 +40,7 @@ __all__ = [
 
 _ANCHOR_STREAM = 0
 _ALLOCATION_STREAM = 1
+_ROUTING_STREAM = 2
 
 
 def _project(
@@ -127,7 +129,9 @@ def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
         placed[:] = True
     centroids = np.where(placed[:, None], anchors_xy.mean(axis=1), centers)
 
-    tours = tdca(centroids, params.n_groups, params.energy)
+    routing, random_slots = split_method(params.method)
+    rng_routing = np.random.default_rng([seed, _ROUTING_STREAM])
+    tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
 
     routes: list[VehicleRoute] = []
     for tour in tours:
@@ -137,10 +141,10 @@ def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
             theta = best_orientation(centroids[order[0]], centroids[order[-1]], r)
             anchors_xy[circle] = circle_anchors(centers[circle], r, theta)
         group_anchors = anchors_xy[order]
-        if params.method == "tdca":
-            alloc = local_adjustment(group_anchors, greedy(group_anchors))
-        else:
+        if random_slots:
             alloc = random_allocation(len(order), rng_alloc)
+        else:
+            alloc = local_adjustment(group_anchors, greedy(group_anchors))
         lengths = allocation_lengths_m(group_anchors, alloc)
         for slot in range(3):
             visits = tuple((order[i], int(alloc[i, slot])) for i in range(len(order)))
