@@ -21,7 +21,7 @@ from planner.errors import InfeasiblePlanError, InvalidScenarioError
 __all__ = ["main"]
 
 # Subcommand modules under gcs.commands, in --help order.
-COMMANDS: tuple[str, ...] = ("plan", "scenario", "export", "import_")
+COMMANDS: tuple[str, ...] = ("plan", "scenario", "export", "import_", "sitl")
 
 
 class _Parser(argparse.ArgumentParser):

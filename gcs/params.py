@@ -9,15 +9,16 @@ the flag names without the dashes (``uavs = 12``, ``e-eta = 300000`` or
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import time
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from planner.errors import InvalidScenarioError
 from planner.types import ANCHOR_MODES, METHODS, EnergyModel, GeoPoint, PlanParams
 
-__all__ = ["add_plan_arguments", "params_from_args", "parse_home"]
+__all__ = ["add_plan_arguments", "params_from_args", "parse_home", "time_limit_stop"]
 
 _DEFAULT = PlanParams()
 
@@ -59,6 +60,15 @@ _FLAGS: dict[str, tuple[type, str]] = {
         f"cruise speed for flight-time estimates, m/s (default {_DEFAULT.speed_m_s:g})",
     ),
     "hover-s": (float, f"hover time per measurement, s (default {_DEFAULT.hover_s:g})"),
+    "time-limit": (
+        float,
+        f"fair: stop the search after this many seconds (default {_DEFAULT.time_limit_s:g}); "
+        "a plan cut short by it may differ between machines",
+    ),
+    "iterations": (
+        int,
+        f"fair: ruin-and-recreate rounds, the reproducible budget (default {_DEFAULT.iterations})",
+    ),
 }
 
 
@@ -176,5 +186,21 @@ def params_from_args(
         method=method,
         speed_m_s=float(pick("speed", _DEFAULT.speed_m_s)),
         hover_s=float(pick("hover-s", _DEFAULT.hover_s)),
+        iterations=int(pick("iterations", _DEFAULT.iterations)),
+        time_limit_s=float(pick("time-limit", _DEFAULT.time_limit_s)),
     )
-    return dataclasses.replace(params), seed, home
+    return params, seed, home
+
+
+def time_limit_stop(params: PlanParams) -> Callable[[int], bool]:
+    """A stop criterion for ``fair``: true once ``params.time_limit_s`` has passed.
+
+    The clock lives here, at the edge; the planner only calls it.
+    """
+    deadline = time.monotonic() + params.time_limit_s
+
+    def stop(rounds: int) -> bool:
+        del rounds
+        return time.monotonic() >= deadline
+
+    return stop

@@ -2,46 +2,67 @@
 
 from __future__ import annotations
 
+from planner.timing import Timing, plan_timing
 from planner.types import Plan
 
-__all__ = ["flight_minutes", "plan_table"]
+__all__ = ["plan_table"]
 
 
-def flight_minutes(
-    length_m: float, n_measurements: int, speed_m_s: float, hover_s: float
-) -> float:
-    """Cruise time of the closed tour plus the hovers, minutes (climb not counted)."""
-    return (length_m / speed_m_s + n_measurements * hover_s) / 60.0
+def plan_table(plan: Plan, *, timing: Timing | None = None) -> str:
+    """Fixed-width table: one row per vehicle, then max/mean/min and the bound.
 
-
-def plan_table(plan: Plan) -> str:
-    """Fixed-width table: one row per vehicle, then max/mean/min and the bound."""
+    ``min`` is the flight time from takeoff back over home at the cruise speed
+    (:mod:`planner.timing`). With a ``--sync`` ``timing`` the ``+sync kJ``
+    column shows the extra hover energy of the padded holds; ``kJ`` and
+    ``% batt`` include it.
+    """
+    timing = plan_timing(plan) if timing is None else timing
     p = plan.params
     budget = p.energy.budget_j
-    head = f"{'sysid':>5} {'group':>5} {'targets':>7} {'km':>7} {'kJ':>7} {'% batt':>7} {'min':>6}"
+    synced = timing.max_spread_s is not None
+    extra = timing.extra_hover_j
+    head = (
+        f"{'sysid':>5} {'group':>5} {'targets':>7} {'km':>7} {'kJ':>7} {'% batt':>7} {'min':>6}"
+        + (f" {'+sync kJ':>8}" if synced else "")
+    )
     rows = [
         f"method {p.method}, {p.n_uavs} UAVs in {p.n_groups} groups, "
         f"{len(plan.scenario.targets)} targets, seed {plan.seed}",
         head,
         "-" * len(head),
     ]
+    totals = []
     for r in plan.routes:
+        energy = r.energy_j + extra.get(r.sysid, 0.0)
+        totals.append(energy)
         rows.append(
             f"{r.sysid:>5} {r.group + 1:>5} {len(r.visits):>7} "
-            f"{r.tour_length_m / 1000:>7.2f} {r.energy_j / 1000:>7.1f} "
-            f"{100 * r.energy_j / budget:>7.1f} "
-            f"{flight_minutes(r.tour_length_m, len(r.visits), p.speed_m_s, p.hover_s):>6.1f}"
+            f"{r.tour_length_m / 1000:>7.2f} {energy / 1000:>7.1f} "
+            f"{100 * energy / budget:>7.1f} "
+            f"{timing.vehicle(r.sysid).end_s / 60:>6.1f}"
+            + (f" {extra.get(r.sysid, 0.0) / 1000:>8.1f}" if synced else "")
         )
     best = plan.best_lower_bound
-    gap = (
-        100 * (plan.max_energy_j - best.energy_j) / best.energy_j
-        if best.energy_j
-        else 0.0
-    )
+    top = max(totals)
+    gap = 100 * (top - best.energy_j) / best.energy_j if best.energy_j else 0.0
+    worst = timing.worst_target
     rows += [
         "-" * len(head),
-        f"energy kJ: max {plan.max_energy_j / 1000:.1f}  mean {plan.mean_energy_j / 1000:.1f}  "
-        f"min {plan.min_energy_j / 1000:.1f}  (battery {budget / 1000:.1f})",
+        f"energy kJ: max {top / 1000:.1f}  mean {sum(totals) / len(totals) / 1000:.1f}  "
+        f"min {min(totals) / 1000:.1f}  (battery {budget / 1000:.1f})",
         f"lower bound {best.energy_j / 1000:.1f} kJ ({best.name}); gap {gap:.1f} %",
+        "measurement spread δ_t: worst "
+        + (
+            f"{timing.worst_spread_s:.1f} s (target {plan.scenario.targets[worst].name})"
+            if worst is not None
+            else "0 s"
+        ),
     ]
+    if plan.search is not None:
+        s = plan.search
+        rows.append(
+            f"search: {s.rounds} rounds, stopped by {s.stopped_by}; TDCA start "
+            f"{s.start_max_energy_j / 1000:.1f} kJ; allocation "
+            + ("optimal" if s.allocation_optimal else "best found (not proven optimal)")
+        )
     return "\n".join(rows)

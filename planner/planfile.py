@@ -17,7 +17,17 @@ Schema (``"format": "uav-trilat-plan", "version": 1``), top-level keys:
   battery and the visits ``(target, anchor)`` with their waypoint (geodetic,
   alt relative to home, and ENU),
 - ``summary``: max/mean/min energy, lower bounds, the best one, the gap, and
-  feasibility against the battery.
+  feasibility against the battery,
+- ``search``: for ``fair``, the rounds run, why it stopped, the TDCA start's
+  max energy and whether every group's allocation is proven optimal,
+- ``timing``: speeds, whether ``--sync`` padded the holds, δ_t per target and
+  the worst; per visit ``eta_s`` (arrival, s after takeoff) and ``hold_s``,
+- ``missions``: the firmware and the waypoint map ``(sysid, seq) -> (target,
+  anchor)`` that attributes measurements.
+
+``load_plan`` reads what the plan is made of (scenario, parameters, seed,
+tours, visits, anchors, bounds, search); ``timing`` and ``missions`` are
+derived and rebuilt from it.
 """
 
 from __future__ import annotations
@@ -30,14 +40,18 @@ import numpy as np
 
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
+from planner.mission import waypoint_map
+from planner.timing import Timing, plan_timing
 from planner.types import (
     EnergyModel,
+    Firmware,
     GeoPoint,
     GroupTour,
     LowerBound,
     Plan,
     PlanParams,
     Scenario,
+    SearchInfo,
     Target,
     VehicleRoute,
 )
@@ -75,11 +89,21 @@ def _params(p: PlanParams) -> dict[str, Any]:
         "anchor_mode": p.anchor_mode,
         "speed_m_s": p.speed_m_s,
         "hover_s": p.hover_s,
+        "iterations": p.iterations,
+        "time_limit_s": p.time_limit_s,
     }
 
 
-def plan_to_dict(plan: Plan) -> dict[str, Any]:
-    """The JSON-ready structure of ``plan.json``."""
+def plan_to_dict(
+    plan: Plan, *, firmware: Firmware = "ardupilot", timing: Timing | None = None
+) -> dict[str, Any]:
+    """The JSON-ready structure of ``plan.json``.
+
+    ``firmware`` decides the mission sequence numbers of the waypoint map;
+    ``timing`` (default :func:`planner.timing.plan_timing`) the ETAs, holds and
+    δ_t recorded with it (pass :func:`planner.timing.synchronise`'s for ``--sync``).
+    """
+    timing = plan_timing(plan) if timing is None else timing
     sc = plan.scenario
     frame = LocalFrame(sc.home)
     m = len(sc.targets)
@@ -108,7 +132,10 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
     vehicles = []
     for r in plan.routes:
         visits = []
-        for (t_idx, a_idx), wp in zip(r.visits, r.waypoints_enu, strict=True):
+        vt = timing.vehicle(r.sysid)
+        for (t_idx, a_idx), wp, when in zip(
+            r.visits, r.waypoints_enu, vt.visits, strict=True
+        ):
             visits.append(
                 {
                     "target": sc.targets[t_idx].name,
@@ -118,6 +145,8 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
                     "lon_deg": _r(anchor_geo[t_idx, a_idx, 1]),
                     "alt_m": _r(plan.params.altitude_m),
                     "enu_m": [_r(v) for v in wp],
+                    "eta_s": _r(when.arrive_s),
+                    "hold_s": _r(when.hold_s),
                 }
             )
         vehicles.append(
@@ -128,6 +157,8 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
                 "tour_length_m": _r(r.tour_length_m),
                 "energy_j": _r(r.energy_j),
                 "battery_pct": _r(100.0 * r.energy_j / budget, 3),
+                "extra_hover_j": _r(vt.extra_hover_j),
+                "end_s": _r(vt.end_s),
                 "visits": visits,
             }
         )
@@ -180,15 +211,54 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             "gap_pct": _r(gap, 3),
             "feasible": plan.max_energy_j <= budget,
         },
+        "search": None
+        if plan.search is None
+        else {
+            "rounds": plan.search.rounds,
+            "stopped_by": plan.search.stopped_by,
+            "start_max_energy_j": _r(plan.search.start_max_energy_j),
+            "allocation_optimal": plan.search.allocation_optimal,
+        },
+        "timing": {
+            "speed_m_s": _r(timing.speed_m_s),
+            "hover_s": _r(timing.hover_s),
+            "climb_m_s": _r(timing.climb_m_s),
+            "synchronised": timing.max_spread_s is not None,
+            "max_spread_s": None
+            if timing.max_spread_s is None
+            else _r(timing.max_spread_s),
+            "worst_spread_s": _r(timing.worst_spread_s),
+            "worst_target": None
+            if timing.worst_target is None
+            else sc.targets[timing.worst_target].name,
+            "spread_s": {
+                t.name: _r(v) for t, v in zip(sc.targets, timing.spread_s, strict=True)
+            },
+        },
+        "missions": {
+            "firmware": firmware,
+            "waypoint_map": [
+                {
+                    "sysid": sysid,
+                    "seq": seq,
+                    "target": sc.targets[t_idx].name,
+                    "target_index": t_idx,
+                    "anchor": a_idx,
+                }
+                for (sysid, seq), (t_idx, a_idx) in sorted(
+                    waypoint_map(plan, firmware).items()
+                )
+            ],
+        },
     }
 
 
-def dump_plan(plan: Plan) -> str:
-    """``plan.json`` text (2-space indent, LF, trailing newline)."""
-    return (
-        json.dumps(plan_to_dict(plan), indent=2, ensure_ascii=False, allow_nan=False)
-        + "\n"
-    )
+def dump_plan(
+    plan: Plan, *, firmware: Firmware = "ardupilot", timing: Timing | None = None
+) -> str:
+    """``plan.json`` text (2-space indent, LF, trailing newline); see :func:`plan_to_dict`."""
+    doc = plan_to_dict(plan, firmware=firmware, timing=timing)
+    return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
 class _Reader:
@@ -268,6 +338,8 @@ def load_plan(text: str, *, source: str = "plan.json") -> Plan:
             anchor_mode=rd.get(pr, "anchor_mode", "$.parameters", str),
             speed_m_s=rd.num(pr, "speed_m_s", "$.parameters"),
             hover_s=rd.num(pr, "hover_s", "$.parameters"),
+            iterations=int(rd.num(pr, "iterations", "$.parameters")),
+            time_limit_s=rd.num(pr, "time_limit_s", "$.parameters"),
         )
         sc_doc = rd.get(doc, "scenario", "$", dict)
         home = rd.geo(rd.get(sc_doc, "home", "$.scenario", dict), "$.scenario.home")
@@ -361,7 +433,19 @@ def load_plan(text: str, *, source: str = "plan.json") -> Plan:
             )
             for k, b in enumerate(rd.get(summary, "lower_bounds", "$.summary", list))
         )
+        sd = doc.get("search")
+        search = (
+            None
+            if sd is None
+            else SearchInfo(
+                rounds=int(rd.num(sd, "rounds", "$.search")),
+                stopped_by=rd.get(sd, "stopped_by", "$.search", str),
+                start_max_energy_j=rd.num(sd, "start_max_energy_j", "$.search"),
+                allocation_optimal=rd.get(sd, "allocation_optimal", "$.search", bool),
+            )
+        )
         return Plan(
+            search=search,
             scenario=scenario,
             params=params,
             seed=int(rd.num(doc, "seed", "$")),

@@ -14,8 +14,10 @@ Methods are ``<routing>`` or ``<routing>-rand`` (:mod:`planner.routing`).
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from planner.allocate import (
     allocation_lengths_m,
@@ -27,9 +29,20 @@ from planner.anchors import best_orientation, circle_anchors, random_anchors
 from planner.bounds import lower_bounds
 from planner.energy import route_energy_j
 from planner.errors import InvalidScenarioError, OverBudget
+from planner.exact_allocation import exact_allocation
+from planner.fair import StopCriterion, fair_routes, triple_matrix
 from planner.geo import LocalFrame
 from planner.routing import ROUTING, split_method
-from planner.types import FloatArray, Plan, PlanParams, Scenario, VehicleRoute
+from planner.tdca import tdca
+from planner.types import (
+    FloatArray,
+    GroupTour,
+    Plan,
+    PlanParams,
+    Scenario,
+    SearchInfo,
+    VehicleRoute,
+)
 
 __all__ = [
     "check_reachable",
@@ -98,7 +111,13 @@ def check_reachable(
                 )
 
 
-def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
+def plan(
+    scenario: Scenario,
+    params: PlanParams,
+    *,
+    seed: int = 0,
+    stop: StopCriterion | None = None,
+) -> Plan:
     """Plan every vehicle's route (the paper's TDCA-MinMax or TDCA-Rand).
 
     Parameters
@@ -108,7 +127,12 @@ def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
     params
         Mission parameters; ``params.method`` picks the allocation.
     seed
-        Seeds anchor placement (``--anchors random``) and random allocation.
+        Seeds anchor placement (``--anchors random``), random allocation and
+        the ``fair`` search.
+    stop
+        ``fair`` only: called between search rounds with the rounds done;
+        returning True ends the search (the CLI's ``--time-limit``). Without
+        it the search runs ``params.iterations`` rounds, reproducibly.
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
@@ -131,40 +155,41 @@ def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
 
     routing, random_slots = split_method(params.method)
     rng_routing = np.random.default_rng([seed, _ROUTING_STREAM])
-    tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
-
-    routes: list[VehicleRoute] = []
-    for tour in tours:
-        order = list(tour.target_order)
-        circle = [i for i in order if not placed[i]]
-        if circle:
-            theta = best_orientation(centroids[order[0]], centroids[order[-1]], r)
-            anchors_xy[circle] = circle_anchors(centers[circle], r, theta)
-        group_anchors = anchors_xy[order]
-        if random_slots:
-            alloc = random_allocation(len(order), rng_alloc)
-        else:
-            alloc = local_adjustment(group_anchors, greedy(group_anchors))
-        lengths = allocation_lengths_m(group_anchors, alloc)
-        for slot in range(3):
-            visits = tuple((order[i], int(alloc[i, slot])) for i in range(len(order)))
-            wp = np.array(
-                [[*anchors_xy[t, a], params.altitude_m] for t, a in visits]
-            ).reshape(-1, 3)
-            length = float(lengths[slot])
-            routes.append(
-                VehicleRoute(
-                    sysid=3 * tour.group + slot + 1,
-                    group=tour.group,
-                    slot=slot,
-                    visits=visits,
-                    waypoints_enu=wp,
-                    tour_length_m=length,
-                    energy_j=route_energy_j(length, len(visits), params.energy),
-                )
-            )
+    ctx = _Context(params, anchors_xy, placed, centers, centroids)
+    search: SearchInfo | None = None
+    if routing == "fair":
+        start_tours = tdca(centroids, params.n_groups, params.energy)
+        start = ctx.build(start_tours, "greedy", rng_alloc)  # = TDCA-MinMax
+        # Circle targets count as their centre (their group shares one
+        # orientation, so inner legs equal the centre distance) plus half the
+        # radius on the home legs (planner.fair).
+        triples = np.where(placed[:, None, None], anchors_xy, centers[:, None, :])
+        extra = np.where(placed, 0.0, r / 2.0)
+        found = fair_routes(
+            triple_matrix(triples, extra),
+            params.energy,
+            [t.target_order for t in start_tours],
+            rng_routing,
+            max_rounds=params.iterations,
+            stop=stop,
+        )
+        tours = tuple(
+            GroupTour(group=g, target_order=t) for g, t in enumerate(found.routes)
+        )
+        built = ctx.build(tours, "exact", rng_alloc)
+        if built.max_energy_j > start.max_energy_j:
+            tours, built = start_tours, start  # never worse than the TDCA start
+        search = SearchInfo(
+            rounds=found.rounds,
+            stopped_by=found.stopped_by,
+            start_max_energy_j=start.max_energy_j,
+            allocation_optimal=built.optimal,
+        )
+    else:
+        tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
+        built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
     anchors_enu = np.concatenate(
-        [anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
+        [built.anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
     )
     return Plan(
         scenario=scenario,
@@ -173,9 +198,80 @@ def plan(scenario: Scenario, params: PlanParams, *, seed: int = 0) -> Plan:
         targets_enu=targets_enu,
         anchors_enu=anchors_enu,
         tours=tours,
-        routes=tuple(routes),
-        lower_bounds=lower_bounds(anchors_xy, params.n_uavs, params.energy),
+        routes=built.routes,
+        lower_bounds=lower_bounds(built.anchors_xy, params.n_uavs, params.energy),
+        search=search,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _Built:
+    routes: tuple[VehicleRoute, ...]
+    anchors_xy: FloatArray
+    optimal: bool
+
+    @property
+    def max_energy_j(self) -> float:
+        return max(r.energy_j for r in self.routes)
+
+
+@dataclass(frozen=True, slots=True)
+class _Context:
+    """What turns group tours into vehicle routes (anchors, allocation, energy)."""
+
+    params: PlanParams
+    anchors_xy: FloatArray  # (M, 3, 2); rows of circle targets are filled per tour
+    placed: npt.NDArray[np.bool_]
+    centers: FloatArray
+    centroids: FloatArray
+
+    def build(
+        self, tours: tuple[GroupTour, ...], allocation: str, rng: np.random.Generator
+    ) -> _Built:
+        """Routes for ``tours`` with ``allocation`` greedy (Alg. 3 + 4), exact or random."""
+        params, r = self.params, self.params.anchor_radius_m
+        anchors_xy = self.anchors_xy.copy()
+        optimal = True
+        routes: list[VehicleRoute] = []
+        for tour in tours:
+            order = list(tour.target_order)
+            circle = [i for i in order if not self.placed[i]]
+            if circle:
+                theta = best_orientation(
+                    self.centroids[order[0]], self.centroids[order[-1]], r
+                )
+                anchors_xy[circle] = circle_anchors(self.centers[circle], r, theta)
+            group_anchors = anchors_xy[order]
+            if allocation == "random":
+                alloc = random_allocation(len(order), rng)
+            else:
+                alloc = local_adjustment(group_anchors, greedy(group_anchors))
+                if allocation == "exact":
+                    exact = exact_allocation(
+                        group_anchors, alloc, max_front=12 if len(order) <= 40 else 6
+                    )
+                    alloc, optimal = exact.alloc, optimal and exact.optimal
+            lengths = allocation_lengths_m(group_anchors, alloc)
+            for slot in range(3):
+                visits = tuple(
+                    (order[i], int(alloc[i, slot])) for i in range(len(order))
+                )
+                wp = np.array(
+                    [[*anchors_xy[t, a], params.altitude_m] for t, a in visits]
+                ).reshape(-1, 3)
+                length = float(lengths[slot])
+                routes.append(
+                    VehicleRoute(
+                        sysid=3 * tour.group + slot + 1,
+                        group=tour.group,
+                        slot=slot,
+                        visits=visits,
+                        waypoints_enu=wp,
+                        tour_length_m=length,
+                        energy_j=route_energy_j(length, len(visits), params.energy),
+                    )
+                )
+        return _Built(routes=tuple(routes), anchors_xy=anchors_xy, optimal=optimal)
 
 
 def over_budget(p: Plan) -> tuple[OverBudget, ...]:

@@ -35,6 +35,7 @@ __all__ = [
     "Plan",
     "PlanParams",
     "Scenario",
+    "SearchInfo",
     "Target",
     "VehicleRoute",
     "Visit",
@@ -43,11 +44,19 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-Method = Literal["tdca", "tdca-rand"]
+Method = Literal["fair", "tdca", "tdca-rand", "aga", "aga-rand", "aco", "aco-rand"]
 AnchorMode = Literal["circle", "random"]
 Firmware = Literal["ardupilot", "px4"]
 
-METHODS: tuple[Method, ...] = ("tdca", "tdca-rand")
+METHODS: tuple[Method, ...] = (
+    "fair",
+    "tdca",
+    "tdca-rand",
+    "aga",
+    "aga-rand",
+    "aco",
+    "aco-rand",
+)
 ANCHOR_MODES: tuple[AnchorMode, ...] = ("circle", "random")
 
 
@@ -170,11 +179,25 @@ class PlanParams:
     energy: EnergyModel = field(default_factory=EnergyModel)
     anchor_radius_m: float = 100.0
     anchor_mode: AnchorMode = "circle"
-    method: Method = "tdca"
+    method: Method = "fair"
     speed_m_s: float = 10.0
     hover_s: float = 2.0
+    iterations: int = 50
+    """``fair``: ruin-and-recreate rounds after the first local optimum."""
+    time_limit_s: float = 1.0
+    """``fair``: wall-time cap, enforced by the caller's stop criterion (the
+    planner reads no clock); recorded so a plan says how it was made."""
 
     def __post_init__(self) -> None:
+        if self.iterations < 0:
+            raise InvalidScenarioError(
+                f"iterations must be >= 0, got {self.iterations}"
+            )
+        _finite("time_limit_s", self.time_limit_s)
+        if self.time_limit_s <= 0:
+            raise InvalidScenarioError(
+                f"--time-limit must be > 0 s, got {self.time_limit_s}"
+            )
         if self.n_uavs < 3 or self.n_uavs % 3:
             raise InvalidScenarioError(
                 f"--uavs {self.n_uavs} is not a positive multiple of 3; "
@@ -251,6 +274,21 @@ class LowerBound:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class SearchInfo:
+    """How a plan was found (``fair``), so a reader can judge and reproduce it.
+
+    ``stopped_by`` is ``"iterations"`` (the round budget: reproducible on any
+    machine), ``"converged"`` (nothing left to search) or ``"stop"`` (the
+    caller's time limit: may differ between machines).
+    """
+
+    rounds: int
+    stopped_by: str
+    start_max_energy_j: float
+    allocation_optimal: bool
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Plan:
     """A complete plan; everything written to ``plan.json`` derives from it.
 
@@ -267,6 +305,7 @@ class Plan:
     tours: tuple[GroupTour, ...]
     routes: tuple[VehicleRoute, ...]
     lower_bounds: tuple[LowerBound, ...]
+    search: SearchInfo | None = None
 
     def __post_init__(self) -> None:
         m = len(self.scenario.targets)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import subprocess
 import sys
 
@@ -25,8 +26,10 @@ def test_import_planner_loads_no_mavlink_or_plotting() -> None:
 
 
 def test_public_api_matches_all() -> None:
-    exported = {name for name in dir(planner) if not name.startswith("_")}
-    modules = {"allocate", "anchors", "bounds", "energy", "errors", "geo", "io", "planfile",
-               "scenario_gen", "solve", "tdca", "types", "mission", "missionfile", "timing"}  # fmt: skip
-    assert set(planner.__all__) == exported - modules
+    exported = {
+        name
+        for name, value in vars(planner).items()
+        if not name.startswith("_") and not inspect.ismodule(value)
+    }
+    assert set(planner.__all__) == exported
     assert planner.__all__ == sorted(planner.__all__)

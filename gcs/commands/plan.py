@@ -7,9 +7,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.atomic import atomic_write_files
 from gcs.errors import UsageError
-from gcs.params import add_plan_arguments, params_from_args
+from gcs.export import (
+    add_export_arguments,
+    render_outputs,
+    timing_from_args,
+    write_outputs,
+)
+from gcs.params import add_plan_arguments, params_from_args, time_limit_stop
 from gcs.report import plan_table
 from planner.errors import InfeasiblePlanError
 from planner.io import read_scenario
@@ -26,9 +31,13 @@ def register(sub: Any) -> None:
         help="plan routes for every UAV from a targets CSV",
         description=(
             "Read a targets CSV (kind,name,lat,lon,alt), plan fair-energy routes "
-            "for groups of three UAVs (TDCA + two-step greedy, paper Alg. 1-4), "
-            "print one row per vehicle and write OUT/plan.json. Exit 0 on "
-            "success, 1 if the plan exceeds the battery, 2 on bad input."
+            "for groups of three UAVs (default method fair: TDCA, then local "
+            "search on the longest UAV route; tdca / tdca-rand are the paper's "
+            "methods), print one row per vehicle and write OUT/: plan.json, "
+            "vehicle-<sysid>.plan (QGroundControl), vehicle-<sysid>.waypoints "
+            "(QGC WPL 110), routes.geojson, map.png and report.md. Nothing is "
+            "written unless every file renders. Exit 0 on success, 1 if the plan "
+            "exceeds the battery, 2 on bad input."
         ),
     )
     p.add_argument(
@@ -43,6 +52,7 @@ def register(sub: Any) -> None:
         help="write the plan even if some UAV needs more than the battery e_eta",
     )
     add_plan_arguments(p)
+    add_export_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -61,7 +71,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
     params, seed, home = params_from_args(args)
     scenario = read_csv(args.csv, home)
     check_reachable(scenario, params, source=str(args.csv))
-    return plan(scenario, params, seed=seed)
+    return plan(scenario, params, seed=seed, stop=time_limit_stop(params))
 
 
 def refuse_if_infeasible(result: Plan, allow: bool) -> None:
@@ -88,12 +98,17 @@ def refuse_if_infeasible(result: Plan, allow: bool) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    result = make_plan(args)
-    print(plan_table(result))
-    refuse_if_infeasible(result, args.allow_infeasible)
     out: Path = args.out
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a folder")
-    atomic_write_files({out / "plan.json": dump_plan(result).encode("utf-8")})
-    print(f"wrote {out / 'plan.json'}", file=sys.stderr)
+    result = make_plan(args)
+    timing = timing_from_args(result, args)
+    print(plan_table(result, timing=timing))
+    refuse_if_infeasible(result, args.allow_infeasible)
+    files = {
+        "plan.json": dump_plan(result, firmware=args.firmware, timing=timing).encode(),
+        **render_outputs(result, firmware=args.firmware, timing=timing),
+    }
+    paths = write_outputs(out, files)
+    print(f"wrote {len(paths)} files to {out}/", file=sys.stderr)
     return 0

@@ -41,7 +41,10 @@ def test_plan_prints_table_and_writes_plan_json(
 
 
 def test_same_input_and_seed_give_byte_identical_plan_json(tmp_path: Path) -> None:
-    args = ["plan", str(MISSIONS / "with-anchors.csv"), "--uavs", "6", "--seed", "3"]
+    # fair's round budget makes it reproducible; the generous time limit keeps
+    # a slow machine from cutting the search short.
+    args = ["plan", str(MISSIONS / "with-anchors.csv"), "--uavs", "6", "--seed", "3",
+            "--time-limit", "120"]  # fmt: skip
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     assert main([*args, "--out", str(tmp_path / "b")]) == 0
     assert (tmp_path / "a" / "plan.json").read_bytes() == (

@@ -64,7 +64,8 @@ def scenarios(draw: st.DrawFn) -> tuple[Scenario, PlanParams, int]:
         anchors = xy[:, None, :] + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
     params = PlanParams(
         n_uavs=3 * draw(st.integers(1, 6)),
-        method=draw(st.sampled_from(["tdca", "tdca-rand"])),
+        method=draw(st.sampled_from(["fair", "tdca", "tdca-rand"])),
+        iterations=draw(st.integers(0, 4)),
         anchor_mode="random" if mode == "random" else "circle",
         anchor_radius_m=draw(st.sampled_from([50.0, 100.0])),
     )
@@ -134,6 +135,44 @@ def test_same_seed_same_plan_json(case: tuple[Scenario, PlanParams, int]) -> Non
 
 def test_area_plan_passes_the_invariants(area: Scenario) -> None:
     _check_plan(plan(area, PlanParams(n_uavs=12), seed=0))
+
+
+@given(scenarios())
+def test_fair_is_never_worse_than_its_tdca_start(
+    case: tuple[Scenario, PlanParams, int],
+) -> None:
+    scenario, params, seed = case
+    fair = plan(scenario, dataclasses.replace(params, method="fair"), seed=seed)
+    tdca = plan(scenario, dataclasses.replace(params, method="tdca"), seed=seed)
+    assert fair.search is not None
+    assert fair.max_energy_j <= tdca.max_energy_j + 1e-6
+    assert fair.search.start_max_energy_j == pytest.approx(tdca.max_energy_j)
+
+
+def test_fair_stop_criterion_is_honoured_and_recorded(area: Scenario) -> None:
+    calls: list[int] = []
+
+    def stop(rounds: int) -> bool:
+        calls.append(rounds)
+        return rounds >= 3
+
+    p = plan(area, PlanParams(n_uavs=12, iterations=50), seed=0, stop=stop)
+    assert p.search is not None
+    assert p.search.rounds == 3
+    assert p.search.stopped_by == "stop"
+    assert calls == [0, 1, 2, 3]
+    full = plan(area, PlanParams(n_uavs=12, iterations=5), seed=0)
+    assert full.search is not None
+    assert (full.search.rounds, full.search.stopped_by) == (5, "iterations")
+
+
+def test_fair_beats_tdca_clearly_on_paper_scenarios() -> None:
+    """Regression guard for the fair method on 3 fixed paper-style scenarios."""
+    for seed in range(3):
+        sc = paper_scenario(60, seed=seed)
+        fair = plan(sc, PlanParams(n_uavs=12, iterations=10), seed=seed)
+        tdca = plan(sc, PlanParams(n_uavs=12, method="tdca"), seed=seed)
+        assert fair.max_energy_j < 0.9 * tdca.max_energy_j
 
 
 def test_fewer_targets_than_groups_leave_groups_idle() -> None:

@@ -1,0 +1,360 @@
+"""``--method fair``: TDCA, then local search on the min-max objective.
+
+The paper's Subproblem 1 routes group *centroids*; what limits the plan is the
+longest route a single UAV flies. ``fair`` routes the groups on a distance
+between anchor triples (:mod:`planner.triples`), then allocates the slots
+with the exact programme of :mod:`planner.exact_allocation`. The default is
+the transport distance (the three UAVs' mean leg under the best bijection, a
+lower bound of what the group flies per segment); the bottleneck distance
+(an upper bound: the longest leg under the best bijection) is the other
+choice. On 10 paper-style scenarios (60 targets, 4 groups, 30 rounds) the
+transport distance gave 0.7 % lower maximum energy than the bottleneck. Targets whose
+anchors the planner places on a circle count as their centre (all of a
+group's triangles share one orientation, so a segment's three legs all equal
+the centre distance) plus half the radius on the legs from and back to home.
+
+Search (deterministic for a seed; the caller's ``stop`` may cut it short):
+
+1. Start from the TDCA tours.
+2. Local search to a local optimum of ``(max group cost, sum of costs)``
+   (lexicographic), with these moves: 2-opt inside a route; relocate a target
+   from one route into the best position of another; swap two targets
+   between routes; 2-opt* (exchange the tails of two routes).
+3. Ruin and recreate: remove a cluster of nearby targets (seeded choice) and
+   reinsert each where it raises the objective least, then local search;
+   keep the result if it is better, else go back to the best.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.triples import bottleneck, home_bottleneck, home_transport, transport
+from planner.types import EnergyModel, FloatArray
+
+__all__ = ["FairResult", "StopCriterion", "fair_routes", "triple_matrix"]
+
+StopCriterion = Callable[[int], bool]
+"""Called with the number of ruin-and-recreate rounds done; True to stop."""
+
+_EPS = 1e-7
+
+
+def triple_matrix(
+    triples: FloatArray, home_extra_m: FloatArray, *, metric: str = "transport"
+) -> FloatArray:
+    """``(M+1, M+1)`` distances between triples, home at index ``M``.
+
+    ``metric`` is ``"transport"`` or ``"bottleneck"``; ``home_extra_m`` (M,) is
+    added to each target's distance from home.
+    """
+    m = len(triples)
+    d = np.zeros((m + 1, m + 1))
+    between, from_home = (
+        (transport, home_transport)
+        if metric == "transport"
+        else (bottleneck, home_bottleneck)
+    )
+    for i in range(m):
+        d[i, :m] = between(triples[i], triples)
+    d[:m, :m] = np.minimum(d[:m, :m], d[:m, :m].T)  # exact symmetry
+    h = from_home(triples) + home_extra_m
+    d[m, :m] = h
+    d[:m, m] = h
+    return d
+
+
+@dataclass(frozen=True, slots=True)
+class FairResult:
+    """Routes found (target indices per group), rounds run, and why it stopped."""
+
+    routes: tuple[tuple[int, ...], ...]
+    rounds: int
+    stopped_by: str  # "converged", "iterations" or "stop"
+
+
+class _Search:
+    def __init__(
+        self, d: FloatArray, energy: EnergyModel, routes: Sequence[Sequence[int]]
+    ) -> None:
+        self.d = d
+        self.home = len(d) - 1
+        self.e_mo = energy.move_j_per_m
+        self.e_p = energy.measure_j
+        self.routes = [list(r) for r in routes]
+        self.costs = [self.cost(r) for r in self.routes]
+
+    # -- costs ---------------------------------------------------------------
+    def length(self, r: Sequence[int]) -> float:
+        if not r:
+            return 0.0
+        path = [self.home, *r, self.home]
+        return float(self.d[path[:-1], path[1:]].sum())
+
+    def cost(self, r: Sequence[int]) -> float:
+        return self.e_mo * self.length(r) + self.e_p * len(r) if r else 0.0
+
+    def objective(self, costs: Sequence[float] | None = None) -> tuple[float, float]:
+        c = self.costs if costs is None else costs
+        return (max(c), sum(c))
+
+    def _better(self, new: Sequence[float]) -> bool:
+        old_max, old_sum = self.objective()
+        new_max, new_sum = max(new), sum(new)
+        if new_max < old_max - _EPS:
+            return True
+        return abs(new_max - old_max) <= _EPS and new_sum < old_sum - _EPS
+
+    def _with(self, changes: dict[int, float]) -> list[float]:
+        c = list(self.costs)
+        for g, v in changes.items():
+            c[g] = v
+        return c
+
+    # -- moves ---------------------------------------------------------------
+    def two_opt(self, g: int) -> bool:
+        r = self.routes[g]
+        n = len(r)
+        if n < 3:
+            return False
+        path = np.array([self.home, *r, self.home])
+        d = self.d
+        # reverse r[i..j] (path[i+1..j+1]): edges (i, i+1) and (j+1, j+2) change
+        i = np.arange(n)[:, None]
+        j = np.arange(n)[None, :]
+        a, b = path[i], path[i + 1]
+        c, e = path[j + 1], path[j + 2]
+        gain = d[a, b] + d[c, e] - d[a, c] - d[b, e]
+        gain = np.where(j > i, gain, -np.inf)
+        k = int(np.argmax(gain))
+        bi, bj = divmod(k, n)
+        if gain[bi, bj] <= _EPS:
+            return False
+        r[bi : bj + 1] = r[bi : bj + 1][::-1]
+        self.costs[g] = self.cost(r)
+        return True
+
+    def _insertion(self, r: Sequence[int], x: int) -> tuple[float, int]:
+        """Cheapest extra length to insert ``x`` in ``r`` and where."""
+        path = np.array([self.home, *r, self.home])
+        delta = self.d[path[:-1], x] + self.d[x, path[1:]] - self.d[path[:-1], path[1:]]
+        k = int(np.argmin(delta))
+        return float(delta[k]), k
+
+    def _score(self, new_max: FloatArray, new_sum: FloatArray) -> FloatArray:
+        """Lexicographic (max, sum) improvement as one number: < 0 is better."""
+        old_max, old_sum = self.objective()
+        tie = np.abs(new_max - old_max) <= _EPS
+        score: FloatArray = np.where(
+            new_max < old_max - _EPS,
+            new_max - old_max,
+            np.where(
+                tie & (new_sum < old_sum - _EPS), -1e-12 * (old_sum - new_sum), np.inf
+            ),
+        )
+        return score
+
+    def relocate(self, a: int) -> bool:
+        """Move one target of route ``a`` into its best place in another route."""
+        ra = self.routes[a]
+        if not ra:
+            return False
+        d = self.d
+        pa = np.array([self.home, *ra, self.home])
+        xs = pa[1:-1]
+        removal = d[pa[:-2], xs] + d[xs, pa[2:]] - d[pa[:-2], pa[2:]]
+        new_a = self.costs[a] - self.e_mo * removal - self.e_p
+        if len(ra) == 1:
+            new_a = np.zeros(1)
+        best: tuple[float, int, int, int] | None = None
+        for b in range(len(self.routes)):
+            if b == a:
+                continue
+            pb = np.array([self.home, *self.routes[b], self.home])
+            delta = (
+                d[pb[None, :-1], xs[:, None]]
+                + d[xs[:, None], pb[None, 1:]]
+                - d[pb[None, :-1], pb[None, 1:]]
+            )  # (na, nb + 1)
+            pos = np.argmin(delta, axis=1)
+            extra = delta[np.arange(len(xs)), pos]
+            if self.routes[b]:
+                new_b = self.costs[b] + self.e_mo * extra + self.e_p
+            else:
+                new_b = self.e_mo * 2.0 * d[self.home, xs] + self.e_p
+            others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
+            rest_max = max(others) if others else 0.0
+            new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
+            score = self._score(new_max, new_a + new_b + sum(others))
+            i = int(np.argmin(score))
+            if score[i] < 0 and (best is None or score[i] < best[0]):
+                best = (float(score[i]), b, i, int(pos[i]))
+        if best is None:
+            return False
+        _, b, i, k = best
+        x = ra.pop(i)
+        self.routes[b].insert(k, int(x))
+        self.costs[a] = self.cost(ra)
+        self.costs[b] = self.cost(self.routes[b])
+        return True
+
+    def swap(self, a: int, b: int) -> bool:
+        ra, rb = self.routes[a], self.routes[b]
+        if not ra or not rb:
+            return False
+        pa = np.array([self.home, *ra, self.home])
+        pb = np.array([self.home, *rb, self.home])
+        d = self.d
+        xa, xb = pa[1:-1], pb[1:-1]
+        # cost change of putting y (from b) at x's place in a, and vice versa
+        out_a = d[pa[:-2], xa] + d[xa, pa[2:]]
+        out_b = d[pb[:-2], xb] + d[xb, pb[2:]]
+        in_a = d[pa[:-2, None], xb[None, :]] + d[xb[None, :], pa[2:, None]]  # (na, nb)
+        in_b = d[pb[:-2, None], xa[None, :]] + d[xa[None, :], pb[2:, None]]  # (nb, na)
+        new_a = self.costs[a] + self.e_mo * (in_a - out_a[:, None])
+        new_b = self.costs[b] + self.e_mo * (in_b.T - out_b[None, :])
+        others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
+        rest_max = max(others) if others else 0.0
+        rest_sum = sum(others)
+        new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
+        new_sum = new_a + new_b + rest_sum
+        score = self._score(new_max, new_sum)
+        k = int(np.argmin(score))
+        i, j = divmod(k, len(rb))
+        if not score[i, j] < 0:
+            return False
+        ra[i], rb[j] = rb[j], ra[i]
+        self.costs[a] = self.cost(ra)
+        self.costs[b] = self.cost(rb)
+        return True
+
+    def two_opt_star(self, a: int, b: int) -> bool:
+        ra, rb = self.routes[a], self.routes[b]
+        pa = np.array([self.home, *ra, self.home])
+        pb = np.array([self.home, *rb, self.home])
+        d = self.d
+        # prefix length up to node index i of the path, suffix from i
+        la = np.concatenate([[0.0], np.cumsum(d[pa[:-1], pa[1:]])])
+        lb = np.concatenate([[0.0], np.cumsum(d[pb[:-1], pb[1:]])])
+        na, nb = len(ra), len(rb)
+        # cut after path position i (0..na) in a, j (0..nb) in b
+        i = np.arange(na + 1)[:, None]
+        j = np.arange(nb + 1)[None, :]
+        head_a, tail_a = la[i], la[-1] - la[i + 1]
+        head_b, tail_b = lb[j], lb[-1] - lb[j + 1]
+        new_len_a = head_a + d[pa[i], pb[j + 1]] + tail_b
+        new_len_b = head_b + d[pb[j], pa[i + 1]] + tail_a
+        cnt_a = i + (nb - j)
+        cnt_b = j + (na - i)
+        new_a = np.where(cnt_a > 0, self.e_mo * new_len_a + self.e_p * cnt_a, 0.0)
+        new_b = np.where(cnt_b > 0, self.e_mo * new_len_b + self.e_p * cnt_b, 0.0)
+        others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
+        rest_max = max(others) if others else 0.0
+        new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
+        new_sum = new_a + new_b + sum(others)
+        score = self._score(new_max, new_sum)
+        k = int(np.argmin(score))
+        bi, bj = divmod(k, nb + 1)
+        if not score[bi, bj] < 0:
+            return False
+        new_ra = ra[:bi] + rb[bj:]
+        new_rb = rb[:bj] + ra[bi:]
+        self.routes[a], self.routes[b] = new_ra, new_rb
+        self.costs[a] = self.cost(new_ra)
+        self.costs[b] = self.cost(new_rb)
+        return True
+
+    def local_search(self) -> None:
+        groups = range(len(self.routes))
+        while True:
+            moved = False
+            for g in groups:
+                while self.two_opt(g):
+                    moved = True
+            order = sorted(groups, key=lambda g: -self.costs[g])
+            for a in order:
+                if self.relocate(a):
+                    moved = True
+                    break
+            if moved:
+                continue
+            # Pair moves start from the two costliest routes: only they can
+            # lower the maximum, and the sum matters only on its plateau.
+            for a in order[:2]:
+                for b in groups:
+                    if b != a and (self.swap(a, b) or self.two_opt_star(a, b)):
+                        moved = True
+                        break
+                if moved:
+                    break
+            if not moved:
+                return
+
+    # -- perturbation --------------------------------------------------------
+    def ruin_recreate(self, rng: np.random.Generator, size: int) -> None:
+        m = self.home
+        seed = int(rng.integers(0, m))
+        near = np.argsort(self.d[seed, :m], kind="stable")[:size]
+        removed = set(int(v) for v in near)
+        self.routes = [[v for v in r if v not in removed] for r in self.routes]
+        self.costs = [self.cost(r) for r in self.routes]
+        for x in rng.permutation(np.array(sorted(removed))):
+            best: tuple[float, float, int, int] | None = None
+            for g, r in enumerate(self.routes):
+                extra, k = self._insertion(r, int(x))
+                new = (
+                    self.costs[g] + self.e_mo * extra + self.e_p
+                    if r
+                    else self.cost([int(x)])
+                )
+                cand = self._with({g: new})
+                key = (max(cand), sum(cand), g, k)
+                if best is None or key < best:
+                    best = key
+            assert best is not None
+            _, _, g, k = best
+            self.routes[g].insert(k, int(x))
+            self.costs[g] = self.cost(self.routes[g])
+
+
+def fair_routes(
+    d: FloatArray,
+    energy: EnergyModel,
+    start: Sequence[Sequence[int]],
+    rng: np.random.Generator,
+    *,
+    max_rounds: int,
+    stop: StopCriterion | None = None,
+) -> FairResult:
+    """Improve ``start`` routes on distance matrix ``d`` (home last)."""
+    search = _Search(d, energy, start)
+    search.local_search()
+    best_routes = [list(r) for r in search.routes]
+    best_obj = search.objective()
+    m = len(d) - 1
+    rounds = 0
+    stopped_by = "converged" if m < 2 or len(start) < 2 else "iterations"
+    size = max(2, min(15, m // 8))
+    while stopped_by == "iterations" and rounds < max_rounds:
+        if stop is not None and stop(rounds):
+            stopped_by = "stop"
+            break
+        search.ruin_recreate(rng, size)
+        search.local_search()
+        rounds += 1
+        obj = search.objective()
+        if obj[0] < best_obj[0] - _EPS or (
+            abs(obj[0] - best_obj[0]) <= _EPS and obj[1] < best_obj[1] - _EPS
+        ):
+            best_routes, best_obj = [list(r) for r in search.routes], obj
+        else:
+            search.routes = [list(r) for r in best_routes]
+            search.costs = [search.cost(r) for r in search.routes]
+    return FairResult(
+        routes=tuple(tuple(r) for r in best_routes),
+        rounds=rounds,
+        stopped_by=stopped_by,
+    )
