@@ -295,7 +295,9 @@ def map_figure(plan: Plan, *, timing: Timing | None = None) -> Any:
 
     timing = plan_timing(plan) if timing is None else timing
     budget = plan.params.energy.budget_j
-    fig = Figure(figsize=(11.0, 8.0), dpi=100, layout="constrained")
+    # A fixed layout: "constrained" costs about half a second per map.
+    fig = Figure(figsize=(11.0, 8.0), dpi=100)
+    fig.subplots_adjust(left=0.07, right=0.70, bottom=0.08, top=0.93)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     for r in plan.routes:

@@ -267,31 +267,35 @@ class _Search:
         self.costs[b] = self.cost(new_rb)
         return True
 
-    def local_search(self) -> None:
+    def local_search(self, should_stop: Callable[[], bool] | None = None) -> bool:
+        """Descend to a local optimum; False if ``should_stop`` cut it short.
+
+        2-opt runs only on routes changed since they were last optimised.
+        """
         groups = range(len(self.routes))
+        dirty = set(groups)
         while True:
-            moved = False
-            for g in groups:
+            if should_stop is not None and should_stop():
+                return False
+            for g in sorted(dirty):
                 while self.two_opt(g):
-                    moved = True
+                    pass
+            dirty.clear()
+            before = [list(r) for r in self.routes]
             order = sorted(groups, key=lambda g: -self.costs[g])
-            for a in order:
-                if self.relocate(a):
-                    moved = True
-                    break
-            if moved:
-                continue
-            # Pair moves start from the two costliest routes: only they can
-            # lower the maximum, and the sum matters only on its plateau.
-            for a in order[:2]:
-                for b in groups:
-                    if b != a and (self.swap(a, b) or self.two_opt_star(a, b)):
-                        moved = True
-                        break
-                if moved:
-                    break
+            moved = any(self.relocate(a) for a in order[:2])
             if not moved:
-                return
+                # Pair moves start from the two costliest routes: only they can
+                # lower the maximum, and the sum matters only on its plateau.
+                moved = any(
+                    self.swap(a, b) or self.two_opt_star(a, b)
+                    for a in order[:2]
+                    for b in groups
+                    if b != a
+                )
+            if not moved:
+                return True
+            dirty = {g for g in groups if self.routes[g] != before[g]}
 
     # -- perturbation --------------------------------------------------------
     def ruin_recreate(self, rng: np.random.Generator, size: int) -> None:
@@ -320,6 +324,60 @@ class _Search:
             self.costs[g] = self.cost(self.routes[g])
 
 
+def split_giant_tour(
+    d: FloatArray, energy: EnergyModel, tours: Sequence[Sequence[int]]
+) -> list[list[int]]:
+    """Route first, cluster second: cut one giant tour into balanced routes.
+
+    The giant tour is the given tours joined in the given order (the caller
+    sorts them by bearing from home). It is cut into at most ``len(tours)``
+    consecutive pieces, each closed through home, minimising the largest
+    piece cost: bisection on that cost with greedy packing, which is exact
+    because a piece's cost only grows when it gains a target at either end
+    (triangle inequality).
+    """
+    n_groups = len(tours)
+    giant = [v for t in tours for v in t]
+    home = len(d) - 1
+    if len(giant) < 2 or n_groups < 2:
+        return [list(t) for t in tours]
+    g = np.array(giant)
+    step = np.concatenate([[0.0], np.cumsum(d[g[:-1], g[1:]])])  # path length to i
+    e_mo, e_p = energy.move_j_per_m, energy.measure_j
+
+    def piece(i: int, j: int) -> float:  # cost of giant[i..j] inclusive
+        length = float(d[home, g[i]] + step[j] - step[i] + d[g[j], home])
+        return e_mo * length + e_p * (j - i + 1)
+
+    def pack(limit: float) -> list[tuple[int, int]] | None:
+        pieces, i = [], 0
+        while i < len(g):
+            if piece(i, i) > limit:
+                return None
+            j = i
+            while j + 1 < len(g) and piece(i, j + 1) <= limit:
+                j += 1
+            pieces.append((i, j))
+            i = j + 1
+            if len(pieces) > n_groups:
+                return None
+        return pieces
+
+    lo = max(piece(i, i) for i in range(len(g)))
+    hi = piece(0, len(g) - 1)
+    best = pack(hi)
+    for _ in range(60):
+        mid = (lo + hi) / 2.0
+        got = pack(mid)
+        if got is None:
+            lo = mid
+        else:
+            hi, best = mid, got
+    assert best is not None
+    routes = [giant[i : j + 1] for i, j in best]
+    return routes + [[] for _ in range(n_groups - len(routes))]
+
+
 def fair_routes(
     d: FloatArray,
     energy: EnergyModel,
@@ -330,20 +388,27 @@ def fair_routes(
     stop: StopCriterion | None = None,
 ) -> FairResult:
     """Improve ``start`` routes on distance matrix ``d`` (home last)."""
-    search = _Search(d, energy, start)
-    search.local_search()
+    rounds = 0
+
+    def cut() -> bool:
+        return stop is not None and stop(rounds)
+
+    first = _Search(d, energy, start)
+    split = _Search(d, energy, split_giant_tour(d, energy, start))
+    search = split if split.objective() < first.objective() else first
+    m = len(d) - 1
+    stopped_by = "converged" if m < 2 or len(start) < 2 else "iterations"
+    if not search.local_search(cut):
+        stopped_by = "stop"
     best_routes = [list(r) for r in search.routes]
     best_obj = search.objective()
-    m = len(d) - 1
-    rounds = 0
-    stopped_by = "converged" if m < 2 or len(start) < 2 else "iterations"
     size = max(2, min(15, m // 8))
     while stopped_by == "iterations" and rounds < max_rounds:
-        if stop is not None and stop(rounds):
+        if cut():
             stopped_by = "stop"
             break
         search.ruin_recreate(rng, size)
-        search.local_search()
+        finished = search.local_search(cut)
         rounds += 1
         obj = search.objective()
         if obj[0] < best_obj[0] - _EPS or (
@@ -353,6 +418,8 @@ def fair_routes(
         else:
             search.routes = [list(r) for r in best_routes]
             search.costs = [search.cost(r) for r in search.routes]
+        if not finished:
+            stopped_by = "stop"
     return FairResult(
         routes=tuple(tuple(r) for r in best_routes),
         rounds=rounds,

@@ -14,6 +14,7 @@ Methods are ``<routing>`` or ``<routing>-rand`` (:mod:`planner.routing`).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,7 +159,9 @@ def plan(
     ctx = _Context(params, anchors_xy, placed, centers, centroids)
     search: SearchInfo | None = None
     if routing == "fair":
-        start_tours = tdca(centroids, params.n_groups, params.energy)
+        start_tours = tdca(
+            centroids, params.n_groups, params.energy, christofides_limit=120
+        )
         start = ctx.build(start_tours, "greedy", rng_alloc)  # = TDCA-MinMax
         # Circle targets count as their centre (their group shares one
         # orientation, so inner legs equal the centre distance) plus half the
@@ -168,7 +171,10 @@ def plan(
         found = fair_routes(
             triple_matrix(triples, extra),
             params.energy,
-            [t.target_order for t in start_tours],
+            sorted(
+                (t.target_order for t in start_tours),
+                key=lambda order: _bearing(centroids, order),
+            ),
             rng_routing,
             max_rounds=params.iterations,
             stop=stop,
@@ -202,6 +208,14 @@ def plan(
         lower_bounds=lower_bounds(built.anchors_xy, params.n_uavs, params.energy),
         search=search,
     )
+
+
+def _bearing(centroids: FloatArray, order: Sequence[int]) -> float:
+    """Bearing (rad) of a tour's mean target from home; empty tours last."""
+    if not order:
+        return float("inf")
+    c = centroids[list(order)].mean(axis=0)
+    return float(np.arctan2(c[1], c[0]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -290,22 +304,27 @@ def smallest_feasible_groups(
     *,
     seed: int = 0,
     max_groups: int | None = None,
+    make_stop: Callable[[], StopCriterion] | None = None,
 ) -> int | None:
     """The smallest group count above ``params.n_groups`` whose plan fits, or None.
 
-    Found by planning each count in turn, up to one group per target (more
-    groups than targets only add idle ones) or ``max_groups``.
+    Found by planning each count in turn with the same method, up to one
+    group per target (more groups than targets only add idle ones) or
+    ``max_groups``; ``make_stop`` gives each of those plans its own stop
+    criterion (the CLI's time limit). None as soon as the farthest-anchor
+    bound, which more groups cannot lower, exceeds the battery.
     """
     limit = max_groups if max_groups is not None else max(len(scenario.targets), 1)
     for groups in range(params.n_groups + 1, limit + 1):
         candidate = plan(
-            scenario, dataclasses.replace(params, n_uavs=3 * groups), seed=seed
+            scenario,
+            dataclasses.replace(params, n_uavs=3 * groups),
+            seed=seed,
+            stop=make_stop() if make_stop is not None else None,
         )
-        if candidate.best_lower_bound.energy_j > params.energy.budget_j:
-            # The farthest-anchor bound does not shrink with more groups.
-            far = next(b for b in candidate.lower_bounds if b.name == "farthest-anchor")
-            if far.energy_j > params.energy.budget_j:
-                return None
+        far = next(b for b in candidate.lower_bounds if b.name == "farthest-anchor")
+        if far.energy_j > params.energy.budget_j:
+            return None
         if not over_budget(candidate):
             return groups
     return None

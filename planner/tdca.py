@@ -33,11 +33,12 @@ the legs from home, and one far target already breaks it.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import Delaunay, QhullError
 
 from planner.types import EnergyModel, FloatArray, GroupTour
@@ -95,59 +96,86 @@ def minimum_spanning_tree(points_xy: FloatArray) -> list[tuple[int, int, float]]
     )
 
 
-def _side_has(adj: list[set[int]], start: int, blocked: int, floor: int) -> bool:
-    """Whether the part containing ``start`` (edge to ``blocked`` cut) has >= floor nodes."""
-    seen = {start, blocked}
-    queue = deque([start])
-    count = 1
-    while queue and count < floor:
-        v = queue.popleft()
-        for w in adj[v]:
-            if w not in seen:
-                seen.add(w)
-                queue.append(w)
-                count += 1
-    return count >= floor
+@dataclass(frozen=True, slots=True)
+class _RootedTree:
+    """The MST rooted at vertex 0: parents, Euler-tour intervals, subtree sizes."""
 
+    parent: npt.NDArray[np.int64]
+    tin: npt.NDArray[np.int64]
+    tout: npt.NDArray[np.int64]
+    size: npt.NDArray[np.int64]
 
-def _components(n: int, adj: list[set[int]]) -> list[list[int]]:
-    seen = [False] * n
-    parts: list[list[int]] = []
-    for s in range(n):
-        if seen[s]:
-            continue
-        seen[s] = True
-        part, queue = [s], deque([s])
-        while queue:
-            v = queue.popleft()
-            for w in adj[v]:
+    @classmethod
+    def build(cls, n: int, edges: Sequence[tuple[int, int, float]]) -> _RootedTree:
+        adj: list[list[int]] = [[] for _ in range(n)]
+        for a, b, _ in edges:
+            adj[a].append(b)
+            adj[b].append(a)
+        parent = np.full(n, -1, dtype=np.int64)
+        tin = np.zeros(n, dtype=np.int64)
+        tout = np.zeros(n, dtype=np.int64)
+        size = np.ones(n, dtype=np.int64)
+        order: list[int] = []
+        stack = [0]
+        seen = np.zeros(n, dtype=bool)
+        seen[0] = True
+        while stack:  # iterative preorder
+            v = stack.pop()
+            tin[v] = len(order)
+            order.append(v)
+            for w in sorted(adj[v], reverse=True):
                 if not seen[w]:
                     seen[w] = True
-                    part.append(w)
-                    queue.append(w)
-        parts.append(sorted(part))
-    return parts
+                    parent[w] = v
+                    stack.append(w)
+        for v in reversed(order):
+            if parent[v] >= 0:
+                size[parent[v]] += size[v]
+        tout[:] = tin + size - 1
+        return cls(parent, tin, tout, size)
 
 
 def _cut(
-    n: int, edges_desc: Sequence[tuple[int, int, float]], n_groups: int, floor: int
-) -> tuple[list[list[int]], list[set[int]]]:
-    adj: list[set[int]] = [set() for _ in range(n)]
+    n: int,
+    edges_desc: Sequence[tuple[int, int, float]],
+    n_groups: int,
+    floor: int,
+    tree: _RootedTree,
+) -> npt.NDArray[np.int64]:
+    """Cut heaviest-first while both sides keep >= ``floor`` vertices (Alg. 1, 6-14).
+
+    Returns, per vertex, the cut root (top vertex) of its subtree.
+
+    Components are tracked by their top vertex ("cut roots"): the part below
+    a candidate edge is its child's subtree minus the subtrees already cut
+    off inside it, so each test costs O(cuts), not a traversal.
+    """
+    tin, tout, size = tree.tin, tree.tout, tree.size
+    roots: list[int] = [0]
+    above: dict[int, int] = {0: -1}  # cut root -> the cut root it hangs from
+    comp: dict[int, int] = {0: n}  # cut root -> vertices in its component
     for a, b, _ in edges_desc:
-        adj[a].add(b)
-        adj[b].add(a)
-    parts = 1 if n else 0
-    for a, b, _ in edges_desc:
-        if parts >= n_groups:
+        if len(roots) >= n_groups:
             break
-        adj[a].discard(b)
-        adj[b].discard(a)
-        if _side_has(adj, a, b, floor) and _side_has(adj, b, a, floor):
-            parts += 1
-        else:
-            adj[a].add(b)
-            adj[b].add(a)
-    return _components(n, adj), adj
+        c = b if tree.parent[b] == a else a
+        top = max(
+            (r for r in roots if tin[r] <= tin[c] <= tout[r]), key=lambda r: tin[r]
+        )
+        inside = [r for r in roots if tin[c] < tin[r] <= tout[c] and above[r] == top]
+        below = int(size[c]) - sum(int(size[r]) for r in inside)
+        if below >= floor and comp[top] - below >= floor:
+            roots.append(c)
+            above[c] = top
+            for r in inside:
+                above[r] = c
+            comp[c] = below
+            comp[top] -= below
+    # each vertex belongs to its nearest cut root on the way up
+    owner = np.full(n, -1, dtype=np.int64)
+    for r in sorted(roots, key=lambda r: tin[r]):
+        owner[tin[r] : tout[r] + 1] = r  # later (deeper) roots overwrite
+    by_vertex: npt.NDArray[np.int64] = owner[tin]  # owner was indexed by tin
+    return by_vertex
 
 
 def decompose_tree(
@@ -163,22 +191,24 @@ def decompose_tree(
     if n_groups == 1:
         return [list(range(n))]
     edges_desc = sorted(mst, key=lambda e: (-e[2], e[0], e[1]))
-    parts: list[list[int]] = [list(range(n))]
+    tree = _RootedTree.build(n, mst)
+    ea = np.array([e[0] for e in mst], dtype=np.int64)
+    eb = np.array([e[1] for e in mst], dtype=np.int64)
+    ew = np.array([e[2] for e in mst])
+    owner = np.zeros(n, dtype=np.int64)
     for floor in range(1, max(1, (n - 1) // n_groups) + 1):
-        parts, adj = _cut(n, edges_desc, n_groups, floor)
-        cost = []
-        for part in parts:
-            members = set(part)
-            w = sum(
-                float(np.linalg.norm(points_xy[v] - points_xy[u]))
-                for v in part
-                for u in adj[v]
-                if u in members and u > v
-            )
-            cost.append(energy.move_j_per_m * w + energy.measure_j * len(part))
-        if max(cost) <= sum(cost) / (n_groups - 1):
+        owner = _cut(n, edges_desc, n_groups, floor, tree)
+        kept = owner[ea] == owner[eb]
+        w = np.bincount(owner[ea][kept], weights=ew[kept], minlength=n)
+        count = np.bincount(owner, minlength=n)
+        used = count > 0
+        cost = energy.move_j_per_m * w[used] + energy.measure_j * count[used]
+        if cost.max() <= cost.sum() / (n_groups - 1):
             break
-    return parts
+    groups: dict[int, list[int]] = {}
+    for v, r in enumerate(owner.tolist()):
+        groups.setdefault(r, []).append(v)
+    return sorted(groups.values())
 
 
 def christofides_order(
@@ -199,16 +229,43 @@ def christofides_order(
     return tuple(nodes[i] for i in cycle[1:])
 
 
+def nearest_neighbour_order(
+    points_xy: FloatArray, members: Sequence[int]
+) -> tuple[int, ...]:
+    """A quick tour: from home, always on to the nearest unvisited member."""
+    left = list(members)
+    here = np.zeros(2)
+    order: list[int] = []
+    while left:
+        d = np.linalg.norm(points_xy[left] - here, axis=1)
+        k = int(np.argmin(d))
+        order.append(left.pop(k))
+        here = points_xy[order[-1]]
+    return tuple(order)
+
+
 def tdca(
-    centroids_xy: FloatArray, n_groups: int, energy: EnergyModel
+    centroids_xy: FloatArray,
+    n_groups: int,
+    energy: EnergyModel,
+    *,
+    christofides_limit: int | None = None,
 ) -> tuple[GroupTour, ...]:
     """TDCA for Subproblem 1: one closed tour per group (empty for idle groups).
 
     Groups are numbered by their subtree's smallest target index, so the
-    result does not depend on set iteration order.
+    result does not depend on set iteration order. ``christofides_limit``
+    (None: no limit) hands subtrees larger than it a nearest-neighbour tour
+    instead of Christofides, whose matching grows as O(n^3); ``fair`` uses
+    this for its start, since its own 2-opt repairs the order.
     """
     mst = minimum_spanning_tree(centroids_xy)
     parts = sorted(decompose_tree(centroids_xy, mst, n_groups, energy))
-    tours = [christofides_order(centroids_xy, part) for part in parts]
+    tours = [
+        nearest_neighbour_order(centroids_xy, part)
+        if christofides_limit is not None and len(part) > christofides_limit
+        else christofides_order(centroids_xy, part)
+        for part in parts
+    ]
     tours += [()] * (n_groups - len(tours))
     return tuple(GroupTour(group=g, target_order=t) for g, t in enumerate(tours))

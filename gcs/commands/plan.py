@@ -75,15 +75,22 @@ def make_plan(args: argparse.Namespace) -> Plan:
 
 
 def refuse_if_infeasible(result: Plan, allow: bool) -> None:
+    """Exit 1 with the facts when some UAV needs more than the battery."""
     over = over_budget(result)
     if not over or allow:
         return
     budget = result.params.energy.budget_j
-    lines = ", ".join(
+    worst = sorted(over, key=lambda o: -o.energy_j)
+    shown = ", ".join(
         f"sysid {o.sysid} needs {o.energy_j / 1000:.1f} kJ (+{o.excess_j / 1000:.1f} kJ)"
-        for o in over
+        for o in worst[:4]
+    ) + (f" and {len(worst) - 4} more" if len(worst) > 4 else "")
+    fits = smallest_feasible_groups(
+        result.scenario,
+        result.params,
+        seed=result.seed,
+        make_stop=lambda: time_limit_stop(result.params),
     )
-    fits = smallest_feasible_groups(result.scenario, result.params, seed=result.seed)
     hint = (
         f"--uavs {3 * fits} ({fits} groups) fits"
         if fits is not None
@@ -91,7 +98,9 @@ def refuse_if_infeasible(result: Plan, allow: bool) -> None:
     )
     raise InfeasiblePlanError(
         f"{len(over)} of {len(result.routes)} UAVs exceed the battery "
-        f"({budget / 1000:.1f} kJ): {lines}; {hint}, or pass --allow-infeasible",
+        f"({budget / 1000:.1f} kJ); the best plan needs "
+        f"{result.max_energy_j / 1000:.1f} kJ ({100 * result.max_energy_j / budget:.0f} % "
+        f"of the battery): {shown}; {hint}, or pass --allow-infeasible",
         over_budget=over,
         groups_that_fit=fits,
     )

@@ -160,7 +160,8 @@ def test_fair_stop_criterion_is_honoured_and_recorded(area: Scenario) -> None:
     assert p.search is not None
     assert p.search.rounds == 3
     assert p.search.stopped_by == "stop"
-    assert calls == [0, 1, 2, 3]
+    # asked between rounds and during local search, with the rounds done so far
+    assert sorted(set(calls)) == [0, 1, 2, 3]
     full = plan(area, PlanParams(n_uavs=12, iterations=5), seed=0)
     assert full.search is not None
     assert (full.search.rounds, full.search.stopped_by) == (5, "iterations")

@@ -93,3 +93,42 @@ def test_tdca_idle_groups_when_fewer_targets() -> None:
     tours = tdca(np.array([[10.0, 0.0], [0.0, 10.0]]), 4, E)
     assert len(tours) == 4
     assert sorted(len(t.target_order) for t in tours) == [0, 0, 1, 1]
+
+
+def _reference_cut(
+    n: int, edges_desc: list[tuple[int, int, float]], groups: int, floor: int
+) -> list[list[int]]:
+    """Alg. 1 lines 6-14 the slow, obvious way: cut, count both sides by BFS."""
+    import networkx as nx
+
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from((a, b) for a, b, _ in edges_desc)
+    parts = 1
+    for a, b, _ in edges_desc:
+        if parts >= groups:
+            break
+        g.remove_edge(a, b)
+        if len(nx.node_connected_component(g, a)) >= floor and (
+            len(nx.node_connected_component(g, b)) >= floor
+        ):
+            parts += 1
+        else:
+            g.add_edge(a, b)
+    return sorted(sorted(c) for c in nx.connected_components(g))
+
+
+@given(st.integers(2, 60), st.integers(2, 7), st.integers(1, 6), st.integers(0, 999))
+def test_fast_cut_matches_the_obvious_one(
+    m: int, groups: int, floor: int, seed: int
+) -> None:
+    from planner.tdca import _cut, _RootedTree
+
+    pts = np.random.default_rng(seed).random((m, 2)) * 5000
+    mst = minimum_spanning_tree(pts)
+    edges_desc = sorted(mst, key=lambda e: (-e[2], e[0], e[1]))
+    owner = _cut(m, edges_desc, groups, floor, _RootedTree.build(m, mst))
+    fast: dict[int, list[int]] = {}
+    for v, r in enumerate(owner.tolist()):
+        fast.setdefault(r, []).append(v)
+    assert sorted(fast.values()) == _reference_cut(m, edges_desc, groups, floor)
