@@ -182,7 +182,7 @@ class PlanParams:
     method: Method = "fair"
     speed_m_s: float = 10.0
     hover_s: float = 2.0
-    iterations: int = 50
+    iterations: int = 100
     """``fair``: ruin-and-recreate rounds after the first local optimum."""
     time_limit_s: float = 1.0
     """``fair``: wall-time cap, enforced by the caller's stop criterion (the

@@ -58,3 +58,33 @@ def test_bounds_hold_against_the_exact_optimum_of_a_single_group(seed: int) -> N
     opt = e.move_j_per_m * _brute_min_max(anchors) + e.measure_j * 4
     for b in lower_bounds(anchors, 3, e):
         assert b.energy_j <= opt + 1e-6, b.name
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_shared_pair_and_forest_bounds_hold_against_brute_force(seed: int) -> None:
+    """Two groups, four targets: every split, order and allocation enumerated."""
+    rng = np.random.default_rng(seed)
+    anchors = rng.random((4, 1, 2)) * 4000 + rng.normal(0, 100, size=(4, 3, 2))
+    e = EnergyModel()
+    best = np.inf
+    for mask in range(2**4):
+        sides = [
+            [i for i in range(4) if mask >> i & 1],
+            [i for i in range(4) if not mask >> i & 1],
+        ]
+        worst = 0.0
+        for side in sides:
+            group = 0.0 if not side else np.inf
+            for order in itertools.permutations(side):
+                group = min(group, _brute_min_max(anchors[list(order)]))
+            worst = max(worst, e.move_j_per_m * group + e.measure_j * len(side))
+        best = min(best, worst)
+    bounds = {b.name: b.energy_j for b in lower_bounds(anchors, 6, e)}
+    assert set(bounds) == {
+        "farthest-anchor",
+        "spanning-tree average",
+        "shared-pair",
+        "far-forest",
+    }
+    for name, value in bounds.items():
+        assert value <= best + 1e-6, name
