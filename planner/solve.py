@@ -49,6 +49,7 @@ __all__ = [
     "check_reachable",
     "over_budget",
     "plan",
+    "plan_from_tours",
     "smallest_feasible_groups",
 ]
 
@@ -137,26 +138,12 @@ def plan(
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
-    _, targets_enu, given = _project(scenario)
-    m = len(scenario.targets)
-    r = params.anchor_radius_m
-    rng_anchor = np.random.default_rng([seed, _ANCHOR_STREAM])
+    ctx, targets_enu = _prepare(scenario, params, seed)
+    centroids, r = ctx.centroids, params.anchor_radius_m
+    anchors_xy, placed, centers = ctx.anchors_xy, ctx.placed, ctx.centers
     rng_alloc = np.random.default_rng([seed, _ALLOCATION_STREAM])
-    anchors_xy = np.zeros((m, 3, 2))
-    placed = np.zeros(m, dtype=bool)  # True once a target's anchors are fixed
-    centers = targets_enu[:, :2]
-    for i, g in enumerate(given):
-        if g is not None:
-            anchors_xy[i], placed[i] = g, True
-    if params.anchor_mode == "random":
-        free = ~placed
-        anchors_xy[free] = random_anchors(centers[free], r, rng_anchor)
-        placed[:] = True
-    centroids = np.where(placed[:, None], anchors_xy.mean(axis=1), centers)
-
     routing, random_slots = split_method(params.method)
     rng_routing = np.random.default_rng([seed, _ROUTING_STREAM])
-    ctx = _Context(params, anchors_xy, placed, centers, centroids)
     search: SearchInfo | None = None
     if routing == "fair":
         start_tours = tdca(
@@ -194,6 +181,63 @@ def plan(
     else:
         tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
         built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
+    return _assemble(scenario, params, seed, targets_enu, tours, built, search)
+
+
+def plan_from_tours(
+    scenario: Scenario,
+    params: PlanParams,
+    tours: tuple[GroupTour, ...],
+    *,
+    seed: int = 0,
+) -> Plan:
+    """A complete plan for group tours found elsewhere (baselines, references).
+
+    The anchors come from ``seed`` exactly as in :func:`plan`; slots are
+    allocated by Alg. 3 + 4, or at random for a ``-rand`` method.
+    """
+    if seed < 0:
+        raise InvalidScenarioError(f"seed {seed} must be >= 0")
+    ctx, targets_enu = _prepare(scenario, params, seed)
+    _, random_slots = split_method(params.method)
+    rng_alloc = np.random.default_rng([seed, _ALLOCATION_STREAM])
+    built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
+    return _assemble(scenario, params, seed, targets_enu, tours, built, None)
+
+
+def _prepare(
+    scenario: Scenario, params: PlanParams, seed: int
+) -> tuple[_Context, FloatArray]:
+    """ENU projection and the anchors that do not depend on the routes."""
+    _, targets_enu, given = _project(scenario)
+    m = len(scenario.targets)
+    rng_anchor = np.random.default_rng([seed, _ANCHOR_STREAM])
+    anchors_xy = np.zeros((m, 3, 2))
+    placed = np.zeros(m, dtype=bool)  # True once a target's anchors are fixed
+    centers = targets_enu[:, :2]
+    for i, g in enumerate(given):
+        if g is not None:
+            anchors_xy[i], placed[i] = g, True
+    if params.anchor_mode == "random":
+        free = ~placed
+        anchors_xy[free] = random_anchors(
+            centers[free], params.anchor_radius_m, rng_anchor
+        )
+        placed[:] = True
+    centroids = np.where(placed[:, None], anchors_xy.mean(axis=1), centers)
+    return _Context(params, anchors_xy, placed, centers, centroids), targets_enu
+
+
+def _assemble(
+    scenario: Scenario,
+    params: PlanParams,
+    seed: int,
+    targets_enu: FloatArray,
+    tours: tuple[GroupTour, ...],
+    built: _Built,
+    search: SearchInfo | None,
+) -> Plan:
+    m = len(scenario.targets)
     anchors_enu = np.concatenate(
         [built.anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
     )

@@ -257,3 +257,13 @@ def test_unreachable_target_is_bad_input() -> None:
 def test_negative_seed_is_refused(small: Scenario) -> None:
     with pytest.raises(InvalidScenarioError):
         plan(small, PlanParams(n_uavs=6), seed=-1)
+
+
+def test_plan_from_tours_reproduces_plan_for_the_same_tours(small: Scenario) -> None:
+    from planner.solve import plan_from_tours
+
+    for method in ("tdca", "tdca-rand"):
+        params = PlanParams(n_uavs=6, method=method)
+        p = plan(small, params, seed=4)
+        q = plan_from_tours(small, params, p.tours, seed=4)
+        assert dump_plan(q) == dump_plan(p)
