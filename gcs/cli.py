@@ -21,7 +21,14 @@ from planner.errors import InfeasiblePlanError, InvalidScenarioError
 __all__ = ["main"]
 
 # Subcommand modules under gcs.commands, in --help order.
-COMMANDS: tuple[str, ...] = ("plan", "scenario", "export", "import_", "sitl")
+COMMANDS: tuple[str, ...] = (
+    "plan",
+    "scenario",
+    "export",
+    "import_",
+    "sitl",
+    "locate",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.commands.locate import add_world_arguments, world_files
 from gcs.errors import UsageError
 from gcs.export import (
     add_export_arguments,
@@ -53,6 +54,7 @@ def register(sub: Any) -> None:
     )
     add_plan_arguments(p)
     add_export_arguments(p)
+    add_world_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -117,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     files = {
         "plan.json": dump_plan(result, firmware=args.firmware, timing=timing).encode(),
         **render_outputs(result, firmware=args.firmware, timing=timing),
+        **world_files(result, args),
     }
     paths = write_outputs(out, files)
     print(f"wrote {len(paths)} files to {out}/", file=sys.stderr)

@@ -1,0 +1,222 @@
+"""The simulator's ground truth, ``world.json``, built from a scenario.
+
+:func:`world_from_scenario` places each beacon at its target's CSV position,
+optionally moved horizontally by a seeded displacement (the paper's targets
+are only coarsely known: "the precise positions of these sensors are unknown",
+Sec. III-A), and records the transmit parameters (eq. 1) and the noise the
+simulator's payload adds. :func:`dump_world` writes the version-1 schema that
+``sitl/world.py`` parses (documented in ``docs/sitl.md``); the planner does
+not import the simulator, and a test round-trips the text through its parser.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from planner.errors import InvalidScenarioError
+from planner.geo import LocalFrame
+from planner.types import Beacon, GeoPoint, PathLossModel, Scenario, World
+
+__all__ = [
+    "WORLD_FORMAT",
+    "WORLD_VERSION",
+    "dump_world",
+    "load_world",
+    "world_from_scenario",
+    "world_to_dict",
+]
+
+WORLD_FORMAT = "uav-trilat-world"
+WORLD_VERSION = 1
+# Separates the displacement stream from the simulator's noise streams, which
+# are seeded (seed, sysid) with sysid in 1..255.
+_DISPLACEMENT_STREAM = 1_000_003
+
+
+def world_from_scenario(
+    scenario: Scenario,
+    *,
+    displacement_m: float = 0.0,
+    seed: int = 0,
+    radio: PathLossModel = PathLossModel(),  # noqa: B008 - frozen, harmless
+    shadowing_sigma_db: float = 0.0,
+    quantization_db: float | None = None,
+    range_m: float = 1_000.0,
+) -> World:
+    """True beacon positions = CSV positions, each moved ``displacement_m`` metres.
+
+    Parameters
+    ----------
+    scenario
+        Home and targets; beacon ``number`` = the target's 1-based CSV order
+        (:attr:`planner.types.Target.beacon`), its height the CSV ``alt``.
+    displacement_m
+        Horizontal distance between each CSV position and the true one, in a
+        direction drawn uniformly at random for each target (exactly this
+        distance, so the truth-comparison numbers are interpretable). 0 puts
+        the beacons at the CSV positions.
+    seed
+        Seeds the directions (stream ``(seed, 1000003)``) and is written to the
+        world as the simulator's noise seed (its streams are ``(seed, sysid)``).
+    radio, shadowing_sigma_db, quantization_db, range_m
+        Eq. 1 parameters, log-normal shadowing sigma dB per sample, rounding step
+        (dB) and hearing range (m, 3-D) of the payload.
+
+    Raises
+    ------
+    InvalidScenarioError
+        A negative or non-finite displacement, or invalid noise parameters.
+    """
+    if not math.isfinite(displacement_m) or displacement_m < 0:
+        raise InvalidScenarioError(
+            f"--truth-offset-m must be >= 0 metres, got {displacement_m!r}"
+        )
+    rng = np.random.default_rng([seed, _DISPLACEMENT_STREAM])
+    beacons = []
+    for t in scenario.targets:
+        # Always draw, so a target's direction does not depend on the offset.
+        angle = float(rng.uniform(0.0, 2.0 * math.pi))
+        pos = t.position
+        if displacement_m > 0:
+            # Move in the target's own tangent plane at its own height.
+            local = LocalFrame(
+                GeoPoint(
+                    lat_deg=pos.lat_deg,
+                    lon_deg=pos.lon_deg,
+                    alt_m=scenario.home.alt_m + pos.alt_m,
+                )
+            )
+            moved = local.to_geodetic(
+                [displacement_m * math.sin(angle), displacement_m * math.cos(angle), 0]
+            )
+            pos = GeoPoint(
+                lat_deg=float(moved[0]),
+                lon_deg=float(moved[1]),
+                alt_m=pos.alt_m,
+            )
+        beacons.append(Beacon(number=t.beacon, name=t.name, position=pos))
+    return World(
+        home=scenario.home,
+        beacons=tuple(beacons),
+        radio=radio,
+        shadowing_sigma_db=shadowing_sigma_db,
+        quantization_db=quantization_db,
+        range_m=range_m,
+        seed=seed,
+    )
+
+
+def _point(p: GeoPoint) -> dict[str, float]:
+    return {"lat_deg": p.lat_deg, "lon_deg": p.lon_deg, "alt_m": p.alt_m}
+
+
+def world_to_dict(world: World) -> dict[str, Any]:
+    """The JSON-ready structure of ``world.json`` (schema in ``docs/sitl.md``)."""
+    return {
+        "format": WORLD_FORMAT,
+        "version": WORLD_VERSION,
+        "home": _point(world.home),
+        "beacons": [
+            {"number": b.number, "name": b.name, **_point(b.position)}
+            for b in world.beacons
+        ],
+        "radio": {
+            "p0_dbm": world.radio.p0_dbm,
+            "d0_m": world.radio.d0_m,
+            "exponent": world.radio.exponent,
+        },
+        "shadowing_sigma_db": world.shadowing_sigma_db,
+        "quantization_db": world.quantization_db,
+        "range_m": world.range_m,
+        "seed": world.seed,
+    }
+
+
+def dump_world(world: World) -> str:
+    """``world.json`` text: version 1, full float precision, 2-space indent, LF."""
+    return (
+        json.dumps(world_to_dict(world), indent=2, ensure_ascii=False, allow_nan=False)
+        + "\n"
+    )
+
+
+def load_world(text: str, *, source: str = "world.json") -> World:
+    """Read ``world.json`` text (for ``gcs locate``'s truth table).
+
+    The simulator has its own, stricter reader (``sitl.world``); this one
+    checks what the truth comparison needs and names the file and field.
+
+    Raises
+    ------
+    InvalidScenarioError
+        Not JSON, another format or version, or a missing or bad field.
+    """
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InvalidScenarioError(
+            f"not valid JSON ({err.msg})", source=source, line=err.lineno, col=err.colno
+        ) from None
+
+    def fail(where: str, what: str) -> InvalidScenarioError:
+        return InvalidScenarioError(f"{where}: {what}", source=source)
+
+    def num(obj: Any, key: str, where: str) -> float:
+        if not isinstance(obj, dict) or key not in obj:
+            raise fail(f"{where}.{key}", "missing")
+        v = obj[key]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise fail(f"{where}.{key}", f"must be a number, got {v!r}")
+        return float(v)
+
+    def point(obj: Any, where: str) -> GeoPoint:
+        try:
+            return GeoPoint(
+                lat_deg=num(obj, "lat_deg", where),
+                lon_deg=num(obj, "lon_deg", where),
+                alt_m=num(obj, "alt_m", where),
+            )
+        except InvalidScenarioError as err:
+            if err.source is not None:
+                raise
+            raise fail(where, str(err)) from None
+
+    if not isinstance(doc, dict) or doc.get("format") != WORLD_FORMAT:
+        raise fail("format", f"not a {WORLD_FORMAT!r} file")
+    if doc.get("version") != WORLD_VERSION:
+        raise fail("version", f"{doc.get('version')!r}; this gcs reads 1")
+    raw_beacons = doc.get("beacons")
+    if not isinstance(raw_beacons, list):
+        raise fail("beacons", "must be a list")
+    beacons = []
+    for i, b in enumerate(raw_beacons):
+        where = f"beacons[{i}]"
+        number = num(b, "number", where)
+        name = b.get("name")
+        if not isinstance(name, str) or not name or number != int(number):
+            raise fail(where, "needs an integer number and a non-empty name")
+        beacons.append(Beacon(number=int(number), name=name, position=point(b, where)))
+    radio_doc = doc.get("radio")
+    q = doc.get("quantization_db")
+    try:
+        return World(
+            home=point(doc.get("home"), "home"),
+            beacons=tuple(beacons),
+            radio=PathLossModel(
+                p0_dbm=num(radio_doc, "p0_dbm", "radio"),
+                d0_m=num(radio_doc, "d0_m", "radio"),
+                exponent=num(radio_doc, "exponent", "radio"),
+            ),
+            shadowing_sigma_db=num(doc, "shadowing_sigma_db", "$"),
+            quantization_db=None if q is None else num(doc, "quantization_db", "$"),
+            range_m=num(doc, "range_m", "$"),
+            seed=int(num(doc, "seed", "$")),
+        )
+    except InvalidScenarioError as err:
+        if err.source is not None:
+            raise
+        raise fail("$", str(err)) from None
