@@ -128,6 +128,7 @@ def main() -> int:
         "position_hz_min": round(min(rates), 2),
         "measured_wall_s": round(wall, 1),
         "setup_s": round(setup_s, 1),
+        "position_hz": [round(r, 1) for r in rates],
     }
     if a.json:
         print(json.dumps(result))

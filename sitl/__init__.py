@@ -1,1 +1,14 @@
-"""A lightweight multi-vehicle MAVLink simulator with an RSSI payload."""
+"""A lightweight multi-vehicle MAVLink simulator with an RSSI payload.
+
+Modules, pure first:
+
+- :mod:`sitl.world`: the ``--world`` JSON file -> :class:`planner.types.World`
+- :mod:`sitl.radio`: path-loss forward model (paper eq. 1) with seeded noise
+- :mod:`sitl.battery`, :mod:`sitl.vehicle`: energy and point-mass flight steps
+- :mod:`sitl.mission_server`: the vehicle side of the mission protocol
+- :mod:`sitl.modes`: ArduPilot / PX4 mode numbering
+- :mod:`sitl.autopilot`: one vehicle's MAVLink behaviour (no sockets)
+- :mod:`sitl.faults`: link fault injection
+- :mod:`sitl.server`: the UDP loop; :mod:`sitl.cli`: ``python -m sitl``
+- :mod:`sitl.harness`: start a simulator and talk to it (tests, benchmarks)
+"""

@@ -1,3 +1,5 @@
-"""``python -m sitl``: placeholder until the simulator lands."""
+"""``python -m sitl``: see :mod:`sitl.cli`."""
 
-raise SystemExit("sitl: not built yet")
+from sitl.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,533 @@
+"""Start a simulator and talk to it: for tests, benchmarks and demos.
+
+- :class:`SimProcess` runs ``python -m sitl`` as a child process, reads its
+  ``ready`` line for the ports, and stops it by PID (SIGINT, then SIGKILL).
+- :func:`running_simulator` runs a :class:`~sitl.server.Simulator` on a thread
+  of the current process.
+- :class:`MavClient` is a small MAVLink 2 GCS over one UDP socket, built on
+  pymavlink's generated dialect (its own ``MAVLink`` object, no mavutil
+  globals), with a retrying mission upload/download client.
+
+This is test tooling, not the project's ground station (that is ``gcs``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import random
+import select
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from planner.types import MissionItem
+from sitl.server import ServerConfig, Simulator, split_frames
+
+MAX_DATAGRAMS_PER_POLL = 2000
+
+__all__ = [
+    "MavClient",
+    "SimProcess",
+    "free_port_block",
+    "running_simulator",
+    "same_items",
+]
+
+
+class SimProcess:
+    """``python -m sitl ARGS`` as a child process."""
+
+    def __init__(
+        self,
+        args: Sequence[str],
+        *,
+        python: str = sys.executable,
+        ready_timeout_s: float = 30.0,
+        cwd: str | Path | None = None,
+        launcher: Sequence[str] = ("-m", "sitl"),
+    ) -> None:
+        """``launcher`` ``("-m", "gcs", "sitl")`` starts it through ``gcs sitl``."""
+        self.args = list(args)
+        self._stderr: IO[bytes] = tempfile.TemporaryFile()  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            [python, *launcher, *self.args],
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            cwd=cwd,
+        )
+        self._buf = b""
+        self.ready: dict[str, Any] = {}
+        self.stopped: dict[str, Any] | None = None
+        try:
+            line = self._read_line(ready_timeout_s)
+            if line is None:
+                raise RuntimeError(f"sitl did not start: {self.stderr_text()}")
+            self.ready = json.loads(line)
+        except BaseException:
+            self.kill()
+            raise
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    @property
+    def ports(self) -> dict[int, int]:
+        return {int(v["sysid"]): int(v["port"]) for v in self.ready["vehicles"]}
+
+    def _read_line(self, timeout_s: float) -> str | None:
+        assert self.proc.stdout is not None
+        fd = self.proc.stdout.fileno()
+        deadline = time.monotonic() + timeout_s
+        while b"\n" not in self._buf:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                continue
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                return None
+            self._buf += chunk
+        line, _, self._buf = self._buf.partition(b"\n")
+        return line.decode()
+
+    def stderr_text(self) -> str:
+        self._stderr.seek(0)
+        return self._stderr.read().decode(errors="replace")
+
+    def stop(self, *, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> int:
+        """Signal the child by PID, wait, and read its ``stopped`` line."""
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, sig)
+        deadline = time.monotonic() + timeout_s
+        while self.stopped is None:
+            line = self._read_line(max(0.0, deadline - time.monotonic()))
+            if line is None:
+                break
+            doc = json.loads(line)
+            if doc.get("event") == "stopped":
+                self.stopped = doc
+        try:
+            return self.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            self.kill()
+            return self.proc.wait(timeout=5)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(timeout=5)
+
+    def close(self) -> None:
+        try:
+            if self.proc.poll() is None:
+                self.stop()
+        finally:
+            self.kill()
+            if self.proc.stdout is not None:
+                self.proc.stdout.close()
+            self._stderr.close()
+
+    def __enter__(self) -> SimProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def running_simulator(config: ServerConfig) -> Iterator[Simulator]:
+    """A :class:`Simulator` serving on a background thread until the block ends."""
+    stop = threading.Event()
+    sim = Simulator(config)
+    thread = threading.Thread(target=sim.run, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        yield sim
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+        sim.close()
+
+
+class _Capture:
+    __slots__ = ("frames",)
+
+    def __init__(self) -> None:
+        self.frames: list[bytes] = []
+
+    def write(self, buf: bytes) -> None:
+        self.frames.append(bytes(buf))
+
+
+class MavClient:
+    """A minimal GCS on one UDP socket (sysid 255, compid 190 by default)."""
+
+    def __init__(
+        self,
+        *,
+        remote: tuple[str, int] | None = None,
+        bind: tuple[str, int] = ("127.0.0.1", 0),
+        sysid: int = 255,
+        compid: int = 190,
+        signing_key: bytes | None = None,
+    ) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(bind)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.remote = remote
+        self._capture = _Capture()
+        self.mav = mavlink2.MAVLink(self._capture, srcSystem=sysid, srcComponent=compid)
+        self.sysid, self.compid = sysid, compid
+        self.peers: dict[int, tuple[str, int]] = {}  # vehicle sysid -> address
+        self.inbox: list[Any] = []
+        if signing_key is not None:
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 1
+            self.mav.signing.timestamp = int((time.time() - 1_420_070_400) * 100_000)
+
+    @property
+    def port(self) -> int:
+        return int(self.sock.getsockname()[1])
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def __enter__(self) -> MavClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- raw I/O -------------------------------------------------------------
+
+    def pack(self, msg: Any) -> bytes:
+        self.mav.send(msg)
+        frames, self._capture.frames = self._capture.frames, []
+        return b"".join(frames)
+
+    def send(self, msg: Any, *, to: int | tuple[str, int] | None = None) -> None:
+        """Send to vehicle sysid ``to`` (its last known address), an address, or
+        the default remote."""
+        if isinstance(to, int):
+            addr = self.peers.get(to, self.remote)
+        else:
+            addr = to if to is not None else self.remote
+        if addr is None:
+            raise RuntimeError("no address to send to yet")
+        self.sock.sendto(self.pack(msg), addr)
+
+    def send_raw(self, data: bytes, addr: tuple[str, int] | None = None) -> None:
+        target = addr if addr is not None else self.remote
+        assert target is not None
+        self.sock.sendto(data, target)
+
+    def poll(self, timeout_s: float) -> list[Any]:
+        """Receive whatever arrives within ``timeout_s`` (at least one select)."""
+        out: list[Any] = []
+        deadline = time.monotonic() + timeout_s
+        for _ in range(MAX_DATAGRAMS_PER_POLL):
+            left = 0.0 if out else max(0.0, deadline - time.monotonic())
+            ready, _, _ = select.select([self.sock], [], [], left)
+            if not ready:
+                break
+            data, addr = self.sock.recvfrom(65535)
+            for frame in split_frames(data).frames:
+                try:
+                    msg = self.mav.decode(bytearray(frame))
+                except mavlink2.MAVError:
+                    continue
+                self.peers[msg.get_srcSystem()] = addr
+                out.append(msg)
+        self.inbox.extend(out)
+        return out
+
+    def wait_for(
+        self,
+        types: str | Sequence[str],
+        *,
+        sysid: int | None = None,
+        timeout_s: float = 3.0,
+        where: Callable[[Any], bool] | None = None,
+    ) -> Any:
+        """The first (queued or new) message of ``types`` from ``sysid``; None on
+        timeout."""
+        names = {types} if isinstance(types, str) else set(types)
+
+        def ok(m: Any) -> bool:
+            return (
+                m.get_type() in names
+                and (sysid is None or m.get_srcSystem() == sysid)
+                and (where is None or bool(where(m)))
+            )
+
+        for i, m in enumerate(self.inbox):
+            if ok(m):
+                del self.inbox[i]
+                return m
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for m in self.poll(min(0.05, max(0.0, deadline - time.monotonic()))):
+                if ok(m):
+                    self.inbox.remove(m)
+                    return m
+        return None
+
+    def drain(self) -> None:
+        self.poll(0.0)
+        self.inbox.clear()
+
+    # -- mission protocol (client side, retrying) ----------------------------
+
+    def upload(
+        self,
+        sysid: int,
+        items: Sequence[MissionItem],
+        *,
+        mission_type: int = 0,
+        timeout_s: float = 10.0,
+        retry_s: float = 0.5,
+    ) -> int:
+        """Upload ``items``; returns the MISSION_ACK result (-1 on timeout)."""
+        self.drain()
+        count = mavlink2.MAVLink_mission_count_message(
+            target_system=sysid,
+            target_component=1,
+            count=len(items),
+            mission_type=mission_type,
+        )
+        self.send(count, to=sysid)
+        deadline = time.monotonic() + timeout_s
+        last_send = time.monotonic()
+        requested = False
+        while time.monotonic() < deadline:
+            for m in self.poll(0.05):
+                if m.get_srcSystem() != sysid:
+                    continue
+                kind = m.get_type()
+                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                    if m.mission_type != mission_type or m.seq >= len(items):
+                        continue
+                    requested = True
+                    self.send(_item_msg(sysid, items[m.seq], mission_type), to=sysid)
+                    last_send = time.monotonic()
+                elif kind == "MISSION_ACK" and m.mission_type == mission_type:
+                    return int(m.type)
+            if not requested and time.monotonic() - last_send >= retry_s:
+                self.send(count, to=sysid)
+                last_send = time.monotonic()
+        return -1
+
+    def download(
+        self,
+        sysid: int,
+        *,
+        mission_type: int = 0,
+        timeout_s: float = 10.0,
+        retry_s: float = 0.25,
+    ) -> list[MissionItem] | None:
+        """Download the mission; None on timeout or refusal."""
+        self.drain()
+        req_list = mavlink2.MAVLink_mission_request_list_message(
+            target_system=sysid, target_component=1, mission_type=mission_type
+        )
+        deadline = time.monotonic() + timeout_s
+        count: int | None = None
+        items: dict[int, MissionItem] = {}
+        last_send = 0.0
+        while time.monotonic() < deadline:
+            if count is None and time.monotonic() - last_send >= retry_s:
+                self.send(req_list, to=sysid)
+                last_send = time.monotonic()
+            elif count is not None:
+                if len(items) == count:
+                    self.send(
+                        mavlink2.MAVLink_mission_ack_message(
+                            target_system=sysid,
+                            target_component=1,
+                            type=0,
+                            mission_type=mission_type,
+                        ),
+                        to=sysid,
+                    )
+                    return [items[i] for i in range(count)]
+                if time.monotonic() - last_send >= retry_s:
+                    self.send(
+                        mavlink2.MAVLink_mission_request_int_message(
+                            target_system=sysid,
+                            target_component=1,
+                            seq=len(items),
+                            mission_type=mission_type,
+                        ),
+                        to=sysid,
+                    )
+                    last_send = time.monotonic()
+            for m in self.poll(0.02):
+                if m.get_srcSystem() != sysid:
+                    continue
+                kind = m.get_type()
+                if kind == "MISSION_COUNT" and m.mission_type == mission_type:
+                    if count is None:
+                        count = int(m.count)
+                        last_send = 0.0
+                elif kind == "MISSION_ITEM_INT" and m.mission_type == mission_type:
+                    if count is not None and m.seq == len(items):
+                        items[m.seq] = _from_msg(m)
+                        last_send = 0.0
+                elif (
+                    kind == "MISSION_ACK"
+                    and m.mission_type == mission_type
+                    and m.type != 0
+                ):
+                    return None
+        return None
+
+    def command(
+        self,
+        sysid: int,
+        command: int,
+        *params: float,
+        timeout_s: float = 3.0,
+        retry_s: float = 0.5,
+    ) -> int:
+        """COMMAND_LONG with retries; the COMMAND_ACK result (-1 on timeout)."""
+        p = [*params, *([0.0] * (7 - len(params)))]
+        msg = mavlink2.MAVLink_command_long_message(
+            target_system=sysid,
+            target_component=1,
+            command=command,
+            confirmation=0,
+            param1=p[0],
+            param2=p[1],
+            param3=p[2],
+            param4=p[3],
+            param5=p[4],
+            param6=p[5],
+            param7=p[6],
+        )
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.send(msg, to=sysid)
+            ack = self.wait_for(
+                "COMMAND_ACK",
+                sysid=sysid,
+                timeout_s=min(retry_s, max(0.0, deadline - time.monotonic())),
+                where=lambda m: m.command == command,
+            )
+            if ack is not None:
+                return int(ack.result)
+        return -1
+
+    def heartbeat(self, to: int | tuple[str, int] | None = None) -> None:
+        self.send(
+            mavlink2.MAVLink_heartbeat_message(
+                type=mavlink2.MAV_TYPE_GCS,
+                autopilot=mavlink2.MAV_AUTOPILOT_INVALID,
+                base_mode=0,
+                custom_mode=0,
+                system_status=0,
+                mavlink_version=3,
+            ),
+            to=to,
+        )
+
+
+def _item_msg(sysid: int, it: MissionItem, mission_type: int) -> Any:
+    return mavlink2.MAVLink_mission_item_int_message(
+        target_system=sysid,
+        target_component=1,
+        seq=it.seq,
+        frame=it.frame,
+        command=it.command,
+        current=it.current,
+        autocontinue=it.autocontinue,
+        param1=it.param1,
+        param2=it.param2,
+        param3=it.param3,
+        param4=it.param4,
+        x=it.x_e7,
+        y=it.y_e7,
+        z=it.z_m,
+        mission_type=mission_type,
+    )
+
+
+def _from_msg(m: Any) -> MissionItem:
+    return MissionItem(
+        seq=int(m.seq),
+        frame=int(m.frame),
+        command=int(m.command),
+        current=int(m.current),
+        autocontinue=int(m.autocontinue),
+        param1=float(m.param1),
+        param2=float(m.param2),
+        param3=float(m.param3),
+        param4=float(m.param4),
+        x_e7=int(m.x),
+        y_e7=int(m.y),
+        z_m=float(m.z),
+        mission_type=int(m.mission_type),
+    )
+
+
+def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
+    """Equal field by field, ignoring ``current`` and treating NaN == NaN."""
+
+    def key(it: MissionItem) -> tuple[Any, ...]:
+        return tuple(
+            "nan" if isinstance(v, float) and math.isnan(v) else v
+            for v in (
+                it.seq,
+                it.frame,
+                it.command,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x_e7,
+                it.y_e7,
+                it.z_m,
+            )
+        )
+
+    return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b, strict=True))
+
+
+def free_port_block(n: int, *, host: str = "127.0.0.1", attempts: int = 50) -> int:
+    """A base port such that ``base .. base+n-1`` were all free UDP ports just now.
+
+    There is a window between this check and the simulator binding them; a
+    test that loses the race gets a clear PortInUseError, not a silent hang.
+    """
+    rng = random.Random()
+    for _ in range(attempts):
+        base = rng.randrange(20_000, 60_000 - n)
+        socks: list[socket.socket] = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind((host, base + i))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return base
+    raise RuntimeError(f"no block of {n} free UDP ports found")

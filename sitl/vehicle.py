@@ -1,0 +1,752 @@
+"""Point-mass flight on a simulated clock: pure state and pure step functions.
+
+Nothing here reads a clock, a socket or a global. :func:`step` advances a
+:class:`VehicleState` by ``dt_s`` simulated seconds and returns the new state
+with the events that happened, each stamped with its exact simulated time.
+The step is *event exact*: a leg that ends in the middle of a step ends there,
+and the rest of the step is spent on what comes next, so results do not depend
+on the step size (a 1 km leg costs e_mo·1000 J whether it is flown in one step
+or a thousand).
+
+Positions are ENU metres around home (``u`` = height above home). Horizontal
+and vertical motion run together along a straight line: a leg takes
+``max(horizontal / cruise, vertical / climb-or-descent)`` seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import TypeAlias
+
+import numpy as np
+
+from planner.geo import LocalFrame
+from planner.types import MissionItem
+from sitl.battery import BatteryModel
+from sitl.modes import Mode
+
+__all__ = [
+    "Activity",
+    "Climb",
+    "Event",
+    "FlightParams",
+    "FlightPlan",
+    "Goto",
+    "Hold",
+    "HoverSample",
+    "ItemReached",
+    "Land",
+    "Landed",
+    "PlanItem",
+    "Text",
+    "VehicleState",
+    "arm",
+    "begin_mission",
+    "disarm",
+    "prepare_plan",
+    "set_current",
+    "set_mode",
+    "step",
+    "takeoff",
+]
+
+Vec3: TypeAlias = tuple[float, float, float]
+
+# MAV_CMD values the flight model executes.
+CMD_NAV_WAYPOINT = 16
+CMD_NAV_LOITER_UNLIM = 17
+CMD_NAV_LOITER_TIME = 19
+CMD_NAV_RETURN_TO_LAUNCH = 20
+CMD_NAV_LAND = 21
+CMD_NAV_TAKEOFF = 22
+CMD_NAV_DELAY = 93
+CMD_DO_CHANGE_SPEED = 178
+
+_POSITIONAL = {
+    CMD_NAV_WAYPOINT,
+    CMD_NAV_LOITER_UNLIM,
+    CMD_NAV_LOITER_TIME,
+    CMD_NAV_LAND,
+    CMD_NAV_TAKEOFF,
+}
+_EPS = 1e-9
+_FAILSAFE_TOL_J = 1e-6
+_MAX_ZERO_TIME_ADVANCES = 10_000
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FlightParams:
+    """Performance and behaviour of the simulated copter."""
+
+    cruise_speed_m_s: float = 10.0
+    climb_speed_m_s: float = 5.0
+    descent_speed_m_s: float = 3.0
+    acceptance_radius_m: float = 2.0
+    takeoff_alt_m: float = 10.0
+    rtl_alt_m: float = 15.0
+    rssi_hz: float = 5.0
+    battery: BatteryModel = field(default_factory=BatteryModel)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "cruise_speed_m_s",
+            "climb_speed_m_s",
+            "descent_speed_m_s",
+            "rssi_hz",
+        ):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a finite number > 0")
+        for name in ("acceptance_radius_m", "takeoff_alt_m", "rtl_alt_m"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlanItem:
+    """A mission item resolved into the local frame.
+
+    ``en_m`` is the (east, north) target or None for "here" (lat = lon = 0 or a
+    non-positional command); ``alt_m`` is the target height above home or None
+    for "keep the current height".
+    """
+
+    seq: int
+    command: int
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    en_m: tuple[float, float] | None = None
+    alt_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FlightPlan:
+    """The mission as flown: items by seq, and where a (re)start begins."""
+
+    items: tuple[PlanItem, ...] = ()
+    first_seq: int = 0
+
+    @property
+    def has_items(self) -> bool:
+        return len(self.items) > self.first_seq
+
+
+# Activities: the queue of what the vehicle does next.
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Climb:
+    """Vertical move to ``target_u_m``; completing it reaches ``reach_seq``."""
+
+    target_u_m: float
+    reach_seq: int | None = None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Goto:
+    """Straight-line move to ``target_enu``; ``reach_seq`` is reported once."""
+
+    target_enu: Vec3
+    reach_seq: int | None = None
+    reached_sent: bool = False
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Hold:
+    """Hover in place for ``duration_s`` (inf = until told otherwise).
+
+    ``rssi`` marks a measurement hover: the payload samples at ``rssi_hz``.
+    ``end_s``/``next_sample_s`` are set when the hold starts.
+    """
+
+    duration_s: float
+    seq: int | None = None
+    rssi: bool = False
+    end_s: float | None = None
+    next_sample_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Land:
+    """Descend to the ground here, then disarm."""
+
+    reach_seq: int | None = None
+
+
+Activity: TypeAlias = Climb | Goto | Hold | Land
+
+
+# Events returned by step() and the command functions.
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ItemReached:
+    seq: int
+    time_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CurrentChanged:
+    seq: int
+    time_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HoverSample:
+    """The payload takes one sample per beacon here (measurement hovers only)."""
+
+    seq: int
+    time_s: float
+    pos_enu: Vec3
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Landed:
+    time_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Text:
+    """Something a pilot should read (sent as STATUSTEXT). Severity per MAV_SEVERITY."""
+
+    severity: int
+    text: str
+
+
+Event: TypeAlias = ItemReached | CurrentChanged | HoverSample | Landed | Text
+
+SEVERITY_CRITICAL = 2
+SEVERITY_WARNING = 4
+SEVERITY_NOTICE = 5
+SEVERITY_INFO = 6
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class VehicleState:
+    """Everything that changes during a flight."""
+
+    time_s: float = 0.0
+    pos_enu: Vec3 = (0.0, 0.0, 0.0)
+    vel_enu_m_s: Vec3 = (0.0, 0.0, 0.0)
+    armed: bool = False
+    landed: bool = True
+    mode: Mode = Mode.MANUAL
+    queue: tuple[Activity, ...] = ()
+    current_seq: int = 0
+    mission_running: bool = False
+    mission_complete: bool = False
+    speed_m_s: float | None = None  # DO_CHANGE_SPEED override of cruise speed
+    consumed_j: float = 0.0
+    horizontal_m: float = 0.0
+    hover_s: float = 0.0
+
+
+def prepare_plan(
+    items: tuple[MissionItem, ...],
+    *,
+    frame: LocalFrame,
+    home_alt_m: float,
+    first_seq: int,
+) -> FlightPlan:
+    """Resolve mission items (degE7, frames) into local ENU targets.
+
+    Frames 0/5 (AMSL) become height above home by subtracting ``home_alt_m``;
+    3/6 (relative) and 10/11 (terrain, flat here) are taken as they are.
+    """
+    if not items:
+        return FlightPlan(items=(), first_seq=first_seq)
+    latlon = np.array(
+        [[it.x_e7 / 1e7, it.y_e7 / 1e7, home_alt_m] for it in items], dtype=np.float64
+    )
+    enu = frame.to_enu(latlon)
+    out = []
+    for it, row in zip(items, enu, strict=True):
+        en: tuple[float, float] | None = None
+        alt: float | None = None
+        if it.command in _POSITIONAL and it.frame != 2:
+            if it.x_e7 != 0 or it.y_e7 != 0:
+                en = (float(row[0]), float(row[1]))
+            alt = it.z_m - home_alt_m if it.frame in (0, 5) else it.z_m
+            if alt == 0.0 and it.command != CMD_NAV_LAND:
+                alt = None  # ArduPilot: altitude 0 = keep the current height
+        out.append(
+            PlanItem(
+                seq=it.seq,
+                command=it.command,
+                param1=it.param1,
+                param2=it.param2,
+                param3=it.param3,
+                param4=it.param4,
+                en_m=en,
+                alt_m=alt,
+            )
+        )
+    return FlightPlan(items=tuple(out), first_seq=first_seq)
+
+
+# Commands: pure transitions, each returning (state, events).
+
+
+def arm(state: VehicleState) -> VehicleState:
+    """Arm (the caller checks the preconditions). Arming in AUTO starts the mission."""
+    return replace(state, armed=True)
+
+
+def disarm(state: VehicleState) -> VehicleState:
+    return replace(
+        state, armed=False, queue=(), mission_running=False, vel_enu_m_s=(0.0, 0.0, 0.0)
+    )
+
+
+def takeoff(
+    state: VehicleState, *, alt_m: float | None, params: FlightParams
+) -> VehicleState:
+    """Climb straight up to ``alt_m`` (None = ``takeoff_alt_m``) and hover."""
+    target = params.takeoff_alt_m if alt_m is None or alt_m <= 0 else alt_m
+    return replace(
+        state,
+        landed=False,
+        queue=(Climb(target_u_m=max(target, state.pos_enu[2])),),
+        mission_running=False,
+    )
+
+
+def set_mode(
+    state: VehicleState, mode: Mode, *, plan: FlightPlan, params: FlightParams
+) -> tuple[VehicleState, list[Event]]:
+    """Switch mode. AUTO while armed starts or resumes the mission."""
+    events: list[Event] = []
+    if mode is Mode.AUTO:
+        state = replace(state, mode=mode)
+        if state.armed and not state.mission_running:
+            return begin_mission(state, plan=plan, first=None, params=params)
+        return state, events
+    state = replace(state, mode=mode, mission_running=False)
+    if state.landed:
+        return replace(state, queue=()), events
+    if mode is Mode.RTL:
+        return replace(state, queue=_rtl_queue(state, None, params)), events
+    if mode is Mode.LAND:
+        return replace(state, queue=(Land(),)), events
+    if mode is Mode.TAKEOFF:
+        return state, events
+    return replace(state, queue=()), events  # GUIDED, HOLD, MANUAL: hover here
+
+
+def begin_mission(
+    state: VehicleState,
+    *,
+    plan: FlightPlan,
+    first: int | None,
+    params: FlightParams,
+) -> tuple[VehicleState, list[Event]]:
+    """Start the mission at ``first`` (None = resume the current item, or restart
+    from the beginning when the mission is complete or never started)."""
+    if first is None or first < plan.first_seq:
+        if (
+            state.mission_complete
+            or state.current_seq < plan.first_seq
+            or state.current_seq >= len(plan.items)
+        ):
+            first = plan.first_seq
+        else:
+            first = state.current_seq
+    state = replace(state, mode=Mode.AUTO, mission_running=True, mission_complete=False)
+    return _begin_item(state, plan, first, params)
+
+
+def set_current(
+    state: VehicleState, seq: int, *, plan: FlightPlan, params: FlightParams
+) -> tuple[VehicleState, list[Event]]:
+    """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: jump to ``seq``."""
+    if state.mission_running:
+        return _begin_item(state, plan, seq, params)
+    return replace(state, current_seq=seq, mission_complete=False), [
+        CurrentChanged(seq=seq, time_s=state.time_s)
+    ]
+
+
+def _rtl_queue(
+    state: VehicleState, seq: int | None, params: FlightParams
+) -> tuple[Activity, ...]:
+    alt = max(state.pos_enu[2], params.rtl_alt_m)
+    return (
+        Climb(target_u_m=alt),
+        Goto(target_enu=(0.0, 0.0, alt)),
+        Land(reach_seq=seq),
+    )
+
+
+def _target(state: VehicleState, item: PlanItem) -> Vec3:
+    e, n = item.en_m if item.en_m is not None else state.pos_enu[:2]
+    u = item.alt_m if item.alt_m is not None else state.pos_enu[2]
+    return (e, n, u)
+
+
+def _begin_item(
+    state: VehicleState, plan: FlightPlan, seq: int, params: FlightParams
+) -> tuple[VehicleState, list[Event]]:
+    t = state.time_s
+    if seq >= len(plan.items):
+        state = replace(
+            state,
+            queue=(),
+            current_seq=max(len(plan.items) - 1, plan.first_seq, 0),
+            mission_running=False,
+            mission_complete=True,
+        )
+        return state, [Text(severity=SEVERITY_INFO, text="Mission complete")]
+    item = plan.items[seq]
+    events: list[Event] = [CurrentChanged(seq=seq, time_s=t)]
+    state = replace(state, current_seq=seq)
+    cmd = item.command
+    queue: tuple[Activity, ...] = ()
+    climb_first: tuple[Activity, ...] = ()
+    if cmd == CMD_NAV_TAKEOFF:
+        alt = item.alt_m if item.alt_m is not None else params.takeoff_alt_m
+        if state.landed or state.pos_enu[2] < alt - _EPS:
+            queue = (Climb(target_u_m=max(alt, state.pos_enu[2]), reach_seq=seq),)
+        else:
+            events.append(ItemReached(seq=seq, time_s=t))
+    elif cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM):
+        target = _target(state, item)
+        if state.landed:
+            lift = target[2] if target[2] > 0 else params.takeoff_alt_m
+            target = (target[0], target[1], lift)
+            climb_first = (Climb(target_u_m=lift),)
+        hold_s = math.inf if cmd == CMD_NAV_LOITER_UNLIM else item.param1
+        hold: tuple[Activity, ...] = ()
+        if (math.isfinite(hold_s) and hold_s > 0) or math.isinf(hold_s):
+            hold = (Hold(duration_s=hold_s, seq=seq, rssi=cmd == CMD_NAV_WAYPOINT),)
+        queue = (*climb_first, Goto(target_enu=target, reach_seq=seq), *hold)
+    elif cmd == CMD_NAV_DELAY:
+        if item.param1 >= 0:
+            queue = (Hold(duration_s=item.param1, seq=seq),)
+        else:
+            events.append(
+                Text(
+                    severity=SEVERITY_WARNING,
+                    text=f"NAV_DELAY seq {seq}: time-of-day form not simulated",
+                )
+            )
+    elif cmd == CMD_DO_CHANGE_SPEED:
+        if item.param2 > 0:
+            state = replace(state, speed_m_s=item.param2)
+        elif item.param2 == -2:
+            state = replace(state, speed_m_s=None)
+    elif cmd == CMD_NAV_RETURN_TO_LAUNCH:
+        queue = _rtl_queue(state, seq, params) if not state.landed else ()
+    elif cmd == CMD_NAV_LAND:
+        if state.landed:
+            events.append(ItemReached(seq=seq, time_s=t))
+        else:
+            here = state.pos_enu
+            if item.en_m is not None:
+                queue = (
+                    Goto(target_enu=(item.en_m[0], item.en_m[1], here[2])),
+                    Land(reach_seq=seq),
+                )
+            else:
+                queue = (Land(reach_seq=seq),)
+    else:
+        events.append(
+            Text(
+                severity=SEVERITY_WARNING,
+                text=f"Skipping seq {seq}: command {cmd} not simulated",
+            )
+        )
+    if queue and state.landed and isinstance(queue[0], Climb):
+        state = replace(state, landed=False)
+    return replace(state, queue=queue), events
+
+
+def step(
+    state: VehicleState, *, plan: FlightPlan, dt_s: float, params: FlightParams
+) -> tuple[VehicleState, list[Event]]:
+    """Advance ``dt_s`` simulated seconds; events carry exact times."""
+    events: list[Event] = []
+    t_end = state.time_s + dt_s
+    zero_time = 0
+    while t_end - state.time_s > _EPS:
+        before = state.time_s
+        state, evs = _advance(state, plan, t_end, params)
+        events.extend(evs)
+        state, events = _battery_failsafe(state, plan, params, events)
+        if state.time_s <= before:
+            zero_time += 1
+            if zero_time > _MAX_ZERO_TIME_ADVANCES:  # a loop in the plan
+                break
+    return replace(state, time_s=t_end), events
+
+
+def _returning(state: VehicleState) -> bool:
+    return state.mode in (Mode.RTL, Mode.LAND) or any(
+        isinstance(a, Land) for a in state.queue
+    )
+
+
+def _margin_j(
+    state: VehicleState, params: FlightParams, *, consumed_j: float, e: float, n: float
+) -> float:
+    """Energy left above what the failsafe needs: the flight home plus the
+    reserve (or, once returning, just above empty)."""
+    b = params.battery
+    left = b.capacity_j - consumed_j
+    if _returning(state):
+        return left
+    return left - b.move_j_per_m * math.hypot(e, n) - b.reserve_j
+
+
+def _goto_cut(
+    state: VehicleState,
+    params: FlightParams,
+    de: float,
+    dn: float,
+    dh: float,
+    frac: float,
+) -> float:
+    """The largest fraction <= ``frac`` of this leg before the failsafe point,
+    so that RTL / landing starts exactly where the battery says it must."""
+    e0, n0, _ = state.pos_enu
+    e_mo = params.battery.move_j_per_m
+
+    def g(f: float) -> float:
+        return _margin_j(
+            state,
+            params,
+            consumed_j=state.consumed_j + e_mo * dh * f,
+            e=e0 + de * f,
+            n=n0 + dn * f,
+        )
+
+    if state.landed or g(0.0) <= _FAILSAFE_TOL_J or g(frac) >= 0.0:
+        return frac
+    lo, hi = 0.0, frac  # g(lo) > 0 > g(hi); g is concave along a straight leg
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if g(mid) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _hover_cut(state: VehicleState, params: FlightParams, seconds: float) -> float:
+    rate = params.battery.hover_j_per_s
+    if state.landed or rate <= 0:
+        return seconds
+    e, n, _ = state.pos_enu
+    m0 = _margin_j(state, params, consumed_j=state.consumed_j, e=e, n=n)
+    if m0 <= _FAILSAFE_TOL_J or m0 - rate * seconds >= 0.0:
+        return seconds
+    return m0 / rate
+
+
+def _speed(state: VehicleState, params: FlightParams) -> float:
+    return state.speed_m_s if state.speed_m_s is not None else params.cruise_speed_m_s
+
+
+def _charge(
+    state: VehicleState, params: FlightParams, *, horizontal_m: float, hover_s: float
+) -> VehicleState:
+    return replace(
+        state,
+        consumed_j=state.consumed_j
+        + params.battery.cost_j(horizontal_m=horizontal_m, hover_s=hover_s),
+        horizontal_m=state.horizontal_m + horizontal_m,
+        hover_s=state.hover_s + hover_s,
+    )
+
+
+def _advance(
+    state: VehicleState, plan: FlightPlan, t_end: float, params: FlightParams
+) -> tuple[VehicleState, list[Event]]:
+    """Do the head of the queue until it finishes or time runs out."""
+    avail = t_end - state.time_s
+    if not state.queue:
+        if state.mission_running and state.armed:
+            return _begin_item(state, plan, state.current_seq + 1, params)
+        if state.landed:
+            return replace(state, time_s=t_end, vel_enu_m_s=(0.0, 0.0, 0.0)), []
+        avail = _hover_cut(state, params, avail)
+        still = replace(state, time_s=state.time_s + avail, vel_enu_m_s=(0.0, 0.0, 0.0))
+        return _charge(still, params, horizontal_m=0.0, hover_s=avail), []
+    head, rest = state.queue[0], state.queue[1:]
+    e, n, u = state.pos_enu
+    if isinstance(head, Climb):
+        dz = head.target_u_m - u
+        rate = params.climb_speed_m_s if dz > 0 else params.descent_speed_m_s
+        need = abs(dz) / rate
+        if need <= avail:
+            done = replace(
+                state,
+                time_s=state.time_s + need,
+                pos_enu=(e, n, head.target_u_m),
+                vel_enu_m_s=(0.0, 0.0, 0.0),
+                queue=rest,
+                landed=False,
+            )
+            evs: list[Event] = []
+            if head.reach_seq is not None:
+                evs.append(ItemReached(seq=head.reach_seq, time_s=done.time_s))
+            return done, evs
+        vz = math.copysign(rate, dz)
+        return replace(
+            state,
+            time_s=t_end,
+            pos_enu=(e, n, u + vz * avail),
+            vel_enu_m_s=(0.0, 0.0, vz),
+            landed=False,
+        ), []
+    if isinstance(head, Goto):
+        return _advance_goto(state, head, rest, avail, params)
+    if isinstance(head, Hold):
+        return _advance_hold(state, head, rest, t_end, params)
+    # Land
+    need = u / params.descent_speed_m_s
+    if need <= avail:
+        done = replace(
+            state,
+            time_s=state.time_s + need,
+            pos_enu=(e, n, 0.0),
+            vel_enu_m_s=(0.0, 0.0, 0.0),
+            queue=(),
+            landed=True,
+            armed=False,
+            mission_running=False,
+        )
+        evs = [
+            Landed(time_s=done.time_s),
+            Text(severity=SEVERITY_INFO, text="Landed, disarmed"),
+        ]
+        if head.reach_seq is not None:
+            evs.insert(0, ItemReached(seq=head.reach_seq, time_s=done.time_s))
+            done = replace(done, mission_complete=True)
+        return done, evs
+    vz = -params.descent_speed_m_s
+    return replace(
+        state, time_s=t_end, pos_enu=(e, n, u + vz * avail), vel_enu_m_s=(0.0, 0.0, vz)
+    ), []
+
+
+def _advance_goto(
+    state: VehicleState,
+    head: Goto,
+    rest: tuple[Activity, ...],
+    avail: float,
+    params: FlightParams,
+) -> tuple[VehicleState, list[Event]]:
+    e, n, u = state.pos_enu
+    te, tn, tu = head.target_enu
+    de, dn, du = te - e, tn - n, tu - u
+    dh = math.hypot(de, dn)
+    dist = math.sqrt(dh * dh + du * du)
+    vrate = params.climb_speed_m_s if du > 0 else params.descent_speed_m_s
+    need = max(dh / _speed(state, params), abs(du) / vrate)
+    evs: list[Event] = []
+    frac = 1.0 if need <= avail else avail / need
+    cut = _goto_cut(state, params, de, dn, dh, frac)
+    if cut < frac:
+        frac = cut
+    used = need * frac if frac < 1.0 else need
+    if head.reach_seq is not None and not head.reached_sent:
+        radius = params.acceptance_radius_m
+        reach_frac = 0.0 if dist <= radius else 1.0 - radius / dist
+        if frac >= reach_frac:
+            evs.append(
+                ItemReached(seq=head.reach_seq, time_s=state.time_s + reach_frac * need)
+            )
+            head = replace(head, reached_sent=True)
+    vel = (de / need, dn / need, du / need) if need > 0 else (0.0, 0.0, 0.0)
+    if frac >= 1.0:
+        moved = replace(
+            state,
+            time_s=state.time_s + used,
+            pos_enu=head.target_enu,
+            vel_enu_m_s=vel,
+            queue=rest,
+        )
+    else:
+        moved = replace(
+            state,
+            time_s=state.time_s + used,
+            pos_enu=(e + de * frac, n + dn * frac, u + du * frac),
+            vel_enu_m_s=vel,
+            queue=(head, *rest),
+        )
+    return _charge(moved, params, horizontal_m=dh * frac, hover_s=0.0), evs
+
+
+def _advance_hold(
+    state: VehicleState,
+    head: Hold,
+    rest: tuple[Activity, ...],
+    t_end: float,
+    params: FlightParams,
+) -> tuple[VehicleState, list[Event]]:
+    if head.end_s is None:
+        head = replace(
+            head, end_s=state.time_s + head.duration_s, next_sample_s=state.time_s
+        )
+    end_s = head.end_s
+    assert end_s is not None
+    stop = state.time_s + _hover_cut(state, params, min(end_s, t_end) - state.time_s)
+    evs: list[Event] = []
+    if head.rssi and head.seq is not None and head.next_sample_s is not None:
+        period = 1.0 / params.rssi_hz
+        k = 0
+        t0 = head.next_sample_s
+        sample_t = t0
+        while sample_t < stop - _EPS and sample_t < end_s - _EPS:
+            evs.append(
+                HoverSample(seq=head.seq, time_s=sample_t, pos_enu=state.pos_enu)
+            )
+            k += 1
+            sample_t = t0 + k * period
+        head = replace(head, next_sample_s=sample_t)
+    finished = end_s <= stop
+    held = replace(
+        state,
+        time_s=stop,
+        vel_enu_m_s=(0.0, 0.0, 0.0),
+        queue=rest if finished else (head, *rest),
+    )
+    return _charge(held, params, horizontal_m=0.0, hover_s=stop - state.time_s), evs
+
+
+def _battery_failsafe(
+    state: VehicleState,
+    plan: FlightPlan,
+    params: FlightParams,
+    events: list[Event],
+) -> tuple[VehicleState, list[Event]]:
+    if state.landed:
+        return state, events
+    battery = params.battery
+    remaining = battery.capacity_j - state.consumed_j
+    returning = any(isinstance(a, Land) for a in state.queue)
+    if remaining <= _FAILSAFE_TOL_J:
+        if state.mode is not Mode.LAND:
+            state, evs = set_mode(state, Mode.LAND, plan=plan, params=params)
+            events.extend(evs)
+            events.append(
+                Text(severity=SEVERITY_CRITICAL, text="Battery empty: landing")
+            )
+        return state, events
+    if returning or state.mode in (Mode.RTL, Mode.LAND):
+        return state, events
+    e, n, _ = state.pos_enu
+    if (
+        _margin_j(state, params, consumed_j=state.consumed_j, e=e, n=n)
+        <= _FAILSAFE_TOL_J
+    ):
+        state, evs = set_mode(state, Mode.RTL, plan=plan, params=params)
+        events.extend(evs)
+        events.append(
+            Text(severity=SEVERITY_CRITICAL, text="Battery reserve reached: RTL")
+        )
+    return state, events

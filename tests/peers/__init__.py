@@ -1,0 +1,1 @@
+"""Real MAVLink peers (MAVSDK, MAVProxy, pymavlink mavutil) against the simulator."""

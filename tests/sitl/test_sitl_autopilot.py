@@ -1,0 +1,354 @@
+"""One vehicle's MAVLink behaviour without sockets (injected wall and sim time)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from planner.geo import LocalFrame
+from planner.types import Beacon, GeoPoint, MissionItem, PathLossModel, World
+from sitl.autopilot import DEFAULT_HOME, SimVehicle, VehicleConfig
+from sitl.radio import path_loss_dbm
+
+NAN = math.nan
+
+
+def msg_from(msg: Any, sysid: int = 255, compid: int = 190) -> Any:
+    """Give a constructed message a header, as if decoded from the wire."""
+    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    return mav.decode(bytearray(msg.pack(mav)))
+
+
+def cmd(command: int, *p: float, target: int = 1) -> Any:
+    q = [*p, *([NAN] * (7 - len(p)))]
+    return msg_from(
+        mavlink2.MAVLink_command_long_message(
+            target_system=target,
+            target_component=1,
+            command=command,
+            confirmation=0,
+            param1=q[0],
+            param2=q[1],
+            param3=q[2],
+            param4=q[3],
+            param5=q[4],
+            param6=q[5],
+            param7=q[6],
+        )
+    )
+
+
+def texts(out: list[Any]) -> list[str]:
+    return [str(m.text) for m in out if m.get_type() == "STATUSTEXT"]
+
+
+def ack_of(out: list[Any], command: int) -> int:
+    (ack,) = [m for m in out if m.get_type() == "COMMAND_ACK" and m.command == command]
+    return int(ack.result)
+
+
+def upload(v: SimVehicle, items: list[MissionItem]) -> None:
+    out = v.handle(
+        msg_from(
+            mavlink2.MAVLink_mission_count_message(
+                target_system=1, target_component=1, count=len(items), mission_type=0
+            )
+        ),
+        now_s=0.0,
+    )
+    for it in items:
+        assert out[0].get_type() == "MISSION_REQUEST_INT"
+        out = v.handle(
+            msg_from(
+                mavlink2.MAVLink_mission_item_int_message(
+                    target_system=1,
+                    target_component=1,
+                    seq=it.seq,
+                    frame=it.frame,
+                    command=it.command,
+                    current=0,
+                    autocontinue=1,
+                    param1=it.param1,
+                    param2=0,
+                    param3=0,
+                    param4=0,
+                    x=it.x_e7,
+                    y=it.y_e7,
+                    z=it.z_m,
+                    mission_type=0,
+                )
+            ),
+            now_s=0.0,
+        )
+    assert out[0].get_type() == "MISSION_ACK"
+    assert out[0].type == 0
+
+
+FRAME = LocalFrame(DEFAULT_HOME)
+
+
+def item_at(
+    seq: int, e: float, n: float, *, hold: float = 0.0, cmd_id: int = 16
+) -> MissionItem:
+    lat, lon, _ = FRAME.to_geodetic([e, n, 0.0])
+    return MissionItem(
+        seq=seq,
+        frame=3,
+        command=cmd_id,
+        param1=hold,
+        x_e7=round(lat * 1e7),
+        y_e7=round(lon * 1e7),
+        z_m=50.0,
+    )
+
+
+def mission() -> list[MissionItem]:
+    return [
+        MissionItem(seq=0, frame=0, command=16),
+        MissionItem(seq=1, frame=3, command=22, z_m=50.0),
+        item_at(2, 0.0, 120.0, hold=2.0),
+        MissionItem(seq=3, frame=3, command=20),
+    ]
+
+
+def run(v: SimVehicle, sim_s: float, *, dt: float = 0.5, now: float = 0.0) -> list[Any]:
+    out: list[Any] = []
+    t = 0.0
+    while t < sim_s:
+        now += 0.025
+        out.extend(v.tick(now_s=now, dt_sim_s=dt))
+        t += dt
+    return out
+
+
+def test_ignores_messages_for_other_vehicles() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    assert v.handle(cmd(400, 1.0, target=2), now_s=0) == []
+    count = mavlink2.MAVLink_mission_count_message(
+        target_system=2, target_component=1, count=3, mission_type=0
+    )
+    assert v.handle(msg_from(count), now_s=0) == []
+    assert ack_of(v.handle(cmd(512, 148.0, target=0), now_s=0), 512) == 0
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_arm_refused_without_mission_then_accepted(autopilot: str) -> None:
+    v = SimVehicle(VehicleConfig(sysid=1, autopilot=autopilot))  # type: ignore[arg-type]
+    out = v.handle(cmd(400, 1.0), now_s=0)
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
+    assert any("no mission" in t for t in texts(out))
+    items = mission() if autopilot == "ardupilot" else mission()[1:]
+    if autopilot == "px4":
+        items = [MissionItem(**{**_fields(it), "seq": i}) for i, it in enumerate(items)]
+    upload(v, items)
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert v.state.armed
+
+
+def _fields(it: MissionItem) -> dict[str, Any]:
+    return {k: getattr(it, k) for k in it.__dataclass_fields__}
+
+
+def test_arm_refused_without_fix_and_with_empty_battery() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1, gps_fix_delay_s=5.0), now_s=0.0)
+    upload(v, mission())
+    out = v.handle(cmd(400, 1.0), now_s=1.0)
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
+    gps = v._build(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 1.0)
+    assert gps.fix_type == 1
+    assert ack_of(v.handle(cmd(400, 1.0, 21196.0), now_s=1.0), 400) == 0  # forced
+    v2 = SimVehicle(VehicleConfig(sysid=1))
+    upload(v2, mission())
+    from dataclasses import replace
+
+    v2.state = replace(v2.state, consumed_j=1e9)
+    assert ack_of(v2.handle(cmd(400, 1.0), now_s=0), 400) == mavlink2.MAV_RESULT_FAILED
+
+
+def test_nan_params_and_unknown_command() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    assert (
+        ack_of(v.handle(cmd(176, NAN, NAN, NAN), now_s=0), 176)
+        == mavlink2.MAV_RESULT_FAILED
+    )
+    assert (
+        ack_of(v.handle(cmd(31337), now_s=0), 31337) == mavlink2.MAV_RESULT_UNSUPPORTED
+    )
+    assert ack_of(v.handle(cmd(300), now_s=0), 300) == mavlink2.MAV_RESULT_FAILED
+
+
+def test_request_message_and_intervals() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    out = v.handle(cmd(512, 148.0), now_s=0)
+    (ver,) = [m for m in out if m.get_type() == "AUTOPILOT_VERSION"]
+    assert ver.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert ver.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    out = v.handle(cmd(512, 242.0), now_s=0)
+    assert any(m.get_type() == "HOME_POSITION" for m in out)
+    assert ack_of(v.handle(cmd(511, 33.0, 50_000.0), now_s=0), 511) == 0
+    assert v.intervals_s[33] == pytest.approx(0.05)
+    assert ack_of(v.handle(cmd(511, 33.0, -1.0), now_s=0), 511) == 0
+    names = {m.get_type() for m in run(v, 2.0)}
+    assert "GLOBAL_POSITION_INT" not in names
+    assert {"HEARTBEAT", "SYS_STATUS", "BATTERY_STATUS", "EXTENDED_SYS_STATE"} <= names
+
+
+def test_streams_rates_in_wall_time() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    out = run(v, 40 * 2.0, dt=2.0)  # 40 ticks of 25 ms = 1 s wall
+    by = [m.get_type() for m in out]
+    assert by.count("GLOBAL_POSITION_INT") >= 4
+    assert 1 <= by.count("HEARTBEAT") <= 2
+
+
+def test_fly_ardupilot_mission_with_mavsdk_style_commands() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    upload(v, mission())
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert ack_of(v.handle(cmd(176, 129.0, 3.0), now_s=0), 176) == 0
+    assert ack_of(v.handle(cmd(300, 0.0, 0.0), now_s=0), 300) == 0
+    hb = v._build(0, 0.0)
+    assert hb.custom_mode == 3
+    assert hb.base_mode & 128
+    out = run(v, 200.0)
+    reached = [m.seq for m in out if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [1, 2, 3]
+    assert v.state.landed
+    assert not v.state.armed
+    rec = v.energy()
+    assert rec.horizontal_m == pytest.approx(240.0, abs=0.1)
+    assert rec.energy_used_j == pytest.approx(
+        13.19 * rec.horizontal_m + 308.71, rel=1e-6
+    )
+
+
+def test_px4_modes_and_takeoff_rtl() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1, autopilot="px4"))
+    upload(
+        v,
+        [
+            MissionItem(**{**_fields(it), "seq": i})
+            for i, it in enumerate(mission()[1:])
+        ],
+    )
+    v.handle(cmd(400, 1.0), now_s=0)
+    assert ack_of(v.handle(cmd(22), now_s=0), 22) == 0
+    run(v, 10.0)
+    assert v.state.pos_enu[2] == pytest.approx(10.0)
+    assert v._build(0, 0.0).custom_mode == (4 << 16) | (3 << 24)  # AUTO.LOITER after
+    assert ack_of(v.handle(cmd(176, 1.0, 4.0, 5.0), now_s=0), 176) == 0  # AUTO.RTL
+    run(v, 30.0)
+    assert v.state.landed
+
+
+WORLD = World(
+    home=DEFAULT_HOME,
+    beacons=(
+        Beacon(
+            number=17,
+            name="T17",
+            position=GeoPoint(lat_deg=47.3983, lon_deg=8.5456, alt_m=0.0),
+        ),
+        Beacon(
+            number=3,
+            name="FAR",
+            position=GeoPoint(lat_deg=47.5, lon_deg=8.6, alt_m=0.0),
+        ),
+    ),
+    radio=PathLossModel(p0_dbm=-40.0, d0_m=1.0, exponent=2.0),
+    range_m=1000.0,
+)
+
+
+def test_rssi_while_hovering_matches_eq1() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1), world=WORLD)
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    out = run(v, 200.0, dt=0.25)
+    rssi = [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
+    assert len(rssi) == 10  # 2 s hover at 5 Hz, only the beacon in range
+    assert {m.name for m in rssi} == {"RSSI17"}
+    beacon = FRAME.to_enu([47.3983, 8.5456, DEFAULT_HOME.alt_m])
+    hover = (0.0, 120.0, 50.0)
+    lat, lon, _ = FRAME.to_geodetic([0.0, 120.0, 0.0])
+    hover_enu = FRAME.to_enu(
+        [round(lat * 1e7) / 1e7, round(lon * 1e7) / 1e7, DEFAULT_HOME.alt_m]
+    )
+    d = math.dist((hover_enu[0], hover_enu[1], hover[2]), beacon)
+    expected = path_loss_dbm(d, WORLD.radio)
+    for m in rssi:
+        assert m.value == pytest.approx(expected, abs=1e-4)
+    times = [m.time_boot_ms for m in rssi]
+    assert times == sorted(times)
+    assert times[1] - times[0] == 200
+
+
+def test_no_world_no_payload() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    assert not [m for m in run(v, 200.0) if m.get_type() == "NAMED_VALUE_FLOAT"]
+
+
+def test_reboot_keeps_mission_resets_state() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    run(v, 10.0)
+    assert ack_of(v.handle(cmd(246, 1.0), now_s=0), 246) == mavlink2.MAV_RESULT_DENIED
+    v.reboot(5.0)
+    assert v.state.time_s == 0.0
+    assert not v.state.armed
+    assert v.state.landed
+    assert len(v.missions.mission(0)) == 4
+
+
+def test_set_current_and_mission_current() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    upload(v, mission())
+    out = v.handle(cmd(224, 2.0), now_s=0)
+    assert ack_of(out, 224) == 0
+    (mc,) = [m for m in out if m.get_type() == "MISSION_CURRENT"]
+    assert mc.seq == 2
+    assert mc.total == 3
+    assert ack_of(v.handle(cmd(224, 9.0), now_s=0), 224) == mavlink2.MAV_RESULT_DENIED
+    legacy = msg_from(
+        mavlink2.MAVLink_mission_set_current_message(
+            target_system=1, target_component=1, seq=3
+        )
+    )
+    (mc,) = [m for m in v.handle(legacy, now_s=0) if m.get_type() == "MISSION_CURRENT"]
+    assert mc.seq == 3
+
+
+def test_command_int_is_handled_like_command_long() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1))
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    takeoff = msg_from(
+        mavlink2.MAVLink_command_int_message(
+            target_system=1,
+            target_component=1,
+            frame=6,
+            command=22,
+            current=0,
+            autocontinue=0,
+            param1=NAN,
+            param2=NAN,
+            param3=NAN,
+            param4=NAN,
+            x=0,
+            y=0,
+            z=25.0,
+        )
+    )
+    assert ack_of(v.handle(takeoff, now_s=0), 22) == 0
+    run(v, 10.0)
+    assert v.state.pos_enu[2] == pytest.approx(25.0)
+    assert v._build(0, 0.0).custom_mode == 4  # ArduPilot GUIDED

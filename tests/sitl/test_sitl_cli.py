@@ -1,0 +1,139 @@
+"""Flag parsing (in-process) and the ``gcs sitl`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pytest
+
+from sitl.cli import build_parser, config_from_args
+from sitl.errors import SitlUsageError, WorldFileError
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    return build_parser().parse_args(list(argv))
+
+
+def test_defaults() -> None:
+    cfg = config_from_args(parse())
+    assert cfg.base_port == 14560
+    assert cfg.host == "127.0.0.1"
+    assert cfg.speedup == 20.0
+    assert cfg.gcs is None
+    assert [v.sysid for v in cfg.vehicles] == [1]
+    assert not cfg.faults.inbound.active
+
+
+def test_everything() -> None:
+    key = "00" * 32
+    cfg = config_from_args(
+        parse(
+            "--vehicles",
+            "12",
+            "--gcs",
+            "udp:127.0.0.1:14550",
+            "--autopilot",
+            "px4",
+            "--loss",
+            "in:20,out:10",
+            "--duplicate",
+            "5",
+            "--latency-ms",
+            "30",
+            "--kill-vehicle",
+            "3@10",
+            "--reboot-vehicle",
+            "2@5.5",
+            "--signing-key",
+            key,
+            "--home",
+            "47.1,8.2,400",
+            "--speed",
+            "12",
+        )
+    )
+    assert len(cfg.vehicles) == 12
+    assert cfg.vehicles[11].sysid == 12
+    assert cfg.vehicles[0].autopilot == "px4"
+    assert cfg.gcs == ("127.0.0.1", 14550)
+    assert cfg.faults.inbound.loss_pct == 20
+    assert cfg.faults.outbound.loss_pct == 10
+    assert cfg.faults.outbound.duplicate_pct == 5
+    assert cfg.kill_at_s == ((3, 10.0),)
+    assert cfg.reboot_at_s == ((2, 5.5),)
+    assert cfg.signing_key == bytes(32)
+    assert cfg.vehicles[0].home.alt_m == 400.0
+    assert cfg.vehicles[0].flight.cruise_speed_m_s == 12
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("--gcs", "tcp:1.2.3.4:5"),
+        ("--loss", "lots"),
+        ("--loss", "150"),
+        ("--signing-key", "abcd"),
+        ("--kill-vehicle", "9@1"),
+        ("--reboot-vehicle", "1-2"),
+        ("--home", "north"),
+        ("--vehicles", "0"),
+        ("--speed", "-1"),
+        ("--speedup", "0"),
+        ("--base-port", "65535", "--vehicles", "2"),
+    ],
+)
+def test_bad_flags(argv: tuple[str, ...]) -> None:
+    with pytest.raises(SitlUsageError):
+        config_from_args(parse(*argv))
+
+
+def test_bad_world(tmp_path: Path) -> None:
+    with pytest.raises(WorldFileError):
+        config_from_args(parse("--world", str(tmp_path / "nope.json")))
+
+
+def test_gcs_sitl_forwards_flags_without_importing_sitl() -> None:
+    from gcs.commands import sitl as cmd
+
+    p = argparse.ArgumentParser()
+    cmd.register(p.add_subparsers(dest="command"))
+    args = p.parse_args(
+        [
+            "sitl",
+            "--vehicles",
+            "12",
+            "--world",
+            "w.json",
+            "--kill-vehicle",
+            "2@3",
+            "--kill-vehicle",
+            "4@5",
+            "--loss",
+            "in:1,out:2",
+        ]
+    )
+    argv = cmd.sitl_argv(args)
+    assert argv[:3] == [sys.executable, "-m", "sitl"]
+    assert argv[3:] == [
+        "--vehicles",
+        "12",
+        "--world",
+        "w.json",
+        "--loss",
+        "in:1,out:2",
+        "--kill-vehicle",
+        "2@3",
+        "--kill-vehicle",
+        "4@5",
+    ]
+    assert args.func is cmd.run
+    # every gcs flag exists in the simulator's own parser
+    sim_flags = {a for action in build_parser()._actions for a in action.option_strings}
+    gcs_flags = {
+        a
+        for action in p._subparsers._group_actions[0].choices["sitl"]._actions  # type: ignore[union-attr]
+        for a in action.option_strings
+    }
+    assert gcs_flags <= sim_flags

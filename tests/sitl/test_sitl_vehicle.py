@@ -1,0 +1,242 @@
+"""Point-mass kinematics and battery against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from planner.geo import LocalFrame
+from planner.types import EnergyModel, GeoPoint, MissionItem
+from sitl.battery import BatteryModel
+from sitl.modes import Mode
+from sitl.vehicle import (
+    FlightParams,
+    FlightPlan,
+    HoverSample,
+    ItemReached,
+    Landed,
+    PlanItem,
+    Text,
+    VehicleState,
+    arm,
+    begin_mission,
+    prepare_plan,
+    set_mode,
+    step,
+)
+
+E_MO = 13.19
+E_P = 308.71
+PARAMS = FlightParams(battery=BatteryModel(move_j_per_m=E_MO, hover_j_per_s=E_P / 2))
+
+
+def plan(*items: PlanItem) -> FlightPlan:
+    return FlightPlan(items=items, first_seq=0)
+
+
+def wp(seq: int, e: float, n: float, alt: float = 100.0, hold: float = 0.0) -> PlanItem:
+    return PlanItem(seq=seq, command=16, param1=hold, en_m=(e, n), alt_m=alt)
+
+
+def start(p: FlightPlan, params: FlightParams = PARAMS) -> VehicleState:
+    state = arm(VehicleState())
+    state, _ = begin_mission(state, plan=p, first=None, params=params)
+    return state
+
+
+def fly(
+    state: VehicleState,
+    p: FlightPlan,
+    seconds: float,
+    dt: float,
+    params: FlightParams = PARAMS,
+) -> tuple[VehicleState, list[object]]:
+    events: list[object] = []
+    t_end = state.time_s + seconds
+    while t_end - state.time_s > 1e-9:
+        h = min(dt, t_end - state.time_s)
+        state, evs = step(state, plan=p, dt_s=h, params=params)
+        events.extend(evs)
+    return state, events
+
+
+TAKEOFF = PlanItem(seq=0, command=22, alt_m=100.0)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.37, 5.0, 1000.0])
+def test_one_km_leg_costs_e_mo_times_1000_j_at_any_step_size(dt: float) -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 1000.0))
+    # climb 20 s + 100 s cruise: stop the clock exactly on arrival
+    state, events = fly(start(p), p, 120.0, dt)
+    assert state.pos_enu == pytest.approx((0.0, 1000.0, 100.0))
+    assert state.horizontal_m == pytest.approx(1000.0, abs=1e-9)
+    assert state.consumed_j == pytest.approx(E_MO * 1000.0, abs=1e-6)
+    # climb 100 m at 5 m/s = 20 s, then 1000 m at 10 m/s = 100 s
+    reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
+    assert reached[0] == pytest.approx(20.0)
+    assert reached[1] == pytest.approx(20.0 + (1000.0 - 2.0) / 10.0)
+
+
+def test_hover_costs_hover_rate_and_samples_rssi_at_rate() -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 0.0, hold=2.0))
+    state, events = fly(start(p), p, 100.0, 0.3)
+    assert state.hover_s >= 2.0
+    samples = [e for e in events if isinstance(e, HoverSample)]
+    assert [round(s.time_s - samples[0].time_s, 9) for s in samples] == [
+        pytest.approx(k * 0.2) for k in range(10)
+    ]
+    assert samples[0].time_s == pytest.approx(20.0)
+    assert all(s.seq == 1 and s.pos_enu == (0.0, 0.0, 100.0) for s in samples)
+
+
+def test_closed_tour_costs_what_the_planner_says() -> None:
+    # home -> (300, 400) -> (300, 0) -> home: 500 + 400 + 300 = 1200 m, 2 hovers of 2 s
+    p = plan(
+        TAKEOFF,
+        wp(1, 300.0, 400.0, hold=2.0),
+        wp(2, 300.0, 0.0, hold=2.0),
+        PlanItem(seq=3, command=20),
+    )
+    state, events = fly(start(p), p, 400.0, 0.5)
+    assert state.landed
+    assert not state.armed
+    assert any(isinstance(e, Landed) for e in events)
+    planned = E_MO * 1200.0 + E_P * 2
+    assert state.consumed_j == pytest.approx(planned, rel=1e-9)
+    reached = [e.seq for e in events if isinstance(e, ItemReached)]
+    assert reached == [0, 1, 2, 3]
+
+
+def test_flight_time_hand_computed() -> None:
+    p = plan(TAKEOFF, wp(1, 600.0, 800.0), PlanItem(seq=2, command=20))
+    _state, events = fly(start(p), p, 1000.0, 1.0)
+    landed = next(e for e in events if isinstance(e, Landed))
+    # climb 20 s + 1000 m / 10 m/s + 1000 m back + land 100 m at 3 m/s
+    assert landed.time_s == pytest.approx(20.0 + 100.0 + 100.0 + 100.0 / 3.0)
+
+
+def test_change_speed_item() -> None:
+    p = plan(
+        TAKEOFF,
+        PlanItem(seq=1, command=178, param1=1.0, param2=5.0),
+        wp(2, 0.0, 500.0),
+    )
+    _, events = fly(start(p), p, 300.0, 1.0)
+    reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
+    assert reached[2] == pytest.approx(20.0 + 498.0 / 5.0)
+
+
+def test_loiter_time_and_delay_hold_without_rssi() -> None:
+    p = plan(
+        TAKEOFF,
+        PlanItem(seq=1, command=19, param1=3.0, en_m=(0.0, 0.0), alt_m=100.0),
+        PlanItem(seq=2, command=93, param1=4.0),
+        wp(3, 0.0, 10.0),
+    )
+    state, events = fly(start(p), p, 40.0, 0.5)
+    assert not any(isinstance(e, HoverSample) for e in events)
+    reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
+    assert reached[3] == pytest.approx(20.0 + 3.0 + 4.0 + 8.0 / 10.0)
+    assert state.hover_s == pytest.approx(7.0 + (40.0 - 28.0))
+
+
+def test_unknown_command_is_skipped_with_text() -> None:
+    p = plan(TAKEOFF, PlanItem(seq=1, command=31010), wp(2, 0.0, 10.0))
+    _, events = fly(start(p), p, 30.0, 1.0)
+    texts = [e.text for e in events if isinstance(e, Text)]
+    assert any("31010" in t and "skip" in t.lower() for t in texts)
+    assert 2 in [e.seq for e in events if isinstance(e, ItemReached)]
+
+
+def test_first_waypoint_without_takeoff_climbs_first() -> None:
+    p = plan(wp(0, 100.0, 0.0, alt=50.0))
+    state, _events = fly(start(p), p, 40.0, 1.0)
+    assert state.pos_enu == pytest.approx((100.0, 0.0, 50.0))
+    assert state.horizontal_m == pytest.approx(100.0)
+
+
+def test_rtl_mode_goes_home_and_lands() -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 500.0))
+    state, _ = fly(start(p), p, 80.0, 1.0)
+    state, _ = set_mode(state, Mode.RTL, plan=p, params=PARAMS)
+    state, _events = fly(state, p, 200.0, 1.0)
+    assert state.landed
+    assert not state.armed
+    assert state.pos_enu == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_battery_reserve_triggers_rtl() -> None:
+    battery = BatteryModel(
+        move_j_per_m=E_MO, hover_j_per_s=100.0, capacity_j=E_MO * 1500
+    )
+    params = FlightParams(battery=battery)
+    p = plan(TAKEOFF, wp(1, 0.0, 1000.0), wp(2, 0.0, 2000.0))
+    state, events = fly(start(p, params), p, 400.0, 1.0, params)
+    texts = [e.text for e in events if isinstance(e, Text)]
+    assert "Battery reserve reached: RTL" in texts
+    assert state.landed
+    assert state.pos_enu[:2] == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert state.consumed_j <= battery.capacity_j + 1e-6
+
+
+def test_empty_battery_lands_where_it_is() -> None:
+    battery = BatteryModel(move_j_per_m=E_MO, hover_j_per_s=1000.0, capacity_j=5000.0)
+    params = FlightParams(battery=battery)
+    p = plan(TAKEOFF, wp(1, 0.0, 0.0, hold=100.0))
+    state, events = fly(start(p, params), p, 100.0, 1.0, params)
+    texts = [e.text for e in events if isinstance(e, Text)]
+    assert "Battery empty: landing" in texts
+    assert state.landed
+    assert battery.remaining_pct(state.consumed_j) == 0
+
+
+def test_battery_model_from_planner_energy() -> None:
+    b = BatteryModel.from_energy_model(EnergyModel(), hover_s=2.0)
+    assert b.cost_j(horizontal_m=1000.0, hover_s=2.0) == pytest.approx(13190.0 + 308.71)
+    assert b.remaining_pct(150_000.0) == 50
+    assert b.remaining_pct(400_000.0) == 0
+    with pytest.raises(ValueError, match="capacity"):
+        BatteryModel(capacity_j=0.0)
+
+
+def test_prepare_plan_frames() -> None:
+    home = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    frame = LocalFrame(home)
+    north = frame.to_geodetic([0.0, 1000.0, 0.0])
+    items = (
+        MissionItem(
+            seq=0, frame=0, command=16, x_e7=473977420, y_e7=85455940, z_m=488.0
+        ),
+        MissionItem(
+            seq=1,
+            frame=0,
+            command=16,
+            x_e7=round(north[0] * 1e7),
+            y_e7=round(north[1] * 1e7),
+            z_m=588.0,
+        ),
+        MissionItem(seq=2, frame=3, command=16, z_m=30.0),
+        MissionItem(seq=3, frame=2, command=178, param2=5.0),
+    )
+    p = prepare_plan(items, frame=frame, home_alt_m=488.0, first_seq=1)
+    assert p.first_seq == 1
+    assert p.has_items
+    assert p.items[1].en_m == pytest.approx((0.0, 1000.0), abs=0.01)
+    assert p.items[1].alt_m == pytest.approx(100.0)
+    assert p.items[2].en_m is None  # lat = lon = 0: here
+    assert p.items[2].alt_m == 30.0
+    assert p.items[3].en_m is None
+    assert p.items[3].alt_m is None
+
+
+def test_mission_complete_hover_then_restart() -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 10.0))
+    state, events = fly(start(p), p, 30.0, 1.0)
+    assert state.mission_complete
+    assert not state.mission_running
+    assert any(isinstance(e, Text) and e.text == "Mission complete" for e in events)
+    state, _ = begin_mission(state, plan=p, first=None, params=PARAMS)
+    assert state.current_seq == 0
+    assert state.mission_running
+    assert math.isfinite(state.consumed_j)
