@@ -2,37 +2,70 @@
 
 Units are in every name (``_m``, ``_deg``, ``_j``, ``_s``, ``_dbm``); ENU
 arrays are metres east/north/up of the home station.
+
+The names below load on first use (PEP 562), so ``import planner.types`` (what
+the simulator needs) does not pull in scipy and networkx.
 """
 
-from planner.errors import (
-    DegenerateGeometryError as DegenerateGeometryError,
-)
-from planner.errors import (
-    InfeasiblePlanError as InfeasiblePlanError,
-)
-from planner.errors import (
-    InvalidScenarioError as InvalidScenarioError,
-)
-from planner.errors import (
-    PlannerError as PlannerError,
-)
-from planner.geo import LocalFrame as LocalFrame
-from planner.io import read_scenario as read_scenario
-from planner.io import write_scenario as write_scenario
-from planner.planfile import dump_plan as dump_plan
-from planner.planfile import load_plan as load_plan
-from planner.solve import check_reachable as check_reachable
-from planner.solve import over_budget as over_budget
-from planner.solve import plan as plan
-from planner.solve import smallest_feasible_groups as smallest_feasible_groups
-from planner.types import EnergyModel as EnergyModel
-from planner.types import GeoPoint as GeoPoint
-from planner.types import Mission as Mission
-from planner.types import MissionItem as MissionItem
-from planner.types import Plan as Plan
-from planner.types import PlanParams as PlanParams
-from planner.types import Scenario as Scenario
-from planner.types import Target as Target
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.errors import DegenerateGeometryError as DegenerateGeometryError
+    from planner.errors import InfeasiblePlanError as InfeasiblePlanError
+    from planner.errors import InvalidScenarioError as InvalidScenarioError
+    from planner.errors import PlannerError as PlannerError
+    from planner.geo import LocalFrame as LocalFrame
+    from planner.io import read_scenario as read_scenario
+    from planner.io import write_scenario as write_scenario
+    from planner.localize import locate as locate
+    from planner.mission import build_missions as build_missions
+    from planner.mission import waypoint_map as waypoint_map
+    from planner.planfile import dump_plan as dump_plan
+    from planner.planfile import load_plan as load_plan
+    from planner.solve import check_reachable as check_reachable
+    from planner.solve import over_budget as over_budget
+    from planner.solve import plan as plan
+    from planner.solve import plan_from_tours as plan_from_tours
+    from planner.solve import smallest_feasible_groups as smallest_feasible_groups
+    from planner.types import EnergyModel as EnergyModel
+    from planner.types import GeoPoint as GeoPoint
+    from planner.types import Mission as Mission
+    from planner.types import MissionItem as MissionItem
+    from planner.types import Plan as Plan
+    from planner.types import PlanParams as PlanParams
+    from planner.types import Scenario as Scenario
+    from planner.types import Target as Target
+
+_EXPORTS: dict[str, str] = {
+    "plan_from_tours": "planner.solve",
+    "locate": "planner.localize",
+    "waypoint_map": "planner.mission",
+    "build_missions": "planner.mission",
+    "DegenerateGeometryError": "planner.errors",
+    "EnergyModel": "planner.types",
+    "GeoPoint": "planner.types",
+    "InfeasiblePlanError": "planner.errors",
+    "InvalidScenarioError": "planner.errors",
+    "LocalFrame": "planner.geo",
+    "Mission": "planner.types",
+    "MissionItem": "planner.types",
+    "Plan": "planner.types",
+    "PlanParams": "planner.types",
+    "PlannerError": "planner.errors",
+    "Scenario": "planner.types",
+    "Target": "planner.types",
+    "check_reachable": "planner.solve",
+    "dump_plan": "planner.planfile",
+    "load_plan": "planner.planfile",
+    "over_budget": "planner.solve",
+    "plan": "planner.solve",
+    "read_scenario": "planner.io",
+    "smallest_feasible_groups": "planner.solve",
+    "write_scenario": "planner.io",
+}
 
 __all__ = [
     "DegenerateGeometryError",
@@ -48,12 +81,29 @@ __all__ = [
     "PlannerError",
     "Scenario",
     "Target",
+    "build_missions",
     "check_reachable",
     "dump_plan",
     "load_plan",
+    "locate",
     "over_budget",
     "plan",
+    "plan_from_tours",
     "read_scenario",
     "smallest_feasible_groups",
+    "waypoint_map",
     "write_scenario",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planner' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -26,10 +26,21 @@ def test_import_planner_loads_no_mavlink_or_plotting() -> None:
 
 
 def test_public_api_matches_all() -> None:
-    exported = {
-        name
-        for name, value in vars(planner).items()
-        if not name.startswith("_") and not inspect.ismodule(value)
-    }
-    assert set(planner.__all__) == exported
     assert planner.__all__ == sorted(planner.__all__)
+    for name in planner.__all__:
+        value = getattr(planner, name)
+        assert not inspect.ismodule(value), name
+        assert getattr(value, "__module__", "").startswith("planner."), name
+
+
+def test_planner_types_loads_no_scipy_or_networkx() -> None:
+    """The simulator imports planner.types; that must stay light."""
+    code = (
+        "import sys, planner.types, planner.geo\n"
+        "print(','.join(m for m in ('scipy', 'networkx', 'planner.solve') if m in sys.modules))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == ""
