@@ -20,15 +20,29 @@ from planner.errors import InfeasiblePlanError, InvalidScenarioError
 
 __all__ = ["main"]
 
-# Subcommand modules under gcs.commands, in --help order.
-COMMANDS: tuple[str, ...] = (
-    "plan",
-    "scenario",
-    "export",
-    "import_",
-    "sitl",
-    "locate",
-)
+# Subcommand -> (module under gcs.commands, one-line help), in --help order.
+# Only the chosen command's module is imported: the others would load
+# pymavlink, scipy.optimize or Dask for nothing.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "plan": ("plan", "plan routes for every UAV from a targets CSV"),
+    "scenario": ("scenario", "write a paper-style random targets CSV"),
+    "export": (
+        "export",
+        "write .plan / .waypoints / GeoJSON / map / report from OUT_DIR/plan.json",
+    ),
+    "import": (
+        "import_",
+        "read a QGroundControl .plan or a QGC WPL 110/120 .waypoints file",
+    ),
+    "sitl": ("sitl", "run simulated MAVLink vehicles on loopback UDP"),
+    "upload": ("upload", "upload each vehicle's mission and verify it by downloading"),
+    "fly": ("fly", "arm, start and monitor every vehicle; collect RSSI"),
+    "locate": ("locate", "trilaterate the targets from the flight's RSSI samples"),
+    "run": (
+        "run",
+        "plan, fly the fleet on the embedded simulator and locate the targets",
+    ),
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,7 +51,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The parser; the command named in ``argv`` (all of them if none) is complete."""
     parser = _Parser(
         prog="gcs",
         description=(
@@ -51,14 +66,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for name in COMMANDS:
-        import_module(f"gcs.commands.{name}").register(sub)
+    chosen = next((a for a in argv if a in COMMANDS), None)
+    for name, (module, text) in COMMANDS.items():
+        if chosen is None or name == chosen:
+            import_module(f"gcs.commands.{module}").register(sub)
+        else:
+            sub.add_parser(name, help=text)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(args_list)
+    args = parser.parse_args(args_list)
     try:
         code: int = args.func(args)
     except InvalidScenarioError as err:

@@ -3,8 +3,14 @@
 The tree::
 
     GcsError
-    ├── UsageError          bad flags or input files (exit 2)
-    └── MissionFailedError  a run-time failure: rejected mission, timeout, energy (exit 1)
+    ├── UsageError              bad flags or input files (exit 2)
+    │   └── VehicleMismatchError  a vehicle's sysid or autopilot is not the plan's
+    └── MissionFailedError      a run-time failure: rejected mission, timeout, energy (exit 1)
+        ├── LinkError           a link could not be opened or was lost
+        │   └── LinkTimeoutError  no answer within the protocol's timeouts and retries
+        ├── MissionRejectedError  a vehicle NACKed a mission transfer (result, seq)
+        ├── MissionMismatchError  the mission read back differs from the plan
+        └── FlightFailedError   one or more vehicles failed in flight (sysid, cause)
 
 Planner errors (:mod:`planner.errors`) pass through unchanged; the CLI maps
 ``InvalidScenarioError`` to exit 2 and ``InfeasiblePlanError`` to exit 1.
@@ -12,7 +18,17 @@ Planner errors (:mod:`planner.errors`) pass through unchanged; the CLI maps
 
 from __future__ import annotations
 
-__all__ = ["GcsError", "MissionFailedError", "UsageError"]
+__all__ = [
+    "FlightFailedError",
+    "GcsError",
+    "LinkError",
+    "LinkTimeoutError",
+    "MissionFailedError",
+    "MissionMismatchError",
+    "MissionRejectedError",
+    "UsageError",
+    "VehicleMismatchError",
+]
 
 
 class GcsError(Exception):
@@ -31,3 +47,41 @@ class MissionFailedError(GcsError):
     """The mission failed at run time."""
 
     exit_code = 1
+
+
+class VehicleMismatchError(UsageError):
+    """A vehicle's heartbeat sysid or autopilot does not match the plan."""
+
+
+class LinkError(MissionFailedError):
+    """A MAVLink link could not be opened, or a vehicle went silent."""
+
+
+class LinkTimeoutError(LinkError):
+    """No answer within the protocol's timeouts and retries."""
+
+
+class MissionRejectedError(MissionFailedError):
+    """A vehicle answered a mission transfer with a NACK.
+
+    ``result`` is the MAV_MISSION_RESULT, ``seq`` the item being transferred
+    (None before the first item).
+    """
+
+    def __init__(self, message: str, *, sysid: int, result: int, seq: int | None):
+        super().__init__(message)
+        self.sysid = sysid
+        self.result = result
+        self.seq = seq
+
+
+class MissionMismatchError(MissionFailedError):
+    """The mission read back from a vehicle is not the planned one."""
+
+
+class FlightFailedError(MissionFailedError):
+    """Some vehicles failed in flight; ``failures`` maps sysid to the cause."""
+
+    def __init__(self, message: str, *, failures: dict[int, str]):
+        super().__init__(message)
+        self.failures = dict(failures)

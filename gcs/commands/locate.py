@@ -25,9 +25,6 @@ estimated from the scatter inside all hovers.
 With ``world.json`` (``--world`` or in OUT_DIR) a truth table follows: error
 per target, mean and max. Exit 0 when every target is located, 1 if some
 could not be, 2 on bad input.
-
-This module also holds ``gcs plan --world`` (:func:`add_world_arguments`,
-:func:`world_files`), which writes the simulator's ground truth.
 """
 
 from __future__ import annotations
@@ -54,12 +51,11 @@ from planner.geo import LocalFrame
 from planner.localize import Fix, Hover, LocalizeParams, locate, pooled_sigma_db
 from planner.planfile import load_plan
 from planner.types import GeoPoint, PathLossModel, Plan, Scenario, World
-from planner.world import dump_world, load_world, world_from_scenario
+from planner.world import load_world
 
 __all__ = [
     "FIXES_COLUMNS",
     "TargetResult",
-    "add_world_arguments",
     "locate_samples",
     "read_plan_inputs",
     "register",
@@ -67,7 +63,6 @@ __all__ = [
     "render_fixes_geojson",
     "run",
     "truth_table",
-    "world_files",
 ]
 
 FIXES_COLUMNS = (
@@ -83,62 +78,6 @@ FIXES_COLUMNS = (
     "hovers",
     "status",
 )
-
-
-# -- gcs plan --world ---------------------------------------------------------
-
-
-def add_world_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``--world`` flags of ``gcs plan``."""
-    g = p.add_argument_group("simulator ground truth (world.json)")
-    g.add_argument(
-        "--world",
-        action="store_true",
-        help="also write OUT/world.json: true beacon positions and radio noise "
-        "for `gcs sitl --world` (docs/sitl.md)",
-    )
-    g.add_argument(
-        "--truth-offset-m",
-        type=float,
-        default=0.0,
-        metavar="M",
-        help="move every true beacon M metres from its CSV position, in a "
-        "seeded random direction (default 0)",
-    )
-    g.add_argument(
-        "--shadowing-db",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="log-normal shadowing sigma in dB added to each RSSI sample "
-        "(default 0: exact eq. 1)",
-    )
-    g.add_argument(
-        "--world-seed",
-        type=int,
-        default=0,
-        metavar="N",
-        help="seed of the offsets and of the simulator's noise (default 0)",
-    )
-
-
-def world_files(plan: Plan, args: argparse.Namespace) -> dict[str, bytes]:
-    """``{"world.json": ...}`` when ``--world`` was given, else ``{}``."""
-    if not getattr(args, "world", False):
-        if args.truth_offset_m or args.shadowing_db:
-            raise UsageError(
-                "--truth-offset-m and --shadowing-db describe world.json; add --world"
-            )
-        return {}
-    if not math.isfinite(args.shadowing_db) or args.shadowing_db < 0:
-        raise UsageError(f"--shadowing-db must be >= 0 dB, got {args.shadowing_db}")
-    world = world_from_scenario(
-        plan.scenario,
-        displacement_m=args.truth_offset_m,
-        seed=args.world_seed,
-        shadowing_sigma_db=args.shadowing_db,
-    )
-    return {"world.json": dump_world(world).encode("utf-8")}
 
 
 # -- gcs locate ---------------------------------------------------------------

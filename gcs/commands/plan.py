@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.commands.locate import add_world_arguments, world_files
 from gcs.errors import UsageError
 from gcs.export import (
     add_export_arguments,
@@ -17,6 +16,7 @@ from gcs.export import (
 )
 from gcs.params import add_plan_arguments, params_from_args, time_limit_stop
 from gcs.report import plan_table
+from gcs.world_files import add_world_arguments, world_files
 from planner.errors import InfeasiblePlanError
 from planner.io import read_scenario
 from planner.planfile import dump_plan

@@ -1,0 +1,467 @@
+"""RSSI measurements and the telemetry log.
+
+:class:`Collector` turns each ``NAMED_VALUE_FLOAT name="RSSI<beacon>"`` into a
+journal record (``out/measurements.jsonl``, the format of
+:mod:`gcs.journal`, written by its
+:class:`~gcs.journal.JournalWriter`): geotagged with the vehicle's ``GLOBAL_POSITION_INT``
+interpolated at the sample's ``time_boot_ms`` (relative altitude), and
+attributed to (target, anchor) through the plan's waypoint map and the
+vehicle's ``MISSION_CURRENT``. Samples outside a measurement hover are kept
+with ``hover: false`` and no target. Duplicates (key ``(sysid, time_boot_ms, beacon)``) are dropped, so a
+link-layer duplicate or a ``--resume`` over an existing journal never adds a
+sample twice.
+
+Geotagging. A sample is held until a position at or after its time has
+arrived (or :attr:`Collector.max_wait_s` passed), then placed by linear
+interpolation between the two positions that bracket it. While a vehicle
+holds at a waypoint it is stationary, so a position report *inside* the hold
+(within :data:`HOLD_RADIUS_M` of the waypoint and within the hold time of the
+sample) is the position at the sample's time; it is preferred over
+interpolating across the hold's edges, which at a high simulator speedup can
+span tens of metres of flight. With no report inside the hold, the sample is
+interpolated along the path actually flown (straight to the waypoint, the
+hold, straight on), not along the chord between the two reports.
+
+:class:`TlogWriter` appends every frame to ``out/flight.tlog`` in the
+standard MAVLink telemetry-log format: an 8-byte big-endian timestamp
+(microseconds since the Unix epoch) before each raw frame, which pymavlink's
+``mavutil.mavlink_connection("x.tlog")`` replays.
+"""
+
+from __future__ import annotations
+
+import bisect
+import contextlib
+import math
+import os
+import queue
+import re
+import struct
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from gcs.flight import WaypointInfo
+from gcs.journal import JournalWriter, Sample, read_journal
+
+__all__ = [
+    "HOLD_RADIUS_M",
+    "Collector",
+    "Position",
+    "TlogWriter",
+    "complete_tlog_length",
+    "read_journal_keys",
+]
+
+HOLD_RADIUS_M = 3.0
+_RSSI_NAME = re.compile(r"^RSSI(\d+)$")
+_EARTH_R_M = 6_371_008.8
+
+
+def complete_tlog_length(data: bytes) -> int:
+    """Length of the leading run of whole records (timestamp + MAVLink frame)."""
+    p = 0
+    while p + 8 + 3 <= len(data):
+        magic = data[p + 8]
+        if magic == 0xFD:
+            n = 12 + data[p + 9] + (13 if data[p + 10] & 0x01 else 0)
+        elif magic == 0xFE:
+            n = 8 + data[p + 9]
+        else:
+            break
+        if p + 8 + n > len(data):
+            break
+        p += 8 + n
+    return p
+
+
+class TlogWriter:
+    """Append frames to a .tlog (8-byte big-endian µs timestamp + frame).
+
+    Appending to an existing log (``gcs fly --resume``) first cuts a record
+    torn by a crash, so the log stays replayable. The file is flushed at
+    least every :attr:`flush_s` seconds of traffic.
+    """
+
+    flush_s = 0.5
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        if path.exists():
+            data = path.read_bytes()
+            keep = complete_tlog_length(data)
+            if keep < len(data):
+                with path.open("r+b") as f:
+                    f.truncate(keep)
+        self._f: IO[bytes] = path.open("ab")
+        self.frames = 0
+        self._flushed_s = 0.0
+
+    def write(self, wall_s: float, frame: bytes) -> None:
+        self._f.write(struct.pack(">Q", int(wall_s * 1e6)) + frame)
+        self.frames += 1
+        if wall_s - self._flushed_s >= self.flush_s:
+            self._f.flush()
+            self._flushed_s = wall_s
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+
+
+@dataclass(frozen=True, slots=True)
+class Position:
+    """One GLOBAL_POSITION_INT: vehicle time, WGS84 degrees, metres above home."""
+
+    time_boot_ms: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+def _horizontal_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Equirectangular distance (metres): exact enough below a few km."""
+    x = math.radians(lon2 - lon1) * math.cos(math.radians(0.5 * (lat1 + lat2)))
+    y = math.radians(lat2 - lat1)
+    return _EARTH_R_M * math.hypot(x, y)
+
+
+@dataclass(frozen=True, slots=True)
+class _Pending:
+    """A sample waiting for its position; ``current_seq`` as it was on arrival."""
+
+    time_boot_ms: int
+    beacon: int
+    rssi_dbm: float
+    received_s: float
+    arrival_s: float
+    current_seq: int | None
+
+
+@dataclass(slots=True)
+class _Vehicle:
+    positions: list[Position] = field(default_factory=list)
+    current_seq: int | None = None
+    pending: list[_Pending] = field(default_factory=list)
+
+
+# -- journal ------------------------------------------------------------------
+
+
+def read_journal_keys(path: Path) -> tuple[set[tuple[int, int, int]], float]:
+    """Dedupe keys of an existing journal and its largest ``received_s``
+    (a torn last line is ignored, see :func:`gcs.journal.read_journal`)."""
+    if not path.exists():
+        return set(), 0.0
+    read = read_journal(path)
+    last = max((x.received_s for x in read.samples), default=0.0)
+    return {x.key for x in read.samples}, last
+
+
+# -- collector ------------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class Collector:
+    """Geotag, attribute, dedupe and journal RSSI samples (fed by the driver).
+
+    ``clock`` returns the flight's monotonic seconds (``received_s``);
+    ``sink`` receives each finished record (the journal's append).
+    """
+
+    waypoints: Mapping[tuple[int, int], WaypointInfo]
+    sink: Callable[[Sample], object]
+    seen: set[tuple[int, int, int]] = field(default_factory=set)
+    max_wait_s: float = 1.0
+    vehicles: dict[int, _Vehicle] = field(default_factory=dict)
+    written: int = 0
+    duplicates: int = 0
+    unplaced: int = 0
+    counts: dict[int, int] = field(default_factory=dict)
+    last: dict[int, str] = field(default_factory=dict)
+
+    def _vehicle(self, sysid: int) -> _Vehicle:
+        v = self.vehicles.get(sysid)
+        if v is None:
+            v = self.vehicles[sysid] = _Vehicle()
+        return v
+
+    def on_message(
+        self, sysid: int, msg: Any, received_s: float, arrival_s: float | None = None
+    ) -> None:
+        """Feed one message; ``received_s`` goes into the record, ``arrival_s``
+        (the clock :meth:`flush` is called with; default ``received_s``) times
+        the wait for a position."""
+        kind = msg.get_type()
+        if kind == "GLOBAL_POSITION_INT":
+            v = self._vehicle(sysid)
+            p = Position(
+                int(msg.time_boot_ms),
+                int(msg.lat) / 1e7,
+                int(msg.lon) / 1e7,
+                int(msg.relative_alt) / 1000.0,
+            )
+            if v.positions and p.time_boot_ms < v.positions[-1].time_boot_ms - 60_000:
+                v.positions.clear()  # the vehicle rebooted: a new timeline
+            bisect.insort(v.positions, p, key=lambda q: q.time_boot_ms)
+            if len(v.positions) > 4000:
+                del v.positions[:1000]
+        elif kind == "MISSION_CURRENT":
+            self._vehicle(sysid).current_seq = int(msg.seq)
+        elif kind == "NAMED_VALUE_FLOAT":
+            name = msg.name
+            if isinstance(name, bytes):
+                name = name.decode(errors="replace")
+            m = _RSSI_NAME.match(str(name).rstrip("\x00"))
+            if m is None:
+                return
+            beacon = int(m.group(1))
+            key = (sysid, int(msg.time_boot_ms), beacon)
+            if key in self.seen:
+                self.duplicates += 1
+                return
+            self.seen.add(key)
+            v = self._vehicle(sysid)
+            v.pending.append(
+                _Pending(
+                    int(msg.time_boot_ms),
+                    beacon,
+                    float(msg.value),
+                    received_s,
+                    received_s if arrival_s is None else arrival_s,
+                    v.current_seq,
+                )
+            )
+
+    def flush(self, now_s: float, *, force: bool = False) -> int:
+        """Journal the samples whose position is known (all with ``force``)."""
+        n = 0
+        for sysid, v in self.vehicles.items():
+            if not v.pending:
+                continue
+            latest = v.positions[-1].time_boot_ms if v.positions else None
+            keep: list[_Pending] = []
+            for sample in v.pending:
+                ready = latest is not None and latest >= sample.time_boot_ms
+                if ready or force or now_s - sample.arrival_s >= self.max_wait_s:
+                    self._emit(sysid, v, sample)
+                    n += 1
+                else:
+                    keep.append(sample)
+            v.pending = keep
+        return n
+
+    def _interpolate(self, v: _Vehicle, t_ms: int) -> Position | None:
+        ps = v.positions
+        if not ps:
+            return None
+        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
+        if i < len(ps) and ps[i].time_boot_ms == t_ms:
+            return ps[i]
+        if i == 0:
+            return ps[0]
+        if i == len(ps):
+            return ps[-1]
+        a, b = ps[i - 1], ps[i]
+        f = (t_ms - a.time_boot_ms) / (b.time_boot_ms - a.time_boot_ms)
+        return Position(
+            t_ms,
+            a.lat_deg + f * (b.lat_deg - a.lat_deg),
+            a.lon_deg + f * (b.lon_deg - a.lon_deg),
+            a.alt_m + f * (b.alt_m - a.alt_m),
+        )
+
+    def _hold_position(
+        self, v: _Vehicle, wp: WaypointInfo, t_ms: int
+    ) -> Position | None:
+        """A report inside the hold at ``wp`` within the hold time of ``t_ms``
+        (the one nearest the waypoint, then nearest in time)."""
+        span = int(1000 * max(wp.hold_s, 0.0))
+        lo = bisect.bisect_left(v.positions, t_ms - span, key=lambda q: q.time_boot_ms)
+        best: tuple[float, int, Position] | None = None
+        for p in v.positions[lo:]:
+            if p.time_boot_ms > t_ms + span:
+                break
+            near = _horizontal_m(p.lat_deg, p.lon_deg, wp.lat_deg, wp.lon_deg)
+            if near > HOLD_RADIUS_M or abs(p.alt_m - wp.alt_m) > HOLD_RADIUS_M:
+                continue
+            # Reports while arriving or leaving are inside the radius too; the
+            # one nearest the waypoint is where the vehicle stopped.
+            rank = (round(near, 2), abs(p.time_boot_ms - t_ms), p)
+            if best is None or rank[:2] < best[:2]:
+                best = rank
+        return None if best is None else best[2]
+
+    def _through_waypoint(
+        self, v: _Vehicle, wp: WaypointInfo, t_ms: int
+    ) -> Position | None:
+        """Interpolate along the flown path a -> waypoint (hold) -> b.
+
+        When no report falls inside the hold, the two reports that bracket
+        the sample bracket the whole hold: the vehicle flew straight from a to
+        the waypoint, held ``hold_s``, and flew straight on to b at one speed.
+        Splitting the moving time in proportion to the two legs places the
+        hold; a sample inside it is at the waypoint, one outside on its leg.
+        """
+        ps = v.positions
+        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
+        if i == 0 or i >= len(ps):
+            return None
+        a, b = ps[i - 1], ps[i]
+        d1 = math.hypot(
+            _horizontal_m(a.lat_deg, a.lon_deg, wp.lat_deg, wp.lon_deg),
+            a.alt_m - wp.alt_m,
+        )
+        d2 = math.hypot(
+            _horizontal_m(wp.lat_deg, wp.lon_deg, b.lat_deg, b.lon_deg),
+            b.alt_m - wp.alt_m,
+        )
+        moving_ms = (b.time_boot_ms - a.time_boot_ms) - 1000.0 * wp.hold_s
+        if moving_ms < -1.0 or d1 + d2 <= 0:
+            return None
+        moving_ms = max(moving_ms, 0.0)
+        arrive = a.time_boot_ms + moving_ms * d1 / (d1 + d2)
+        leave = arrive + 1000.0 * wp.hold_s
+        if arrive - 1.0 <= t_ms <= leave + 1.0:
+            return Position(t_ms, wp.lat_deg, wp.lon_deg, wp.alt_m)
+        if t_ms < arrive:
+            f = (t_ms - a.time_boot_ms) / max(arrive - a.time_boot_ms, 1e-9)
+            start, end = (
+                (a.lat_deg, a.lon_deg, a.alt_m),
+                (wp.lat_deg, wp.lon_deg, wp.alt_m),
+            )
+        else:
+            f = (t_ms - leave) / max(b.time_boot_ms - leave, 1e-9)
+            start, end = (
+                (wp.lat_deg, wp.lon_deg, wp.alt_m),
+                (b.lat_deg, b.lon_deg, b.alt_m),
+            )
+        return Position(
+            t_ms,
+            start[0] + f * (end[0] - start[0]),
+            start[1] + f * (end[1] - start[1]),
+            start[2] + f * (end[2] - start[2]),
+        )
+
+    def _place(
+        self, sysid: int, v: _Vehicle, t_ms: int, cur: int | None
+    ) -> tuple[Position | None, int | None, WaypointInfo | None, bool]:
+        """Position, seq, measurement waypoint and hover flag of one sample.
+
+        Candidates are the measurement waypoints at MISSION_CURRENT and its
+        neighbours (a sample may overtake, or trail, the MISSION_CURRENT that
+        announces the next item). A candidate whose hold explains the
+        sample's time (it is within :data:`HOLD_RADIUS_M` of the waypoint
+        then) wins; otherwise the sample is kept outside any hover, placed on
+        the flown path (or the straight interpolation).
+        """
+        pos = self._interpolate(v, t_ms)
+        if cur is None:
+            return pos, None, None, False
+        cands = [
+            (seq, self.waypoints[(sysid, seq)])
+            for seq in (cur, cur - 1, cur + 1)
+            if (sysid, seq) in self.waypoints
+        ]
+        path: Position | None = None
+        for seq, wp in cands:
+            held = self._hold_position(v, wp, t_ms) or self._through_waypoint(
+                v, wp, t_ms
+            )
+            if held is None:
+                continue
+            if (
+                _horizontal_m(held.lat_deg, held.lon_deg, wp.lat_deg, wp.lon_deg)
+                <= HOLD_RADIUS_M
+            ):
+                return held, seq, wp, True
+            if seq == cur:
+                path = held  # on a leg to or from the current waypoint
+        return path or pos, cur, None, False
+
+    def _emit(self, sysid: int, v: _Vehicle, sample: _Pending) -> None:
+        t_ms, beacon, rssi = sample.time_boot_ms, sample.beacon, sample.rssi_dbm
+        got_s = sample.received_s
+        cur = v.current_seq if sample.current_seq is None else sample.current_seq
+        pos, seq, wp, hover = self._place(sysid, v, t_ms, cur)
+        if pos is None:
+            self.unplaced += 1  # no position from this vehicle at all
+            return
+        record = Sample(
+            sysid=sysid,
+            time_boot_ms=t_ms,
+            beacon=beacon,
+            rssi_dbm=rssi,
+            lat_deg=pos.lat_deg,
+            lon_deg=pos.lon_deg,
+            alt_m=pos.alt_m,
+            seq=seq,
+            target=None if wp is None else wp.target,
+            target_index=None if wp is None else wp.target_index,
+            anchor=None if wp is None else wp.anchor,
+            hover=hover,
+            received_s=round(got_s, 6),
+        )
+        self.sink(record)
+        self.written += 1
+        self.counts[sysid] = self.counts.get(sysid, 0) + 1
+        self.last[sysid] = f"RSSI{beacon} {rssi:.1f} dBm"
+
+
+class JournalThread:
+    """A :class:`gcs.journal.JournalWriter` on its own thread.
+
+    Every line is still flushed and fsynced on its own, but the driver's loop
+    only queues the sample, so an fsync (milliseconds each) never delays the
+    reading of the links. :meth:`close` writes what is queued, then closes.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.writer = JournalWriter(path)
+        self.writer.open()
+        self._queue: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="journal", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            batch = [self._queue.get()]
+            with contextlib.suppress(queue.Empty):
+                while len(batch) < 512:
+                    batch.append(self._queue.get_nowait())
+            samples = [s for s in batch if s is not None]
+            try:
+                # One call per batch: a group-committing extend() (one fsync
+                # for the batch) would remove the backlog under heavy traffic.
+                self.writer.extend(samples)
+            except BaseException as err:  # surfaced by close()
+                self.error = err
+                return
+            if len(samples) < len(batch):
+                return
+
+    def append(self, sample: Sample) -> None:
+        self._queue.put(sample)
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self.writer.close()
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
+
+
+def open_journal(path: Path) -> JournalThread:
+    """The journal (:class:`gcs.journal.JournalWriter`, on a writer thread)."""
+    return JournalThread(path)

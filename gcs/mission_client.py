@@ -1,0 +1,479 @@
+"""The ground side of the MAVLink mission protocol, as pure state machines.
+
+Each transfer (:class:`Upload`, :class:`Download`, :class:`Clear`) is fed the
+messages from its vehicle and the time (seconds, any monotonic clock: tests
+inject it) and returns the messages to send. Nothing here touches a socket or
+reads a clock; :func:`run_transfers` is the thin driver over a
+:class:`gcs.link.Fleet` that runs one transfer per vehicle concurrently.
+
+Protocol (formats.md §3, MAVLink spec "Mission Protocol"):
+
+- upload: MISSION_COUNT, then serve MISSION_REQUEST_INT *and* the legacy
+  MISSION_REQUEST by seq, in whatever order they come (repeats, backwards),
+  until the MISSION_ACK. MISSION_COUNT is re-sent after :attr:`Timeouts.ack_s`
+  without a request; after an item, the last item is re-sent after ``ack_s``
+  without a further request; :attr:`Timeouts.retries` timeouts in a row fail
+  with :class:`~gcs.errors.LinkTimeoutError`. MAV_MISSION_INVALID_SEQUENCE is
+  not fatal (the vehicle re-requests); any other NACK raises
+  :class:`~gcs.errors.MissionRejectedError` with the result and seq. If the
+  final ACK never arrives after the last item, the transfer ends "unconfirmed"
+  and the read-back comparison decides.
+- download: MISSION_REQUEST_LIST (re-sent after ``ack_s``), MISSION_COUNT, then
+  MISSION_REQUEST_INT per seq re-sent every :attr:`Timeouts.item_s`, then
+  MISSION_ACK(ACCEPTED).
+- clear: MISSION_CLEAR_ALL until the MISSION_ACK.
+
+ArduPilot keeps home in slot 0 and replaces whatever was uploaded there, so
+:func:`compare_missions` skips seq 0 for ``firmware="ardupilot"``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.errors import (
+    GcsError,
+    LinkTimeoutError,
+    MissionRejectedError,
+)
+from planner.types import MissionItem
+
+__all__ = [
+    "Clear",
+    "Download",
+    "Timeouts",
+    "Transfer",
+    "Upload",
+    "compare_missions",
+    "item_from_msg",
+    "item_to_msg",
+    "result_name",
+    "run_transfers",
+]
+
+VEHICLE_COMPID = 1
+_ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
+_INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
+
+
+def result_name(result: int) -> str:
+    """``MAV_MISSION_DENIED`` for 14, and so on."""
+    entry = mavlink2.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT {result}"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Timeouts:
+    """Protocol timeouts (s) and retries; defaults are the MAVLink spec's."""
+
+    ack_s: float = 1.5
+    item_s: float = 0.25
+    retries: int = 5
+
+
+def item_to_msg(sysid: int, item: MissionItem, *, compid: int = VEHICLE_COMPID) -> Any:
+    """A MISSION_ITEM_INT for ``item`` addressed to ``sysid``."""
+    return mavlink2.MAVLink_mission_item_int_message(
+        target_system=sysid,
+        target_component=compid,
+        seq=item.seq,
+        frame=item.frame,
+        command=item.command,
+        current=item.current,
+        autocontinue=item.autocontinue,
+        param1=item.param1,
+        param2=item.param2,
+        param3=item.param3,
+        param4=item.param4,
+        x=item.x_e7,
+        y=item.y_e7,
+        z=item.z_m,
+        mission_type=item.mission_type,
+    )
+
+
+def item_from_msg(msg: Any) -> MissionItem:
+    """A :class:`MissionItem` from a received MISSION_ITEM_INT."""
+    return MissionItem(
+        seq=int(msg.seq),
+        frame=int(msg.frame),
+        command=int(msg.command),
+        current=int(msg.current),
+        autocontinue=int(msg.autocontinue),
+        param1=float(msg.param1),
+        param2=float(msg.param2),
+        param3=float(msg.param3),
+        param4=float(msg.param4),
+        x_e7=int(msg.x),
+        y_e7=int(msg.y),
+        z_m=float(msg.z),
+        mission_type=int(getattr(msg, "mission_type", 0)),
+    )
+
+
+def _same_float(a: float, b: float, tol: float) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
+
+
+def compare_missions(
+    expected: Sequence[MissionItem],
+    actual: Sequence[MissionItem],
+    *,
+    firmware: str = "ardupilot",
+    tol: float = 1e-4,
+) -> list[str]:
+    """Differences between the planned and the read-back mission (empty: same).
+
+    Lat/lon may differ by 1e-7 degree (one int unit), floats by ``tol``
+    relative; ``current`` is ignored (it says which item is active), and so is
+    ArduPilot's seq 0 (the vehicle stores its home there).
+    """
+    if len(expected) != len(actual):
+        return [f"{len(actual)} items on board, {len(expected)} planned"]
+    diffs: list[str] = []
+    for e, a in zip(expected, actual, strict=True):
+        if firmware == "ardupilot" and e.seq == 0:
+            continue
+        bad = [
+            name
+            for name in ("seq", "frame", "command", "autocontinue", "mission_type")
+            if getattr(e, name) != getattr(a, name)
+        ]
+        bad += [n for n in ("x_e7", "y_e7") if abs(getattr(e, n) - getattr(a, n)) > 1]
+        bad += [
+            n
+            for n in ("param1", "param2", "param3", "param4", "z_m")
+            if not _same_float(getattr(e, n), getattr(a, n), tol)
+        ]
+        for name in bad:
+            diffs.append(
+                f"seq {e.seq}: {name} is {getattr(a, name)!r}, planned "
+                f"{getattr(e, name)!r}"
+            )
+    return diffs
+
+
+@dataclass(slots=True)
+class Transfer:
+    """Common state of one transfer with one vehicle."""
+
+    sysid: int
+    mission_type: int = 0
+    timeouts: Timeouts = field(default_factory=Timeouts)
+    compid: int = VEHICLE_COMPID
+    done: bool = False
+    error: GcsError | None = None
+    retries_used: int = 0
+    _deadline_s: float = math.inf
+    _misses: int = 0
+
+    # The driver's interface ----------------------------------------------
+    def start(self, now_s: float) -> list[Any]:
+        raise NotImplementedError
+
+    def handle(self, msg: Any, now_s: float) -> list[Any]:
+        raise NotImplementedError
+
+    def poll(self, now_s: float) -> list[Any]:
+        """Re-send on timeout; fail after the allowed retries."""
+        if self.done or now_s < self._deadline_s:
+            return []
+        self._misses += 1
+        self.retries_used += 1
+        if self._misses > self.timeouts.retries:
+            return self._on_give_up(now_s)
+        return self._resend(now_s)
+
+    @property
+    def progress(self) -> tuple[int, int]:
+        """(items done, items total); total 0 while unknown."""
+        return (0, 0)
+
+    # helpers -------------------------------------------------------------
+    def _mine(self, msg: Any) -> bool:
+        return (
+            int(msg.get_srcSystem()) == self.sysid
+            and int(getattr(msg, "mission_type", 0)) == self.mission_type
+            and int(getattr(msg, "target_system", 0)) in (0, 255)
+        )
+
+    def _arm(self, now_s: float, timeout_s: float) -> None:
+        self._deadline_s = now_s + timeout_s
+
+    def _progressed(self) -> None:
+        self._misses = 0
+
+    def _fail(self, err: GcsError) -> list[Any]:
+        self.done = True
+        self.error = err
+        self._deadline_s = math.inf
+        return []
+
+    def _finish(self) -> None:
+        self.done = True
+        self._deadline_s = math.inf
+
+    def _resend(self, now_s: float) -> list[Any]:
+        raise NotImplementedError
+
+    def _on_give_up(self, now_s: float) -> list[Any]:
+        return self._fail(
+            LinkTimeoutError(
+                f"sysid {self.sysid}: no answer to the mission protocol after "
+                f"{self.timeouts.retries} retries; is the vehicle connected?"
+            )
+        )
+
+    def _ack(self, result: int = _ACCEPTED) -> Any:
+        return mavlink2.MAVLink_mission_ack_message(
+            target_system=self.sysid,
+            target_component=self.compid,
+            type=result,
+            mission_type=self.mission_type,
+        )
+
+
+@dataclass(slots=True)
+class Upload(Transfer):
+    """Upload ``items`` (seq 0..n-1) to vehicle ``sysid``."""
+
+    items: tuple[MissionItem, ...] = ()
+    confirmed: bool = False
+    served: set[int] = field(default_factory=set)
+    _last_sent: int | None = None
+
+    @property
+    def progress(self) -> tuple[int, int]:
+        return (len(self.served), len(self.items))
+
+    def _count(self) -> Any:
+        return mavlink2.MAVLink_mission_count_message(
+            target_system=self.sysid,
+            target_component=self.compid,
+            count=len(self.items),
+            mission_type=self.mission_type,
+        )
+
+    def start(self, now_s: float) -> list[Any]:
+        self._arm(now_s, self.timeouts.ack_s)
+        return [self._count()]
+
+    def _resend(self, now_s: float) -> list[Any]:
+        self._arm(now_s, self.timeouts.ack_s)
+        if self._last_sent is None:
+            return [self._count()]
+        return [item_to_msg(self.sysid, self.items[self._last_sent])]
+
+    def _on_give_up(self, now_s: float) -> list[Any]:
+        if self._last_sent == len(self.items) - 1 and self.items:
+            # Every item was served; only the final ACK is missing. The
+            # read-back comparison decides whether the mission is on board.
+            self._finish()
+            return []
+        return super(Upload, self)._on_give_up(now_s)
+
+    def handle(self, msg: Any, now_s: float) -> list[Any]:
+        if self.done or not self._mine(msg):
+            return []
+        kind = msg.get_type()
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            seq = int(msg.seq)
+            if not 0 <= seq < len(self.items):
+                return []
+            self._progressed()
+            self.served.add(seq)
+            self._last_sent = seq
+            self._arm(now_s, self.timeouts.ack_s)
+            return [item_to_msg(self.sysid, self.items[seq], compid=self.compid)]
+        if kind == "MISSION_ACK":
+            result = int(msg.type)
+            if result == _ACCEPTED:
+                if self._last_sent is None and self.items:
+                    return []  # a stale ACK from an earlier transfer
+                self.confirmed = True
+                self._finish()
+                return []
+            if result == _INVALID_SEQUENCE:
+                return []  # recoverable: the vehicle asks for the right item again
+            return self._fail(
+                MissionRejectedError(
+                    f"sysid {self.sysid} rejected the mission upload at "
+                    f"seq {self._last_sent}: {result_name(result)}",
+                    sysid=self.sysid,
+                    result=result,
+                    seq=self._last_sent,
+                )
+            )
+        return []
+
+
+@dataclass(slots=True)
+class Download(Transfer):
+    """Read the mission back from vehicle ``sysid``; ``items`` when done."""
+
+    count: int | None = None
+    received: dict[int, MissionItem] = field(default_factory=dict)
+
+    @property
+    def items(self) -> tuple[MissionItem, ...]:
+        return tuple(self.received[i] for i in sorted(self.received))
+
+    @property
+    def progress(self) -> tuple[int, int]:
+        return (len(self.received), self.count or 0)
+
+    def _list(self) -> Any:
+        return mavlink2.MAVLink_mission_request_list_message(
+            target_system=self.sysid,
+            target_component=self.compid,
+            mission_type=self.mission_type,
+        )
+
+    def _request(self, seq: int) -> Any:
+        return mavlink2.MAVLink_mission_request_int_message(
+            target_system=self.sysid,
+            target_component=self.compid,
+            seq=seq,
+            mission_type=self.mission_type,
+        )
+
+    def start(self, now_s: float) -> list[Any]:
+        self._arm(now_s, self.timeouts.ack_s)
+        return [self._list()]
+
+    def _next(self) -> int:
+        return len(self.received)
+
+    def _resend(self, now_s: float) -> list[Any]:
+        if self.count is None:
+            self._arm(now_s, self.timeouts.ack_s)
+            return [self._list()]
+        self._arm(now_s, self.timeouts.item_s)
+        return [self._request(self._next())]
+
+    def handle(self, msg: Any, now_s: float) -> list[Any]:
+        if self.done or not self._mine(msg):
+            return []
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            if self.count is not None:
+                return []
+            self.count = int(msg.count)
+            self._progressed()
+            if self.count == 0:
+                self._finish()
+                return [self._ack()]
+            self._arm(now_s, self.timeouts.item_s)
+            return [self._request(0)]
+        if kind == "MISSION_ITEM_INT" and self.count is not None:
+            seq = int(msg.seq)
+            if seq != self._next() or seq >= self.count:
+                return []
+            self.received[seq] = item_from_msg(msg)
+            self._progressed()
+            if len(self.received) == self.count:
+                self._finish()
+                return [self._ack()]
+            self._arm(now_s, self.timeouts.item_s)
+            return [self._request(self._next())]
+        if kind == "MISSION_ACK" and int(msg.type) != _ACCEPTED:
+            result = int(msg.type)
+            return self._fail(
+                MissionRejectedError(
+                    f"sysid {self.sysid} refused the mission download: "
+                    f"{result_name(result)}",
+                    sysid=self.sysid,
+                    result=result,
+                    seq=None if self.count is None else self._next(),
+                )
+            )
+        return []
+
+
+@dataclass(slots=True)
+class Clear(Transfer):
+    """MISSION_CLEAR_ALL until the vehicle acknowledges."""
+
+    def _clear(self) -> Any:
+        return mavlink2.MAVLink_mission_clear_all_message(
+            target_system=self.sysid,
+            target_component=self.compid,
+            mission_type=self.mission_type,
+        )
+
+    def start(self, now_s: float) -> list[Any]:
+        self._arm(now_s, self.timeouts.ack_s)
+        return [self._clear()]
+
+    def _resend(self, now_s: float) -> list[Any]:
+        self._arm(now_s, self.timeouts.ack_s)
+        return [self._clear()]
+
+    def handle(self, msg: Any, now_s: float) -> list[Any]:
+        if self.done or not self._mine(msg) or msg.get_type() != "MISSION_ACK":
+            return []
+        result = int(msg.type)
+        if result == _ACCEPTED:
+            self._finish()
+            return []
+        return self._fail(
+            MissionRejectedError(
+                f"sysid {self.sysid} refused to clear its mission: {result_name(result)}",
+                sysid=self.sysid,
+                result=result,
+                seq=None,
+            )
+        )
+
+
+def run_transfers(
+    fleet: Any,
+    transfers: Mapping[int, Transfer],
+    *,
+    on_progress: Callable[[Mapping[int, Transfer]], None] | None = None,
+    on_message: Callable[[Any], None] | None = None,
+    max_s: float = 120.0,
+) -> None:
+    """Drive ``transfers`` (sysid -> transfer) over ``fleet`` until all are done.
+
+    Thin driver: poll the fleet, feed each message to its vehicle's transfer,
+    send what comes back, tick timeouts. ``max_s`` bounds the loop even if a
+    transfer misbehaves.
+    """
+    now = fleet.clock()
+    for sysid, t in transfers.items():
+        for out in t.start(now):
+            fleet.send(out, sysid)
+    end = now + max_s
+    last_report = -math.inf
+    while not all(t.done for t in transfers.values()):
+        for rec in fleet.poll(0.02):
+            if on_message is not None:
+                on_message(rec)
+            tr = transfers.get(rec.sysid)
+            if tr is not None:
+                for out in tr.handle(rec.msg, rec.time_s):
+                    fleet.send(out, rec.sysid)
+        now = fleet.clock()
+        for sysid, t in transfers.items():
+            for out in t.poll(now):
+                fleet.send(out, sysid)
+        if on_progress is not None and now - last_report >= 0.5:
+            last_report = now
+            on_progress(transfers)
+        if now >= end:
+            for sysid, t in transfers.items():
+                if not t.done:
+                    t.error = LinkTimeoutError(
+                        f"sysid {sysid}: mission transfer still running after {max_s:.0f} s"
+                    )
+                    t.done = True
+    if on_progress is not None:
+        on_progress(transfers)

@@ -1,0 +1,350 @@
+"""gcs.flight.VehicleFlight and gcs.collect.Collector: pure, on a fake clock."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.collect import Collector
+from gcs.flight import Phase, VehicleFlight, WaypointInfo
+from gcs.journal import Sample
+
+SYSID = 2
+ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def from_vehicle(msg: Any, sysid: int = SYSID) -> Any:
+    msg._header = mavlink2.MAVLink_header(msg.id, srcSystem=sysid, srcComponent=1)
+    return msg
+
+
+def heartbeat(*, armed: bool = False, mode: int = 0, autopilot: int = 3) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_heartbeat_message(
+            2, autopilot, ARMED if armed else 1, mode, 4 if armed else 3, 3
+        )
+    )
+
+
+def gps(fix: int = 3) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_gps_raw_int_message(0, fix, 0, 0, 0, 0, 0, 0, 0, 10)
+    )
+
+
+def battery(consumed_hj: int) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_battery_status_message(
+            0, 0, 0, 2500, [0] * 10, -1, -1, consumed_hj, 90
+        )
+    )
+
+
+def ack(command: int, result: int = 0) -> Any:
+    return from_vehicle(mavlink2.MAVLink_command_ack_message(command, result))
+
+
+def landed(state: int) -> Any:
+    return from_vehicle(mavlink2.MAVLink_extended_sys_state_message(0, state))
+
+
+def current(seq: int) -> Any:
+    return from_vehicle(mavlink2.MAVLink_mission_current_message(seq))
+
+
+def text(t: str) -> Any:
+    return from_vehicle(mavlink2.MAVLink_statustext_message(2, t.encode()))
+
+
+def flight(firmware: str = "ardupilot", planned_j: float = 90_000) -> VehicleFlight:
+    f = VehicleFlight(
+        sysid=SYSID, firmware=firmware, planned_j=planned_j, budget_j=300_000, n_items=8
+    )
+    f.start(0.0)
+    return f
+
+
+def commands(out: list[Any]) -> list[tuple[int, float, float, float]]:
+    return [(int(m.command), m.param1, m.param2, m.param3) for m in out]
+
+
+def ready(f: VehicleFlight, t: float = 0.1) -> list[Any]:
+    out: list[Any] = []
+    for m in (heartbeat(), gps(), battery(0)):
+        out += f.handle(m, t)
+    return out
+
+
+def test_ardupilot_arm_retry_auto_mission_start_then_landed() -> None:
+    f = flight()
+    assert commands(ready(f)) == [(400, 1.0, 0.0, 0.0)]
+    assert f.phase is Phase.ARMING
+    # Temporarily rejected: retried one second later, not before.
+    assert f.handle(ack(400, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED), 0.2) == []
+    assert f.poll(0.9) == []
+    assert commands(f.poll(1.25)) == [(400, 1.0, 0.0, 0.0)]
+    assert commands(f.handle(ack(400), 1.3)) == [(176, 1.0, 3.0, 0.0)]
+    assert commands(f.handle(ack(176), 1.4)) == [(300, 0.0, 0.0, 0.0)]
+    assert f.handle(ack(300), 1.5) == []
+    assert f.phase is Phase.FLYING
+    for m in (heartbeat(armed=True, mode=3), landed(2), current(3)):
+        f.handle(m, 2.0)
+    assert f.phase is Phase.FLYING
+    assert f.progress_text() == "3/7"
+    for m in (current(7), battery(905), heartbeat(armed=False, mode=6), landed(1)):
+        f.handle(m, 30.0)
+    assert f.phase is Phase.LANDED
+    assert f.ok
+    assert f.used_j == 90_500
+
+
+def test_px4_sets_auto_mission_in_one_command() -> None:
+    f = flight("px4")
+    ready(f)
+    assert commands(f.handle(ack(400), 0.2)) == [(176, 1.0, 4.0, 4.0)]
+    f.handle(ack(176), 0.3)
+    assert f.phase is Phase.FLYING
+
+
+def test_battery_below_plan_fails_preflight() -> None:
+    f = flight(planned_j=290_000)
+    out = []
+    for m in (heartbeat(), gps(), battery(200)):  # 20 kJ used but 90 % left
+        out += f.handle(m, 0.1)
+    assert out == []
+    assert f.phase is Phase.FAILED
+    assert f.cause == "battery 270.0 kJ < planned 290.0 kJ + reserve 0.0 kJ"
+
+
+def test_preflight_timeout_names_what_is_missing() -> None:
+    f = flight()
+    f.handle(heartbeat(), 0.1)
+    f.handle(gps(fix=1), 0.1)
+    f.poll(16.0)
+    assert f.phase is Phase.FAILED
+    assert f.cause == "preflight: no 3D GPS fix, BATTERY_STATUS after 15 s"
+
+
+def test_arm_denied_fails_with_the_vehicles_reason() -> None:
+    f = flight()
+    ready(f)
+    f.handle(text("PreArm: no mission loaded"), 0.15)
+    f.handle(ack(400, mavlink2.MAV_RESULT_DENIED), 0.2)
+    assert f.phase is Phase.FAILED
+    assert f.cause == "arming refused: MAV_RESULT_DENIED (PreArm: no mission loaded)"
+
+
+def test_no_ack_after_retries_fails() -> None:
+    f = flight()
+    ready(f)
+    sent = 1
+    t = 0.1
+    while not f.done and t < 20:
+        t += 0.1
+        sent += len(f.poll(t))
+    assert sent == 6
+    assert f.cause == "no COMMAND_ACK for command 400 after 5 retries"
+
+
+def test_early_rtl_is_a_failure_even_after_landing() -> None:
+    f = flight()
+    ready(f)
+    f.handle(ack(400), 0.2)
+    f.handle(ack(176), 0.3)
+    f.handle(ack(300), 0.4)
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(current(4), 1.0)
+    f.handle(text("Battery reserve reached: RTL"), 5.0)
+    f.handle(heartbeat(armed=True, mode=6), 5.1)
+    assert f.cause == "early RTL at item 4 (Battery reserve reached: RTL)"
+    f.handle(landed(2), 5.2)
+    f.handle(heartbeat(armed=False, mode=6), 9.0)
+    f.handle(landed(1), 9.0)
+    assert f.phase is Phase.LANDED
+    assert not f.ok
+    assert f.state_text.startswith("landed: early RTL")
+
+
+def test_link_loss_reported_then_restored_or_failed() -> None:
+    f = flight()
+    ready(f)
+    f.link_lost(3.0, now_s=5.0)
+    f.link_lost(4.0, now_s=6.0)  # reported once
+    assert f.phase is Phase.ARMING
+    f.handle(heartbeat(), 7.0)
+    assert f.events == [
+        f"sysid {SYSID}: link lost (no heartbeat for 3.0 s)",
+        f"sysid {SYSID}: link restored after 5.0 s",
+    ]
+    f.link_lost(3.0, now_s=20.0)
+    f.poll(26.9)
+    assert not f.done
+    f.poll(27.0)
+    assert f.phase is Phase.FAILED
+    assert f.cause == "link lost (no heartbeat for 10.0 s)"
+
+
+def test_resume_picks_up_a_vehicle_in_the_air() -> None:
+    f = VehicleFlight(
+        sysid=SYSID, firmware="ardupilot", planned_j=1, budget_j=2, n_items=8
+    )
+    f.start(0.0, resume=True)
+    f.handle(heartbeat(armed=True, mode=3), 0.1)
+    f.handle(landed(2), 0.2)
+    assert f.phase is Phase.FLYING
+    done = VehicleFlight(
+        sysid=SYSID, firmware="ardupilot", planned_j=1, budget_j=2, n_items=8
+    )
+    done.start(0.0, resume=True)
+    done.handle(heartbeat(), 0.1)
+    done.handle(landed(1), 0.2)
+    assert done.phase is Phase.LANDED
+
+
+# -- collector --------------------------------------------------------------------
+
+WP = WaypointInfo(
+    sysid=SYSID,
+    seq=3,
+    target="T1",
+    target_index=0,
+    anchor=2,
+    lat_deg=47.4,
+    lon_deg=8.55,
+    alt_m=100.0,
+    hold_s=2.0,
+)
+DEG_PER_M = 1 / 111_195.0  # latitude degrees per metre, near enough
+
+
+def position(t_ms: int, north_m: float, alt_m: float = 100.0) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_global_position_int_message(
+            t_ms,
+            round((WP.lat_deg + north_m * DEG_PER_M) * 1e7),
+            round(WP.lon_deg * 1e7),
+            0,
+            round(alt_m * 1000),
+            0,
+            0,
+            0,
+            0,
+        )
+    )
+
+
+def rssi(t_ms: int, beacon: int = 1, value: float = -70.0) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_named_value_float_message(
+            t_ms, f"RSSI{beacon}".encode(), value
+        )
+    )
+
+
+def collector() -> tuple[Collector, list[Sample]]:
+    out: list[Sample] = []
+    return Collector(waypoints={(SYSID, 3): WP}, sink=out.append), out
+
+
+def test_sample_waits_for_a_later_position_then_is_geotagged_in_the_hold() -> None:
+    c, out = collector()
+    c.on_message(SYSID, current(3), 0.0)
+    c.on_message(SYSID, position(10_000, -30.0), 0.0)  # arriving
+    c.on_message(SYSID, rssi(11_000), 0.1)
+    c.flush(0.2)
+    assert out == []  # no position after 11 s yet
+    c.on_message(SYSID, position(11_500, 0.0), 0.3)  # holding at the waypoint
+    c.on_message(SYSID, position(12_500, 0.0), 0.3)
+    c.flush(0.3)
+    (s,) = out
+    assert (s.seq, s.target, s.target_index, s.anchor, s.hover) == (3, "T1", 0, 2, True)
+    assert s.lat_deg == pytest.approx(WP.lat_deg, abs=1e-7)
+    assert s.alt_m == pytest.approx(100.0)
+    assert s.received_s == pytest.approx(0.1)
+
+
+def test_hold_between_two_reports_is_reconstructed_on_the_flown_path() -> None:
+    """Reports 20 m before and 20 m after the waypoint, 2 s hold between."""
+    c, out = collector()
+    c.on_message(SYSID, current(3), 0.0)
+    c.on_message(SYSID, position(10_000, -20.0), 0.0)
+    c.on_message(SYSID, position(16_000, 20.0), 0.0)  # 4 s moving + 2 s hold
+    for t in (12_000, 13_000, 14_000):
+        c.on_message(SYSID, rssi(t), 0.1)
+    c.on_message(SYSID, rssi(11_000, beacon=2), 0.1)  # 10 m before arriving
+    c.flush(0.2)
+    assert [s.lat_deg for s in out[:3]] == pytest.approx([WP.lat_deg] * 3, abs=1e-8)
+    before = out[3]
+    assert (before.lat_deg - WP.lat_deg) / DEG_PER_M == pytest.approx(-10.0, abs=0.01)
+    assert (before.hover, before.target, before.seq) == (False, None, 3)
+
+
+def test_duplicates_dropped_and_non_rssi_ignored() -> None:
+    c, out = collector()
+    c.on_message(SYSID, current(3), 0.0)
+    c.on_message(SYSID, position(10_000, 0.0), 0.0)
+    c.on_message(SYSID, rssi(10_000), 0.0)
+    c.on_message(SYSID, rssi(10_000), 0.0)
+    c.on_message(SYSID + 1, rssi(10_000), 0.0)  # another vehicle: a new key
+    c.on_message(
+        SYSID,
+        from_vehicle(mavlink2.MAVLink_named_value_float_message(1, b"TEMP", 3.0)),
+        0,
+    )
+    c.flush(0.0, force=True)
+    assert c.duplicates == 1
+    assert [s.sysid for s in out] == [SYSID]  # sysid 3 has no position at all
+    assert c.unplaced == 1
+
+
+def test_sample_away_from_any_hover_is_kept_and_marked() -> None:
+    c, out = collector()
+    c.on_message(SYSID, current(4), 0.0)
+    c.on_message(SYSID, position(10_000, 300.0), 0.0)
+    c.on_message(SYSID, position(11_000, 310.0), 0.0)
+    c.on_message(SYSID, rssi(10_500), 0.0)
+    c.flush(1.0)
+    (s,) = out
+    assert (s.seq, s.target, s.anchor, s.hover) == (4, None, None, False)
+    assert (s.lat_deg - WP.lat_deg) / DEG_PER_M == pytest.approx(305.0, abs=0.01)
+
+
+def test_tlog_records_replay_and_a_torn_tail_is_cut(tmp_path: Any) -> None:
+    import os
+
+    from gcs.collect import TlogWriter, complete_tlog_length
+
+    class Sink:
+        data = b""
+
+        def write(self, b: bytes) -> None:
+            Sink.data += bytes(b)
+
+    mav = mavlink2.MAVLink(Sink(), srcSystem=SYSID, srcComponent=1)
+    frames = []
+    for t in (1000, 2000):
+        Sink.data = b""
+        mav.send(mavlink2.MAVLink_named_value_float_message(t, b"RSSI4", -60.5))
+        frames.append(Sink.data)
+    path = tmp_path / "flight.tlog"
+    w = TlogWriter(path)
+    w.write(1_700_000_000.0, frames[0])
+    w.close()
+    whole = path.read_bytes()
+    assert whole[:8] == (1_700_000_000 * 1_000_000).to_bytes(8, "big")
+    assert complete_tlog_length(whole) == len(whole)
+    path.write_bytes(whole + whole[:11])  # a crash mid-record
+    w = TlogWriter(path)  # --resume: cut the torn record, then append
+    w.write(1_700_000_001.0, frames[1])
+    w.close()
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path))
+    got = []
+    while (m := log.recv_match(type="NAMED_VALUE_FLOAT", blocking=False)) is not None:
+        got.append((m.time_boot_ms, m.get_srcSystem()))
+    log.close()
+    assert got == [(1000, SYSID), (2000, SYSID)]

@@ -1,0 +1,371 @@
+"""gcs upload / fly / run end to end over loopback UDP against a sitl child.
+
+The simulator always runs as a child process on free loopback ports and is
+ended by its PID (``gcs run`` does it itself; here ``SimProcess.close``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from gcs.cli import main
+from gcs.flight import load_flight_plan
+from planner.geo import LocalFrame
+from planner.world import dump_world, load_world, world_from_scenario
+from sitl.harness import MavClient, SimProcess
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ROOT / "missions" / "small.csv"
+RSSI_HZ = 5.0
+
+pytestmark = [pytest.mark.integration]
+
+
+def gcs(*args: str, timeout_s: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gcs", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+    )
+
+
+def gcs_here(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """``gcs ARGS`` in this process (saves the interpreter start-up)."""
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def expected_samples(out: Path) -> int:
+    """What the simulator sends: per measurement hover, ``hold * rssi_hz``
+    samples of every beacon within ``range_m`` (3-D) of the waypoint."""
+    fp = load_flight_plan(out)
+    world = load_world((out / "world.json").read_text())
+    frame = LocalFrame(fp.home)
+    beacons = [
+        frame.to_enu(
+            [b.position.lat_deg, b.position.lon_deg, fp.home.alt_m + b.position.alt_m]
+        )
+        for b in world.beacons
+    ]
+    n = 0
+    for wp in fp.waypoints.values():
+        e, nn, u = frame.to_enu([wp.lat_deg, wp.lon_deg, fp.home.alt_m + wp.alt_m])
+        heard = sum(
+            math.dist((e, nn, u), (float(b[0]), float(b[1]), float(b[2])))
+            <= world.range_m
+            for b in beacons
+        )
+        n += heard * round(wp.hold_s * RSSI_HZ)
+    return n
+
+
+def journal(out: Path) -> list[dict[str, object]]:
+    return [
+        json.loads(line)
+        for line in (out / "measurements.jsonl").read_text().splitlines()
+    ]
+
+
+def energy_rows(stdout: str) -> dict[int, tuple[float, float, str]]:
+    """sysid -> (planned kJ, flown kJ, result) from the run summary."""
+    rows: dict[int, tuple[float, float, str]] = {}
+    pat = re.compile(
+        r"^\s*(\d+)\s+([\d.]+)\s+([\d.-]+)\s+([\d.-]+)\s+\S+\s+\d+\s+(.*)$"
+    )
+    for line in stdout.splitlines():
+        m = pat.match(line)
+        if m:
+            rows[int(m[1])] = (float(m[2]), float(m[3]), m[5].strip())
+    return rows
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_run_small_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    done = gcs("run", str(SMALL), "--uavs", "6", "--speedup", "100", "--out", str(out))
+    wall = time.monotonic() - t0
+    assert done.returncode == 0, done.stderr[-3000:]
+    # Every mission verified, every vehicle landed, energy within 3 % of plan.
+    assert "every mission read back and equal to the plan" in done.stderr
+    rows = energy_rows(done.stdout)
+    assert sorted(rows) == [1, 2, 3, 4, 5, 6]
+    for sysid, (planned, flown, result) in rows.items():
+        assert result == "ok", sysid
+        assert abs(flown - planned) <= 0.03 * planned, sysid
+    # The journal holds exactly the samples the simulator sent, once each.
+    recs = journal(out)
+    keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
+    assert len(keys) == len(recs) == expected_samples(out)
+    assert all(r["hover"] and r["target"] is not None for r in recs)
+    # Every target located within 0.5 m (noise-free default).
+    assert "every target located" in done.stderr
+    fixes = (out / "fixes.csv").read_text().splitlines()
+    assert len(fixes) == 1 + 8
+    m = re.search(r"located 8/8: mean error [\d.]+ m, max ([\d.]+) m", done.stdout)
+    assert m is not None
+    assert float(m[1]) < 0.5
+    # The tlog replays through pymavlink and carries every sample.
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(out / "flight.tlog"))
+    rssi = 0
+    while log.recv_match(type="NAMED_VALUE_FLOAT", blocking=False) is not None:
+        rssi += 1
+    log.close()
+    assert rssi >= len(recs)
+    print(f"gcs run small: {wall:.1f} s wall")
+
+
+@pytest.fixture(scope="module")
+def small_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("plan") / "out"
+    done = gcs("plan", str(SMALL), "--uavs", "6", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    scenario = load_flight_plan(out).plan.scenario
+    (out / "world.json").write_text(dump_world(world_from_scenario(scenario)))
+    return out
+
+
+@pytest.fixture
+def sim6() -> Iterator[SimProcess]:
+    with SimProcess(["--vehicles", "6", "--base-port", "0", "--speedup", "100"]) as sim:
+        yield sim
+
+
+@pytest.mark.timeout(60)
+def test_mismatched_sysid_refused_before_upload(
+    small_plan: Path, sim6: SimProcess, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ports = sim6.ports
+    # Plan sysid 1 pinned on the port where sysid 2 answers, then all ports
+    # given in order but shifted by one: both refused before anything is sent.
+    code, _, err = gcs_here(
+        capsys, "upload", str(small_plan), "--vehicles", f"1=udp:127.0.0.1:{ports[2]}"
+    )
+    assert code == 2
+    assert "answers as sysid 2, but the plan puts sysid 1 there" in err
+    shifted = ",".join(f"udp:127.0.0.1:{ports[s]}" for s in (2, 3, 4, 5, 6, 1))
+    code, out, err = gcs_here(capsys, "upload", str(small_plan), "--vehicles", shifted)
+    assert code == 2
+    assert "refusing to upload" in err
+    assert "uploaded" not in out
+    # Nothing reached the vehicles: their missions are still empty (home only).
+    with MavClient(remote=("127.0.0.1", ports[2])) as client:
+        items = client.download(2)
+        assert items is not None
+        assert len(items) <= 1
+
+
+@pytest.mark.timeout(60)
+def test_autopilot_mismatch_refused(
+    small_plan: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with SimProcess(
+        ["--vehicles", "6", "--base-port", "0", "--autopilot", "px4"]
+    ) as sim:
+        spec = ",".join(f"udp:127.0.0.1:{p}" for _, p in sorted(sim.ports.items()))
+        code, _, err = gcs_here(capsys, "upload", str(small_plan), "--vehicles", spec)
+    assert code == 2
+    assert "re-plan with --firmware" in err
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
+    """10 % loss and 10 % duplication each way: every mission verified, every
+    target located, each sample that arrived journaled once."""
+    out = tmp_path / "out"
+    done = gcs(
+        "run",
+        str(SMALL),
+        "--uavs",
+        "6",
+        "--iterations",
+        "10",
+        "--speedup",
+        "100",
+        "--out",
+        str(out),
+        "--sitl-arg=--loss=10",
+        "--sitl-arg=--duplicate=10",
+        "--sitl-arg=--seed=5",
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "every mission read back and equal to the plan" in done.stderr
+    assert "located 8/8" in done.stdout
+    m = re.search(r"(\d+) samples journaled \((\d+) duplicates dropped\)", done.stderr)
+    assert m is not None
+    assert int(m[2]) > 0
+    recs = journal(out)
+    keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
+    assert len(keys) == len(recs) == int(m[1])
+    # Samples are sent once; about 10 % of them are lost on the way.
+    assert 0.8 * expected_samples(out) < len(recs) < expected_samples(out)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_vehicle_killed_mid_flight_reported_by_sysid(tmp_path: Path) -> None:
+    """PX4 numbering and MAVLink 2 signing on both sides, one vehicle dies."""
+    out = tmp_path / "out"
+    done = gcs(
+        "run",
+        str(SMALL),
+        "--uavs",
+        "6",
+        "--firmware",
+        "px4",
+        "--signing-key",
+        "5a" * 32,
+        "--iterations",
+        "10",
+        "--speedup",
+        "100",
+        "--out",
+        str(out),
+        "--sitl-arg=--kill-vehicle=2@5",
+    )
+    assert done.returncode == 1, done.stderr[-3000:]
+    assert re.search(
+        r"fly: sysid 2: link lost \(no heartbeat for 3\.\d s\)", done.stderr
+    )
+    assert re.search(r"sysid 2: link lost \(no heartbeat for 10\.\d s\)", done.stderr)
+    rows = energy_rows(done.stdout)
+    assert rows[2][2].startswith("failed: link lost")
+    assert [rows[s][2] for s in (1, 3, 4, 5, 6)] == ["ok"] * 5
+
+
+@pytest.mark.timeout(90)
+def test_battery_failsafe_reported_with_vehicle_and_cause(tmp_path: Path) -> None:
+    """A smaller battery than planned with a reserve: every vehicle turns home
+    early; each is named with the cause and the run exits 1."""
+    out = tmp_path / "out"
+    done = gcs(
+        "run",
+        str(SMALL),
+        "--uavs",
+        "6",
+        "--iterations",
+        "5",
+        "--speedup",
+        "100",
+        "--out",
+        str(out),
+        "--sitl-arg=--battery-j=120000",
+        "--sitl-arg=--reserve-j=60000",
+    )
+    assert done.returncode == 1, done.stderr[-3000:]
+    for sysid in range(1, 7):
+        assert re.search(
+            rf"sysid {sysid}: early RTL at item \d+ \(Battery reserve reached: RTL\)",
+            done.stderr,
+        )
+    rows = energy_rows(done.stdout)
+    assert all(r[2].startswith("landed: early RTL") for r in rows.values())
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_resume_after_sigkill_keeps_the_journal_unique(
+    small_plan: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    for f in small_plan.iterdir():
+        (out / f.name).write_bytes(f.read_bytes())
+    args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100"]
+    with SimProcess([*args, "--world", str(out / "world.json")]) as sim:
+        spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
+        assert gcs("upload", str(out), "--vehicles", spec).returncode == 0
+        first = subprocess.Popen(
+            [sys.executable, "-m", "gcs", "fly", str(out), "--vehicles", spec],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            deadline = time.monotonic() + 30
+            path = out / "measurements.jsonl"
+            while time.monotonic() < deadline:
+                if path.exists() and path.stat().st_size > 10_000:
+                    break
+                time.sleep(0.05)
+        finally:
+            os.kill(first.pid, signal.SIGKILL)
+            first.wait(timeout=10)
+        before = journal(out)
+        assert before, "the first gcs never journaled a sample"
+        resumed = gcs("fly", str(out), "--resume", "--vehicles", spec)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "6 of 6 vehicles completed" in resumed.stderr
+    after = journal(out)
+    keys = [(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in after]
+    assert len(set(keys)) == len(keys)  # nothing duplicated
+    assert after[: len(before)] == before  # appended, never rewritten
+    assert len(after) > len(before)
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_run_interrupted_stops_the_simulator(tmp_path: Path, sig: int) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gcs",
+            "run",
+            str(SMALL),
+            "--uavs",
+            "6",
+            "--speedup",
+            "5",
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stderr is not None
+        sim_pid = None
+        deadline = time.monotonic() + 60
+        while sim_pid is None and time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            m = re.search(r"run: sitl done .*\(pid (\d+)", line)
+            if m:
+                sim_pid = int(m[1])
+        assert sim_pid is not None, "gcs run never started the simulator"
+        time.sleep(1.5)  # uploading or flying by now
+        os.kill(proc.pid, sig)
+        assert proc.wait(timeout=30) == 130
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+        if proc.stderr is not None:
+            proc.stderr.close()
+    with pytest.raises(ProcessLookupError):
+        os.kill(sim_pid, 0)
