@@ -21,7 +21,9 @@ def test_every_command_module_registers_its_name() -> None:
     assert list(full) == list(COMMANDS)
     for name, parser in full.items():
         # a command either runs itself or has subcommands that do (bench)
-        has_subs = any(isinstance(a, argparse._SubParsersAction) for a in parser._actions)
+        has_subs = any(
+            isinstance(a, argparse._SubParsersAction) for a in parser._actions
+        )
         assert has_subs or parser.get_default("func") is not None, name
 
 
