@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/gcs plan missions/area.csv --uavs 12 --out out
+	$(BIN)/gcs run missions/area.csv --uavs 12 --out out
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check .
@@ -31,9 +31,12 @@ test: lint
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
+# The paper's evaluation + the scale run -> docs/benchmarks.md, docs/bench/*.csv|png.
+# Under 20 minutes on 2 cores; `make test` never runs it. Journals in out/bench/.
 bench: $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[bench]'
-	$(BIN)/python -m pytest -q -m bench tests/bench
+	$(BIN)/python -c 'import ortools, distributed' 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(BIN)/python -m gcs bench paper --fresh
+	$(BIN)/python -m gcs bench scale
 
 clean:
 	rm -rf $(VENV) out .mypy_cache .pytest_cache .ruff_cache

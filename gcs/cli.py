@@ -42,6 +42,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "run",
         "plan, fly the fleet on the embedded simulator and locate the targets",
     ),
+    "bench": ("bench", "reproduce the paper's evaluation; scale runs; sweeps on Dask"),
 }
 
 

@@ -14,6 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from planner.aco import aco_routing
+from planner.aga import aga_routing
 from planner.tdca import tdca
 from planner.types import EnergyModel, FloatArray, GroupTour
 
@@ -31,7 +33,11 @@ def _tdca(
     return tdca(centroids, n_groups, energy)
 
 
-ROUTING: dict[str, RoutingSolver] = {"tdca": _tdca}
+ROUTING: dict[str, RoutingSolver] = {
+    "tdca": _tdca,
+    "aga": aga_routing,  # paper Sec. V-A (planner.aga)
+    "aco": aco_routing,  # paper Sec. VII-A comparator (planner.aco)
+}
 
 
 def split_method(method: str) -> tuple[str, bool]:

@@ -160,6 +160,9 @@ def test_console_script_help_runs() -> None:
 
 def test_outputs_are_world_readable(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    assert main(["plan", str(MISSIONS / "small.csv"), "--uavs", "6", "--out", str(out)]) == 0
+    assert (
+        main(["plan", str(MISSIONS / "small.csv"), "--uavs", "6", "--out", str(out)])
+        == 0
+    )
     for path in out.iterdir():
         assert path.stat().st_mode & 0o777 == 0o644, path.name

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 
 import numpy as np
 import pytest
@@ -15,29 +14,8 @@ from planner.geo import LocalFrame
 from planner.planfile import dump_plan
 from planner.scenario_gen import paper_scenario
 from planner.solve import check_reachable, over_budget, plan, smallest_feasible_groups
-from planner.types import EnergyModel, GeoPoint, Plan, PlanParams, Scenario, Target
-
-HOME = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
-
-
-def _scenario(xy: np.ndarray, anchors: np.ndarray | None = None) -> Scenario:
-    frame = LocalFrame(HOME)
-    geo = frame.to_geodetic(np.column_stack([xy, np.zeros(len(xy))]))
-    targets = []
-    for i, (lat, lon, _) in enumerate(geo):
-        given: tuple[GeoPoint, ...] = ()
-        if anchors is not None:
-            a = frame.to_geodetic(np.column_stack([anchors[i], np.zeros(3)]))
-            given = tuple(GeoPoint(lat_deg=p[0], lon_deg=p[1]) for p in a)
-        targets.append(
-            Target(
-                name=f"T{i}",
-                beacon=i + 1,
-                position=GeoPoint(lat_deg=lat, lon_deg=lon),
-                anchors=given,
-            )
-        )
-    return Scenario(home=HOME, targets=tuple(targets))
+from planner.types import EnergyModel, GeoPoint, PlanParams, Scenario
+from tests.planner.invariants import check_plan, scenario_from_xy
 
 
 @st.composite
@@ -69,52 +47,7 @@ def scenarios(draw: st.DrawFn) -> tuple[Scenario, PlanParams, int]:
         anchor_mode="random" if mode == "random" else "circle",
         anchor_radius_m=draw(st.sampled_from([50.0, 100.0])),
     )
-    return _scenario(xy, anchors), params, seed
-
-
-def _check_plan(p: Plan) -> None:
-    m = len(p.scenario.targets)
-    n = p.params.n_uavs
-    assert sorted(r.sysid for r in p.routes) == list(range(1, n + 1))
-    by_target: dict[int, list[tuple[int, int, int]]] = {i: [] for i in range(m)}
-    for r in p.routes:
-        assert r.sysid == 3 * r.group + r.slot + 1
-        for t, a in r.visits:
-            by_target[t].append((r.sysid, r.group, a))
-    for t, measurements in by_target.items():
-        # exactly three times, by three distinct vehicles of one group, at
-        # three distinct anchors
-        assert len(measurements) == 3, t
-        assert len({s for s, _, _ in measurements}) == 3
-        assert len({g for _, g, _ in measurements}) == 1
-        assert sorted(a for _, _, a in measurements) == [0, 1, 2]
-    tours = {g.group: g.target_order for g in p.tours}
-    assert len(tours) == p.params.n_groups
-    assert sorted(i for order in tours.values() for i in order) == list(range(m))
-    for r in p.routes:
-        # a group's three vehicles follow the group's target sequence
-        assert tuple(t for t, _ in r.visits) == tours[r.group]
-        # waypoints are the visited anchors, at flight altitude
-        for (t, a), wp in zip(r.visits, r.waypoints_enu, strict=True):
-            assert np.allclose(wp[:2], p.anchors_enu[t, a, :2])
-            assert wp[2] == p.params.altitude_m
-        # energy, recomputed independently: closed tour from and to home
-        pts = [
-            (0.0, 0.0),
-            *((float(w[0]), float(w[1])) for w in r.waypoints_enu),
-            (0.0, 0.0),
-        ]
-        length = sum(
-            ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5
-            for (x0, y0), (x1, y1) in itertools.pairwise(pts)
-        )
-        e = p.params.energy
-        assert r.tour_length_m == pytest.approx(length, rel=1e-9, abs=1e-6)
-        assert r.energy_j == pytest.approx(
-            e.move_j_per_m * length + e.measure_j * len(r.visits), rel=1e-9, abs=1e-6
-        )
-    for b in p.lower_bounds:
-        assert p.max_energy_j >= b.energy_j - 1e-6, b.name
+    return scenario_from_xy(xy, anchors), params, seed
 
 
 @given(scenarios())
@@ -122,7 +55,7 @@ def test_every_plan_satisfies_the_invariants(
     case: tuple[Scenario, PlanParams, int],
 ) -> None:
     scenario, params, seed = case
-    _check_plan(plan(scenario, params, seed=seed))
+    check_plan(plan(scenario, params, seed=seed))
 
 
 @given(scenarios())
@@ -134,7 +67,7 @@ def test_same_seed_same_plan_json(case: tuple[Scenario, PlanParams, int]) -> Non
 
 
 def test_area_plan_passes_the_invariants(area: Scenario) -> None:
-    _check_plan(plan(area, PlanParams(n_uavs=12), seed=0))
+    check_plan(plan(area, PlanParams(n_uavs=12), seed=0))
 
 
 @given(scenarios())
@@ -177,9 +110,9 @@ def test_fair_beats_tdca_clearly_on_paper_scenarios() -> None:
 
 
 def test_fewer_targets_than_groups_leave_groups_idle() -> None:
-    sc = _scenario(np.array([[1000.0, 0.0], [0.0, 1500.0]]))
+    sc = scenario_from_xy(np.array([[1000.0, 0.0], [0.0, 1500.0]]))
     p = plan(sc, PlanParams(n_uavs=12), seed=0)
-    _check_plan(p)
+    check_plan(p)
     idle = [g for g in p.tours if not g.target_order]
     assert len(idle) == 2
     for r in p.routes:
@@ -189,7 +122,7 @@ def test_fewer_targets_than_groups_leave_groups_idle() -> None:
 
 
 def test_random_anchor_mode_depends_on_seed_and_stays_in_disk() -> None:
-    sc = _scenario(np.array([[1000.0, 0.0], [0.0, 1500.0], [800.0, 900.0]]))
+    sc = scenario_from_xy(np.array([[1000.0, 0.0], [0.0, 1500.0], [800.0, 900.0]]))
     params = PlanParams(n_uavs=3, anchor_mode="random", anchor_radius_m=100.0)
     a, b = plan(sc, params, seed=1), plan(sc, params, seed=2)
     assert not np.allclose(a.anchors_enu, b.anchors_enu)
@@ -249,7 +182,7 @@ def test_infeasible_plan_reports_vehicles_and_a_group_count_that_fits() -> None:
 
 
 def test_unreachable_target_is_bad_input() -> None:
-    sc = _scenario(np.array([[1000.0, 0.0], [0.0, 20_000.0]]))
+    sc = scenario_from_xy(np.array([[1000.0, 0.0], [0.0, 20_000.0]]))
     with pytest.raises(InvalidScenarioError, match=r"T1 is 19\.9 km"):
         check_reachable(sc, PlanParams(n_uavs=3))
 

@@ -1,0 +1,196 @@
+"""One grid cell of a sweep: a paper-style scenario, a method, a seed -> one result row.
+
+A cell is ``(n_targets, n_groups, seed, method)``; grids that share a point
+(e.g. 60 targets, 4 groups in both paper sweeps) share its cells. The scenario is
+:func:`planner.scenario_gen.paper_scenario` with that seed (5 km square, home
+at the south-west corner, three anchors uniform in a 100 m disk around each
+target: the paper's Table 2 setup), planned with the same seed, so every
+method sees the same scenarios and anchors.
+
+Methods are the planner's (:data:`planner.types.METHODS`, e.g. ``tdca``,
+``tdca-rand``, ``aga``, ``aga-rand``, ``aco``, ``aco-rand``, ``fair`` once it
+exists) plus ``ortools`` (:mod:`bench.ortools_ref`). ``fair`` runs under its
+wall-time limit (``fair_time_limit_s``), like ``gcs plan``.
+
+The result row holds the energies (max, mean, min over all N vehicles), the
+lower bounds, whether the battery e_eta is exceeded, and the wall time of the
+method, measured in the worker. Everything except the ``time_s`` column (and
+the time-limited methods' results) is a pure function of the cell.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from planner.routing import split_method
+from planner.scenario_gen import paper_scenario
+from planner.solve import over_budget, plan, plan_from_tours
+from planner.types import METHODS, Plan, PlanParams
+
+__all__ = [
+    "NONDETERMINISTIC",
+    "Cell",
+    "CellOptions",
+    "family",
+    "known_methods",
+    "run_cell",
+    "run_family",
+]
+
+REFERENCE = "ortools"
+NONDETERMINISTIC = frozenset({"ortools", "fair"})
+"""Methods whose result depends on a wall-time limit."""
+
+Row = dict[str, Any]
+
+
+def known_methods() -> tuple[str, ...]:
+    """The planner's methods plus the OR-Tools reference."""
+    return (*METHODS, REFERENCE)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CellOptions:
+    """Settings shared by every cell of a sweep (part of each cell's key).
+
+    ``ortools_time_limit_s`` is the OR-Tools search limit for a 60-target
+    scenario; it scales linearly with the target count (at least 1 s), since
+    guided local search needs more time on larger instances.
+    ``fair_time_limit_s`` is the ``fair`` method's wall-time limit.
+    """
+
+    ortools_time_limit_s: float = 2.0
+    fair_time_limit_s: float = 1.0
+
+    def ortools_limit_for(self, n_targets: int) -> float:
+        return max(1.0, self.ortools_time_limit_s * n_targets / 60.0)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Cell:
+    """One ``(scenario, method, seed)`` point of a sweep grid."""
+
+    n_targets: int
+    n_groups: int
+    seed: int
+    method: str
+    options: CellOptions = field(default_factory=CellOptions)
+
+    def __post_init__(self) -> None:
+        if self.method not in known_methods():
+            raise ValueError(
+                f"unknown method {self.method!r}; choose from {known_methods()}"
+            )
+        if self.n_targets < 1 or self.n_groups < 1 or self.seed < 0:
+            raise ValueError(f"bad cell {self}")
+
+    @property
+    def key(self) -> str:
+        """A stable identifier: the journal's resume key."""
+        o = self.options
+        return (
+            f"m={self.n_targets}|g={self.n_groups}|s={self.seed}|"
+            f"{self.method}|ort={o.ortools_time_limit_s:g}|fair={o.fair_time_limit_s:g}"
+        )
+
+
+def _deadline_stop(limit_s: float) -> Callable[[int], bool]:
+    deadline = time.monotonic() + limit_s
+
+    def stop(rounds: int) -> bool:
+        del rounds
+        return time.monotonic() >= deadline
+
+    return stop
+
+
+def _solve(cell: Cell) -> tuple[Plan, float]:
+    scenario = paper_scenario(cell.n_targets, seed=cell.seed)
+    n_uavs = 3 * cell.n_groups
+    if cell.method == REFERENCE:
+        from bench.ortools_ref import ortools_plan
+
+        return ortools_plan(
+            scenario,
+            PlanParams(n_uavs=n_uavs, method="tdca"),
+            seed=cell.seed,
+            time_limit_s=cell.options.ortools_limit_for(cell.n_targets),
+        )
+    params = PlanParams(n_uavs=n_uavs, method=cell.method)  # type: ignore[arg-type]
+    started = time.perf_counter()
+    if cell.method == "fair":
+        limit = cell.options.fair_time_limit_s
+        params = PlanParams(n_uavs=n_uavs, method="fair", time_limit_s=limit)
+        p = plan(scenario, params, seed=cell.seed, stop=_deadline_stop(limit))
+    else:
+        p = plan(scenario, params, seed=cell.seed)
+    return p, time.perf_counter() - started
+
+
+def _row(cell: Cell, p: Plan, elapsed: float) -> Row:
+    bounds = {b.name: b.energy_j for b in p.lower_bounds}
+    return {
+        "key": cell.key,
+        "n_targets": cell.n_targets,
+        "n_groups": cell.n_groups,
+        "seed": cell.seed,
+        "method": cell.method,
+        "max_energy_j": p.max_energy_j,
+        "mean_energy_j": p.mean_energy_j,
+        "min_energy_j": p.min_energy_j,
+        "best_lower_bound_j": p.best_lower_bound.energy_j,
+        "best_lower_bound": p.best_lower_bound.name,
+        "lower_bounds_j": bounds,
+        "vehicles_over_budget": len(over_budget(p)),
+        "exceeds_battery": p.max_energy_j > p.params.energy.budget_j,
+        "time_s": elapsed,
+        "options": asdict(cell.options),
+    }
+
+
+def run_cell(cell: Cell) -> Row:
+    """Plan one cell and return its result row (a flat JSON-able dict)."""
+    p, elapsed = _solve(cell)
+    return _row(cell, p, elapsed)
+
+
+def family(cell: Cell) -> tuple[Any, ...]:
+    """Cells with equal families share their routes: ``<r>`` and ``<r>-rand``.
+
+    ``fair`` and ``ortools`` are families of their own.
+    """
+    if cell.method in NONDETERMINISTIC:
+        return (cell.key,)
+    routing, _ = split_method(cell.method)
+    return (cell.n_targets, cell.n_groups, cell.seed, routing, cell.options)
+
+
+def run_family(cells: Sequence[Cell]) -> list[Row]:
+    """Rows of cells of one :func:`family`, routing once.
+
+    The first -MinMax (or else the first) cell is planned with
+    :func:`planner.solve.plan`; the others reuse its group tours through
+    :func:`planner.solve.plan_from_tours`, which gives the very plan
+    :func:`planner.solve.plan` would (same seed streams). A reusing cell's time
+    is the routing cell's time plus its own allocation time: what it would take
+    alone, up to that cell's allocation.
+    """
+    if len({family(c) for c in cells}) > 1:
+        raise ValueError("run_family needs cells of one family")
+    if len(cells) == 1 or cells[0].method in NONDETERMINISTIC:
+        return [run_cell(c) for c in cells]
+    first = next((c for c in cells if not split_method(c.method)[1]), cells[0])
+    p0, t0 = _solve(first)
+    rows: dict[str, Row] = {first.key: _row(first, p0, t0)}
+    scenario = p0.scenario
+    for c in cells:
+        if c.key in rows:
+            continue
+        params = PlanParams(n_uavs=3 * c.n_groups, method=c.method)  # type: ignore[arg-type]
+        started = time.perf_counter()
+        p = plan_from_tours(scenario, params, p0.tours, seed=c.seed)
+        rows[c.key] = _row(c, p, t0 + time.perf_counter() - started)
+    return [rows[c.key] for c in cells]

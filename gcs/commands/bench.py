@@ -1,0 +1,396 @@
+"""``gcs bench paper|scale|sweep|report``: reproduce the paper's evaluation and measure the planner.
+
+- ``paper``: the Sec. VII sweeps (Figs. 10, 11, 13, Table 3) on Dask, then
+  ``docs/bench/paper*.csv``, the PNG plots and ``docs/benchmarks.md``.
+- ``scale``: 500 .. 10 000 targets, time and peak memory per phase, then
+  ``docs/bench/scale.*`` and ``docs/benchmarks.md``.
+- ``report``: only regenerate ``docs/benchmarks.md`` from ``docs/bench/``.
+- ``sweep``: any grid of targets x groups x seeds x methods, journalled to a
+  JSONL file (resumable), rows printed as CSV.
+
+The work lives in the top-level ``bench`` package (run from the repository
+root, e.g. ``.venv/bin/python -m gcs bench ...``), imported only when a bench
+subcommand runs; OR-Tools and Dask come from the optional ``bench`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from gcs.errors import GcsError, UsageError
+
+__all__ = ["register"]
+
+_DEFAULT_DOCS = Path("docs")
+_DEFAULT_JOURNAL_DIR = Path("out") / "bench"
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    """``"10,20,40"`` or ``"1-10"`` -> a tuple of ints."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            if "-" in part:
+                lo, hi = part.split("-", 1)
+                out.extend(range(int(lo), int(hi) + 1))
+            elif part.strip():
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected numbers like 10,20,40 or 1-10, got {text!r}"
+        ) from None
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
+    return tuple(out)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster on 127.0.0.1; "
+        "an existing cluster's workers must import planner and bench, e.g. "
+        "PYTHONPATH=<this repository>); 'serial' runs in this process",
+    )
+    p.add_argument(
+        "--workers", type=int, default=2, help="LocalCluster workers (default 2)"
+    )
+    p.add_argument("--seeds", type=int, default=10, help="seeds per point (default 10)")
+    p.add_argument(
+        "--methods",
+        help="comma-separated methods (default: every planner method and ortools)",
+    )
+    p.add_argument(
+        "--ortools-time-limit",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="OR-Tools search seconds at 60 targets, scaled with M (default 2)",
+    )
+    p.add_argument(
+        "--fair-time-limit",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="fair's limit (default 1)",
+    )
+    p.add_argument(
+        "--journal", type=Path, help="JSONL journal (default out/bench/<name>.jsonl)"
+    )
+    p.add_argument(
+        "--fresh", action="store_true", help="ignore and replace the journal"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def register(sub: Any) -> None:
+    bench: argparse.ArgumentParser = sub.add_parser(
+        "bench",
+        help="reproduce the paper's evaluation; scale runs; sweeps on Dask",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    what = bench.add_subparsers(dest="bench_command", metavar="WHAT")
+    what.required = True
+
+    paper = what.add_parser(
+        "paper", help="Figs. 10, 11, 13 and Table 3 -> docs/benchmarks.md"
+    )
+    _common(paper)
+    paper.add_argument(
+        "--targets",
+        type=_ints,
+        default=None,
+        help="targets sweep (default 10,20,40,60,80,100,120)",
+    )
+    paper.add_argument(
+        "--groups",
+        type=_ints,
+        default=None,
+        help="groups sweep (default 1,2,3,4,5,6,8,10)",
+    )
+    paper.add_argument(
+        "--groups-at",
+        type=int,
+        default=4,
+        metavar="N'",
+        help="groups of the targets sweep (default 4)",
+    )
+    paper.add_argument(
+        "--targets-at",
+        type=int,
+        default=60,
+        metavar="M",
+        help="targets of the groups sweep (default 60)",
+    )
+    paper.add_argument(
+        "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
+    )
+    paper.set_defaults(func=run_paper)
+
+    scale = what.add_parser(
+        "scale", help="500 .. 10 000 targets: time and memory per phase"
+    )
+    scale.add_argument(
+        "--sizes",
+        default="500:10,1000:10,2000:20,5000:50,10000:80",
+        help="TARGETS:GROUPS,... (default 500:10,1000:10,2000:20,5000:50,10000:80)",
+    )
+    scale.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="sizes run at a time, each in a fresh process (default 1)",
+    )
+    scale.add_argument(
+        "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
+    )
+    scale.set_defaults(func=run_scale)
+
+    report = what.add_parser(
+        "report", help="only regenerate docs/benchmarks.md from docs/bench/*.csv"
+    )
+    report.add_argument(
+        "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
+    )
+    report.set_defaults(func=run_report)
+
+    sweep = what.add_parser(
+        "sweep", help="any grid, journalled and resumable, CSV on stdout"
+    )
+    _common(sweep)
+    sweep.add_argument(
+        "--targets", type=_ints, required=True, help="e.g. 20,60 or 10-12"
+    )
+    sweep.add_argument("--groups", type=_ints, required=True, help="e.g. 4 or 1-10")
+    sweep.add_argument("--name", default="sweep", help="journal name (default sweep)")
+    sweep.set_defaults(func=run_sweep_command)
+
+
+def _import_bench() -> Any:
+    try:
+        import bench.cells
+    except ImportError as err:
+        raise GcsError(
+            "the bench package is not importable: run from the repository root, "
+            "e.g. `.venv/bin/python -m gcs bench ...` "
+            f"({err})"
+        ) from err
+    return bench.cells
+
+
+def _options(args: argparse.Namespace) -> Any:
+    cells = _import_bench()
+    if args.ortools_time_limit <= 0 or args.fair_time_limit <= 0:
+        raise UsageError("time limits must be > 0 s")
+    return cells.CellOptions(
+        ortools_time_limit_s=args.ortools_time_limit,
+        fair_time_limit_s=args.fair_time_limit,
+    )
+
+
+def _methods(args: argparse.Namespace) -> tuple[str, ...]:
+    from bench.cells import known_methods
+
+    if not args.methods:
+        return ()
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    bad = [m for m in methods if m not in known_methods()]
+    if bad:
+        raise UsageError(
+            f"unknown method(s) {', '.join(bad)}; choose from {', '.join(known_methods())}"
+        )
+    return methods
+
+
+def _scheduler(args: argparse.Namespace) -> str | None:
+    s: str | None = args.scheduler
+    return s
+
+
+def _sweep(args: argparse.Namespace, cells: Any, journal: Path) -> Any:
+    from bench.sweep import run_sweep
+
+    try:
+        return run_sweep(
+            cells,
+            journal,
+            scheduler=_scheduler(args),
+            n_workers=args.workers,
+            progress=not args.no_progress,
+            fresh=args.fresh,
+        )
+    except (OSError, TimeoutError) as err:
+        where = args.scheduler or "a local Dask cluster"
+        raise GcsError(
+            f"could not run the sweep on {where}: {err}; finished cells are kept "
+            f"in {journal}, rerun to resume"
+        ) from err
+
+
+def _paper_command(args: argparse.Namespace, grid: Any) -> str:
+    """The explicit command line that reproduces this grid's numbers."""
+    o = grid.options
+    parts = [
+        "gcs bench paper",
+        f"--targets {','.join(map(str, grid.targets))}",
+        f"--groups-at {grid.groups_at_targets}",
+        f"--groups {','.join(map(str, grid.groups))}",
+        f"--targets-at {grid.targets_at_groups}",
+        f"--seeds {grid.seeds}",
+        f"--methods {','.join(grid.method_list())}",
+        f"--ortools-time-limit {o.ortools_time_limit_s:g}",
+        f"--fair-time-limit {o.fair_time_limit_s:g}",
+    ]
+    if args.scheduler:
+        parts.append(f"--scheduler {args.scheduler}")
+    else:
+        parts.append(f"--workers {args.workers}")
+    return " ".join(parts)
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run_paper(args: argparse.Namespace) -> int:
+    options = _options(args)
+    from bench.paper import PaperGrid, paper_cells, summarise, write_outputs
+    from bench.report import write_markdown
+
+    kw: dict[str, Any] = {
+        "seeds": args.seeds,
+        "methods": _methods(args),
+        "options": options,
+    }
+    if args.targets:
+        kw["targets"] = args.targets
+    if args.groups:
+        kw["groups"] = args.groups
+    if args.groups_at < 1 or args.targets_at < 1:
+        raise UsageError("--groups-at and --targets-at must be >= 1")
+    grid = PaperGrid(
+        groups_at_targets=args.groups_at, targets_at_groups=args.targets_at, **kw
+    )
+    cells = paper_cells(grid)
+    journal = args.journal or _DEFAULT_JOURNAL_DIR / "paper.jsonl"
+    _log(f"bench paper: {len(cells)} cells, methods {', '.join(grid.method_list())}")
+    started = time.monotonic()
+    rows = _sweep(args, cells, journal)
+    wall = time.monotonic() - started
+    bench_dir = args.docs / "bench"
+    points = summarise(rows, grid)
+    paths = write_outputs(rows, points, bench_dir)
+    meta = {
+        "command": _paper_command(args, grid),
+        "cells": len(cells),
+        "wall_s": wall,
+        "cpus": os.cpu_count(),
+        "scheduler": _scheduler(args) or f"dask LocalCluster, {args.workers} workers",
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "targets": list(grid.targets),
+        "groups_at_targets": grid.groups_at_targets,
+        "groups": list(grid.groups),
+        "targets_at_groups": grid.targets_at_groups,
+        "seeds": grid.seeds,
+        "methods": list(grid.method_list()),
+        "options": {
+            "ortools_time_limit_s": options.ortools_time_limit_s,
+            "fair_time_limit_s": options.fair_time_limit_s,
+        },
+    }
+    (bench_dir / "paper-meta.json").write_text(
+        json.dumps(meta, indent=2) + "\n", encoding="utf-8"
+    )
+    md = write_markdown(bench_dir, args.docs / "benchmarks.md")
+    for path in [*paths, md]:
+        _log(f"wrote {path}")
+    return 0
+
+
+def run_scale(args: argparse.Namespace) -> int:
+    _import_bench()
+    from bench.report import write_markdown
+    from bench.scale import PHASES, run_scale, write_outputs
+
+    try:
+        sizes = [
+            tuple(int(x) for x in part.split(":")) for part in args.sizes.split(",")
+        ]
+    except ValueError:
+        raise UsageError(
+            f"--sizes {args.sizes!r}: expected TARGETS:GROUPS,..."
+        ) from None
+    if any(len(s) != 2 or min(s) < 1 for s in sizes):
+        raise UsageError(f"--sizes {args.sizes!r}: expected TARGETS:GROUPS,...")
+    started = time.monotonic()
+    results = run_scale([(s[0], s[1]) for s in sizes], workers=args.workers, log=_log)
+    wall = time.monotonic() - started
+    bench_dir = args.docs / "bench"
+    paths = write_outputs(results, bench_dir)
+    meta = {
+        "command": f"gcs bench scale --sizes {args.sizes} --workers {args.workers}",
+        "wall_s": wall,
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "phases": list(PHASES),
+    }
+    (bench_dir / "scale-meta.json").write_text(
+        json.dumps(meta, indent=2) + "\n", encoding="utf-8"
+    )
+    md = write_markdown(bench_dir, args.docs / "benchmarks.md")
+    header = ["targets", "groups", *PHASES, "plan", "peak RSS MiB"]
+    print("\t".join(header))
+    for r in results:
+        print(
+            "\t".join(
+                [
+                    str(r.n_targets),
+                    str(r.n_groups),
+                    *(f"{r.phase_s[p]:.2f}" for p in PHASES),
+                    f"{r.plan_s:.2f}",
+                    f"{r.peak_rss_mib:.0f}",
+                ]
+            )
+        )
+    for path in [*paths, md]:
+        _log(f"wrote {path}")
+    return 0
+
+
+def run_report(args: argparse.Namespace) -> int:
+    _import_bench()
+    from bench.report import write_markdown
+
+    _log(f"wrote {write_markdown(args.docs / 'bench', args.docs / 'benchmarks.md')}")
+    return 0
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    options = _options(args)
+    from bench.cells import Cell
+    from bench.paper import default_methods
+
+    methods = _methods(args) or default_methods()
+    cells = [
+        Cell(n_targets=m, n_groups=g, seed=s, method=method, options=options)
+        for m in args.targets
+        for g in args.groups
+        for s in range(args.seeds)
+        for method in methods
+    ]
+    journal = args.journal or _DEFAULT_JOURNAL_DIR / f"{args.name}.jsonl"
+    rows = _sweep(args, cells, journal)
+    fields = ["n_targets", "n_groups", "seed", "method", "max_energy_j", "mean_energy_j",
+              "min_energy_j", "best_lower_bound_j", "exceeds_battery", "time_s"]  # fmt: skip
+    print(",".join(fields))
+    for r in rows:
+        print(",".join(str(r[f]) for f in fields))
+    _log(f"journal: {journal}")
+    return 0
