@@ -202,6 +202,11 @@ def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
         "10",
         "--speedup",
         "100",
+        # At 100x a 2 s hover lasts 20 ms of wall time, about one simulator
+        # tick: with 10 % loss a hover could lose every position report that
+        # places its samples. 8 s holds give each hover several.
+        "--hover-s",
+        "8",
         "--out",
         str(out),
         "--sitl-arg=--loss=10",
