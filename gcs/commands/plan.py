@@ -108,7 +108,11 @@ def refuse_if_infeasible(result: Plan, allow: bool) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
+def plan_files(args: argparse.Namespace) -> tuple[Plan, dict[str, bytes]]:
+    """Plan, print the table, refuse an infeasible plan, render every output.
+
+    Shared by ``gcs plan`` and ``gcs run``; nothing is written yet.
+    """
     out: Path = args.out
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a folder")
@@ -116,11 +120,14 @@ def run(args: argparse.Namespace) -> int:
     timing = timing_from_args(result, args)
     print(plan_table(result, timing=timing))
     refuse_if_infeasible(result, args.allow_infeasible)
-    files = {
+    return result, {
         "plan.json": dump_plan(result, firmware=args.firmware, timing=timing).encode(),
         **render_outputs(result, firmware=args.firmware, timing=timing),
-        **world_files(result, args),
     }
-    paths = write_outputs(out, files)
-    print(f"wrote {len(paths)} files to {out}/", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    result, files = plan_files(args)
+    paths = write_outputs(args.out, {**files, **world_files(result, args)})
+    print(f"wrote {len(paths)} files to {args.out}/", file=sys.stderr)
     return 0

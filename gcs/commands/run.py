@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
 import json
 import os
 import select
@@ -35,21 +34,18 @@ from gcs.commands.fly import (
     open_flight,
     report,
 )
-from gcs.commands.plan import make_plan, refuse_if_infeasible
+from gcs.commands.plan import plan_files
 from gcs.commands.upload import connect, upload_missions, verify_missions
-from gcs.errors import GcsError, LinkError, UsageError
+from gcs.errors import GcsError, LinkError
 from gcs.export import (
     add_export_arguments,
-    render_outputs,
-    timing_from_args,
     write_outputs,
 )
 from gcs.flight import FlightPlan, energy_text, load_flight_plan
 from gcs.link import parse_signing_key
 from gcs.params import add_plan_arguments
-from gcs.report import plan_table
-from planner.planfile import dump_plan
 from planner.types import Plan
+from planner.world import dump_world, world_from_scenario
 
 __all__ = ["SimChild", "register", "run"]
 
@@ -244,42 +240,21 @@ def _sitl_argv(args: argparse.Namespace, result: Plan, world: Path | None) -> li
     return argv + list(args.sitl_arg)
 
 
-def _write_plan(args: argparse.Namespace) -> tuple[Plan, Path | None]:
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a folder")
-    result = make_plan(args)
-    timing = timing_from_args(result, args)
-    print(plan_table(result, timing=timing))
-    refuse_if_infeasible(result, args.allow_infeasible)
-    files = {
-        "plan.json": dump_plan(result, firmware=args.firmware, timing=timing).encode(),
-        **render_outputs(result, firmware=args.firmware, timing=timing),
-    }
-    world: Path | None = None
-    try:
-        pw = importlib.import_module("planner.world")
-    except ImportError:
-        _say("run: planner.world is not available: the simulator sends no RSSI")
-    else:
-        files["world.json"] = pw.dump_world(
-            pw.world_from_scenario(
-                result.scenario,
-                seed=result.seed,
-                shadowing_sigma_db=args.shadowing_db,
-            )
-        ).encode()
-        world = out / "world.json"
-    write_outputs(out, files)
-    return result, world
+def _write_plan(args: argparse.Namespace) -> tuple[Plan, Path]:
+    result, files = plan_files(args)
+    files["world.json"] = dump_world(
+        world_from_scenario(
+            result.scenario, seed=result.seed, shadowing_sigma_db=args.shadowing_db
+        )
+    ).encode()
+    write_outputs(args.out, files)
+    return result, args.out / "world.json"
 
 
 def _locate(out: Path) -> tuple[int, str]:
-    """Run ``gcs locate OUT`` in-process when that command exists."""
-    try:
-        locate = importlib.import_module("gcs.commands.locate")
-    except ImportError:
-        return 0, "skipped: gcs locate is not available"
+    """Run ``gcs locate OUT`` in-process."""
+    from gcs.commands import locate
+
     parser = argparse.ArgumentParser(prog="gcs")
     sub = parser.add_subparsers()
     locate.register(sub)
