@@ -377,6 +377,9 @@ def truth_errors_m(
 def truth_table(results: Sequence[TargetResult], world: World, home: GeoPoint) -> str:
     """Error per target against world.json, then mean and max (text table)."""
     errors = truth_errors_m(results, world, home)
+    # In a noise-free world the estimate is 0 m by construction: there is no
+    # 1-sigma claim to check, so say so instead of printing "no" 60 times.
+    noisy = world.shadowing_sigma_db > 0 or world.quantization_db is not None
     lines = [f"{'target':<12} {'error m':>9} {'estimate m':>10} {'covered':>7}"]
     covered = 0
     for r in results:
@@ -388,14 +391,18 @@ def truth_table(results: Sequence[TargetResult], world: World, home: GeoPoint) -
         covered += inside
         lines.append(
             f"{r.name:<12} {e:>9.3f} {_m(r.fix.error_m) or '-':>10} "
-            f"{'yes' if inside else 'no':>7}"
+            f"{('yes' if inside else 'no') if noisy else 'n/a':>7}"
         )
     if errors:
         vals = list(errors.values())
         lines.append(
             f"located {len(vals)}/{len(results)}: mean error "
             f"{sum(vals) / len(vals):.3f} m, max {max(vals):.3f} m, "
-            f"estimate covers {covered}/{len(vals)}"
+            + (
+                f"estimate covers {covered}/{len(vals)}"
+                if noisy
+                else "noise-free world (no error estimate to check)"
+            )
         )
     else:
         lines.append(f"located 0/{len(results)}")

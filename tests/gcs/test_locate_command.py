@@ -146,6 +146,9 @@ def test_noise_free_flight_locates_every_target_within_half_a_metre(
     assert max(errors.values()) < 0.5, errors
     # and the displacement was real: the CSV positions are 25 m off
     assert "mean error" in captured.out
+    # no shadowing: nothing to say about the 1-sigma estimate's coverage
+    assert "noise-free world (no error estimate to check)" in captured.out
+    assert "estimate covers" not in captured.out
     assert "1 duplicates dropped" in captured.err
     assert "torn last line ignored" in captured.err
     # solving the height too (Fig. 3's root below the UAVs) works as well
