@@ -33,6 +33,7 @@ from typing import IO, Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from planner.types import MissionItem
+from sitl.mission_server import item_from_message, item_message
 from sitl.server import ServerConfig, Simulator, split_frames
 
 MAX_DATAGRAMS_PER_POLL = 2000
@@ -324,7 +325,12 @@ class MavClient:
                     if m.mission_type != mission_type or m.seq >= len(items):
                         continue
                     requested = True
-                    self.send(_item_msg(sysid, items[m.seq], mission_type), to=sysid)
+                    self.send(
+                        item_message(
+                            items[m.seq], target=(sysid, 1), mission_type=mission_type
+                        ),
+                        to=sysid,
+                    )
                     last_send = time.monotonic()
                 elif kind == "MISSION_ACK" and m.mission_type == mission_type:
                     return int(m.type)
@@ -387,7 +393,7 @@ class MavClient:
                         last_send = 0.0
                 elif kind == "MISSION_ITEM_INT" and m.mission_type == mission_type:
                     if count is not None and m.seq == len(items):
-                        items[m.seq] = _from_msg(m)
+                        items[m.seq] = item_from_message(m, int(m.mission_type))
                         last_send = 0.0
                 elif (
                     kind == "MISSION_ACK"
@@ -445,44 +451,6 @@ class MavClient:
             ),
             to=to,
         )
-
-
-def _item_msg(sysid: int, it: MissionItem, mission_type: int) -> Any:
-    return mavlink2.MAVLink_mission_item_int_message(
-        target_system=sysid,
-        target_component=1,
-        seq=it.seq,
-        frame=it.frame,
-        command=it.command,
-        current=it.current,
-        autocontinue=it.autocontinue,
-        param1=it.param1,
-        param2=it.param2,
-        param3=it.param3,
-        param4=it.param4,
-        x=it.x_e7,
-        y=it.y_e7,
-        z=it.z_m,
-        mission_type=mission_type,
-    )
-
-
-def _from_msg(m: Any) -> MissionItem:
-    return MissionItem(
-        seq=int(m.seq),
-        frame=int(m.frame),
-        command=int(m.command),
-        current=int(m.current),
-        autocontinue=int(m.autocontinue),
-        param1=float(m.param1),
-        param2=float(m.param2),
-        param3=float(m.param3),
-        param4=float(m.param4),
-        x_e7=int(m.x),
-        y_e7=int(m.y),
-        z_m=float(m.z),
-        mission_type=int(m.mission_type),
-    )
 
 
 def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:

@@ -244,7 +244,7 @@ class MissionServer:
             return self, _reply(_ack(src, INVALID_SEQUENCE, mtype))
         idle = replace(self, upload=None)
         try:
-            item = _to_item(msg, mtype)
+            item = item_from_message(msg, mtype)
         except InvalidScenarioError:
             return idle, _reply(_ack(src, INVALID, mtype))
         if mtype == 0 and not (seq == 0 and self.home_item is not None):
@@ -308,26 +308,9 @@ class MissionServer:
         seq = int(msg.seq)
         if seq >= len(items):
             return self, _reply(_ack(src, INVALID_SEQUENCE, mtype))
-        it = items[seq]
         current = 1 if (mtype == 0 and seq == self.current_seq) else 0
         return self, _reply(
-            mavlink2.MAVLink_mission_item_int_message(
-                target_system=src[0],
-                target_component=src[1],
-                seq=seq,
-                frame=it.frame,
-                command=it.command,
-                current=current,
-                autocontinue=it.autocontinue,
-                param1=it.param1,
-                param2=it.param2,
-                param3=it.param3,
-                param4=it.param4,
-                x=it.x_e7,
-                y=it.y_e7,
-                z=it.z_m,
-                mission_type=mtype,
-            )
+            item_message(items[seq], target=src, mission_type=mtype, current=current)
         )
 
     def _on_clear(self, msg: Any, src: Partner) -> tuple[MissionServer, Output]:
@@ -377,7 +360,34 @@ def _request(dst: Partner, seq: int, mission_type: int) -> Any:
     )
 
 
-def _to_item(msg: Any, mission_type: int) -> MissionItem:
+def item_message(
+    it: MissionItem,
+    *,
+    target: tuple[int, int],
+    mission_type: int = 0,
+    current: int | None = None,
+) -> Any:
+    """MISSION_ITEM_INT for ``it`` (field for field; ``current`` overrides)."""
+    return mavlink2.MAVLink_mission_item_int_message(
+        target_system=target[0],
+        target_component=target[1],
+        seq=it.seq,
+        frame=it.frame,
+        command=it.command,
+        current=it.current if current is None else current,
+        autocontinue=it.autocontinue,
+        param1=it.param1,
+        param2=it.param2,
+        param3=it.param3,
+        param4=it.param4,
+        x=it.x_e7,
+        y=it.y_e7,
+        z=it.z_m,
+        mission_type=mission_type,
+    )
+
+
+def item_from_message(msg: Any, mission_type: int) -> MissionItem:
     """A MISSION_ITEM_INT, or a legacy float MISSION_ITEM scaled to degE7."""
     frame = int(msg.frame)
     if msg.get_type() == "MISSION_ITEM" and frame != 2:

@@ -37,7 +37,6 @@ __all__ = [
     "WORLD_VERSION",
     "load_world",
     "parse_world",
-    "world_to_json",
 ]
 
 WORLD_FORMAT = "uav-trilat-world"
@@ -136,33 +135,6 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
         )
     except InvalidScenarioError as err:
         raise WorldFileError(source, "(world)", str(err)) from err
-
-
-def world_to_json(world: World) -> str:
-    """The version-1 JSON text for ``world`` (used by tests and tools)."""
-
-    def point(p: GeoPoint) -> dict[str, float]:
-        return {"lat_deg": p.lat_deg, "lon_deg": p.lon_deg, "alt_m": p.alt_m}
-
-    doc = {
-        "format": WORLD_FORMAT,
-        "version": WORLD_VERSION,
-        "home": point(world.home),
-        "beacons": [
-            {"number": b.number, "name": b.name, **point(b.position)}
-            for b in world.beacons
-        ],
-        "radio": {
-            "p0_dbm": world.radio.p0_dbm,
-            "d0_m": world.radio.d0_m,
-            "exponent": world.radio.exponent,
-        },
-        "shadowing_sigma_db": world.shadowing_sigma_db,
-        "quantization_db": world.quantization_db,
-        "range_m": world.range_m,
-        "seed": world.seed,
-    }
-    return json.dumps(doc, indent=2) + "\n"
 
 
 def _object(

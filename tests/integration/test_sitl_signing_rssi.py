@@ -13,11 +13,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from planner.geo import LocalFrame
 from planner.types import Beacon, GeoPoint, MissionItem, PathLossModel, World
+from planner.world import dump_world as world_to_json  # the writer gcs uses
 from sitl.autopilot import DEFAULT_HOME, VehicleConfig
 from sitl.harness import MavClient, SimProcess, running_simulator, same_items
 from sitl.radio import path_loss_dbm
 from sitl.server import ServerConfig
-from sitl.world import world_to_json
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

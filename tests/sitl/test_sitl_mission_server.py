@@ -15,6 +15,7 @@ from sitl.mission_server import (
     RE_REQUEST_S,
     UPLOAD_CANCEL_S,
     MissionServer,
+    item_message,
 )
 
 
@@ -72,23 +73,7 @@ def count(n: int, mtype: int = 0) -> Any:
 
 
 def item_msg(it: MissionItem, mtype: int = 0) -> Any:
-    return mavlink2.MAVLink_mission_item_int_message(
-        target_system=1,
-        target_component=1,
-        seq=it.seq,
-        frame=it.frame,
-        command=it.command,
-        current=it.current,
-        autocontinue=it.autocontinue,
-        param1=it.param1,
-        param2=it.param2,
-        param3=it.param3,
-        param4=it.param4,
-        x=it.x_e7,
-        y=it.y_e7,
-        z=it.z_m,
-        mission_type=mtype,
-    )
+    return item_message(it, target=(1, 1), mission_type=mtype)
 
 
 def request_list(mtype: int = 0) -> Any:

@@ -10,9 +10,10 @@ from typing import Any
 import pytest
 
 from planner.types import Beacon, GeoPoint, PathLossModel, World
+from planner.world import dump_world as world_to_json  # the writer gcs uses
 from sitl.errors import WorldFileError
 from sitl.radio import RadioChannel, path_loss_dbm
-from sitl.world import load_world, parse_world, world_to_json
+from sitl.world import load_world, parse_world
 
 MODEL = PathLossModel(p0_dbm=-40.0, d0_m=1.0, exponent=2.0)
 
