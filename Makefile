@@ -31,11 +31,15 @@ test: lint
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
-# The paper's evaluation + the scale run -> docs/benchmarks.md, docs/bench/*.csv|png.
-# Under 20 minutes on 2 cores; `make test` never runs it. Journals in out/bench/.
+# The paper's evaluation, issue 7's acceptance sweeps (fair vs OR-Tools given 30 s at
+# 60/120 targets; fair at 1 000 targets) + the scale run -> docs/benchmarks.md,
+# docs/bench/*.csv|png. About 17 minutes on 2 cores (paper ~7, ortools30 ~6,
+# large ~1, scale ~3); `make test` never runs it. Journals in out/bench/.
 bench: $(STAMP)
 	$(BIN)/python -c 'import ortools, distributed' 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python -m gcs bench paper --fresh
+	$(BIN)/python -m gcs bench acceptance ortools30 --fresh
+	$(BIN)/python -m gcs bench acceptance large --fresh
 	$(BIN)/python -m gcs bench scale
 
 clean:

@@ -14,7 +14,9 @@ wall-time limit (``fair_time_limit_s``), like ``gcs plan``.
 
 The result row holds the energies (max, mean, min over all N vehicles), the
 lower bounds, whether the battery e_eta is exceeded, and the wall time of the
-method, measured in the worker. Everything except the ``time_s`` column (and
+method, measured in the worker (for ``fair`` the whole
+:func:`planner.solve.plan` call, TDCA start and bounds included; its search
+rounds and why the search stopped are in the row too). Everything except the ``time_s`` column (and
 the time-limited methods' results) is a pure function of the cell.
 """
 
@@ -58,14 +60,24 @@ class CellOptions:
 
     ``ortools_time_limit_s`` is the OR-Tools search limit for a 60-target
     scenario; it scales linearly with the target count (at least 1 s), since
-    guided local search needs more time on larger instances.
+    guided local search needs more time on larger instances. With
+    ``ortools_scaled=False`` it is the limit at every target count (issue 7's
+    "OR-Tools given 30 s").
     ``fair_time_limit_s`` is the ``fair`` method's wall-time limit.
     """
 
     ortools_time_limit_s: float = 2.0
     fair_time_limit_s: float = 1.0
+    ortools_scaled: bool = True
+
+    def __post_init__(self) -> None:
+        if not (self.ortools_time_limit_s > 0 and self.fair_time_limit_s > 0):
+            raise ValueError(f"time limits must be > 0 s: {self}")
 
     def ortools_limit_for(self, n_targets: int) -> float:
+        """OR-Tools' search seconds for a scenario of ``n_targets``."""
+        if not self.ortools_scaled:
+            return self.ortools_time_limit_s
         return max(1.0, self.ortools_time_limit_s * n_targets / 60.0)
 
 
@@ -91,9 +103,12 @@ class Cell:
     def key(self) -> str:
         """A stable identifier: the journal's resume key."""
         o = self.options
+        # a fixed OR-Tools limit is marked; scaled keys stay as they always were
+        fixed = "" if o.ortools_scaled else "|ort-fixed"
         return (
             f"m={self.n_targets}|g={self.n_groups}|s={self.seed}|"
             f"{self.method}|ort={o.ortools_time_limit_s:g}|fair={o.fair_time_limit_s:g}"
+            f"{fixed}"
         )
 
 
@@ -147,6 +162,8 @@ def _row(cell: Cell, p: Plan, elapsed: float) -> Row:
         "vehicles_over_budget": len(over_budget(p)),
         "exceeds_battery": p.max_energy_j > p.params.energy.budget_j,
         "time_s": elapsed,
+        "search_rounds": p.search.rounds if p.search is not None else None,
+        "stopped_by": p.search.stopped_by if p.search is not None else None,
         "options": asdict(cell.options),
     }
 

@@ -27,11 +27,13 @@ __all__ = [
     "DEFAULT_GROUPS",
     "DEFAULT_TARGETS",
     "LABELS",
+    "ROW_FIELDS",
     "PaperGrid",
     "Point",
     "paper_cells",
     "summarise",
     "write_outputs",
+    "write_rows",
 ]
 
 DEFAULT_TARGETS: tuple[int, ...] = (10, 20, 40, 60, 80, 100, 120)
@@ -175,7 +177,7 @@ def summarise(rows: Iterable[Row], grid: PaperGrid) -> list[Point]:
     return out
 
 
-_ROW_FIELDS = (
+ROW_FIELDS: tuple[str, ...] = (
     "n_targets",
     "n_groups",
     "seed",
@@ -203,20 +205,24 @@ def _write_csv(
     tmp.replace(path)
 
 
+def write_rows(
+    path: Path, rows: Iterable[Row], fields: Sequence[str] = ROW_FIELDS
+) -> Path:
+    """Result rows as CSV (``fields`` as columns, blank if a row lacks one), sorted."""
+    ordered = sorted(
+        rows, key=lambda r: (r["n_targets"], r["n_groups"], r["seed"], r["method"])
+    )
+    _write_csv(path, fields, ([r.get(k, "") for k in fields] for r in ordered))
+    return path
+
+
 def write_outputs(
     rows: Sequence[Row], points: Sequence[Point], out_dir: Path
 ) -> list[Path]:
     """``paper.csv``, ``paper-summary.csv`` and the figures; returns the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [out_dir / "paper.csv", out_dir / "paper-summary.csv"]
-    ordered = sorted(
-        rows, key=lambda r: (r["n_targets"], r["n_groups"], r["seed"], r["method"])
-    )
-    _write_csv(
-        written[0],
-        _ROW_FIELDS,
-        ([r[k] for k in _ROW_FIELDS] for r in ordered),
-    )
+    write_rows(written[0], rows)
     fields = [f for f in Point.__dataclass_fields__]
     _write_csv(written[1], fields, ([getattr(p, f) for f in fields] for p in points))
     written += _plots(points, out_dir)

@@ -1,9 +1,12 @@
 """Write ``docs/benchmarks.md`` from the CSVs under ``docs/bench/``.
 
 Inputs (whichever exist): ``paper.csv`` + ``paper-meta.json`` (from
-``gcs bench paper``) and ``scale.csv`` + ``scale-meta.json`` (from
-``gcs bench scale``). Every number in the page comes from those files, and
-the page names the command that produced them.
+``gcs bench paper``), ``ortools30.csv`` / ``large.csv`` + their
+``-meta.json`` (from ``gcs bench acceptance``) and ``scale.csv`` +
+``scale-meta.json`` (from ``gcs bench scale``). Every number in the page
+comes from those files, and the page names the command that produced them;
+the thresholds of issue 7's acceptance list (:data:`ISSUE7`) are the only
+numbers written here.
 """
 
 from __future__ import annotations
@@ -11,15 +14,18 @@ from __future__ import annotations
 import csv
 import json
 import math
+import statistics
 from collections import Counter
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from bench.acceptance import CHECKS, CheckGrid, grid_from_meta
 from bench.cells import CellOptions, Row
 from bench.paper import LABELS, PaperGrid, Point, summarise
 
-__all__ = ["load_paper_rows", "write_markdown"]
+__all__ = ["ISSUE7", "Criterion", "acceptance", "load_paper_rows", "write_markdown"]
 
 # The paper's Table 3 (seconds per simulation) and headline claims (Sec. VII-B).
 PAPER_TABLE3: dict[str, dict[int, float]] = {
@@ -225,15 +231,296 @@ def _findings(points: Sequence[Point], methods: Sequence[str]) -> list[str]:
     return out
 
 
+ISSUE7: dict[str, float] = {
+    "fair_vs_tdca_pct": 25.0,  # (a) N' = 4, 60 and 120 targets: at least
+    "fair_vs_ortools_pct": 2.0,  # (a) vs OR-Tools given 30 s: at least
+    "fair_time_s": 1.0,  # (a) fair's time per plan: at most
+    "gap_pct": 5.0,  # (b) fair's mean gap to the best lower bound, 60 targets: at most
+    "large_vs_tdca_pct": 30.0,  # (c) 1 000 targets, 10 groups: at least
+    "large_time_s": 10.0,  # (c) fair's whole plan: at most
+}
+"""Issue 7's acceptance thresholds (the only numbers of the page not from a CSV)."""
+_AT_MOST = frozenset({"fair_time_s", "gap_pct", "large_time_s"})
+GAP_POINT = (60, 4)  # (b): targets, groups of the paper's targets sweep
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Criterion:
+    """One line of the acceptance table; ``measured`` is None when not run."""
+
+    item: str
+    what: str
+    measured: float | None
+    unit: str
+    threshold: float
+    at_least: bool
+    detail: str
+    source: str
+
+    @property
+    def holds(self) -> bool | None:
+        if self.measured is None or math.isnan(self.measured):
+            return None
+        if self.at_least:
+            return self.measured >= self.threshold
+        return self.measured <= self.threshold
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class _Check:
+    grid: CheckGrid
+    rows: list[Row]
+    meta: dict[str, Any]
+
+
+def _load_check(bench_dir: Path, name: str) -> _Check | None:
+    csv_path, meta_path = bench_dir / f"{name}.csv", bench_dir / f"{name}-meta.json"
+    if not (csv_path.exists() and meta_path.exists()):
+        return None
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    grid = grid_from_meta(meta)
+    rows = [r for r in load_paper_rows(csv_path) if int(r["seed"]) < grid.seeds]
+    return _Check(grid=grid, rows=rows, meta=meta)
+
+
+def _index(rows: Sequence[Row]) -> dict[tuple[int, int, str], dict[int, Row]]:
+    out: dict[tuple[int, int, str], dict[int, Row]] = {}
+    for r in rows:
+        key = (int(r["n_targets"]), int(r["n_groups"]), str(r["method"]))
+        out.setdefault(key, {})[int(r["seed"])] = r
+    return out
+
+
+def _reduction(
+    idx: dict[tuple[int, int, str], dict[int, Row]], m: int, g: int, a: str, b: str
+) -> tuple[float, str]:
+    """``1 - mean(a) / mean(b)`` of the max energy over the seeds both have, in %."""
+    ra, rb = idx.get((m, g, a), {}), idx.get((m, g, b), {})
+    seeds = sorted(set(ra) & set(rb))
+    if not seeds:
+        return math.nan, "no rows"
+    ea = sum(float(ra[s]["max_energy_j"]) for s in seeds) / len(seeds) / 1e3
+    eb = sum(float(rb[s]["max_energy_j"]) for s in seeds) / len(seeds) / 1e3
+    return 100.0 * (1.0 - ea / eb), f"{ea:.1f} vs {eb:.1f} kJ, {len(seeds)} seeds"
+
+
+def _fair_time(
+    idx: dict[tuple[int, int, str], dict[int, Row]], m: int, g: int
+) -> tuple[float, str]:
+    """The longest ``fair`` plan at a point (wall seconds of the whole plan)."""
+    times = [float(r["time_s"]) for r in idx.get((m, g, "fair"), {}).values()]
+    if not times:
+        return math.nan, "no rows"
+    return max(times), (
+        f"max of {len(times)} plans; mean {sum(times) / len(times):.2f} s"
+    )
+
+
+def _ortools_label(options: CellOptions, m: int) -> str:
+    return f"OR-Tools ref ({options.ortools_limit_for(m):g} s)"
+
+
+def acceptance(bench_dir: Path) -> list[Criterion]:
+    """Issue 7's acceptance list, measured from the CSVs in ``bench_dir``.
+
+    (a) and (c) come from the ``ortools30`` and ``large`` sweeps (one line per
+    point of their grids, as run), (b) from the paper sweep's
+    :data:`GAP_POINT`. A sweep that has not run gives lines with no value.
+    """
+    out: list[Criterion] = []
+
+    def add(item: str, what: str, found: tuple[float, str], key: str, src: str) -> None:
+        out.append(
+            Criterion(
+                item=item,
+                what=what,
+                measured=found[0],
+                unit="s" if key.endswith("_s") else "%",
+                threshold=ISSUE7[key],
+                at_least=key not in _AT_MOST,
+                detail=found[1],
+                source=src,
+            )
+        )
+
+    for item, name in (("(a)", "ortools30"), ("(c)", "large")):
+        check = _load_check(bench_dir, name)
+        grid = check.grid if check is not None else CHECKS[name]
+        idx = _index(check.rows) if check is not None else {}
+        src = f"{name}.csv" if check is not None else "not run"
+        prefix = "fair" if item == "(a)" else "large"
+        limit = grid.options.fair_time_limit_s
+        for m in grid.targets:
+            for g in grid.groups:
+                at = f"M={m}, N'={g}: "
+                add(
+                    item,
+                    at + "mean max energy, fair below TDCA-MinMax by",
+                    _reduction(idx, m, g, "fair", "tdca"),
+                    f"{prefix}_vs_tdca_pct",
+                    src,
+                )
+                if item == "(a)":
+                    add(
+                        item,
+                        at + f"mean max energy, fair below "
+                        f"{_ortools_label(grid.options, m)} by",
+                        _reduction(idx, m, g, "fair", "ortools"),
+                        "fair_vs_ortools_pct",
+                        src,
+                    )
+                add(
+                    item,
+                    at + f"fair's whole plan, wall time (limit {limit:g} s)",
+                    _fair_time(idx, m, g),
+                    f"{prefix}_time_s",
+                    src,
+                )
+        if item == "(a)":
+            m, g = GAP_POINT
+            add(
+                "(b)",
+                f"M={m}, N'={g}: fair's mean gap to the best lower bound",
+                *_paper_gap(bench_dir),
+            )
+    return out
+
+
+def _paper_gap(bench_dir: Path) -> tuple[tuple[float, str], str, str]:
+    """(b): fair's mean ``max / bound - 1`` at :data:`GAP_POINT` of the paper sweep."""
+    paper_csv, paper_meta = bench_dir / "paper.csv", bench_dir / "paper-meta.json"
+    if not (paper_csv.exists() and paper_meta.exists()):
+        return (math.nan, "no rows"), "gap_pct", "not run"
+    seeds = json.loads(paper_meta.read_text(encoding="utf-8"))["seeds"]
+    rows = [r for r in load_paper_rows(paper_csv) if int(r["seed"]) < seeds]
+    rs = _index(rows).get((*GAP_POINT, "fair"), {})
+    if not rs:
+        return (math.nan, "no rows"), "gap_pct", "paper.csv"
+    gaps = [
+        float(r["max_energy_j"]) / float(r["best_lower_bound_j"]) - 1.0
+        for r in rs.values()
+    ]
+    detail = f"mean of {len(gaps)} seeds; worst {100 * max(gaps):.1f} %"
+    return (100.0 * sum(gaps) / len(gaps), detail), "gap_pct", "paper.csv"
+
+
+def _acceptance_section(bench_dir: Path) -> list[str]:
+    criteria = acceptance(bench_dir)
+    verdict = {True: "**holds**", False: "**FAILS**", None: "not measured"}
+    table = [
+        [
+            c.item,
+            c.what,
+            "-"
+            if c.holds is None
+            else f"{c.measured:.{1 if c.unit == '%' else 2}f} {c.unit}",
+            f"{'>=' if c.at_least else '<='} {c.threshold:g} {c.unit}",
+            verdict[c.holds],
+            c.detail,
+            f"`{c.source}`" if c.source.endswith(".csv") else c.source,
+        ]
+        for c in criteria
+    ]
+    held = sum(c.holds is True for c in criteria)
+    failed = sum(c.holds is False for c in criteria)
+    lines = [
+        "## Acceptance (issue 7)",
+        "",
+        f"{held} of {len(criteria)} criteria hold, {failed} fail"
+        + (
+            f", {len(criteria) - held - failed} not measured"
+            if held + failed < len(criteria)
+            else ""
+        )
+        + ". Computed by `bench/report.py` from the CSVs named in the last column; "
+        "reductions are 1 - fair / baseline of the seed-mean max energy over the seeds "
+        "both methods ran, times are wall seconds of the whole `planner.solve.plan` "
+        "call in a sweep worker (TDCA start, search, allocation, bounds).",
+        "",
+        *_table(
+            ["", "criterion", "measured", "threshold", "result", "detail", "from"],
+            table,
+        ),
+        "",
+        "Commands that produced them:",
+        "",
+    ]
+    for name in ("ortools30", "large", "paper"):
+        meta_path = bench_dir / f"{name}-meta.json"
+        if meta_path.exists():
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+            lines.append(
+                f"- `{name}.csv`: `{meta['command']}` ({meta['cells']} cells, "
+                f"{meta['wall_s']:.0f} s wall, {meta['date']})"
+            )
+        elif name != "paper":
+            lines.append(f"- `{name}.csv`: not run yet (`gcs bench acceptance {name}`)")
+    lines.append("")
+    for name in ("ortools30", "large"):
+        check = _load_check(bench_dir, name)
+        if check is not None:
+            lines += _check_summary(check)
+    return lines
+
+
+def _check_summary(check: _Check) -> list[str]:
+    """Per point and method of an acceptance sweep: means, spread, times."""
+    idx = _index(check.rows)
+    rows: list[list[str]] = []
+    o = check.grid.options
+    for m in check.grid.targets:
+        for g in check.grid.groups:
+            for method in check.grid.methods:
+                rs = list(idx.get((m, g, method), {}).values())
+                if not rs:
+                    continue
+                mx = [float(r["max_energy_j"]) / 1e3 for r in rs]
+                gaps = [
+                    float(r["max_energy_j"]) / float(r["best_lower_bound_j"]) - 1.0
+                    for r in rs
+                ]
+                times = [float(r["time_s"]) for r in rs]
+                stops = Counter(str(r.get("stopped_by", "")) for r in rs)
+                stops.pop("", None)
+                label = (
+                    _ortools_label(o, m)
+                    if method == "ortools"
+                    else LABELS.get(method, method)
+                )
+                sd = statistics.stdev(mx) if len(mx) > 1 else 0.0
+                rows.append([
+                    str(m), str(g), label, str(len(rs)),
+                    _fmt(statistics.fmean(mx)), _fmt(sd),
+                    _fmt(100.0 * statistics.fmean(gaps)),
+                    _fmt(statistics.fmean(times), 2), _fmt(max(times), 2),
+                    ", ".join(f"{k} x{n}" for k, n in stops.most_common()) or "-",
+                ])  # fmt: skip
+    header = ["targets", "groups N'", "method", "seeds", "max kJ", "sd kJ",
+              "gap to bound %", "mean s", "max s", "fair stopped by"]  # fmt: skip
+    return [
+        f"### Sweep `{check.grid.name}`",
+        "",
+        f"Command: `{check.meta['command']}` (scheduler: {check.meta['scheduler']}, "
+        f"{check.meta['cpus']} CPUs). Means over seeds 0..{check.grid.seeds - 1}; "
+        "times are wall seconds of the whole plan for fair and TDCA-MinMax, and of the "
+        "search plus building the plan for OR-Tools (not the TDCA plan it reads the "
+        "centroids from).",
+        "",
+        *_table(header, rows),
+        "",
+    ]
+
+
 def write_markdown(bench_dir: Path, out: Path) -> Path:
     """Regenerate ``out`` (docs/benchmarks.md) from the files in ``bench_dir``."""
     md: list[str] = [
         "# Benchmarks: the paper's evaluation, reproduced and measured",
         "",
         "Generated by `bench/report.py` from the CSVs in `docs/bench/`; do not edit by "
-        "hand. `make bench` regenerates everything (the paper sweeps, the scale run, "
-        "this page and the plots).",
+        "hand. `make bench` regenerates everything (the paper sweeps, issue 7's "
+        "acceptance sweeps, the scale run, this page and the plots).",
         "",
+        *_acceptance_section(bench_dir),
     ]
     paper_csv, paper_meta = bench_dir / "paper.csv", bench_dir / "paper-meta.json"
     if paper_csv.exists() and paper_meta.exists():

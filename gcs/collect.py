@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from gcs.delivery import COUNT_NAME, DeliveryLedger
 from gcs.flight import WaypointInfo
 from gcs.journal import JournalWriter, Sample, read_journal
 
@@ -56,6 +57,10 @@ __all__ = [
 ]
 
 HOLD_RADIUS_M = 3.0
+STATIONARY_M_S = 0.5
+"""A report at most this fast inside a hold is where the vehicle stopped."""
+MAX_SPEED_M_S = 40.0
+"""Faster than any multirotor we plan for: a path that needs more is not the one flown."""
 _RSSI_NAME = re.compile(r"^RSSI(\d+)$")
 _EARTH_R_M = 6_371_008.8
 
@@ -119,12 +124,14 @@ class TlogWriter:
 
 @dataclass(frozen=True, slots=True)
 class Position:
-    """One GLOBAL_POSITION_INT: vehicle time, WGS84 degrees, metres above home."""
+    """One GLOBAL_POSITION_INT: vehicle time, WGS84 degrees, metres above home,
+    ground speed (m/s; 0 for a position we placed ourselves)."""
 
     time_boot_ms: int
     lat_deg: float
     lon_deg: float
     alt_m: float
+    speed_m_s: float = 0.0
 
 
 def _horizontal_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
@@ -144,6 +151,7 @@ class _Pending:
     received_s: float
     arrival_s: float
     current_seq: int | None
+    replay_seq: int | None = None  # the item a replay says it hovered at
 
 
 @dataclass(slots=True)
@@ -151,6 +159,18 @@ class _Vehicle:
     positions: list[Position] = field(default_factory=list)
     current_seq: int | None = None
     pending: list[_Pending] = field(default_factory=list)
+
+
+def _at(wp: WaypointInfo, t_ms: int) -> Position:
+    """The planned position of a hold, as a geotag."""
+    return Position(t_ms, wp.lat_deg, wp.lon_deg, wp.alt_m)
+
+
+def _seq_of(value: float) -> int | None:
+    """A replay's mission item (``DEBUG_VECT.y``), or None if not one."""
+    if not math.isfinite(value) or value < 0 or value != int(value):
+        return None
+    return int(value)
 
 
 # -- journal ------------------------------------------------------------------
@@ -181,12 +201,26 @@ class Collector:
     sink: Callable[[Sample], object]
     seen: set[tuple[int, int, int]] = field(default_factory=set)
     max_wait_s: float = 1.0
+    item_wait_s: float = 3.0
     vehicles: dict[int, _Vehicle] = field(default_factory=dict)
     written: int = 0
     duplicates: int = 0
     unplaced: int = 0
     counts: dict[int, int] = field(default_factory=dict)
     last: dict[int, str] = field(default_factory=dict)
+    ledger: DeliveryLedger = field(default_factory=DeliveryLedger)
+    replayed: int = 0
+
+    def __post_init__(self) -> None:
+        # Samples already journaled (``--resume``) count as held.
+        for sysid, t_ms, _beacon in sorted(self.seen):
+            self.ledger.sample(sysid, t_ms)
+
+    def _name(self, msg: Any) -> str:
+        name = msg.name
+        if isinstance(name, bytes):
+            name = name.decode(errors="replace")
+        return str(name).rstrip("\x00")
 
     def _vehicle(self, sysid: int) -> _Vehicle:
         v = self.vehicles.get(sysid)
@@ -208,38 +242,62 @@ class Collector:
                 int(msg.lat) / 1e7,
                 int(msg.lon) / 1e7,
                 int(msg.relative_alt) / 1000.0,
+                math.sqrt(int(msg.vx) ** 2 + int(msg.vy) ** 2 + int(msg.vz) ** 2)
+                / 100.0,
             )
             if v.positions and p.time_boot_ms < v.positions[-1].time_boot_ms - 60_000:
                 v.positions.clear()  # the vehicle rebooted: a new timeline
+                self.ledger.reset(sysid)
             bisect.insort(v.positions, p, key=lambda q: q.time_boot_ms)
             if len(v.positions) > 4000:
                 del v.positions[:1000]
-        elif kind == "MISSION_CURRENT":
+        elif kind in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
+            # REACHED k comes before the hold at k: a lost MISSION_CURRENT k
+            # must not leave the hold's samples with item k-1.
             self._vehicle(sysid).current_seq = int(msg.seq)
-        elif kind == "NAMED_VALUE_FLOAT":
-            name = msg.name
-            if isinstance(name, bytes):
-                name = name.decode(errors="replace")
-            m = _RSSI_NAME.match(str(name).rstrip("\x00"))
+        elif kind in ("NAMED_VALUE_FLOAT", "DEBUG_VECT"):
+            m = _RSSI_NAME.match(self._name(msg))
             if m is None:
                 return
+            if kind == "DEBUG_VECT":  # a replay (gcs.delivery)
+                t_ms, seq = int(msg.time_usec) // 1000, _seq_of(msg.y)
+                if seq is None:
+                    return
+            else:
+                t_ms, seq = int(msg.time_boot_ms), None
             beacon = int(m.group(1))
-            key = (sysid, int(msg.time_boot_ms), beacon)
+            key = (sysid, t_ms, beacon)
             if key in self.seen:
                 self.duplicates += 1
                 return
             self.seen.add(key)
+            self.ledger.sample(sysid, t_ms)
+            if seq is not None:
+                self.replayed += 1
             v = self._vehicle(sysid)
             v.pending.append(
                 _Pending(
-                    int(msg.time_boot_ms),
+                    t_ms,
                     beacon,
-                    float(msg.value),
+                    float(msg.value if seq is None else msg.x),
                     received_s,
                     received_s if arrival_s is None else arrival_s,
                     v.current_seq,
+                    seq,
                 )
             )
+        elif kind == "NAMED_VALUE_INT" and self._name(msg) == COUNT_NAME:
+            self.ledger.marker(
+                sysid,
+                int(msg.time_boot_ms),
+                int(msg.value),
+                received_s if arrival_s is None else arrival_s,
+            )
+
+    def replay_requests(self, now_s: float) -> list[tuple[int, Any]]:
+        """``(sysid, message)`` asking vehicles for samples we are missing
+        (:mod:`gcs.delivery`); ``now_s`` on the clock :meth:`flush` uses."""
+        return self.ledger.requests(now_s)
 
     def flush(self, now_s: float, *, force: bool = False) -> int:
         """Journal the samples whose position is known (all with ``force``)."""
@@ -251,7 +309,15 @@ class Collector:
             keep: list[_Pending] = []
             for sample in v.pending:
                 ready = latest is not None and latest >= sample.time_boot_ms
-                if ready or force or now_s - sample.arrival_s >= self.max_wait_s:
+                # Until the first MISSION_CURRENT (a gcs that just started,
+                # e.g. --resume) the item is unknown: wait for it too.
+                known = v.current_seq is not None or sample.replay_seq is not None
+                waited = now_s - sample.arrival_s
+                if (
+                    force
+                    or (ready and known)
+                    or waited >= (self.max_wait_s if known else self.item_wait_s)
+                ):
                     self._emit(sysid, v, sample)
                     n += 1
                 else:
@@ -290,6 +356,8 @@ class Collector:
         for p in v.positions[lo:]:
             if p.time_boot_ms > t_ms + span:
                 break
+            if p.speed_m_s > STATIONARY_M_S:
+                continue  # arriving or leaving, not where it sampled
             near = _horizontal_m(p.lat_deg, p.lon_deg, wp.lat_deg, wp.lon_deg)
             if near > HOLD_RADIUS_M or abs(p.alt_m - wp.alt_m) > HOLD_RADIUS_M:
                 continue
@@ -299,6 +367,10 @@ class Collector:
             if best is None or rank[:2] < best[:2]:
                 best = rank
         return None if best is None else best[2]
+
+    def _bracketed(self, v: _Vehicle, t_ms: int) -> bool:
+        i = bisect.bisect_left(v.positions, t_ms, key=lambda q: q.time_boot_ms)
+        return 0 < i < len(v.positions)
 
     def _through_waypoint(
         self, v: _Vehicle, wp: WaypointInfo, t_ms: int
@@ -328,10 +400,12 @@ class Collector:
         if moving_ms < -1.0 or d1 + d2 <= 0:
             return None
         moving_ms = max(moving_ms, 0.0)
+        if d1 + d2 > MAX_SPEED_M_S * moving_ms / 1000.0 + HOLD_RADIUS_M:
+            return None  # no vehicle flies a -> waypoint -> b in that time
         arrive = a.time_boot_ms + moving_ms * d1 / (d1 + d2)
         leave = arrive + 1000.0 * wp.hold_s
         if arrive - 1.0 <= t_ms <= leave + 1.0:
-            return Position(t_ms, wp.lat_deg, wp.lon_deg, wp.alt_m)
+            return _at(wp, t_ms)
         if t_ms < arrive:
             f = (t_ms - a.time_boot_ms) / max(arrive - a.time_boot_ms, 1e-9)
             start, end = (
@@ -352,7 +426,13 @@ class Collector:
         )
 
     def _place(
-        self, sysid: int, v: _Vehicle, t_ms: int, cur: int | None
+        self,
+        sysid: int,
+        v: _Vehicle,
+        t_ms: int,
+        cur: int | None,
+        *,
+        replayed: bool = False,
     ) -> tuple[Position | None, int | None, WaypointInfo | None, bool]:
         """Position, seq, measurement waypoint and hover flag of one sample.
 
@@ -365,7 +445,22 @@ class Collector:
         """
         pos = self._interpolate(v, t_ms)
         if cur is None:
+            # No item heard at all: a stationary report at one of this
+            # vehicle's holds within its hold time places the sample there.
+            for (s, seq), at in self.waypoints.items():
+                if s == sysid:
+                    held = self._hold_position(v, at, t_ms)
+                    if held is not None:
+                        return held, seq, at, True
             return pos, None, None, False
+        if replayed:
+            # The vehicle said where it hovered; the report inside the hold
+            # places it, else the planned hold position (we may have heard no
+            # position at all at that time).
+            wp = self.waypoints.get((sysid, cur))
+            if wp is None:
+                return pos, cur, None, False
+            return self._hold_position(v, wp, t_ms) or _at(wp, t_ms), cur, wp, True
         cands = [
             (seq, self.waypoints[(sysid, seq)])
             for seq in (cur, cur - 1, cur + 1)
@@ -377,6 +472,11 @@ class Collector:
                 v, wp, t_ms
             )
             if held is None:
+                if seq == cur and not self._bracketed(v, t_ms):
+                    # No report brackets the sample (it came before the
+                    # first or after the last one we waited for): the
+                    # vehicle is hovering at the item it announced.
+                    return _at(wp, t_ms), seq, wp, True
                 continue
             if (
                 _horizontal_m(held.lat_deg, held.lon_deg, wp.lat_deg, wp.lon_deg)
@@ -390,8 +490,13 @@ class Collector:
     def _emit(self, sysid: int, v: _Vehicle, sample: _Pending) -> None:
         t_ms, beacon, rssi = sample.time_boot_ms, sample.beacon, sample.rssi_dbm
         got_s = sample.received_s
-        cur = v.current_seq if sample.current_seq is None else sample.current_seq
-        pos, seq, wp, hover = self._place(sysid, v, t_ms, cur)
+        if sample.replay_seq is not None:
+            cur: int | None = sample.replay_seq
+        else:
+            cur = v.current_seq if sample.current_seq is None else sample.current_seq
+        pos, seq, wp, hover = self._place(
+            sysid, v, t_ms, cur, replayed=sample.replay_seq is not None
+        )
         if pos is None:
             self.unplaced += 1  # no position from this vehicle at all
             return

@@ -195,7 +195,10 @@ def params_from_args(
 def time_limit_stop(params: PlanParams) -> Callable[[int], bool]:
     """A stop criterion for ``fair``: true once ``params.time_limit_s`` has passed.
 
-    The clock lives here, at the edge; the planner only calls it.
+    The clock lives here, at the edge; the planner only calls it. The limit
+    runs from this call, so build it right before ``plan()`` (as
+    ``bench.cells`` does): the planner then fits the whole plan, start,
+    search and allocation, into it (``planner.solve.plan``).
     """
     deadline = time.monotonic() + params.time_limit_s
 

@@ -25,6 +25,11 @@ From the log we take, per vehicle (source sysid):
   next item after its last sample), and through the plan's waypoint map
   ``(sysid, seq) -> (target, anchor)`` to a measurement hover.
 
+- ``DEBUG_VECT`` named ``RSSI<N>``: a sample the payload sent again on
+  request (docs/sitl.md, "RSSI delivery"): ``x`` = dBm, ``y`` = the mission
+  item it hovered at, which attributes it instead of the item current when
+  the replay arrived.
+
 A record cut short at the end of the file (a crash while logging) is
 ignored; garbage elsewhere is an error naming the file and byte offset.
 """
@@ -210,6 +215,29 @@ def tlog_samples_from_bytes(
                         number,
                         float(msg.value),
                         current.get(sysid),
+                        (stamp_us - first_us) / 1e6,
+                    )
+                )
+            elif kind == "DEBUG_VECT":
+                # A payload's replay of a lost sample, with the item it
+                # hovered at (gcs.delivery).
+                number = _beacon(msg.name)
+                item = msg.y
+                if (
+                    number is None
+                    or not math.isfinite(msg.x)
+                    or not math.isfinite(item)
+                    or item < 0
+                    or item != int(item)
+                ):
+                    continue
+                raws.append(
+                    _Raw(
+                        sysid,
+                        int(msg.time_usec) // 1000,
+                        number,
+                        float(msg.x),
+                        int(item),
                         (stamp_us - first_us) / 1e6,
                     )
                 )

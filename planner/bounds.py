@@ -29,12 +29,30 @@ with closed tours from home, and for any allocation of targets to groups:
   ``e_mo (2 rho + W_k / k) + e_p |S| / k``. The bound is the minimum over
   k = 1..N', maximised over rho. With S a single target it is the
   farthest-target bound; with rho = 0 it is Lemma 3 on triples.
+- ``far-partition``: restrict an optimal plan to a set K of targets. Each
+  group g keeps the block ``Q_g`` of K it measures, and by the triangle
+  inequality each of its UAVs flies at least its own route through its
+  anchors of ``Q_g`` in the same order and slots; so its longest UAV flies at
+  least ``L(Q)`` = the min over orders and slot bijections of the longest such
+  route, which is at least ``L`` of any subset (exactly computed for subsets
+  of at most three targets). Each UAV of g measures ``|G_g| >= |Q_g|`` times,
+  and the ``|G_g|`` add up to M. So the optimum is at least
+  ``max(max_g e_mo L(Q_g) + e_p |Q_g|, (e_mo sum_g L(Q_g) + e_p M) / N')``
+  (the maximum is at least the mean) for the induced partition of K into at
+  most N' blocks, hence at least the minimum of that over all partitions,
+  which a branch and bound finds exactly. K is grown in a greedy max-min
+  order under ``P`` from the farthest target while the search stays within a
+  fixed node budget; the value of the largest K searched to the end is kept
+  (deterministic). It contains the farthest-target bound (K of one target)
+  and the pigeonhole of ``shared-pair`` on its own candidate set.
 
-The last two use dense M x M distances and are skipped above
+The last three use dense M x M distances and are skipped above
 :data:`DENSE_LIMIT` targets.
 """
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 
@@ -48,6 +66,8 @@ __all__ = ["DENSE_LIMIT", "lower_bounds"]
 DENSE_LIMIT = 1500
 _RHO_STEPS = 40
 _STARTS = 24
+_PARTITION_MAX = 20  # candidate targets of far-partition at most
+_PARTITION_NODES = 800  # branch-and-bound nodes, summed over the growing K
 
 
 def _pair_triangles(triples: FloatArray) -> FloatArray:
@@ -73,12 +93,12 @@ def _dispersed(p: FloatArray, count: int, start: int) -> list[int]:
     return chosen
 
 
-def _shared_pair(triples: FloatArray, n_groups: int, energy: EnergyModel) -> float:
+def _shared_pair(p: FloatArray, n_groups: int, energy: EnergyModel) -> float:
     """Pigeonhole: of N'+1 targets two share a group (see the module docstring)."""
-    m = len(triples)
+    m = len(p)
     if m <= n_groups:
         return 0.0
-    p = _pair_triangles(triples)
+    p = p.copy()
     np.fill_diagonal(p, np.inf)
     # greedy dispersion from several starts (any set gives a valid bound)
     starts = np.argsort(-np.where(np.isinf(p), -1.0, p).max(axis=1))[:_STARTS]
@@ -87,6 +107,126 @@ def _shared_pair(triples: FloatArray, n_groups: int, energy: EnergyModel) -> flo
         chosen = _dispersed(p, n_groups + 1, int(s))
         worst = max(worst, float(p[np.ix_(chosen, chosen)].min()))
     return energy.move_j_per_m * worst + 2.0 * energy.measure_j
+
+
+def _triple_lengths(tr: FloatArray) -> FloatArray:
+    """``(n, 3, 3, 2)`` target triples -> min over orders and slots of the longest route.
+
+    The three cyclic orders home -> A -> B -> C -> home (reversal gives the
+    same lengths); UAV k takes anchor k of the first target (the UAVs are
+    interchangeable), and every pair of bijections of the other two is tried.
+    """
+    best = np.full(len(tr), np.inf)
+    for i, j, k in ((0, 1, 2), (0, 2, 1), (1, 0, 2)):
+        a, b, c = tr[:, i], tr[:, j][:, PERMUTATIONS], tr[:, k][:, PERMUTATIONS]
+        ab = np.linalg.norm(b - a[:, None], axis=-1)  # (n, 6, 3)
+        bc = np.linalg.norm(c[:, None] - b[:, :, None], axis=-1)  # (n, 6, 6, 3)
+        route = (
+            np.linalg.norm(a, axis=-1)[:, None, None, :]
+            + ab[:, :, None, :]
+            + bc
+            + np.linalg.norm(c, axis=-1)[:, None, :, :]
+        )
+        best = np.minimum(best, route.max(axis=3).min(axis=(1, 2)))
+    return best
+
+
+class _NodeBudget(Exception):
+    """The branch and bound ran out of nodes (its result would not be exact)."""
+
+
+def _min_partition(
+    single: FloatArray,
+    pair: FloatArray,
+    triple: dict[tuple[int, int, int], float],
+    n_groups: int,
+    n_targets: int,
+    energy: EnergyModel,
+    budget: list[int],
+) -> float:
+    """Exact min over partitions of the candidates of the far-partition value."""
+    e_mo, e_p = energy.move_j_per_m, energy.measure_j
+    k_all = len(single)
+    members: list[list[int]] = []
+    lengths: list[float] = []
+    best = np.inf
+
+    def value(ls: list[float], sizes: list[int]) -> float:
+        top = max(e_mo * x + e_p * n for x, n in zip(ls, sizes, strict=True))
+        mean = (e_mo * sum(ls) + e_p * n_targets) / n_groups
+        return max(top, mean)
+
+    def grow(i: int) -> None:
+        nonlocal best
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise _NodeBudget
+        if i == k_all:
+            best = min(best, value(lengths, [len(g) for g in members]))
+            return
+        options = []
+        for g, group in enumerate(members):
+            grown = max(
+                lengths[g],
+                single[i],
+                *(pair[i, j] for j in group),
+                *(triple[(j, h, i)] for j, h in itertools.combinations(group, 2)),
+            )
+            ls = [*lengths[:g], grown, *lengths[g + 1 :]]
+            sizes = [len(x) + (h == g) for h, x in enumerate(members)]
+            options.append((value(ls, sizes), g, grown))
+        if len(members) < n_groups:
+            ls = [*lengths, float(single[i])]
+            options.append(
+                (value(ls, [*(len(x) for x in members), 1]), -1, float(single[i]))
+            )
+        for v, g, grown in sorted(options):
+            if v >= best:
+                break
+            if g < 0:
+                members.append([i])
+                lengths.append(grown)
+                grow(i + 1)
+                members.pop()
+                lengths.pop()
+            else:
+                old = lengths[g]
+                members[g].append(i)
+                lengths[g] = grown
+                grow(i + 1)
+                members[g].pop()
+                lengths[g] = old
+
+    grow(0)
+    return float(best)
+
+
+def _far_partition(
+    triples: FloatArray, p: FloatArray, n_groups: int, energy: EnergyModel
+) -> float:
+    """The far-partition bound (module docstring); ``p`` from :func:`_pair_triangles`."""
+    m = len(triples)
+    reach = np.linalg.norm(triples, axis=-1).max(axis=1)
+    q = p.copy()
+    np.fill_diagonal(q, np.inf)
+    order = _dispersed(q, min(m, _PARTITION_MAX), int(np.argmax(reach)))
+    tr = triples[order]
+    single = 2.0 * reach[order]
+    pair = p[np.ix_(order, order)]
+    combos = list(itertools.combinations(range(len(order)), 3))
+    lengths = _triple_lengths(tr[np.array(combos)]) if combos else np.zeros(0)
+    triple = dict(zip(combos, (float(x) for x in lengths), strict=True))
+    budget = [_PARTITION_NODES]
+    best = energy.move_j_per_m * float(single[0]) + energy.measure_j
+    for k in range(n_groups + 1, len(order) + 1):
+        try:
+            value = _min_partition(
+                single[:k], pair[:k, :k], triple, n_groups, m, energy, budget
+            )
+        except _NodeBudget:
+            break
+        best = max(best, value)
+    return best
 
 
 def _prim_edges(d: FloatArray) -> FloatArray:
@@ -137,7 +277,7 @@ def _far_forest(triples: FloatArray, n_groups: int, energy: EnergyModel) -> floa
 def lower_bounds(
     anchors_xy: FloatArray, n_uavs: int, energy: EnergyModel
 ) -> tuple[LowerBound, ...]:
-    """Both bounds for ``(M, 3, 2)`` anchors (home at the origin)."""
+    """Every bound for ``(M, 3, 2)`` anchors (home at the origin)."""
     pts = np.asarray(anchors_xy, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 0:
         return (LowerBound(name="empty", energy_j=0.0, why="no targets"),)
@@ -161,10 +301,11 @@ def lower_bounds(
     if m <= DENSE_LIMIT:
         triples = pts.reshape(m, 3, 2)
         n_groups = n_uavs // 3
+        p = _pair_triangles(triples)
         bounds.append(
             LowerBound(
                 name="shared-pair",
-                energy_j=_shared_pair(triples, n_groups, energy),
+                energy_j=_shared_pair(p, n_groups, energy),
                 why="of any N'+1 targets two share a group, whose UAVs each fly "
                 "home -> both targets -> home",
             )
@@ -175,6 +316,15 @@ def lower_bounds(
                 energy_j=_far_forest(triples, n_groups, energy),
                 why="groups reaching the far targets fly out and back and span "
                 "those targets with a forest in the anchor-triple metric",
+            )
+        )
+        bounds.append(
+            LowerBound(
+                name="far-partition",
+                energy_j=_far_partition(triples, p, n_groups, energy),
+                why="an optimal plan splits a set of far targets among the groups; "
+                "each block costs its group at least its best route through the "
+                "block, and the groups' hover adds up to M measurements",
             )
         )
     return tuple(bounds)

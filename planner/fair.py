@@ -15,14 +15,27 @@ the centre distance) plus half the radius on the legs from and back to home.
 
 Search (deterministic for a seed; the caller's ``stop`` may cut it short):
 
-1. Start from the TDCA tours.
+1. Start from the TDCA tours (paper Alg. 1 + 2; big subtrees get
+   :func:`planner.tours.quick_tour`) or from a route-first/cluster-second
+   split of them, whichever is better.
 2. Local search to a local optimum of ``(max group cost, sum of costs)``
-   (lexicographic), with these moves: 2-opt inside a route; relocate a target
-   from one route into the best position of another; swap two targets
-   between routes; 2-opt* (exchange the tails of two routes).
+   (lexicographic; a group's cost is Lemma 1's ``e_mo · length + e_p · |tour|``
+   on this distance), with these moves: 2-opt inside a route; relocate a
+   target from the costliest route into the best position of another; swap
+   two targets between the costliest route and another; 2-opt* (exchange the
+   tails of the costliest route and another).
 3. Ruin and recreate: remove a cluster of nearby targets (seeded choice) and
-   reinsert each where it raises the objective least, then local search;
-   keep the result if it is better, else go back to the best.
+   reinsert each where it raises the objective least, then local search.
+   The result is accepted by simulated annealing on the maximum (temperature
+   falling over the round budget), and the best solution seen is kept.
+
+On paper-style scenarios (60 targets, 4 groups, 100 rounds) annealing gave
+about 0.5 % lower maximum energy than keeping only improvements; longer runs
+(1000-3000 rounds) gained nothing more, so the round budget is not the limit.
+
+``stop`` is polled before every round and every local-search step, so a cut
+comes within one step; the caller (:func:`planner.solve.plan`) does the
+expensive start work before the search and only the allocation after it.
 """
 
 from __future__ import annotations
@@ -32,7 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.triples import bottleneck, home_bottleneck, home_transport, transport
+from planner.allocate import PERMUTATIONS
+from planner.triples import home_bottleneck, home_transport
 from planner.types import EnergyModel, FloatArray
 
 __all__ = ["FairResult", "StopCriterion", "fair_routes", "triple_matrix"]
@@ -41,6 +55,8 @@ StopCriterion = Callable[[int], bool]
 """Called with the number of ruin-and-recreate rounds done; True to stop."""
 
 _EPS = 1e-7
+_BLOCK_LEGS = 2_000_000
+_T_START, _T_END = 0.01, 0.0005  # annealing temperatures, share of the best max
 
 
 def triple_matrix(
@@ -49,19 +65,29 @@ def triple_matrix(
     """``(M+1, M+1)`` distances between triples, home at index ``M``.
 
     ``metric`` is ``"transport"`` or ``"bottleneck"``; ``home_extra_m`` (M,) is
-    added to each target's distance from home.
+    added to each target's distance from home. Built in blocks of rows from
+    the nine anchor-to-anchor legs of every pair (the six bijections reuse
+    them), about 2·10^6 legs at a time: O(M^2) time, O(M) extra memory per row.
     """
-    m = len(triples)
+    trip = np.asarray(triples, dtype=np.float64)
+    m = len(trip)
     d = np.zeros((m + 1, m + 1))
-    between, from_home = (
-        (transport, home_transport)
-        if metric == "transport"
-        else (bottleneck, home_bottleneck)
-    )
-    for i in range(m):
-        d[i, :m] = between(triples[i], triples)
+    rows = max(1, _BLOCK_LEGS // (9 * max(m, 1)))
+    for lo in range(0, m, rows):
+        a = trip[lo : lo + rows]  # (r, 3, 2)
+        diff = a[:, :, None, None, :] - trip[None, None, :, :, :]
+        legs = np.sqrt((diff * diff).sum(axis=-1))  # (r, 3, m, 3): |a_k - b_l|
+        best = np.full((len(a), m), np.inf)
+        for p in PERMUTATIONS:  # slot k flies leg |a_k - b_p(k)|
+            l0, l1, l2 = legs[:, 0, :, p[0]], legs[:, 1, :, p[1]], legs[:, 2, :, p[2]]
+            if metric == "transport":
+                np.minimum(best, l0 + l1 + l2, out=best)
+            else:
+                np.minimum(best, np.maximum(np.maximum(l0, l1), l2), out=best)
+        d[lo : lo + len(a), :m] = best / 3.0 if metric == "transport" else best
     d[:m, :m] = np.minimum(d[:m, :m], d[:m, :m].T)  # exact symmetry
-    h = from_home(triples) + home_extra_m
+    from_home = home_transport if metric == "transport" else home_bottleneck
+    h = from_home(trip) + home_extra_m
     d[m, :m] = h
     d[:m, m] = h
     return d
@@ -283,15 +309,16 @@ class _Search:
             dirty.clear()
             before = [list(r) for r in self.routes]
             order = sorted(groups, key=lambda g: -self.costs[g])
-            moved = any(self.relocate(a) for a in order[:2])
+            moved = self.relocate(order[0])
             if not moved:
-                # Pair moves start from the two costliest routes: only they can
-                # lower the maximum, and the sum matters only on its plateau.
+                # Moves start from the costliest route: only it can lower the
+                # maximum. (Also trying the second costliest, for the sum on
+                # the maximum's plateau, cost 40 % more time per round and
+                # gave no lower maximum on paper-style scenarios.)
                 moved = any(
-                    self.swap(a, b) or self.two_opt_star(a, b)
-                    for a in order[:2]
+                    self.swap(order[0], b) or self.two_opt_star(order[0], b)
                     for b in groups
-                    if b != a
+                    if b != order[0]
                 )
             if not moved:
                 return True
@@ -378,6 +405,11 @@ def split_giant_tour(
     return routes + [[] for _ in range(n_groups - len(routes))]
 
 
+def _lex_better(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """``a`` lower than ``b`` on (max, sum), with the search's tolerance."""
+    return a[0] < b[0] - _EPS or (abs(a[0] - b[0]) <= _EPS and a[1] < b[1] - _EPS)
+
+
 def fair_routes(
     d: FloatArray,
     energy: EnergyModel,
@@ -401,24 +433,37 @@ def fair_routes(
     if not search.local_search(cut):
         stopped_by = "stop"
     best_routes = [list(r) for r in search.routes]
-    best_obj = search.objective()
-    # Ruin a quarter of the targets (up to 25): on paper-style scenarios this
-    # beat an eighth (0.9 % lower max energy at 60 targets) for a little more time.
-    size = max(2, min(25, m // 4))
+    best_obj = current_obj = search.objective()
+    current_routes = best_routes
+    # Ruin about a third of the targets (up to 25): on paper-style scenarios
+    # (60 targets, 4 groups) this beat a quarter and an eighth.
+    size = max(2, min(25, round(0.35 * m)))
     while stopped_by == "iterations" and rounds < max_rounds:
         if cut():
             stopped_by = "stop"
             break
         search.ruin_recreate(rng, size)
         finished = search.local_search(cut)
+        # Simulated-annealing acceptance on the maximum (the temperature falls
+        # geometrically from 1 % to 0.05 % of the best maximum over the round
+        # budget): accepting slightly worse solutions lets the search leave a
+        # local optimum that ruin-and-recreate alone returns to.
+        temperature = (
+            best_obj[0]
+            * _T_START
+            * (_T_END / _T_START) ** (rounds / max(max_rounds, 1))
+        )
+        draw = float(rng.random())
         rounds += 1
         obj = search.objective()
-        if obj[0] < best_obj[0] - _EPS or (
-            abs(obj[0] - best_obj[0]) <= _EPS and obj[1] < best_obj[1] - _EPS
-        ):
+        if _lex_better(obj, best_obj):
             best_routes, best_obj = [list(r) for r in search.routes], obj
+        if _lex_better(obj, current_obj) or obj[0] < current_obj[0] - (
+            temperature * np.log(max(draw, 1e-300))
+        ):
+            current_routes, current_obj = [list(r) for r in search.routes], obj
         else:
-            search.routes = [list(r) for r in best_routes]
+            search.routes = [list(r) for r in current_routes]
             search.costs = [search.cost(r) for r in search.routes]
         if not finished:
             stopped_by = "stop"

@@ -38,6 +38,7 @@ from planner.tdca import tdca
 from planner.types import (
     FloatArray,
     GroupTour,
+    LowerBound,
     Plan,
     PlanParams,
     Scenario,
@@ -53,9 +54,16 @@ __all__ = [
     "smallest_feasible_groups",
 ]
 
+IntArray = npt.NDArray[np.int64]
+
 _ANCHOR_STREAM = 0
 _ALLOCATION_STREAM = 1
 _ROUTING_STREAM = 2
+_CHRISTOFIDES_LIMIT = 40
+"""``fair``'s start: subtrees up to this size get Alg. 2 (Christofides), so on
+paper-sized scenarios the start is exactly TDCA-MinMax; larger ones get
+:func:`planner.tours.quick_tour` (Christofides' matching is cubic: seconds at
+a few hundred targets, while the quick tour is shorter on average)."""
 
 
 def _project(
@@ -132,9 +140,11 @@ def plan(
         Seeds anchor placement (``--anchors random``), random allocation and
         the ``fair`` search.
     stop
-        ``fair`` only: called between search rounds with the rounds done;
-        returning True ends the search (the CLI's ``--time-limit``). Without
-        it the search runs ``params.iterations`` rounds, reproducibly.
+        ``fair`` only: called between search steps with the rounds done;
+        returning True ends the search (the CLI's ``--time-limit``), and it is
+        polled again before each group's exact allocation, so a time limit
+        counted from before this call covers the whole plan. Without it the
+        search runs ``params.iterations`` rounds, reproducibly.
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
@@ -145,11 +155,20 @@ def plan(
     routing, random_slots = split_method(params.method)
     rng_routing = np.random.default_rng([seed, _ROUTING_STREAM])
     search: SearchInfo | None = None
+    bounds: tuple[LowerBound, ...] | None = None
     if routing == "fair":
+        # The caller's stop criterion runs from before this call, so the time
+        # limit covers the whole plan: the start and the bounds come first,
+        # the search polls `stop`, and what follows it is cheap (planner.fair).
         start_tours = tdca(
-            centroids, params.n_groups, params.energy, christofides_limit=120
+            centroids,
+            params.n_groups,
+            params.energy,
+            christofides_limit=_CHRISTOFIDES_LIMIT,
         )
         start = ctx.build(start_tours, "greedy", rng_alloc)  # = TDCA-MinMax
+        if placed.all():  # the bounds do not depend on the routes: do them now
+            bounds = lower_bounds(anchors_xy, params.n_uavs, params.energy)
         # Circle targets count as their centre (their group shares one
         # orientation, so inner legs equal the centre distance) plus half the
         # radius on the home legs (planner.fair).
@@ -169,19 +188,24 @@ def plan(
         tours = tuple(
             GroupTour(group=g, target_order=t) for g, t in enumerate(found.routes)
         )
-        built = ctx.build(tours, "exact", rng_alloc)
+
+        def cut() -> bool:
+            return stop is not None and stop(found.rounds)
+
+        built = ctx.build(tours, "exact", rng_alloc, stop=cut)
+        stopped_by = "stop" if built.cut else found.stopped_by
         if built.max_energy_j > start.max_energy_j:
             tours, built = start_tours, start  # never worse than the TDCA start
         search = SearchInfo(
             rounds=found.rounds,
-            stopped_by=found.stopped_by,
+            stopped_by=stopped_by,
             start_max_energy_j=start.max_energy_j,
             allocation_optimal=built.optimal,
         )
     else:
         tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
         built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
-    return _assemble(scenario, params, seed, targets_enu, tours, built, search)
+    return _assemble(scenario, params, seed, targets_enu, tours, built, search, bounds)
 
 
 def plan_from_tours(
@@ -236,8 +260,11 @@ def _assemble(
     tours: tuple[GroupTour, ...],
     built: _Built,
     search: SearchInfo | None,
+    bounds: tuple[LowerBound, ...] | None = None,
 ) -> Plan:
     m = len(scenario.targets)
+    if bounds is None:
+        bounds = lower_bounds(built.anchors_xy, params.n_uavs, params.energy)
     anchors_enu = np.concatenate(
         [built.anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
     )
@@ -249,7 +276,7 @@ def _assemble(
         anchors_enu=anchors_enu,
         tours=tours,
         routes=built.routes,
-        lower_bounds=lower_bounds(built.anchors_xy, params.n_uavs, params.energy),
+        lower_bounds=bounds,
         search=search,
     )
 
@@ -267,6 +294,7 @@ class _Built:
     routes: tuple[VehicleRoute, ...]
     anchors_xy: FloatArray
     optimal: bool
+    cut: bool = False  # the stop criterion cut the exact allocation short
 
     @property
     def max_energy_j(self) -> float:
@@ -284,13 +312,25 @@ class _Context:
     centroids: FloatArray
 
     def build(
-        self, tours: tuple[GroupTour, ...], allocation: str, rng: np.random.Generator
+        self,
+        tours: tuple[GroupTour, ...],
+        allocation: str,
+        rng: np.random.Generator,
+        *,
+        stop: Callable[[], bool] | None = None,
     ) -> _Built:
-        """Routes for ``tours`` with ``allocation`` greedy (Alg. 3 + 4), exact or random."""
+        """Routes for ``tours`` with ``allocation`` greedy (Alg. 3 + 4), exact or random.
+
+        ``exact`` starts from Alg. 3 + 4 and runs the dynamic programme group
+        by group, costliest first, while ``stop`` (polled before each group)
+        stays False; a group it cuts keeps its Alg. 3 + 4 slots (valid, not
+        proven optimal) and ``cut`` says so.
+        """
         params, r = self.params, self.params.anchor_radius_m
         anchors_xy = self.anchors_xy.copy()
-        optimal = True
-        routes: list[VehicleRoute] = []
+        optimal, cut = True, False
+        orders: list[list[int]] = []
+        allocs: list[IntArray] = []
         for tour in tours:
             order = list(tour.target_order)
             circle = [i for i in order if not self.placed[i]]
@@ -299,17 +339,36 @@ class _Context:
                     self.centroids[order[0]], self.centroids[order[-1]], r
                 )
                 anchors_xy[circle] = circle_anchors(self.centers[circle], r, theta)
-            group_anchors = anchors_xy[order]
             if allocation == "random":
                 alloc = random_allocation(len(order), rng)
             else:
-                alloc = local_adjustment(group_anchors, greedy(group_anchors))
-                if allocation == "exact":
-                    exact = exact_allocation(
-                        group_anchors, alloc, max_front=12 if len(order) <= 40 else 6
-                    )
-                    alloc, optimal = exact.alloc, optimal and exact.optimal
-            lengths = allocation_lengths_m(group_anchors, alloc)
+                alloc = local_adjustment(anchors_xy[order], greedy(anchors_xy[order]))
+            orders.append(order)
+            allocs.append(alloc)
+        lengths = [
+            allocation_lengths_m(anchors_xy[o], a)
+            for o, a in zip(orders, allocs, strict=True)
+        ]
+        if allocation == "exact":
+            # Only the costliest groups can set the maximum: they go first.
+            for g in sorted(
+                range(len(tours)), key=lambda g: -float(lengths[g].max(initial=0.0))
+            ):
+                if stop is not None and stop():
+                    optimal, cut = False, True
+                    break
+                group_anchors = anchors_xy[orders[g]]
+                exact = exact_allocation(
+                    group_anchors,
+                    allocs[g],
+                    max_front=12 if len(orders[g]) <= 40 else 6,
+                )
+                allocs[g], optimal = exact.alloc, optimal and exact.optimal
+                lengths[g] = allocation_lengths_m(group_anchors, allocs[g])
+        routes: list[VehicleRoute] = []
+        for tour, order, alloc, group_lengths in zip(
+            tours, orders, allocs, lengths, strict=True
+        ):
             for slot in range(3):
                 visits = tuple(
                     (order[i], int(alloc[i, slot])) for i in range(len(order))
@@ -317,7 +376,7 @@ class _Context:
                 wp = np.array(
                     [[*anchors_xy[t, a], params.altitude_m] for t, a in visits]
                 ).reshape(-1, 3)
-                length = float(lengths[slot])
+                length = float(group_lengths[slot])
                 routes.append(
                     VehicleRoute(
                         sysid=3 * tour.group + slot + 1,
@@ -329,7 +388,9 @@ class _Context:
                         energy_j=route_energy_j(length, len(visits), params.energy),
                     )
                 )
-        return _Built(routes=tuple(routes), anchors_xy=anchors_xy, optimal=optimal)
+        return _Built(
+            routes=tuple(routes), anchors_xy=anchors_xy, optimal=optimal, cut=cut
+        )
 
 
 def over_budget(p: Plan) -> tuple[OverBudget, ...]:

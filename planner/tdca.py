@@ -41,6 +41,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import Delaunay, QhullError
 
+from planner.tours import quick_tour
 from planner.types import EnergyModel, FloatArray, GroupTour
 
 __all__ = [
@@ -229,21 +230,6 @@ def christofides_order(
     return tuple(nodes[i] for i in cycle[1:])
 
 
-def nearest_neighbour_order(
-    points_xy: FloatArray, members: Sequence[int]
-) -> tuple[int, ...]:
-    """A quick tour: from home, always on to the nearest unvisited member."""
-    left = list(members)
-    here = np.zeros(2)
-    order: list[int] = []
-    while left:
-        d = np.linalg.norm(points_xy[left] - here, axis=1)
-        k = int(np.argmin(d))
-        order.append(left.pop(k))
-        here = points_xy[order[-1]]
-    return tuple(order)
-
-
 def tdca(
     centroids_xy: FloatArray,
     n_groups: int,
@@ -255,14 +241,15 @@ def tdca(
 
     Groups are numbered by their subtree's smallest target index, so the
     result does not depend on set iteration order. ``christofides_limit``
-    (None: no limit) hands subtrees larger than it a nearest-neighbour tour
-    instead of Christofides, whose matching grows as O(n^3); ``fair`` uses
-    this for its start, since its own 2-opt repairs the order.
+    (None: no limit, the paper's Alg. 2 everywhere) hands subtrees larger
+    than it :func:`planner.tours.quick_tour` (nearest neighbour + 2-opt +
+    Or-opt) instead of Christofides, whose matching grows as O(n^3); only
+    ``fair``'s start uses it.
     """
     mst = minimum_spanning_tree(centroids_xy)
     parts = sorted(decompose_tree(centroids_xy, mst, n_groups, energy))
     tours = [
-        nearest_neighbour_order(centroids_xy, part)
+        quick_tour(centroids_xy, part)
         if christofides_limit is not None and len(part) > christofides_limit
         else christofides_order(centroids_xy, part)
         for part in parts

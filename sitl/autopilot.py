@@ -24,6 +24,7 @@ from planner.types import GeoPoint, MissionItem, World
 from sitl import vehicle as fm
 from sitl.mission_server import DEFAULT_CAPACITY, MissionServer
 from sitl.modes import Autopilot, Mode, custom_mode_of, mode_from_set_mode, mode_name
+from sitl.payload import REPLAY_COMMAND, PayloadLog
 from sitl.radio import RadioChannel
 
 __all__ = ["DEFAULT_HOME", "EnergyRecord", "SimVehicle", "VehicleConfig"]
@@ -48,6 +49,7 @@ RESULT_ACCEPTED: int = mavlink2.MAV_RESULT_ACCEPTED
 RESULT_DENIED: int = mavlink2.MAV_RESULT_DENIED
 RESULT_UNSUPPORTED: int = mavlink2.MAV_RESULT_UNSUPPORTED
 RESULT_FAILED: int = mavlink2.MAV_RESULT_FAILED
+RESULT_TEMPORARILY_REJECTED: int = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
 
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -69,6 +71,7 @@ DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
+    mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,  # the payload's RSSI_N count
 }
 
 
@@ -136,6 +139,8 @@ class SimVehicle:
         self.next_due_s = dict.fromkeys(self.intervals_s, now_s)
         self.reboot_requested = False
         self.critical = False
+        # The payload's record restarts with time_boot_ms.
+        self.payload = PayloadLog()
 
     def reboot(self, now_s: float) -> None:
         """Power-cycle: state and streams reset, stored missions survive."""
@@ -207,6 +212,7 @@ class SimVehicle:
             if self.state.mode is Mode.TAKEOFF and not self.state.queue:
                 self.state = replace(self.state, mode=Mode.HOLD)
             out.extend(self._events(events))
+        out.extend(self.payload.drain())
         self.missions, polled = self.missions.with_current(self.state.current_seq).poll(
             now_s=now_s
         )
@@ -264,21 +270,16 @@ class SimVehicle:
     def _rssi(self, ev: fm.HoverSample) -> list[Any]:
         if self.radio is None:
             return []
-        out = []
         e, n, u = ev.pos_enu
         ms = int(ev.time_s * 1000.0) & 0xFFFFFFFF
+        samples = []
         for number, (be, bn, bu) in self.beacons_enu:
             d = math.sqrt((e - be) ** 2 + (n - bn) ** 2 + (u - bu) ** 2)
-            if d > self.range_m:
-                continue
-            out.append(
-                mavlink2.MAVLink_named_value_float_message(
-                    time_boot_ms=ms,
-                    name=f"RSSI{number}".encode(),
-                    value=self.radio.sample_dbm(d),
-                )
-            )
-        return out
+            if d <= self.range_m:
+                samples.append((number, self.radio.sample_dbm(d)))
+        if not samples:
+            return []
+        return self.payload.record(ms, ev.seq, tuple(samples))
 
     # -- incoming ------------------------------------------------------------
 
@@ -384,6 +385,8 @@ class SimVehicle:
             msg = self._build(_int_or(p[0], -1), now_s, requested=True)
             result = RESULT_ACCEPTED if msg is not None else RESULT_UNSUPPORTED
             extra = [msg] if msg is not None else []
+        elif command == REPLAY_COMMAND:
+            result = self._replay(p[4], p[5])
         elif command == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             result, extra = RESULT_ACCEPTED, [self._autopilot_version()]
         elif command == mavlink2.MAV_CMD_GET_HOME_POSITION:
@@ -397,6 +400,17 @@ class SimVehicle:
             else:
                 result = RESULT_DENIED
         return [_ack(command, result, src), *extra]
+
+    def _replay(self, first_ms: float, last_ms: float) -> int:
+        """Send a window of RSSI samples again (:mod:`sitl.payload`)."""
+        if self.radio is None:
+            return RESULT_UNSUPPORTED
+        first, last = _int_or(first_ms, -1), _int_or(last_ms, -1)
+        if first < 0 or last < first:
+            return RESULT_DENIED
+        if not self.payload.replay(first, last):
+            return RESULT_TEMPORARILY_REJECTED
+        return RESULT_ACCEPTED
 
     def _arm_disarm(self, p1: float, p2: float, now_s: float) -> tuple[int, list[Any]]:
         force = _int_or(p2, 0) == FORCE_MAGIC
@@ -592,6 +606,8 @@ class SimVehicle:
             return self._mission_current()
         if msg_id == mavlink2.MAVLINK_MSG_ID_HOME_POSITION:
             return self._home_position()
+        if msg_id == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_INT:
+            return self.payload.marker() if self.radio is not None else None
         if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION and requested:
             return self._autopilot_version()
         return None

@@ -1,7 +1,11 @@
-"""``gcs bench paper|scale|sweep|report``: reproduce the paper's evaluation and measure the planner.
+"""``gcs bench paper|acceptance|scale|sweep|report``: reproduce the paper's evaluation and measure the planner.
 
 - ``paper``: the Sec. VII sweeps (Figs. 10, 11, 13, Table 3) on Dask, then
   ``docs/bench/paper*.csv``, the PNG plots and ``docs/benchmarks.md``.
+- ``acceptance ortools30|large``: issue 7's two small sweeps (``fair``
+  against OR-Tools given 30 s at 60 and 120 targets; ``fair`` at 1 000
+  targets), then ``docs/bench/<name>.csv`` + ``-meta.json`` and
+  ``docs/benchmarks.md`` with its acceptance table.
 - ``scale``: 500 .. 10 000 targets, time and peak memory per phase, then
   ``docs/bench/scale.*`` and ``docs/benchmarks.md``.
 - ``report``: only regenerate ``docs/benchmarks.md`` from ``docs/bench/``.
@@ -51,17 +55,18 @@ def _ints(text: str) -> tuple[int, ...]:
     return tuple(out)
 
 
+# gcs imports bench only when a bench command runs; these must equal
+# bench.acceptance.CHECKS (a test checks it).
+_CHECKS: dict[str, str] = {
+    "ortools30": "--targets 60,120 --groups 4 --seeds 10 --methods fair,tdca,ortools "
+    "--ortools-time-limit 30 --fair-time-limit 1",
+    "large": "--targets 1000 --groups 10 --seeds 5 --methods fair,tdca "
+    "--fair-time-limit 9.5",
+}
+
+
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDR",
-        help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster on 127.0.0.1; "
-        "an existing cluster's workers must import planner and bench, e.g. "
-        "PYTHONPATH=<this repository>); 'serial' runs in this process",
-    )
-    p.add_argument(
-        "--workers", type=int, default=2, help="LocalCluster workers (default 2)"
-    )
+    _runner(p)
     p.add_argument("--seeds", type=int, default=10, help="seeds per point (default 10)")
     p.add_argument(
         "--methods",
@@ -80,6 +85,19 @@ def _common(p: argparse.ArgumentParser) -> None:
         default=1.0,
         metavar="S",
         help="fair's limit (default 1)",
+    )
+
+
+def _runner(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster on 127.0.0.1; "
+        "an existing cluster's workers must import planner and bench, e.g. "
+        "PYTHONPATH=<this repository>); 'serial' runs in this process",
+    )
+    p.add_argument(
+        "--workers", type=int, default=2, help="LocalCluster workers (default 2)"
     )
     p.add_argument(
         "--journal", type=Path, help="JSONL journal (default out/bench/<name>.jsonl)"
@@ -134,6 +152,43 @@ def register(sub: Any) -> None:
         "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
     )
     paper.set_defaults(func=run_paper)
+
+    acc = what.add_parser(
+        "acceptance",
+        help="issue 7's acceptance sweeps (ortools30, large) -> docs/benchmarks.md",
+        description="Run one of issue 7's acceptance sweeps on the paper sweeps'\n"
+        "machinery (Dask or serial, resumable journal out/bench/NAME.jsonl), write\n"
+        "docs/bench/NAME.csv and NAME-meta.json, and regenerate docs/benchmarks.md\n"
+        "with its 'Acceptance (issue 7)' table.\n\n"
+        "OR-Tools gets exactly --ortools-time-limit seconds per plan at every\n"
+        "target count (the paper sweep scales its limit with M instead). fair's\n"
+        "times in the CSV are wall seconds of its whole plan.",
+        epilog="Sweeps (every grid option below overrides the sweep's own):\n"
+        + "\n".join(f"  {k:10} {v}" for k, v in _CHECKS.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    acc.add_argument("check", choices=tuple(_CHECKS), help="which sweep")
+    _runner(acc)
+    acc.add_argument("--targets", type=_ints, help="targets (default: the sweep's)")
+    acc.add_argument("--groups", type=_ints, help="groups N' (default: the sweep's)")
+    acc.add_argument("--seeds", type=int, help="seeds per point (default: the sweep's)")
+    acc.add_argument("--methods", help="comma-separated methods (default: the sweep's)")
+    acc.add_argument(
+        "--ortools-time-limit",
+        type=float,
+        metavar="S",
+        help="OR-Tools search seconds per plan, at every M (default 30)",
+    )
+    acc.add_argument(
+        "--fair-time-limit",
+        type=float,
+        metavar="S",
+        help="fair's wall-time limit on its whole plan (default: the sweep's)",
+    )
+    acc.add_argument(
+        "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
+    )
+    acc.set_defaults(func=run_acceptance)
 
     scale = what.add_parser(
         "scale", help="500 .. 10 000 targets: time and memory per phase"
@@ -309,6 +364,80 @@ def run_paper(args: argparse.Namespace) -> int:
     (bench_dir / "paper-meta.json").write_text(
         json.dumps(meta, indent=2) + "\n", encoding="utf-8"
     )
+    md = write_markdown(bench_dir, args.docs / "benchmarks.md")
+    for path in [*paths, md]:
+        _log(f"wrote {path}")
+    return 0
+
+
+def run_acceptance(args: argparse.Namespace) -> int:
+    _import_bench()
+    import dataclasses
+
+    from bench.acceptance import CHECKS, write_outputs
+    from bench.report import write_markdown
+
+    preset = CHECKS[args.check]
+    o = preset.options
+
+    def given(value: Any, default: Any) -> Any:
+        return default if value is None else value
+
+    ortools_s = float(given(args.ortools_time_limit, o.ortools_time_limit_s))
+    fair_s = float(given(args.fair_time_limit, o.fair_time_limit_s))
+    seeds = int(given(args.seeds, preset.seeds))
+    if min(ortools_s, fair_s) <= 0 or seeds < 1:
+        raise UsageError("time limits must be > 0 s and --seeds >= 1")
+    grid = dataclasses.replace(
+        preset,
+        targets=given(args.targets, preset.targets),
+        groups=given(args.groups, preset.groups),
+        seeds=seeds,
+        methods=_methods(args) or preset.methods,
+        options=dataclasses.replace(
+            o,
+            ortools_time_limit_s=ortools_s,
+            fair_time_limit_s=fair_s,
+            ortools_scaled=False,
+        ),
+    )
+    cells = grid.cells()
+    journal = args.journal or _DEFAULT_JOURNAL_DIR / f"{grid.name}.jsonl"
+    _log(
+        f"bench acceptance {grid.name}: {len(cells)} cells, "
+        f"methods {', '.join(grid.methods)}"
+    )
+    started = time.monotonic()
+    rows = _sweep(args, cells, journal)
+    wall = time.monotonic() - started
+    command = " ".join(
+        [
+            f"gcs bench acceptance {grid.name}",
+            f"--targets {','.join(map(str, grid.targets))}",
+            f"--groups {','.join(map(str, grid.groups))}",
+            f"--seeds {grid.seeds}",
+            f"--methods {','.join(grid.methods)}",
+            *(
+                [f"--ortools-time-limit {ortools_s:g}"]
+                if "ortools" in grid.methods
+                else []
+            ),
+            f"--fair-time-limit {fair_s:g}",
+            f"--scheduler {args.scheduler}"
+            if args.scheduler
+            else f"--workers {args.workers}",
+        ]
+    )
+    run = {
+        "command": command,
+        "cells": len(cells),
+        "wall_s": wall,
+        "cpus": os.cpu_count(),
+        "scheduler": _scheduler(args) or f"dask LocalCluster, {args.workers} workers",
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+    bench_dir = args.docs / "bench"
+    paths = write_outputs(grid, rows, run, bench_dir)
     md = write_markdown(bench_dir, args.docs / "benchmarks.md")
     for path in [*paths, md]:
         _log(f"wrote {path}")

@@ -23,7 +23,7 @@ import argparse
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 from gcs.collect import Collector, TlogWriter, open_journal, read_journal_keys
 from gcs.commands.upload import add_link_arguments, connect, verify_missions
 from gcs.errors import FlightFailedError
-from gcs.flight import FlightPlan, VehicleFlight, energy_text, load_flight_plan
+from gcs.flight import (
+    FlightPlan,
+    Phase,
+    VehicleFlight,
+    energy_text,
+    load_flight_plan,
+)
 from gcs.link import Fleet, Received, parse_signing_key
 
 __all__ = [
@@ -72,6 +78,14 @@ def add_fly_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="a vehicle silent this long fails the flight; shorter silences are "
         "reported and monitoring goes on (default 10; loss is reported after 3)",
+    )
+    p.add_argument(
+        "--settle-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="after landing, wait up to this many wall seconds for replays of "
+        "RSSI samples lost on the way (default 10; see docs/sitl.md)",
     )
     p.add_argument(
         "--max-flight-s",
@@ -117,6 +131,9 @@ class FlightResult:
     duplicates: int
     counts: dict[int, int]
     wall_s: float
+    replayed: int = 0
+    sent: dict[int, int] = field(default_factory=dict)
+    missing: dict[int, int] = field(default_factory=dict)
 
     @property
     def failures(self) -> dict[int, str]:
@@ -202,6 +219,7 @@ def fly(
     position_hz: float | None = None,
     max_flight_s: float = 3600.0,
     link_timeout_s: float = 10.0,
+    settle_s: float = 10.0,
     feed: Callable[[Received], None] | None = None,
     show: LiveView | None = None,
 ) -> FlightResult:
@@ -242,6 +260,7 @@ def fly(
             for out in f.poll(now):
                 fleet.send(out, s)
         collector.flush(now)
+        _ask_replays(fleet, collector, flights, now)
         events = [e for f in flights.values() for e in f.events]
         for e in events[announced:]:
             _say(f"fly: {e}")
@@ -257,20 +276,68 @@ def fly(
             for f in flights.values():
                 f.abort(f"still {f.phase.value} after {max_flight_s:.0f} s")
             break
-    # Late samples still in flight on the socket, then everything pending.
-    end = fleet.clock() + 0.3
+    # Late samples still in flight, then the replays of what got lost: until
+    # every vehicle that landed has announced its count once more and we
+    # hold all it sent, or settle_s passed.
+    landed_s = fleet.clock()
+    end = landed_s + max(settle_s, 0.3)
     while fleet.clock() < end:
         for rec in fleet.poll(0.02):
             if feed is not None:
                 feed(rec)
+        now = fleet.clock()
+        collector.flush(now)
+        _ask_replays(fleet, collector, flights, now)
+        if now - landed_s >= 0.3 and _delivered(collector, flights, landed_s):
+            break
     collector.flush(fleet.clock(), force=True)
+    sent = collector.ledger.sent()
+    missing = {
+        s: n for s, n in collector.ledger.missing().items() if n and s in flights
+    }
+    for s, n in sorted(missing.items()):
+        _say(
+            f"fly: sysid {s}: {n} of the {sent[s]} RSSI samples it sent are not "
+            "in the journal (lost, and not replayed in time)"
+        )
     return FlightResult(
         flights=flights,
         samples=collector.written,
         duplicates=collector.duplicates,
         counts=dict(collector.counts),
         wall_s=fleet.clock() - t0,
+        replayed=collector.replayed,
+        sent=sent,
+        missing=missing,
     )
+
+
+def _ask_replays(
+    fleet: Fleet,
+    collector: Collector,
+    flights: dict[int, VehicleFlight],
+    now_s: float,
+) -> None:
+    """Send the replay requests for samples we miss (gcs.delivery)."""
+    for sysid, msg in collector.replay_requests(now_s):
+        f = flights.get(sysid)
+        if f is not None and f.phase is not Phase.FAILED:
+            fleet.send(msg, sysid)
+
+
+def _delivered(
+    collector: Collector, flights: dict[int, VehicleFlight], since_s: float
+) -> bool:
+    """Every landed vehicle with the delivery convention has counted since
+    ``since_s`` and nothing it counted is missing."""
+    missing = collector.ledger.missing()
+    for sysid, book in collector.ledger.books.items():
+        f = flights.get(sysid)
+        if f is None or f.phase is Phase.FAILED:
+            continue
+        if book.heard_s < since_s or missing.get(sysid, 0):
+            return False
+    return True
 
 
 def open_flight(
@@ -358,6 +425,7 @@ def run_flight(
         position_hz=args.position_hz,
         max_flight_s=args.max_flight_s,
         link_timeout_s=args.link_timeout,
+        settle_s=args.settle_s,
         feed=feed,
         show=live_view(),
     )
@@ -366,10 +434,18 @@ def run_flight(
 def report(result: FlightResult) -> int:
     """0, or raise :class:`FlightFailedError` naming each failed vehicle."""
     failures = result.failures
+    delivery = ""
+    if result.sent:
+        held = sum(result.sent.values()) - sum(result.missing.values())
+        delivery = (
+            f"; {held} of the {sum(result.sent.values())} the vehicles sent, "
+            f"{result.replayed} of them replayed"
+        )
     _say(
         f"fly: {len(result.flights) - len(failures)} of {len(result.flights)} "
         f"vehicles completed; {result.samples} samples journaled "
-        f"({result.duplicates} duplicates dropped) in {result.wall_s:.1f} s"
+        f"({result.duplicates} duplicates dropped{delivery}) in "
+        f"{result.wall_s:.1f} s"
     )
     if failures:
         raise FlightFailedError(

@@ -12,7 +12,10 @@ atomically:
   ``samples`` (RSSI samples used: this beacon's, inside its hovers),
   ``unused_samples`` (this beacon's samples outside its three hovers: kept
   in the journal, not used), ``hovers`` and ``status``;
-- ``OUT_DIR/fixes.geojson``: one Point per located target (RFC 7946).
+- ``OUT_DIR/fixes.geojson``: one Point per located target (RFC 7946);
+- ``OUT_DIR/fixes.png``: the plan map with the fixes (and the true
+  positions and an error inset when ``world.json`` is known;
+  :mod:`gcs.fixes_map`).
 
 Localization (:mod:`planner.localize`) works in the ENU frame of the plan's
 home. Each target's samples are grouped per (vehicle, anchor) hover and the
@@ -44,6 +47,7 @@ import numpy as np
 
 from gcs.atomic import atomic_write_files
 from gcs.errors import UsageError
+from gcs.fixes_map import render_fixes_png
 from gcs.journal import Sample, read_journal
 from gcs.tlog_samples import HoldPositions, WaypointMap, read_tlog_samples
 from planner.errors import InvalidScenarioError
@@ -92,7 +96,7 @@ def register(sub: Any) -> None:
             "or --tlog FILE: any MAVLink .tlog with RSSI<N> NAMED_VALUE_FLOATs), "
             "average each measurement hover in dBm, invert eq. 1 and trilaterate "
             "(eq. 2, root below the UAVs), and write OUT_DIR/fixes.csv and "
-            "OUT_DIR/fixes.geojson. With world.json (--world, or in OUT_DIR) also "
+            "OUT_DIR/fixes.geojson and OUT_DIR/fixes.png (a map). With world.json (--world, or in OUT_DIR) also "
             "print the error against the truth. Exit 1 if some target could not "
             "be located, 2 on bad input."
         ),
@@ -491,10 +495,19 @@ def run(args: argparse.Namespace) -> int:
         )
     except InvalidScenarioError as err:
         raise UsageError(f"cannot locate: {err}") from None
+    truth = None
+    if world is not None:
+        numbers = {b.number: b.position for b in world.beacons}
+        truth = {r.name: numbers[r.beacon] for r in results if r.beacon in numbers}
     atomic_write_files(
         {
             out / "fixes.csv": render_fixes_csv(results).encode("utf-8"),
             out / "fixes.geojson": render_fixes_geojson(results).encode("utf-8"),
+            out / "fixes.png": render_fixes_png(
+                plan,
+                [(r.name, r.position, r.fix.error_m) for r in results],
+                truth=truth,
+            ),
         }
     )
     print(_fix_table(results))
@@ -504,7 +517,7 @@ def run(args: argparse.Namespace) -> int:
         print(truth_table(results, world, plan.scenario.home))
     failed = [r.name for r in results if r.fix.status != "ok"]
     print(
-        f"wrote {out / 'fixes.csv'} and {out / 'fixes.geojson'}"
+        f"wrote {out / 'fixes.csv'}, {out / 'fixes.geojson'} and {out / 'fixes.png'}"
         + (f"; not located: {', '.join(failed)}" if failed else ""),
         file=sys.stderr,
     )

@@ -89,6 +89,14 @@ def register(sub: Any) -> None:
         help="log-normal shadowing of the simulated RSSI, dB (default 0: exact)",
     )
     sim.add_argument(
+        "--truth-offset-m",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="move each true beacon this far from its CSV position, in a seeded "
+        "direction (default 0: the CSV positions are the truth)",
+    )
+    sim.add_argument(
         "--sitl-arg",
         action="append",
         default=[],
@@ -244,7 +252,10 @@ def _write_plan(args: argparse.Namespace) -> tuple[Plan, Path]:
     result, files = plan_files(args)
     files["world.json"] = dump_world(
         world_from_scenario(
-            result.scenario, seed=result.seed, shadowing_sigma_db=args.shadowing_db
+            result.scenario,
+            seed=result.seed,
+            displacement_m=args.truth_offset_m,
+            shadowing_sigma_db=args.shadowing_db,
         )
     ).encode()
     write_outputs(args.out, files)
@@ -337,6 +348,7 @@ def run(args: argparse.Namespace) -> int:
                     position_hz=position_hz,
                     max_flight_s=args.max_flight_s,
                     link_timeout_s=args.link_timeout,
+                    settle_s=args.settle_s,
                     feed=feed,
                     show=live_view(),
                 )

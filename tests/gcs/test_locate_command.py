@@ -263,3 +263,45 @@ def test_plan_world_flags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "add --world" in capsys.readouterr().err
     assert main([*args, "--out", str(tmp_path / "c")]) == 0
     assert not (tmp_path / "c" / "world.json").exists()
+
+
+def test_fixes_map_draws_each_fix_and_the_truth(tmp_path: Path) -> None:
+    """fixes.png is written with the fixes; the figure puts each located
+    target where fixes.csv says, and the title states the error to truth."""
+    from gcs.fixes_map import fixes_figure
+    from planner.geo import LocalFrame
+    from planner.planfile import load_plan
+    from planner.types import GeoPoint
+
+    out = tmp_path / "out"
+    plan_small(out, "--truth-offset-m", "25", "--world-seed", "2")
+    write_journal(out, synthesise(out))
+    assert main(["locate", str(out)]) == 0
+    assert (out / "fixes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    plan = load_plan((out / "plan.json").read_text())
+    rows = [
+        (
+            r["name"],
+            GeoPoint(
+                lat_deg=float(r["lat_deg"]),
+                lon_deg=float(r["lon_deg"]),
+                alt_m=float(r["alt_m"]),
+            ),
+            float(r["error_m"]),
+        )
+        for r in read_fixes(out)
+    ]
+    world = json.loads((out / "world.json").read_text())
+    truth = {
+        b["name"]: GeoPoint(
+            lat_deg=b["lat_deg"], lon_deg=b["lon_deg"], alt_m=b["alt_m"]
+        )
+        for b in world["beacons"]
+    }
+    fig = fixes_figure(plan, [*rows, ("S9", None, math.nan)], truth=truth)
+    (drawn,) = [c for c in fig.axes[0].collections if c.get_gid() == "fixes"]
+    frame = LocalFrame(plan.scenario.home)
+    want = np.array([frame.point_to_enu(p)[:2] for _, p, _ in rows])
+    np.testing.assert_allclose(np.asarray(drawn.get_offsets()), want, atol=1e-6)
+    assert "located 8/9: error to truth mean" in fig.axes[0].get_title()
+    assert len(fig.axes) == 2  # the error inset

@@ -190,8 +190,11 @@ def test_autopilot_mismatch_refused(
 @pytest.mark.slow
 @pytest.mark.timeout(150)
 def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
-    """10 % loss and 10 % duplication each way: every mission verified, every
-    target located, each sample that arrived journaled once."""
+    """10 % loss and 10 % duplication each way, at 100x with the default 2 s
+    holds (20 ms of wall time each): every mission verified, every target
+    located, and the journal holds exactly the samples the simulator sent,
+    the lost ones fetched again by replay; each one geotagged where it was
+    taken; the tlog gives the same fixes as the journal."""
     out = tmp_path / "out"
     done = gcs(
         "run",
@@ -202,11 +205,6 @@ def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
         "10",
         "--speedup",
         "100",
-        # At 100x a 2 s hover lasts 20 ms of wall time, about one simulator
-        # tick: with 10 % loss a hover could lose every position report that
-        # places its samples. 8 s holds give each hover several.
-        "--hover-s",
-        "8",
         "--out",
         str(out),
         "--sitl-arg=--loss=10",
@@ -216,14 +214,71 @@ def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr[-3000:]
     assert "every mission read back and equal to the plan" in done.stderr
     assert "located 8/8" in done.stdout
-    m = re.search(r"(\d+) samples journaled \((\d+) duplicates dropped\)", done.stderr)
-    assert m is not None
-    assert int(m[2]) > 0
+    m = re.search(
+        r"(\d+) samples journaled \((\d+) duplicates dropped; (\d+) of the (\d+) "
+        r"the vehicles sent, (\d+) of them replayed\)",
+        done.stderr,
+    )
+    assert m is not None, done.stderr[-2000:]
+    journaled, dups, held, sent, replayed = (int(x) for x in m.groups())
+    assert dups > 0
+    assert replayed > 0
     recs = journal(out)
     keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
-    assert len(keys) == len(recs) == int(m[1])
-    # Samples are sent once; about 10 % of them are lost on the way.
-    assert 0.8 * expected_samples(out) < len(recs) < expected_samples(out)
+    assert len(keys) == len(recs) == journaled == held == sent
+    assert sent == expected_samples(out)
+    assert not_where_taken(out, recs) == []
+    m = re.search(r"located 8/8: mean error [\d.]+ m, max ([\d.]+) m", done.stdout)
+    assert m is not None
+    assert float(m[1]) < 0.5
+    from_journal = (out / "fixes.csv").read_text()
+    assert gcs("locate", str(out), "--tlog", str(out / "flight.tlog")).returncode == 0
+    tlog_fixes, journal_fixes = fix_positions(out), fix_positions_of(from_journal)
+    assert [f[0] for f in tlog_fixes] == [f[0] for f in journal_fixes]
+    for a, b in zip(tlog_fixes, journal_fixes, strict=True):
+        assert a[1:] == pytest.approx(b[1:], abs=1e-6)  # ~0.1 m
+
+
+def not_where_taken(out: Path, recs: list[dict[str, object]]) -> list[object]:
+    """Records whose RSSI (noise-free eq. 1) does not match the distance from
+    their geotag to the beacon: a sample placed at the wrong hover."""
+    fp = load_flight_plan(out)
+    world = load_world((out / "world.json").read_text())
+    frame = LocalFrame(fp.home)
+    radio = world.radio
+    beacons = {
+        b.number: frame.to_enu(
+            [b.position.lat_deg, b.position.lon_deg, fp.home.alt_m + b.position.alt_m]
+        )
+        for b in world.beacons
+    }
+    wrong = []
+    for r in recs:
+        at = frame.to_enu(
+            [
+                float(r["lat_deg"]),
+                float(r["lon_deg"]),
+                fp.home.alt_m + float(r["alt_m"]),
+            ]  # type: ignore[arg-type]
+        )
+        dist = math.dist(at, beacons[int(r["beacon"])])  # type: ignore[call-overload]
+        heard = radio.d0_m * 10 ** (
+            (radio.p0_dbm - float(r["rssi_dbm"])) / (10 * radio.exponent)  # type: ignore[arg-type]
+        )
+        if not r["hover"] or abs(dist - heard) > 1.0:
+            wrong.append(r)
+    return wrong
+
+
+def fix_positions_of(csv_text: str) -> list[tuple[str, float, float]]:
+    rows = [line.split(",") for line in csv_text.splitlines()]
+    head = rows[0]
+    i, la, lo = head.index("name"), head.index("lat_deg"), head.index("lon_deg")
+    return [(r[i], float(r[la]), float(r[lo])) for r in rows[1:]]
+
+
+def fix_positions(out: Path) -> list[tuple[str, float, float]]:
+    return fix_positions_of((out / "fixes.csv").read_text())
 
 
 @pytest.mark.slow
@@ -289,7 +344,7 @@ def test_battery_failsafe_reported_with_vehicle_and_cause(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 @pytest.mark.timeout(150)
-def test_resume_after_sigkill_keeps_the_journal_unique(
+def test_resume_after_sigkill_loses_and_duplicates_nothing(
     small_plan: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "out"
@@ -325,7 +380,12 @@ def test_resume_after_sigkill_keeps_the_journal_unique(
     keys = [(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in after]
     assert len(set(keys)) == len(keys)  # nothing duplicated
     assert after[: len(before)] == before  # appended, never rewritten
-    assert len(after) > len(before)
+    # Samples sent while no gcs listened came back by replay: none lost.
+    assert len(after) == expected_samples(out)
+    assert not_where_taken(out, after) == []
+    m = re.search(r"; (\d+) of the (\d+) the vehicles sent", resumed.stderr)
+    assert m is not None
+    assert m[1] == m[2] == str(len(after))
 
 
 @pytest.mark.timeout(90)

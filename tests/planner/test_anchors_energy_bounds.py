@@ -6,10 +6,12 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.allocate import PERMUTATIONS, allocation_lengths_m
 from planner.anchors import best_orientation, circle_anchors, random_anchors
-from planner.bounds import lower_bounds
+from planner.bounds import _triple_lengths, lower_bounds
 from planner.energy import closed_tour_length_m, route_energy_j
 from planner.types import EnergyModel
 
@@ -60,7 +62,7 @@ def test_bounds_hold_against_the_exact_optimum_of_a_single_group(seed: int) -> N
         assert b.energy_j <= opt + 1e-6, b.name
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(8))
 def test_shared_pair_and_forest_bounds_hold_against_brute_force(seed: int) -> None:
     """Two groups, four targets: every split, order and allocation enumerated."""
     rng = np.random.default_rng(seed)
@@ -85,6 +87,44 @@ def test_shared_pair_and_forest_bounds_hold_against_brute_force(seed: int) -> No
         "spanning-tree average",
         "shared-pair",
         "far-forest",
+        "far-partition",
     }
     for name, value in bounds.items():
         assert value <= best + 1e-6, name
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_triple_lengths_are_the_exact_min_max_route_of_three_targets(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    anchors = rng.random((3, 1, 2)) * 3000 + rng.normal(0, 150, size=(3, 3, 2))
+    brute = min(
+        _brute_min_max(anchors[list(order)])
+        for order in itertools.permutations(range(3))
+    )
+    assert _triple_lengths(anchors[None])[0] == pytest.approx(brute)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_bounds_hold_against_brute_force_for_three_groups_of_four_targets(
+    seed: int,
+) -> None:
+    """Three groups, four targets (one group shares two): every split enumerated."""
+    rng = np.random.default_rng(seed)
+    anchors = rng.random((4, 1, 2)) * 5000 + rng.normal(0, 100, size=(4, 3, 2))
+    e = EnergyModel()
+    cost = {}
+    for r in range(1, 5):
+        for side in itertools.combinations(range(4), r):
+            group = min(
+                _brute_min_max(anchors[list(order)])
+                for order in itertools.permutations(side)
+            )
+            cost[side] = e.move_j_per_m * group + e.measure_j * len(side)
+    best = np.inf
+    for labels in itertools.product(range(3), repeat=4):
+        blocks = [tuple(i for i in range(4) if labels[i] == g) for g in range(3)]
+        best = min(best, max(cost[b] for b in blocks if b))
+    for b in lower_bounds(anchors, 9, e):
+        assert b.energy_j <= best + 1e-6, b.name

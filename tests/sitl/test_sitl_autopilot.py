@@ -292,7 +292,50 @@ def test_no_world_no_payload() -> None:
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
-    assert not [m for m in run(v, 200.0) if m.get_type() == "NAMED_VALUE_FLOAT"]
+    out = run(v, 200.0)
+    assert not [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
+    assert not [m for m in out if m.get_type() == "NAMED_VALUE_INT"]
+    assert ack_of(v.handle(cmd(31010, 0, 0, 0, 0, 0, 1e6), now_s=0), 31010) == (
+        mavlink2.MAV_RESULT_UNSUPPORTED
+    )
+
+
+def test_payload_counts_samples_and_replays_a_window_on_request() -> None:
+    """RSSI_N after each instant, the 1 Hz count stream, MAV_CMD_USER_1 as
+    COMMAND_INT (x, y = the window) answered with DEBUG_VECT + markers."""
+    v = SimVehicle(VehicleConfig(sysid=1), world=WORLD)
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    out = run(v, 200.0, dt=0.25)
+    live = [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
+    counts = [m for m in out if m.get_type() == "NAMED_VALUE_INT"]
+    assert {m.name for m in counts} == {"RSSI_N"}
+    per_instant = sorted({(m.time_boot_ms, m.value) for m in counts if m.value})
+    assert per_instant == [(m.time_boot_ms, i + 1) for i, m in enumerate(live)]
+    times = [m.time_boot_ms for m in live]
+    window = msg_from(
+        mavlink2.MAVLink_command_int_message(
+            1, 1, 2, 31010, 0, 0, 0, 0, 0, 0, times[3], times[5], 0
+        )
+    )
+    assert ack_of(v.handle(window, now_s=300.0), 31010) == mavlink2.MAV_RESULT_ACCEPTED
+    again = [
+        m
+        for m in v.tick(now_s=300.0, dt_sim_s=0.0)
+        if m.get_type() in ("DEBUG_VECT", "NAMED_VALUE_INT")
+    ]
+    vec = [m for m in again if m.get_type() == "DEBUG_VECT"]
+    assert [(m.time_usec // 1000, m.x, m.y) for m in vec] == [
+        (m.time_boot_ms, pytest.approx(m.value), 2.0) for m in live[3:6]
+    ]
+    assert [m.value for m in again if m.get_type() == "NAMED_VALUE_INT"][:3] == [
+        4,
+        5,
+        6,
+    ]
+    backwards = cmd(31010, 0, 0, 0, 0, 5000.0, 1000.0)
+    assert ack_of(v.handle(backwards, now_s=301.0), 31010) == mavlink2.MAV_RESULT_DENIED
 
 
 def test_reboot_keeps_mission_resets_state() -> None:

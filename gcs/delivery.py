@@ -1,0 +1,165 @@
+"""Which RSSI samples are missing, and the replay requests that fetch them.
+
+A vehicle whose payload follows the project's delivery convention
+(docs/sitl.md, "RSSI delivery") follows each sampling instant with
+``NAMED_VALUE_INT name="RSSI_N"``: how many samples it has sent since boot,
+up to and including that ``time_boot_ms``. Between two such markers the gcs
+therefore knows exactly how many samples it should hold. A window that came
+up short (lost on the link, or sent while this gcs was not running) is asked
+for again with ``MAV_CMD_USER_1`` (``COMMAND_INT`` x = first, y = last
+``time_boot_ms``); the vehicle answers with ``DEBUG_VECT`` replays and the
+markers of the window, and duplicates are dropped by the journal key.
+
+:class:`DeliveryLedger` is pure: it is told the samples and markers and the
+time, and returns the requests to send. A vehicle that never sends markers
+(a payload without the convention) is never asked for anything.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+__all__ = ["COUNT_NAME", "REPLAY_COMMAND", "DeliveryLedger", "replay_request"]
+
+COUNT_NAME = "RSSI_N"
+REPLAY_COMMAND: int = mavlink2.MAV_CMD_USER_1
+
+
+def replay_request(sysid: int, first_ms: int, last_ms: int) -> Any:
+    """``COMMAND_INT`` asking ``sysid`` to send its samples of a window again."""
+    return mavlink2.MAVLink_command_int_message(
+        target_system=sysid,
+        target_component=1,
+        frame=mavlink2.MAV_FRAME_MISSION,
+        command=REPLAY_COMMAND,
+        current=0,
+        autocontinue=0,
+        param1=0.0,
+        param2=0.0,
+        param3=0.0,
+        param4=0.0,
+        x=first_ms,
+        y=last_ms,
+        z=0.0,
+    )
+
+
+@dataclass(slots=True)
+class _Book:
+    """One vehicle: samples held, markers not yet verified."""
+
+    times: list[int] = field(default_factory=list)  # one entry per sample
+    markers: list[tuple[int, int, float]] = field(default_factory=list)
+    verified_ms: int = -1
+    verified_n: int = 0
+    latest: tuple[int, int] | None = None
+    next_ask_s: float = 0.0
+    heard_s: float = float("-inf")  # when the latest marker arrived
+    windows: tuple[tuple[int, int], ...] = ()
+
+    def held(self, after_ms: int, upto_ms: int) -> int:
+        t = self.times
+        return bisect.bisect_right(t, upto_ms) - bisect.bisect_right(t, after_ms)
+
+
+@dataclass(slots=True)
+class DeliveryLedger:
+    """Samples held vs samples sent, per vehicle; the replays still needed.
+
+    ``settle_s``: a marker younger than this may have overtaken its own
+    samples, so its window is not judged yet. ``retry_s``: how long to wait
+    for a replay before asking again. ``max_windows``: requests per vehicle
+    per round.
+    """
+
+    settle_s: float = 0.3
+    retry_s: float = 1.0
+    max_windows: int = 16
+    books: dict[int, _Book] = field(default_factory=dict)
+    requested: int = 0
+    anomalies: int = 0
+
+    def _book(self, sysid: int) -> _Book:
+        b = self.books.get(sysid)
+        if b is None:
+            b = self.books[sysid] = _Book()
+        return b
+
+    def sample(self, sysid: int, time_boot_ms: int) -> None:
+        """A new (not duplicate) sample arrived."""
+        bisect.insort(self._book(sysid).times, time_boot_ms)
+
+    def marker(self, sysid: int, time_boot_ms: int, count: int, now_s: float) -> None:
+        """``RSSI_N``: ``count`` samples sent up to and including the time."""
+        b = self._book(sysid)
+        b.heard_s = max(b.heard_s, now_s)
+        if b.latest is None or time_boot_ms >= b.latest[0]:
+            b.latest = (time_boot_ms, count)
+        if time_boot_ms <= b.verified_ms:
+            return
+        i = bisect.bisect_left(b.markers, time_boot_ms, key=lambda m: m[0])
+        if i < len(b.markers) and b.markers[i][0] == time_boot_ms:
+            return
+        b.markers.insert(i, (time_boot_ms, count, now_s))
+
+    def _check(self, b: _Book, now_s: float) -> list[tuple[int, int]]:
+        """Advance the verified prefix; return the short windows."""
+        short: list[tuple[int, int]] = []
+        prev_ms, prev_n = b.verified_ms, b.verified_n
+        prefix = True
+        done = 0
+        for t_ms, n, arrived_s in b.markers:
+            if now_s - arrived_s < self.settle_s:
+                break
+            held = b.held(prev_ms, t_ms)
+            want = n - prev_n
+            if held > want:
+                self.anomalies += 1  # more than the vehicle says: trust the count
+            if held < want:
+                prefix = False
+                if short and short[-1][1] == prev_ms:
+                    short[-1] = (short[-1][0], t_ms)
+                else:
+                    short.append((prev_ms + 1, t_ms))
+            elif prefix:
+                b.verified_ms, b.verified_n = t_ms, n
+                done += 1
+            prev_ms, prev_n = t_ms, n
+        del b.markers[:done]
+        return short
+
+    def requests(self, now_s: float) -> list[tuple[int, Any]]:
+        """``(sysid, COMMAND_INT)`` replay requests due now."""
+        out: list[tuple[int, Any]] = []
+        for sysid, b in sorted(self.books.items()):
+            short = self._check(b, now_s)
+            b.windows = tuple(short)
+            if not short or now_s < b.next_ask_s:
+                continue
+            b.next_ask_s = now_s + self.retry_s
+            for first, last in short[: self.max_windows]:
+                out.append((sysid, replay_request(sysid, first, last)))
+                self.requested += 1
+        return out
+
+    def reset(self, sysid: int) -> None:
+        """The vehicle rebooted: its counts and times start again. (Markers
+        alone cannot tell: a replay's markers also go back in time.)"""
+        self.books.pop(sysid, None)
+
+    def sent(self) -> dict[int, int]:
+        """Per vehicle, the latest count it announced."""
+        return {s: b.latest[1] for s, b in self.books.items() if b.latest is not None}
+
+    def missing(self) -> dict[int, int]:
+        """Per vehicle with markers, samples it sent that we do not hold."""
+        out = {}
+        for s, b in self.books.items():
+            if b.latest is not None:
+                t_ms, n = b.latest
+                out[s] = max(0, n - b.held(-1, t_ms))
+        return out

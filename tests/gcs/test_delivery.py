@@ -1,0 +1,299 @@
+"""RSSI delivery: the ledger's replay requests, the collector's use of replays,
+and the simulator payload that answers them, wired together in memory.
+
+The same exchange runs over real UDP with loss in
+tests/integration/test_gcs_flight.py; here every step is on a fake clock.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.collect import Collector
+from gcs.delivery import REPLAY_COMMAND, DeliveryLedger
+from gcs.journal import Sample
+from sitl.payload import REPLAY_BACKLOG, PayloadLog
+from tests.gcs.test_flight import SYSID, WP, current, from_vehicle, position, rssi
+
+
+def marker(t_ms: int, count: int) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_named_value_int_message(t_ms, b"RSSI_N", count)
+    )
+
+
+def replayed(t_ms: int, seq: int, beacon: int = 1, value: float = -70.0) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_debug_vect_message(
+            f"RSSI{beacon}".encode(), t_ms * 1000, value, float(seq), 0.0
+        )
+    )
+
+
+def windows(ledger: DeliveryLedger, now_s: float) -> list[tuple[int, int, int]]:
+    out = []
+    for sysid, msg in ledger.requests(now_s):
+        assert msg.get_type() == "COMMAND_INT"
+        assert msg.command == REPLAY_COMMAND
+        assert msg.target_system == sysid
+        out.append((sysid, msg.x, msg.y))
+    return out
+
+
+# -- ledger --------------------------------------------------------------------
+
+
+def test_complete_windows_are_verified_and_never_asked_for() -> None:
+    led = DeliveryLedger()
+    for t in (100, 200, 300):
+        led.sample(1, t)
+        led.sample(1, t)
+        led.marker(1, t, t // 50, now_s=0.0)
+    assert windows(led, 1.0) == []
+    assert led.books[1].verified_ms == 300
+    assert led.books[1].markers == []
+    assert led.missing() == {1: 0}
+    assert led.sent() == {1: 6}
+
+
+def test_a_short_window_is_asked_for_once_per_retry_period() -> None:
+    led = DeliveryLedger(settle_s=0.3, retry_s=1.0)
+    led.sample(1, 100)
+    led.marker(1, 100, 1, now_s=0.0)
+    # instant 200 lost one of its two samples; 300 is complete
+    led.sample(1, 200)
+    led.marker(1, 200, 3, now_s=0.0)
+    led.sample(1, 300)
+    led.marker(1, 300, 4, now_s=0.0)
+    assert windows(led, 0.1) == []  # markers still settling
+    assert windows(led, 0.5) == [(1, 101, 200)]
+    assert led.books[1].verified_ms == 100  # 300 is complete but after a gap
+    assert windows(led, 1.0) == []  # asked 0.5 s ago
+    assert windows(led, 1.6) == [(1, 101, 200)]
+    led.sample(1, 200)  # the replay arrived
+    assert windows(led, 3.0) == []
+    assert led.books[1].verified_ms == 300
+    assert led.missing() == {1: 0}
+
+
+def test_lost_markers_widen_the_window_and_replayed_markers_narrow_it() -> None:
+    led = DeliveryLedger()
+    led.marker(1, 0, 0, now_s=0.0)  # the stream's count before any sample
+    # Instants 100..500 (one sample each) were all lost, markers too; the
+    # 1 Hz stream then says 5 samples up to 500.
+    led.marker(1, 500, 5, now_s=0.0)
+    assert windows(led, 1.0) == [(1, 1, 500)]
+    assert led.missing() == {1: 5}
+    # The replay brings 4 of them and all their markers.
+    for t, n in ((100, 1), (200, 2), (300, 3), (400, 4)):
+        if t != 300:
+            led.sample(1, t)
+        led.marker(1, t, n, now_s=1.0)
+    led.sample(1, 500)
+    assert windows(led, 2.5) == [(1, 201, 300)]
+
+
+def test_several_gaps_are_merged_when_adjacent_and_capped_per_round() -> None:
+    led = DeliveryLedger(max_windows=2)
+    for i in range(1, 11):
+        t = 100 * i
+        if i in (2, 3, 6, 9):
+            pass  # lost
+        else:
+            led.sample(1, t)
+        led.marker(1, t, i, now_s=0.0)
+    assert led.books[1].windows == ()
+    got = windows(led, 1.0)
+    assert got == [(1, 101, 300), (1, 501, 600)]  # (801, 900) next round
+    assert led.books[1].windows == ((101, 300), (501, 600), (801, 900))
+    assert led.requested == 2
+
+
+def test_a_vehicle_without_markers_is_never_asked() -> None:
+    led = DeliveryLedger()
+    for t in range(0, 1000, 100):
+        led.sample(4, t)
+    assert windows(led, 10.0) == []
+    assert led.missing() == {}
+
+
+def test_reset_forgets_a_rebooted_vehicle() -> None:
+    led = DeliveryLedger()
+    led.marker(1, 900_000, 50, now_s=0.0)
+    assert windows(led, 1.0) == [(1, 0, 900_000)]
+    led.reset(1)
+    led.marker(1, 100, 0, now_s=2.0)
+    assert windows(led, 3.0) == []
+
+
+# -- payload -----------------------------------------------------------------
+
+
+def test_payload_counts_each_instant_and_replays_a_window() -> None:
+    log = PayloadLog()
+    live = log.record(1000, 5, ((1, -60.0), (2, -70.0)))
+    log.record(1200, 5, ((1, -61.0),))
+    log.record(1400, 6, ((3, -80.0),))
+    assert [m.get_type() for m in live] == [
+        "NAMED_VALUE_FLOAT",
+        "NAMED_VALUE_FLOAT",
+        "NAMED_VALUE_INT",
+    ]
+    assert (live[-1].time_boot_ms, live[-1].value) == (1000, 2)
+    assert (log.marker().time_boot_ms, log.marker().value, log.sent) == (1400, 4, 4)
+    assert log.replay(1001, 1400)
+    out = log.drain(limit=3)
+    assert [m.get_type() for m in out] == [
+        "DEBUG_VECT",
+        "NAMED_VALUE_INT",
+        "DEBUG_VECT",
+    ]
+    assert (out[0].name, out[0].time_usec, out[0].x, out[0].y) == (
+        "RSSI1",
+        1_200_000,
+        -61.0,
+        5.0,
+    )
+    assert (out[1].time_boot_ms, out[1].value) == (1200, 3)
+    assert out[2].y == 6.0
+    assert [m.get_type() for m in log.drain()] == ["NAMED_VALUE_INT"]
+    assert log.drain() == []
+
+
+def test_payload_refuses_a_replay_beyond_its_backlog() -> None:
+    log = PayloadLog()
+    for i in range(REPLAY_BACKLOG // 4):  # a sample and a marker each
+        log.record(i, 1, ((1, -70.0),))
+    assert log.replay(0, REPLAY_BACKLOG)
+    assert log.replay(0, REPLAY_BACKLOG)
+    assert not log.replay(0, REPLAY_BACKLOG)  # a third would exceed it
+    assert len(log.backlog) == REPLAY_BACKLOG
+    assert len(log.drain()) == 200  # one tick's worth
+    assert log.replay(0, 0)  # now a small one fits again
+
+
+# -- collector, with the payload on the other side -----------------------------
+
+
+def test_replayed_samples_use_their_own_item_and_the_planned_hold() -> None:
+    """A gcs that heard nothing of the hold (no position, no MISSION_CURRENT)
+    still attributes and places a replayed sample."""
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
+    c.on_message(SYSID, current(7), 0.0)
+    c.on_message(SYSID, position(90_000, 500.0), 0.0)  # far away, much later
+    c.on_message(SYSID, replayed(50_000, seq=3, value=-66.0), 0.1)
+    c.on_message(SYSID, replayed(50_000, seq=3, value=-66.0), 0.1)  # duplicate
+    c.on_message(SYSID, replayed(50_200, seq=9), 0.1)  # not a measurement item
+    c.flush(0.2, force=True)
+    a, b = out
+    assert (a.seq, a.target, a.anchor, a.hover, a.rssi_dbm) == (3, "T1", 2, True, -66.0)
+    assert (a.lat_deg, a.lon_deg, a.alt_m) == (WP.lat_deg, WP.lon_deg, WP.alt_m)
+    assert (b.seq, b.target, b.hover) == (9, None, False)
+    assert (c.replayed, c.duplicates) == (2, 1)
+
+
+def test_an_impossible_flight_path_does_not_explain_a_sample() -> None:
+    """Item 2 is current (MISSION_CURRENT 3 was lost). The two reports that
+    bracket the sample are 2.1 s apart around item 3's 2 s hold: only that
+    hold fits, not one at item 2, 400 m away. MISSION_ITEM_REACHED also
+    moves the current item, so a lost MISSION_CURRENT matters less."""
+    wp2 = WaypointInfo_at(seq=2, north_m=-400.0)
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP, (SYSID, 2): wp2}, sink=out.append)
+    c.on_message(SYSID, current(2), 0.0)
+    c.on_message(SYSID, moving(position(10_000, -2.5)), 0.0)  # arriving at 3
+    c.on_message(SYSID, moving(position(12_100, 2.5)), 0.0)  # leaving it
+    c.on_message(SYSID, rssi(11_000), 0.0)
+    c.flush(0.1)
+    (s,) = out
+    # Item 2's "hold" cannot be reached from these reports (800 m in 0.1 s),
+    # so the neighbour whose hold fits wins, placed at its waypoint.
+    assert (s.seq, s.hover) == (3, True)
+    assert (s.lat_deg, s.lon_deg) == pytest.approx((WP.lat_deg, WP.lon_deg), abs=1e-9)
+    reached = mavlink2.MAVLink_mission_item_reached_message(4)
+    c.on_message(SYSID, from_vehicle(reached), 0.2)
+    assert c.vehicles[SYSID].current_seq == 4
+
+
+def moving(msg: Any, north_cm_s: int = 500) -> Any:
+    msg.vx = north_cm_s
+    return msg
+
+
+def WaypointInfo_at(*, seq: int, north_m: float) -> Any:
+    from dataclasses import replace
+
+    return replace(WP, seq=seq, target="T0", lat_deg=WP.lat_deg + north_m / 111_195.0)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_lossy_exchange_converges_to_exactly_what_was_sent(seed: int) -> None:
+    """Payload and collector over an in-memory link losing 30 % each way:
+    after the replays the journal holds every sample sent, once."""
+    rng = random.Random(seed)
+    log = PayloadLog()
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
+
+    def to_gcs(msgs: list[Any], now: float) -> None:
+        for m in msgs:
+            if rng.random() >= 0.3:
+                c.on_message(SYSID, from_vehicle(m), now)
+
+    now = 0.0
+    c.on_message(SYSID, current(3), now)
+    for i in range(60):  # a 12 s hold at 5 Hz, three beacons
+        t = 100_000 + 200 * i
+        c.on_message(SYSID, position(t, 0.0), now)
+        to_gcs(log.record(t, 3, ((1, -60.0), (2, -65.0), (3, -70.0))), now)
+        now += 0.05
+    for _ in range(400):
+        to_gcs([log.marker()], now)  # the 1 Hz stream
+        for _sysid, req in c.replay_requests(now):
+            if rng.random() < 0.3:
+                continue
+            assert log.replay(int(req.x), int(req.y))
+        to_gcs(log.drain(), now)
+        c.flush(now)
+        now += 0.25
+        if c.ledger.missing() == {SYSID: 0} and not log.backlog:
+            break
+    c.flush(now, force=True)
+    assert c.ledger.missing() == {SYSID: 0}
+    assert len(out) == len({s.key for s in out}) == log.sent == 180
+    assert all(s.hover and s.target == "T1" for s in out)
+
+
+def test_a_gcs_that_just_started_waits_for_the_item_then_attributes() -> None:
+    """After --resume the first samples can come before any MISSION_CURRENT."""
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
+    c.on_message(SYSID, position(10_000, 0.0), 0.0)
+    c.on_message(SYSID, position(10_400, 0.0), 0.0)
+    c.on_message(SYSID, rssi(10_200), 0.0)
+    c.flush(1.5)
+    assert out == []  # position known, item not: keep waiting
+    c.on_message(SYSID, current(3), 1.6)
+    c.flush(1.6)
+    (s,) = out
+    assert (s.seq, s.target, s.hover) == (3, "T1", True)
+
+
+def test_with_no_item_ever_a_stationary_report_at_a_hold_attributes() -> None:
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
+    c.on_message(SYSID, position(10_000, 0.5), 0.0)  # stopped at item 3's hold
+    c.on_message(SYSID, moving(position(10_400, 40.0)), 0.0)
+    c.on_message(SYSID, rssi(10_200), 0.0)
+    c.on_message(SYSID, moving(position(20_000, 300.0)), 0.0)
+    c.on_message(SYSID, rssi(19_000, beacon=2), 0.0)  # in transit, far away
+    c.flush(c.item_wait_s + 0.1)
+    a, b = out
+    assert (a.seq, a.hover) == (3, True)
+    assert (a.lat_deg - WP.lat_deg) * 111_195.0 == pytest.approx(0.5, abs=0.01)
+    assert (b.seq, b.hover, b.target) == (None, False, None)
