@@ -67,7 +67,8 @@ class Journal:
 
 
 class Progress:
-    """A one-line text progress bar on a stream (stderr by default)."""
+    """A one-line text progress bar on a terminal (stderr by default); on
+    anything else (a log file, CI) one plain line per 5 % done."""
 
     def __init__(
         self, total: int, *, stream: TextIO | None = None, label: str = "cells"
@@ -75,6 +76,9 @@ class Progress:
         self.total, self.done, self.label = total, 0, label
         self.stream = stream if stream is not None else sys.stderr
         self.started = time.monotonic()
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty()) if callable(isatty) else False
+        self._printed = 0
 
     def step(self, note: str = "") -> None:
         self.done += 1
@@ -82,12 +86,23 @@ class Progress:
         filled = width * self.done // max(self.total, 1)
         elapsed = time.monotonic() - self.started
         eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
-        self.stream.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-            f"{self.label}  {elapsed:5.0f} s elapsed, ~{eta:4.0f} s left  {note[:40]:40}"
-        )
-        if self.done >= self.total:
-            self.stream.write("\n")
+        if self.tty:
+            self.stream.write(
+                f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+                f"{self.label}  {elapsed:5.0f} s elapsed, ~{eta:4.0f} s left  "
+                f"{note[:40]:40}"
+            )
+            if self.done >= self.total:
+                self.stream.write("\n")
+        else:
+            step = max(1, self.total // 20)
+            if self.done < self.total and self.done - self._printed < step:
+                return
+            self._printed = self.done
+            self.stream.write(
+                f"{self.done}/{self.total} {self.label}, {elapsed:.0f} s elapsed, "
+                f"~{eta:.0f} s left\n"
+            )
         self.stream.flush()
 
 

@@ -33,6 +33,7 @@ __all__ = [
     "OutputKind",
     "add_export_arguments",
     "map_figure",
+    "map_legend",
     "render_geojson",
     "render_map_png",
     "render_outputs",
@@ -370,6 +371,12 @@ def map_figure(plan: Plan, *, timing: Timing | None = None) -> Any:
         f"worst δt {timing.worst_spread_s:.0f} s",
         fontsize=10,
     )
+    map_legend(ax)
+    return fig
+
+
+def map_legend(ax: Any) -> None:
+    """(Re)draw the map's legend beside the axes, from every labelled artist."""
     ax.legend(
         loc="upper left",
         bbox_to_anchor=(1.01, 1.0),
@@ -378,7 +385,6 @@ def map_figure(plan: Plan, *, timing: Timing | None = None) -> Any:
         title_fontsize=8,
         frameon=False,
     )
-    return fig
 
 
 def render_map_png(plan: Plan, *, timing: Timing | None = None) -> bytes:

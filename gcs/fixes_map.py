@@ -15,7 +15,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from gcs.export import map_figure
+from gcs.export import map_figure, map_legend
 from planner.geo import LocalFrame
 from planner.types import GeoPoint, Plan
 
@@ -92,12 +92,5 @@ def fixes_figure(
             inset.tick_params(labelsize=6)
             inset.legend(fontsize=6, frameon=False)
     ax.set_title(title, fontsize=10)
-    ax.legend(
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=8,
-        title="energy, % of battery",
-        title_fontsize=8,
-        frameon=False,
-    )
+    map_legend(ax)
     return fig

@@ -210,3 +210,29 @@ def test_acceptance_table_from_synthetic_csvs(tmp_path: Path) -> None:
     assert "`gcs bench acceptance ortools30 --test`" in table
     assert "`gcs bench paper --test`" in table
     assert md.index("## Acceptance (issue 7)") < md.index("## 1. The paper")
+
+
+def test_progress_is_a_bar_on_a_terminal_and_plain_lines_elsewhere() -> None:
+    import io
+
+    from bench.sweep import Progress
+
+    log = io.StringIO()
+    p = Progress(100, stream=log)
+    for _ in range(100):
+        p.step("cell")
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue()
+    assert len(lines) == 20  # one per 5 %
+    assert lines[-1].startswith("100/100 cells")
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    tty = Tty()
+    bar = Progress(3, stream=tty)
+    for _ in range(3):
+        bar.step()
+    assert tty.getvalue().count("\r") == 3
+    assert tty.getvalue().endswith("\n")

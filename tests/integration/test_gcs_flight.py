@@ -282,6 +282,41 @@ def fix_positions(out: Path) -> list[tuple[str, float, float]]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(200)
+def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> None:
+    """60 targets, 3 dB log-normal shadowing, true beacons 30 m from the CSV:
+    the reported 1-sigma radius should cover the actual error for about
+    68 % of the targets (binomial sd 3.6 of 60: accept 30..52)."""
+    out = tmp_path / "out"
+    done = gcs(
+        "run",
+        str(ROOT / "missions" / "area.csv"),
+        "--uavs",
+        "12",
+        "--iterations",
+        "10",
+        "--speedup",
+        "100",
+        "--shadowing-db",
+        "3",
+        "--truth-offset-m",
+        "30",
+        "--out",
+        str(out),
+        timeout_s=190,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    m = re.search(
+        r"located 60/60: mean error ([\d.]+) m, max ([\d.]+) m, "
+        r"estimate covers (\d+)/60",
+        done.stdout,
+    )
+    assert m is not None, done.stdout[-2000:]
+    assert 30 <= int(m[3]) <= 52
+    assert (out / "fixes.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.slow
 @pytest.mark.timeout(150)
 def test_vehicle_killed_mid_flight_reported_by_sysid(tmp_path: Path) -> None:
     """PX4 numbering and MAVLink 2 signing on both sides, one vehicle dies."""
