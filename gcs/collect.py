@@ -6,7 +6,11 @@ journal record (``out/measurements.jsonl``, the format of
 :class:`~gcs.journal.JournalWriter`): geotagged with the vehicle's ``GLOBAL_POSITION_INT``
 interpolated at the sample's ``time_boot_ms`` (relative altitude), and
 attributed to (target, anchor) through the plan's waypoint map and the
-vehicle's ``MISSION_CURRENT``. Samples outside a measurement hover are kept
+vehicle's ``MISSION_CURRENT`` (or ``MISSION_ITEM_REACHED``) as it was when
+the sample arrived. A sample that came before any item was heard (a gcs that
+has just started, e.g. ``--resume``) waits while a replay of it is asked for,
+since a replay carries its item (:mod:`gcs.delivery`); from a vehicle that
+does not answer replays it is placed by the track alone. Samples outside a measurement hover are kept
 with ``hover: false`` and no target. Duplicates (key ``(sysid, time_boot_ms, beacon)``) are dropped, so a
 link-layer duplicate or a ``--resume`` over an existing journal never adds a
 sample twice.
@@ -39,11 +43,11 @@ import re
 import struct
 import threading
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
-from gcs.delivery import COUNT_NAME, DeliveryLedger
+from gcs.delivery import COUNT_NAME, DeliveryLedger, replay_request
 from gcs.flight import WaypointInfo
 from gcs.journal import JournalWriter, Sample, read_journal
 
@@ -159,6 +163,7 @@ class _Vehicle:
     positions: list[Position] = field(default_factory=list)
     current_seq: int | None = None
     pending: list[_Pending] = field(default_factory=list)
+    next_item_ask_s: float = 0.0
 
 
 def _at(wp: WaypointInfo, t_ms: int) -> Position:
@@ -269,6 +274,8 @@ class Collector:
             key = (sysid, t_ms, beacon)
             if key in self.seen:
                 self.duplicates += 1
+                if seq is not None:
+                    self._learn_item(sysid, t_ms, beacon, seq)
                 return
             self.seen.add(key)
             self.ledger.sample(sysid, t_ms)
@@ -294,10 +301,50 @@ class Collector:
                 received_s if arrival_s is None else arrival_s,
             )
 
+    def _learn_item(self, sysid: int, t_ms: int, beacon: int, seq: int) -> None:
+        """A replay of a sample still waiting without its item gives it one."""
+        v = self.vehicles.get(sysid)
+        if v is None:
+            return
+        for k, p in enumerate(v.pending):
+            if (p.time_boot_ms, p.beacon) == (t_ms, beacon) and p.current_seq is None:
+                v.pending[k] = replace(p, replay_seq=seq)
+
+    def _item_unknown(
+        self, v: _Vehicle, sysid: int, now_s: float | None = None
+    ) -> list[_Pending]:
+        """Samples that came before any MISSION_CURRENT and may still learn
+        their item from a replay: the vehicle has sent a count (it answers
+        replays), or, with ``now_s``, it has not yet had the 1.5 s in which
+        its 1 Hz count stream would have said so."""
+        if self.ledger.supports(sysid):
+            maybe = True
+        elif now_s is None:
+            return []
+        else:
+            maybe = False
+        return [
+            p
+            for p in v.pending
+            if p.current_seq is None
+            and p.replay_seq is None
+            and (maybe or (now_s is not None and now_s - p.arrival_s < 1.5))
+        ]
+
     def replay_requests(self, now_s: float) -> list[tuple[int, Any]]:
         """``(sysid, message)`` asking vehicles for samples we are missing
-        (:mod:`gcs.delivery`); ``now_s`` on the clock :meth:`flush` uses."""
-        return self.ledger.requests(now_s)
+        (:mod:`gcs.delivery`), and for the items of samples that came before
+        any MISSION_CURRENT (a replay carries its item); ``now_s`` on the
+        clock :meth:`flush` uses."""
+        out = self.ledger.requests(now_s)
+        for sysid, v in sorted(self.vehicles.items()):
+            waiting = self._item_unknown(v, sysid)
+            if waiting and now_s >= v.next_item_ask_s:
+                v.next_item_ask_s = now_s + self.ledger.retry_s
+                first = min(p.time_boot_ms for p in waiting)
+                last = max(p.time_boot_ms for p in waiting)
+                out.append((sysid, replay_request(sysid, first, last)))
+        return out
 
     def flush(self, now_s: float, *, force: bool = False) -> int:
         """Journal the samples whose position is known (all with ``force``)."""
@@ -307,17 +354,13 @@ class Collector:
                 continue
             latest = v.positions[-1].time_boot_ms if v.positions else None
             keep: list[_Pending] = []
+            asking = set(map(id, self._item_unknown(v, sysid, now_s)))
             for sample in v.pending:
                 ready = latest is not None and latest >= sample.time_boot_ms
-                # Until the first MISSION_CURRENT (a gcs that just started,
-                # e.g. --resume) the item is unknown: wait for it too.
-                known = v.current_seq is not None or sample.replay_seq is not None
+                # A sample without its item waits for the replay that says it.
+                wait = self.item_wait_s if id(sample) in asking else self.max_wait_s
                 waited = now_s - sample.arrival_s
-                if (
-                    force
-                    or (ready and known)
-                    or waited >= (self.max_wait_s if known else self.item_wait_s)
-                ):
+                if force or (ready and id(sample) not in asking) or waited >= wait:
                     self._emit(sysid, v, sample)
                     n += 1
                 else:
@@ -367,6 +410,40 @@ class Collector:
             if best is None or rank[:2] < best[:2]:
                 best = rank
         return None if best is None else best[2]
+
+    def _hold_anywhere(
+        self, sysid: int, v: _Vehicle, t_ms: int
+    ) -> tuple[Position, int, WaypointInfo, bool] | None:
+        """The measurement hold of ``sysid`` whose time and place explain a
+        sample at ``t_ms``: a stationary report inside it first, else the
+        flown path through it with the smallest detour."""
+        best: tuple[tuple[int, float], Position, int, WaypointInfo] | None = None
+        ps = v.positions
+        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
+        a, b = (ps[i - 1], ps[i]) if 0 < i < len(ps) else (None, None)
+        for (s, seq), wp in self.waypoints.items():
+            if s != sysid:
+                continue
+            rank: tuple[int, float]
+            held = self._hold_position(v, wp, t_ms)
+            if held is not None:
+                rank = (0, 0.0)
+            else:
+                held = self._through_waypoint(v, wp, t_ms)
+                if held is None or a is None or b is None:
+                    continue
+                rank = (
+                    1,
+                    _horizontal_m(a.lat_deg, a.lon_deg, wp.lat_deg, wp.lon_deg)
+                    + _horizontal_m(wp.lat_deg, wp.lon_deg, b.lat_deg, b.lon_deg),
+                )
+            if _horizontal_m(held.lat_deg, held.lon_deg, wp.lat_deg, wp.lon_deg) > (
+                HOLD_RADIUS_M
+            ):
+                continue
+            if best is None or rank < best[0]:
+                best = (rank, held, seq, wp)
+        return None if best is None else (best[1], best[2], best[3], True)
 
     def _bracketed(self, v: _Vehicle, t_ms: int) -> bool:
         i = bisect.bisect_left(v.positions, t_ms, key=lambda q: q.time_boot_ms)
@@ -445,14 +522,15 @@ class Collector:
         """
         pos = self._interpolate(v, t_ms)
         if cur is None:
-            # No item heard at all: a stationary report at one of this
-            # vehicle's holds within its hold time places the sample there.
-            for (s, seq), at in self.waypoints.items():
-                if s == sysid:
-                    held = self._hold_position(v, at, t_ms)
-                    if held is not None:
-                        return held, seq, at, True
-            return pos, None, None, False
+            # The item was unknown when the sample came (a gcs that just
+            # started, e.g. --resume; by the time one is heard the vehicle may
+            # be items further on). Only the track can say: the hold of this
+            # vehicle that a stationary report, or the flown path, puts the
+            # sample in; with none, the sample stays outside any hover.
+            found = self._hold_anywhere(sysid, v, t_ms)
+            if found is None:
+                return pos, None, None, False
+            return found
         if replayed:
             # The vehicle said where it hovered; the report inside the hold
             # places it, else the planned hold position (we may have heard no
@@ -490,10 +568,9 @@ class Collector:
     def _emit(self, sysid: int, v: _Vehicle, sample: _Pending) -> None:
         t_ms, beacon, rssi = sample.time_boot_ms, sample.beacon, sample.rssi_dbm
         got_s = sample.received_s
-        if sample.replay_seq is not None:
-            cur: int | None = sample.replay_seq
-        else:
-            cur = v.current_seq if sample.current_seq is None else sample.current_seq
+        # A live sample keeps the item current when it arrived; one that
+        # came before any item was heard is placed by the track alone.
+        cur = sample.replay_seq if sample.replay_seq is not None else sample.current_seq
         pos, seq, wp, hover = self._place(
             sysid, v, t_ms, cur, replayed=sample.replay_seq is not None
         )

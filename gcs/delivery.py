@@ -146,6 +146,11 @@ class DeliveryLedger:
                 self.requested += 1
         return out
 
+    def supports(self, sysid: int) -> bool:
+        """Whether ``sysid`` follows the convention (it has sent a count)."""
+        b = self.books.get(sysid)
+        return b is not None and b.latest is not None
+
     def reset(self, sysid: int) -> None:
         """The vehicle rebooted: its counts and times start again. (Markers
         alone cannot tell: a replay's markers also go back in time.)"""

@@ -269,31 +269,60 @@ def test_lossy_exchange_converges_to_exactly_what_was_sent(seed: int) -> None:
     assert all(s.hover and s.target == "T1" for s in out)
 
 
-def test_a_gcs_that_just_started_waits_for_the_item_then_attributes() -> None:
-    """After --resume the first samples can come before any MISSION_CURRENT."""
+def test_before_any_item_is_heard_the_track_alone_attributes() -> None:
+    """After --resume the first samples can come before any MISSION_CURRENT,
+    and the one heard next may be several items on: it must not claim them."""
+    wp5 = WaypointInfo_at(seq=5, north_m=600.0)
     out: list[Sample] = []
-    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
-    c.on_message(SYSID, position(10_000, 0.0), 0.0)
-    c.on_message(SYSID, position(10_400, 0.0), 0.0)
-    c.on_message(SYSID, rssi(10_200), 0.0)
-    c.flush(1.5)
-    assert out == []  # position known, item not: keep waiting
-    c.on_message(SYSID, current(3), 1.6)
-    c.flush(1.6)
-    (s,) = out
-    assert (s.seq, s.target, s.hover) == (3, "T1", True)
-
-
-def test_with_no_item_ever_a_stationary_report_at_a_hold_attributes() -> None:
-    out: list[Sample] = []
-    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
+    c = Collector(waypoints={(SYSID, 3): WP, (SYSID, 5): wp5}, sink=out.append)
     c.on_message(SYSID, position(10_000, 0.5), 0.0)  # stopped at item 3's hold
     c.on_message(SYSID, moving(position(10_400, 40.0)), 0.0)
     c.on_message(SYSID, rssi(10_200), 0.0)
-    c.on_message(SYSID, moving(position(20_000, 300.0)), 0.0)
-    c.on_message(SYSID, rssi(19_000, beacon=2), 0.0)  # in transit, far away
-    c.flush(c.item_wait_s + 0.1)
-    a, b = out
-    assert (a.seq, a.hover) == (3, True)
+    c.on_message(SYSID, current(5), 0.1)  # heard later, the vehicle moved on
+    c.on_message(SYSID, moving(position(20_000, 300.0)), 0.1)
+    c.on_message(SYSID, rssi(19_000, beacon=2), 0.0)  # in transit, item 5 known
+    c.flush(1.0)
+    assert len(out) == 1  # no count from this vehicle yet: might answer replays
+    c.flush(1.6)  # it never counted: no replays to wait for
+    a, b = sorted(out, key=lambda x: x.time_boot_ms)
+    assert (a.seq, a.hover, a.target) == (3, True, "T1")
     assert (a.lat_deg - WP.lat_deg) * 111_195.0 == pytest.approx(0.5, abs=0.01)
-    assert (b.seq, b.hover, b.target) == (None, False, None)
+    assert (b.seq, b.hover, b.target) == (5, False, None)
+
+
+def test_before_any_item_the_flown_path_picks_the_hold_with_least_detour() -> None:
+    """No report inside the hold: of the vehicle's holds, the one the path
+    between the two bracketing reports passes through (2.1 s for a 2 s hold
+    and 5 m of flight) explains the sample, not one 400 m away."""
+    wp2 = WaypointInfo_at(seq=2, north_m=-400.0)
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP, (SYSID, 2): wp2}, sink=out.append)
+    c.on_message(SYSID, moving(position(10_000, -2.5)), 0.0)
+    c.on_message(SYSID, moving(position(12_100, 2.5)), 0.0)
+    c.on_message(SYSID, rssi(11_000), 0.0)
+    c.flush(1.6)
+    (s,) = out
+    assert (s.seq, s.hover) == (3, True)
+    assert (s.lat_deg, s.lon_deg) == pytest.approx((WP.lat_deg, WP.lon_deg), abs=1e-9)
+
+
+def test_a_sample_before_any_item_asks_the_vehicle_for_its_item() -> None:
+    """A vehicle that counts (so answers replays): the sample waits, a replay
+    of its window is asked for, and the replay's item attributes it."""
+    out: list[Sample] = []
+    c = Collector(waypoints={(SYSID, 3): WP}, sink=out.append)
+    c.on_message(SYSID, marker(9_000, 40), 0.0)
+    c.on_message(SYSID, rssi(50_000, value=-61.0), 0.0)
+    c.on_message(SYSID, moving(position(60_000, 800.0)), 0.0)  # long gone
+    c.flush(0.5)
+    assert out == []
+    asks = [
+        (m.x, m.y) for s, m in c.replay_requests(0.5) if m.command == REPLAY_COMMAND
+    ]
+    assert (50_000, 50_000) in asks
+    c.on_message(SYSID, replayed(50_000, seq=3, value=-61.0), 0.6)  # a duplicate
+    c.flush(0.7)
+    (s,) = out
+    assert (s.seq, s.target, s.hover, s.rssi_dbm) == (3, "T1", True, -61.0)
+    assert (s.lat_deg, s.lon_deg) == (WP.lat_deg, WP.lon_deg)
+    assert c.duplicates == 1
