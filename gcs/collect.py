@@ -39,7 +39,6 @@ import contextlib
 import math
 import os
 import queue
-import re
 import struct
 import threading
 from collections.abc import Callable, Mapping
@@ -47,9 +46,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
-from gcs.delivery import COUNT_NAME, DeliveryLedger, replay_request
+from gcs.delivery import DeliveryLedger, replay_request
 from gcs.flight import WaypointInfo
 from gcs.journal import JournalWriter, Sample, read_journal
+from gcs.rssi_names import COUNT_NAME, beacon_of, item_of, text_of
 
 __all__ = [
     "HOLD_RADIUS_M",
@@ -63,9 +63,10 @@ __all__ = [
 HOLD_RADIUS_M = 3.0
 STATIONARY_M_S = 0.5
 """A report at most this fast inside a hold is where the vehicle stopped."""
+COUNT_WAIT_S = 1.5
+"""How long an unknown vehicle gets to show it counts (its count streams at 1 Hz)."""
 MAX_SPEED_M_S = 40.0
 """Faster than any multirotor we plan for: a path that needs more is not the one flown."""
-_RSSI_NAME = re.compile(r"^RSSI(\d+)$")
 _EARTH_R_M = 6_371_008.8
 
 
@@ -171,13 +172,6 @@ def _at(wp: WaypointInfo, t_ms: int) -> Position:
     return Position(t_ms, wp.lat_deg, wp.lon_deg, wp.alt_m)
 
 
-def _seq_of(value: float) -> int | None:
-    """A replay's mission item (``DEBUG_VECT.y``), or None if not one."""
-    if not math.isfinite(value) or value < 0 or value != int(value):
-        return None
-    return int(value)
-
-
 # -- journal ------------------------------------------------------------------
 
 
@@ -221,12 +215,6 @@ class Collector:
         for sysid, t_ms, _beacon in sorted(self.seen):
             self.ledger.sample(sysid, t_ms)
 
-    def _name(self, msg: Any) -> str:
-        name = msg.name
-        if isinstance(name, bytes):
-            name = name.decode(errors="replace")
-        return str(name).rstrip("\x00")
-
     def _vehicle(self, sysid: int) -> _Vehicle:
         v = self.vehicles.get(sysid)
         if v is None:
@@ -261,16 +249,15 @@ class Collector:
             # must not leave the hold's samples with item k-1.
             self._vehicle(sysid).current_seq = int(msg.seq)
         elif kind in ("NAMED_VALUE_FLOAT", "DEBUG_VECT"):
-            m = _RSSI_NAME.match(self._name(msg))
-            if m is None:
+            beacon = beacon_of(msg.name)
+            if beacon is None:
                 return
             if kind == "DEBUG_VECT":  # a replay (gcs.delivery)
-                t_ms, seq = int(msg.time_usec) // 1000, _seq_of(msg.y)
+                t_ms, seq = int(msg.time_usec) // 1000, item_of(msg.y)
                 if seq is None:
                     return
             else:
                 t_ms, seq = int(msg.time_boot_ms), None
-            beacon = int(m.group(1))
             key = (sysid, t_ms, beacon)
             if key in self.seen:
                 self.duplicates += 1
@@ -293,7 +280,7 @@ class Collector:
                     seq,
                 )
             )
-        elif kind == "NAMED_VALUE_INT" and self._name(msg) == COUNT_NAME:
+        elif kind == "NAMED_VALUE_INT" and text_of(msg.name) == COUNT_NAME:
             self.ledger.marker(
                 sysid,
                 int(msg.time_boot_ms),
@@ -310,25 +297,17 @@ class Collector:
             if (p.time_boot_ms, p.beacon) == (t_ms, beacon) and p.current_seq is None:
                 v.pending[k] = replace(p, replay_seq=seq)
 
-    def _item_unknown(
-        self, v: _Vehicle, sysid: int, now_s: float | None = None
-    ) -> list[_Pending]:
+    def _awaiting_item(self, sysid: int, v: _Vehicle, now_s: float) -> list[_Pending]:
         """Samples that came before any MISSION_CURRENT and may still learn
-        their item from a replay: the vehicle has sent a count (it answers
-        replays), or, with ``now_s``, it has not yet had the 1.5 s in which
-        its 1 Hz count stream would have said so."""
-        if self.ledger.supports(sysid):
-            maybe = True
-        elif now_s is None:
-            return []
-        else:
-            maybe = False
+        their item from a replay: the vehicle counts (so answers replays), or
+        it has not had :data:`COUNT_WAIT_S` yet to show that it does."""
+        counts = self.ledger.supports(sysid)
         return [
             p
             for p in v.pending
             if p.current_seq is None
             and p.replay_seq is None
-            and (maybe or (now_s is not None and now_s - p.arrival_s < 1.5))
+            and (counts or now_s - p.arrival_s < COUNT_WAIT_S)
         ]
 
     def replay_requests(self, now_s: float) -> list[tuple[int, Any]]:
@@ -338,8 +317,10 @@ class Collector:
         clock :meth:`flush` uses."""
         out = self.ledger.requests(now_s)
         for sysid, v in sorted(self.vehicles.items()):
-            waiting = self._item_unknown(v, sysid)
-            if waiting and now_s >= v.next_item_ask_s:
+            if not self.ledger.supports(sysid) or now_s < v.next_item_ask_s:
+                continue
+            waiting = self._awaiting_item(sysid, v, now_s)
+            if waiting:
                 v.next_item_ask_s = now_s + self.ledger.retry_s
                 first = min(p.time_boot_ms for p in waiting)
                 last = max(p.time_boot_ms for p in waiting)
@@ -354,7 +335,7 @@ class Collector:
                 continue
             latest = v.positions[-1].time_boot_ms if v.positions else None
             keep: list[_Pending] = []
-            asking = set(map(id, self._item_unknown(v, sysid, now_s)))
+            asking = set(map(id, self._awaiting_item(sysid, v, now_s)))
             for sample in v.pending:
                 ready = latest is not None and latest >= sample.time_boot_ms
                 # A sample without its item waits for the replay that says it.
@@ -418,9 +399,7 @@ class Collector:
         sample at ``t_ms``: a stationary report inside it first, else the
         flown path through it with the smallest detour."""
         best: tuple[tuple[int, float], Position, int, WaypointInfo] | None = None
-        ps = v.positions
-        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
-        a, b = (ps[i - 1], ps[i]) if 0 < i < len(ps) else (None, None)
+        around = self._bracket(v, t_ms)
         for (s, seq), wp in self.waypoints.items():
             if s != sysid:
                 continue
@@ -430,8 +409,9 @@ class Collector:
                 rank = (0, 0.0)
             else:
                 held = self._through_waypoint(v, wp, t_ms)
-                if held is None or a is None or b is None:
+                if held is None or around is None:
                     continue
+                a, b = around
                 rank = (
                     1,
                     _horizontal_m(a.lat_deg, a.lon_deg, wp.lat_deg, wp.lon_deg)
@@ -445,9 +425,11 @@ class Collector:
                 best = (rank, held, seq, wp)
         return None if best is None else (best[1], best[2], best[3], True)
 
-    def _bracketed(self, v: _Vehicle, t_ms: int) -> bool:
-        i = bisect.bisect_left(v.positions, t_ms, key=lambda q: q.time_boot_ms)
-        return 0 < i < len(v.positions)
+    def _bracket(self, v: _Vehicle, t_ms: int) -> tuple[Position, Position] | None:
+        """The reports just before and at/after ``t_ms``, if both exist."""
+        ps = v.positions
+        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
+        return (ps[i - 1], ps[i]) if 0 < i < len(ps) else None
 
     def _through_waypoint(
         self, v: _Vehicle, wp: WaypointInfo, t_ms: int
@@ -460,11 +442,10 @@ class Collector:
         Splitting the moving time in proportion to the two legs places the
         hold; a sample inside it is at the waypoint, one outside on its leg.
         """
-        ps = v.positions
-        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
-        if i == 0 or i >= len(ps):
+        around = self._bracket(v, t_ms)
+        if around is None:
             return None
-        a, b = ps[i - 1], ps[i]
+        a, b = around
         d1 = math.hypot(
             _horizontal_m(a.lat_deg, a.lon_deg, wp.lat_deg, wp.lon_deg),
             a.alt_m - wp.alt_m,
@@ -550,7 +531,7 @@ class Collector:
                 v, wp, t_ms
             )
             if held is None:
-                if seq == cur and not self._bracketed(v, t_ms):
+                if seq == cur and self._bracket(v, t_ms) is None:
                     # No report brackets the sample (it came before the
                     # first or after the last one we waited for): the
                     # vehicle is hovering at the item it announced.

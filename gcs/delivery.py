@@ -23,9 +23,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["COUNT_NAME", "REPLAY_COMMAND", "DeliveryLedger", "replay_request"]
+__all__ = ["REPLAY_COMMAND", "DeliveryLedger", "replay_request"]
 
-COUNT_NAME = "RSSI_N"
 REPLAY_COMMAND: int = mavlink2.MAV_CMD_USER_1
 
 
@@ -59,7 +58,6 @@ class _Book:
     latest: tuple[int, int] | None = None
     next_ask_s: float = 0.0
     heard_s: float = float("-inf")  # when the latest marker arrived
-    windows: tuple[tuple[int, int], ...] = ()
 
     def held(self, after_ms: int, upto_ms: int) -> int:
         t = self.times
@@ -80,8 +78,6 @@ class DeliveryLedger:
     retry_s: float = 1.0
     max_windows: int = 16
     books: dict[int, _Book] = field(default_factory=dict)
-    requested: int = 0
-    anomalies: int = 0
 
     def _book(self, sysid: int) -> _Book:
         b = self.books.get(sysid)
@@ -115,11 +111,9 @@ class DeliveryLedger:
         for t_ms, n, arrived_s in b.markers:
             if now_s - arrived_s < self.settle_s:
                 break
-            held = b.held(prev_ms, t_ms)
-            want = n - prev_n
-            if held > want:
-                self.anomalies += 1  # more than the vehicle says: trust the count
-            if held < want:
+            # More than the vehicle counted (not possible unless it rebooted
+            # unnoticed) is taken as complete: there is nothing to ask for.
+            if b.held(prev_ms, t_ms) < n - prev_n:
                 prefix = False
                 if short and short[-1][1] == prev_ms:
                     short[-1] = (short[-1][0], t_ms)
@@ -137,19 +131,27 @@ class DeliveryLedger:
         out: list[tuple[int, Any]] = []
         for sysid, b in sorted(self.books.items()):
             short = self._check(b, now_s)
-            b.windows = tuple(short)
             if not short or now_s < b.next_ask_s:
                 continue
             b.next_ask_s = now_s + self.retry_s
             for first, last in short[: self.max_windows]:
                 out.append((sysid, replay_request(sysid, first, last)))
-                self.requested += 1
         return out
 
     def supports(self, sysid: int) -> bool:
         """Whether ``sysid`` follows the convention (it has sent a count)."""
         b = self.books.get(sysid)
         return b is not None and b.latest is not None
+
+    def delivered(self, since_s: float, sysids: set[int]) -> bool:
+        """Each of ``sysids`` that counts has counted since ``since_s`` and
+        nothing it counted is missing (vehicles that never count pass)."""
+        missing = self.missing()
+        return all(
+            b.heard_s >= since_s and not missing.get(s, 0)
+            for s, b in self.books.items()
+            if s in sysids and b.latest is not None
+        )
 
     def reset(self, sysid: int) -> None:
         """The vehicle rebooted: its counts and times start again. (Markers

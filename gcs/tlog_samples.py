@@ -41,12 +41,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import UsageError
 from gcs.journal import Sample
+from gcs.rssi_names import beacon_of, item_of
 
 __all__ = [
     "HoldPositions",
@@ -119,15 +119,6 @@ def _frame_length(data: bytes, p: int) -> int | None:
             return None
         return 6 + data[p + 1] + 2
     return -1
-
-
-def _beacon(name: Any) -> int | None:
-    text = name.decode("utf-8", "replace") if isinstance(name, bytes) else str(name)
-    text = text.rstrip("\x00")
-    if not text.startswith("RSSI") or not text[4:].isdigit():
-        return None
-    number = int(text[4:])
-    return number if number >= 1 else None
 
 
 def tlog_samples_from_bytes(
@@ -205,7 +196,7 @@ def tlog_samples_from_bytes(
             elif kind in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
                 current[sysid] = int(msg.seq)
             elif kind == "NAMED_VALUE_FLOAT":
-                number = _beacon(msg.name)
+                number = beacon_of(msg.name)
                 if number is None or not math.isfinite(msg.value):
                     continue
                 raws.append(
@@ -221,15 +212,9 @@ def tlog_samples_from_bytes(
             elif kind == "DEBUG_VECT":
                 # A payload's replay of a lost sample, with the item it
                 # hovered at (gcs.delivery).
-                number = _beacon(msg.name)
-                item = msg.y
-                if (
-                    number is None
-                    or not math.isfinite(msg.x)
-                    or not math.isfinite(item)
-                    or item < 0
-                    or item != int(item)
-                ):
+                number = beacon_of(msg.name)
+                item = item_of(msg.y)
+                if number is None or item is None or not math.isfinite(msg.x):
                     continue
                 raws.append(
                     _Raw(
@@ -237,7 +222,7 @@ def tlog_samples_from_bytes(
                         int(msg.time_usec) // 1000,
                         number,
                         float(msg.x),
-                        int(item),
+                        item,
                         (stamp_us - first_us) / 1e6,
                     )
                 )

@@ -20,6 +20,7 @@ command); 2 on bad input.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -31,7 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.collect import Collector, TlogWriter, open_journal, read_journal_keys
 from gcs.commands.upload import add_link_arguments, connect, verify_missions
-from gcs.errors import FlightFailedError
+from gcs.errors import FlightFailedError, UsageError
 from gcs.flight import (
     FlightPlan,
     Phase,
@@ -45,6 +46,7 @@ __all__ = [
     "FlightResult",
     "LiveView",
     "add_fly_arguments",
+    "check_fly_arguments",
     "fly",
     "live_view",
     "register",
@@ -94,6 +96,22 @@ def add_fly_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="give up monitoring after this many wall seconds (default 3600)",
     )
+
+
+def check_fly_arguments(args: argparse.Namespace) -> None:
+    """Refuse impossible values of :func:`add_fly_arguments`' flags (exit 2)."""
+    for flag, value, positive in (
+        ("--reserve-j", args.reserve_j, False),
+        ("--settle-s", args.settle_s, False),
+        ("--link-timeout", args.link_timeout, True),
+        ("--max-flight-s", args.max_flight_s, True),
+        ("--position-hz", args.position_hz, True),
+    ):
+        if value is None:
+            continue
+        if not math.isfinite(value) or value < 0 or (positive and value == 0):
+            need = "> 0" if positive else ">= 0"
+            raise UsageError(f"{flag} must be a number {need}, got {value:g}")
 
 
 def register(sub: Any) -> None:
@@ -288,7 +306,8 @@ def fly(
         now = fleet.clock()
         collector.flush(now)
         _ask_replays(fleet, collector, flights, now)
-        if now - landed_s >= 0.3 and _delivered(collector, flights, landed_s):
+        alive = {s for s, f in flights.items() if f.phase is not Phase.FAILED}
+        if now - landed_s >= 0.3 and collector.ledger.delivered(landed_s, alive):
             break
     collector.flush(fleet.clock(), force=True)
     sent = collector.ledger.sent()
@@ -323,21 +342,6 @@ def _ask_replays(
         f = flights.get(sysid)
         if f is not None and f.phase is not Phase.FAILED:
             fleet.send(msg, sysid)
-
-
-def _delivered(
-    collector: Collector, flights: dict[int, VehicleFlight], since_s: float
-) -> bool:
-    """Every landed vehicle with the delivery convention has counted since
-    ``since_s`` and nothing it counted is missing."""
-    missing = collector.ledger.missing()
-    for sysid, book in collector.ledger.books.items():
-        f = flights.get(sysid)
-        if f is None or f.phase is Phase.FAILED:
-            continue
-        if book.heard_s < since_s or missing.get(sysid, 0):
-            return False
-    return True
 
 
 def open_flight(
@@ -384,6 +388,7 @@ def summary_rows(fp: FlightPlan, result: FlightResult) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_fly_arguments(args)
     fp = load_flight_plan(args.out)
     key = parse_signing_key(args.signing_key)
     out = args.out if args.out.is_dir() else args.out.parent

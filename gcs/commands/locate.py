@@ -95,8 +95,8 @@ def register(sub: Any) -> None:
             "Read OUT_DIR/plan.json and the RSSI samples (OUT_DIR/measurements.jsonl, "
             "or --tlog FILE: any MAVLink .tlog with RSSI<N> NAMED_VALUE_FLOATs), "
             "average each measurement hover in dBm, invert eq. 1 and trilaterate "
-            "(eq. 2, root below the UAVs), and write OUT_DIR/fixes.csv and "
-            "OUT_DIR/fixes.geojson and OUT_DIR/fixes.png (a map). With world.json (--world, or in OUT_DIR) also "
+            "(eq. 2, root below the UAVs), and write OUT_DIR/fixes.csv, "
+            "fixes.geojson and fixes.png (a map). With world.json (--world, or in OUT_DIR) also "
             "print the error against the truth. Exit 1 if some target could not "
             "be located, 2 on bad input."
         ),

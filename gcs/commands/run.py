@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import select
 import signal
@@ -29,6 +30,7 @@ from typing import IO, Any
 from gcs.commands.fly import (
     FlightResult,
     add_fly_arguments,
+    check_fly_arguments,
     fly,
     live_view,
     open_flight,
@@ -36,7 +38,7 @@ from gcs.commands.fly import (
 )
 from gcs.commands.plan import plan_files
 from gcs.commands.upload import connect, upload_missions, verify_missions
-from gcs.errors import GcsError, LinkError
+from gcs.errors import GcsError, LinkError, UsageError
 from gcs.export import (
     add_export_arguments,
     write_outputs,
@@ -300,6 +302,13 @@ def energy_table(fp: FlightPlan, flight: FlightResult, sim_j: dict[int, float]) 
 
 
 def run(args: argparse.Namespace) -> int:
+    check_fly_arguments(args)
+    for flag, value in (
+        ("--truth-offset-m", args.truth_offset_m),
+        ("--shadowing-db", args.shadowing_db),
+    ):
+        if not math.isfinite(value) or value < 0:
+            raise UsageError(f"{flag} must be a number >= 0, got {value:g}")
     key = parse_signing_key(args.signing_key)
     phases = _Phases()
     result, world = _write_plan(args)

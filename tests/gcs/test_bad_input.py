@@ -99,3 +99,30 @@ def test_missing_file_exits_2(
     code = main(["plan", str(tmp_path / "nope.csv"), "--out", str(tmp_path / "o")])
     assert code == 2
     assert "no such file" in capsys.readouterr().err
+
+
+RUN = ["run", str(MISSIONS / "small.csv"), "--out", "OUT"]
+FLY = ["fly", "OUT"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        ([*RUN, "--truth-offset-m", "-5"], "--truth-offset-m must be a number >= 0"),
+        ([*RUN, "--shadowing-db", "nan"], "--shadowing-db must be a number >= 0"),
+        ([*RUN, "--settle-s", "-1"], "--settle-s must be a number >= 0"),
+        ([*RUN, "--link-timeout", "0"], "--link-timeout must be a number > 0"),
+        ([*FLY, "--position-hz", "-2"], "--position-hz must be a number > 0"),
+        ([*FLY, "--reserve-j", "inf"], "--reserve-j must be a number >= 0"),
+    ],
+)
+def test_bad_flight_flags_exit_2_before_anything_starts(
+    argv: list[str], fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Refused before planning, connecting or starting the simulator."""
+    out = tmp_path / "out"
+    code = main([str(out) if a == "OUT" else a for a in argv])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert fragment in err
+    assert not out.exists()

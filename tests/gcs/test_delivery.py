@@ -101,16 +101,27 @@ def test_several_gaps_are_merged_when_adjacent_and_capped_per_round() -> None:
     led = DeliveryLedger(max_windows=2)
     for i in range(1, 11):
         t = 100 * i
-        if i in (2, 3, 6, 9):
-            pass  # lost
-        else:
+        if i not in (2, 3, 6, 9):  # these instants were lost
             led.sample(1, t)
         led.marker(1, t, i, now_s=0.0)
-    assert led.books[1].windows == ()
-    got = windows(led, 1.0)
-    assert got == [(1, 101, 300), (1, 501, 600)]  # (801, 900) next round
-    assert led.books[1].windows == ((101, 300), (501, 600), (801, 900))
-    assert led.requested == 2
+    assert windows(led, 1.0) == [(1, 101, 300), (1, 501, 600)]
+    for t in (200, 300, 600):  # the replays of both windows arrived
+        led.sample(1, t)
+    assert windows(led, 2.5) == [(1, 801, 900)]  # the third, capped before
+    assert led.books[1].verified_ms == 800
+
+
+def test_delivered_waits_for_a_fresh_count_and_ignores_silent_vehicles() -> None:
+    led = DeliveryLedger()
+    led.sample(1, 100)
+    led.marker(1, 100, 1, now_s=0.0)
+    led.sample(4, 100)  # sysid 4 never counts
+    assert not led.delivered(since_s=1.0, sysids={1, 4})  # no count since 1.0
+    led.marker(1, 100, 2, now_s=1.2)  # it counted again: one more sent
+    assert not led.delivered(since_s=1.0, sysids={1, 4})
+    led.sample(1, 100)
+    assert led.delivered(since_s=1.0, sysids={1, 4})
+    assert led.delivered(since_s=5.0, sysids={4})  # sysid 1 not asked about
 
 
 def test_a_vehicle_without_markers_is_never_asked() -> None:
