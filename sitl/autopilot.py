@@ -118,6 +118,7 @@ class SimVehicle:
         self.frame = LocalFrame(config.home)
         self.radio: RadioChannel | None = None
         self.beacons_enu: tuple[tuple[int, tuple[float, float, float]], ...] = ()
+        self._receiver_memo: tuple[fm.Vec3, fm.Vec3] | None = None
         self.range_m = 0.0
         if world is not None:
             self._set_world(world)
@@ -270,7 +271,7 @@ class SimVehicle:
     def _rssi(self, ev: fm.HoverSample) -> list[Any]:
         if self.radio is None:
             return []
-        e, n, u = ev.pos_enu
+        e, n, u = self._receiver_enu(ev.pos_enu)
         ms = int(ev.time_s * 1000.0) & 0xFFFFFFFF
         samples = []
         for number, (be, bn, bu) in self.beacons_enu:
@@ -710,8 +711,27 @@ class SimVehicle:
             uid=self.config.sysid,
         )
 
+    def _receiver_enu(self, pos: fm.Vec3) -> tuple[float, float, float]:
+        """Where the antenna really is when the flight model is at ``pos``.
+
+        The vehicle holds its altitude above home the way a barometer does,
+        so the point it reports (``_geodetic``: lat/lon, home AMSL + up) is
+        where it is; the tangent plane's up drifts above that height with
+        the square of the distance (0.7 m at 3 km). The RSSI geometry uses
+        the reported point, so a geotag and its sample agree exactly.
+        """
+        if self._receiver_memo is not None and self._receiver_memo[0] == pos:
+            return self._receiver_memo[1]  # a hover samples from one point
+        lat, lon, h = self._geodetic_of(pos)
+        e, n, u = (float(v) for v in self.frame.to_enu([lat, lon, h]))
+        self._receiver_memo = (pos, (e, n, u))
+        return e, n, u
+
     def _geodetic(self) -> tuple[float, float, float]:
-        e, n, u = self.state.pos_enu
+        return self._geodetic_of(self.state.pos_enu)
+
+    def _geodetic_of(self, pos: fm.Vec3) -> tuple[float, float, float]:
+        e, n, u = pos
         if e == 0.0 and n == 0.0:
             h = self.config.home
             return h.lat_deg, h.lon_deg, h.alt_m + u

@@ -287,6 +287,63 @@ def test_rssi_while_hovering_matches_eq1() -> None:
     assert times[1] - times[0] == 200
 
 
+def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
+    """3.5 km out the tangent plane's up is 1 m above the vehicle's height
+    above home; the sample must be taken where the vehicle says it is
+    (GLOBAL_POSITION_INT lat/lon/alt), or every range is about 1 m off."""
+    lat_b, lon_b, _ = FRAME.to_geodetic([2500.0, 2500.0, 0.0])
+    world = World(
+        home=DEFAULT_HOME,
+        beacons=(
+            Beacon(
+                number=5,
+                name="T05",
+                position=GeoPoint(lat_deg=lat_b, lon_deg=lon_b, alt_m=0.0),
+            ),
+        ),
+        radio=PathLossModel(p0_dbm=-40.0, d0_m=1.0, exponent=2.0),
+        range_m=1000.0,
+    )
+    v = SimVehicle(VehicleConfig(sysid=1), world=world)
+    upload(
+        v,
+        [
+            MissionItem(seq=0, frame=0, command=16),
+            MissionItem(seq=1, frame=3, command=22, z_m=50.0),
+            item_at(2, 2540.0, 2500.0, hold=2.0),
+            MissionItem(seq=3, frame=3, command=20),
+        ],
+    )
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    out: list[Any] = []
+    now = 0.0
+    for _ in range(4000):
+        now += 0.025
+        out.extend(v.tick(now_s=now, dt_sim_s=0.25))
+        if any(m.get_type() == "NAMED_VALUE_FLOAT" for m in out) and v.state.landed:
+            break
+    rssi = [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
+    assert rssi
+    hovering = [
+        m
+        for m in out
+        if m.get_type() == "GLOBAL_POSITION_INT"
+        and abs(m.vx) + abs(m.vy) == 0
+        and m.relative_alt > 49_000
+    ]
+    assert hovering
+    pos = hovering[-1]
+    reported = FRAME.to_enu([pos.lat / 1e7, pos.lon / 1e7, pos.alt / 1e3])
+    beacon = FRAME.to_enu([lat_b, lon_b, DEFAULT_HOME.alt_m])
+    assert beacon[2] < -0.9  # the curvature this test is about
+    d = math.dist(reported, beacon)
+    # dBm -> metres (eq. 1 inverted): p0 - 20 log10(d)
+    for m in rssi:
+        implied = 10.0 ** ((-40.0 - m.value) / 20.0)
+        assert implied == pytest.approx(d, abs=0.02)
+
+
 def test_no_world_no_payload() -> None:
     v = SimVehicle(VehicleConfig(sysid=1))
     upload(v, mission())
