@@ -735,7 +735,9 @@ class SimVehicle:
         if e == 0.0 and n == 0.0:
             h = self.config.home
             return h.lat_deg, h.lon_deg, h.alt_m + u
-        lat, lon, _ = (float(v) for v in self.frame.to_geodetic([e, n, u]))
+        # Over the ground point (e, n) as prepare_plan placed the waypoint,
+        # not along the plane's tilted up (5 cm off at 100 m, 3 km out).
+        lat, lon, _ = (float(v) for v in self.frame.to_geodetic([e, n, 0.0]))
         return lat, lon, self.config.home.alt_m + u
 
     def _heading_cdeg(self) -> int:

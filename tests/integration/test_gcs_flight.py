@@ -114,7 +114,7 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
     assert len(keys) == len(recs) == expected_samples(out)
     assert all(r["hover"] and r["target"] is not None for r in recs)
-    # Every target located within 5 cm (noise-free default), and every range
+    # Every target located within 1 cm (noise-free default), and every range
     # agrees with its geotag (a residual of decimetres is a geometry mismatch
     # between where the simulator samples and where the vehicle says it is).
     assert "every target located" in done.stderr
@@ -122,7 +122,7 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     assert len(fixes) == 1 + 8
     m = re.search(r"located 8/8: mean error [\d.]+ m, max ([\d.]+) m", done.stdout)
     assert m is not None
-    assert float(m[1]) < 0.05
+    assert float(m[1]) < 0.01
     head = fixes[0].split(",")
     residuals = [float(f.split(",")[head.index("residual_m")]) for f in fixes[1:]]
     assert max(residuals) < 0.02, residuals

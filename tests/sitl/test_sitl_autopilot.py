@@ -334,6 +334,10 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
     ]
     assert hovering
     pos = hovering[-1]
+    hold = item_at(2, 2540.0, 2500.0)
+    # Over the waypoint, not along the plane's tilted up (5 cm, ~5e-7 deg).
+    assert abs(pos.lat - hold.x_e7) <= 1
+    assert abs(pos.lon - hold.y_e7) <= 1
     reported = FRAME.to_enu([pos.lat / 1e7, pos.lon / 1e7, pos.alt / 1e3])
     beacon = FRAME.to_enu([lat_b, lon_b, DEFAULT_HOME.alt_m])
     assert beacon[2] < -0.9  # the curvature this test is about
