@@ -23,10 +23,11 @@ the time-limited methods' results) is a pure function of the cell.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from gcs.params import time_limit_stop
 from planner.routing import split_method
 from planner.scenario_gen import paper_scenario
 from planner.solve import over_budget, plan, plan_from_tours
@@ -112,16 +113,6 @@ class Cell:
         )
 
 
-def _deadline_stop(limit_s: float) -> Callable[[int], bool]:
-    deadline = time.monotonic() + limit_s
-
-    def stop(rounds: int) -> bool:
-        del rounds
-        return time.monotonic() >= deadline
-
-    return stop
-
-
 def _solve(cell: Cell) -> tuple[Plan, float]:
     scenario = paper_scenario(cell.n_targets, seed=cell.seed)
     n_uavs = 3 * cell.n_groups
@@ -139,7 +130,7 @@ def _solve(cell: Cell) -> tuple[Plan, float]:
     if cell.method == "fair":
         limit = cell.options.fair_time_limit_s
         params = PlanParams(n_uavs=n_uavs, method="fair", time_limit_s=limit)
-        p = plan(scenario, params, seed=cell.seed, stop=_deadline_stop(limit))
+        p = plan(scenario, params, seed=cell.seed, stop=time_limit_stop(params))
     else:
         p = plan(scenario, params, seed=cell.seed)
     return p, time.perf_counter() - started

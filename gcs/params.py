@@ -62,8 +62,9 @@ _FLAGS: dict[str, tuple[type, str]] = {
     "hover-s": (float, f"hover time per measurement, s (default {_DEFAULT.hover_s:g})"),
     "time-limit": (
         float,
-        f"fair: stop the search after this many seconds (default {_DEFAULT.time_limit_s:g}); "
-        "a plan cut short by it may differ between machines",
+        f"fair: the whole plan's wall-time cap in seconds (default {_DEFAULT.time_limit_s:g}); "
+        "the search stops in time to finish within it, so a plan cut short by it may differ "
+        "between machines",
     ),
     "iterations": (
         int,
@@ -192,15 +193,20 @@ def params_from_args(
     return params, seed, home
 
 
+_TIME_LIMIT_MARGIN = 0.02
+
+
 def time_limit_stop(params: PlanParams) -> Callable[[int], bool]:
-    """A stop criterion for ``fair``: true once ``params.time_limit_s`` has passed.
+    """A stop criterion for ``fair``: true 2 % before ``params.time_limit_s`` is up.
 
     The clock lives here, at the edge; the planner only calls it. The limit
     runs from this call, so build it right before ``plan()`` (as
     ``bench.cells`` does): the planner then fits the whole plan, start,
-    search and allocation, into it (``planner.solve.plan``).
+    search, allocation and finishing phase, into it (``planner.solve.plan``).
     """
-    deadline = time.monotonic() + params.time_limit_s
+    # Stop 2 % early: after the last poll the plan still allocates one group
+    # and builds the routes (about 10 ms at 120 targets, 0.14 s at 1 000).
+    deadline = time.monotonic() + (1.0 - _TIME_LIMIT_MARGIN) * params.time_limit_s
 
     def stop(rounds: int) -> bool:
         del rounds

@@ -35,7 +35,8 @@ about 0.5 % lower maximum energy than keeping only improvements; longer runs
 
 ``stop`` is polled before every round and every local-search step, so a cut
 comes within one step; the caller (:func:`planner.solve.plan`) does the
-expensive start work before the search and only the allocation after it.
+expensive start work before the search and only the allocation and the
+finishing phase on the allocated energies (:mod:`planner.rebalance`) after it.
 """
 
 from __future__ import annotations

@@ -33,6 +33,7 @@ from planner.errors import InvalidScenarioError, OverBudget
 from planner.exact_allocation import exact_allocation
 from planner.fair import StopCriterion, fair_routes, triple_matrix
 from planner.geo import LocalFrame
+from planner.rebalance import rebalance
 from planner.routing import ROUTING, split_method
 from planner.tdca import tdca
 from planner.types import (
@@ -64,6 +65,11 @@ _CHRISTOFIDES_LIMIT = 40
 paper-sized scenarios the start is exactly TDCA-MinMax; larger ones get
 :func:`planner.tours.quick_tour` (Christofides' matching is cubic: seconds at
 a few hundred targets, while the quick tour is shorter on average)."""
+_REBALANCE_EVALUATIONS = 200
+"""``fair``'s finishing phase (:mod:`planner.rebalance`) scores at most this
+many neighbourhoods, so it is reproducible without ``stop``; on paper-style
+scenarios (60 and 120 targets, 4 groups) it reaches a local optimum within
+40, in about 6 ms and 20 ms."""
 
 
 def _project(
@@ -142,9 +148,11 @@ def plan(
     stop
         ``fair`` only: called between search steps with the rounds done;
         returning True ends the search (the CLI's ``--time-limit``), and it is
-        polled again before each group's exact allocation, so a time limit
-        counted from before this call covers the whole plan. Without it the
-        search runs ``params.iterations`` rounds, reproducibly.
+        polled again before each group's exact allocation and before each
+        neighbourhood of the finishing phase (:mod:`planner.rebalance`), so a
+        time limit counted from before this call covers the whole plan.
+        Without it the search runs ``params.iterations`` rounds and the phase
+        at most ``_REBALANCE_EVALUATIONS`` neighbourhoods, reproducibly.
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
@@ -159,7 +167,8 @@ def plan(
     if routing == "fair":
         # The caller's stop criterion runs from before this call, so the time
         # limit covers the whole plan: the start and the bounds come first,
-        # the search polls `stop`, and what follows it is cheap (planner.fair).
+        # the search polls `stop`, and so do the exact allocation and the
+        # finishing phase after it (planner.fair, planner.rebalance).
         start_tours = tdca(
             centroids,
             params.n_groups,
@@ -194,6 +203,11 @@ def plan(
 
         built = ctx.build(tours, "exact", rng_alloc, stop=cut)
         stopped_by = "stop" if built.cut else found.stopped_by
+        if not built.cut:  # the finishing phase, on the allocated energies
+            finished = ctx.rebalance(built, stop=cut)
+            stopped_by = "stop" if finished.cut else stopped_by
+            if finished.max_energy_j <= built.max_energy_j:
+                tours, built = finished.tours, finished
         if built.max_energy_j > start.max_energy_j:
             tours, built = start_tours, start  # never worse than the TDCA start
         search = SearchInfo(
@@ -291,10 +305,13 @@ def _bearing(centroids: FloatArray, order: Sequence[int]) -> float:
 
 @dataclass(frozen=True, slots=True)
 class _Built:
+    tours: tuple[GroupTour, ...]
     routes: tuple[VehicleRoute, ...]
     anchors_xy: FloatArray
+    allocs: tuple[IntArray, ...]  # per group (n, 3): slot k measures at alloc[i, k]
+    thetas: tuple[float, ...]  # per group: circle anchors' orientation (rad)
     optimal: bool
-    cut: bool = False  # the stop criterion cut the exact allocation short
+    cut: bool = False  # the stop criterion cut the allocation or the phase short
 
     @property
     def max_energy_j(self) -> float:
@@ -326,14 +343,16 @@ class _Context:
         stays False; a group it cuts keeps its Alg. 3 + 4 slots (valid, not
         proven optimal) and ``cut`` says so.
         """
-        params, r = self.params, self.params.anchor_radius_m
+        r = self.params.anchor_radius_m
         anchors_xy = self.anchors_xy.copy()
         optimal, cut = True, False
         orders: list[list[int]] = []
         allocs: list[IntArray] = []
+        thetas: list[float] = []
         for tour in tours:
             order = list(tour.target_order)
             circle = [i for i in order if not self.placed[i]]
+            theta = 0.0
             if circle:
                 theta = best_orientation(
                     self.centroids[order[0]], self.centroids[order[-1]], r
@@ -345,6 +364,7 @@ class _Context:
                 alloc = local_adjustment(anchors_xy[order], greedy(anchors_xy[order]))
             orders.append(order)
             allocs.append(alloc)
+            thetas.append(theta)
         lengths = [
             allocation_lengths_m(anchors_xy[o], a)
             for o, a in zip(orders, allocs, strict=True)
@@ -365,10 +385,72 @@ class _Context:
                 )
                 allocs[g], optimal = exact.alloc, optimal and exact.optimal
                 lengths[g] = allocation_lengths_m(group_anchors, allocs[g])
+        return self._built(tours, anchors_xy, allocs, thetas, optimal, cut)
+
+    def rebalance(
+        self, built: _Built, *, stop: Callable[[], bool] | None = None
+    ) -> _Built:
+        """``built`` after :func:`planner.rebalance.rebalance` (never worse).
+
+        Circle targets keep their group's orientation, and one moved into
+        another group takes that group's; groups that lost or gained a
+        target are no longer proven optimal.
+        """
+        m = len(self.placed)
+        by_group: FloatArray
+        if self.placed.all():
+            by_group = np.broadcast_to(built.anchors_xy, (len(built.tours), m, 3, 2))
+        else:
+            r = self.params.anchor_radius_m
+            by_group = np.repeat(built.anchors_xy[None], len(built.tours), axis=0)
+            circle = ~self.placed
+            for g, theta in enumerate(built.thetas):
+                by_group[g, circle] = circle_anchors(self.centers[circle], r, theta)
+        found = rebalance(
+            by_group,
+            [t.target_order for t in built.tours],
+            built.allocs,
+            self.params.energy,
+            max_evaluations=_REBALANCE_EVALUATIONS,
+            stop=stop,
+        )
+        if found.moves == 0:
+            return dataclasses.replace(built, cut=found.stopped)
+        tours = tuple(
+            GroupTour(group=t.group, target_order=o)
+            for t, o in zip(built.tours, found.orders, strict=True)
+        )
+        anchors_xy = built.anchors_xy.copy()
+        for g, order in enumerate(found.orders):
+            anchors_xy[list(order)] = by_group[g, list(order)]
+        moved = any(
+            t.target_order != o.target_order
+            for t, o in zip(tours, built.tours, strict=True)
+        )
+        return self._built(
+            tours,
+            anchors_xy,
+            list(found.allocs),
+            list(built.thetas),
+            built.optimal and not moved,
+            found.stopped,
+        )
+
+    def _built(
+        self,
+        tours: tuple[GroupTour, ...],
+        anchors_xy: FloatArray,
+        allocs: list[IntArray],
+        thetas: list[float],
+        optimal: bool,
+        cut: bool,
+    ) -> _Built:
+        """Vehicle routes (waypoints, lengths, energies) for allocated tours."""
+        params = self.params
         routes: list[VehicleRoute] = []
-        for tour, order, alloc, group_lengths in zip(
-            tours, orders, allocs, lengths, strict=True
-        ):
+        for tour, alloc in zip(tours, allocs, strict=True):
+            order = list(tour.target_order)
+            group_lengths = allocation_lengths_m(anchors_xy[order], alloc)
             for slot in range(3):
                 visits = tuple(
                     (order[i], int(alloc[i, slot])) for i in range(len(order))
@@ -389,7 +471,13 @@ class _Context:
                     )
                 )
         return _Built(
-            routes=tuple(routes), anchors_xy=anchors_xy, optimal=optimal, cut=cut
+            tours=tours,
+            routes=tuple(routes),
+            anchors_xy=anchors_xy,
+            allocs=tuple(allocs),
+            thetas=tuple(thetas),
+            optimal=optimal,
+            cut=cut,
         )
 
 

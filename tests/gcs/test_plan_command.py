@@ -166,3 +166,23 @@ def test_outputs_are_world_readable(tmp_path: Path) -> None:
     )
     for path in out.iterdir():
         assert path.stat().st_mode & 0o777 == 0o644, path.name
+
+
+def test_time_limit_stop_leaves_room_for_what_follows_the_search(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The search is told to stop 2 % before the limit: after its last poll
+    the plan still allocates a group and builds the routes, and the whole
+    plan must fit in ``--time-limit``."""
+    import time as time_module
+
+    from gcs.params import time_limit_stop
+    from planner.types import PlanParams
+
+    now = [100.0]
+    monkeypatch.setattr(time_module, "monotonic", lambda: now[0])
+    stop = time_limit_stop(PlanParams(time_limit_s=1.0))
+    now[0] = 100.97
+    assert not stop(0)
+    now[0] = 100.981
+    assert stop(0)
