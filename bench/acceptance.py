@@ -4,10 +4,10 @@
   1 s limit), TDCA-MinMax, and the OR-Tools reference given exactly 30 s per
   plan at both sizes (``CellOptions(ortools_scaled=False)``; the paper sweep
   scales a shorter limit with the target count);
-- ``large``: 1 000 targets, 10 groups, 5 seeds; ``fair`` with a 9.5 s
-  ``--time-limit`` (the acceptance is 10 s for the whole plan: after the last
-  poll of the stop criterion the plan still needs about 0.1 s at this size),
-  and TDCA-MinMax.
+- ``large``: 1 000 targets, 10 groups, 5 seeds; ``fair`` with a 10 s
+  ``--time-limit`` (the acceptance is 10 s for the whole plan; the stop
+  criterion fires 5 % early, and after its last poll the plan still needs
+  about 0.14 s at this size), and TDCA-MinMax.
 
 Both run on the paper sweeps' machinery (:func:`bench.sweep.run_sweep`: Dask
 or serial, a resumable journal, cells of :mod:`bench.cells`).
@@ -128,7 +128,7 @@ CHECKS: dict[str, CheckGrid] = {
         seeds=5,
         methods=("fair", "tdca"),
         options=CellOptions(
-            ortools_time_limit_s=30.0, fair_time_limit_s=9.5, ortools_scaled=False
+            ortools_time_limit_s=30.0, fair_time_limit_s=10.0, ortools_scaled=False
         ),
     ),
 }

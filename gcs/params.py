@@ -193,19 +193,20 @@ def params_from_args(
     return params, seed, home
 
 
-_TIME_LIMIT_MARGIN = 0.02
+_TIME_LIMIT_MARGIN = 0.05
 
 
 def time_limit_stop(params: PlanParams) -> Callable[[int], bool]:
-    """A stop criterion for ``fair``: true 2 % before ``params.time_limit_s`` is up.
+    """A stop criterion for ``fair``: true 5 % before ``params.time_limit_s`` is up.
 
     The clock lives here, at the edge; the planner only calls it. The limit
     runs from this call, so build it right before ``plan()`` (as
     ``bench.cells`` does): the planner then fits the whole plan, start,
     search, allocation and finishing phase, into it (``planner.solve.plan``).
     """
-    # Stop 2 % early: after the last poll the plan still allocates one group
-    # and builds the routes (about 10 ms at 120 targets, 0.14 s at 1 000).
+    # Stop 5 % early: after the last poll the plan still allocates the groups
+    # and builds the routes: 10-25 ms at 120 targets (more on a loaded
+    # machine: 2 % was not enough in a 2-worker sweep), 0.14 s at 1 000.
     deadline = time.monotonic() + (1.0 - _TIME_LIMIT_MARGIN) * params.time_limit_s
 
     def stop(rounds: int) -> bool:

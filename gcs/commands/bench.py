@@ -61,7 +61,7 @@ _CHECKS: dict[str, str] = {
     "ortools30": "--targets 60,120 --groups 4 --seeds 10 --methods fair,tdca,ortools "
     "--ortools-time-limit 30 --fair-time-limit 1",
     "large": "--targets 1000 --groups 10 --seeds 5 --methods fair,tdca "
-    "--fair-time-limit 9.5",
+    "--fair-time-limit 10",
 }
 
 

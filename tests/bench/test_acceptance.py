@@ -45,8 +45,8 @@ def test_presets_are_issue_7s_grids_and_the_cli_lists_them() -> None:
         (10,),
         {"fair", "tdca"},
     )
-    # 10 s for the whole plan: the limit leaves room for the final steps
-    assert large.options.fair_time_limit_s == 9.5
+    # 10 s for the whole plan: gcs.params.time_limit_stop stops 5 % early
+    assert large.options.fair_time_limit_s == 10.0
     # OR-Tools cells (the long ones) are handed out first
     assert {c.method for c in o30.cells()[:20]} == {"ortools"}
     assert grid_from_meta(json.loads(json.dumps(o30.meta()))) == o30

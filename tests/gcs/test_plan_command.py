@@ -171,7 +171,7 @@ def test_outputs_are_world_readable(tmp_path: Path) -> None:
 def test_time_limit_stop_leaves_room_for_what_follows_the_search(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """The search is told to stop 2 % before the limit: after its last poll
+    """The search is told to stop 5 % before the limit: after its last poll
     the plan still allocates a group and builds the routes, and the whole
     plan must fit in ``--time-limit``."""
     import time as time_module
@@ -182,7 +182,7 @@ def test_time_limit_stop_leaves_room_for_what_follows_the_search(
     now = [100.0]
     monkeypatch.setattr(time_module, "monotonic", lambda: now[0])
     stop = time_limit_stop(PlanParams(time_limit_s=1.0))
-    now[0] = 100.97
+    now[0] = 100.94
     assert not stop(0)
-    now[0] = 100.981
+    now[0] = 100.951
     assert stop(0)
