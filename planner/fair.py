@@ -45,6 +45,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from planner.allocate import PERMUTATIONS
 from planner.triples import home_bottleneck, home_transport
@@ -52,6 +53,7 @@ from planner.types import EnergyModel, FloatArray
 
 __all__ = ["FairResult", "StopCriterion", "fair_routes", "triple_matrix"]
 
+IntArray = npt.NDArray[np.int64]
 StopCriterion = Callable[[int], bool]
 """Called with the number of ruin-and-recreate rounds done; True to stop."""
 
@@ -163,13 +165,6 @@ class _Search:
         r[bi : bj + 1] = r[bi : bj + 1][::-1]
         self.costs[g] = self.cost(r)
         return True
-
-    def _insertion(self, r: Sequence[int], x: int) -> tuple[float, int]:
-        """Cheapest extra length to insert ``x`` in ``r`` and where."""
-        path = np.array([self.home, *r, self.home])
-        delta = self.d[path[:-1], x] + self.d[x, path[1:]] - self.d[path[:-1], path[1:]]
-        k = int(np.argmin(delta))
-        return float(delta[k]), k
 
     def _score(self, new_max: FloatArray, new_sum: FloatArray) -> FloatArray:
         """Lexicographic (max, sum) improvement as one number: < 0 is better."""
@@ -333,12 +328,20 @@ class _Search:
         removed = set(int(v) for v in near)
         self.routes = [[v for v in r if v not in removed] for r in self.routes]
         self.costs = [self.cost(r) for r in self.routes]
+        # Per route its edges (a -> b) and their lengths, kept across the
+        # insertions (only the route that gains a target changes): the
+        # insertion cost of x on every edge is then d[a, x] + d[x, b] - d[a, b]
+        # from x's column and row.
+        edges = [self._edges(r) for r in self.routes]
         for x in rng.permutation(np.array(sorted(removed))):
+            col, row = self.d[:, int(x)], self.d[int(x)]
             best: tuple[float, float, int, int] | None = None
             for g, r in enumerate(self.routes):
-                extra, k = self._insertion(r, int(x))
+                a, b, ab = edges[g]
+                delta = col[a] + row[b] - ab
+                k = int(np.argmin(delta))
                 new = (
-                    self.costs[g] + self.e_mo * extra + self.e_p
+                    self.costs[g] + self.e_mo * float(delta[k]) + self.e_p
                     if r
                     else self.cost([int(x)])
                 )
@@ -350,6 +353,13 @@ class _Search:
             _, _, g, k = best
             self.routes[g].insert(k, int(x))
             self.costs[g] = self.cost(self.routes[g])
+            edges[g] = self._edges(self.routes[g])
+
+    def _edges(self, r: Sequence[int]) -> tuple[IntArray, IntArray, FloatArray]:
+        """Route ``r``'s edges as (from, to, length), home at both ends."""
+        path = np.array([self.home, *r, self.home])
+        a, b = path[:-1], path[1:]
+        return a, b, self.d[a, b]
 
 
 def split_giant_tour(
