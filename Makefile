@@ -33,8 +33,8 @@ test: lint
 
 # The paper's evaluation, issue 7's acceptance sweeps (fair vs OR-Tools given 30 s at
 # 60/120 targets; fair at 1 000 targets) + the scale run -> docs/benchmarks.md,
-# docs/bench/*.csv|png. About 13 minutes on 2 cores (paper ~5, ortools30 ~5,
-# large ~1, scale ~2); `make test` never runs it. Journals in out/bench/.
+# docs/bench/*.csv|png. About 17 minutes on 2 cores (paper ~7.5, ortools30 ~5.5,
+# large ~1, scale ~3); `make test` never runs it. Journals in out/bench/.
 bench: $(STAMP)
 	$(BIN)/python -c 'import ortools, distributed' 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python -m gcs bench paper --fresh

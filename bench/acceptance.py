@@ -29,6 +29,7 @@ from typing import Any
 
 from bench.cells import REFERENCE, Cell, CellOptions, Row
 from bench.paper import ROW_FIELDS, write_rows
+from gcs.atomic import atomic_write_text
 
 __all__ = [
     "CHECKS",
@@ -142,9 +143,5 @@ def write_outputs(
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = write_rows(out_dir / f"{grid.name}.csv", rows, CSV_FIELDS)
     meta_path = out_dir / f"{grid.name}-meta.json"
-    tmp = meta_path.with_suffix(".json.tmp")
-    tmp.write_text(
-        json.dumps({**run, **grid.meta()}, indent=2) + "\n", encoding="utf-8"
-    )
-    tmp.replace(meta_path)
+    atomic_write_text(meta_path, json.dumps({**run, **grid.meta()}, indent=2) + "\n")
     return [csv_path, meta_path]

@@ -246,11 +246,11 @@ GAP_POINT = (60, 4)  # (b): targets, groups of the paper's targets sweep
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Criterion:
-    """One line of the acceptance table; ``measured`` is None when not run."""
+    """One line of the acceptance table; ``measured`` is NaN when not run."""
 
     item: str
     what: str
-    measured: float | None
+    measured: float
     unit: str
     threshold: float
     at_least: bool
@@ -259,7 +259,7 @@ class Criterion:
 
     @property
     def holds(self) -> bool | None:
-        if self.measured is None or math.isnan(self.measured):
+        if math.isnan(self.measured):
             return None
         if self.at_least:
             return self.measured >= self.threshold

@@ -205,6 +205,7 @@ class Collector:
     written: int = 0
     duplicates: int = 0
     unplaced: int = 0
+    not_finite: int = 0  # RSSI values that are NaN or infinite: dropped
     counts: dict[int, int] = field(default_factory=dict)
     last: dict[int, str] = field(default_factory=dict)
     ledger: DeliveryLedger = field(default_factory=DeliveryLedger)
@@ -265,15 +266,19 @@ class Collector:
                     self._learn_item(sysid, t_ms, beacon, seq)
                 return
             self.seen.add(key)
-            self.ledger.sample(sysid, t_ms)
+            self.ledger.sample(sysid, t_ms)  # delivered, whatever its value
             if seq is not None:
                 self.replayed += 1
+            dbm = float(msg.value if seq is None else msg.x)
+            if not math.isfinite(dbm):
+                self.not_finite += 1  # no range in it; the journal stays valid JSON
+                return
             v = self._vehicle(sysid)
             v.pending.append(
                 _Pending(
                     t_ms,
                     beacon,
-                    float(msg.value if seq is None else msg.x),
+                    dbm,
                     received_s,
                     received_s if arrival_s is None else arrival_s,
                     v.current_seq,

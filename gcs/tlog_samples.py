@@ -15,7 +15,7 @@ From the log we take, per vehicle (source sysid):
   of a measurement hover is different: the vehicle is stationary, and
   interpolating towards a fix taken on the way in or out would drag the
   geotag along the leg (at a high simulator speedup the fixes can be seconds
-  of flight apart). So it takes the stationary fix (ground speed under
+  of flight apart). So it takes the stationary fix (ground speed at most
   0.5 m/s) nearest in time that lies within 5 m of the hold position and
   within 10 s; with no such fix, the hold position itself (the planned
   waypoint, when given), else the interpolated track;
@@ -44,6 +44,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs.collect import STATIONARY_M_S
 from gcs.errors import UsageError
 from gcs.journal import Sample
 from gcs.rssi_names import beacon_of, item_of
@@ -62,7 +63,6 @@ WaypointMap = Mapping[tuple[int, int], tuple[str, int, int]]
 HoldPositions = Mapping[tuple[int, int], tuple[float, float, float]]
 """``(sysid, seq) -> (lat_deg, lon_deg, alt_m above home)`` of each measurement hold."""
 
-_STATIONARY_M_S = 0.5
 _HOLD_RADIUS_M = 5.0
 _HOLD_WINDOW_MS = 10_000
 _V2 = 0xFD
@@ -294,7 +294,7 @@ def _geotag(
         lo = bisect.bisect_left(times, t_ms - _HOLD_WINDOW_MS)
         hi = bisect.bisect_right(times, t_ms + _HOLD_WINDOW_MS)
         inside = [
-            f for f in track[lo:hi] if f.speed_m_s < _STATIONARY_M_S and _near(f, hold)
+            f for f in track[lo:hi] if f.speed_m_s <= STATIONARY_M_S and _near(f, hold)
         ]
         if inside:
             f = min(inside, key=lambda f: abs(f.time_ms - t_ms))
@@ -309,8 +309,8 @@ def _geotag(
         return f.lat_deg, f.lon_deg, f.alt_m
     a, b = track[i - 1], track[i]
     if hover:
-        still_a = a.speed_m_s < _STATIONARY_M_S
-        still_b = b.speed_m_s < _STATIONARY_M_S
+        still_a = a.speed_m_s <= STATIONARY_M_S
+        still_b = b.speed_m_s <= STATIONARY_M_S
         if still_a != still_b:
             f = a if still_a else b
             return f.lat_deg, f.lon_deg, f.alt_m

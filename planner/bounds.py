@@ -71,7 +71,10 @@ _PARTITION_NODES = 800  # branch-and-bound nodes, summed over the growing K
 
 
 def _pair_triangles(triples: FloatArray) -> FloatArray:
-    """``P[i, j]``: min over bijections of the longest home-a-b-home triangle."""
+    """``P[i, j]``: min over bijections of the longest home-a-b-home triangle.
+
+    The diagonal is infinite: a target is never a pair with itself.
+    """
     m = len(triples)
     r = np.linalg.norm(triples, axis=-1)  # (m, 3)
     out = np.zeros((m, m))
@@ -80,7 +83,9 @@ def _pair_triangles(triples: FloatArray) -> FloatArray:
         side = np.linalg.norm(b - triples[i][None, None, :, :], axis=-1)  # (m, 6, 3)
         tri = r[i][None, None, :] + side + r[:, PERMUTATIONS]
         out[i] = tri.max(axis=2).min(axis=1)
-    return np.minimum(out, out.T)
+    out = np.minimum(out, out.T)
+    np.fill_diagonal(out, np.inf)
+    return out
 
 
 def _dispersed(p: FloatArray, count: int, start: int) -> list[int]:
@@ -98,8 +103,6 @@ def _shared_pair(p: FloatArray, n_groups: int, energy: EnergyModel) -> float:
     m = len(p)
     if m <= n_groups:
         return 0.0
-    p = p.copy()
-    np.fill_diagonal(p, np.inf)
     # greedy dispersion from several starts (any set gives a valid bound)
     starts = np.argsort(-np.where(np.isinf(p), -1.0, p).max(axis=1))[:_STARTS]
     worst = 0.0
@@ -207,9 +210,7 @@ def _far_partition(
     """The far-partition bound (module docstring); ``p`` from :func:`_pair_triangles`."""
     m = len(triples)
     reach = np.linalg.norm(triples, axis=-1).max(axis=1)
-    q = p.copy()
-    np.fill_diagonal(q, np.inf)
-    order = _dispersed(q, min(m, _PARTITION_MAX), int(np.argmax(reach)))
+    order = _dispersed(p, min(m, _PARTITION_MAX), int(np.argmax(reach)))
     tr = triples[order]
     single = 2.0 * reach[order]
     pair = p[np.ix_(order, order)]

@@ -130,13 +130,6 @@ class _Search:
         c = self.costs if costs is None else costs
         return (max(c), sum(c))
 
-    def _better(self, new: Sequence[float]) -> bool:
-        old_max, old_sum = self.objective()
-        new_max, new_sum = max(new), sum(new)
-        if new_max < old_max - _EPS:
-            return True
-        return abs(new_max - old_max) <= _EPS and new_sum < old_sum - _EPS
-
     def _with(self, changes: dict[int, float]) -> list[float]:
         c = list(self.costs)
         for g, v in changes.items():
@@ -429,9 +422,18 @@ def fair_routes(
     *,
     max_rounds: int,
     stop: StopCriterion | None = None,
+    on_local_optimum: Callable[[Sequence[Sequence[int]]], None] | None = None,
 ) -> FairResult:
-    """Improve ``start`` routes on distance matrix ``d`` (home last)."""
+    """Improve ``start`` routes on distance matrix ``d`` (home last).
+
+    ``on_local_optimum`` (for analysis, e.g. ``scripts/route_pool.py``) sees
+    the routes after every local search, before acceptance.
+    """
     rounds = 0
+
+    def seen() -> None:
+        if on_local_optimum is not None:
+            on_local_optimum(search.routes)
 
     def cut() -> bool:
         return stop is not None and stop(rounds)
@@ -443,6 +445,7 @@ def fair_routes(
     stopped_by = "converged" if m < 2 or len(start) < 2 else "iterations"
     if not search.local_search(cut):
         stopped_by = "stop"
+    seen()
     best_routes = [list(r) for r in search.routes]
     best_obj = current_obj = search.objective()
     current_routes = best_routes
@@ -455,6 +458,7 @@ def fair_routes(
             break
         search.ruin_recreate(rng, size)
         finished = search.local_search(cut)
+        seen()
         # Simulated-annealing acceptance on the maximum (the temperature falls
         # geometrically from 1 % to 0.05 % of the best maximum over the round
         # budget): accepting slightly worse solutions lets the search leave a

@@ -26,21 +26,13 @@ import numpy.typing as npt
 
 from planner.types import FloatArray
 
-__all__ = ["quick_tour", "tour_length"]
+__all__ = ["quick_tour"]
 
 IntArray = npt.NDArray[np.int64]
 
 _EPS = 1e-9
 _NEIGHBOURS = 10
 _MAX_STRING = 3
-
-
-def tour_length(d: FloatArray, order: Sequence[int]) -> float:
-    """Length of the cycle ``order`` (indices into the square matrix ``d``)."""
-    t = np.asarray(order, dtype=np.int64)
-    if len(t) < 2:
-        return 0.0
-    return float(d[t, np.roll(t, -1)].sum())
 
 
 def quick_tour(

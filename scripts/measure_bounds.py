@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--fair", action="store_true", help="also plan with fair")
     args = ap.parse_args()
+    if min(args.targets, args.groups, args.seeds) < 1:
+        ap.error("--targets, --groups and --seeds must be >= 1")
     params = PlanParams(n_uavs=3 * args.groups, method="tdca")
     rows: list[dict[str, float]] = []
     names: list[str] = []

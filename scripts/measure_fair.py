@@ -31,8 +31,13 @@ from planner.types import PlanParams
 
 
 def _case(text: str) -> tuple[int, int]:
-    m, g = text.lower().split("x")
-    return int(m), int(g)
+    try:
+        m, g = text.lower().split("x")
+        return int(m), int(g)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected MxG like 60x4, got {text!r}"
+        ) from None
 
 
 def main() -> None:
@@ -44,6 +49,10 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--no-tdca", action="store_true", help="skip the TDCA column")
     args = ap.parse_args()
+    if args.seeds < 1 or args.repeat < 1 or args.iterations < 0:
+        ap.error("--seeds and --repeat must be >= 1, --iterations >= 0")
+    if not args.time_limit > 0 or any(m < 1 or g < 1 for m, g in args.cases):
+        ap.error("--time-limit must be > 0 and every case MxG positive (e.g. 60x4)")
     print(
         f"fair: --time-limit {args.time_limit:g} s, --iterations {args.iterations}; "
         f"seeds 0..{args.seeds - 1}; energies are seed means in kJ"
@@ -73,8 +82,8 @@ def main() -> None:
                 p = plan(sc, params, seed=seed, stop=time_limit_stop(params))
                 walls.append(time.perf_counter() - w0)
                 cpus.append(time.process_time() - c0)
-            assert p.search is not None
-            cut += p.search.stopped_by == "stop"
+                assert p.search is not None
+                cut += p.search.stopped_by == "stop"  # plans cut, every repeat
             fair_e.append(p.max_energy_j)
             bound_e.append(p.best_lower_bound.energy_j)
         fair_a, bound_a = np.array(fair_e), np.array(bound_e)

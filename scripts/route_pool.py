@@ -4,7 +4,7 @@
         [--seeds 10] [--searches 5] [--rounds 300]
 
 For each paper-style scenario it runs ``--searches`` independent ``fair``
-searches (the ruin-and-recreate loop of :mod:`planner.fair`, each with its
+searches (:func:`planner.fair.fair_routes` from the TDCA start, each with its
 own seed, ``--rounds`` rounds) and keeps every route any local optimum held
 (per target set, the cheapest order seen). Then it picks ``--groups`` routes
 from that pool that cover every target exactly once with the smallest
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
@@ -35,43 +36,25 @@ from planner.types import EnergyModel, FloatArray, PlanParams
 Pool = dict[frozenset[int], float]
 
 
-def _search(
-    d: FloatArray,
-    energy: EnergyModel,
-    start: list[list[int]],
-    rng: np.random.Generator,
-    rounds: int,
+def _pooled(
+    d: FloatArray, energy: EnergyModel, start: list[list[int]], seed: int, rounds: int,
     pool: Pool,
-) -> float:
-    """fair's loop (local search, ruin and recreate, annealing), pooling routes."""
-    s = fair._Search(d, energy, start)
+) -> float:  # fmt: skip
+    """One fair search (:func:`planner.fair.fair_routes`); every route it held goes
+    into ``pool``; returns its best maximum on the metric."""
+    s = fair._Search(d, energy, [])  # for its cost function only
 
-    def add() -> None:
-        for r in s.routes:
+    def add(routes: Sequence[Sequence[int]]) -> None:
+        for r in routes:
             if r:
                 key, cost = frozenset(r), s.cost(r)
                 pool[key] = min(pool.get(key, np.inf), cost)
 
-    s.local_search(None)
-    add()
-    best = current = s.objective()
-    current_routes = [list(r) for r in s.routes]
-    size = max(2, min(25, round(0.35 * (len(d) - 1))))
-    for k in range(rounds):
-        s.ruin_recreate(rng, size)
-        s.local_search(None)
-        add()
-        obj = s.objective()
-        temperature = best[0] * 0.01 * 0.05 ** (k / rounds)
-        best = min(best, obj)
-        if obj < current or obj[0] < current[0] - temperature * np.log(
-            max(float(rng.random()), 1e-300)
-        ):
-            current, current_routes = obj, [list(r) for r in s.routes]
-        else:
-            s.routes = [list(r) for r in current_routes]
-            s.costs = [s.cost(r) for r in s.routes]
-    return best[0]
+    found = fair.fair_routes(
+        d, energy, start, np.random.default_rng([seed, 7]), max_rounds=rounds,
+        on_local_optimum=add,
+    )  # fmt: skip
+    return max(s.cost(r) for r in found.routes)
 
 
 def _cover(keys: list[frozenset[int]], m: int, n_groups: int) -> bool:
@@ -116,6 +99,8 @@ def main() -> None:
     ap.add_argument("--searches", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=300)
     args = ap.parse_args()
+    if min(args.targets, args.groups, args.seeds, args.searches) < 1 or args.rounds < 0:
+        ap.error("--targets, --groups, --seeds, --searches >= 1 and --rounds >= 0")
     m, params = args.targets, PlanParams(n_uavs=3 * args.groups)
     print(
         f"{m} targets, {args.groups} groups, {args.searches} searches x "
@@ -134,14 +119,7 @@ def main() -> None:
         )
         pool: Pool = {}
         best = min(
-            _search(
-                d,
-                params.energy,
-                start,
-                np.random.default_rng([seed, k]),
-                args.rounds,
-                pool,
-            )
+            _pooled(d, params.energy, start, 1000 * seed + k, args.rounds, pool)
             for k in range(args.searches)
         )
         sp = _min_max_partition(pool, m, args.groups, best)

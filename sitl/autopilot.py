@@ -715,8 +715,8 @@ class SimVehicle:
         """Where the antenna really is when the flight model is at ``pos``.
 
         The vehicle holds its altitude above home the way a barometer does,
-        so the point it reports (``_geodetic``: lat/lon, home AMSL + up) is
-        where it is; the tangent plane's up drifts above that height with
+        so the point it reports (``_geodetic``: lat/lon of the ground point,
+        home AMSL + up) is where it is; the tangent plane's up drifts above that height with
         the square of the distance (0.7 m at 3 km). The RSSI geometry uses
         the reported point, so a geotag and its sample agree exactly.
         """
@@ -732,9 +732,6 @@ class SimVehicle:
 
     def _geodetic_of(self, pos: fm.Vec3) -> tuple[float, float, float]:
         e, n, u = pos
-        if e == 0.0 and n == 0.0:
-            h = self.config.home
-            return h.lat_deg, h.lon_deg, h.alt_m + u
         # Over the ground point (e, n) as prepare_plan placed the waypoint,
         # not along the plane's tilted up (5 cm off at 100 m, 3 km out).
         lat, lon, _ = (float(v) for v in self.frame.to_geodetic([e, n, 0.0]))

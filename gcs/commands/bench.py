@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -28,6 +29,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from gcs.atomic import atomic_write_text
 from gcs.errors import GcsError, UsageError
 
 __all__ = ["register"]
@@ -88,6 +90,18 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a whole number, got {text!r}"
+        ) from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {text!r}")
+    return value
+
+
 def _runner(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scheduler",
@@ -97,7 +111,10 @@ def _runner(p: argparse.ArgumentParser) -> None:
         "PYTHONPATH=<this repository>); 'serial' runs in this process",
     )
     p.add_argument(
-        "--workers", type=int, default=2, help="LocalCluster workers (default 2)"
+        "--workers",
+        type=_positive_int,
+        default=2,
+        help="LocalCluster workers (default 2)",
     )
     p.add_argument(
         "--journal", type=Path, help="JSONL journal (default out/bench/<name>.jsonl)"
@@ -241,10 +258,18 @@ def _import_bench() -> Any:
     return bench.cells
 
 
+def _check_time_limits(ortools_s: float, fair_s: float) -> None:
+    for flag, value in (
+        ("--ortools-time-limit", ortools_s),
+        ("--fair-time-limit", fair_s),
+    ):
+        if not math.isfinite(value) or value <= 0:
+            raise UsageError(f"{flag} must be a number > 0 s, got {value:g}")
+
+
 def _options(args: argparse.Namespace) -> Any:
     cells = _import_bench()
-    if args.ortools_time_limit <= 0 or args.fair_time_limit <= 0:
-        raise UsageError("time limits must be > 0 s")
+    _check_time_limits(args.ortools_time_limit, args.fair_time_limit)
     return cells.CellOptions(
         ortools_time_limit_s=args.ortools_time_limit,
         fair_time_limit_s=args.fair_time_limit,
@@ -361,9 +386,7 @@ def run_paper(args: argparse.Namespace) -> int:
             "fair_time_limit_s": options.fair_time_limit_s,
         },
     }
-    (bench_dir / "paper-meta.json").write_text(
-        json.dumps(meta, indent=2) + "\n", encoding="utf-8"
-    )
+    atomic_write_text(bench_dir / "paper-meta.json", json.dumps(meta, indent=2) + "\n")
     md = write_markdown(bench_dir, args.docs / "benchmarks.md")
     for path in [*paths, md]:
         _log(f"wrote {path}")
@@ -386,8 +409,9 @@ def run_acceptance(args: argparse.Namespace) -> int:
     ortools_s = float(given(args.ortools_time_limit, o.ortools_time_limit_s))
     fair_s = float(given(args.fair_time_limit, o.fair_time_limit_s))
     seeds = int(given(args.seeds, preset.seeds))
-    if min(ortools_s, fair_s) <= 0 or seeds < 1:
-        raise UsageError("time limits must be > 0 s and --seeds >= 1")
+    _check_time_limits(ortools_s, fair_s)
+    if seeds < 1:
+        raise UsageError(f"--seeds must be >= 1, got {seeds}")
     grid = dataclasses.replace(
         preset,
         targets=given(args.targets, preset.targets),
@@ -470,9 +494,7 @@ def run_scale(args: argparse.Namespace) -> int:
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "phases": list(PHASES),
     }
-    (bench_dir / "scale-meta.json").write_text(
-        json.dumps(meta, indent=2) + "\n", encoding="utf-8"
-    )
+    atomic_write_text(bench_dir / "scale-meta.json", json.dumps(meta, indent=2) + "\n")
     md = write_markdown(bench_dir, args.docs / "benchmarks.md")
     header = ["targets", "groups", *PHASES, "plan", "peak RSS MiB"]
     print("\t".join(header))

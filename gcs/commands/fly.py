@@ -319,6 +319,16 @@ def fly(
             f"fly: sysid {s}: {n} of the {sent[s]} RSSI samples it sent are not "
             "in the journal (lost, and not replayed in time)"
         )
+    if collector.not_finite:
+        _say(
+            f"fly: {collector.not_finite} RSSI samples were not finite numbers "
+            "(NaN or infinite) and were dropped"
+        )
+    if collector.unplaced:
+        _say(
+            f"fly: {collector.unplaced} RSSI samples came from vehicles that never "
+            "reported a position and were dropped"
+        )
     return FlightResult(
         flights=flights,
         samples=collector.written,

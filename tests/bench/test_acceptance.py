@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shlex
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,8 @@ def test_presets_are_issue_7s_grids_and_the_cli_lists_them() -> None:
         assert args.seeds == grid.seeds
         assert tuple(args.methods.split(",")) == grid.methods
         assert args.fair_time_limit == grid.options.fair_time_limit_s
+        if "ortools" in grid.methods:
+            assert args.ortools_time_limit == grid.options.ortools_time_limit_s
     make = (ROOT / "Makefile").read_text(encoding="utf-8")
     for name in CHECKS:
         assert f"gcs bench acceptance {name} --fresh" in make
@@ -117,10 +120,17 @@ def test_acceptance_sweeps_end_to_end_and_resume(
     assert "## Acceptance (issue 7)" in md
     assert "OR-Tools ref (0.2 s)" in md
     assert "### Sweep `large`" in md
-    measured = {(c.item, c.what): c.measured for c in acceptance(docs / "bench")}
-    assert all(
-        v is not None for (item, _), v in measured.items() if item in ("(a)", "(c)")
-    )
+    measured = {c.what: c.measured for c in acceptance(docs / "bench")}
+    # what ran is measured from the CSVs; fair vs TDCA at M=8 had no TDCA cells
+    assert math.isnan(measured["M=8, N'=2: mean max energy, fair below TDCA-MinMax by"])
+    ran = [
+        "M=8, N'=2: mean max energy, fair below OR-Tools ref (0.2 s) by",
+        "M=8, N'=2: fair's whole plan, wall time (limit 0.2 s)",
+        "M=10, N'=2: mean max energy, fair below TDCA-MinMax by",
+        "M=10, N'=2: fair's whole plan, wall time (limit 0.2 s)",
+    ]
+    assert all(math.isfinite(measured[what]) for what in ran)
+    assert measured["M=10, N'=2: fair's whole plan, wall time (limit 0.2 s)"] > 0.0
 
 
 def _row(m: int, g: int, seed: int, method: str, max_kj: float, t: float) -> Row:
@@ -236,3 +246,28 @@ def test_progress_is_a_bar_on_a_terminal_and_plain_lines_elsewhere() -> None:
         bar.step()
     assert tty.getvalue().count("\r") == 3
     assert tty.getvalue().endswith("\n")
+
+
+@pytest.mark.parametrize(
+    ("flags", "says"),
+    [
+        (["--workers", "0"], "--workers: expected a number >= 1"),
+        (["--fair-time-limit", "0"], "--fair-time-limit must be a number > 0 s"),
+        (["--ortools-time-limit", "nan"], "--ortools-time-limit must be a number > 0"),
+        (["--seeds", "0"], "--seeds must be >= 1"),
+    ],
+)
+def test_bad_acceptance_flags_exit_2_and_write_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str], says: str
+) -> None:
+    docs = tmp_path / "docs"
+    args = ["bench", "acceptance", "large", "--scheduler", "serial", "--no-progress",
+            "--journal", str(tmp_path / "j.jsonl"), "--docs", str(docs), *flags]  # fmt: skip
+    try:
+        code = main(args)
+    except SystemExit as exit_:  # argparse rejects the flag itself
+        code = int(exit_.code or 0)
+    assert code == 2
+    assert says in capsys.readouterr().err
+    assert not docs.exists()
+    assert not (tmp_path / "j.jsonl").exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pytest
@@ -9,7 +10,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.collect import Collector
 from gcs.flight import Phase, VehicleFlight, WaypointInfo
-from gcs.journal import Sample
+from gcs.journal import Sample, sample_to_line
 
 SYSID = 2
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -297,6 +298,22 @@ def test_duplicates_dropped_and_non_rssi_ignored() -> None:
     assert c.duplicates == 1
     assert [s.sysid for s in out] == [SYSID]  # sysid 3 has no position at all
     assert c.unplaced == 1
+
+
+def test_non_finite_rssi_is_dropped_and_counted_and_the_rest_journals() -> None:
+    """Hostile or broken payloads: NaN / inf dBm carry no range, and a NaN in
+    the journal would stop its writer (strict JSON)."""
+    c, out = collector()
+    c.on_message(SYSID, current(3), 0.0)
+    c.on_message(SYSID, position(10_000, 0.0), 0.0)
+    c.on_message(SYSID, rssi(10_000, value=math.nan), 0.0)
+    c.on_message(SYSID, rssi(10_200, value=math.inf), 0.0)
+    c.on_message(SYSID, rssi(10_400), 0.0)
+    c.on_message(SYSID, position(11_000, 0.0), 0.0)
+    c.flush(0.0, force=True)
+    assert c.not_finite == 2
+    assert [s.time_boot_ms for s in out] == [10_400]
+    assert all(sample_to_line(s) for s in out)
 
 
 def test_sample_away_from_any_hover_is_kept_and_marked() -> None:

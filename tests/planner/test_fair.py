@@ -82,6 +82,19 @@ def test_fair_routes_are_reproducible_under_the_round_budget() -> None:
     assert (a.rounds, a.stopped_by) == (20, "iterations")
 
 
+def test_fair_routes_show_every_local_optimum_and_the_best_is_one_of_them() -> None:
+    d, start = _problem(40, 4, seed=3)
+    seen: list[tuple[tuple[int, ...], ...]] = []
+    found = fair_routes(
+        d, E, start, np.random.default_rng(5), max_rounds=20,
+        on_local_optimum=lambda routes: seen.append(tuple(map(tuple, routes))),
+    )  # fmt: skip
+    assert len(seen) == found.rounds + 1  # the first descent, then every round
+    assert found.routes in seen
+    # watching changes nothing
+    assert found == fair_routes(d, E, start, np.random.default_rng(5), max_rounds=20)
+
+
 def test_fair_routes_stop_at_once_when_told() -> None:
     d, start = _problem(40, 4, seed=2)
     found = fair_routes(

@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from planner.energy import closed_tour_length_m
 from planner.tdca import christofides_order, tdca
-from planner.tours import quick_tour, tour_length
+from planner.tours import quick_tour
 from planner.types import EnergyModel
 
 
-def closed_length(points: np.ndarray, order: tuple[int, ...]) -> float:
-    path = np.vstack([np.zeros(2), points[list(order)], np.zeros(2)])
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+def closed_length(points: np.ndarray, order: tuple[int, ...] | list[int]) -> float:
+    return closed_tour_length_m(points[list(order)])
 
 
 @given(
@@ -57,15 +57,13 @@ def test_quick_tour_is_no_longer_than_christofides_on_random_points(n: int) -> N
 
 def test_quick_tour_has_no_improving_two_opt_move_left() -> None:
     pts = np.random.default_rng(7).random((25, 2)) * 5000
-    order = quick_tour(pts, range(25), neighbours=25)  # full lists: a 2-opt optimum
-    xy = np.vstack([pts, [0.0, 0.0]])
-    d = np.linalg.norm(xy[:, None] - xy[None, :], axis=-1)
-    cycle = [25, *order]
-    base = tour_length(d, cycle)
-    for i in range(len(cycle)):
-        for j in range(i + 2, len(cycle)):
-            moved = cycle[: i + 1] + cycle[i + 1 : j + 1][::-1] + cycle[j + 1 :]
-            assert tour_length(d, moved) >= base - 1e-6
+    order = list(quick_tour(pts, range(25), neighbours=25))  # a 2-opt optimum
+    base = closed_length(pts, order)
+    # every reversal of a stretch, home staying at both ends
+    for i in range(len(order)):
+        for j in range(i + 1, len(order)):
+            moved = order[:i] + order[i : j + 1][::-1] + order[j + 1 :]
+            assert closed_length(pts, moved) >= base - 1e-6
 
 
 def test_tdca_uses_christofides_up_to_the_limit_only() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import pytest
@@ -105,11 +106,12 @@ def item_at(
     )
 
 
-def mission() -> list[MissionItem]:
+def mission(hold_en_m: tuple[float, float] = (0.0, 120.0)) -> list[MissionItem]:
+    """Home, take off to 50 m, hover 2 s at ``hold_en_m`` (east, north), RTL."""
     return [
         MissionItem(seq=0, frame=0, command=16),
         MissionItem(seq=1, frame=3, command=22, z_m=50.0),
-        item_at(2, 0.0, 120.0, hold=2.0),
+        item_at(2, *hold_en_m, hold=2.0),
         MissionItem(seq=3, frame=3, command=20),
     ]
 
@@ -292,28 +294,10 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
     above home; the sample must be taken where the vehicle says it is
     (GLOBAL_POSITION_INT lat/lon/alt), or every range is about 1 m off."""
     lat_b, lon_b, _ = FRAME.to_geodetic([2500.0, 2500.0, 0.0])
-    world = World(
-        home=DEFAULT_HOME,
-        beacons=(
-            Beacon(
-                number=5,
-                name="T05",
-                position=GeoPoint(lat_deg=lat_b, lon_deg=lon_b, alt_m=0.0),
-            ),
-        ),
-        radio=PathLossModel(p0_dbm=-40.0, d0_m=1.0, exponent=2.0),
-        range_m=1000.0,
-    )
+    beacon_at = GeoPoint(lat_deg=lat_b, lon_deg=lon_b, alt_m=0.0)
+    world = replace(WORLD, beacons=(Beacon(number=5, name="T05", position=beacon_at),))
     v = SimVehicle(VehicleConfig(sysid=1), world=world)
-    upload(
-        v,
-        [
-            MissionItem(seq=0, frame=0, command=16),
-            MissionItem(seq=1, frame=3, command=22, z_m=50.0),
-            item_at(2, 2540.0, 2500.0, hold=2.0),
-            MissionItem(seq=3, frame=3, command=20),
-        ],
-    )
+    upload(v, mission((2540.0, 2500.0)))
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
     out: list[Any] = []
@@ -342,9 +326,9 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
     beacon = FRAME.to_enu([lat_b, lon_b, DEFAULT_HOME.alt_m])
     assert beacon[2] < -0.9  # the curvature this test is about
     d = math.dist(reported, beacon)
-    # dBm -> metres (eq. 1 inverted): p0 - 20 log10(d)
+    # dBm -> metres (eq. 1 inverted: p0 - 20 log10(d), WORLD's radio)
     for m in rssi:
-        implied = 10.0 ** ((-40.0 - m.value) / 20.0)
+        implied = 10.0 ** ((WORLD.radio.p0_dbm - m.value) / 20.0)
         assert implied == pytest.approx(d, abs=0.02)
 
 
