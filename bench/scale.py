@@ -161,7 +161,12 @@ def scale_one(n_targets: int, n_groups: int, seed: int = 0) -> ScaleResult:
         return worst
 
     phase("allocate", allocate)
-    phase("bounds", lambda: lower_bounds(anchors, params.n_uavs, params.energy))
+    phase(
+        "bounds",
+        lambda: lower_bounds(
+            anchors, params.n_uavs, params.energy, altitude_m=params.altitude_m
+        ),
+    )
     start = time.perf_counter()
     p = plan(scenario, params, seed=seed)
     plan_s = time.perf_counter() - start

@@ -38,6 +38,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "upload": ("upload", "upload each vehicle's mission and verify it by downloading"),
     "fly": ("fly", "arm, start and monitor every vehicle; collect RSSI"),
     "locate": ("locate", "trilaterate the targets from the flight's RSSI samples"),
+    "calibrate": (
+        "calibrate",
+        "fit the energy model (e_mo, e_p, climb, battery) to flown flights",
+    ),
     "run": (
         "run",
         "plan, fly the fleet on the embedded simulator and locate the targets",

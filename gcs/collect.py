@@ -46,7 +46,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
-from gcs.delivery import DeliveryLedger, replay_request
+from gcs.delivery import (
+    REPLAY_COMMAND,
+    REPLAY_REFUSED,
+    DeliveryLedger,
+    replay_request,
+)
 from gcs.flight import WaypointInfo
 from gcs.journal import JournalWriter, Sample, read_journal
 from gcs.rssi_names import COUNT_NAME, beacon_of, item_of, text_of
@@ -245,10 +250,16 @@ class Collector:
             bisect.insort(v.positions, p, key=lambda q: q.time_boot_ms)
             if len(v.positions) > 4000:
                 del v.positions[:1000]
-        elif kind in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
-            # REACHED k comes before the hold at k: a lost MISSION_CURRENT k
-            # must not leave the hold's samples with item k-1.
+        elif kind == "COMMAND_ACK" and int(msg.command) == REPLAY_COMMAND:
+            if int(msg.result) in REPLAY_REFUSED:
+                self.ledger.refused(sysid)
+        elif kind == "MISSION_CURRENT":
             self._vehicle(sysid).current_seq = int(msg.seq)
+        elif kind == "MISSION_ITEM_REACHED":
+            # REACHED k says item k is done (ArduPilot sends it when a hold
+            # ends): k + 1 is in progress, even if its MISSION_CURRENT is lost.
+            v = self._vehicle(sysid)
+            v.current_seq = max(v.current_seq or 0, int(msg.seq) + 1)
         elif kind in ("NAMED_VALUE_FLOAT", "DEBUG_VECT"):
             beacon = beacon_of(msg.name)
             if beacon is None:

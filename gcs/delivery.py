@@ -23,9 +23,18 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["REPLAY_COMMAND", "DeliveryLedger", "replay_request"]
+__all__ = ["REPLAY_COMMAND", "REPLAY_REFUSED", "DeliveryLedger", "replay_request"]
 
 REPLAY_COMMAND: int = mavlink2.MAV_CMD_USER_1
+REPLAY_REFUSED = frozenset(
+    {
+        int(mavlink2.MAV_RESULT_UNSUPPORTED),
+        int(mavlink2.MAV_RESULT_DENIED),
+        int(mavlink2.MAV_RESULT_FAILED),
+    }
+)
+"""COMMAND_ACK results that say the payload will not replay (TEMPORARILY_REJECTED
+is a full queue: ask again later)."""
 
 
 def replay_request(sysid: int, first_ms: int, last_ms: int) -> Any:
@@ -58,6 +67,9 @@ class _Book:
     latest: tuple[int, int] | None = None
     next_ask_s: float = 0.0
     heard_s: float = float("-inf")  # when the latest marker arrived
+    # The vehicle counts but refused a replay (an ArduPilot Lua payload that
+    # sends RSSI_N but does not answer MAV_CMD_USER_1): never ask again.
+    no_replays: bool = False
 
     def held(self, after_ms: int, upto_ms: int) -> int:
         t = self.times
@@ -131,7 +143,7 @@ class DeliveryLedger:
         out: list[tuple[int, Any]] = []
         for sysid, b in sorted(self.books.items()):
             short = self._check(b, now_s)
-            if not short or now_s < b.next_ask_s:
+            if not short or now_s < b.next_ask_s or b.no_replays:
                 continue
             b.next_ask_s = now_s + self.retry_s
             for first, last in short[: self.max_windows]:
@@ -139,16 +151,22 @@ class DeliveryLedger:
         return out
 
     def supports(self, sysid: int) -> bool:
-        """Whether ``sysid`` follows the convention (it has sent a count)."""
+        """Whether ``sysid`` follows the convention: it sent a count and has
+        not refused a replay."""
         b = self.books.get(sysid)
-        return b is not None and b.latest is not None
+        return b is not None and b.latest is not None and not b.no_replays
+
+    def refused(self, sysid: int) -> None:
+        """``sysid`` answered a replay request with a refusal: it counts its
+        samples but cannot send them again, so lost ones stay lost."""
+        self._book(sysid).no_replays = True
 
     def delivered(self, since_s: float, sysids: set[int]) -> bool:
         """Each of ``sysids`` that counts has counted since ``since_s`` and
         nothing it counted is missing (vehicles that never count pass)."""
         missing = self.missing()
         return all(
-            b.heard_s >= since_s and not missing.get(s, 0)
+            b.heard_s >= since_s and (b.no_replays or not missing.get(s, 0))
             for s, b in self.books.items()
             if s in sysids and b.latest is not None
         )

@@ -7,14 +7,29 @@ map that attributes measurements, and each vehicle's planned energy.
 :class:`VehicleFlight` is one vehicle's flight as a pure state machine (fed
 messages and an injected time, returns the messages to send)::
 
-    PREFLIGHT  heartbeat, 3D fix, battery >= planned energy + reserve
-    ARMING     COMMAND_LONG ARM (400), retried while temporarily rejected
+    PREFLIGHT  heartbeat, 3D fix, home set (HOME_POSITION), BATTERY_STATUS;
+               the battery's capacity parameter (ArduPilot BATT_CAPACITY, PX4
+               BAT1_CAPACITY) when the vehicle answers; energy left (from the
+               vehicle's own capacity when known) >= planned + reserve
+    ARMING     ArduPilot: DO_SET_MODE GUIDED (4) first, a mode that needs a
+               position estimate, so the vehicle arms only once its EKF has
+               one (AUTO would otherwise be refused after arming: "Mode
+               change to AUTO failed: requires position"); then COMMAND_LONG
+               ARM (400); both retried while refused for a reason the
+               vehicle may clear (checks still settling) until arm_timeout_s;
+               the vehicle's "PreArm: ..." texts name why
     STARTING   ArduPilot: DO_SET_MODE AUTO (3) then MISSION_START (300);
                PX4: DO_SET_MODE AUTO.MISSION (main 4, sub 4)
-    FLYING     progress from MISSION_CURRENT, energy from BATTERY_STATUS,
-               failures: early RTL, battery failsafe, link loss (reported
-               after 3 s of silence, a failure if it lasts link_timeout_s)
-    LANDED / FAILED
+    FLYING     progress = the highest item the vehicle reached
+               (MISSION_ITEM_REACHED, "Reached command #N", MISSION_CURRENT
+               while in the air; ArduPilot resets MISSION_CURRENT to 0 after
+               it disarms), energy from BATTERY_STATUS; failures: early RTL
+               (only once the vehicle was seen in AUTO: a vehicle still in RTL
+               from an earlier landing has not failed), battery failsafe,
+               link loss (reported after 3 s of silence, a failure if it
+               lasts link_timeout_s)
+    LANDED     ON_GROUND and disarmed after having been airborne
+    FAILED
 
 A vehicle that lands after an early RTL (battery failsafe) ends LANDED with a
 ``cause``: the flight failed for it, and the command exits 1 naming it.
@@ -24,6 +39,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
@@ -33,6 +49,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import UsageError
+from gcs.mission_client import statustext
 from planner.errors import InvalidScenarioError
 from planner.mission import build_missions
 from planner.planfile import load_plan
@@ -49,12 +66,22 @@ __all__ = [
 
 VEHICLE_COMPID = 1
 _ARDUPILOT_AUTO = 3
+_ARDUPILOT_GUIDED = 4
 _ARDUPILOT_RTL = 6
 _ARDUPILOT_LAND = 9
 _PX4_AUTO = 4
 _PX4_MISSION = 4
 _PX4_RTL = 5
 _PX4_LAND = 6
+
+
+_REACHED_TEXT = re.compile(r"^Reached command #(\d+)")
+CAPACITY_PARAM = {"ardupilot": "BATT_CAPACITY", "px4": "BAT1_CAPACITY"}
+"""The battery-capacity parameter (mAh) of each firmware."""
+_PARAM_RETRY_S = 1.0
+_PARAM_WAIT_S = 5.0
+CAPACITY_WARN_FRACTION = 0.10
+"""Warn when the vehicle's battery and the plan's differ by more than this."""
 
 
 def autopilot_id(firmware: str) -> int:
@@ -200,11 +227,14 @@ class VehicleFlight:
     budget_j: float
     n_items: int
     reserve_j: float = 0.0
-    preflight_timeout_s: float = 15.0
-    arm_timeout_s: float = 20.0
+    preflight_timeout_s: float = 60.0
+    arm_timeout_s: float = 30.0
     command_timeout_s: float = 1.5
     command_retries: int = 5
     link_timeout_s: float = 10.0
+    need_home: bool = True
+    capacity_param: str | None = None
+    """Ask the vehicle for this battery-capacity parameter (mAh) in preflight."""
     phase: Phase = Phase.PREFLIGHT
     cause: str | None = None
     # telemetry
@@ -212,24 +242,43 @@ class VehicleFlight:
     armed: bool = False
     custom_mode: int | None = None
     fix_type: int = 0
+    home_seen: bool = False
     consumed_j: float | None = None
     remaining_pct: int | None = None
+    voltage_v: float | None = None
+    capacity_mah: float | None = None
     current_seq: int = 0
+    reached_seq: int = -1
+    """The highest item the vehicle said it reached (MISSION_ITEM_REACHED)."""
+    flown_seq: int = 0
+    """The highest MISSION_CURRENT heard while flying in AUTO."""
     landed_state: int = 0
     airborne_seen: bool = False
     armed_in_flight: bool = False
+    auto_seen: bool = False
     last_text: str | None = None
+    prearm_texts: list[str] = field(default_factory=list)
     last_rssi: str | None = None
     _phase_start_s: float = 0.0
     _pending: _Pending | None = None
     _next_try_s: float = 0.0
     _start_step: int = 0
+    _position_mode_ok: bool = False
+    _param_asks: int = 0
+    _param_next_s: float = 0.0
+    _capacity_checked: bool = False
     lost_since_s: float | None = None
     events: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def rtl_seq(self) -> int:
         return self.n_items - 1
+
+    @property
+    def progress_seq(self) -> int:
+        """How far the mission got: the item in progress or last reached."""
+        return min(self.rtl_seq, max(self.flown_seq, self.reached_seq))
 
     @property
     def done(self) -> bool:
@@ -245,6 +294,24 @@ class VehicleFlight:
             return f"{self.phase.value}: {self.cause}"
         return str(self.phase.value)
 
+    @property
+    def nominal_voltage_v(self) -> float | None:
+        """The pack's nominal voltage: 3.7 V per LiPo cell, the cells counted
+        from the reported voltage (at most 4.25 V each); a full pack reads
+        4.2 V per cell, so its voltage would overstate the energy by 13 %."""
+        if self.voltage_v is None:
+            return None
+        return 3.7 * math.ceil(self.voltage_v / 4.25)
+
+    @property
+    def capacity_j(self) -> float | None:
+        """The vehicle's own battery: its capacity parameter (mAh) at its
+        nominal voltage."""
+        volts = self.nominal_voltage_v
+        if self.capacity_mah is None or volts is None:
+            return None
+        return self.capacity_mah * 3.6 * volts
+
     def start(self, now_s: float, *, resume: bool = False) -> list[Any]:
         self.phase = Phase.RESUMING if resume else Phase.PREFLIGHT
         self._phase_start_s = now_s
@@ -257,17 +324,42 @@ class VehicleFlight:
             self.heartbeat_seen = True
             self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             self.custom_mode = int(msg.custom_mode)
-            if self.armed and self.phase is Phase.FLYING:
-                self.armed_in_flight = True
+            if self.phase is Phase.FLYING:
+                if self.armed:
+                    self.armed_in_flight = True
+                if self._in_auto():
+                    self.auto_seen = True
         elif kind == "GPS_RAW_INT":
             self.fix_type = int(msg.fix_type)
+        elif kind == "HOME_POSITION":
+            self.home_seen = True
         elif kind == "BATTERY_STATUS":
             if int(msg.energy_consumed) >= 0:
                 self.consumed_j = 100.0 * int(msg.energy_consumed)  # hJ -> J
             if int(msg.battery_remaining) >= 0:
                 self.remaining_pct = int(msg.battery_remaining)
+            cells = [int(v) for v in msg.voltages if 0 < int(v) < 0xFFFF]
+            if cells:
+                # One entry is the pack voltage on ArduPilot; cells add up.
+                self.voltage_v = sum(cells) / 1000.0
+        elif kind == "SYS_STATUS":
+            if self.voltage_v is None and 0 < int(msg.voltage_battery) < 0xFFFF:
+                self.voltage_v = int(msg.voltage_battery) / 1000.0
+        elif kind == "PARAM_VALUE" and self.capacity_param is not None:
+            name = msg.param_id
+            if isinstance(name, bytes):
+                name = name.decode(errors="replace")
+            if str(name).rstrip("\x00") == self.capacity_param:
+                value = float(msg.param_value)
+                if math.isfinite(value) and value > 0:
+                    self.capacity_mah = value
         elif kind == "MISSION_CURRENT":
             self.current_seq = int(msg.seq)
+            if self.phase is Phase.FLYING and self.auto_seen and self.armed:
+                self.flown_seq = max(self.flown_seq, self.current_seq)
+        elif kind == "MISSION_ITEM_REACHED":
+            if self.phase is Phase.FLYING:
+                self.reached_seq = max(self.reached_seq, int(msg.seq))
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = int(msg.landed_state)
             if self.landed_state in (
@@ -278,23 +370,29 @@ class VehicleFlight:
         elif kind == "GLOBAL_POSITION_INT":
             if int(msg.relative_alt) > 2000:
                 self.airborne_seen = True
-        elif (
-            kind == "STATUSTEXT" and int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING
-        ):
-            text = msg.text
-            if isinstance(text, bytes):
-                text = text.decode(errors="replace")
-            self.last_text = str(text).rstrip("\x00")
+        elif kind == "STATUSTEXT":
+            text = statustext(msg)
+            reached = _REACHED_TEXT.match(text)
+            if reached and self.phase is Phase.FLYING:
+                self.reached_seq = max(self.reached_seq, int(reached[1]))
+            if text.startswith("PreArm") and text not in self.prearm_texts:
+                self.prearm_texts.append(text)
+                if self.phase in (Phase.PREFLIGHT, Phase.ARMING):
+                    self.events.append(f"sysid {self.sysid}: {text}")
+            if int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING:
+                self.last_text = text
 
     @property
     def remaining_j(self) -> float | None:
-        """Energy left, assuming the plan's battery (BATTERY_STATUS carries no
-        capacity): the smaller of budget - consumed and budget x remaining %."""
+        """Energy left: from the vehicle's own capacity when it told us, else
+        the plan's battery; the smaller of capacity - consumed and capacity x
+        remaining %."""
+        capacity = self.capacity_j or self.budget_j
         left = []
         if self.consumed_j is not None:
-            left.append(self.budget_j - self.consumed_j)
+            left.append(capacity - self.consumed_j)
         if self.remaining_pct is not None:
-            left.append(self.budget_j * self.remaining_pct / 100.0)
+            left.append(capacity * self.remaining_pct / 100.0)
         return min(left) if left else None
 
     @property
@@ -302,8 +400,17 @@ class VehicleFlight:
         if self.consumed_j is not None:
             return self.consumed_j
         if self.remaining_pct is not None:
-            return self.budget_j * (100 - self.remaining_pct) / 100.0
+            return (self.capacity_j or self.budget_j) * (100 - self.remaining_pct) / 100
         return None
+
+    def _in_auto(self) -> bool:
+        if self.custom_mode is None:
+            return False
+        if self.firmware == "px4":
+            main = (self.custom_mode >> 16) & 0xFF
+            sub = (self.custom_mode >> 24) & 0xFF
+            return main == _PX4_AUTO and sub == _PX4_MISSION
+        return self.custom_mode == _ARDUPILOT_AUTO
 
     def _in_rtl(self) -> bool:
         if self.custom_mode is None:
@@ -335,12 +442,27 @@ class VehicleFlight:
             param7=p[6],
         )
 
+    def _param_request(self) -> Any:
+        assert self.capacity_param is not None
+        return mavlink2.MAVLink_param_request_read_message(
+            target_system=self.sysid,
+            target_component=VEHICLE_COMPID,
+            param_id=self.capacity_param.encode(),
+            param_index=-1,
+        )
+
     def _fail(self, cause: str) -> list[Any]:
         self.phase = Phase.FAILED
         self.cause = cause
         self._pending = None
         self.events.append(f"sysid {self.sysid}: {cause}")
         return []
+
+    def _why(self) -> str:
+        """The vehicle's own reasons: its PreArm texts, else its last warning."""
+        if self.prearm_texts:
+            return "; ".join(self.prearm_texts[-3:])
+        return self.last_text or ""
 
     def abort(self, cause: str) -> None:
         """Stop monitoring this vehicle with ``cause`` (e.g. the flight timed out)."""
@@ -411,22 +533,28 @@ class VehicleFlight:
     def _on_ack(self, result: int, now_s: float) -> list[Any]:
         pending = self._pending
         assert pending is not None
+        if result == mavlink2.MAV_RESULT_IN_PROGRESS:
+            return []  # a final ACK follows
         self._pending = None
         accepted = result == mavlink2.MAV_RESULT_ACCEPTED
         name = mavlink2.enums["MAV_RESULT"].get(result)
         rname = name.name if name is not None else str(result)
+        why = f" ({self._why()})" if self._why() else ""
         if self.phase is Phase.ARMING:
+            setting_mode = pending.command == mavlink2.MAV_CMD_DO_SET_MODE
+            if accepted and setting_mode:
+                self._position_mode_ok = True
+                return self.poll(now_s)
             if accepted:
                 self._goto(Phase.STARTING, now_s)
                 return self._start_msgs(now_s)
             if result in _RETRY_RESULTS:
                 self._next_try_s = now_s + 1.0
                 return []
-            why = f" ({self.last_text})" if self.last_text else ""
-            return self._fail(f"arming refused: {rname}{why}")
+            what = "GUIDED refused" if setting_mode else "arming refused"
+            return self._fail(f"{what}: {rname}{why}")
         if self.phase is Phase.STARTING:
             if not accepted:
-                why = f" ({self.last_text})" if self.last_text else ""
                 return self._fail(
                     f"start refused: command {pending.command} {rname}{why}"
                 )
@@ -435,6 +563,79 @@ class VehicleFlight:
                 return self._start_msgs(now_s)
             self._goto(Phase.FLYING, now_s)
         return []
+
+    def _missing(self, remaining: float | None) -> list[str]:
+        return [
+            what
+            for what, ok in (
+                ("heartbeat", self.heartbeat_seen),
+                ("3D GPS fix", self.fix_type >= 3),
+                ("home position", self.home_seen or not self.need_home),
+                ("BATTERY_STATUS", remaining is not None),
+            )
+            if not ok
+        ]
+
+    @property
+    def waiting_for(self) -> list[str]:
+        """What preflight still waits for (empty once it is past preflight)."""
+        if self.phase is not Phase.PREFLIGHT:
+            return []
+        return self._missing(self.remaining_j)
+
+    def _check_capacity(self) -> None:
+        """Warn once when the vehicle's battery is not the plan's."""
+        capacity = self.capacity_j
+        if self._capacity_checked or capacity is None:
+            return
+        self._capacity_checked = True
+        if abs(capacity - self.budget_j) > CAPACITY_WARN_FRACTION * self.budget_j:
+            self.warnings.append(
+                f"sysid {self.sysid}: its battery holds about "
+                f"{capacity / 1000:.0f} kJ ({self.capacity_param} "
+                f"{self.capacity_mah:.0f} mAh at {self.nominal_voltage_v:.1f} V), "
+                "the plan "
+                f"assumes {self.budget_j / 1000:.0f} kJ; plan with --battery-j "
+                f"{capacity:.0f}, or fit the model to a flight with 'gcs calibrate'"
+            )
+            self.events.append(self.warnings[-1])
+
+    def _preflight(self, now_s: float, elapsed: float) -> list[Any]:
+        out: list[Any] = []
+        asking = (
+            self.capacity_param is not None
+            and self.capacity_mah is None
+            and self.heartbeat_seen
+            and elapsed < _PARAM_WAIT_S
+        )
+        if asking and now_s >= self._param_next_s:
+            self._param_asks += 1
+            self._param_next_s = now_s + _PARAM_RETRY_S
+            out.append(self._param_request())
+        remaining = self.remaining_j
+        missing = self._missing(remaining)
+        if not missing and remaining is not None and not asking:
+            self._check_capacity()
+            need = self.planned_j + self.reserve_j
+            if remaining < need:
+                source = (
+                    f" (its own battery, {self.capacity_param})"
+                    if self.capacity_j is not None
+                    else ""
+                )
+                return self._fail(
+                    f"battery {remaining / 1000:.1f} kJ{source} < planned "
+                    f"{self.planned_j / 1000:.1f} kJ + reserve "
+                    f"{self.reserve_j / 1000:.1f} kJ"
+                )
+            self._goto(Phase.ARMING, now_s)
+            return out + self.poll(now_s)
+        if elapsed > self.preflight_timeout_s:
+            return self._fail(
+                f"preflight: no {', '.join(missing)} after "
+                f"{self.preflight_timeout_s:.0f} s"
+            )
+        return out
 
     def poll(self, now_s: float) -> list[Any]:
         if self.done:
@@ -466,6 +667,7 @@ class VehicleFlight:
                 ):
                     self.airborne_seen = True
                     self.armed_in_flight = self.armed
+                    self.auto_seen = self._in_auto()
                     self._goto(Phase.FLYING, now_s)
                 else:
                     self._goto(Phase.LANDED, now_s)
@@ -473,40 +675,28 @@ class VehicleFlight:
                 return self._fail("no heartbeat and landed state after reconnecting")
             return []
         if self.phase is Phase.PREFLIGHT:
-            remaining = self.remaining_j
-            ready = self.heartbeat_seen and self.fix_type >= 3 and remaining is not None
-            if ready and remaining is not None:
-                need = self.planned_j + self.reserve_j
-                if remaining < need:
-                    return self._fail(
-                        f"battery {remaining / 1000:.1f} kJ < planned "
-                        f"{self.planned_j / 1000:.1f} kJ + reserve "
-                        f"{self.reserve_j / 1000:.1f} kJ"
-                    )
-                self._goto(Phase.ARMING, now_s)
-                return self.poll(now_s)
-            if elapsed > self.preflight_timeout_s:
-                missing = [
-                    what
-                    for what, ok in (
-                        ("heartbeat", self.heartbeat_seen),
-                        ("3D GPS fix", self.fix_type >= 3),
-                        ("BATTERY_STATUS", remaining is not None),
-                    )
-                    if not ok
-                ]
-                return self._fail(
-                    f"preflight: no {', '.join(missing)} after "
-                    f"{self.preflight_timeout_s:.0f} s"
-                )
-            return []
+            return self._preflight(now_s, elapsed)
         if self.phase is Phase.ARMING:
             if self._pending is None and now_s >= self._next_try_s:
                 if elapsed > self.arm_timeout_s:
-                    why = f": {self.last_text}" if self.last_text else ""
-                    return self._fail(
-                        f"arming refused for {self.arm_timeout_s:.0f} s{why}"
+                    why = f": {self._why()}" if self._why() else ""
+                    what = (
+                        "arming refused"
+                        if self._position_mode_ok or self.firmware == "px4"
+                        else "no position estimate (GUIDED refused)"
                     )
+                    return self._fail(f"{what} for {self.arm_timeout_s:.0f} s{why}")
+                if self.firmware != "px4" and not self._position_mode_ok:
+                    return [
+                        self._command(
+                            mavlink2.MAV_CMD_DO_SET_MODE,
+                            (
+                                float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                                float(_ARDUPILOT_GUIDED),
+                            ),
+                            now_s,
+                        )
+                    ]
                 return [
                     self._command(
                         mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0), now_s
@@ -514,9 +704,14 @@ class VehicleFlight:
                 ]
             return []
         if self.phase is Phase.FLYING:
-            if self._in_rtl() and self.current_seq < self.rtl_seq and not self.cause:
+            if (
+                self.auto_seen
+                and self._in_rtl()
+                and self.progress_seq < self.rtl_seq
+                and not self.cause
+            ):
                 why = f" ({self.last_text})" if self.last_text else ""
-                self.cause = f"early RTL at item {self.current_seq}{why}"
+                self.cause = f"early RTL at item {self.progress_seq}{why}"
                 self.events.append(f"sysid {self.sysid}: {self.cause}")
             if (
                 self.airborne_seen
@@ -524,14 +719,14 @@ class VehicleFlight:
                 and not self.armed
                 and self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
             ):
-                if self.current_seq < self.rtl_seq and not self.cause:
+                if self.progress_seq < self.rtl_seq and not self.cause:
                     why = f" ({self.last_text})" if self.last_text else ""
-                    self.cause = f"landed early at item {self.current_seq}{why}"
+                    self.cause = f"landed early at item {self.progress_seq}{why}"
                 self._goto(Phase.LANDED, now_s)
         return []
 
     def progress_text(self) -> str:
-        return f"{min(self.current_seq, self.rtl_seq)}/{self.rtl_seq}"
+        return f"{self.progress_seq}/{self.rtl_seq}"
 
 
 def energy_text(j: float | None) -> str:

@@ -38,6 +38,7 @@ from typing import Any, Literal
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import LinkError, UsageError
+from gcs.streams import StreamService
 
 __all__ = [
     "GCS_COMPID",
@@ -449,6 +450,8 @@ class Fleet:
     links: list[Link]
     clock: Callable[[], float] = time.monotonic
     tap: Tap | None = None
+    streams: StreamService | None = None
+    """Asks each vehicle for the telemetry the gcs relies on (gcs.streams)."""
     peers: dict[int, _Peer] = field(default_factory=dict)
     _next_heartbeat_s: float = 0.0
     _inbox: queue.SimpleQueue[tuple[Link, bytes, Any]] = field(
@@ -521,9 +524,22 @@ class Fleet:
                 if peer is None:
                     peer = self.peers[rec.sysid] = _Peer(link=link, first_s=now)
                 if rec.msg.get_type() == "HEARTBEAT":
+                    restored = (
+                        peer.last_heartbeat_s is not None
+                        and now - peer.last_heartbeat_s >= LINK_LOSS_S
+                    )
                     peer.last_heartbeat_s = now
                     peer.heartbeat = rec.msg
                     peer.lost_reported = False
+                    if restored and self.streams is not None:
+                        for msg in self.streams.on_link_restored(rec.sysid, now):
+                            self.send(msg, rec.sysid)
+                if self.streams is not None:
+                    for msg in self.streams.on_message(rec.sysid, rec.msg, now):
+                        self.send(msg, rec.sysid)
+        if self.streams is not None:
+            for sysid, msg in list(self.streams.poll(now)):
+                self.send(msg, sysid)
         return out
 
     def heartbeat_of(self, sysid: int) -> Any:

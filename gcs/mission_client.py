@@ -23,8 +23,9 @@ Protocol (formats.md §3, MAVLink spec "Mission Protocol"):
   MISSION_ACK(ACCEPTED).
 - clear: MISSION_CLEAR_ALL until the MISSION_ACK.
 
-ArduPilot keeps home in slot 0 and replaces whatever was uploaded there, so
-:func:`compare_missions` skips seq 0 for ``firmware="ardupilot"``.
+:func:`compare_missions` compares by meaning: ArduPilot keeps home in slot 0,
+returns frame 0 for items without a position, and keeps only the params a
+command uses (its docstring lists every rule and the behaviour behind it).
 """
 
 from __future__ import annotations
@@ -54,11 +55,20 @@ __all__ = [
     "item_to_msg",
     "result_name",
     "run_transfers",
+    "statustext",
 ]
 
 VEHICLE_COMPID = 1
 _ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
 _INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
+
+
+def statustext(msg: Any) -> str:
+    """A STATUSTEXT's text as a string (pymavlink may give bytes, NUL-padded)."""
+    text = msg.text
+    if isinstance(text, bytes):
+        text = text.decode(errors="replace")
+    return str(text).rstrip("\x00").strip()
 
 
 def result_name(result: int) -> str:
@@ -74,6 +84,10 @@ class Timeouts:
     ack_s: float = 1.5
     item_s: float = 0.25
     retries: int = 5
+    ready_s: float = 30.0
+    """How long an upload answered NO_SPACE by a vehicle that is still booting
+    (ArduPilot: "Only 0 items are supported") is retried."""
+    ready_retry_s: float = 1.0
 
 
 def item_to_msg(sysid: int, item: MissionItem, *, compid: int = VEHICLE_COMPID) -> Any:
@@ -122,6 +136,30 @@ def _same_float(a: float, b: float, tol: float) -> bool:
     return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
 
 
+# Commands whose x/y/z are a position (MAV_CMD docs); the rest carry none,
+# and ArduPilot reads them back with frame 0 and zeros whatever was uploaded.
+_POSITIONAL = frozenset({16, 17, 18, 19, 21, 22, 31, 82, 84, 85})
+# MISSION_ITEM_INT frames and the float-item frames they stand for.
+_FRAME_ALIAS = {5: 0, 6: 3, 11: 10}
+# The params each command's meaning rests on (index 1..4). Others are unused
+# or, on ArduPilot, not stored at all (AP_Mission keeps one 16-bit p1).
+_MEANINGFUL_PARAMS: dict[int, tuple[int, ...]] = {
+    16: (1,),  # NAV_WAYPOINT: hold time
+    17: (3,),  # NAV_LOITER_UNLIM: radius
+    18: (1, 3),  # NAV_LOITER_TURNS: turns, radius
+    19: (1, 3),  # NAV_LOITER_TIME: time, radius
+    20: (),  # NAV_RETURN_TO_LAUNCH
+    21: (),  # NAV_LAND
+    22: (),  # NAV_TAKEOFF (copter ignores the pitch)
+}
+_Z_TOL_M = 0.02  # ArduPilot stores altitudes in whole centimetres
+
+
+def _whole_seconds(firmware: str, command: int, index: int) -> bool:
+    """ArduCopter keeps a waypoint's hold time as whole seconds (AP_Mission p1)."""
+    return firmware == "ardupilot" and command == 16 and index == 1
+
+
 def compare_missions(
     expected: Sequence[MissionItem],
     actual: Sequence[MissionItem],
@@ -129,11 +167,20 @@ def compare_missions(
     firmware: str = "ardupilot",
     tol: float = 1e-4,
 ) -> list[str]:
-    """Differences between the planned and the read-back mission (empty: same).
+    """Differences in meaning between the planned and the read-back mission.
 
-    Lat/lon may differ by 1e-7 degree (one int unit), floats by ``tol``
-    relative; ``current`` is ignored (it says which item is active), and so is
-    ArduPilot's seq 0 (the vehicle stores its home there).
+    The rules, each from how autopilots store missions:
+
+    - ArduPilot's seq 0 is its home, whatever was uploaded there: skipped.
+    - ``current`` says which item is active: ignored.
+    - A frame and its ``_INT`` twin (5/0, 6/3, 11/10) mean the same.
+    - Commands without a position (RTL, DO_*...): frame and x/y/z ignored
+      (ArduPilot returns frame 0 and zeros for them).
+    - Positions: lat/lon within 1e-7 degree (one int unit), z within 2 cm.
+    - Params: only those the command means something by (hold time, loiter
+      radius...), compared within ``tol`` relative; ArduCopter stores a
+      waypoint's hold time in whole seconds, so it is compared truncated.
+      For commands not in the table every param counts.
     """
     if len(expected) != len(actual):
         return [f"{len(actual)} items on board, {len(expected)} planned"]
@@ -143,15 +190,30 @@ def compare_missions(
             continue
         bad = [
             name
-            for name in ("seq", "frame", "command", "autocontinue", "mission_type")
+            for name in ("seq", "command", "autocontinue", "mission_type")
             if getattr(e, name) != getattr(a, name)
         ]
-        bad += [n for n in ("x_e7", "y_e7") if abs(getattr(e, n) - getattr(a, n)) > 1]
-        bad += [
-            n
-            for n in ("param1", "param2", "param3", "param4", "z_m")
-            if not _same_float(getattr(e, n), getattr(a, n), tol)
-        ]
+        if e.command == a.command and e.command in _POSITIONAL:
+            if _FRAME_ALIAS.get(e.frame, e.frame) != _FRAME_ALIAS.get(a.frame, a.frame):
+                bad.append("frame")
+            bad += [
+                n for n in ("x_e7", "y_e7") if abs(getattr(e, n) - getattr(a, n)) > 1
+            ]
+            if not (abs(e.z_m - a.z_m) <= _Z_TOL_M or _same_float(e.z_m, a.z_m, tol)):
+                bad.append("z_m")
+        elif (
+            e.command == a.command
+            and e.command not in _MEANINGFUL_PARAMS
+            and e.frame != a.frame
+        ):
+            bad.append("frame")
+        for index in _MEANINGFUL_PARAMS.get(e.command, (1, 2, 3, 4)):
+            name = f"param{index}"
+            want, got = getattr(e, name), getattr(a, name)
+            if _whole_seconds(firmware, e.command, index) and math.isfinite(want):
+                want = float(math.trunc(want))
+            if not _same_float(want, got, tol):
+                bad.append(name)
         for name in bad:
             diffs.append(
                 f"seq {e.seq}: {name} is {getattr(a, name)!r}, planned "
@@ -171,6 +233,8 @@ class Transfer:
     done: bool = False
     error: GcsError | None = None
     retries_used: int = 0
+    vehicle_text: str | None = None
+    """The vehicle's last STATUSTEXT during this transfer (for messages)."""
     _deadline_s: float = math.inf
     _misses: int = 0
 
@@ -203,6 +267,13 @@ class Transfer:
             and int(getattr(msg, "mission_type", 0)) == self.mission_type
             and int(getattr(msg, "target_system", 0)) in (0, 255)
         )
+
+    def _note_text(self, msg: Any) -> None:
+        if msg.get_type() == "STATUSTEXT" and int(msg.get_srcSystem()) == self.sysid:
+            self.vehicle_text = statustext(msg)
+
+    def _said(self) -> str:
+        return f' (the vehicle says "{self.vehicle_text}")' if self.vehicle_text else ""
 
     def _arm(self, now_s: float, timeout_s: float) -> None:
         self._deadline_s = now_s + timeout_s
@@ -247,7 +318,11 @@ class Upload(Transfer):
     items: tuple[MissionItem, ...] = ()
     confirmed: bool = False
     served: set[int] = field(default_factory=set)
+    not_ready_s: float = 0.0
+    """How long the vehicle's mission store was not ready (NO_SPACE at boot)."""
     _last_sent: int | None = None
+    _started_s: float | None = None
+    _waiting_since_s: float | None = None
 
     @property
     def progress(self) -> tuple[int, int]:
@@ -261,15 +336,54 @@ class Upload(Transfer):
             mission_type=self.mission_type,
         )
 
+    @property
+    def waiting(self) -> bool:
+        """The vehicle answered NO_SPACE while booting; the upload retries."""
+        return self._waiting_since_s is not None
+
     def start(self, now_s: float) -> list[Any]:
+        self._started_s = now_s
         self._arm(now_s, self.timeouts.ack_s)
         return [self._count()]
 
     def _resend(self, now_s: float) -> list[Any]:
         self._arm(now_s, self.timeouts.ack_s)
+        if self._waiting_since_s is not None:
+            return [self._count()]
         if self._last_sent is None:
             return [self._count()]
         return [item_to_msg(self.sysid, self.items[self._last_sent])]
+
+    def _no_space(self, now_s: float) -> list[Any]:
+        """NO_SPACE: a store of 0 items is a vehicle still booting; retry then."""
+        text = self.vehicle_text or ""
+        booting = "Only 0 items" in text or not text.startswith("Only ")
+        started = now_s if self._started_s is None else self._started_s
+        if booting and now_s - started < self.timeouts.ready_s:
+            if self._waiting_since_s is None:
+                self._waiting_since_s = now_s
+            self.not_ready_s = now_s - self._waiting_since_s
+            self._last_sent = None
+            self.served.clear()
+            # An answer, though "not yet": only silence counts towards giving up.
+            self._progressed()
+            self._arm(now_s, self.timeouts.ready_retry_s)
+            return []
+        waited = ""
+        if self._waiting_since_s is not None:
+            self.not_ready_s = now_s - self._waiting_since_s
+            waited = (
+                f" after waiting {self.not_ready_s:.0f} s for the vehicle to be ready"
+            )
+        return self._fail(
+            MissionRejectedError(
+                f"sysid {self.sysid} has no room for the {len(self.items)} "
+                f"mission items: MAV_MISSION_NO_SPACE{waited}{self._said()}",
+                sysid=self.sysid,
+                result=int(mavlink2.MAV_MISSION_NO_SPACE),
+                seq=self._last_sent,
+            )
+        )
 
     def _on_give_up(self, now_s: float) -> list[Any]:
         if self._last_sent == len(self.items) - 1 and self.items:
@@ -280,6 +394,7 @@ class Upload(Transfer):
         return super(Upload, self)._on_give_up(now_s)
 
     def handle(self, msg: Any, now_s: float) -> list[Any]:
+        self._note_text(msg)
         if self.done or not self._mine(msg):
             return []
         kind = msg.get_type()
@@ -287,6 +402,9 @@ class Upload(Transfer):
             seq = int(msg.seq)
             if not 0 <= seq < len(self.items):
                 return []
+            if self._waiting_since_s is not None:
+                self.not_ready_s = now_s - self._waiting_since_s
+                self._waiting_since_s = None
             self._progressed()
             self.served.add(seq)
             self._last_sent = seq
@@ -302,10 +420,12 @@ class Upload(Transfer):
                 return []
             if result == _INVALID_SEQUENCE:
                 return []  # recoverable: the vehicle asks for the right item again
+            if result == mavlink2.MAV_MISSION_NO_SPACE:
+                return self._no_space(now_s)
             return self._fail(
                 MissionRejectedError(
                     f"sysid {self.sysid} rejected the mission upload at "
-                    f"seq {self._last_sent}: {result_name(result)}",
+                    f"seq {self._last_sent}: {result_name(result)}{self._said()}",
                     sysid=self.sysid,
                     result=result,
                     seq=self._last_sent,
@@ -359,6 +479,7 @@ class Download(Transfer):
         return [self._request(self._next())]
 
     def handle(self, msg: Any, now_s: float) -> list[Any]:
+        self._note_text(msg)
         if self.done or not self._mine(msg):
             return []
         kind = msg.get_type()
@@ -388,7 +509,7 @@ class Download(Transfer):
             return self._fail(
                 MissionRejectedError(
                     f"sysid {self.sysid} refused the mission download: "
-                    f"{result_name(result)}",
+                    f"{result_name(result)}{self._said()}",
                     sysid=self.sysid,
                     result=result,
                     seq=None if self.count is None else self._next(),
@@ -417,6 +538,7 @@ class Clear(Transfer):
         return [self._clear()]
 
     def handle(self, msg: Any, now_s: float) -> list[Any]:
+        self._note_text(msg)
         if self.done or not self._mine(msg) or msg.get_type() != "MISSION_ACK":
             return []
         result = int(msg.type)

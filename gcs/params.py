@@ -9,16 +9,25 @@ the flag names without the dashes (``uavs = 12``, ``e-eta = 300000`` or
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import time
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from planner.errors import InvalidScenarioError
 from planner.types import ANCHOR_MODES, METHODS, EnergyModel, GeoPoint, PlanParams
 
-__all__ = ["add_plan_arguments", "params_from_args", "parse_home", "time_limit_stop"]
+__all__ = [
+    "add_plan_arguments",
+    "config_text",
+    "params_from_args",
+    "parse_home",
+    "read_config",
+    "time_limit_stop",
+]
 
 _DEFAULT = PlanParams()
 
@@ -43,6 +52,13 @@ _FLAGS: dict[str, tuple[type, str]] = {
     "e-eta": (
         float,
         f"e_eta, battery energy per UAV, J (default {_DEFAULT.energy.budget_j:g})",
+    ),
+    "vertical-j-per-m": (
+        float,
+        "energy per metre climbed or descended, J/m, charged once per sortie as "
+        "2 x altitude (takeoff and the descent home; default "
+        f"{_DEFAULT.energy.vertical_j_per_m:g}, the paper's model; "
+        "'gcs calibrate' fits it)",
     ),
     "anchor-radius": (
         float,
@@ -155,6 +171,45 @@ def _load_config(path: Path) -> dict[str, Any]:
     return out
 
 
+def read_config(path: Path) -> dict[str, Any]:
+    """The settings of a ``mission.toml``, by flag name (``e-mo``, ``home``...).
+
+    Raises
+    ------
+    InvalidScenarioError
+        Unreadable, not UTF-8 TOML, an unknown key or a value of the wrong
+        type (the message names the file and line).
+    """
+    return _load_config(path)
+
+
+def config_text(settings: Mapping[str, float | int | str], *, header: str = "") -> str:
+    """``mission.toml`` text that ``--config`` reads back to ``settings``.
+
+    Keys are flag names (``e-mo``, ``vertical-j-per-m``), checked against the
+    flags, in the given order; ``header`` lines become ``#`` comments. Floats
+    are written with ``repr`` (shortest round trip), so they read back exact.
+    """
+    lines = [f"# {h}".rstrip() for h in header.splitlines()]
+    for key, value in settings.items():
+        if key not in _FLAGS and key != "home":
+            raise ValueError(f"{key!r} is not a mission parameter")
+        kind = _FLAGS[key][0] if key in _FLAGS else str
+        if kind is float and isinstance(value, (int, float)):
+            number = float(value)
+            if not math.isfinite(number):
+                raise ValueError(f"{key} = {number!r} is not finite")
+            text = repr(number)
+        elif kind is int and isinstance(value, int) and not isinstance(value, bool):
+            text = str(value)
+        elif kind is str and isinstance(value, str):
+            text = json.dumps(value)  # a JSON string is a TOML basic string
+        else:
+            raise ValueError(f"{key} = {value!r} is not a {kind.__name__}")
+        lines.append(f"{key} = {text}")
+    return "\n".join(lines) + "\n"
+
+
 def params_from_args(
     args: argparse.Namespace,
 ) -> tuple[PlanParams, int, GeoPoint | None]:
@@ -181,6 +236,9 @@ def params_from_args(
             move_j_per_m=float(pick("e-mo", _DEFAULT.energy.move_j_per_m)),
             measure_j=float(pick("e-p", _DEFAULT.energy.measure_j)),
             budget_j=float(pick("e-eta", _DEFAULT.energy.budget_j)),
+            vertical_j_per_m=float(
+                pick("vertical-j-per-m", _DEFAULT.energy.vertical_j_per_m)
+            ),
         ),
         anchor_radius_m=float(pick("anchor-radius", _DEFAULT.anchor_radius_m)),
         anchor_mode=anchors,

@@ -20,9 +20,10 @@ From the log we take, per vehicle (source sysid):
   within 10 s; with no such fix, the hold position itself (the planned
   waypoint, when given), else the interpolated track;
 - ``MISSION_CURRENT`` and ``MISSION_ITEM_REACHED``: the mission item in
-  progress. Each sample is attributed to the item current when it arrived
-  (the payload only samples while hovering, and the vehicle announces the
-  next item after its last sample), and through the plan's waypoint map
+  progress (REACHED k, sent when item k is done, makes k + 1 current). Each
+  sample is attributed to the item current when it arrived (the payload only
+  samples while hovering, and the vehicle announces the next item after its
+  last sample), and through the plan's waypoint map
   ``(sysid, seq) -> (target, anchor)`` to a measurement hover.
 
 - ``DEBUG_VECT`` named ``RSSI<N>``: a sample the payload sent again on
@@ -32,15 +33,19 @@ From the log we take, per vehicle (source sysid):
 
 A record cut short at the end of the file (a crash while logging) is
 ignored; garbage elsewhere is an error naming the file and byte offset.
+
+:func:`iter_tlog_messages` is the record and frame parser itself; other
+readers of the log (:mod:`gcs.flight_log`) use it too.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -52,7 +57,10 @@ from gcs.rssi_names import beacon_of, item_of
 __all__ = [
     "HoldPositions",
     "TlogRead",
+    "TlogScan",
     "WaypointMap",
+    "iter_tlog_messages",
+    "read_tlog_bytes",
     "read_tlog_samples",
     "tlog_samples_from_bytes",
 ]
@@ -121,6 +129,72 @@ def _frame_length(data: bytes, p: int) -> int | None:
     return -1
 
 
+@dataclass(slots=True)
+class TlogScan:
+    """Counters of one pass of :func:`iter_tlog_messages`, filled as it goes.
+
+    ``frames`` records read, ``bad_frames`` frames with a bad CRC or of an
+    unknown type, ``truncated`` true if the last record was cut short,
+    ``first_us`` the timestamp of the first decodable frame (µs).
+    """
+
+    frames: int = 0
+    bad_frames: int = 0
+    truncated: bool = False
+    first_us: int | None = None
+
+
+def iter_tlog_messages(
+    data: bytes, scan: TlogScan, *, source: str = "<tlog>"
+) -> Iterator[tuple[int, Any]]:
+    """``(timestamp µs, message)`` for every decodable message of tlog ``data``.
+
+    One ``MAVLink`` object of the generated common dialect per call. Bad
+    frames are counted in ``scan`` and skipped; a torn last record ends the
+    pass (``scan.truncated``).
+
+    Raises
+    ------
+    UsageError
+        ``SOURCE: byte OFFSET: ...`` when a record does not start a MAVLink
+        frame (not a tlog, or corrupted).
+    """
+    mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav.robust_parsing = True
+    off = 0
+    while off < len(data):
+        if off + 9 > len(data):
+            scan.truncated = True
+            return
+        stamp_us = int.from_bytes(data[off : off + 8], "big")
+        p = off + 8
+        length = _frame_length(data, p)
+        if length is None or (length > 0 and p + length > len(data)):
+            scan.truncated = True
+            return
+        if length < 0:
+            raise UsageError(
+                f"{source}: byte {p}: 0x{data[p]:02x} does not start a MAVLink "
+                "frame; is this a .tlog (8-byte timestamp + frame per record)?"
+            )
+        frame = data[p : p + length]
+        off = p + length
+        scan.frames += 1
+        try:
+            msgs = mav.parse_buffer(bytearray(frame)) or []
+        except mavlink2.MAVError:
+            scan.bad_frames += 1
+            continue
+        if scan.first_us is None:
+            scan.first_us = stamp_us
+        for msg in msgs:
+            kind = msg.get_type()
+            if kind in ("BAD_DATA", "UNKNOWN") or kind.startswith("UNKNOWN"):
+                scan.bad_frames += 1
+                continue
+            yield stamp_us, msg
+
+
 def tlog_samples_from_bytes(
     data: bytes,
     *,
@@ -141,91 +215,62 @@ def tlog_samples_from_bytes(
         ``SOURCE: byte OFFSET: ...`` when a record does not start a MAVLink
         frame (not a tlog, or corrupted).
     """
-    mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
-    mav.robust_parsing = True
     wmap: WaypointMap = waypoint_map or {}
     fixes: dict[int, list[_Fix]] = {}
     current: dict[int, int] = {}
     raws: list[_Raw] = []
-    frames = bad = 0
-    truncated = False
-    first_us: int | None = None
-    off = 0
-    while off < len(data):
-        if off + 9 > len(data):
-            truncated = True
-            break
-        stamp_us = int.from_bytes(data[off : off + 8], "big")
-        p = off + 8
-        length = _frame_length(data, p)
-        if length is None or (length > 0 and p + length > len(data)):
-            truncated = True
-            break
-        if length < 0:
-            raise UsageError(
-                f"{source}: byte {p}: 0x{data[p]:02x} does not start a MAVLink "
-                "frame; is this a .tlog (8-byte timestamp + frame per record)?"
+    scan = TlogScan()
+    for stamp_us, msg in iter_tlog_messages(data, scan, source=source):
+        first_us = scan.first_us if scan.first_us is not None else stamp_us
+        kind = msg.get_type()
+        sysid = int(msg.get_srcSystem())
+        if kind == "GLOBAL_POSITION_INT":
+            speed = math.sqrt(msg.vx**2 + msg.vy**2 + msg.vz**2) / 100.0
+            fixes.setdefault(sysid, []).append(
+                _Fix(
+                    int(msg.time_boot_ms),
+                    msg.lat / 1e7,
+                    msg.lon / 1e7,
+                    msg.relative_alt / 1000.0,
+                    speed,
+                )
             )
-        frame = data[p : p + length]
-        off = p + length
-        frames += 1
-        try:
-            msgs = mav.parse_buffer(bytearray(frame)) or []
-        except mavlink2.MAVError:
-            bad += 1
-            continue
-        if first_us is None:
-            first_us = stamp_us
-        for msg in msgs:
-            kind = msg.get_type()
-            if kind in ("BAD_DATA", "UNKNOWN") or kind.startswith("UNKNOWN"):
-                bad += 1
+        elif kind == "MISSION_CURRENT":
+            current[sysid] = int(msg.seq)
+        elif kind == "MISSION_ITEM_REACHED":
+            # Item k done (at the end of its hold): k + 1 is in progress.
+            current[sysid] = max(current.get(sysid, 0), int(msg.seq) + 1)
+        elif kind == "NAMED_VALUE_FLOAT":
+            number = beacon_of(msg.name)
+            if number is None or not math.isfinite(msg.value):
                 continue
-            sysid = int(msg.get_srcSystem())
-            if kind == "GLOBAL_POSITION_INT":
-                speed = math.sqrt(msg.vx**2 + msg.vy**2 + msg.vz**2) / 100.0
-                fixes.setdefault(sysid, []).append(
-                    _Fix(
-                        int(msg.time_boot_ms),
-                        msg.lat / 1e7,
-                        msg.lon / 1e7,
-                        msg.relative_alt / 1000.0,
-                        speed,
-                    )
+            raws.append(
+                _Raw(
+                    sysid,
+                    int(msg.time_boot_ms),
+                    number,
+                    float(msg.value),
+                    current.get(sysid),
+                    (stamp_us - first_us) / 1e6,
                 )
-            elif kind in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
-                current[sysid] = int(msg.seq)
-            elif kind == "NAMED_VALUE_FLOAT":
-                number = beacon_of(msg.name)
-                if number is None or not math.isfinite(msg.value):
-                    continue
-                raws.append(
-                    _Raw(
-                        sysid,
-                        int(msg.time_boot_ms),
-                        number,
-                        float(msg.value),
-                        current.get(sysid),
-                        (stamp_us - first_us) / 1e6,
-                    )
+            )
+        elif kind == "DEBUG_VECT":
+            # A payload's replay of a lost sample, with the item it
+            # hovered at (gcs.delivery).
+            number = beacon_of(msg.name)
+            item = item_of(msg.y)
+            if number is None or item is None or not math.isfinite(msg.x):
+                continue
+            raws.append(
+                _Raw(
+                    sysid,
+                    int(msg.time_usec) // 1000,
+                    number,
+                    float(msg.x),
+                    item,
+                    (stamp_us - first_us) / 1e6,
                 )
-            elif kind == "DEBUG_VECT":
-                # A payload's replay of a lost sample, with the item it
-                # hovered at (gcs.delivery).
-                number = beacon_of(msg.name)
-                item = item_of(msg.y)
-                if number is None or item is None or not math.isfinite(msg.x):
-                    continue
-                raws.append(
-                    _Raw(
-                        sysid,
-                        int(msg.time_usec) // 1000,
-                        number,
-                        float(msg.x),
-                        item,
-                        (stamp_us - first_us) / 1e6,
-                    )
-                )
+            )
     for track in fixes.values():
         track.sort(key=lambda f: f.time_ms)
     times = {sysid: [f.time_ms for f in track] for sysid, track in fixes.items()}
@@ -268,11 +313,11 @@ def tlog_samples_from_bytes(
         )
     return TlogRead(
         samples=tuple(samples),
-        frames=frames,
-        bad_frames=bad,
+        frames=scan.frames,
+        bad_frames=scan.bad_frames,
         duplicates=duplicates,
         unlocated=unlocated,
-        truncated=truncated,
+        truncated=scan.truncated,
     )
 
 
@@ -336,12 +381,23 @@ def read_tlog_samples(
     UsageError
         The file cannot be read or is not a tlog (message names the file).
     """
+    data = read_tlog_bytes(path)
+    return tlog_samples_from_bytes(
+        data, waypoint_map=waypoint_map, hold_positions=hold_positions, source=str(path)
+    )
+
+
+def read_tlog_bytes(path: Path) -> bytes:
+    """The bytes of the log at ``path``.
+
+    Raises
+    ------
+    UsageError
+        The file does not exist or cannot be read (the message names it).
+    """
     try:
-        data = path.read_bytes()
+        return path.read_bytes()
     except FileNotFoundError:
         raise UsageError(f"{path}: no such file") from None
     except OSError as err:
         raise UsageError(f"{path}: cannot read ({err.strerror})") from None
-    return tlog_samples_from_bytes(
-        data, waypoint_map=waypoint_map, hold_positions=hold_positions, source=str(path)
-    )

@@ -48,6 +48,10 @@ with closed tours from home, and for any allocation of targets to groups:
 
 The last three use dense M x M distances and are skipped above
 :data:`DENSE_LIMIT` targets.
+
+Every vehicle also pays the sortie's climb and descent
+(:func:`planner.energy.sortie_j`, the same constant for all), so each bound
+above holds with that constant added; with the paper's model it is 0.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ import itertools
 import numpy as np
 
 from planner.allocate import PERMUTATIONS
+from planner.energy import sortie_j
 from planner.tdca import minimum_spanning_tree
 from planner.triples import home_transport, transport
 from planner.types import EnergyModel, FloatArray, LowerBound
@@ -276,9 +281,27 @@ def _far_forest(triples: FloatArray, n_groups: int, energy: EnergyModel) -> floa
 
 
 def lower_bounds(
+    anchors_xy: FloatArray, n_uavs: int, energy: EnergyModel, *, altitude_m: float
+) -> tuple[LowerBound, ...]:
+    """Every bound for ``(M, 3, 2)`` anchors (home at the origin).
+
+    ``altitude_m`` is the flight altitude: the sortie's vertical energy, paid
+    by every vehicle, is added to each bound (nothing with the paper's model).
+    """
+    bounds = _horizontal_bounds(anchors_xy, n_uavs, energy)
+    vertical = sortie_j(energy, altitude_m)
+    if not vertical:
+        return bounds
+    return tuple(
+        LowerBound(name=b.name, energy_j=b.energy_j + vertical, why=b.why)
+        for b in bounds
+    )
+
+
+def _horizontal_bounds(
     anchors_xy: FloatArray, n_uavs: int, energy: EnergyModel
 ) -> tuple[LowerBound, ...]:
-    """Every bound for ``(M, 3, 2)`` anchors (home at the origin)."""
+    """The bounds of the module docstring, without the sortie's vertical energy."""
     pts = np.asarray(anchors_xy, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 0:
         return (LowerBound(name="empty", energy_j=0.0, why="no targets"),)

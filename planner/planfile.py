@@ -6,7 +6,8 @@ output (missions, exports, reports) can be derived from the file.
 
 Schema (``"format": "uav-trilat-plan", "version": 1``), top-level keys:
 
-- ``seed``, ``parameters`` (the PlanParams, energy in joules),
+- ``seed``, ``parameters`` (the PlanParams, energy in joules;
+  ``vertical_j_per_m`` only when non-zero, 0.0 when absent),
 - ``scenario``: ``home`` (lat/lon deg, alt m AMSL) and ``targets`` (name,
   beacon, position with alt above home, ``anchors_given`` or null),
 - ``frame``: the ENU origin (= home),
@@ -85,6 +86,13 @@ def _params(p: PlanParams) -> dict[str, Any]:
         "e_mo_j_per_m": p.energy.move_j_per_m,
         "e_p_j": p.energy.measure_j,
         "e_eta_j": p.energy.budget_j,
+        # Written only when used, so plans of the paper's model stay byte for
+        # byte what they were; a file without it reads back as 0.0.
+        **(
+            {"vertical_j_per_m": p.energy.vertical_j_per_m}
+            if p.energy.vertical_j_per_m
+            else {}
+        ),
         "anchor_radius_m": p.anchor_radius_m,
         "anchor_mode": p.anchor_mode,
         "speed_m_s": p.speed_m_s,
@@ -333,6 +341,9 @@ def load_plan(text: str, *, source: str = "plan.json") -> Plan:
                 move_j_per_m=rd.num(pr, "e_mo_j_per_m", "$.parameters"),
                 measure_j=rd.num(pr, "e_p_j", "$.parameters"),
                 budget_j=rd.num(pr, "e_eta_j", "$.parameters"),
+                vertical_j_per_m=rd.num(pr, "vertical_j_per_m", "$.parameters")
+                if "vertical_j_per_m" in pr
+                else 0.0,
             ),
             anchor_radius_m=rd.num(pr, "anchor_radius_m", "$.parameters"),
             anchor_mode=rd.get(pr, "anchor_mode", "$.parameters", str),

@@ -28,7 +28,7 @@ from planner.allocate import (
 )
 from planner.anchors import best_orientation, circle_anchors, random_anchors
 from planner.bounds import lower_bounds
-from planner.energy import route_energy_j
+from planner.energy import route_energy_j, sortie_j
 from planner.errors import InvalidScenarioError, OverBudget
 from planner.exact_allocation import exact_allocation
 from planner.fair import StopCriterion, fair_routes, triple_matrix
@@ -102,11 +102,13 @@ def check_reachable(
     """Refuse targets no vehicle could ever reach and return from on one battery.
 
     A target with given anchors needs each anchor within reach
-    (``2 e_mo |a| + e_p <= e_eta``); a target whose anchors the planner places
-    needs its nearest possible anchor, ``|c| - r`` away, within reach.
+    (``2 e_mo |a| + e_p + sortie <= e_eta``, the sortie's climb and descent
+    from :func:`planner.energy.sortie_j`); a target whose anchors the planner
+    places needs its nearest possible anchor, ``|c| - r`` away, within reach.
     """
     _, targets, given = _project(scenario)
     e = params.energy
+    vertical = sortie_j(e, params.altitude_m)
     for t, c, g in zip(scenario.targets, targets, given, strict=True):
         if g is None:
             dists = [max(float(np.linalg.norm(c[:2])) - params.anchor_radius_m, 0.0)]
@@ -115,12 +117,18 @@ def check_reachable(
             dists = [float(d) for d in np.linalg.norm(g, axis=1)]
             lines = list(t.anchor_lines) or [t.line] * 3
         for d, line in zip(dists, lines, strict=True):
-            need = 2.0 * e.move_j_per_m * d + e.measure_j
+            need = route_energy_j(2.0 * d, 1, e, altitude_m=params.altitude_m)
             if need > e.budget_j:
                 raise InvalidScenarioError(
                     f"target {t.name} is {d / 1000:.1f} km from home: a round trip "
                     f"needs {need / 1000:.1f} kJ but the battery holds "
-                    f"{e.budget_j / 1000:.1f} kJ; remove it or raise --e-eta",
+                    f"{e.budget_j / 1000:.1f} kJ"
+                    + (
+                        f" (climb and descent included: {vertical / 1000:.1f} kJ)"
+                        if vertical
+                        else ""
+                    )
+                    + "; remove it or raise --e-eta",
                     source=source,
                     line=line,
                     col=1 if line is not None else None,
@@ -177,7 +185,12 @@ def plan(
         )
         start = ctx.build(start_tours, "greedy", rng_alloc)  # = TDCA-MinMax
         if placed.all():  # the bounds do not depend on the routes: do them now
-            bounds = lower_bounds(anchors_xy, params.n_uavs, params.energy)
+            bounds = lower_bounds(
+                anchors_xy,
+                params.n_uavs,
+                params.energy,
+                altitude_m=params.altitude_m,
+            )
         # Circle targets count as their centre (their group shares one
         # orientation, so inner legs equal the centre distance) plus half the
         # radius on the home legs (planner.fair).
@@ -278,7 +291,12 @@ def _assemble(
 ) -> Plan:
     m = len(scenario.targets)
     if bounds is None:
-        bounds = lower_bounds(built.anchors_xy, params.n_uavs, params.energy)
+        bounds = lower_bounds(
+            built.anchors_xy,
+            params.n_uavs,
+            params.energy,
+            altitude_m=params.altitude_m,
+        )
     anchors_enu = np.concatenate(
         [built.anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
     )
@@ -467,7 +485,12 @@ class _Context:
                         visits=visits,
                         waypoints_enu=wp,
                         tour_length_m=length,
-                        energy_j=route_energy_j(length, len(visits), params.energy),
+                        energy_j=route_energy_j(
+                            length,
+                            len(visits),
+                            params.energy,
+                            altitude_m=params.altitude_m,
+                        ),
                     )
                 )
         return _Built(

@@ -152,15 +152,25 @@ class Scenario:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class EnergyModel:
-    """The paper's energy model, eqs. 3-5, with Table 2 defaults.
+    """The paper's energy model, eqs. 3-5, with Table 2 defaults, plus climbing.
 
     ``move_j_per_m`` is e_mo (J per horizontal metre), ``measure_j`` is e_p (J per
     measurement), ``budget_j`` is the battery e_eta.
+
+    ``vertical_j_per_m`` (not in the paper) is J per metre climbed or descended:
+    every sortie climbs from home to the flight altitude and comes back down, so
+    each vehicle is charged ``vertical_j_per_m * 2 * altitude_m`` once
+    (:func:`planner.energy.sortie_j`). A real multirotor draws about its hover
+    power for the whole climb, descent and landing, which eqs. 3-5 ignore; the
+    default 0.0 is the paper's model. The term is the same for every vehicle,
+    so it shifts every energy and bound alike and leaves the min-max routes as
+    they are. :mod:`planner.calibration` fits all four constants from flights.
     """
 
     move_j_per_m: float = 13.19
     measure_j: float = 308.71
     budget_j: float = 300_000.0
+    vertical_j_per_m: float = 0.0
 
     def __post_init__(self) -> None:
         _positive("e_mo (move_j_per_m)", self.move_j_per_m)
@@ -168,6 +178,11 @@ class EnergyModel:
         if self.measure_j < 0:
             raise InvalidScenarioError(f"e_p must be >= 0, got {self.measure_j}")
         _positive("e_eta (budget_j)", self.budget_j)
+        _finite("vertical_j_per_m", self.vertical_j_per_m)
+        if self.vertical_j_per_m < 0:
+            raise InvalidScenarioError(
+                f"vertical_j_per_m must be >= 0, got {self.vertical_j_per_m}"
+            )
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -1,15 +1,21 @@
 #!/usr/bin/env python3
 """Benchmark: can N simulated vehicles keep their clock at the requested speedup?
 
-Starts ``python -m sitl --vehicles N --speedup S`` as a child process, uploads a
-long survey mission to every vehicle, arms them and starts the missions, then
-listens to all telemetry for ``--seconds`` of wall time. It reports:
+Starts ``python -m sitl --vehicles N --speedup S --boot-s 0`` as a child
+process, asks every vehicle for its telemetry (SET_MESSAGE_INTERVAL at
+``sitl.harness.TELEMETRY_HZ``, as a GCS must: an ArduPilot sends only HEARTBEAT
+until asked), uploads a long survey mission to every vehicle, arms them and
+starts the missions, then listens to all telemetry for ``--seconds`` of wall
+time. It reports:
 
 - the simulator's own achieved speedup (simulated seconds / wall seconds over
   its whole run, from its ``stopped`` line) and how many ticks ran late;
 - the speedup seen from outside: per vehicle, the slope of GLOBAL_POSITION_INT
   ``time_boot_ms`` (simulated) against the wall clock of arrival;
-- the GLOBAL_POSITION_INT rate each vehicle delivered (it must stay >= 4 Hz).
+- the GLOBAL_POSITION_INT rate each vehicle delivered, in wall Hz and per
+  simulated second. Streams run on the vehicle's clock, at most one of each
+  per 20 ms tick: 5 Hz of vehicle time at speedup 50 is capped at one per tick,
+  50 Hz wall or 1 per simulated second.
 
 Usage::
 
@@ -74,6 +80,8 @@ def main() -> int:
         "0",
         "--speedup",
         str(a.speedup),
+        "--boot-s",
+        "0",
         "--log-level",
         "WARNING",
     ]
@@ -84,6 +92,9 @@ def main() -> int:
             gcs.heartbeat(to=sysid)
         t_setup = time.monotonic()
         for sysid in ports:
+            if set(gcs.request_streams(sysid).values()) != {0}:
+                print(f"stream request to sysid {sysid} refused", file=sys.stderr)
+                return 1
             if gcs.upload(sysid, survey(sysid), timeout_s=10) != 0:
                 print(f"upload to sysid {sysid} failed", file=sys.stderr)
                 return 1
@@ -106,15 +117,19 @@ def main() -> int:
         wall = time.monotonic() - t0
         sim.stop()
         stopped = sim.stopped or {}
-    slopes, rates = [], []
+    slopes: list[float] = []
+    rates: list[float] = []
+    per_sim: list[float] = []
     for pts in samples.values():
         if len(pts) < 2:
             slopes.append(0.0)
             rates.append(0.0)
+            per_sim.append(0.0)
             continue
         (w0, b0), (w1, b1) = pts[0], pts[-1]
         slopes.append((b1 - b0) / 1000.0 / (w1 - w0))
         rates.append(len(pts) / wall)
+        per_sim.append((len(pts) - 1) / ((b1 - b0) / 1000.0) if b1 > b0 else 0.0)
     result = {
         "vehicles": a.vehicles,
         "requested_speedup": a.speedup,
@@ -126,6 +141,7 @@ def main() -> int:
         "external_speedup_min": round(min(slopes), 2),
         "external_speedup_median": round(statistics.median(slopes), 2),
         "position_hz_min": round(min(rates), 2),
+        "position_per_sim_s_min": round(min(per_sim), 3),
         "measured_wall_s": round(wall, 1),
         "setup_s": round(setup_s, 1),
         "position_hz": [round(r, 1) for r in rates],
@@ -140,7 +156,10 @@ def main() -> int:
             f"{result['external_speedup_median']}"
         )
         print(f"  late ticks: {result['late_ticks']} of {result['ticks']}")
-        print(f"  GLOBAL_POSITION_INT min rate:   {result['position_hz_min']} Hz")
+        print(
+            f"  GLOBAL_POSITION_INT min rate:   {result['position_hz_min']} Hz wall, "
+            f"{result['position_per_sim_s_min']} per simulated s"
+        )
         print(
             f"  simulator CPU: {result['sim_cpu_s']} s over {result['sim_wall_s']} s wall"
         )

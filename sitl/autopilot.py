@@ -6,14 +6,22 @@ send. It owns a :class:`~sitl.mission_server.MissionServer`, a
 :class:`~sitl.vehicle.VehicleState` and the RSSI payload. The UDP driver
 (:mod:`sitl.server`) only moves bytes.
 
-Streams are scheduled in wall time, so a GCS sees the same rates whatever the
-speedup; every ``time_boot_ms`` is the vehicle's *simulated* time since boot,
-so positions and RSSI samples share one timeline.
+Streams are scheduled on the vehicle's own (simulated) clock, as a real
+ArduPilot or PX4 SITL schedules them: a 1 Hz stream arrives ``speedup`` times
+a wall second, but at most once per :meth:`SimVehicle.tick` (a scheduler
+sends each due message once per loop), so no stream exceeds the tick rate in
+wall time. Every ``time_boot_ms`` is the same simulated time since boot, so
+positions and RSSI samples share one timeline.
+
+What is sent unasked follows the autopilot (docs/sitl.md, "Streams"): an
+ArduPilot sends HEARTBEAT only until a GCS asks (SET_MESSAGE_INTERVAL,
+REQUEST_DATA_STREAM, REQUEST_MESSAGE); a PX4 streams its "Normal" set.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -26,8 +34,16 @@ from sitl.mission_server import DEFAULT_CAPACITY, MissionServer
 from sitl.modes import Autopilot, Mode, custom_mode_of, mode_from_set_mode, mode_name
 from sitl.payload import REPLAY_COMMAND, PayloadLog
 from sitl.radio import RadioChannel
+from sitl.storage import ardupilot_stored, px4_stored
 
-__all__ = ["DEFAULT_HOME", "EnergyRecord", "SimVehicle", "VehicleConfig"]
+__all__ = [
+    "AP_STREAM_GROUPS",
+    "DEFAULT_BOOT_S",
+    "DEFAULT_HOME",
+    "EnergyRecord",
+    "SimVehicle",
+    "VehicleConfig",
+]
 
 DEFAULT_HOME = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
 GCS_MISSION_MESSAGES = frozenset(
@@ -60,19 +76,160 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
 
-# Default stream intervals in wall seconds, by message id.
-DEFAULT_INTERVALS_S: dict[int, float] = {
-    mavlink2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.2,
-    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: 0.5,
-    mavlink2.MAVLINK_MSG_ID_ATTITUDE: 0.5,
-    mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
-    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
-    mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-    mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
-    mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,  # the payload's RSSI_N count
+DEFAULT_BOOT_S = 5.0
+"""Wall seconds after boot with no mission store, no 3D fix and no home
+(ArduCopter SITL answers uploads with NO_SPACE for several seconds)."""
+
+_ID = mavlink2  # MAVLINK_MSG_ID_* constants
+HEARTBEAT = _ID.MAVLINK_MSG_ID_HEARTBEAT
+GLOBAL_POSITION_INT = _ID.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+GPS_RAW_INT = _ID.MAVLINK_MSG_ID_GPS_RAW_INT
+ATTITUDE = _ID.MAVLINK_MSG_ID_ATTITUDE
+SYS_STATUS = _ID.MAVLINK_MSG_ID_SYS_STATUS
+BATTERY_STATUS = _ID.MAVLINK_MSG_ID_BATTERY_STATUS
+EXTENDED_SYS_STATE = _ID.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+MISSION_CURRENT = _ID.MAVLINK_MSG_ID_MISSION_CURRENT
+HOME_POSITION = _ID.MAVLINK_MSG_ID_HOME_POSITION
+AUTOPILOT_VERSION = _ID.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MISSION_ITEM_REACHED = _ID.MAVLINK_MSG_ID_MISSION_ITEM_REACHED
+
+# Stream intervals (seconds of the vehicle's clock) right after boot. ArduPilot: SRx_* are 0 on the
+# SITL link, so only HEARTBEAT goes out until a GCS asks. PX4: its "Normal"
+# mode defaults (Mavlink::configure_streams_to_default, mavlink_main.cpp);
+# MISSION_CURRENT comes from its mission manager.
+AP_BOOT_INTERVALS_S: dict[int, float] = {HEARTBEAT: 1.0}
+PX4_BOOT_INTERVALS_S: dict[int, float] = {
+    HEARTBEAT: 1.0,
+    GLOBAL_POSITION_INT: 1 / 5.0,
+    GPS_RAW_INT: 1.0,
+    ATTITUDE: 1 / 15.0,
+    SYS_STATUS: 1.0,
+    BATTERY_STATUS: 1 / 0.5,
+    EXTENDED_SYS_STATE: 1.0,
+    HOME_POSITION: 1 / 0.5,
+    MISSION_CURRENT: 1.0,
 }
+
+# What the ArduCopter MAV_DATA_STREAM groups hold of the messages we send
+# (STREAM_*_msgs, ArduCopter/GCS_MAVLink_Copter.cpp). EXTENDED_SYS_STATE and
+# HOME_POSITION are in no group: SET_MESSAGE_INTERVAL or REQUEST_MESSAGE only.
+AP_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    mavlink2.MAV_DATA_STREAM_RAW_SENSORS: (),
+    mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        SYS_STATUS,
+        MISSION_CURRENT,
+        GPS_RAW_INT,
+    ),
+    mavlink2.MAV_DATA_STREAM_RC_CHANNELS: (),
+    mavlink2.MAV_DATA_STREAM_RAW_CONTROLLER: (),
+    mavlink2.MAV_DATA_STREAM_POSITION: (GLOBAL_POSITION_INT,),
+    mavlink2.MAV_DATA_STREAM_EXTRA1: (ATTITUDE,),
+    mavlink2.MAV_DATA_STREAM_EXTRA2: (),
+    mavlink2.MAV_DATA_STREAM_EXTRA3: (BATTERY_STATUS,),
+}
+_AP_MAX_STREAM_HZ = 50  # SRx_* range
+
+# MAVLink ids ArduPilot can schedule (GCS_MAVLINK::mavlink_id_to_ap_message_id,
+# GCS_Common.cpp); anything else: DENIED and "No ap_message for mavlink id (N)".
+_AP_MAPPED_NAMES = [
+    "HEARTBEAT",
+    "ATTITUDE",
+    "ATTITUDE_QUATERNION",
+    "GLOBAL_POSITION_INT",
+    "HOME_POSITION",
+    "GPS_GLOBAL_ORIGIN",
+    "SYS_STATUS",
+    "POWER_STATUS",
+    "MCU_STATUS",
+    "MEMINFO",
+    "NAV_CONTROLLER_OUTPUT",
+    "MISSION_CURRENT",
+    "VFR_HUD",
+    "SERVO_OUTPUT_RAW",
+    "RC_CHANNELS",
+    "RC_CHANNELS_RAW",
+    "RAW_IMU",
+    "SCALED_IMU",
+    "SCALED_IMU2",
+    "SCALED_IMU3",
+    "SCALED_PRESSURE",
+    "SCALED_PRESSURE2",
+    "SCALED_PRESSURE3",
+    "GPS_RAW_INT",
+    "GPS_RTK",
+    "GPS2_RAW",
+    "GPS2_RTK",
+    "SYSTEM_TIME",
+    "RC_CHANNELS_SCALED",
+    "PARAM_VALUE",
+    "FENCE_STATUS",
+    "AHRS",
+    "SIMSTATE",
+    "AHRS2",
+    "HWSTATUS",
+    "WIND",
+    "RANGEFINDER",
+    "DISTANCE_SENSOR",
+    "TERRAIN_REQUEST",
+    "BATTERY2",
+    "CAMERA_FEEDBACK",
+    "GIMBAL_DEVICE_ATTITUDE_STATUS",
+    "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE",
+    "OPTICAL_FLOW",
+    "MAG_CAL_PROGRESS",
+    "MAG_CAL_REPORT",
+    "EKF_STATUS_REPORT",
+    "LOCAL_POSITION_NED",
+    "PID_TUNING",
+    "VIBRATION",
+    "RPM",
+    "MISSION_ITEM_REACHED",
+    "ATTITUDE_TARGET",
+    "POSITION_TARGET_GLOBAL_INT",
+    "POSITION_TARGET_LOCAL_NED",
+    "ADSB_VEHICLE",
+    "BATTERY_STATUS",
+    "AOA_SSA",
+    "DEEPSTALL",
+    "EXTENDED_SYS_STATE",
+    "AUTOPILOT_VERSION",
+    "EFI_STATUS",
+    "GENERATOR_STATUS",
+    "WINCH_STATUS",
+    "ESC_TELEMETRY_1_TO_4",
+    "HIGH_LATENCY2",
+    "AIS_VESSEL",
+    "UAVIONIX_ADSB_OUT_STATUS",
+]
+AP_MESSAGE_IDS = frozenset(
+    int(getattr(mavlink2, f"MAVLINK_MSG_ID_{n}"))
+    for n in _AP_MAPPED_NAMES
+    if hasattr(mavlink2, f"MAVLINK_MSG_ID_{n}")
+)
+# Messages we can build; PX4 accepts an interval for these (it has a stream).
+BUILDABLE_IDS = frozenset(
+    {
+        HEARTBEAT,
+        GLOBAL_POSITION_INT,
+        GPS_RAW_INT,
+        ATTITUDE,
+        SYS_STATUS,
+        BATTERY_STATUS,
+        EXTENDED_SYS_STATE,
+        MISSION_CURRENT,
+        HOME_POSITION,
+        AUTOPILOT_VERSION,
+    }
+)
+# ArduCopter modes whose ``requires_GPS()`` is true, as we model them (GUIDED,
+# LOITER / POSHOLD / BRAKE, AUTO, RTL; ALT_HOLD, STABILIZE and LAND are not).
+_AP_POSITION_MODES = frozenset(
+    {Mode.GUIDED, Mode.TAKEOFF, Mode.HOLD, Mode.AUTO, Mode.RTL}
+)
+_AP_ALT_HOLD = 2
+PAYLOAD_COUNT_INTERVAL_S = 1.0
+"""The payload script repeats its RSSI_N count on its own timer: a Lua
+script's ``gcs:send_named_int`` goes out unasked, whatever the stream rates."""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -86,10 +243,20 @@ class VehicleConfig:
     flight: fm.FlightParams = field(default_factory=fm.FlightParams)
     capacity: int = DEFAULT_CAPACITY
     gps_fix_delay_s: float = 0.0
+    boot_s: float = DEFAULT_BOOT_S
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 254:
             raise ValueError(f"sysid {self.sysid} outside 1..254")
+        for name in ("gps_fix_delay_s", "boot_s"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0")
+
+    @property
+    def ready_after_s(self) -> float:
+        """Wall seconds after boot until the mission store, fix and home exist."""
+        return max(self.boot_s, self.gps_fix_delay_s)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -122,11 +289,18 @@ class SimVehicle:
         self.range_m = 0.0
         if world is not None:
             self._set_world(world)
-        home_item = self._home_item if config.autopilot == "ardupilot" else None
-        self.missions = MissionServer(capacity=config.capacity, home_item=home_item)
-        self.first_seq = 1 if config.autopilot == "ardupilot" else 0
+        self.ardupilot = config.autopilot == "ardupilot"
+        self.missions = MissionServer(
+            capacity=config.capacity,
+            home_item=self._home_item if self.ardupilot else None,
+            stored_form=ardupilot_stored if self.ardupilot else px4_stored,
+            no_space_text=self.ardupilot,
+        )
+        self.first_seq = 1 if self.ardupilot else 0
         self.notes: list[str] = []
         self.energy_records: list[EnergyRecord] = []
+        # Parameters live in EEPROM: they survive a reboot.
+        self.params: dict[str, float] = self._default_params()
         self._boot(now_s)
 
     # -- life cycle ----------------------------------------------------------
@@ -136,8 +310,17 @@ class SimVehicle:
         self.state = fm.VehicleState(current_seq=self.first_seq)
         self.plan = fm.FlightPlan(first_seq=self.first_seq)
         self._rebuild_plan()
-        self.intervals_s = dict(DEFAULT_INTERVALS_S)
-        self.next_due_s = dict.fromkeys(self.intervals_s, now_s)
+        # Stream settings are RAM only: a reboot forgets what a GCS asked for.
+        self.boot_intervals_s = dict(
+            AP_BOOT_INTERVALS_S if self.ardupilot else PX4_BOOT_INTERVALS_S
+        )
+        self.intervals_s = dict(self.boot_intervals_s)
+        # When each stream is next due, on the vehicle's clock (state.time_s).
+        self.next_due_s = dict.fromkeys(self.intervals_s, self.state.time_s)
+        self.count_due_s = now_s
+        self.missions = replace(
+            self.missions, upload=None, ready_at_s=now_s + self.config.boot_s
+        )
         self.reboot_requested = False
         self.critical = False
         # The payload's record restarts with time_boot_ms.
@@ -201,29 +384,39 @@ class SimVehicle:
         return int(self.state.time_s * 1000.0) & 0xFFFFFFFF
 
     def has_fix(self, now_s: float) -> bool:
-        return now_s - self.boot_wall_s >= self.config.gps_fix_delay_s
+        """A 3D fix, and with it home (both wait for the boot window)."""
+        return now_s - self.boot_wall_s >= self.config.ready_after_s
 
     def tick(self, *, now_s: float, dt_sim_s: float) -> list[Any]:
         """Advance the flight by ``dt_sim_s`` and emit due streams and timeouts."""
         out: list[Any] = []
         if dt_sim_s > 0:
+            was_armed = self.state.armed
             self.state, events = fm.step(
                 self.state, plan=self.plan, dt_s=dt_sim_s, params=self.config.flight
             )
             if self.state.mode is Mode.TAKEOFF and not self.state.queue:
                 self.state = replace(self.state, mode=Mode.HOLD)
             out.extend(self._events(events))
+            if was_armed and not self.state.armed:
+                self._after_disarm()
         out.extend(self.payload.drain())
+        if self.radio is not None and now_s >= self.count_due_s:
+            self.count_due_s = max(self.count_due_s + PAYLOAD_COUNT_INTERVAL_S, now_s)
+            out.append(self.payload.marker())
         self.missions, polled = self.missions.with_current(self.state.current_seq).poll(
             now_s=now_s
         )
         out.extend(polled.messages)
+        sim_now = self.state.time_s
         for msg_id, interval in self.intervals_s.items():
-            if interval <= 0 or now_s < self.next_due_s[msg_id]:
+            if interval <= 0 or sim_now < self.next_due_s[msg_id]:
                 continue
-            # Stay on the nominal grid unless we fell a whole interval behind.
+            # At most one of each per tick (an ArduPilot sends a due message
+            # once per scheduler loop); stay on the nominal grid unless the
+            # tick was longer than the interval.
             due = self.next_due_s[msg_id] + interval
-            self.next_due_s[msg_id] = due if due > now_s else now_s + interval
+            self.next_due_s[msg_id] = due if due > sim_now else sim_now + interval
             msg = self._build(msg_id, now_s)
             if msg is not None:
                 out.append(msg)
@@ -233,20 +426,33 @@ class SimVehicle:
         out: list[Any] = []
         for ev in events:
             if isinstance(ev, fm.ItemReached):
+                # Sent on every channel whatever the stream rates
+                # (GCS::send_mission_item_reached_message), with ArduPilot's text.
                 out.append(mavlink2.MAVLink_mission_item_reached_message(seq=ev.seq))
+                if self.ardupilot:
+                    out.append(self._text(f"Reached command #{ev.seq}"))
             elif isinstance(ev, fm.CurrentChanged):
                 self.missions = self.missions.with_current(ev.seq)
-                out.append(self._mission_current())
+                if not self.ardupilot:  # PX4's mission manager sends it on change
+                    out.append(self._mission_current())
             elif isinstance(ev, fm.HoverSample):
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
-                out.append(self._extended_sys_state())
                 self._record_energy()
             elif isinstance(ev, fm.Text):
                 if ev.severity <= fm.SEVERITY_CRITICAL:
                     self.critical = True
                 out.append(self._text(ev.text, ev.severity))
         return out
+
+    def _after_disarm(self) -> None:
+        """ArduCopter resets the mission on disarm: MISSION_CURRENT back to 0."""
+        if not self.ardupilot:
+            return
+        self.state = replace(
+            self.state, current_seq=0, mission_running=False, mission_complete=False
+        )
+        self.missions = self.missions.with_current(0)
 
     def _record_energy(self) -> None:
         rec = self.energy()
@@ -322,20 +528,30 @@ class SimVehicle:
             )
             return self._command(int(msg.command), params, src, now_s)
         if kind == "SET_MODE":
-            result, out = self._set_mode(float(msg.custom_mode), math.nan)
+            result, out = self._set_mode(float(msg.custom_mode), math.nan, now_s)
             return [_ack(mavlink2.MAVLINK_MSG_ID_SET_MODE, result, src), *out]
         if kind == "MISSION_SET_CURRENT":
-            return self._set_current(int(msg.seq))[1]
-        if kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"):
-            return [
-                mavlink2.MAVLink_param_value_message(
-                    param_id=b"SYSID_THISMAV",
-                    param_value=float(self.config.sysid),
-                    param_type=mavlink2.MAV_PARAM_TYPE_REAL32,
-                    param_count=1,
-                    param_index=0,
-                )
-            ]
+            out = self._set_current(int(msg.seq))[1]
+            if (
+                self.ardupilot
+            ):  # the reply GCS_MAVLINK::handle_mission_set_current sends
+                out.append(self._mission_current())
+            return out
+        if kind == "REQUEST_DATA_STREAM":
+            self._request_data_stream(msg)
+            return []
+        if kind == "PARAM_REQUEST_LIST":
+            return [self._param_value(i) for i in range(len(self.params))]
+        if kind == "PARAM_REQUEST_READ":
+            index = self._param_index(msg.param_id, int(msg.param_index))
+            return [] if index is None else [self._param_value(index)]
+        if kind == "PARAM_SET":
+            index = self._param_index(msg.param_id, -1)
+            if index is None or not math.isfinite(msg.param_value):
+                return []
+            name = list(self.params)[index]
+            self.params[name] = self._decode_param(name, msg.param_value)
+            return [self._param_value(index)]
         if kind == "PING" and msg.target_system == 0:
             return [
                 mavlink2.MAVLink_ping_message(
@@ -362,15 +578,18 @@ class SimVehicle:
             self.notes.append(
                 f"sysid {self.config.sysid}: DO_SET_MODE {p[0]:g} {p[1]:g} {p[2]:g}"
             )
-            result, extra = self._set_mode(p[1], p[2])
+            result, extra = self._set_mode(p[1], p[2], now_s)
         elif command == mavlink2.MAV_CMD_MISSION_START:
-            result, extra = self._mission_start(p[0])
+            if self.ardupilot and (_int_or(p[0], 0) != 0 or _int_or(p[1], 0) != 0):
+                result = RESULT_DENIED  # ArduCopter: first/last item not supported
+            else:
+                result, extra = self._mission_start(p[0], now_s)
         elif command == mavlink2.MAV_CMD_NAV_TAKEOFF:
-            result, extra = self._takeoff(p[6])
+            result, extra = self._takeoff(p[6], now_s)
         elif command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            result, extra = self._change_mode(Mode.RTL)
+            result, extra = self._change_mode(Mode.RTL, now_s)
         elif command == mavlink2.MAV_CMD_NAV_LAND:
-            result, extra = self._change_mode(Mode.LAND)
+            result, extra = self._change_mode(Mode.LAND, now_s)
         elif command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = _int_or(p[0], -1)
             result, extra = self._set_current(
@@ -383,17 +602,18 @@ class SimVehicle:
             else:
                 result = RESULT_DENIED
         elif command == mavlink2.MAV_CMD_REQUEST_MESSAGE:
-            msg = self._build(_int_or(p[0], -1), now_s, requested=True)
-            result = RESULT_ACCEPTED if msg is not None else RESULT_UNSUPPORTED
-            extra = [msg] if msg is not None else []
+            result, extra = self._request_message(_int_or(p[0], -1), now_s)
         elif command == REPLAY_COMMAND:
             result = self._replay(p[4], p[5])
         elif command == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             result, extra = RESULT_ACCEPTED, [self._autopilot_version()]
         elif command == mavlink2.MAV_CMD_GET_HOME_POSITION:
-            result, extra = RESULT_ACCEPTED, [self._home_position()]
+            if self.has_fix(now_s):
+                result, extra = RESULT_ACCEPTED, [self._home_position()]
+            else:
+                result = RESULT_FAILED  # no home yet
         elif command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(_int_or(p[0], -1), p[1], now_s)
+            result, extra = self._set_interval(_int_or(p[0], -1), p[1])
         elif command == mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
             if _int_or(p[0], 0) == 1 and self.state.landed:
                 result = RESULT_ACCEPTED
@@ -424,13 +644,7 @@ class SimVehicle:
         if self.state.armed:
             return RESULT_ACCEPTED, []
         if not force:
-            reason = None
-            if not self.plan.has_items:
-                reason = "PreArm: no mission loaded"
-            elif not self.has_fix(now_s):
-                reason = "PreArm: no GPS 3D fix"
-            elif self.config.flight.battery.remaining_j(self.state.consumed_j) <= 0:
-                reason = "PreArm: battery empty"
+            reason = self._prearm_failure(now_s)
             if reason is not None:
                 return RESULT_FAILED, [self._text(reason, fm.SEVERITY_CRITICAL)]
         self.state = fm.arm(self.state)
@@ -442,15 +656,63 @@ class SimVehicle:
             out.extend(self._events(events))
         return RESULT_ACCEPTED, out
 
-    def _set_mode(self, custom: float, sub: float) -> tuple[int, list[Any]]:
+    def _prearm_failure(self, now_s: float) -> str | None:
+        """Why arming is refused (ArduPilot's wording), or None."""
+        battery = self.config.flight.battery
+        if not self.has_fix(now_s):
+            return "PreArm: Need Position Estimate"
+        if self.ardupilot:
+            if self.state.mode is Mode.AUTO:
+                return "Arm: Mode not armable"  # ModeAuto::allows_arming
+            # AP_BattMonitor_Backend::arming_checks
+            if self.params["BATT_ARM_VOLT"] > battery.voltage_v(self.state.consumed_j):
+                return "PreArm: Battery 1 below minimum arming voltage"
+            left_mah = battery.capacity_mah - battery.consumed_mah(
+                self.state.consumed_j
+            )
+            if self.params["BATT_ARM_MAH"] > left_mah:
+                return "PreArm: Battery 1 below minimum arming capacity"
+        if battery.remaining_j(self.state.consumed_j) <= 0:
+            return "PreArm: Battery 1 below minimum arming capacity"
+        return None
+
+    def _set_mode(
+        self, custom: float, sub: float, now_s: float
+    ) -> tuple[int, list[Any]]:
         mode = mode_from_set_mode(self.config.autopilot, custom, sub)
         if mode is None:
             return RESULT_FAILED, [self._text("Mode change refused: unknown mode")]
         if mode is Mode.TAKEOFF:
-            return self._takeoff(math.nan)
-        return self._change_mode(mode)
+            return self._takeoff(math.nan, now_s)
+        # ALT_HOLD (2) holds here without a position; LOITER, POSHOLD, BRAKE need one.
+        needs = not (self.ardupilot and _int_or(custom, -1) == _AP_ALT_HOLD)
+        return self._change_mode(mode, now_s, needs_position=needs)
 
-    def _change_mode(self, mode: Mode) -> tuple[int, list[Any]]:
+    def _position_refusal(self, mode: Mode, now_s: float) -> list[Any] | None:
+        """ArduCopter's ``Copter::set_mode``: an armed vehicle without a position
+        estimate refuses a mode that ``requires_GPS()``. Disarmed it accepts any
+        mode (``ignore_checks = !motors->armed()``): arming checks again."""
+        if (
+            not self.ardupilot
+            or mode not in _AP_POSITION_MODES
+            or not self.state.armed
+            or self.has_fix(now_s)
+        ):
+            return None
+        name = mode_name(mode, self.config.autopilot)
+        return [
+            self._text(
+                f"Mode change to {name} failed: requires position",
+                fm.SEVERITY_WARNING,
+            )
+        ]
+
+    def _change_mode(
+        self, mode: Mode, now_s: float, *, needs_position: bool = True
+    ) -> tuple[int, list[Any]]:
+        refusal = self._position_refusal(mode, now_s) if needs_position else None
+        if refusal is not None:
+            return RESULT_FAILED, refusal
         if mode is Mode.AUTO and not self.plan.has_items:
             return RESULT_FAILED, [self._text("Mode AUTO refused: no mission")]
         changed = mode is not self.state.mode
@@ -462,11 +724,14 @@ class SimVehicle:
             out.append(self._text(f"Mode {mode_name(mode, self.config.autopilot)}"))
         return RESULT_ACCEPTED, out
 
-    def _mission_start(self, first: float) -> tuple[int, list[Any]]:
+    def _mission_start(self, first: float, now_s: float) -> tuple[int, list[Any]]:
         if not self.plan.has_items:
             return RESULT_FAILED, [self._text("Mission start refused: no mission")]
         if not self.state.armed:
             return RESULT_DENIED, [self._text("Mission start refused: not armed")]
+        refusal = self._position_refusal(Mode.AUTO, now_s)  # it switches to AUTO
+        if refusal is not None:
+            return RESULT_FAILED, refusal
         start = _int_or(first, 0)
         if self.state.mission_running and start <= 0:
             return RESULT_ACCEPTED, []
@@ -478,9 +743,12 @@ class SimVehicle:
         )
         return RESULT_ACCEPTED, [*self._events(events), self._text("Mission started")]
 
-    def _takeoff(self, alt_m: float) -> tuple[int, list[Any]]:
+    def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
         if not self.state.armed:
             return RESULT_DENIED, [self._text("Takeoff refused: not armed")]
+        refusal = self._position_refusal(Mode.GUIDED, now_s)
+        if refusal is not None:
+            return RESULT_FAILED, refusal
         mode = Mode.GUIDED if self.config.autopilot == "ardupilot" else Mode.TAKEOFF
         self.state = replace(self.state, mode=mode)
         alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else None
@@ -496,18 +764,114 @@ class SimVehicle:
         self.missions = self.missions.with_current(seq)
         return RESULT_ACCEPTED, self._events(events)
 
-    def _set_interval(self, msg_id: int, interval_us: float, now_s: float) -> int:
-        if msg_id not in DEFAULT_INTERVALS_S:
-            return RESULT_UNSUPPORTED
+    def _set_interval(self, msg_id: int, interval_us: float) -> tuple[int, list[Any]]:
+        """MAV_CMD_SET_MESSAGE_INTERVAL (GCS_MAVLINK::set_message_interval)."""
+        if self.ardupilot:
+            if msg_id not in AP_MESSAGE_IDS:
+                text = self._text(f"No ap_message for mavlink id ({msg_id})")
+                return RESULT_DENIED, [text]
+        elif msg_id not in BUILDABLE_IDS:
+            return RESULT_FAILED, []  # PX4: no stream of that name
         us = _int_or(interval_us, 0)
-        if us == 0:
-            self.intervals_s[msg_id] = DEFAULT_INTERVALS_S[msg_id]
+        if us == 0:  # the default: for ArduPilot on this link, mostly off
+            self._stream(msg_id, self.boot_intervals_s.get(msg_id, 0.0))
         elif us < 0:
-            self.intervals_s[msg_id] = 0.0
+            self._stream(msg_id, 0.0)
         else:
-            self.intervals_s[msg_id] = max(us / 1e6, 0.01)
-        self.next_due_s[msg_id] = now_s
-        return RESULT_ACCEPTED
+            self._stream(msg_id, min(max(us / 1e6, 0.001), 60.0))
+        return RESULT_ACCEPTED, []
+
+    def _stream(self, msg_id: int, interval_s: float) -> None:
+        """Send ``msg_id`` every ``interval_s`` vehicle seconds (<= 0: stop),
+        the first one at the next tick."""
+        if interval_s <= 0:
+            self.intervals_s.pop(msg_id, None)
+            return
+        self.intervals_s[msg_id] = interval_s
+        self.next_due_s[msg_id] = self.state.time_s
+
+    def _request_data_stream(self, msg: Any) -> None:
+        """REQUEST_DATA_STREAM sets a whole group's rate; no ack (ArduPilot only)."""
+        if not self.ardupilot or int(msg.start_stop) not in (0, 1):
+            return
+        hz = min(int(msg.req_message_rate), _AP_MAX_STREAM_HZ) if msg.start_stop else 0
+        stream = int(msg.req_stream_id)
+        if stream == mavlink2.MAV_DATA_STREAM_ALL:
+            groups = tuple(AP_STREAM_GROUPS.values())
+        elif stream in AP_STREAM_GROUPS:
+            groups = (AP_STREAM_GROUPS[stream],)
+        else:
+            return
+        for group in groups:
+            for msg_id in group:
+                self._stream(msg_id, 1.0 / hz if hz > 0 else 0.0)
+
+    def _request_message(self, msg_id: int, now_s: float) -> tuple[int, list[Any]]:
+        """MAV_CMD_REQUEST_MESSAGE: one copy now, if there is one to send."""
+        if self.ardupilot and msg_id not in AP_MESSAGE_IDS:
+            return RESULT_FAILED, []
+        if msg_id not in BUILDABLE_IDS:
+            return (RESULT_ACCEPTED if self.ardupilot else RESULT_UNSUPPORTED), []
+        msg = self._build(msg_id, now_s)
+        # ArduPilot accepts and sends nothing when it has nothing (no home yet).
+        return RESULT_ACCEPTED, [msg] if msg is not None else []
+
+    # -- parameters ----------------------------------------------------------
+
+    def _default_params(self) -> dict[str, float]:
+        battery = self.config.flight.battery
+        if self.ardupilot:
+            return {
+                "SYSID_THISMAV": float(self.config.sysid),
+                "BATT_CAPACITY": float(round(battery.capacity_mah)),
+                "BATT_ARM_VOLT": 0.0,
+                "BATT_ARM_MAH": 0.0,
+            }
+        return {
+            "MAV_SYS_ID": float(self.config.sysid),
+            "BAT1_CAPACITY": float(round(battery.capacity_mah)),
+            "BAT1_N_CELLS": 4.0,
+        }
+
+    _INT_PARAMS = frozenset(
+        {"SYSID_THISMAV", "BATT_CAPACITY", "BATT_ARM_MAH", "MAV_SYS_ID", "BAT1_N_CELLS"}
+    )
+
+    def _param_type(self, name: str) -> int:
+        if name in self._INT_PARAMS and name != "BAT1_CAPACITY":
+            return int(mavlink2.MAV_PARAM_TYPE_INT32)
+        return int(mavlink2.MAV_PARAM_TYPE_REAL32)
+
+    def _param_index(self, param_id: Any, index: int) -> int | None:
+        names = list(self.params)
+        if index >= 0:
+            return index if index < len(names) else None
+        name = param_id.decode() if isinstance(param_id, bytes) else str(param_id)
+        name = name.rstrip("\0")
+        return names.index(name) if name in names else None
+
+    def _param_value(self, index: int) -> Any:
+        name = list(self.params)[index]
+        value = self.params[name]
+        ptype = self._param_type(name)
+        wire = value
+        if not self.ardupilot and ptype == mavlink2.MAV_PARAM_TYPE_INT32:
+            # PX4 sends integers byte-wise in the float field; ArduPilot casts.
+            wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        return mavlink2.MAVLink_param_value_message(
+            param_id=name.encode(),
+            param_value=wire,
+            param_type=ptype,
+            param_count=len(self.params),
+            param_index=index,
+        )
+
+    def _decode_param(self, name: str, wire: float) -> float:
+        if self._param_type(name) == mavlink2.MAV_PARAM_TYPE_INT32:
+            if not self.ardupilot:
+                return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+            return float(int(wire))
+        return float(wire)
 
     # -- outgoing ------------------------------------------------------------
 
@@ -517,7 +881,7 @@ class SimVehicle:
             severity=severity, text=text.encode()[:50], id=0, chunk_seq=0
         )
 
-    def _build(self, msg_id: int, now_s: float, *, requested: bool = False) -> Any:
+    def _build(self, msg_id: int, now_s: float) -> Any:
         s = self.state
         if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
             return self._heartbeat()
@@ -580,7 +944,7 @@ class SimVehicle:
                 onboard_control_sensors_health=sensors,
                 load=100,
                 voltage_battery=self._voltage_mv(),
-                current_battery=-1,
+                current_battery=self._current_ca(),
                 battery_remaining=pct,
                 drop_rate_comm=0,
                 errors_comm=0,
@@ -590,15 +954,16 @@ class SimVehicle:
                 errors_count4=0,
             )
         if msg_id == mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS:
+            battery = self.config.flight.battery
             return mavlink2.MAVLink_battery_status_message(
                 id=0,
                 battery_function=mavlink2.MAV_BATTERY_FUNCTION_ALL,
                 type=mavlink2.MAV_BATTERY_TYPE_LIPO,
                 temperature=0x7FFF,
                 voltages=[self._voltage_mv()] + [UINT16_MAX] * 9,
-                current_battery=-1,
-                current_consumed=-1,
-                energy_consumed=int(s.consumed_j / 100.0),  # hJ
+                current_battery=self._current_ca(),
+                current_consumed=round(battery.consumed_mah(s.consumed_j)),  # mAh
+                energy_consumed=round(s.consumed_j / 100.0),  # hJ
                 battery_remaining=self._battery_pct(),
             )
         if msg_id == mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
@@ -606,10 +971,8 @@ class SimVehicle:
         if msg_id == mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT:
             return self._mission_current()
         if msg_id == mavlink2.MAVLINK_MSG_ID_HOME_POSITION:
-            return self._home_position()
-        if msg_id == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_INT:
-            return self.payload.marker() if self.radio is not None else None
-        if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION and requested:
+            return self._home_position() if self.has_fix(now_s) else None
+        if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self._autopilot_version()
         return None
 
@@ -747,7 +1110,15 @@ class SimVehicle:
         return self.config.flight.battery.remaining_pct(self.state.consumed_j)
 
     def _voltage_mv(self) -> int:
-        return 14_000 + round(2_800 * self._battery_pct() / 100.0)
+        battery = self.config.flight.battery
+        return round(battery.voltage_v(self.state.consumed_j) * 1000.0)
+
+    def _current_ca(self) -> int:
+        """Battery current in cA (10 mA), from the power the flight draws now."""
+        battery = self.config.flight.battery
+        power = fm.power_w(self.state, self.config.flight)
+        amps = power / battery.voltage_v(self.state.consumed_j)
+        return min(round(amps * 100.0), 32767)
 
 
 def _ack(command: int, result: int, dst: tuple[int, int]) -> Any:

@@ -5,7 +5,16 @@ Energy is charged for two things only, exactly as the planner counts it:
 second spent airborne and stationary (waypoint holds, loiters, delays). The
 planner's e_p is J per measurement; with a hover of ``hover_s`` seconds per
 measurement, ``hover_j_per_s = e_p / hover_s`` makes a flight cost what its plan
-says. Climbs and descents are free, as in the paper. The capacity is e_eta.
+says. The capacity is e_eta.
+
+The paper leaves climbs and descents free; a rotorcraft is not, so the flight
+model (:mod:`sitl.vehicle`) charges ``hover_j_per_s`` for them too, and a
+flight costs its plan plus the hover energy of its vertical time.
+
+Reported like a real battery: a 4S LiPo of nominal 14.8 V (3.7 V per cell),
+so the capacity in mAh is ``capacity_j / (14.8 V * 3.6 J/mWh)``. The
+terminal voltage falls linearly from 16.8 V (4.2 V per cell, full) to 13.2 V
+(3.3 V per cell, empty) with the energy left; the current is power / voltage.
 """
 
 from __future__ import annotations
@@ -15,7 +24,13 @@ from dataclasses import dataclass
 
 from planner.types import EnergyModel
 
-__all__ = ["DEFAULT_HOVER_S", "BatteryModel"]
+__all__ = ["CELLS", "DEFAULT_HOVER_S", "NOMINAL_V", "BatteryModel"]
+
+CELLS = 4
+NOMINAL_V = 3.7 * CELLS
+_FULL_V_PER_CELL = 4.2
+_EMPTY_V_PER_CELL = 3.3
+_J_PER_MAH_PER_V = 3.6  # 1 mAh at 1 V is 3.6 J
 
 DEFAULT_HOVER_S = 2.0
 """The planner's default hover time per measurement (``PlanParams.hover_s``)."""
@@ -59,3 +74,18 @@ class BatteryModel:
     def remaining_pct(self, consumed_j: float) -> int:
         """Whole percent remaining, 0..100 (BATTERY_STATUS ``battery_remaining``)."""
         return math.floor(100.0 * self.remaining_j(consumed_j) / self.capacity_j)
+
+    @property
+    def capacity_mah(self) -> float:
+        """The capacity as BATT_CAPACITY / BAT1_CAPACITY report it."""
+        return self.capacity_j / (NOMINAL_V * _J_PER_MAH_PER_V)
+
+    def consumed_mah(self, consumed_j: float) -> float:
+        """Charge drawn at the nominal voltage (BATTERY_STATUS ``current_consumed``)."""
+        return consumed_j / (NOMINAL_V * _J_PER_MAH_PER_V)
+
+    def voltage_v(self, consumed_j: float) -> float:
+        """Terminal voltage: linear in the energy left, 16.8 V full to 13.2 V empty."""
+        frac = self.remaining_j(consumed_j) / self.capacity_j
+        per_cell = _EMPTY_V_PER_CELL + (_FULL_V_PER_CELL - _EMPTY_V_PER_CELL) * frac
+        return CELLS * per_cell

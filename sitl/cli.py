@@ -22,7 +22,7 @@ from types import FrameType
 
 from planner.errors import InvalidScenarioError
 from planner.types import GeoPoint, World
-from sitl.autopilot import DEFAULT_HOME, VehicleConfig
+from sitl.autopilot import DEFAULT_BOOT_S, DEFAULT_HOME, VehicleConfig
 from sitl.battery import BatteryModel
 from sitl.errors import SitlError, SitlUsageError
 from sitl.faults import Faults, FaultSpec, parse_split
@@ -99,6 +99,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     f.add_argument(
         "--gps-fix-delay", type=float, default=0.0, help="wall s to 3D fix (0)"
+    )
+    f.add_argument(
+        "--boot-s",
+        type=float,
+        default=DEFAULT_BOOT_S,
+        help=(
+            f"wall s after boot with no mission store, fix or home "
+            f"({DEFAULT_BOOT_S:g}; 0 = ready at once)"
+        ),
     )
     f.add_argument("--energy-log", metavar="PATH", help="append energy JSON lines")
     r = p.add_argument_group("payload")
@@ -223,17 +232,21 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
             latency_ms=splits["latency_ms"][side],
         )
 
-    vehicles = tuple(
-        VehicleConfig(
-            sysid=i + 1,
-            autopilot=args.autopilot,
-            home=home,
-            flight=flight,
-            capacity=args.capacity,
-            gps_fix_delay_s=args.gps_fix_delay,
+    try:
+        vehicles = tuple(
+            VehicleConfig(
+                sysid=i + 1,
+                autopilot=args.autopilot,
+                home=home,
+                flight=flight,
+                capacity=args.capacity,
+                gps_fix_delay_s=args.gps_fix_delay,
+                boot_s=args.boot_s,
+            )
+            for i in range(args.vehicles)
         )
-        for i in range(args.vehicles)
-    )
+    except ValueError as err:
+        raise SitlUsageError(f"--boot-s / --gps-fix-delay: {err}") from err
     return ServerConfig(
         vehicles=vehicles,
         host=args.host,

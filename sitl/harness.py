@@ -35,13 +35,28 @@ from pymavlink.dialects.v20 import common as mavlink2
 from planner.types import MissionItem
 from sitl.mission_server import item_from_message, item_message
 from sitl.server import ServerConfig, Simulator, split_frames
+from sitl.storage import ardupilot_stored, px4_stored
 
 MAX_DATAGRAMS_PER_POLL = 2000
 
+TELEMETRY_HZ: dict[int, float] = {
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+    mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
+}
+"""What the tests and benchmarks ask a vehicle to stream (an ArduPilot sends
+only HEARTBEAT until asked)."""
+
 __all__ = [
+    "TELEMETRY_HZ",
     "MavClient",
     "SimProcess",
     "free_port_block",
+    "read_back",
     "running_simulator",
     "same_items",
 ]
@@ -196,6 +211,7 @@ class MavClient:
         self.sysid, self.compid = sysid, compid
         self.peers: dict[int, tuple[str, int]] = {}  # vehicle sysid -> address
         self.inbox: list[Any] = []
+        self.upload_attempts = 0
         if signing_key is not None:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.sign_outgoing = True
@@ -303,8 +319,14 @@ class MavClient:
         mission_type: int = 0,
         timeout_s: float = 10.0,
         retry_s: float = 0.5,
+        retry_no_space: bool = False,
     ) -> int:
-        """Upload ``items``; returns the MISSION_ACK result (-1 on timeout)."""
+        """Upload ``items``; returns the MISSION_ACK result (-1 on timeout).
+
+        With ``retry_no_space`` a NO_SPACE answer (an ArduPilot in its boot
+        window: "Only 0 items are supported") starts the upload again every
+        ``retry_s`` until ``timeout_s``; :attr:`upload_attempts` counts the
+        MISSION_COUNTs that started one."""
         self.drain()
         count = mavlink2.MAVLink_mission_count_message(
             target_system=sysid,
@@ -313,9 +335,11 @@ class MavClient:
             mission_type=mission_type,
         )
         self.send(count, to=sysid)
+        self.upload_attempts = 1
         deadline = time.monotonic() + timeout_s
         last_send = time.monotonic()
         requested = False
+        result = -1
         while time.monotonic() < deadline:
             for m in self.poll(0.05):
                 if m.get_srcSystem() != sysid:
@@ -333,11 +357,27 @@ class MavClient:
                     )
                     last_send = time.monotonic()
                 elif kind == "MISSION_ACK" and m.mission_type == mission_type:
-                    return int(m.type)
+                    result = int(m.type)
+                    if not (
+                        retry_no_space
+                        and result == mavlink2.MAV_MISSION_NO_SPACE
+                        and not requested
+                    ):
+                        return result
+                    # busy booting: wait, then ask again
+                    last_send = time.monotonic()
+                    requested = False
+                    self.upload_attempts += 1
+                    retry_at = last_send + retry_s
+                    while time.monotonic() < min(retry_at, deadline):
+                        self.poll(0.05)
+                    self.send(count, to=sysid)
+                    last_send = time.monotonic()
+                    break
             if not requested and time.monotonic() - last_send >= retry_s:
                 self.send(count, to=sysid)
                 last_send = time.monotonic()
-        return -1
+        return result
 
     def download(
         self,
@@ -439,6 +479,44 @@ class MavClient:
                 return int(ack.result)
         return -1
 
+    def request_streams(
+        self,
+        sysid: int,
+        rates_hz: dict[int, float] | None = None,
+        *,
+        timeout_s: float = 3.0,
+    ) -> dict[int, int]:
+        """SET_MESSAGE_INTERVAL per message (as MAVSDK and QGC do); the COMMAND_ACK
+        result per message id (-1: no ack). ``rates_hz`` defaults to
+        :data:`TELEMETRY_HZ`; a rate <= 0 turns that message off."""
+        results = {}
+        for msg_id, hz in (TELEMETRY_HZ if rates_hz is None else rates_hz).items():
+            interval_us = 1e6 / hz if hz > 0 else -1.0
+            results[msg_id] = self.command(
+                sysid,
+                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                float(msg_id),
+                interval_us,
+                timeout_s=timeout_s,
+            )
+        return results
+
+    def wait_ready(self, sysid: int, *, timeout_s: float = 30.0) -> bool:
+        """Poll GPS_RAW_INT (REQUEST_MESSAGE) until a 3D fix: the boot window is
+        over, so the vehicle takes a mission and has a home."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.command(
+                sysid,
+                mavlink2.MAV_CMD_REQUEST_MESSAGE,
+                float(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT),
+                timeout_s=1.0,
+            )
+            gps = self.wait_for("GPS_RAW_INT", sysid=sysid, timeout_s=0.5)
+            if gps is not None and gps.fix_type >= 3:
+                return True
+        return False
+
     def heartbeat(self, to: int | tuple[str, int] | None = None) -> None:
         self.send(
             mavlink2.MAVLink_heartbeat_message(
@@ -451,6 +529,21 @@ class MavClient:
             ),
             to=to,
         )
+
+
+def read_back(
+    items: Sequence[MissionItem], autopilot: str = "ardupilot"
+) -> list[MissionItem]:
+    """What a vehicle returns on a download of ``items`` (:mod:`sitl.storage`:
+    it keeps its own record of each item, not the MISSION_ITEM_INT)."""
+    stored = ardupilot_stored if autopilot == "ardupilot" else px4_stored
+    out: list[MissionItem] = []
+    for it in items:
+        kept = stored(it)
+        if isinstance(kept, int):
+            raise ValueError(f"item {it.seq} would be refused: MAV_MISSION {kept}")
+        out.append(kept)
+    return out
 
 
 def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:

@@ -31,6 +31,11 @@ leaves room; ``formats.md`` §3):
   is replaced by home, and an empty mission downloads as home alone.
 - Mission types 0 (mission), 1 (fence) and 2 (rally) are stored separately;
   fence and rally are stored, not enforced. Anything else is UNSUPPORTED.
+- ``stored_form`` (:mod:`sitl.storage`) turns each mission item into what the
+  autopilot keeps of it (and so reads back), or refuses it with a result code.
+- Until ``ready_at_s`` (the boot window) the mission store has no room:
+  ArduPilot answers a non-empty MISSION_COUNT with STATUSTEXT "Only 0 items
+  are supported" and NO_SPACE (MissionItemProtocol::handle_mission_count).
 """
 
 from __future__ import annotations
@@ -126,6 +131,9 @@ class MissionServer:
 
     capacity: int = DEFAULT_CAPACITY
     home_item: Callable[[], MissionItem] | None = None
+    stored_form: Callable[[MissionItem], MissionItem | int] | None = None
+    ready_at_s: float = 0.0
+    no_space_text: bool = False
     current_seq: int = 0
     stored: tuple[tuple[MissionItem, ...], ...] = _EMPTY  # by mission type 0, 1, 2
     upload: _Upload | None = None
@@ -201,8 +209,18 @@ class MissionServer:
         # uploader that gave up and starts again expects exactly that, and a
         # duplicated datagram is already dropped by the link layer.
         idle = replace(self, upload=None)
-        if count > self.capacity:
-            return idle, _reply(_ack(src, NO_SPACE, mtype))
+        room = 0 if mtype == 0 and now_s < self.ready_at_s else self.capacity
+        if count > room:
+            nack = _ack(src, NO_SPACE, mtype)
+            if not self.no_space_text:
+                return idle, _reply(nack)
+            text = mavlink2.MAVLink_statustext_message(
+                severity=mavlink2.MAV_SEVERITY_WARNING,
+                text=f"Only {room} items are supported".encode(),
+                id=0,
+                chunk_seq=0,
+            )
+            return idle, Output(messages=(text, nack))
         if count == 0:
             return idle._store(mtype, ()), Output(
                 messages=(_ack(src, ACCEPTED, mtype),), changed=mtype
@@ -248,10 +266,15 @@ class MissionServer:
         except InvalidScenarioError:
             return idle, _reply(_ack(src, INVALID, mtype))
         if mtype == 0 and not (seq == 0 and self.home_item is not None):
-            if item.frame not in SUPPORTED_FRAMES:
-                return idle, _reply(_ack(src, UNSUPPORTED_FRAME, mtype))
             if item.command not in KNOWN_COMMANDS:
                 return idle, _reply(_ack(src, UNSUPPORTED, mtype))
+            if self.stored_form is not None:
+                kept = self.stored_form(item)
+                if isinstance(kept, int):
+                    return idle, _reply(_ack(src, kept, mtype))
+                item = kept
+            elif item.frame not in SUPPORTED_FRAMES:
+                return idle, _reply(_ack(src, UNSUPPORTED_FRAME, mtype))
         items = (*up.items, item)
         if len(items) < up.count:
             nxt = replace(up, items=items, last_progress_s=now_s, last_request_s=now_s)

@@ -11,6 +11,12 @@ or a thousand).
 Positions are ENU metres around home (``u`` = height above home). Horizontal
 and vertical motion run together along a straight line: a leg takes
 ``max(horizontal / cruise, vertical / climb-or-descent)`` seconds.
+
+Energy: ``move_j_per_m`` per horizontal metre while moving horizontally, and
+``hover_j_per_s`` for every other airborne second (holds, and also climbs and
+descents: a rotorcraft going straight up or down still carries its weight).
+Before a climb from the ground the motors spool up for ``spool_up_s`` (the
+vehicle is still on the ground, as ArduCopter reports it after arming).
 """
 
 from __future__ import annotations
@@ -39,11 +45,13 @@ __all__ = [
     "Land",
     "Landed",
     "PlanItem",
+    "Spool",
     "Text",
     "VehicleState",
     "arm",
     "begin_mission",
     "disarm",
+    "power_w",
     "prepare_plan",
     "set_current",
     "set_mode",
@@ -86,6 +94,7 @@ class FlightParams:
     takeoff_alt_m: float = 10.0
     rtl_alt_m: float = 15.0
     rssi_hz: float = 5.0
+    spool_up_s: float = 1.0
     battery: BatteryModel = field(default_factory=BatteryModel)
 
     def __post_init__(self) -> None:
@@ -98,7 +107,7 @@ class FlightParams:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a finite number > 0")
-        for name in ("acceptance_radius_m", "takeoff_alt_m", "rtl_alt_m"):
+        for name in ("acceptance_radius_m", "takeoff_alt_m", "rtl_alt_m", "spool_up_s"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0")
@@ -139,11 +148,23 @@ class FlightPlan:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Spool:
+    """Motors spooling up on the ground before a takeoff (no energy, still landed)."""
+
+    duration_s: float
+    end_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Climb:
-    """Vertical move to ``target_u_m``; completing it reaches ``reach_seq``."""
+    """Vertical move to ``target_u_m``; completing it reaches ``reach_seq``.
+
+    ``takeoff`` marks a climb from the ground (MAV_LANDED_STATE_TAKEOFF).
+    """
 
     target_u_m: float
     reach_seq: int | None = None
+    takeoff: bool = False
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -166,6 +187,7 @@ class Hold:
     duration_s: float
     seq: int | None = None
     rssi: bool = False
+    reach_seq: int | None = None
     end_s: float | None = None
     next_sample_s: float | None = None
 
@@ -177,7 +199,7 @@ class Land:
     reach_seq: int | None = None
 
 
-Activity: TypeAlias = Climb | Goto | Hold | Land
+Activity: TypeAlias = Spool | Climb | Goto | Hold | Land
 
 
 # Events returned by step() and the command functions.
@@ -307,12 +329,19 @@ def takeoff(
 ) -> VehicleState:
     """Climb straight up to ``alt_m`` (None = ``takeoff_alt_m``) and hover."""
     target = params.takeoff_alt_m if alt_m is None or alt_m <= 0 else alt_m
+    climb = Climb(target_u_m=max(target, state.pos_enu[2]), takeoff=state.landed)
     return replace(
-        state,
-        landed=False,
-        queue=(Climb(target_u_m=max(target, state.pos_enu[2])),),
-        mission_running=False,
+        state, queue=_lift_off(state, (climb,), params), mission_running=False
     )
+
+
+def _lift_off(
+    state: VehicleState, queue: tuple[Activity, ...], params: FlightParams
+) -> tuple[Activity, ...]:
+    """``queue`` preceded by a spool-up when it climbs away from the ground."""
+    if state.landed and queue and isinstance(queue[0], Climb) and params.spool_up_s:
+        return (Spool(duration_s=params.spool_up_s), *queue)
+    return queue
 
 
 def set_mode(
@@ -409,7 +438,13 @@ def _begin_item(
     if cmd == CMD_NAV_TAKEOFF:
         alt = item.alt_m if item.alt_m is not None else params.takeoff_alt_m
         if state.landed or state.pos_enu[2] < alt - _EPS:
-            queue = (Climb(target_u_m=max(alt, state.pos_enu[2]), reach_seq=seq),)
+            queue = (
+                Climb(
+                    target_u_m=max(alt, state.pos_enu[2]),
+                    reach_seq=seq,
+                    takeoff=state.landed,
+                ),
+            )
         else:
             events.append(ItemReached(seq=seq, time_s=t))
     elif cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM):
@@ -417,12 +452,24 @@ def _begin_item(
         if state.landed:
             lift = target[2] if target[2] > 0 else params.takeoff_alt_m
             target = (target[0], target[1], lift)
-            climb_first = (Climb(target_u_m=lift),)
+            climb_first = (Climb(target_u_m=lift, takeoff=True),)
         hold_s = math.inf if cmd == CMD_NAV_LOITER_UNLIM else item.param1
-        hold: tuple[Activity, ...] = ()
+        # ArduCopter reports an item reached when it is done (verify_nav_wp:
+        # "Reached command #N" and MISSION_ITEM_REACHED once the hold time has
+        # run out), so a hold's report comes at its end, not on arrival.
         if (math.isfinite(hold_s) and hold_s > 0) or math.isinf(hold_s):
-            hold = (Hold(duration_s=hold_s, seq=seq, rssi=cmd == CMD_NAV_WAYPOINT),)
-        queue = (*climb_first, Goto(target_enu=target, reach_seq=seq), *hold)
+            queue = (
+                *climb_first,
+                Goto(target_enu=target),
+                Hold(
+                    duration_s=hold_s,
+                    seq=seq,
+                    rssi=cmd == CMD_NAV_WAYPOINT,
+                    reach_seq=seq,
+                ),
+            )
+        else:
+            queue = (*climb_first, Goto(target_enu=target, reach_seq=seq))
     elif cmd == CMD_NAV_DELAY:
         if item.param1 >= 0:
             queue = (Hold(duration_s=item.param1, seq=seq),)
@@ -459,9 +506,7 @@ def _begin_item(
                 text=f"Skipping seq {seq}: command {cmd} not simulated",
             )
         )
-    if queue and state.landed and isinstance(queue[0], Climb):
-        state = replace(state, landed=False)
-    return replace(state, queue=queue), events
+    return replace(state, queue=_lift_off(state, queue, params)), events
 
 
 def step(
@@ -490,15 +535,22 @@ def _returning(state: VehicleState) -> bool:
 
 
 def _margin_j(
-    state: VehicleState, params: FlightParams, *, consumed_j: float, e: float, n: float
+    state: VehicleState,
+    params: FlightParams,
+    *,
+    consumed_j: float,
+    e: float,
+    n: float,
+    u: float,
 ) -> float:
-    """Energy left above what the failsafe needs: the flight home plus the
-    reserve (or, once returning, just above empty)."""
+    """Energy left above what the failsafe needs: the flight home, the descent
+    (hover power) and the reserve (or, once returning, just above empty)."""
     b = params.battery
     left = b.capacity_j - consumed_j
     if _returning(state):
         return left
-    return left - b.move_j_per_m * math.hypot(e, n) - b.reserve_j
+    descent_j = b.hover_j_per_s * max(u, 0.0) / params.descent_speed_m_s
+    return left - b.move_j_per_m * math.hypot(e, n) - descent_j - b.reserve_j
 
 
 def _goto_cut(
@@ -508,10 +560,11 @@ def _goto_cut(
     dn: float,
     dh: float,
     frac: float,
+    du: float = 0.0,
 ) -> float:
     """The largest fraction <= ``frac`` of this leg before the failsafe point,
     so that RTL / landing starts exactly where the battery says it must."""
-    e0, n0, _ = state.pos_enu
+    e0, n0, u0 = state.pos_enu
     e_mo = params.battery.move_j_per_m
 
     def g(f: float) -> float:
@@ -521,6 +574,7 @@ def _goto_cut(
             consumed_j=state.consumed_j + e_mo * dh * f,
             e=e0 + de * f,
             n=n0 + dn * f,
+            u=u0 + du * f,
         )
 
     if state.landed or g(0.0) <= _FAILSAFE_TOL_J or g(frac) >= 0.0:
@@ -539,8 +593,8 @@ def _hover_cut(state: VehicleState, params: FlightParams, seconds: float) -> flo
     rate = params.battery.hover_j_per_s
     if state.landed or rate <= 0:
         return seconds
-    e, n, _ = state.pos_enu
-    m0 = _margin_j(state, params, consumed_j=state.consumed_j, e=e, n=n)
+    e, n, u = state.pos_enu
+    m0 = _margin_j(state, params, consumed_j=state.consumed_j, e=e, n=n, u=u)
     if m0 <= _FAILSAFE_TOL_J or m0 - rate * seconds >= 0.0:
         return seconds
     return m0 / rate
@@ -577,11 +631,19 @@ def _advance(
         return _charge(still, params, horizontal_m=0.0, hover_s=avail), []
     head, rest = state.queue[0], state.queue[1:]
     e, n, u = state.pos_enu
+    if isinstance(head, Spool):
+        if head.end_s is None:
+            head = replace(head, end_s=state.time_s + head.duration_s)
+        assert head.end_s is not None
+        if head.end_s <= t_end:
+            return replace(state, time_s=head.end_s, queue=rest), []
+        return replace(state, time_s=t_end, queue=(head, *rest)), []
     if isinstance(head, Climb):
         dz = head.target_u_m - u
         rate = params.climb_speed_m_s if dz > 0 else params.descent_speed_m_s
         need = abs(dz) / rate
-        if need <= avail:
+        used = _air_cut(state, params, min(need, avail))
+        if need <= used:
             done = replace(
                 state,
                 time_s=state.time_s + need,
@@ -593,22 +655,24 @@ def _advance(
             evs: list[Event] = []
             if head.reach_seq is not None:
                 evs.append(ItemReached(seq=head.reach_seq, time_s=done.time_s))
-            return done, evs
+            return _charge(done, params, horizontal_m=0.0, hover_s=need), evs
         vz = math.copysign(rate, dz)
-        return replace(
+        climbing = replace(
             state,
-            time_s=t_end,
-            pos_enu=(e, n, u + vz * avail),
+            time_s=state.time_s + used,
+            pos_enu=(e, n, u + vz * used),
             vel_enu_m_s=(0.0, 0.0, vz),
             landed=False,
-        ), []
+        )
+        return _charge(climbing, params, horizontal_m=0.0, hover_s=used), []
     if isinstance(head, Goto):
         return _advance_goto(state, head, rest, avail, params)
     if isinstance(head, Hold):
         return _advance_hold(state, head, rest, t_end, params)
     # Land
     need = u / params.descent_speed_m_s
-    if need <= avail:
+    used = _air_cut(state, params, min(need, avail))
+    if need <= used:
         done = replace(
             state,
             time_s=state.time_s + need,
@@ -626,11 +690,20 @@ def _advance(
         if head.reach_seq is not None:
             evs.insert(0, ItemReached(seq=head.reach_seq, time_s=done.time_s))
             done = replace(done, mission_complete=True)
-        return done, evs
+        return _charge(done, params, horizontal_m=0.0, hover_s=need), evs
     vz = -params.descent_speed_m_s
-    return replace(
-        state, time_s=t_end, pos_enu=(e, n, u + vz * avail), vel_enu_m_s=(0.0, 0.0, vz)
-    ), []
+    down = replace(
+        state,
+        time_s=state.time_s + used,
+        pos_enu=(e, n, u + vz * used),
+        vel_enu_m_s=(0.0, 0.0, vz),
+    )
+    return _charge(down, params, horizontal_m=0.0, hover_s=used), []
+
+
+def _air_cut(state: VehicleState, params: FlightParams, seconds: float) -> float:
+    """:func:`_hover_cut` for a vertical move, which is airborne from its start."""
+    return _hover_cut(replace(state, landed=False), params, seconds)
 
 
 def _advance_goto(
@@ -648,8 +721,12 @@ def _advance_goto(
     vrate = params.climb_speed_m_s if du > 0 else params.descent_speed_m_s
     need = max(dh / _speed(state, params), abs(du) / vrate)
     evs: list[Event] = []
+    vertical = dh <= _EPS  # straight up or down: hover power, not e_mo
     frac = 1.0 if need <= avail else avail / need
-    cut = _goto_cut(state, params, de, dn, dh, frac)
+    if vertical:
+        cut = _air_cut(state, params, need * frac) / need if need > 0 else frac
+    else:
+        cut = _goto_cut(state, params, de, dn, dh, frac, du)
     if cut < frac:
         frac = cut
     used = need * frac if frac < 1.0 else need
@@ -678,6 +755,8 @@ def _advance_goto(
             vel_enu_m_s=vel,
             queue=(head, *rest),
         )
+    if vertical:
+        return _charge(moved, params, horizontal_m=0.0, hover_s=used), evs
     return _charge(moved, params, horizontal_m=dh * frac, hover_s=0.0), evs
 
 
@@ -709,6 +788,8 @@ def _advance_hold(
             sample_t = t0 + k * period
         head = replace(head, next_sample_s=sample_t)
     finished = end_s <= stop
+    if finished and head.reach_seq is not None:
+        evs.append(ItemReached(seq=head.reach_seq, time_s=end_s))
     held = replace(
         state,
         time_s=stop,
@@ -739,9 +820,9 @@ def _battery_failsafe(
         return state, events
     if returning or state.mode in (Mode.RTL, Mode.LAND):
         return state, events
-    e, n, _ = state.pos_enu
+    e, n, u = state.pos_enu
     if (
-        _margin_j(state, params, consumed_j=state.consumed_j, e=e, n=n)
+        _margin_j(state, params, consumed_j=state.consumed_j, e=e, n=n, u=u)
         <= _FAILSAFE_TOL_J
     ):
         state, evs = set_mode(state, Mode.RTL, plan=plan, params=params)
@@ -750,3 +831,14 @@ def _battery_failsafe(
             Text(severity=SEVERITY_CRITICAL, text="Battery reserve reached: RTL")
         )
     return state, events
+
+
+def power_w(state: VehicleState, params: FlightParams) -> float:
+    """Electrical power drawn now, by the same rules as the energy charged."""
+    if state.landed or not state.armed:
+        return 0.0
+    ve, vn, _ = state.vel_enu_m_s
+    speed = math.hypot(ve, vn)
+    if speed > _EPS:
+        return params.battery.move_j_per_m * speed
+    return params.battery.hover_j_per_s

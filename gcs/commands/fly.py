@@ -28,12 +28,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pymavlink.dialects.v20 import common as mavlink2
-
 from gcs.collect import Collector, TlogWriter, open_journal, read_journal_keys
 from gcs.commands.upload import add_link_arguments, connect, verify_missions
 from gcs.errors import FlightFailedError, UsageError
 from gcs.flight import (
+    CAPACITY_PARAM,
     FlightPlan,
     Phase,
     VehicleFlight,
@@ -70,8 +69,25 @@ def add_fly_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="HZ",
-        help="ask for GLOBAL_POSITION_INT at this rate (wall time); a faster "
-        "stream geotags samples better on a sped-up simulator",
+        help="GLOBAL_POSITION_INT rate to ask for (default 5; the vehicle's "
+        "clock: a sped-up ArduPilot SITL sends it faster in wall time)",
+    )
+    p.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="wait this long for each vehicle to be ready (3D fix, home set, "
+        "battery reported) before it fails preflight (default 60; a vehicle "
+        "that just booted needs some seconds)",
+    )
+    p.add_argument(
+        "--arm-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="keep asking a vehicle whose pre-arm checks fail to arm for this "
+        "long; its PreArm texts are shown (default 30)",
     )
     p.add_argument(
         "--link-timeout",
@@ -104,6 +120,8 @@ def check_fly_arguments(args: argparse.Namespace) -> None:
         ("--reserve-j", args.reserve_j, False),
         ("--settle-s", args.settle_s, False),
         ("--link-timeout", args.link_timeout, True),
+        ("--ready-timeout", args.ready_timeout, True),
+        ("--arm-timeout", args.arm_timeout, True),
         ("--max-flight-s", args.max_flight_s, True),
         ("--position-hz", args.position_hz, True),
     ):
@@ -207,26 +225,6 @@ def live_view() -> LiveView | None:
     return view if view.tty else None
 
 
-def _set_position_rate(fleet: Fleet, sysids: tuple[int, ...], hz: float) -> None:
-    for s in sysids:
-        fleet.send(
-            mavlink2.MAVLink_command_long_message(
-                target_system=s,
-                target_component=1,
-                command=mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
-                confirmation=0,
-                param1=float(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT),
-                param2=1e6 / hz,
-                param3=0.0,
-                param4=0.0,
-                param5=0.0,
-                param6=0.0,
-                param7=0.0,
-            ),
-            s,
-        )
-
-
 def fly(
     fp: FlightPlan,
     fleet: Fleet,
@@ -234,7 +232,8 @@ def fly(
     *,
     resume: bool = False,
     reserve_j: float = 0.0,
-    position_hz: float | None = None,
+    ready_timeout_s: float = 60.0,
+    arm_timeout_s: float = 30.0,
     max_flight_s: float = 3600.0,
     link_timeout_s: float = 10.0,
     settle_s: float = 10.0,
@@ -252,15 +251,17 @@ def fly(
             n_items=len(fp.missions[s].items),
             reserve_j=reserve_j,
             link_timeout_s=link_timeout_s,
+            preflight_timeout_s=ready_timeout_s,
+            arm_timeout_s=arm_timeout_s,
+            capacity_param=CAPACITY_PARAM.get(fp.firmware),
         )
         for s in fp.sysids
     }
     for f in flights.values():
         f.start(t0, resume=resume)
-    if position_hz:
-        _set_position_rate(fleet, fp.sysids, position_hz)
     last_view = t0
-    announced = 0
+    last_wait_note = t0
+    announced: dict[int, int] = {}
     while True:
         for rec in fleet.poll(0.02):
             if feed is not None:
@@ -279,12 +280,22 @@ def fly(
                 fleet.send(out, s)
         collector.flush(now)
         _ask_replays(fleet, collector, flights, now)
-        events = [e for f in flights.values() for e in f.events]
-        for e in events[announced:]:
-            _say(f"fly: {e}")
-            if show is not None:
+        for s, f in flights.items():
+            for e in f.events[announced.get(s, 0) :]:
+                _say(f"fly: {e}")
+                if show is not None:
+                    show.interrupted()
+            announced[s] = len(f.events)
+        if now - last_wait_note >= 5.0:
+            last_wait_note = now
+            waiting = {s: f.waiting_for for s, f in flights.items() if f.waiting_for}
+            for s, what in sorted(waiting.items()):
+                _say(
+                    f"fly: sysid {s}: waiting for {', '.join(what)} "
+                    f"({now - t0:.0f} s of {ready_timeout_s:.0f} s)"
+                )
+            if waiting and show is not None:
                 show.interrupted()
-        announced = len(events)
         if show is not None and now - last_view >= 1.0:
             last_view = now
             show(view_rows(fp, flights, collector))
@@ -411,6 +422,7 @@ def run(args: argparse.Namespace) -> int:
             timeout_s=args.connect_timeout,
             tap=tlog.write,
             on_message=feed,
+            position_hz=args.position_hz,
         ) as fleet:
             result = run_flight(fp, fleet, collector, feed, args)
     finally:
@@ -437,7 +449,8 @@ def run_flight(
         collector,
         resume=args.resume,
         reserve_j=args.reserve_j,
-        position_hz=args.position_hz,
+        ready_timeout_s=args.ready_timeout,
+        arm_timeout_s=args.arm_timeout,
         max_flight_s=args.max_flight_s,
         link_timeout_s=args.link_timeout,
         settle_s=args.settle_s,

@@ -27,6 +27,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+from gcs.ardupilot_sitl import ArduPilotSitl, SitlConfig, die_with_parent
 from gcs.commands.fly import (
     FlightResult,
     add_fly_arguments,
@@ -45,13 +46,15 @@ from gcs.export import (
 )
 from gcs.flight import FlightPlan, energy_text, load_flight_plan
 from gcs.link import parse_signing_key
+from gcs.netns import enter_private_netns
 from gcs.params import add_plan_arguments
 from planner.types import Plan
-from planner.world import dump_world, world_from_scenario
+from planner.world import dump_world, load_world, world_from_scenario
 
 __all__ = ["SimChild", "register", "run"]
 
 STOP_TIMEOUT_S = 10.0
+AUTOPILOT_GCS_PORT = 14550
 READY_TIMEOUT_S = 30.0
 
 
@@ -107,6 +110,17 @@ def register(sub: Any) -> None:
         "--sitl-arg=--loss=10",
     )
     sim.add_argument(
+        "--autopilot",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="fly real ArduCopter SITL instead of the embedded simulator: PATH "
+        "is the arducopter SITL binary (copter.parm beside it); one instance "
+        "per vehicle, each with the project's Lua RSSI payload, all in a "
+        "private network namespace (needs root); --speedup applies (10 is a "
+        "good value there)",
+    )
+    sim.add_argument(
         "--signing-key",
         metavar="HEX",
         default=None,
@@ -125,7 +139,11 @@ class SimChild:
         self.argv = argv
         self._log: IO[bytes] = log_path.open("wb")
         self.proc = subprocess.Popen(
-            argv, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL
+            argv,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            stdin=subprocess.DEVNULL,
+            preexec_fn=die_with_parent,  # no orphaned simulator after a SIGKILL
         )
         self._buf = b""
         self.stopped: dict[str, Any] | None = None
@@ -250,6 +268,47 @@ def _sitl_argv(args: argparse.Namespace, result: Plan, world: Path | None) -> li
     return argv + list(args.sitl_arg)
 
 
+def _enter_autopilot_namespace(args: argparse.Namespace) -> None:
+    """Refuse what cannot work before anything is written; then move this
+    process into a private network namespace (ArduPilot SITL binds ports on
+    every interface; inside, nothing outside can reach them)."""
+    if args.firmware != "ardupilot":
+        raise UsageError(
+            "--autopilot flies ArduCopter SITL: plan with --firmware ardupilot"
+        )
+    if args.signing_key:
+        raise UsageError("--autopilot: signing is not set up on ArduPilot SITL here")
+    if not (args.autopilot.is_file() and os.access(args.autopilot, os.X_OK)):
+        raise UsageError(
+            f"--autopilot {args.autopilot}: no executable ArduCopter SITL binary "
+            "there (see README, 'Flying ArduPilot SITL')"
+        )
+    enter_private_netns()
+
+
+def _start_autopilots(
+    args: argparse.Namespace, result: Plan, world: Path
+) -> ArduPilotSitl:
+    """One ArduCopter SITL per planned vehicle, pushing to our udpin port."""
+    sitl = ArduPilotSitl(
+        SitlConfig(
+            binary=args.autopilot,
+            parent_dir=args.out / "ardupilot",
+            vehicles=len(result.routes),
+            homes=(result.scenario.home,),
+            world=load_world(world.read_text(encoding="utf-8"), source=str(world)),
+            speedup=args.speedup,
+            gcs_port=AUTOPILOT_GCS_PORT,
+        )
+    )
+    try:
+        sitl.start()
+    except BaseException:
+        sitl.stop()
+        raise
+    return sitl
+
+
 def _write_plan(args: argparse.Namespace) -> tuple[Plan, Path]:
     result, files = plan_files(args)
     files["world.json"] = dump_world(
@@ -310,6 +369,8 @@ def run(args: argparse.Namespace) -> int:
         if not math.isfinite(value) or value < 0:
             raise UsageError(f"{flag} must be a number >= 0, got {value:g}")
     key = parse_signing_key(args.signing_key)
+    if args.autopilot is not None:
+        _enter_autopilot_namespace(args)
     phases = _Phases()
     result, world = _write_plan(args)
     phases.done(
@@ -320,22 +381,32 @@ def run(args: argparse.Namespace) -> int:
     fp = load_flight_plan(out)
     position_hz = args.position_hz
     if position_hz is None:
-        # At least ~4 position reports per hover in simulated time.
-        position_hz = min(
-            100.0, max(5.0, 4 * args.speedup / max(result.params.hover_s, 0.5))
-        )
+        # At least 4 position reports per hover, in vehicle time (the
+        # simulator schedules streams on its own clock, at most one per tick).
+        position_hz = max(5.0, 4.0 / max(result.params.hover_s, 0.5))
 
     def on_term(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, on_term)
     sim: SimChild | None = None
+    autopilots: ArduPilotSitl | None = None
     flight: FlightResult | None = None
     try:
-        sim = SimChild(_sitl_argv(args, result, world), out / "sitl.log")
-        ports = sim.wait_ready()
-        phases.done("sitl", f"(pid {sim.proc.pid}, ports {min(ports.values())}..)")
-        spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(ports.items()))
+        if args.autopilot is not None:
+            autopilots = _start_autopilots(args, result, world)
+            spec = f"udpin:127.0.0.1:{AUTOPILOT_GCS_PORT}"
+            phases.done(
+                "sitl",
+                f"({len(result.routes)} ArduCopter SITL instances under "
+                f"{autopilots.config.parent_dir})",
+            )
+            position_hz = args.position_hz
+        else:
+            sim = SimChild(_sitl_argv(args, result, world), out / "sitl.log")
+            ports = sim.wait_ready()
+            phases.done("sitl", f"(pid {sim.proc.pid}, ports {min(ports.values())}..)")
+            spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(ports.items()))
         collector, tlog, journal, feed = open_flight(fp, out, resume=False)
         try:
             with connect(
@@ -345,6 +416,7 @@ def run(args: argparse.Namespace) -> int:
                 timeout_s=10.0,
                 tap=tlog.write,
                 on_message=feed,
+                position_hz=position_hz,
             ) as fleet:
                 upload_missions(fleet, fp, on_message=feed)
                 verify_missions(fleet, fp, on_message=feed)
@@ -354,7 +426,8 @@ def run(args: argparse.Namespace) -> int:
                     fleet,
                     collector,
                     reserve_j=args.reserve_j,
-                    position_hz=position_hz,
+                    ready_timeout_s=args.ready_timeout,
+                    arm_timeout_s=args.arm_timeout,
                     max_flight_s=args.max_flight_s,
                     link_timeout_s=args.link_timeout,
                     settle_s=args.settle_s,
@@ -370,8 +443,10 @@ def run(args: argparse.Namespace) -> int:
         # Every exit path, Ctrl-C and SIGTERM included, ends the simulator.
         if sim is not None:
             sim.stop()
+        if autopilots is not None:
+            autopilots.stop()
         signal.signal(signal.SIGTERM, old)
-    sim_j = sim.energy_j()
+    sim_j = sim.energy_j() if sim is not None else {}
     located, note = _locate(out)
     phases.done("locate", f"({note})")
     print()

@@ -42,6 +42,12 @@ _FLAGS: tuple[tuple[str, type[Any], str], ...] = (
     ("--reserve-j", float, "RTL reserve J (0)"),
     ("--capacity", int, "mission item capacity (700)"),
     ("--gps-fix-delay", float, "wall seconds until a 3D fix (0)"),
+    (
+        "--boot-s",
+        float,
+        "boot window, wall seconds (5): uploads refused NO_SPACE, no 3D fix, "
+        "no home, no arming, as a freshly booted ArduCopter; 0 = ready at once",
+    ),
     ("--rssi-hz", float, "RSSI samples per simulated second (5)"),
     ("--energy-log", str, "append per-vehicle energy JSON lines here"),
     ("--signing-key", str, "MAVLink 2 signing key, 64 hex digits"),

@@ -41,6 +41,7 @@ from gcs.mission_client import (
     compare_missions,
     run_transfers,
 )
+from gcs.streams import StreamService, wanted_intervals
 
 __all__ = [
     "add_link_arguments",
@@ -118,8 +119,14 @@ def connect(
     timeout_s: float,
     tap: Callable[[float, bytes], None] | None = None,
     on_message: Callable[[Received], None] | None = None,
+    position_hz: float | None = None,
 ) -> Fleet:
     """Open the links and wait for the vehicles; check them against the plan.
+
+    Like QGroundControl and MAVProxy, the fleet asks every planned vehicle for
+    the telemetry the gcs relies on as soon as it hears it (``gcs.streams``;
+    GLOBAL_POSITION_INT at ``position_hz``, default 5 Hz), and again after a
+    reboot or a link that comes back.
 
     Raises
     ------
@@ -129,7 +136,11 @@ def connect(
         A planned vehicle sent no heartbeat within ``timeout_s``.
     """
     endpoints = parse_endpoints(spec or default_endpoints(fp))
-    fleet = Fleet(open_links(endpoints, signing_key=signing_key), tap=tap)
+    fleet = Fleet(
+        open_links(endpoints, signing_key=signing_key),
+        tap=tap,
+        streams=StreamService(wanted_intervals(position_hz), only=frozenset(fp.sysids)),
+    )
     try:
         _wait_for_vehicles(fleet, fp, endpoints, timeout_s, on_message)
         check_vehicles(fleet, fp, endpoints)
@@ -223,14 +234,26 @@ def check_vehicles(fleet: Fleet, fp: FlightPlan, endpoints: Sequence[Endpoint]) 
 
 def _progress_printer(label: str) -> Callable[[Mapping[int, Transfer]], None]:
     tty = sys.stderr.isatty()
+    announced: set[int] = set()
 
     def show(transfers: Mapping[int, Transfer]) -> None:
+        for sysid, t in sorted(transfers.items()):
+            if isinstance(t, Upload) and t.waiting and sysid not in announced:
+                announced.add(sysid)
+                said = f' ("{t.vehicle_text}")' if t.vehicle_text else ""
+                newline = "\n" if tty else ""
+                _say(
+                    f"{newline}{label}: sysid {sysid}: mission store not "
+                    f"ready yet{said}; retrying for up to {t.timeouts.ready_s:.0f} s"
+                )
         if not tty:
             return
         cells = []
         for sysid, t in sorted(transfers.items()):
             done, total = t.progress
             mark = "!" if t.error else ("ok" if t.done else f"{done}/{total}")
+            if isinstance(t, Upload) and t.waiting and not t.done:
+                mark = f"not ready {t.not_ready_s:.0f}s"
             cells.append(f"{sysid}:{mark}")
         end = "\n" if all(t.done for t in transfers.values()) else ""
         print(f"\r{label} " + " ".join(cells), end=end, file=sys.stderr, flush=True)

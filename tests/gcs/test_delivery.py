@@ -124,6 +124,35 @@ def test_delivered_waits_for_a_fresh_count_and_ignores_silent_vehicles() -> None
     assert led.delivered(since_s=5.0, sysids={4})  # sysid 1 not asked about
 
 
+def test_a_payload_that_counts_but_refuses_replays_is_not_asked_again() -> None:
+    """ArduPilot's rssi.lua sends RSSI_N but does not answer MAV_CMD_USER_1:
+    the autopilot answers UNSUPPORTED, and the gcs stops asking and waiting."""
+    c = Collector(waypoints={}, sink=lambda _s: None)
+    c.on_message(SYSID, marker(100, 2), 0.0)  # two sent, none held
+    c.ledger.sample(SYSID, 100)
+    assert [s for s, _ in c.replay_requests(1.0)] == [SYSID]
+    assert not c.ledger.delivered(0.0, {SYSID})
+    ack = from_vehicle(
+        mavlink2.MAVLink_command_ack_message(
+            REPLAY_COMMAND, mavlink2.MAV_RESULT_UNSUPPORTED
+        )
+    )
+    c.on_message(SYSID, ack, 1.1)
+    assert c.replay_requests(5.0) == []
+    assert c.ledger.delivered(0.0, {SYSID})  # nothing more will come
+    assert c.ledger.missing() == {SYSID: 1}  # and the loss is still reported
+    # A full queue is no refusal: asked again later.
+    d = Collector(waypoints={}, sink=lambda _s: None)
+    d.on_message(SYSID, marker(100, 2), 0.0)
+    busy = from_vehicle(
+        mavlink2.MAVLink_command_ack_message(
+            REPLAY_COMMAND, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+        )
+    )
+    d.on_message(SYSID, busy, 0.5)
+    assert [s for s, _ in d.replay_requests(1.0)] == [SYSID]
+
+
 def test_a_vehicle_without_markers_is_never_asked() -> None:
     led = DeliveryLedger()
     for t in range(0, 1000, 100):
@@ -211,8 +240,9 @@ def test_replayed_samples_use_their_own_item_and_the_planned_hold() -> None:
 def test_an_impossible_flight_path_does_not_explain_a_sample() -> None:
     """Item 2 is current (MISSION_CURRENT 3 was lost). The two reports that
     bracket the sample are 2.1 s apart around item 3's 2 s hold: only that
-    hold fits, not one at item 2, 400 m away. MISSION_ITEM_REACHED also
-    moves the current item, so a lost MISSION_CURRENT matters less."""
+    hold fits, not one at item 2, 400 m away. MISSION_ITEM_REACHED k (item
+    k done) also moves the current item to k + 1, so a lost MISSION_CURRENT
+    matters less."""
     wp2 = WaypointInfo_at(seq=2, north_m=-400.0)
     out: list[Sample] = []
     c = Collector(waypoints={(SYSID, 3): WP, (SYSID, 2): wp2}, sink=out.append)
@@ -228,7 +258,7 @@ def test_an_impossible_flight_path_does_not_explain_a_sample() -> None:
     assert (s.lat_deg, s.lon_deg) == pytest.approx((WP.lat_deg, WP.lon_deg), abs=1e-9)
     reached = mavlink2.MAVLink_mission_item_reached_message(4)
     c.on_message(SYSID, from_vehicle(reached), 0.2)
-    assert c.vehicles[SYSID].current_seq == 4
+    assert c.vehicles[SYSID].current_seq == 5
 
 
 def moving(msg: Any, north_cm_s: int = 500) -> Any:

@@ -38,7 +38,7 @@ def gps(fix: int = 3) -> Any:
 def battery(consumed_hj: int) -> Any:
     return from_vehicle(
         mavlink2.MAVLink_battery_status_message(
-            0, 0, 0, 2500, [0] * 10, -1, -1, consumed_hj, 90
+            0, 0, 0, 2500, [12600] + [0xFFFF] * 9, -1, -1, consumed_hj, 90
         )
     )
 
@@ -71,27 +71,63 @@ def commands(out: list[Any]) -> list[tuple[int, float, float, float]]:
     return [(int(m.command), m.param1, m.param2, m.param3) for m in out]
 
 
+def home() -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_home_position_message(0, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
+    )
+
+
+def reached(seq: int) -> Any:
+    return from_vehicle(mavlink2.MAVLink_mission_item_reached_message(seq))
+
+
+def param(name: str, value: float) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_param_value_message(name.encode(), value, 4, 1, 0)
+    )
+
+
 def ready(f: VehicleFlight, t: float = 0.1) -> list[Any]:
     out: list[Any] = []
-    for m in (heartbeat(), gps(), battery(0)):
+    for m in (heartbeat(), gps(), home(), battery(0)):
         out += f.handle(m, t)
     return out
 
 
-def test_ardupilot_arm_retry_auto_mission_start_then_landed() -> None:
+GUIDED = (176, 1.0, 4.0, 0.0)
+ARM = (400, 1.0, 0.0, 0.0)
+
+
+def armed_and_started(f: VehicleFlight) -> None:
+    """ArduPilot: GUIDED, arm, AUTO, MISSION_START, all accepted."""
+    assert commands(ready(f)) == [GUIDED]
+    assert commands(f.handle(ack(176), 0.15)) == [ARM]
+    assert commands(f.handle(ack(400), 0.2)) == [(176, 1.0, 3.0, 0.0)]
+    assert commands(f.handle(ack(176), 0.3)) == [(300, 0.0, 0.0, 0.0)]
+    f.handle(ack(300), 0.4)
+    assert f.phase is Phase.FLYING
+
+
+def test_ardupilot_guided_arm_retry_auto_mission_start_then_landed() -> None:
     f = flight()
-    assert commands(ready(f)) == [(400, 1.0, 0.0, 0.0)]
+    assert commands(ready(f)) == [GUIDED]
     assert f.phase is Phase.ARMING
-    # Temporarily rejected: retried one second later, not before.
-    assert f.handle(ack(400, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED), 0.2) == []
+    # No position estimate yet: GUIDED is refused, retried one second later.
+    f.handle(text("Mode change to GUIDED failed: requires position"), 0.15)
+    assert f.handle(ack(176, mavlink2.MAV_RESULT_FAILED), 0.2) == []
     assert f.poll(0.9) == []
-    assert commands(f.poll(1.25)) == [(400, 1.0, 0.0, 0.0)]
-    assert commands(f.handle(ack(400), 1.3)) == [(176, 1.0, 3.0, 0.0)]
-    assert commands(f.handle(ack(176), 1.4)) == [(300, 0.0, 0.0, 0.0)]
-    assert f.handle(ack(300), 1.5) == []
+    assert commands(f.poll(1.25)) == [GUIDED]
+    assert commands(f.handle(ack(176), 1.26)) == [ARM]
+    # Temporarily rejected: retried one second later, not before.
+    assert f.handle(ack(400, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED), 1.3) == []
+    assert f.poll(2.0) == []
+    assert commands(f.poll(2.35)) == [ARM]
+    assert commands(f.handle(ack(400), 2.4)) == [(176, 1.0, 3.0, 0.0)]
+    assert commands(f.handle(ack(176), 2.5)) == [(300, 0.0, 0.0, 0.0)]
+    assert f.handle(ack(300), 2.6) == []
     assert f.phase is Phase.FLYING
     for m in (heartbeat(armed=True, mode=3), landed(2), current(3)):
-        f.handle(m, 2.0)
+        f.handle(m, 3.0)
     assert f.phase is Phase.FLYING
     assert f.progress_text() == "3/7"
     for m in (current(7), battery(905), heartbeat(armed=False, mode=6), landed(1)):
@@ -101,9 +137,59 @@ def test_ardupilot_arm_retry_auto_mission_start_then_landed() -> None:
     assert f.used_j == 90_500
 
 
+def test_completion_survives_mission_current_reset_after_disarm() -> None:
+    """ArduCopter sets MISSION_CURRENT back to 0 once it has landed and
+    disarmed; what was reached (MISSION_ITEM_REACHED) still counts."""
+    f = flight()
+    armed_and_started(f)
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(landed(2), 1.0)
+    for seq in range(1, 7):
+        f.handle(reached(seq), 1.0 + seq)
+    f.handle(heartbeat(armed=True, mode=3), 8.0)
+    f.handle(reached(7), 19.9)  # RTL counts as reached once it has landed
+    f.handle(current(0), 20.0)  # disarmed, then reset
+    f.handle(heartbeat(armed=False, mode=3), 20.0)
+    f.handle(landed(1), 20.1)
+    assert f.phase is Phase.LANDED
+    assert f.ok, f.cause
+    # Without any progress report the same landing is an early one.
+    g = flight()
+    armed_and_started(g)
+    g.handle(heartbeat(armed=True, mode=3), 1.0)
+    g.handle(landed(2), 1.0)
+    g.handle(current(0), 20.0)
+    g.handle(heartbeat(armed=False, mode=3), 20.0)
+    g.handle(landed(1), 20.1)
+    assert g.cause == "landed early at item 0"
+
+
+def test_reached_statustext_counts_as_progress() -> None:
+    f = flight()
+    armed_and_started(f)
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(text("Reached command #5"), 2.0)
+    assert f.progress_seq == 5
+
+
+def test_a_vehicle_still_in_rtl_from_an_earlier_landing_has_not_failed() -> None:
+    """A real ArduCopter stays in RTL after landing; until it is seen in AUTO
+    after our start, RTL is no early return."""
+    f = flight()
+    armed_and_started(f)
+    f.handle(heartbeat(armed=True, mode=6), 0.5)  # the stale mode, once more
+    f.poll(0.6)
+    assert f.cause is None
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(current(2), 1.1)
+    f.handle(heartbeat(armed=True, mode=6), 2.0)
+    assert f.cause is not None
+    assert f.cause.startswith("early RTL at item 2")
+
+
 def test_px4_sets_auto_mission_in_one_command() -> None:
     f = flight("px4")
-    ready(f)
+    assert commands(ready(f)) == [ARM]
     assert commands(f.handle(ack(400), 0.2)) == [(176, 1.0, 4.0, 4.0)]
     f.handle(ack(176), 0.3)
     assert f.phase is Phase.FLYING
@@ -112,25 +198,104 @@ def test_px4_sets_auto_mission_in_one_command() -> None:
 def test_battery_below_plan_fails_preflight() -> None:
     f = flight(planned_j=290_000)
     out = []
-    for m in (heartbeat(), gps(), battery(200)):  # 20 kJ used but 90 % left
+    for m in (heartbeat(), gps(), home(), battery(200)):  # 20 kJ used, 90 % left
         out += f.handle(m, 0.1)
     assert out == []
     assert f.phase is Phase.FAILED
     assert f.cause == "battery 270.0 kJ < planned 290.0 kJ + reserve 0.0 kJ"
 
 
+def _with_capacity(planned_j: float) -> tuple[VehicleFlight, list[Any]]:
+    f = VehicleFlight(
+        sysid=SYSID,
+        firmware="ardupilot",
+        planned_j=planned_j,
+        budget_j=300_000,
+        n_items=8,
+        capacity_param="BATT_CAPACITY",
+    )
+    f.start(0.0)
+    out = f.handle(heartbeat(), 0.1)
+    for m in (gps(), home(), battery(0)):
+        out += f.handle(m, 0.1)
+    return f, out
+
+
+def test_the_vehicles_own_capacity_decides_and_a_different_one_is_warned() -> None:
+    f, out = _with_capacity(200_000)
+    asks = [m for m in out if m.get_type() == "PARAM_REQUEST_READ"]
+    assert [a.param_id for a in asks] == ["BATT_CAPACITY"]
+    assert f.phase is Phase.PREFLIGHT  # waits for the answer
+    # ArduCopter SITL: 3300 mAh, 12.6 V (a full 3S pack: 11.1 V nominal)
+    f.handle(param("BATT_CAPACITY", 3300.0), 0.3)
+    assert f.capacity_j == pytest.approx(3300 * 3.6 * 11.1)
+    assert f.phase is Phase.FAILED
+    assert f.cause is not None
+    assert f.cause == (
+        "battery 118.7 kJ (its own battery, BATT_CAPACITY) < planned 200.0 kJ "
+        "+ reserve 0.0 kJ"
+    )
+    g, _ = _with_capacity(10_000)
+    g.handle(param("BATT_CAPACITY", 3300.0), 0.3)
+    assert g.phase is Phase.ARMING
+    (warning,) = g.warnings
+    assert "holds about 132 kJ (BATT_CAPACITY 3300 mAh at 11.1 V)" in warning
+    assert "the plan assumes 300 kJ" in warning
+
+
+def test_nominal_voltage_counts_lipo_cells() -> None:
+    f = flight()
+    for volts, nominal in ((16.8, 14.8), (14.0, 14.8), (13.2, 14.8), (12.6, 11.1)):
+        f.voltage_v = volts
+        assert f.nominal_voltage_v == pytest.approx(nominal), volts
+
+
+def test_a_vehicle_that_never_answers_the_parameter_still_flies() -> None:
+    f, _ = _with_capacity(10_000)
+    t = 0.1
+    asks = 0
+    while f.phase is Phase.PREFLIGHT and t < 10:
+        t += 0.25
+        asks += sum(m.get_type() == "PARAM_REQUEST_READ" for m in f.poll(t))
+    assert f.phase is Phase.ARMING
+    assert 3 <= asks <= 6  # retried about once a second, for about 5 s
+    assert f.capacity_j is None
+
+
 def test_preflight_timeout_names_what_is_missing() -> None:
     f = flight()
     f.handle(heartbeat(), 0.1)
     f.handle(gps(fix=1), 0.1)
-    f.poll(16.0)
+    f.poll(61.0)
     assert f.phase is Phase.FAILED
-    assert f.cause == "preflight: no 3D GPS fix, BATTERY_STATUS after 15 s"
+    assert f.cause == (
+        "preflight: no 3D GPS fix, home position, BATTERY_STATUS after 60 s"
+    )
+
+
+def test_arm_refused_by_prearm_checks_names_them_after_the_timeout() -> None:
+    f = flight()
+    ready(f)
+    f.handle(ack(176), 0.12)
+    f.handle(text("PreArm: Battery 1 below minimum arming voltage"), 0.15)
+    t = 0.2
+    while not f.done and t < 40:
+        f.handle(ack(400, mavlink2.MAV_RESULT_FAILED), t)
+        t += 0.5
+        f.poll(t)
+    assert f.phase is Phase.FAILED
+    assert f.cause == (
+        "arming refused for 30 s: PreArm: Battery 1 below minimum arming voltage"
+    )
+    assert f"sysid {SYSID}: PreArm: Battery 1 below minimum arming voltage" in (
+        f.events
+    )
 
 
 def test_arm_denied_fails_with_the_vehicles_reason() -> None:
     f = flight()
     ready(f)
+    f.handle(ack(176), 0.12)
     f.handle(text("PreArm: no mission loaded"), 0.15)
     f.handle(ack(400, mavlink2.MAV_RESULT_DENIED), 0.2)
     assert f.phase is Phase.FAILED
@@ -146,15 +311,12 @@ def test_no_ack_after_retries_fails() -> None:
         t += 0.1
         sent += len(f.poll(t))
     assert sent == 6
-    assert f.cause == "no COMMAND_ACK for command 400 after 5 retries"
+    assert f.cause == "no COMMAND_ACK for command 176 after 5 retries"
 
 
 def test_early_rtl_is_a_failure_even_after_landing() -> None:
     f = flight()
-    ready(f)
-    f.handle(ack(400), 0.2)
-    f.handle(ack(176), 0.3)
-    f.handle(ack(300), 0.4)
+    armed_and_started(f)
     f.handle(heartbeat(armed=True, mode=3), 1.0)
     f.handle(current(4), 1.0)
     f.handle(text("Battery reserve reached: RTL"), 5.0)

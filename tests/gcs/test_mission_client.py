@@ -222,11 +222,62 @@ def test_upload_with_30_percent_loss_both_ways(seed: int) -> None:
 def test_upload_nack_carries_result_and_seq() -> None:
     server = ardupilot_server(capacity=3)
     up = Upload(SYSID, items=survey(5))
-    drive(up, server)
+    t = drive(up, server, max_s=120)
     assert isinstance(up.error, MissionRejectedError)
     assert up.error.result == mavlink2.MAV_MISSION_NO_SPACE
     assert up.error.sysid == SYSID
     assert "MAV_MISSION_NO_SPACE" in str(up.error)
+    # Without a word from the vehicle, NO_SPACE may be a store still booting:
+    # retried for Timeouts.ready_s, then refused.
+    assert 30.0 <= t < 32.0
+    assert "after waiting 30 s for the vehicle to be ready" in str(up.error)
+
+
+class BootingVehicle:
+    """ArduPilot right after boot: for ``boot_s`` an upload is answered
+    STATUSTEXT "Only 0 items are supported" and MISSION_ACK NO_SPACE."""
+
+    def __init__(self, boot_s: float, capacity_text: str = "Only 0 items") -> None:
+        self.boot_s = boot_s
+        self.text = capacity_text
+        self.server = ardupilot_server()
+        self.refused = 0
+
+    def __call__(self, msg: Any, now_s: float) -> list[Any]:
+        if msg.get_type() == "MISSION_COUNT" and now_s < self.boot_s:
+            self.refused += 1
+            return [
+                mavlink2.MAVLink_statustext_message(
+                    6, f"{self.text} are supported".encode()
+                ),
+                mavlink2.MAVLink_mission_ack_message(
+                    255, 190, mavlink2.MAV_MISSION_NO_SPACE, 0
+                ),
+            ]
+        return self.server.handle(msg, now_s)
+
+
+def test_no_space_while_booting_is_not_ready_yet_and_the_upload_retries() -> None:
+    items = survey(3)
+    vehicle = BootingVehicle(boot_s=4.0)
+    up = Upload(SYSID, items=items)
+    t = drive(up, None, vehicle=vehicle)
+    assert up.error is None
+    assert up.confirmed
+    assert vehicle.server.mission() == items
+    assert vehicle.refused >= 4  # retried about once a second
+    assert up.not_ready_s == pytest.approx(4.0, abs=1.1)
+    assert t < 6.0
+
+
+def test_no_space_for_a_real_capacity_fails_at_once_with_the_vehicles_words() -> None:
+    vehicle = BootingVehicle(boot_s=1e9, capacity_text="Only 3 items")
+    up = Upload(SYSID, items=survey(5))
+    t = drive(up, None, vehicle=vehicle)
+    assert isinstance(up.error, MissionRejectedError)
+    assert vehicle.refused == 1
+    assert t < 0.1
+    assert 'the vehicle says "Only 3 items are supported"' in str(up.error)
 
 
 def test_upload_unsupported_frame_names_the_item() -> None:
@@ -388,6 +439,43 @@ def test_compare_missions_tolerances() -> None:
     assert compare_missions([nan], [nan], firmware="px4") == []
 
 
+def test_compare_by_meaning_follows_how_ardupilot_stores_missions() -> None:
+    """What ArduCopter 4.7 SITL reads back for what we upload."""
+    planned = survey(2)  # home, takeoff, 2 waypoints (hold 2 s), RTL frame 2
+    onboard = list(planned)
+    # RTL has no position: read back with frame 0 and zeros.
+    onboard[-1] = MissionItem(seq=planned[-1].seq, frame=0, command=20)
+    # MISSION_ITEM_INT twin frame; altitude in whole centimetres.
+    onboard[2] = MissionItem(**{**_fields(planned[2]), "frame": 6, "z_m": 100.004})
+    # Unused waypoint params (acceptance radius, yaw) are not stored.
+    onboard[3] = MissionItem(**{**_fields(planned[3]), "param2": 0.0, "param4": 0.0})
+    assert compare_missions(planned, onboard) == []
+    # Hold time is kept in whole seconds: 2.5 s reads back as 2.
+    half = list(planned)
+    half[2] = MissionItem(**{**_fields(planned[2]), "param1": 2.5})
+    truncated = list(planned)
+    truncated[2] = MissionItem(**{**_fields(planned[2]), "param1": 2.0})
+    assert compare_missions(half, truncated, firmware="ardupilot") == []
+    assert compare_missions(half, truncated, firmware="px4") == [
+        "seq 2: param1 is 2.0, planned 2.5"
+    ]
+    # What still counts: a position, an altitude, a frame with a position.
+    moved = list(planned)
+    moved[2] = MissionItem(**{**_fields(planned[2]), "y_e7": planned[2].y_e7 + 5})
+    assert compare_missions(planned, moved) == [
+        f"seq 2: y_e7 is {planned[2].y_e7 + 5}, planned {planned[2].y_e7}"
+    ]
+    amsl = list(planned)
+    amsl[2] = MissionItem(**{**_fields(planned[2]), "frame": 0})
+    assert compare_missions(planned, amsl) == ["seq 2: frame is 0, planned 3"]
+    low = list(planned)
+    low[3] = MissionItem(**{**_fields(planned[3]), "z_m": 99.9})
+    assert compare_missions(planned, low) == ["seq 3: z_m is 99.9, planned 100.0"]
+    other = list(planned)
+    other[-1] = MissionItem(seq=planned[-1].seq, frame=0, command=21)
+    assert compare_missions(planned, other) == ["seq 4: command is 21, planned 20"]
+
+
 def _fields(item: MissionItem) -> dict[str, Any]:
     return {name: getattr(item, name) for name in MissionItem.__slots__}
 
@@ -400,3 +488,18 @@ def test_item_round_trip_and_result_names() -> None:
     assert item_from_msg(msg) == item
     assert result_name(13) == "MAV_MISSION_INVALID_SEQUENCE"
     assert result_name(999) == "MAV_MISSION_RESULT 999"
+
+
+def test_a_vehicle_that_goes_silent_while_not_ready_times_out() -> None:
+    vehicle = BootingVehicle(boot_s=1e9)
+    up = Upload(SYSID, items=survey(2), timeouts=Timeouts(ack_s=0.5, retries=3))
+    answering = {"on": True}
+
+    def flaky(msg: Any, now_s: float) -> list[Any]:
+        if now_s > 3.0:
+            answering["on"] = False
+        return vehicle(msg, now_s) if answering["on"] else []
+
+    t = drive(up, None, vehicle=flaky)
+    assert isinstance(up.error, LinkTimeoutError)
+    assert t < 3.0 + 1.0 + 4 * 0.5 + 0.1

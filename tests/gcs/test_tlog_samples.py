@@ -73,8 +73,9 @@ def flight() -> Log:
     log.current(1, 3)
     log.rssi(1, 6500, 3, -81.0)  # after the hover: seq 3 is not a measurement
     log.gpi(1, 7000, 47.002, 8.0, 100.0, speed_cm_s=1000)
-    # vehicle 2 hovers at seq 5 between two moving fixes: interpolated
-    log.send(2, mavlink2.MAVLink_mission_item_reached_message(seq=5))
+    # vehicle 2 hovers at seq 5 between two moving fixes: interpolated; it
+    # heard no MISSION_CURRENT 5, but item 4 was reported done
+    log.send(2, mavlink2.MAVLink_mission_item_reached_message(seq=4))
     log.gpi(2, 1000, 47.0, 8.1, 50.0, speed_cm_s=800)
     log.gpi(2, 2000, 47.0, 8.2, 60.0, speed_cm_s=800)
     log.rssi(2, 1250, 1, -60.0)

@@ -102,13 +102,29 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     done = gcs("run", str(SMALL), "--uavs", "6", "--speedup", "100", "--out", str(out))
     wall = time.monotonic() - t0
     assert done.returncode == 0, done.stderr[-3000:]
-    # Every mission verified, every vehicle landed, energy within 3 % of plan.
+    # Every mission verified, every vehicle landed. The simulator's battery is
+    # its own: it also pays hover power while climbing and descending, which
+    # the paper's model leaves out, so each vehicle used more than planned...
     assert "every mission read back and equal to the plan" in done.stderr
     rows = energy_rows(done.stdout)
     assert sorted(rows) == [1, 2, 3, 4, 5, 6]
     for sysid, (planned, flown, result) in rows.items():
         assert result == "ok", sysid
-        assert abs(flown - planned) <= 0.03 * planned, sysid
+        assert planned < flown < 1.2 * planned, sysid
+    # ... and 'gcs calibrate' on this flight fits a model that accounts for it.
+    cal = gcs("calibrate", str(out), "--out", str(tmp_path / "mission.toml"))
+    assert cal.returncode == 0, cal.stderr
+    toml = (tmp_path / "mission.toml").read_text()
+    vertical = float(re.search(r"vertical-j-per-m = ([\d.]+)", toml)[1])  # type: ignore[index]
+    assert vertical > 10.0  # hover power over the climb and descent speeds
+    errors = [
+        float(m[1])
+        for m in re.finditer(
+            r"^\S+\s+\d+\s+[\d.]+\s+[\d.]+\s+[\d.]+\s+([+-]?[\d.]+)", cal.stdout, re.M
+        )
+    ]
+    assert len(errors) == 6, cal.stdout
+    assert max(abs(e) for e in errors) < 3.0, cal.stdout
     # The journal holds exactly the samples the simulator sent, once each.
     recs = journal(out)
     keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
@@ -341,6 +357,8 @@ def test_vehicle_killed_mid_flight_reported_by_sysid(tmp_path: Path) -> None:
         "100",
         "--out",
         str(out),
+        # A short boot window, so the kill at 5 s falls in the flight.
+        "--sitl-arg=--boot-s=1",
         "--sitl-arg=--kill-vehicle=2@5",
     )
     assert done.returncode == 1, done.stderr[-3000:]

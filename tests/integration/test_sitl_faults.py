@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from planner.types import MissionItem
 from sitl.autopilot import VehicleConfig
 from sitl.faults import Faults, FaultSpec
-from sitl.harness import MavClient, running_simulator, same_items
+from sitl.harness import MavClient, read_back, running_simulator, same_items
 from sitl.server import ServerConfig
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]
@@ -40,7 +40,8 @@ def mission(n: int) -> list[MissionItem]:
 
 
 def vehicles(n: int) -> tuple[VehicleConfig, ...]:
-    return tuple(VehicleConfig(sysid=i + 1) for i in range(n))
+    # These tests are about the link, not the boot window: ready at once.
+    return tuple(VehicleConfig(sysid=i + 1, boot_s=0.0) for i in range(n))
 
 
 def test_our_client_with_20_percent_loss_and_5_percent_duplication_both_ways() -> None:
@@ -60,7 +61,7 @@ def test_our_client_with_20_percent_loss_and_5_percent_duplication_both_ways() -
             assert c.upload(2, items, timeout_s=20) == 0
             got = c.download(2, timeout_s=20)
             assert got is not None
-            assert same_items(got[1:], items[1:])
+            assert same_items(got[1:], read_back(items)[1:])
         stats = sim.stats()["vehicles"]["2"]
     assert stats["faults_in"]["lost"] > 0
     assert stats["faults_out"]["lost"] > 0
@@ -182,7 +183,7 @@ def test_fuzzing_one_vehicle_never_stalls_an_upload_to_another() -> None:
                     assert c.upload(1, items, timeout_s=20) == 0
                     got = c.download(1, timeout_s=20)
                     assert got is not None
-                    assert same_items(got[1:], items[1:])
+                    assert same_items(got[1:], read_back(items)[1:])
         finally:
             stop.set()
             t.join(timeout=10)
@@ -192,7 +193,7 @@ def test_fuzzing_one_vehicle_never_stalls_an_upload_to_another() -> None:
             assert c2.upload(2, items, timeout_s=10) == 0
             got = c2.download(2, timeout_s=10)
             assert got is not None
-            assert same_items(got[1:], items[1:])
+            assert same_items(got[1:], read_back(items)[1:])
         st = sim.stats()["vehicles"]["2"]
     assert st["bad_frames"] > 0
     assert st["garbage_bytes"] > 0
@@ -214,23 +215,33 @@ def test_killed_vehicle_goes_silent_rebooted_vehicle_comes_back() -> None:
         try:
             c1.heartbeat()
             c2.heartbeat()
+            assert c1.request_streams(1, {33: 2.0}) == {33: 0}
+            assert c1.wait_for("GLOBAL_POSITION_INT", sysid=1, timeout_s=1) is not None
             assert c1.upload(1, mission(5)) == 0
             assert c2.wait_for("HEARTBEAT", sysid=2, timeout_s=2) is not None
             time.sleep(max(0.0, 2.2 - (time.monotonic() - sim.start_wall_s)))
             c2.drain()
             assert c2.wait_for("HEARTBEAT", sysid=2, timeout_s=2.0) is None
             assert c2.command(2, 512, 148.0, timeout_s=1.0) == -1
-            # sysid 1: silent for a moment, then back with a fresh boot clock
+            # sysid 1: silent for a moment, then back with a fresh boot clock;
+            # it forgot the streams it was asked for, so ask again (as a GCS
+            # does when the heartbeat comes back).
             deadline = time.monotonic() + 8
-            booted = None
-            while time.monotonic() < deadline and booted is None:
-                m = c1.wait_for("GLOBAL_POSITION_INT", sysid=1, timeout_s=0.5)
+            back = None
+            while time.monotonic() < deadline and back is None:
+                m = c1.wait_for("HEARTBEAT", sysid=1, timeout_s=0.5)
                 if m is not None and time.monotonic() - sim.start_wall_s > 4.2:
-                    booted = m
+                    back = m
+            assert back is not None
+            c1.drain()
+            assert c1.wait_for("GLOBAL_POSITION_INT", sysid=1, timeout_s=1.0) is None
+            rates = {mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2.0}
+            assert c1.request_streams(1, rates) == {33: 0}
+            booted = c1.wait_for("GLOBAL_POSITION_INT", sysid=1, timeout_s=2.0)
             assert booted is not None
-            assert (
-                booted.time_boot_ms < 1000 * 20 * 2.5
-            )  # < 2.5 s of sim time since boot
+            since_boot_s = time.monotonic() - sim.start_wall_s - 4.0
+            # its clock restarted at the reboot (4.0 s wall), 20x faster
+            assert booted.time_boot_ms < 1000 * 20 * (since_boot_s + 0.5)
             got = c1.download(1)
             assert got is not None
             assert len(got) == 5
@@ -256,7 +267,7 @@ def test_latency_reorder_and_corruption_still_transfer_correctly() -> None:
         assert c.upload(1, items, timeout_s=20) == 0
         got = c.download(1, timeout_s=20)
         assert got is not None
-        assert same_items(got[1:], items[1:])
+        assert same_items(got[1:], read_back(items)[1:])
         st = sim.stats()["vehicles"]["1"]
     assert st["faults_in"]["reordered"] + st["faults_out"]["reordered"] > 0
     assert st["faults_in"]["corrupted"] + st["faults_out"]["corrupted"] > 0

@@ -14,8 +14,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from planner.geo import LocalFrame
 from planner.types import Beacon, GeoPoint, MissionItem, PathLossModel, World
 from planner.world import dump_world as world_to_json  # the writer gcs uses
-from sitl.autopilot import DEFAULT_HOME, VehicleConfig
-from sitl.harness import MavClient, SimProcess, running_simulator, same_items
+from sitl.autopilot import DEFAULT_BOOT_S, DEFAULT_HOME, VehicleConfig
+from sitl.harness import MavClient, SimProcess, read_back, running_simulator, same_items
 from sitl.radio import path_loss_dbm
 from sitl.server import ServerConfig
 
@@ -46,8 +46,8 @@ def small_mission(hold: float = 0.0) -> list[MissionItem]:
 
 
 def test_signing_rejects_unsigned_commands_and_missions() -> None:
-    config = ServerConfig(
-        vehicles=(VehicleConfig(sysid=1),), base_port=0, signing_key=KEY
+    config = ServerConfig(  # about signing, not the boot window: ready at once
+        vehicles=(VehicleConfig(sysid=1, boot_s=0.0),), base_port=0, signing_key=KEY
     )
     with running_simulator(config) as sim:
         addr = ("127.0.0.1", sim.ports[1])
@@ -68,7 +68,7 @@ def test_signing_rejects_unsigned_commands_and_missions() -> None:
             assert signed.upload(1, items) == 0
             got = signed.download(1)
             assert got is not None
-            assert same_items(got[1:], items[1:])
+            assert same_items(got[1:], read_back(items)[1:])
         with MavClient(remote=addr, signing_key=bytes(32)) as wrong:
             wrong.heartbeat()
             assert wrong.command(1, 400, 1.0, timeout_s=1.0) == -1
@@ -116,8 +116,16 @@ def test_rssi_payload_from_world_file_matches_eq1(tmp_path: Path) -> None:
         ) as sim,
         MavClient(remote=("127.0.0.1", sim.ports[1])) as c,
     ):
+        # A fresh vehicle with the default boot window, driven as a GCS must:
+        # ask for the streams, retry NO_SPACE until its mission store is up,
+        # and wait for a position before arming.
         c.heartbeat()
-        assert c.upload(1, small_mission(hold=2.0)) == 0
+        assert set(c.request_streams(1).values()) == {0}
+        started = time.monotonic()
+        assert c.upload(1, small_mission(hold=2.0), retry_no_space=True) == 0
+        assert c.upload_attempts > 1  # refused (NO_SPACE) while booting
+        assert time.monotonic() - started < DEFAULT_BOOT_S + 2.0
+        assert c.wait_ready(1, timeout_s=10)
         assert c.command(1, 400, 1.0) == 0
         assert c.command(1, 300) == 0
         samples = []
@@ -134,9 +142,12 @@ def test_rssi_payload_from_world_file_matches_eq1(tmp_path: Path) -> None:
         assert sim.stop(sig=signal.SIGTERM) == 0
     records = [json.loads(line) for line in energy_log.read_text().splitlines()]
     assert records[-1]["sysid"] == 1
-    assert records[-1]["hover_s"] == pytest.approx(2.0)
+    # hover power for the 2 s hold and for the vertical legs: the climb to
+    # 20 m at 5 m/s and the final descent at 3 m/s (docs/sitl.md, "Battery")
+    assert records[-1]["hover_s"] == pytest.approx(2.0 + 20.0 / 5.0 + 20.0 / 3.0)
     assert records[-1]["energy_used_j"] == pytest.approx(
-        13.19 * records[-1]["horizontal_m"] + 308.71, rel=1e-6
+        13.19 * records[-1]["horizontal_m"] + 154.355 * records[-1]["hover_s"],
+        rel=1e-6,
     )
     assert len(samples) == 10  # 2 s hover x 5 Hz, only the beacon in range
     assert {s.name for s in samples} == {"RSSI17"}

@@ -12,9 +12,11 @@ from planner.geo import LocalFrame
 from planner.types import MissionItem
 from sitl.autopilot import DEFAULT_HOME, VehicleConfig
 from sitl.harness import (
+    TELEMETRY_HZ,
     MavClient,
     SimProcess,
     free_port_block,
+    read_back,
     running_simulator,
     same_items,
 )
@@ -52,9 +54,12 @@ def survey(n_wps: int = 3, hold: float = 1.0, home: bool = True) -> list[Mission
 
 
 def config(n: int, **kw: object) -> ServerConfig:
+    """``n`` vehicles, ready at once (``boot_s`` 0): these tests are about the
+    link; test_sitl_signing_rssi.py goes through the boot window."""
     autopilot = kw.pop("autopilot", "ardupilot")
+    boot_s = kw.pop("boot_s", 0.0)
     vehicles = tuple(
-        VehicleConfig(sysid=i + 1, autopilot=autopilot)  # type: ignore[arg-type]
+        VehicleConfig(sysid=i + 1, autopilot=autopilot, boot_s=boot_s)  # type: ignore[arg-type]
         for i in range(n)
     )
     return ServerConfig(vehicles=vehicles, **kw)  # type: ignore[arg-type]
@@ -89,30 +94,52 @@ def test_upload_download_fly_and_streams() -> None:
             assert c2.upload(2, items) == mavlink2.MAV_MISSION_ACCEPTED
             got = c2.download(2)
             assert got is not None
-            assert same_items(got[1:], items[1:])  # seq 0 is home on ArduPilot
+            assert same_items(
+                got[1:], read_back(items)[1:]
+            )  # seq 0 is home on ArduPilot
             assert (got[0].x_e7, got[0].y_e7) == (473977420, 85455940)
             for s in (1, 3):  # isolation: the others still only have home
                 other = clients[s].download(s)
                 assert other is not None
                 assert len(other) == 1
-            # streams, measured over ~2 s of wall time
+            # only HEARTBEAT until asked (ArduPilot); then the streams asked
+            # for, on the vehicle's clock, measured over ~2 s of wall time
+            c2.drain()
+            early = c2.poll(0.5)
+            assert {m.get_type() for m in early if m.get_srcSystem() == 2} <= {
+                "HEARTBEAT"
+            }
+            assert set(c2.request_streams(2).values()) == {0}
             c2.drain()
             t0 = time.monotonic()
+            ticks0 = sim.ticks
             seen: dict[str, int] = {}
+            boot_ms: list[int] = []
             while time.monotonic() - t0 < 2.0:
                 for m in c2.poll(0.1):
                     if m.get_srcSystem() == 2:
                         seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
-            assert seen.get("GLOBAL_POSITION_INT", 0) >= 8  # >= 4 Hz
-            assert 1 <= seen.get("HEARTBEAT", 0) <= 3
-            for kind in (
-                "GPS_RAW_INT",
-                "SYS_STATUS",
-                "BATTERY_STATUS",
-                "EXTENDED_SYS_STATE",
-                "MISSION_CURRENT",
-            ):
-                assert seen.get(kind, 0) >= 1, kind
+                        if m.get_type() == "GLOBAL_POSITION_INT":
+                            boot_ms.append(m.time_boot_ms)
+            ticks = sim.ticks - ticks0
+            span_s = (boot_ms[-1] - boot_ms[0]) / 1000.0  # vehicle seconds
+            assert span_s > 2.0 * 40 * 0.5  # the vehicle's clock runs ~40x
+            # 5 Hz of vehicle time is more than one per tick (>= 0.8 s
+            # simulated each at speedup 40): exactly one per tick
+            assert ticks - 3 <= seen["GLOBAL_POSITION_INT"] <= ticks + 1
+            # Slower streams at their rate of vehicle time: never more, and no
+            # less unless a late tick (a catch-up of up to 10 ticks, 8
+            # simulated seconds here) covered several due times.
+            rates = {"HEARTBEAT": 1.0}
+            rates.update(
+                (mavlink2.mavlink_map[i].msgname, hz)
+                for i, hz in TELEMETRY_HZ.items()
+                if i != mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+            )
+            for kind, hz in rates.items():
+                n = seen.get(kind, 0)
+                due = hz * span_s
+                assert 0.75 * min(due, ticks) - 1 <= n <= due + 2, (kind, hz, seen)
             assert c2.command(2, 512, 242.0) == 0
             assert c2.wait_for("HOME_POSITION", sysid=2, timeout_s=2) is not None
             # fly: arm, AUTO, watch it reach every item and land
@@ -155,6 +182,8 @@ def test_push_mode_one_shared_gcs_port_isolates_vehicles() -> None:
             "0",
             "--gcs",
             f"udp:127.0.0.1:{gcs.port}",
+            "--boot-s",
+            "0",  # about routing, not the boot window
         ]
         with SimProcess(args) as sim:
             deadline = time.monotonic() + 10
@@ -176,7 +205,7 @@ def test_push_mode_one_shared_gcs_port_isolates_vehicles() -> None:
                 assert len(got) == 1, s
             got2 = gcs.download(2)
             assert got2 is not None
-            assert same_items(got2[1:], items[1:])
+            assert same_items(got2[1:], read_back(items)[1:])
             assert sim.stop(sig=signal.SIGTERM) == 0
         assert sim.stopped is not None
         assert sim.stopped["vehicles"]["1"]["not_for_us"] >= 1
@@ -196,7 +225,7 @@ def test_px4_numbering_over_udp() -> None:
         assert c.upload(1, items) == 0
         got = c.download(1)
         assert got is not None
-        assert same_items(got, items)
+        assert same_items(got, read_back(items, "px4"))
         assert c.command(1, 400, 1.0) == 0
         assert c.command(1, 176, 1.0, 4.0, 4.0) == 0  # AUTO.MISSION as MAVSDK sends it
         hb = c.wait_for(
@@ -231,6 +260,7 @@ def test_two_gcs_at_once_and_the_last_sender_keeps_the_link() -> None:
         b.heartbeat()
         assert a.wait_for("HEARTBEAT", sysid=1, timeout_s=3) is not None
         assert b.wait_for("HEARTBEAT", sysid=1, timeout_s=3) is not None
+        assert a.request_streams(1, {33: 5.0}) == {33: 0}  # a asks for positions
         assert b.upload(1, survey(1)) == 0  # b's transfer does not cut a off
         a.drain()
         assert a.wait_for("GLOBAL_POSITION_INT", sysid=1, timeout_s=2) is not None

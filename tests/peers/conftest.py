@@ -8,10 +8,12 @@ MAVProxy and mavutil talk to their own vehicle's port, which then answers them
 from __future__ import annotations
 
 import signal
+import time
 from collections.abc import Iterator
 
 import pytest
 
+from sitl.autopilot import DEFAULT_BOOT_S
 from sitl.harness import SimProcess
 from tests.peers.peer_support import Fleet, free_udp_port
 
@@ -32,6 +34,10 @@ def fleet() -> Iterator[Fleet]:
     sim = SimProcess(args, launcher=("-m", "gcs", "sitl"))
     try:
         assert len(sim.ports) == 12
+        # `gcs sitl` keeps the default boot window: like a freshly powered
+        # ArduPilot the vehicles refuse missions (NO_SPACE) and arming until
+        # it is over, so wait it out as an operator would.
+        time.sleep(DEFAULT_BOOT_S + 0.5)
         yield Fleet(sim=sim, mavsdk_port=port)
         assert sim.stop(sig=signal.SIGINT) == 0  # gcs forwards Ctrl-C to its child
     finally:

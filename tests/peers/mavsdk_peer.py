@@ -154,6 +154,9 @@ def main() -> int:
             time.sleep(0.05)
         out["autopilot_type"] = int(system.autopilot_type())
         telemetry = Telemetry(system)  # early: position() is NaN until a new message
+        # An ArduPilot streams nothing until asked: MAVSDK asks with
+        # SET_MESSAGE_INTERVAL, as an application using it must.
+        telemetry.set_rate_position(5.0)
         altitudes: list[float] = []
         telemetry.subscribe_position(
             lambda p, _ud: altitudes.append(float(p.relative_altitude_m))
@@ -176,6 +179,8 @@ def main() -> int:
                                 key(x) for x in items
                             ][1:]
                             r["downloaded"] = len(got)
+                            r["got_items"] = [key(x) for x in got]
+                            r["sent_items"] = [key(x) for x in items]
                         r[op] = "ok"
                         break
                     except MissionRawError as err:
@@ -221,6 +226,8 @@ def main() -> int:
                     "downloaded": len(back),
                     "identical_after_home": [key(x) for x in back][1:]
                     == [key(x) for x in imported][1:],
+                    "got_items": [key(x) for x in back],
+                    "sent_items": [key(x) for x in imported],
                 }
             except MissionRawError as err:
                 out[name] = {"error": str(err.result)}

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from planner.types import MissionItem
+from sitl.storage import ardupilot_stored
 from tests.peers.peer_support import Fleet
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
@@ -102,8 +104,20 @@ def test_mavproxy_wp_load_list_save_and_fly(fleet: Fleet, tmp_path: Path) -> Non
         back = read_wpl(saved)
         assert len(back) == n
         for b, r in zip(back[1:], rows[1:], strict=True):  # seq 0: the vehicle's home
-            assert b[2:4] == r[2:4]  # frame, command
-            assert float(b[4]) == pytest.approx(float(r[4]))  # hold seconds
+            # what ArduPilot keeps of the row: e.g. RTL comes back in frame 0
+            kept = ardupilot_stored(
+                MissionItem(
+                    seq=int(r[0]), frame=int(r[2]), command=int(r[3]),
+                    param1=float(r[4]), param2=float(r[5]), param3=float(r[6]),
+                    param4=float(r[7]), x_e7=round(float(r[8]) * 1e7),
+                    y_e7=round(float(r[9]) * 1e7), z_m=float(r[10]),
+                )
+            )  # fmt: skip
+            assert isinstance(kept, MissionItem)
+            assert [int(b[2]), int(b[3])] == [kept.frame, kept.command]
+            assert float(b[4]) == pytest.approx(kept.param1)  # whole hold seconds
+            if kept.x_e7 == 0 and kept.y_e7 == 0:
+                continue  # no position kept (RTL)
             # MAVProxy scales with int(deg * 1e7) and saves with %f (6 decimals)
             assert float(b[8]) == pytest.approx(float(r[8]), abs=2e-6)
             assert float(b[9]) == pytest.approx(float(r[9]), abs=2e-6)

@@ -16,7 +16,9 @@ from typing import Any
 
 import pytest
 
+from planner.types import MissionItem
 from sitl.harness import SimProcess
+from sitl.storage import ardupilot_stored
 from tests.peers.peer_support import Fleet, free_udp_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
@@ -47,6 +49,38 @@ def run_peer(*args: str, timeout_s: float = 90.0) -> dict[str, Any]:
     return result
 
 
+def as_stored(keys: list[list[Any]]) -> list[list[Any]]:
+    """MAVSDK item keys (seq, frame, command, autocontinue, p1-p4, x, y, z, type)
+    after ArduPilot's storage: what a download of them must return."""
+    out = []
+    for k in keys:
+        nan = float("nan")
+        p1, p2, p3, p4 = (nan if v == "nan" else v for v in k[4:8])
+        kept = ardupilot_stored(
+            MissionItem(
+                seq=k[0], frame=k[1], command=k[2], autocontinue=k[3],
+                param1=p1, param2=p2, param3=p3, param4=p4,
+                x_e7=k[8], y_e7=k[9], z_m=k[10],
+            )
+        )  # fmt: skip
+        assert isinstance(kept, MissionItem)
+        out.append(
+            [kept.seq, kept.frame, kept.command, kept.autocontinue, kept.param1,
+             kept.param2, kept.param3, kept.param4, kept.x_e7, kept.y_e7,
+             kept.z_m, k[11]]
+        )  # fmt: skip
+    return out
+
+
+def same_meaning(got: list[list[Any]], sent: list[list[Any]]) -> bool:
+    """Equal after home (seq 0) once the upload went through ArduPilot's storage."""
+    want = as_stored(sent)[1:]
+    return len(got) == len(sent) and all(
+        g[:8] == w[:8] and g[8:10] == w[8:10] and g[10] == pytest.approx(w[10])
+        for g, w in zip(got[1:], want, strict=True)
+    )
+
+
 def test_mavsdk_on_gcs_sitl_12_vehicles(fleet: Fleet) -> None:
     """`gcs sitl --vehicles 12`: MAVSDK sees all 12, uploads and downloads a
     MissionRaw mission (identical items), arms, starts, reads telemetry, flies
@@ -67,7 +101,8 @@ def test_mavsdk_on_gcs_sitl_12_vehicles(fleet: Fleet) -> None:
     (rnd,) = r["rounds"]
     assert rnd["upload"] == "ok"
     assert rnd["download"] == "ok"
-    assert rnd["identical"]
+    assert same_meaning(rnd["got_items"], rnd["sent_items"])
+    assert not rnd["identical"]  # ArduPilot rewrote the RTL frame and NaN yaws
     lat, lon, alt = r["position"]
     assert (lat, lon) == pytest.approx((47.397742, 8.545594), abs=1e-6)
     assert alt == pytest.approx(488.0, abs=0.01)
@@ -77,10 +112,10 @@ def test_mavsdk_on_gcs_sitl_12_vehicles(fleet: Fleet) -> None:
     # MAVSDK's importers, then upload and download of what they produced
     assert r["plan"]["imported"] == 7  # 6 items + plannedHomePosition as seq 0
     assert r["plan"]["downloaded"] == 7
-    assert r["plan"]["identical_after_home"]
+    assert same_meaning(r["plan"]["got_items"], r["plan"]["sent_items"])
     assert r["waypoints"]["imported"] == 8
     assert r["waypoints"]["downloaded"] == 8
-    assert r["waypoints"]["identical_after_home"]
+    assert same_meaning(r["waypoints"]["got_items"], r["waypoints"]["sent_items"])
 
 
 @pytest.mark.slow
@@ -100,6 +135,8 @@ def test_mavsdk_with_20_percent_loss_and_5_percent_duplication() -> None:
         "5",
         "--seed",
         "4",
+        "--boot-s",
+        "0",
     ]
     with SimProcess(args) as sim:
         r = run_peer(str(port), "1", "--rounds", "3", "--items", "6", "--attempts", "3")
@@ -107,7 +144,7 @@ def test_mavsdk_with_20_percent_loss_and_5_percent_duplication() -> None:
     for rnd in r["rounds"]:
         assert rnd.get("upload") == "ok", rnd
         assert rnd.get("download") == "ok", rnd
-        assert rnd["identical"], rnd
+        assert same_meaning(rnd["got_items"], rnd["sent_items"]), rnd
         assert rnd["downloaded"] == 9, rnd
     assert sim.stopped is not None
     faults = sim.stopped["vehicles"]["1"]

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from planner.types import MissionItem
+from sitl.storage import ardupilot_stored
 from tests.peers.peer_support import Fleet
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]
@@ -46,5 +48,19 @@ def test_mavutil_upload_download_fly(fleet: Fleet) -> None:
     assert r["upload_ack"] == 0
     n = r["loaded"]
     assert len(r["downloaded"]) == n
-    assert r["downloaded"][1:] == r["file"][1:]  # seq 0 is the vehicle's home
+    # seq 0 is the vehicle's home; the rest is what ArduPilot kept of the file
+    want = []
+    for seq, frame, command, x, y, z in r["file"][1:]:
+        kept = ardupilot_stored(
+            MissionItem(seq=seq, frame=frame, command=command, x_e7=x, y_e7=y, z_m=z)
+        )
+        assert isinstance(kept, MissionItem)
+        want.append([kept.seq, kept.frame, kept.command, kept.x_e7, kept.y_e7])
+    assert [d[:5] for d in r["downloaded"][1:]] == want
+    assert [d[5] for d in r["downloaded"][1:]] == pytest.approx(
+        [
+            0.0 if w[3] == w[4] == 0 else f[5]
+            for w, f in zip(want, r["file"][1:], strict=True)
+        ]
+    )
     assert r["reached"][-1] == n - 1

@@ -20,7 +20,9 @@ def test_one_km_out_and_back_costs_e_mo_times_2000_plus_e_p() -> None:
     e = EnergyModel()
     length = closed_tour_length_m([[1000.0, 0.0, 100.0]])
     assert length == pytest.approx(2000.0)
-    assert route_energy_j(length, 1, e) == pytest.approx(13.19 * 2000 + 308.71)
+    assert route_energy_j(length, 1, e, altitude_m=100.0) == pytest.approx(
+        13.19 * 2000 + 308.71
+    )
 
 
 def test_random_anchors_uniform_in_disk() -> None:
@@ -58,7 +60,7 @@ def test_bounds_hold_against_the_exact_optimum_of_a_single_group(seed: int) -> N
     anchors = rng.random((4, 1, 2)) * 3000 + rng.normal(0, 100, size=(4, 3, 2))
     e = EnergyModel()
     opt = e.move_j_per_m * _brute_min_max(anchors) + e.measure_j * 4
-    for b in lower_bounds(anchors, 3, e):
+    for b in lower_bounds(anchors, 3, e, altitude_m=100.0):
         assert b.energy_j <= opt + 1e-6, b.name
 
 
@@ -81,7 +83,7 @@ def test_shared_pair_and_forest_bounds_hold_against_brute_force(seed: int) -> No
                 group = min(group, _brute_min_max(anchors[list(order)]))
             worst = max(worst, e.move_j_per_m * group + e.measure_j * len(side))
         best = min(best, worst)
-    bounds = {b.name: b.energy_j for b in lower_bounds(anchors, 6, e)}
+    bounds = {b.name: b.energy_j for b in lower_bounds(anchors, 6, e, altitude_m=100.0)}
     assert set(bounds) == {
         "farthest-anchor",
         "spanning-tree average",
@@ -126,5 +128,5 @@ def test_bounds_hold_against_brute_force_for_three_groups_of_four_targets(
     for labels in itertools.product(range(3), repeat=4):
         blocks = [tuple(i for i in range(4) if labels[i] == g) for g in range(3)]
         best = min(best, max(cost[b] for b in blocks if b))
-    for b in lower_bounds(anchors, 9, e):
+    for b in lower_bounds(anchors, 9, e, altitude_m=100.0):
         assert b.energy_j <= best + 1e-6, b.name

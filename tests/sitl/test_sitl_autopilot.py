@@ -127,7 +127,7 @@ def run(v: SimVehicle, sim_s: float, *, dt: float = 0.5, now: float = 0.0) -> li
 
 
 def test_ignores_messages_for_other_vehicles() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     assert v.handle(cmd(400, 1.0, target=2), now_s=0) == []
     count = mavlink2.MAVLink_mission_count_message(
         target_system=2, target_component=1, count=3, mission_type=0
@@ -137,11 +137,13 @@ def test_ignores_messages_for_other_vehicles() -> None:
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
-def test_arm_refused_without_mission_then_accepted(autopilot: str) -> None:
-    v = SimVehicle(VehicleConfig(sysid=1, autopilot=autopilot))  # type: ignore[arg-type]
-    out = v.handle(cmd(400, 1.0), now_s=0)
-    assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
-    assert any("no mission" in t for t in texts(out))
+def test_arming_needs_no_mission_but_auto_does(autopilot: str) -> None:
+    """Neither autopilot checks for a mission before arming; AUTO needs one."""
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot=autopilot))  # type: ignore[arg-type]
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert ack_of(v.handle(cmd(400, 0.0), now_s=0), 400) == 0
+    out = v.handle(cmd(300, 0.0, 0.0), now_s=0)
+    assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
     items = mission() if autopilot == "ardupilot" else mission()[1:]
     if autopilot == "px4":
         items = [MissionItem(**{**_fields(it), "seq": i}) for i, it in enumerate(items)]
@@ -155,14 +157,14 @@ def _fields(it: MissionItem) -> dict[str, Any]:
 
 
 def test_arm_refused_without_fix_and_with_empty_battery() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1, gps_fix_delay_s=5.0), now_s=0.0)
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, gps_fix_delay_s=5.0), now_s=0.0)
     upload(v, mission())
     out = v.handle(cmd(400, 1.0), now_s=1.0)
     assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
     gps = v._build(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 1.0)
     assert gps.fix_type == 1
     assert ack_of(v.handle(cmd(400, 1.0, 21196.0), now_s=1.0), 400) == 0  # forced
-    v2 = SimVehicle(VehicleConfig(sysid=1))
+    v2 = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v2, mission())
     from dataclasses import replace
 
@@ -171,7 +173,7 @@ def test_arm_refused_without_fix_and_with_empty_battery() -> None:
 
 
 def test_nan_params_and_unknown_command() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     assert (
         ack_of(v.handle(cmd(176, NAN, NAN, NAN), now_s=0), 176)
         == mavlink2.MAV_RESULT_FAILED
@@ -183,7 +185,7 @@ def test_nan_params_and_unknown_command() -> None:
 
 
 def test_request_message_and_intervals() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     out = v.handle(cmd(512, 148.0), now_s=0)
     (ver,) = [m for m in out if m.get_type() == "AUTOPILOT_VERSION"]
     assert ver.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -192,22 +194,32 @@ def test_request_message_and_intervals() -> None:
     assert any(m.get_type() == "HOME_POSITION" for m in out)
     assert ack_of(v.handle(cmd(511, 33.0, 50_000.0), now_s=0), 511) == 0
     assert v.intervals_s[33] == pytest.approx(0.05)
+    assert {m.get_type() for m in run(v, 2.0)} == {"HEARTBEAT", "GLOBAL_POSITION_INT"}
     assert ack_of(v.handle(cmd(511, 33.0, -1.0), now_s=0), 511) == 0
-    names = {m.get_type() for m in run(v, 2.0)}
-    assert "GLOBAL_POSITION_INT" not in names
-    assert {"HEARTBEAT", "SYS_STATUS", "BATTERY_STATUS", "EXTENDED_SYS_STATE"} <= names
+    assert {m.get_type() for m in run(v, 2.0, now=10.0)} == {"HEARTBEAT"}
+    # 0 = the default, which for ArduPilot on this link is off
+    assert ack_of(v.handle(cmd(511, 33.0, 200_000.0), now_s=0), 511) == 0
+    assert ack_of(v.handle(cmd(511, 33.0, 0.0), now_s=0), 511) == 0
+    assert {m.get_type() for m in run(v, 2.0, now=20.0)} == {"HEARTBEAT"}
 
 
-def test_streams_rates_in_wall_time() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
-    out = run(v, 40 * 2.0, dt=2.0)  # 40 ticks of 25 ms = 1 s wall
+def test_streams_run_on_the_vehicle_clock_at_most_once_per_tick() -> None:
+    """As a real SITL: intervals are the vehicle's seconds (at speedup 10 a
+    1 Hz stream arrives at 10 Hz wall), and a message goes out at most once
+    per tick, however short its interval."""
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
+    assert ack_of(v.handle(cmd(511, 33.0, 200_000.0), now_s=0), 511) == 0
+    out = run(v, 40 * 0.25, dt=0.25)  # 40 ticks of 25 ms wall = 10 s simulated
     by = [m.get_type() for m in out]
-    assert by.count("GLOBAL_POSITION_INT") >= 4
-    assert 1 <= by.count("HEARTBEAT") <= 2
+    assert by.count("HEARTBEAT") in (10, 11)  # 1 Hz of vehicle time, 10 Hz wall
+    assert by.count("GLOBAL_POSITION_INT") == 40  # 5 Hz > tick rate: one per tick
+    times = [m.time_boot_ms for m in out if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert times == sorted(times)
+    assert times[-1] - times[0] == 39 * 250
 
 
 def test_fly_ardupilot_mission_with_mavsdk_style_commands() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v, mission())
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
     assert ack_of(v.handle(cmd(176, 129.0, 3.0), now_s=0), 176) == 0
@@ -218,17 +230,26 @@ def test_fly_ardupilot_mission_with_mavsdk_style_commands() -> None:
     out = run(v, 200.0)
     reached = [m.seq for m in out if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == [1, 2, 3]
+    assert [t for t in texts(out) if t.startswith("Reached")] == [
+        "Reached command #1",
+        "Reached command #2",
+        "Reached command #3",
+    ]
     assert v.state.landed
     assert not v.state.armed
+    # ArduCopter resets the mission on disarm and stays in the mode it was in
+    assert v._build(42, 0.0).seq == 0
+    assert v._build(0, 0.0).custom_mode == 3
     rec = v.energy()
     assert rec.horizontal_m == pytest.approx(240.0, abs=0.1)
+    vertical_s = 50.0 / 5.0 + 50.0 / 3.0  # take off to 50 m, land from 50 m
     assert rec.energy_used_j == pytest.approx(
-        13.19 * rec.horizontal_m + 308.71, rel=1e-6
+        13.19 * rec.horizontal_m + 308.71 + 308.71 / 2 * vertical_s, rel=1e-6
     )
 
 
 def test_px4_modes_and_takeoff_rtl() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1, autopilot="px4"))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot="px4"))
     upload(
         v,
         [
@@ -266,7 +287,7 @@ WORLD = World(
 
 
 def test_rssi_while_hovering_matches_eq1() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1), world=WORLD)
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1), world=WORLD)
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
@@ -296,7 +317,8 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
     lat_b, lon_b, _ = FRAME.to_geodetic([2500.0, 2500.0, 0.0])
     beacon_at = GeoPoint(lat_deg=lat_b, lon_deg=lon_b, alt_m=0.0)
     world = replace(WORLD, beacons=(Beacon(number=5, name="T05", position=beacon_at),))
-    v = SimVehicle(VehicleConfig(sysid=1), world=world)
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1), world=world)
+    assert ack_of(v.handle(cmd(511, 33.0, 100_000.0), now_s=0), 511) == 0
     upload(v, mission((2540.0, 2500.0)))
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
@@ -317,7 +339,11 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
         and m.relative_alt > 49_000
     ]
     assert hovering
-    pos = hovering[-1]
+    # reports from inside the hold (RTL also stops once over home, at 50 m)
+    first, last = rssi[0].time_boot_ms, rssi[-1].time_boot_ms
+    inside = [m for m in hovering if first <= m.time_boot_ms <= last]
+    assert inside
+    pos = inside[-1]
     hold = item_at(2, 2540.0, 2500.0)
     # Over the waypoint, not along the plane's tilted up (5 cm, ~5e-7 deg).
     assert abs(pos.lat - hold.x_e7) <= 1
@@ -333,7 +359,7 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
 
 
 def test_no_world_no_payload() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
@@ -348,7 +374,7 @@ def test_no_world_no_payload() -> None:
 def test_payload_counts_samples_and_replays_a_window_on_request() -> None:
     """RSSI_N after each instant, the 1 Hz count stream, MAV_CMD_USER_1 as
     COMMAND_INT (x, y = the window) answered with DEBUG_VECT + markers."""
-    v = SimVehicle(VehicleConfig(sysid=1), world=WORLD)
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1), world=WORLD)
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
@@ -384,7 +410,7 @@ def test_payload_counts_samples_and_replays_a_window_on_request() -> None:
 
 
 def test_reboot_keeps_mission_resets_state() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
@@ -398,11 +424,12 @@ def test_reboot_keeps_mission_resets_state() -> None:
 
 
 def test_set_current_and_mission_current() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v, mission())
     out = v.handle(cmd(224, 2.0), now_s=0)
     assert ack_of(out, 224) == 0
-    (mc,) = [m for m in out if m.get_type() == "MISSION_CURRENT"]
+    assert not [m for m in out if m.get_type() == "MISSION_CURRENT"]  # not unasked
+    mc = v._build(42, 0.0)
     assert mc.seq == 2
     assert mc.total == 3
     assert ack_of(v.handle(cmd(224, 9.0), now_s=0), 224) == mavlink2.MAV_RESULT_DENIED
@@ -416,7 +443,7 @@ def test_set_current_and_mission_current() -> None:
 
 
 def test_command_int_is_handled_like_command_long() -> None:
-    v = SimVehicle(VehicleConfig(sysid=1))
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     takeoff = msg_from(

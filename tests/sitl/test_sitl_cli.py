@@ -112,6 +112,8 @@ def test_gcs_sitl_forwards_flags_without_importing_sitl() -> None:
             "4@5",
             "--loss",
             "in:1,out:2",
+            "--boot-s",
+            "0",
         ]
     )
     argv = cmd.sitl_argv(args)
@@ -121,6 +123,8 @@ def test_gcs_sitl_forwards_flags_without_importing_sitl() -> None:
         "12",
         "--world",
         "w.json",
+        "--boot-s",
+        "0.0",
         "--loss",
         "in:1,out:2",
         "--kill-vehicle",
@@ -137,3 +141,5 @@ def test_gcs_sitl_forwards_flags_without_importing_sitl() -> None:
         for a in action.option_strings
     }
     assert gcs_flags <= sim_flags
+    # ... and every simulator flag can be given to gcs sitl
+    assert sim_flags - gcs_flags == set()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -21,6 +22,7 @@ from sitl.vehicle import (
     VehicleState,
     arm,
     begin_mission,
+    power_w,
     prepare_plan,
     set_mode,
     step,
@@ -28,7 +30,11 @@ from sitl.vehicle import (
 
 E_MO = 13.19
 E_P = 308.71
-PARAMS = FlightParams(battery=BatteryModel(move_j_per_m=E_MO, hover_j_per_s=E_P / 2))
+HOVER_W = E_P / 2
+# No spool-up, so the hand-computed times below start the climb at t = 0.
+PARAMS = FlightParams(
+    battery=BatteryModel(move_j_per_m=E_MO, hover_j_per_s=HOVER_W), spool_up_s=0.0
+)
 
 
 def plan(*items: PlanItem) -> FlightPlan:
@@ -71,7 +77,8 @@ def test_one_km_leg_costs_e_mo_times_1000_j_at_any_step_size(dt: float) -> None:
     state, events = fly(start(p), p, 120.0, dt)
     assert state.pos_enu == pytest.approx((0.0, 1000.0, 100.0))
     assert state.horizontal_m == pytest.approx(1000.0, abs=1e-9)
-    assert state.consumed_j == pytest.approx(E_MO * 1000.0, abs=1e-6)
+    # the 20 s climb is paid at the hover rate
+    assert state.consumed_j == pytest.approx(E_MO * 1000.0 + HOVER_W * 20.0, abs=1e-6)
     # climb 100 m at 5 m/s = 20 s, then 1000 m at 10 m/s = 100 s
     reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
     assert reached[0] == pytest.approx(20.0)
@@ -90,6 +97,21 @@ def test_hover_costs_hover_rate_and_samples_rssi_at_rate() -> None:
     assert all(s.seq == 1 and s.pos_enu == (0.0, 0.0, 100.0) for s in samples)
 
 
+def test_a_hold_is_reported_reached_when_it_ends_as_arducopter_does() -> None:
+    """ArduCopter sends "Reached command #N" and MISSION_ITEM_REACHED when a
+    waypoint is done: after its hold, not on arrival (measured on 4.7 SITL)."""
+    p = plan(TAKEOFF, wp(1, 0.0, 500.0, hold=3.0), wp(2, 0.0, 1000.0))
+    _, events = fly(start(p), p, 200.0, 0.5)
+    reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
+    samples = [e.time_s for e in events if isinstance(e, HoverSample)]
+    arrive = 20.0 + 500.0 / 10.0
+    assert samples[0] == pytest.approx(arrive)
+    assert reached[1] == pytest.approx(arrive + 3.0)  # the hold's end
+    assert max(samples) < reached[1]  # every sample of the hold comes before it
+    # Without a hold, done means arrived (within the acceptance radius).
+    assert reached[2] == pytest.approx(arrive + 3.0 + (500.0 - 2.0) / 10.0)
+
+
 def test_closed_tour_costs_what_the_planner_says() -> None:
     # home -> (300, 400) -> (300, 0) -> home: 500 + 400 + 300 = 1200 m, 2 hovers of 2 s
     p = plan(
@@ -103,7 +125,9 @@ def test_closed_tour_costs_what_the_planner_says() -> None:
     assert not state.armed
     assert any(isinstance(e, Landed) for e in events)
     planned = E_MO * 1200.0 + E_P * 2
-    assert state.consumed_j == pytest.approx(planned, rel=1e-9)
+    # plus hover power for the vertical time: 20 s up, 100 m / 3 m/s down
+    vertical_s = 20.0 + 100.0 / 3.0
+    assert state.consumed_j == pytest.approx(planned + HOVER_W * vertical_s, rel=1e-9)
     reached = [e.seq for e in events if isinstance(e, ItemReached)]
     assert reached == [0, 1, 2, 3]
 
@@ -138,7 +162,8 @@ def test_loiter_time_and_delay_hold_without_rssi() -> None:
     assert not any(isinstance(e, HoverSample) for e in events)
     reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
     assert reached[3] == pytest.approx(20.0 + 3.0 + 4.0 + 8.0 / 10.0)
-    assert state.hover_s == pytest.approx(7.0 + (40.0 - 28.0))
+    # the 20 s takeoff climb is airborne time without horizontal motion too
+    assert state.hover_s == pytest.approx(20.0 + 7.0 + (40.0 - 28.0))
 
 
 def test_unknown_command_is_skipped_with_text() -> None:
@@ -240,3 +265,56 @@ def test_mission_complete_hover_then_restart() -> None:
     assert state.current_seq == 0
     assert state.mission_running
     assert math.isfinite(state.consumed_j)
+
+
+def test_climbs_and_descents_cost_hover_power() -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 0.0, alt=40.0), PlanItem(seq=2, command=21))
+    state, _ = fly(start(p), p, 200.0, 0.7)
+    assert state.landed
+    # up 100 m at 5 m/s, down 60 m and then 40 m at 3 m/s: all at the hover rate
+    vertical_s = 100.0 / 5.0 + 60.0 / 3.0 + 40.0 / 3.0
+    assert state.horizontal_m == 0.0
+    assert state.hover_s == pytest.approx(vertical_s)
+    assert state.consumed_j == pytest.approx(HOVER_W * vertical_s)
+
+
+def test_spool_up_keeps_the_vehicle_on_the_ground_first() -> None:
+    params = replace(PARAMS, spool_up_s=1.5)
+    p = plan(TAKEOFF, wp(1, 0.0, 100.0))
+    state = start(p, params)
+    assert state.landed
+    state, _ = fly(state, p, 1.4, 0.1, params)
+    assert state.landed
+    assert state.pos_enu[2] == 0.0
+    assert state.consumed_j == 0.0  # on the ground: no hover power
+    state, events = fly(state, p, 0.2, 0.1, params)
+    assert not state.landed
+    reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
+    state, events = fly(state, p, 30.0, 0.5, params)
+    reached = {e.seq: e.time_s for e in events if isinstance(e, ItemReached)}
+    assert reached[0] == pytest.approx(1.5 + 20.0)
+
+
+def test_power_follows_the_energy_rules() -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 1000.0))
+    state, _ = fly(start(p), p, 1.0, 1.0)
+    assert power_w(state, PARAMS) == HOVER_W  # climbing
+    state, _ = fly(state, p, 49.0, 1.0)
+    assert power_w(state, PARAMS) == pytest.approx(E_MO * 10.0)  # cruising 10 m/s
+    assert power_w(VehicleState(), PARAMS) == 0.0  # disarmed on the ground
+
+
+def test_reserve_covers_the_descent_too() -> None:
+    battery = BatteryModel(
+        move_j_per_m=E_MO, hover_j_per_s=100.0, capacity_j=30_000.0, reserve_j=500.0
+    )
+    params = replace(PARAMS, battery=battery)
+    p = plan(TAKEOFF, wp(1, 0.0, 5000.0))
+    state, events = fly(start(p, params), p, 2000.0, 1.0, params)
+    texts = [e.text for e in events if isinstance(e, Text)]
+    assert "Battery reserve reached: RTL" in texts
+    assert "Battery empty: landing" not in texts
+    assert state.landed
+    assert state.pos_enu == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    # lands with exactly the reserve left: the descent was budgeted
+    assert state.consumed_j == pytest.approx(battery.capacity_j - 500.0, abs=1e-3)

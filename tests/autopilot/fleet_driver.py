@@ -1,0 +1,166 @@
+"""Fly the gcs against real ArduCopter SITL vehicles; print what happened as JSON.
+
+Run by ``test_ardupilot_fleet.py`` inside a private network namespace (the
+test starts this script with :func:`gcs.netns.preexec_private_netns`). Every
+step is the user's command line (``python -m gcs ...``), so the test covers
+what a user runs. Scenarios (``--scenario``):
+
+- ``calibrate``: plan missions/ardupilot-sitl.csv for 3 vehicles; start three
+  SITL vehicles on ``tcp:0`` serial ports (each boots when the gcs connects:
+  no warm-up); ``gcs upload`` (+ verify), ``gcs fly``, ``gcs locate``,
+  ``gcs calibrate``; then plan a second, different mission with the fitted
+  ``mission.toml``, start three fresh vehicles pushing to a ``udpin`` port
+  (QGroundControl style) and fly and locate that one.
+- ``prearm``: three vehicles pushing to ``udpin``, sysid 3 with
+  ``BATT_ARM_VOLT`` above its battery voltage, so its pre-arm check fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from gcs.ardupilot_sitl import ArduPilotSitl, SitlConfig
+from planner.world import load_world
+
+ROOT = Path(__file__).resolve().parents[2]
+CSV = ROOT / "missions" / "ardupilot-sitl.csv"
+UDP_PORT = 14550
+
+
+def gcs(*args: str, timeout_s: float = 240.0) -> dict[str, Any]:
+    """Run one gcs command; its exit code, stdout, stderr and wall time."""
+    t0 = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "gcs", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=ROOT,
+        check=False,
+    )
+    return {
+        "argv": ["gcs", *args],
+        "rc": done.returncode,
+        "stdout": done.stdout,
+        "stderr": done.stderr,
+        "wall_s": round(time.monotonic() - t0, 1),
+    }
+
+
+def plan(out: Path, *extra: str) -> dict[str, Any]:
+    return gcs(
+        "plan",
+        str(CSV),
+        "--uavs",
+        "3",
+        "--altitude",
+        "30",
+        "--world",
+        "--out",
+        str(out),
+        *extra,
+    )
+
+
+def fixes(out: Path) -> list[dict[str, str]]:
+    path = out / "fixes.csv"
+    if not path.exists():
+        return []
+    with path.open(encoding="utf-8") as f:
+        return list(csv.DictReader(row for row in f if not row.startswith("#")))
+
+
+def vehicles(
+    out: Path, work: Path, binary: Path, speedup: float, **kw: Any
+) -> ArduPilotSitl:
+    world = load_world((out / "world.json").read_text(encoding="utf-8"))
+    config: dict[str, Any] = {"vehicles": 3, **kw}
+    return ArduPilotSitl(
+        SitlConfig(
+            binary=binary,
+            parent_dir=work,
+            world=world,
+            speedup=speedup,
+            gcs_port=UDP_PORT,
+            **config,
+        )
+    )
+
+
+def fly_all(out: Path, spec: str, steps: list[dict[str, Any]]) -> None:
+    steps.append(gcs("upload", str(out), "--vehicles", spec))
+    steps.append(gcs("fly", str(out), "--vehicles", spec))
+    steps.append(gcs("locate", str(out)))
+
+
+def scenario_calibrate(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
+    steps: list[dict[str, Any]] = []
+    first, second = work / "first", work / "second"
+    steps.append(plan(first, "--anchor-radius", "40"))
+    with vehicles(first, work / "sitl-1", binary, speedup, link="tcp") as sitl:
+        started = sitl.vehicles
+        spec = ",".join(
+            f"{v.sysid}=tcp:127.0.0.1:{v.tcp_port}"
+            for v in sorted(started, key=lambda v: v.sysid)
+        )
+        fly_all(first, spec, steps)
+    toml = work / "mission.toml"
+    steps.append(gcs("calibrate", str(first), "--out", str(toml)))
+    steps.append(plan(second, "--anchor-radius", "70", "--config", str(toml)))
+    with vehicles(second, work / "sitl-2", binary, speedup):
+        fly_all(second, f"udpin:127.0.0.1:{UDP_PORT}", steps)
+    return {
+        "steps": steps,
+        "fixes": {"first": fixes(first), "second": fixes(second)},
+        "mission_toml": toml.read_text(encoding="utf-8") if toml.exists() else "",
+    }
+
+
+def scenario_prearm(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
+    steps: list[dict[str, Any]] = []
+    out = work / "prearm"
+    steps.append(plan(out, "--anchor-radius", "40"))
+    # Only vehicle 3 gets the failing check: a pack voltage it cannot reach.
+    with vehicles(out, work / "sitl-ok", binary, speedup, vehicles=2):
+        bad_config = SitlConfig(
+            binary=binary,
+            parent_dir=work / "sitl-bad",
+            vehicles=1,
+            first_sysid=3,
+            first_instance=2,
+            world=load_world((out / "world.json").read_text(encoding="utf-8")),
+            speedup=speedup,
+            gcs_port=UDP_PORT,
+            params={"BATT_ARM_VOLT": 20.0},
+        )
+        with ArduPilotSitl(bad_config):
+            spec = f"udpin:127.0.0.1:{UDP_PORT}"
+            steps.append(gcs("upload", str(out), "--vehicles", spec))
+            steps.append(
+                gcs("fly", str(out), "--vehicles", spec, "--arm-timeout", "15")
+            )
+    return {"steps": steps, "fixes": {"prearm": fixes(out)}}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--scenario", choices=("calibrate", "prearm"), required=True)
+    p.add_argument("--work", type=Path, required=True)
+    p.add_argument("--binary", type=Path, required=True)
+    p.add_argument("--speedup", type=float, default=10.0)
+    args = p.parse_args()
+    run = scenario_calibrate if args.scenario == "calibrate" else scenario_prearm
+    result = run(args.work, args.binary, args.speedup)
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""The gcs flies three real ArduCopter SITL vehicles (``fleet_driver.py``).
+
+Acceptance of "a ground station that real autopilots accept": the vehicles
+start the moment before the gcs connects (no warm-up), ``gcs upload`` (and its
+read-back verify), ``gcs fly`` and ``gcs locate`` run as a user runs them,
+every vehicle completes its mission and lands, every target is located within
+1 m from the project's Lua payload (noise-free world), the energy measured vs
+planned is reported per vehicle, and after ``gcs calibrate`` on that flight a
+second, different plan predicts the next flight's energy within 10 %. A
+vehicle whose pre-arm check fails is named with its PreArm text while the
+others fly.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.netns import preexec_private_netns
+
+DRIVER = Path(__file__).with_name("fleet_driver.py")
+ROOT = Path(__file__).resolve().parents[2]
+
+pytestmark = [pytest.mark.autopilot, pytest.mark.slow, pytest.mark.integration]
+
+
+def drive(scenario: str, work: Path, binary: Path, timeout_s: float) -> dict[str, Any]:
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(DRIVER),
+            "--scenario",
+            scenario,
+            "--work",
+            str(work),
+            "--binary",
+            str(binary),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        preexec_fn=preexec_private_netns,
+    )
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"{scenario} driver still running after {timeout_s} s:\n{err}")
+    assert proc.returncode == 0, err
+    result: dict[str, Any] = json.loads(out)
+    return result
+
+
+def step(result: dict[str, Any], name: str, index: int = 0) -> dict[str, Any]:
+    found = [s for s in result["steps"] if s["argv"][1] == name]
+    return found[index]
+
+
+def energy_rows(fly_stdout: str) -> dict[int, tuple[float, float]]:
+    """sysid -> (planned kJ, flown kJ) from ``gcs fly``'s summary table."""
+    rows = {}
+    for line in fly_stdout.splitlines():
+        m = re.match(r"\s*(\d+)\s+([\d.]+)\s+([\d.]+)\s+[+-][\d.]+%", line)
+        if m:
+            rows[int(m[1])] = (float(m[2]), float(m[3]))
+    return rows
+
+
+def explain(s: dict[str, Any]) -> str:
+    return f"{' '.join(s['argv'])} -> {s['rc']}\n{s['stdout']}\n{s['stderr']}"
+
+
+def test_upload_fly_locate_calibrate_then_predict_the_next_flight(
+    ardupilot_binary: Path, tmp_path: Path
+) -> None:
+    result = drive("calibrate", tmp_path, ardupilot_binary, timeout_s=420)
+    for s in result["steps"]:
+        assert s["rc"] == 0, explain(s)
+    for flight in (0, 1):
+        upload = step(result, "upload", flight)
+        assert upload["stdout"].count("items uploaded and verified") == 3
+        fly = step(result, "fly", flight)
+        assert "3 of 3 vehicles completed" in fly["stderr"], explain(fly)
+        rows = energy_rows(fly["stdout"])
+        assert sorted(rows) == [1, 2, 3], explain(fly)
+        assert all(flown > 0 for _, flown in rows.values())
+    for name in ("first", "second"):
+        located = result["fixes"][name]
+        assert len(located) == 3, name
+        for row in located:
+            assert float(row["error_m"]) < 1.0, (name, row)
+    # The paper's constants are far from this vehicle: the first plan is
+    # several times off; the calibrated one predicts within 10 %.
+    first = energy_rows(step(result, "fly", 0)["stdout"])
+    assert all(flown > 2 * planned for planned, flown in first.values()), first
+    second = energy_rows(step(result, "fly", 1)["stdout"])
+    for sysid, (planned, flown) in second.items():
+        assert abs(flown - planned) <= 0.10 * flown, (sysid, planned, flown)
+    fitted = dict(
+        line.split(" = ")
+        for line in result["mission_toml"].splitlines()
+        if " = " in line
+    )
+    assert float(fitted["e-mo"]) > 2 * 13.19  # far above the paper's constant
+    assert float(fitted["vertical-j-per-m"]) > 0
+    assert 100_000 < float(fitted["e-eta"]) < 200_000  # SITL's 3300 mAh pack
+
+
+def test_a_vehicle_failing_its_prearm_check_is_named_and_the_others_fly(
+    ardupilot_binary: Path, tmp_path: Path
+) -> None:
+    result = drive("prearm", tmp_path, ardupilot_binary, timeout_s=300)
+    upload, fly = step(result, "upload"), step(result, "fly")
+    assert upload["rc"] == 0, explain(upload)
+    assert fly["rc"] == 1, explain(fly)
+    assert "2 of 3 vehicles completed" in fly["stderr"], explain(fly)
+    assert re.search(
+        r"sysid 3: arming refused for 15 s: PreArm: .*[Vv]olt", fly["stderr"]
+    ), explain(fly)

@@ -1,0 +1,398 @@
+"""The vehicle behaves like ArduCopter 4.7 (and, as px4, like PX4), not like a
+GCS would wish: streams only when asked, a boot window, read-back rewriting,
+landed state, its own battery and parameters."""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from planner.types import MissionItem
+from sitl.autopilot import AP_STREAM_GROUPS, SimVehicle, VehicleConfig
+from sitl.battery import BatteryModel
+from sitl.mission_server import item_message
+from sitl.modes import Mode
+from sitl.storage import ardupilot_stored, px4_stored
+from sitl.vehicle import FlightParams
+from tests.sitl.test_sitl_autopilot import (
+    WORLD,
+    ack_of,
+    cmd,
+    mission,
+    msg_from,
+    texts,
+    upload,
+)
+
+GPI = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+
+
+def vehicle(**kw: Any) -> SimVehicle:
+    kw.setdefault("boot_s", 0.0)
+    return SimVehicle(VehicleConfig(sysid=1, **kw), world=kw.pop("world", None))
+
+
+def types(
+    v: SimVehicle, wall_s: float, *, start: float = 0.0, speedup: float = 1.0
+) -> list[str]:
+    """Message types over ``wall_s`` of 20 ms ticks (at speedup 1 the counts
+    are per second of vehicle time, the clock streams run on)."""
+    out: list[str] = []
+    now = start
+    while now < start + wall_s - 1e-9:
+        now += 0.02
+        out.extend(m.get_type() for m in v.tick(now_s=now, dt_sim_s=0.02 * speedup))
+    return out
+
+
+def count_msg(n: int) -> Any:
+    return msg_from(
+        mavlink2.MAVLink_mission_count_message(
+            target_system=1, target_component=1, count=n, mission_type=0
+        )
+    )
+
+
+# -- streams ------------------------------------------------------------------
+
+
+def test_ardupilot_sends_only_heartbeat_until_asked() -> None:
+    v = vehicle()
+    assert set(types(v, 3.0)) == {"HEARTBEAT"}
+    assert 9 <= types(v, 10.0, start=3.0).count("HEARTBEAT") <= 11  # 1 Hz
+
+
+def test_stream_rates_are_vehicle_time_capped_at_one_per_tick() -> None:
+    """ArduPilot SITL at --speedup 10 sends a 1 Hz MISSION_CURRENT at 10 Hz
+    wall: its scheduler runs on the simulated clock. A stream faster than
+    the tick rate goes out once per tick."""
+    v = vehicle()
+    v.handle(cmd(511, 42.0, 1e6), now_s=0)  # MISSION_CURRENT 1 Hz
+    v.handle(cmd(511, float(GPI), 100_000.0), now_s=0)  # 10 Hz
+    got = types(v, 1.0, speedup=10.0)  # 50 ticks, 10 s simulated
+    assert got.count("MISSION_CURRENT") in (10, 11)
+    assert got.count("HEARTBEAT") in (10, 11)
+    assert got.count("GLOBAL_POSITION_INT") == 50  # 100 due, one per tick
+
+
+def test_payload_count_streams_unasked_like_a_lua_script() -> None:
+    v = SimVehicle(VehicleConfig(sysid=1, boot_s=0.0), world=WORLD)
+    got = types(v, 2.0)
+    assert got.count("NAMED_VALUE_INT") in (2, 3)  # 1 Hz over 2 s
+    # ... and is no ap_message: ArduPilot cannot schedule it
+    out = v.handle(cmd(511, 252.0, 100_000.0), now_s=0)
+    assert ack_of(out, 511) == mavlink2.MAV_RESULT_DENIED
+
+
+def test_unknown_message_interval_is_denied_with_ardupilots_text() -> None:
+    v = vehicle()
+    out = v.handle(cmd(511, 12345.0, 100_000.0), now_s=0)
+    assert ack_of(out, 511) == mavlink2.MAV_RESULT_DENIED
+    assert texts(out) == ["No ap_message for mavlink id (12345)"]
+    # mapped but not simulated (VFR_HUD): accepted, as the real one does
+    assert ack_of(v.handle(cmd(511, 74.0, 100_000.0), now_s=0), 511) == 0
+
+
+def request_data_stream(stream: int, hz: int, start: int = 1) -> Any:
+    return msg_from(
+        mavlink2.MAVLink_request_data_stream_message(
+            target_system=1,
+            target_component=1,
+            req_stream_id=stream,
+            req_message_rate=hz,
+            start_stop=start,
+        )
+    )
+
+
+def test_request_data_stream_sets_arducopters_groups() -> None:
+    v = vehicle()
+    assert v.handle(request_data_stream(2, 2), now_s=0) == []  # no ack
+    got = types(v, 2.0)
+    assert got.count("SYS_STATUS") >= 3
+    assert got.count("GPS_RAW_INT") >= 3
+    assert got.count("MISSION_CURRENT") >= 3
+    assert "GLOBAL_POSITION_INT" not in got
+    v.handle(request_data_stream(6, 4), now_s=2.0)
+    v.handle(request_data_stream(12, 1), now_s=2.0)
+    got = types(v, 2.0, start=2.0)
+    assert got.count("GLOBAL_POSITION_INT") >= 7
+    assert got.count("BATTERY_STATUS") >= 1
+    assert "EXTENDED_SYS_STATE" not in got  # in no group
+    v.handle(request_data_stream(0, 0, start=0), now_s=4.0)
+    assert set(types(v, 2.0, start=4.0)) == {"HEARTBEAT"}
+    assert set(AP_STREAM_GROUPS[2]) == {
+        mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
+        mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT,
+        mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT,
+    }
+
+
+def test_reboot_forgets_stream_settings() -> None:
+    v = vehicle()
+    v.handle(cmd(511, float(GPI), 200_000.0), now_s=0)
+    assert "GLOBAL_POSITION_INT" in types(v, 1.0)
+    v.reboot(1.0)
+    assert set(types(v, 2.0, start=1.0)) == {"HEARTBEAT"}
+
+
+def test_px4_streams_its_normal_set_unasked() -> None:
+    v = vehicle(autopilot="px4")
+    got = types(v, 4.0)
+    assert got.count("GLOBAL_POSITION_INT") >= 19
+    for name in ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE", "MISSION_CURRENT"):
+        assert got.count(name) >= 4, name
+    assert got.count("BATTERY_STATUS") in (2, 3)  # 0.5 Hz over 4 s
+    assert ack_of(v.handle(cmd(511, float(GPI), 1e6), now_s=0), 511) == 0
+    assert ack_of(v.handle(cmd(511, 12345.0, 1e6), now_s=0), 511) != 0
+
+
+# -- boot window ----------------------------------------------------------------
+
+
+def test_boot_window_no_space_no_fix_no_home_no_arming() -> None:
+    v = vehicle(boot_s=3.0)
+    out = v.handle(count_msg(4), now_s=1.0)
+    assert [m.get_type() for m in out] == ["STATUSTEXT", "MISSION_ACK"]
+    assert out[0].text == "Only 0 items are supported"
+    assert out[1].type == mavlink2.MAV_MISSION_NO_SPACE
+    assert v._build(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 1.0).fix_type < 3
+    out = v.handle(cmd(512, 242.0), now_s=1.0)
+    assert ack_of(out, 512) == 0
+    assert "HOME_POSITION" not in [m.get_type() for m in out]
+    assert ack_of(v.handle(cmd(410), now_s=1.0), 410) == mavlink2.MAV_RESULT_FAILED
+    out = v.handle(cmd(400, 1.0), now_s=1.0)
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
+    assert texts(out)[0].startswith("PreArm: ")
+    # after the window: all there
+    assert v.handle(count_msg(4), now_s=3.0)[0].get_type() == "MISSION_REQUEST_INT"
+    assert v._build(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 3.0).fix_type == 3
+    assert "HOME_POSITION" in [m.get_type() for m in v.handle(cmd(512, 242.0), now_s=3)]
+    # a reboot opens the window again
+    v.reboot(10.0)
+    assert v.handle(count_msg(4), now_s=11.0)[1].type == mavlink2.MAV_MISSION_NO_SPACE
+
+
+# -- read-back -------------------------------------------------------------------
+
+
+def item(command: int, frame: int, **kw: Any) -> MissionItem:
+    return MissionItem(seq=1, frame=frame, command=command, **kw)
+
+
+def test_ardupilot_read_back_rules() -> None:
+    rtl = ardupilot_stored(item(20, 3, param1=5.0, x_e7=1, y_e7=2, z_m=30.0))
+    assert isinstance(rtl, MissionItem)
+    assert (rtl.frame, rtl.param1, rtl.x_e7, rtl.y_e7, rtl.z_m) == (0, 0.0, 0, 0, 0.0)
+    wp = ardupilot_stored(
+        item(16, 6, param1=2.7, param2=3.0, param3=1.0, param4=float("nan"), z_m=30.0)
+    )
+    assert isinstance(wp, MissionItem)
+    assert (wp.frame, wp.param1, wp.param2, wp.param3, wp.param4) == (3, 2.0, 0, 0, 0)
+    takeoff = ardupilot_stored(item(22, 3, param4=float("nan"), z_m=12.345))
+    assert isinstance(takeoff, MissionItem)
+    assert takeoff.param4 == 0.0
+    assert takeoff.z_m == pytest.approx(12.34, abs=1e-5)  # whole centimetres
+    for up, back in ((0, 0), (2, 0), (5, 0), (3, 3), (6, 3), (10, 10), (11, 10)):
+        got = ardupilot_stored(item(16, up, z_m=10.0))
+        assert isinstance(got, MissionItem)
+        assert got.frame == back
+    assert ardupilot_stored(item(16, 1)) == mavlink2.MAV_MISSION_UNSUPPORTED_FRAME
+    # frames of items without a position are not checked
+    assert isinstance(ardupilot_stored(item(20, 1)), MissionItem)
+
+
+def test_px4_read_back_rules() -> None:
+    rtl = px4_stored(item(20, 3))
+    assert isinstance(rtl, MissionItem)
+    assert rtl.frame == 2
+    wp = px4_stored(item(16, 3, param1=2.5, param4=float("nan"), z_m=30.0))
+    assert isinstance(wp, MissionItem)
+    assert wp.frame == 6
+    assert wp.param1 == 2.5
+    absolute = px4_stored(item(16, 0, z_m=500.0))
+    assert isinstance(absolute, MissionItem)
+    assert absolute.frame == 5
+
+
+def test_download_returns_what_ardupilot_stored() -> None:
+    v = vehicle()
+    upload(v, mission())
+    req = msg_from(
+        mavlink2.MAVLink_mission_request_int_message(
+            target_system=1, target_component=1, seq=3, mission_type=0
+        )
+    )
+    (back,) = v.handle(req, now_s=0)
+    assert (back.command, back.frame) == (20, 0)  # uploaded in frame 3
+    assert item_message(v.missions.mission(0)[3], target=(255, 190)).frame == 0
+
+
+# -- landed state and progress ---------------------------------------------------
+
+
+def test_landed_state_sequence_and_modes() -> None:
+    v = vehicle()
+    upload(v, mission())
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert ack_of(v.handle(cmd(300, 1.0, 0.0), now_s=0), 300) == 2  # first item: no
+    assert ack_of(v.handle(cmd(176, 129.0, 3.0), now_s=0), 176) == 0
+    seen: list[int] = []
+    now = 0.0
+    for _ in range(2000):
+        now += 0.02
+        v.tick(now_s=now, dt_sim_s=0.1)
+        state = v._build(245, now).landed_state
+        if not seen or seen[-1] != state:
+            seen.append(state)
+        if v.state.landed and not v.state.armed:
+            break
+    assert seen == [
+        mavlink2.MAV_LANDED_STATE_ON_GROUND,  # spooling up after MISSION_START
+        mavlink2.MAV_LANDED_STATE_TAKEOFF,
+        mavlink2.MAV_LANDED_STATE_IN_AIR,
+        mavlink2.MAV_LANDED_STATE_LANDING,
+        mavlink2.MAV_LANDED_STATE_ON_GROUND,
+    ]
+
+
+def test_arming_in_auto_is_refused_by_ardupilot() -> None:
+    v = vehicle()
+    upload(v, mission())
+    v.handle(cmd(176, 129.0, 3.0), now_s=0)
+    out = v.handle(cmd(400, 1.0), now_s=0)
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
+    assert texts(out) == ["Arm: Mode not armable"]
+
+
+def test_rtl_mode_is_kept_after_landing() -> None:
+    v = vehicle()
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(22, 0, 0, 0, 0, 0, 0, 20.0), now_s=0)
+    for k in range(100):
+        v.tick(now_s=k * 0.02, dt_sim_s=0.2)
+    v.handle(cmd(20), now_s=2.0)
+    for k in range(400):
+        v.tick(now_s=2.0 + k * 0.02, dt_sim_s=0.2)
+    assert v.state.landed
+    assert not v.state.armed
+    assert v._build(0, 10.0).custom_mode == 6  # still RTL
+
+
+# -- battery and parameters -------------------------------------------------------
+
+
+def param_read(name: str = "", index: int = -1) -> Any:
+    return msg_from(
+        mavlink2.MAVLink_param_request_read_message(
+            target_system=1,
+            target_component=1,
+            param_id=name.encode(),
+            param_index=index,
+        )
+    )
+
+
+def test_battery_reports_like_a_real_one() -> None:
+    v = vehicle()
+    full = v._build(147, 0.0)
+    assert full.voltages[0] == 16_800
+    assert full.battery_remaining == 100
+    assert full.current_battery == 0  # on the ground, disarmed
+    upload(v, mission())
+    v.handle(cmd(400, 1.0), now_s=0)
+    v.handle(cmd(176, 129.0, 3.0), now_s=0)
+    for k in range(40):
+        v.tick(now_s=k * 0.02, dt_sim_s=0.5)
+    st = v._build(147, 1.0)
+    consumed = v.state.consumed_j
+    assert st.energy_consumed == round(consumed / 100.0)
+    assert st.current_consumed == round(consumed / (14.8 * 3.6))
+    assert st.current_battery > 0
+    sys_status = v._build(1, 1.0)
+    assert sys_status.voltage_battery == st.voltages[0]
+    assert sys_status.current_battery == st.current_battery
+    assert sys_status.battery_remaining == st.battery_remaining
+
+
+def test_capacity_parameter_by_name_index_and_list() -> None:
+    battery = BatteryModel(capacity_j=14.8 * 3.6 * 5000.0)
+    v = vehicle(flight=FlightParams(battery=battery))
+    (pv,) = v.handle(param_read("BATT_CAPACITY"), now_s=0)
+    assert pv.param_id == "BATT_CAPACITY"
+    assert pv.param_value == 5000.0
+    (again,) = v.handle(param_read(index=pv.param_index), now_s=0)
+    assert again.param_id == "BATT_CAPACITY"
+    listed = v.handle(
+        msg_from(
+            mavlink2.MAVLink_param_request_list_message(
+                target_system=1, target_component=1
+            )
+        ),
+        now_s=0,
+    )
+    assert "BATT_CAPACITY" in {m.param_id for m in listed}
+    assert all(m.param_count == len(listed) for m in listed)
+    assert v.handle(param_read("NO_SUCH_PARAM"), now_s=0) == []
+    px4 = vehicle(autopilot="px4", flight=FlightParams(battery=battery))
+    (bat,) = px4.handle(param_read("BAT1_CAPACITY"), now_s=0)
+    assert bat.param_value == 5000.0
+    (sysid,) = px4.handle(param_read("MAV_SYS_ID"), now_s=0)
+    assert struct.unpack("<i", struct.pack("<f", sysid.param_value))[0] == 1
+
+
+def test_batt_arm_volt_makes_prearm_fail() -> None:
+    v = vehicle()
+    upload(v, mission())
+    set_volt = msg_from(
+        mavlink2.MAVLink_param_set_message(
+            target_system=1,
+            target_component=1,
+            param_id=b"BATT_ARM_VOLT",
+            param_value=17.0,
+            param_type=mavlink2.MAV_PARAM_TYPE_REAL32,
+        )
+    )
+    (echo,) = v.handle(set_volt, now_s=0)
+    assert echo.param_value == 17.0
+    out = v.handle(cmd(400, 1.0), now_s=0)
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
+    assert texts(out) == ["PreArm: Battery 1 below minimum arming voltage"]
+    v.reboot(1.0)  # parameters survive a reboot
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=1.0), 400) == mavlink2.MAV_RESULT_FAILED
+
+
+# -- modes that need a position ---------------------------------------------------
+
+
+def test_position_modes_refused_while_armed_without_a_position() -> None:
+    """ArduCopter's ``Copter::set_mode``: armed and without a position estimate
+    (the boot window) GUIDED, AUTO, LOITER and RTL are refused with its text;
+    disarmed every mode is accepted (``ignore_checks = !motors->armed()``),
+    arming checks for the position instead."""
+    v = SimVehicle(VehicleConfig(sysid=1, boot_s=3.0), now_s=-10.0)
+    upload(v, mission())  # after that first window
+    v.reboot(0.0)  # the mission survives, the boot window opens again
+    out = v.handle(cmd(176, 1.0, 4.0), now_s=1.0)
+    assert ack_of(out, 176) == mavlink2.MAV_RESULT_ACCEPTED  # disarmed: accepted
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=1.0), 400) != 0  # no position
+    assert ack_of(v.handle(cmd(176, 1.0, 0.0), now_s=1.0), 176) == 0  # STABILIZE
+    assert ack_of(v.handle(cmd(400, 1.0, 21196.0), now_s=1.0), 400) == 0  # forced
+    for number, name in ((4, "GUIDED"), (3, "AUTO"), (5, "LOITER"), (6, "RTL")):
+        out = v.handle(cmd(176, 1.0, float(number)), now_s=1.5)
+        assert ack_of(out, 176) == mavlink2.MAV_RESULT_FAILED, name
+        assert texts(out) == [f"Mode change to {name} failed: requires position"]
+        assert v.state.mode is Mode.MANUAL
+    for command in (20, 300):  # RTL, MISSION_START (a switch to AUTO)
+        out = v.handle(cmd(command, 0.0, 0.0), now_s=1.5)
+        assert ack_of(out, command) == mavlink2.MAV_RESULT_FAILED
+        assert texts(out)[0].endswith("failed: requires position")
+    assert ack_of(v.handle(cmd(176, 1.0, 2.0), now_s=1.5), 176) == 0  # ALT_HOLD
+    assert ack_of(v.handle(cmd(176, 1.0, 0.0), now_s=1.5), 176) == 0
+    # once the window is over the vehicle has its position
+    assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=3.5), 176) == 0
+    assert v.state.mode is Mode.GUIDED
