@@ -80,8 +80,11 @@ CAPACITY_PARAM = {"ardupilot": "BATT_CAPACITY", "px4": "BAT1_CAPACITY"}
 """The battery-capacity parameter (mAh) of each firmware."""
 _PARAM_RETRY_S = 1.0
 _PARAM_WAIT_S = 5.0
-CAPACITY_WARN_FRACTION = 0.10
-"""Warn when the vehicle's battery and the plan's differ by more than this."""
+CAPACITY_WARN_FRACTION = 0.15
+"""Warn when the vehicle's battery and the plan's differ by more than this:
+the estimate at the nominal 3.7 V per cell is good to about that (a pack
+delivers its charge at 3.7 to 4.2 V per cell; ArduPilot SITL at a constant
+12.6 V, 13 % above its 3S nominal)."""
 
 
 def autopilot_id(firmware: str) -> int:

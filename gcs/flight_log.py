@@ -7,6 +7,8 @@ vehicle (source sysid) it takes:
 
 - ``GLOBAL_POSITION_INT``: the track (vehicle ``time_boot_ms``, lat/lon
   projected to the plan's ENU frame, ``relative_alt``); one sample per fix;
+  a fix at lat = lon = 0 is a vehicle with no position estimate yet (an
+  ArduPilot just booted) and is skipped;
 - ``BATTERY_STATUS`` (battery id 0): ``energy_consumed`` (hJ), or when that
   is unknown (-1) ``current_consumed`` (mAh) times the pack voltage;
   ``battery_remaining`` (%). A reading carries no vehicle time, so its log
@@ -89,6 +91,8 @@ def _decode(data: bytes, sysids: set[int], source: str) -> dict[int, _Vehicle]:
         v.messages += 1
         kind = msg.get_type()
         if kind == "GLOBAL_POSITION_INT":
+            if msg.lat == 0 and msg.lon == 0:
+                continue  # no position estimate yet (ArduPilot sends zeros)
             v.fixes.append(
                 (
                     stamp_us,

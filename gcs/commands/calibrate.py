@@ -123,7 +123,8 @@ def calibration_table(cal: Calibration) -> str:
     if cal.hover_power_w is not None and cal.stop_overhead_j is not None:
         hover_note = (
             f"hover {cal.hover_s:g} s at {cal.hover_power_w:.0f} W "
-            f"+ {cal.stop_overhead_j:.0f} J per stop; {hovers} hovers"
+            f"{'+' if cal.stop_overhead_j >= 0 else '-'} "
+            f"{abs(cal.stop_overhead_j):.0f} J per stop; {hovers} hovers"
         )
     else:
         hover_note = f"{hovers} hovers"

@@ -46,6 +46,7 @@ __all__ = [
     "LiveView",
     "add_fly_arguments",
     "check_fly_arguments",
+    "energy_note",
     "fly",
     "live_view",
     "register",
@@ -408,6 +409,33 @@ def summary_rows(fp: FlightPlan, result: FlightResult) -> str:
     return "\n".join(lines)
 
 
+CALIBRATE_HINT_FRACTION = 0.10
+
+
+def energy_note(fp: FlightPlan, result: FlightResult, out: Path) -> str:
+    """The model the plan's energies came from, and what to do when the
+    vehicles did not follow it."""
+    e = fp.plan.params.energy
+    lines = [
+        f"planned with e-mo {e.move_j_per_m:g} J/m, e-p {e.measure_j:g} J, "
+        f"vertical-j-per-m {e.vertical_j_per_m:g} J/m, battery "
+        f"{e.budget_j / 1000:g} kJ ({fp.path})"
+    ]
+    off = [
+        (used - fp.planned_energy_j[s]) / fp.planned_energy_j[s]
+        for s, f in result.flights.items()
+        if (used := f.used_j) is not None and fp.planned_energy_j[s] > 0
+    ]
+    worst = max(off, key=abs, default=0.0)
+    if abs(worst) > CALIBRATE_HINT_FRACTION:
+        lines.append(
+            f"the vehicles used up to {100 * worst:+.0f} % of the plan's energy: "
+            f"fit the model to this flight with 'gcs calibrate {out}' and plan "
+            f"the next one with --config {out / 'mission.toml'}"
+        )
+    return "\n".join(f"fly: {line}" for line in lines)
+
+
 def run(args: argparse.Namespace) -> int:
     check_fly_arguments(args)
     fp = load_flight_plan(args.out)
@@ -430,6 +458,7 @@ def run(args: argparse.Namespace) -> int:
         journal.close()
         tlog.close()
     print(summary_rows(fp, result))
+    _say(energy_note(fp, result, out))
     return report(result)
 
 

@@ -32,6 +32,7 @@ from gcs.commands.fly import (
     FlightResult,
     add_fly_arguments,
     check_fly_arguments,
+    energy_note,
     fly,
     live_view,
     open_flight,
@@ -455,5 +456,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:<8}  {secs:>6.1f}  {note}")
     print()
     print(energy_table(fp, flight, sim_j))
+    print(energy_note(fp, flight, out), file=sys.stderr)
     code = report(flight)
     return max(code, located)

@@ -81,6 +81,7 @@ local radio = nil                 -- {p0_dbm, d0_m, exponent, range_m}
 local beacons = {}                -- {number, loc (Location, AMSL)}
 local samples_sent = 0
 local next_sample_ms = nil        -- when the next sample is due; nil: not holding
+local last_sample_ms = nil        -- the last sampling instant (never two close together)
 local last_count_ms = -1
 
 local function fields_of(line)
@@ -249,7 +250,13 @@ local function update()
   if not holding then
     next_sample_ms = nil
   end
-  if holding and (next_sample_ms == nil or now_ms >= next_sample_ms) then
+  -- A hold that flickers (speed jitter around HOLD_SPEED_M_S) restarts the
+  -- grid, but must not sample again within half a period: two instants in
+  -- the same millisecond would carry the same time_boot_ms, and the gcs keys
+  -- samples by (vehicle, time_boot_ms, beacon).
+  local too_soon = last_sample_ms ~= nil and now_ms - last_sample_ms < SAMPLE_PERIOD_MS / 2
+  if holding and not too_soon and (next_sample_ms == nil or now_ms >= next_sample_ms) then
+    last_sample_ms = now_ms
     -- Keep a 200 ms grid from the first sample of the hold (ticks jitter),
     -- but do not burst to catch up after a stall.
     if next_sample_ms == nil or now_ms - next_sample_ms >= SAMPLE_PERIOD_MS then

@@ -9,7 +9,8 @@ what a user runs. Scenarios (``--scenario``):
   SITL vehicles on ``tcp:0`` serial ports (each boots when the gcs connects:
   no warm-up); ``gcs upload`` (+ verify), ``gcs fly``, ``gcs locate``,
   ``gcs calibrate``; then plan a second, different mission with the fitted
-  ``mission.toml``, start three fresh vehicles pushing to a ``udpin`` port
+  ``mission.toml`` (another altitude and anchor radius), start three fresh
+  vehicles pushing to a ``udpin`` port
   (QGroundControl style) and fly and locate that one.
 - ``prearm``: three vehicles pushing to ``udpin``, sysid 3 with
   ``BATT_ARM_VOLT`` above its battery voltage, so its pre-arm check fails.
@@ -54,14 +55,14 @@ def gcs(*args: str, timeout_s: float = 240.0) -> dict[str, Any]:
     }
 
 
-def plan(out: Path, *extra: str) -> dict[str, Any]:
+def plan(out: Path, *extra: str, altitude_m: float = 30.0) -> dict[str, Any]:
     return gcs(
         "plan",
         str(CSV),
         "--uavs",
         "3",
         "--altitude",
-        "30",
+        f"{altitude_m:g}",
         "--world",
         "--out",
         str(out),
@@ -113,7 +114,10 @@ def scenario_calibrate(work: Path, binary: Path, speedup: float) -> dict[str, An
         fly_all(first, spec, steps)
     toml = work / "mission.toml"
     steps.append(gcs("calibrate", str(first), "--out", str(toml)))
-    steps.append(plan(second, "--anchor-radius", "70", "--config", str(toml)))
+    # Another altitude and anchor radius: other climbs, legs and hovers.
+    steps.append(
+        plan(second, "--anchor-radius", "120", "--config", str(toml), altitude_m=40)
+    )
     with vehicles(second, work / "sitl-2", binary, speedup):
         fly_all(second, f"udpin:127.0.0.1:{UDP_PORT}", steps)
     return {

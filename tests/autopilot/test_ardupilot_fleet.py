@@ -99,8 +99,12 @@ def test_upload_fly_locate_calibrate_then_predict_the_next_flight(
             assert float(row["error_m"]) < 1.0, (name, row)
     # The paper's constants are far from this vehicle: the first plan is
     # several times off; the calibrated one predicts within 10 %.
-    first = energy_rows(step(result, "fly", 0)["stdout"])
+    fly0, fly1 = step(result, "fly", 0), step(result, "fly", 1)
+    first = energy_rows(fly0["stdout"])
     assert all(flown > 2 * planned for planned, flown in first.values()), first
+    assert "planned with e-mo 13.19 J/m" in fly0["stderr"]
+    assert "fit the model to this flight with 'gcs calibrate" in fly0["stderr"]
+    assert "gcs calibrate" not in fly1["stderr"], explain(fly1)
     second = energy_rows(step(result, "fly", 1)["stdout"])
     for sysid, (planned, flown) in second.items():
         assert abs(flown - planned) <= 0.10 * flown, (sysid, planned, flown)

@@ -126,3 +126,27 @@ def test_bad_flight_flags_exit_2_before_anything_starts(
     assert code == 2
     assert fragment in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--autopilot", "/nonexistent/arducopter"], "no executable ArduCopter SITL"),
+        (
+            ["--autopilot", "/nonexistent/arducopter", "--firmware", "px4"],
+            "--autopilot flies ArduCopter SITL: plan with --firmware ardupilot",
+        ),
+    ],
+)
+def test_run_on_a_real_autopilot_refuses_before_writing_anything(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    extra: list[str],
+    message: str,
+) -> None:
+    out = tmp_path / "out"
+    argv = ["run", str(MISSIONS / "small.csv"), "--uavs", "6", "--out", str(out)]
+    code = main([*argv, *extra])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()

@@ -50,6 +50,7 @@ def tlog_bytes(
     capacity: bool = False,
     grounded: bool = False,
     skip: tuple[int, ...] = (),
+    booting: bool = False,
 ) -> bytes:
     """A whole fleet's synthetic flight as .tlog records (gcs frames included)."""
     fp = load_flight_plan(out)
@@ -72,6 +73,12 @@ def tlog_bytes(
                 param_index=0,
             )  # fmt: skip
             records.append((T0_US, bytes(msg.pack(mav))))
+        if booting:  # ArduPilot before its EKF has a position: lat = lon = 0
+            for t_ms in (100, 300, 500):
+                msg = mavlink2.MAVLink_global_position_int_message(
+                    t_ms, 0, 0, 0, 0, 0, 0, 0, 0
+                )
+                records.append((T0_US - 10_000_000 + t_ms, bytes(msg.pack(mav))))
         for k, p in enumerate(pts):
             stamp = T0_US + offset_us + round(p.time_s / SPEEDUP * 1e6)
             alt = 0.3 if grounded else p.alt_m
@@ -152,6 +159,22 @@ def test_records_from_a_tlog_map_the_vehicle_clock(
         TRUTH.vertical_j_per_m(100.0), rel=0.02
     )
     assert cal.model.measure_j == pytest.approx(TRUTH.hover_w * 2, rel=0.15)
+    assert cal.max_abs_error_pct < 1.0
+
+
+def test_fixes_without_a_position_estimate_are_not_part_of_the_track(
+    planned: Path, tmp_path: Path
+) -> None:
+    """A gcs that connects while an ArduPilot boots logs GLOBAL_POSITION_INT
+    at lat = lon = 0: 5 000 km of 'flight' in the climb if taken as a fix."""
+    out = _flight_dir(planned, tmp_path)
+    fp = load_flight_plan(out)
+    records, _ = flight_records_from_bytes(fp, tlog_bytes(out, booting=True))
+    assert all(abs(x.north_m) < 10_000 for r in records for x in r.samples)
+    cal = fit_energy_model(records, hover_s=2.0, prior=fp.plan.params.energy)
+    assert cal.model.vertical_j_per_m == pytest.approx(
+        TRUTH.vertical_j_per_m(100.0), rel=0.02
+    )
     assert cal.max_abs_error_pct < 1.0
 
 

@@ -250,6 +250,24 @@ def test_nominal_voltage_counts_lipo_cells() -> None:
         assert f.nominal_voltage_v == pytest.approx(nominal), volts
 
 
+def test_a_battery_within_the_estimates_accuracy_is_not_warned() -> None:
+    """A plan calibrated on ArduPilot SITL says 149.6 kJ (its pack at 12.6 V);
+    the nominal-voltage estimate says 132 kJ: within 15 %, no warning."""
+    f = VehicleFlight(
+        sysid=SYSID,
+        firmware="ardupilot",
+        planned_j=10_000,
+        budget_j=149_600,
+        n_items=8,
+        capacity_param="BATT_CAPACITY",
+    )
+    f.start(0.0)
+    for m in (heartbeat(), gps(), home(), battery(0), param("BATT_CAPACITY", 3300)):
+        f.handle(m, 0.1)
+    assert f.phase is Phase.ARMING
+    assert f.warnings == []
+
+
 def test_a_vehicle_that_never_answers_the_parameter_still_flies() -> None:
     f, _ = _with_capacity(10_000)
     t = 0.1

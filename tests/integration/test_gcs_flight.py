@@ -111,6 +111,7 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     for sysid, (planned, flown, result) in rows.items():
         assert result == "ok", sysid
         assert planned < flown < 1.2 * planned, sysid
+    assert "fly: planned with e-mo 13.19 J/m, e-p 308.71 J" in done.stderr
     # ... and 'gcs calibrate' on this flight fits a model that accounts for it.
     cal = gcs("calibrate", str(out), "--out", str(tmp_path / "mission.toml"))
     assert cal.returncode == 0, cal.stderr
