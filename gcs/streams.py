@@ -16,7 +16,7 @@ messages and an injected time, returns the messages to send):
 - everything is asked again when the vehicle reboots (its ``time_boot_ms``
   runs backwards), when its heartbeat comes back after a silence, and for any
   wanted message not heard for a while although heartbeats arrive (a request
-  lost on the way).
+  lost on the way; not one the vehicle refused, until it reboots).
 
 :class:`StreamService` drives one keeper per vehicle from a
 :class:`gcs.link.Fleet`'s poll loop.
@@ -128,6 +128,7 @@ class StreamKeeper:
     def request_all(self, now_s: float) -> list[Any]:
         """Ask for every wanted message again (connect, reboot, link back)."""
         self._started = True
+        self.refused.clear()
         self._queue = list(self.intervals_s)
         self._pending = None
         for name in self.intervals_s:
@@ -186,6 +187,7 @@ class StreamKeeper:
             name
             for name, interval in self.intervals_s.items()
             if name != "HOME_POSITION"
+            and name not in self.refused  # asked again only after a reboot
             and now_s
             - max(self._last_heard_s.get(name, -math.inf), self._asked_s[name])
             > max(self.stale_after_s, 5 * interval)

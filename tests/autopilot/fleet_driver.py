@@ -147,9 +147,7 @@ def scenario_prearm(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
         with ArduPilotSitl(bad_config):
             spec = f"udpin:127.0.0.1:{UDP_PORT}"
             steps.append(gcs("upload", str(out), "--vehicles", spec))
-            steps.append(
-                gcs("fly", str(out), "--vehicles", spec, "--arm-timeout", "15")
-            )
+            steps.append(gcs("fly", str(out), "--vehicles", spec, "--arm-timeout", "8"))
     return {"steps": steps, "fixes": {"prearm": fixes(out)}}
 
 

@@ -144,3 +144,20 @@ def test_bad_intervals_are_refused() -> None:
         StreamKeeper(SYSID, {"GPS_RAW_INT": 0.0})
     with pytest.raises(ValueError, match="cannot request"):
         StreamKeeper(SYSID, {"ATTITUDE": 1.0})
+
+
+def test_a_refused_message_is_not_asked_for_again_until_a_reboot() -> None:
+    """ArduPilot answers DENIED and "No ap_message for mavlink id" for what it
+    cannot send: asking every few seconds would only repeat that."""
+    k = keeper(stale_after_s=5.0)
+    k.request_all(0.0)
+    k.handle(ack(mavlink2.MAV_RESULT_DENIED), 0.1)  # GLOBAL_POSITION_INT
+    k.handle(ack(), 0.2)
+    battery = mavlink2.MAVLink_battery_status_message(
+        0, 0, 0, 0, [0] * 10, -1, -1, -1, 90
+    )
+    for t in range(1, 30):
+        k.handle(from_vehicle(battery), float(t))
+        assert k.poll(float(t)) == []
+    k.handle(position(50_000), 30.0)
+    assert asked(k.handle(position(100), 31.0)) == [("interval", 33, 200_000.0)]

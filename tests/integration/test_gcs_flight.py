@@ -229,6 +229,7 @@ def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
         "100",
         "--out",
         str(out),
+        "--sitl-arg=--boot-s=1",  # the boot window is test_run_small's subject
         "--sitl-arg=--loss=10",
         "--sitl-arg=--duplicate=10",
         "--sitl-arg=--seed=5",
@@ -323,6 +324,7 @@ def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> No
         "3",
         "--truth-offset-m",
         "30",
+        "--sitl-arg=--boot-s=1",
         "--out",
         str(out),
         timeout_s=190,
@@ -388,6 +390,7 @@ def test_battery_failsafe_reported_with_vehicle_and_cause(tmp_path: Path) -> Non
         "100",
         "--out",
         str(out),
+        "--sitl-arg=--boot-s=1",
         "--sitl-arg=--battery-j=120000",
         "--sitl-arg=--reserve-j=60000",
     )
@@ -410,7 +413,7 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(
     out.mkdir()
     for f in small_plan.iterdir():
         (out / f.name).write_bytes(f.read_bytes())
-    args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100"]
+    args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100", "--boot-s", "1"]
     with SimProcess([*args, "--world", str(out / "world.json")]) as sim:
         spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
         assert gcs("upload", str(out), "--vehicles", spec).returncode == 0
