@@ -79,6 +79,7 @@ _REACHED_TEXT = re.compile(r"^Reached command #(\d+)")
 CAPACITY_PARAM = {"ardupilot": "BATT_CAPACITY", "px4": "BAT1_CAPACITY"}
 """The battery-capacity parameter (mAh) of each firmware."""
 _PARAM_RETRY_S = 1.0
+_ARMING_TEXT_FRESH_S = 5.0
 _PARAM_WAIT_S = 5.0
 CAPACITY_WARN_FRACTION = 0.15
 """Warn when the vehicle's battery and the plan's differ by more than this:
@@ -261,6 +262,8 @@ class VehicleFlight:
     auto_seen: bool = False
     last_text: str | None = None
     prearm_texts: list[str] = field(default_factory=list)
+    """Every distinct arming-check text, in the order first heard."""
+    _arming_heard_s: dict[str, float] = field(default_factory=dict)
     last_rssi: str | None = None
     _phase_start_s: float = 0.0
     _pending: _Pending | None = None
@@ -321,7 +324,7 @@ class VehicleFlight:
         return []
 
     # telemetry -----------------------------------------------------------
-    def _observe(self, msg: Any) -> None:
+    def _observe(self, msg: Any, now_s: float) -> None:
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             self.heartbeat_seen = True
@@ -378,7 +381,12 @@ class VehicleFlight:
             reached = _REACHED_TEXT.match(text)
             if reached and self.phase is Phase.FLYING:
                 self.reached_seq = max(self.reached_seq, int(reached[1]))
-            if text.startswith("PreArm") and text not in self.prearm_texts:
+            # ArduPilot's arming checks: "PreArm: ..." (reported while
+            # disarmed) and "Arm: ..." (the answer to an arm attempt).
+            arming = text.startswith(("PreArm", "Arm: "))
+            if arming:
+                self._arming_heard_s[text] = now_s
+            if arming and text not in self.prearm_texts:
                 self.prearm_texts.append(text)
                 if self.phase in (Phase.PREFLIGHT, Phase.ARMING):
                     self.events.append(f"sysid {self.sysid}: {text}")
@@ -463,8 +471,16 @@ class VehicleFlight:
 
     def _why(self) -> str:
         """The vehicle's own reasons: its PreArm texts, else its last warning."""
-        if self.prearm_texts:
-            return "; ".join(self.prearm_texts[-3:])
+        if self._arming_heard_s:
+            # The checks still failing: those repeated lately, not one that
+            # cleared long ago (ArduPilot repeats a failing check).
+            latest = max(self._arming_heard_s.values())
+            recent = [
+                t
+                for t, at in sorted(self._arming_heard_s.items(), key=lambda x: x[1])
+                if latest - at <= _ARMING_TEXT_FRESH_S
+            ]
+            return "; ".join(recent[-3:])
         return self.last_text or ""
 
     def abort(self, cause: str) -> None:
@@ -524,7 +540,7 @@ class VehicleFlight:
                 f"{now_s - self.lost_since_s:.1f} s"
             )
             self.lost_since_s = None
-        self._observe(msg)
+        self._observe(msg, now_s)
         if (
             msg.get_type() == "COMMAND_ACK"
             and self._pending is not None

@@ -310,6 +310,31 @@ def test_arm_refused_by_prearm_checks_names_them_after_the_timeout() -> None:
     )
 
 
+def test_a_check_that_cleared_long_ago_is_not_named() -> None:
+    f = flight()
+    ready(f)
+    f.handle(ack(176), 0.12)
+    f.handle(text("PreArm: Need Position Estimate"), 0.15)  # clears later
+    t = 0.2
+    while not f.done and t < 40:
+        f.handle(text("PreArm: Battery 1 below minimum arming voltage"), t)
+        f.handle(ack(400, mavlink2.MAV_RESULT_FAILED), t)
+        t += 1.0
+        f.poll(t)
+    assert f.cause == (
+        "arming refused for 30 s: PreArm: Battery 1 below minimum arming voltage"
+    )
+
+
+def test_the_answer_to_an_arm_attempt_names_the_reason_too() -> None:
+    f = flight()
+    ready(f)
+    f.handle(ack(176), 0.12)
+    f.handle(text("Arm: Need Position Estimate"), 0.15)
+    f.handle(ack(400, mavlink2.MAV_RESULT_DENIED), 0.2)
+    assert f.cause == "arming refused: MAV_RESULT_DENIED (Arm: Need Position Estimate)"
+
+
 def test_arm_denied_fails_with_the_vehicles_reason() -> None:
     f = flight()
     ready(f)
