@@ -605,9 +605,19 @@ class VehicleFlight:
     def _check_capacity(self) -> None:
         """Warn once when the vehicle's battery is not the plan's."""
         capacity = self.capacity_j
-        if self._capacity_checked or capacity is None:
+        if self._capacity_checked:
             return
         self._capacity_checked = True
+        if capacity is None:
+            if self.capacity_param is not None:
+                # Say so: the energy check below then rests on the plan's battery.
+                self.warnings.append(
+                    f"sysid {self.sysid}: no {self.capacity_param} within "
+                    f"{_PARAM_WAIT_S:.0f} s; the battery check uses the plan's "
+                    f"{self.budget_j / 1000:.0f} kJ and the vehicle's % left"
+                )
+                self.events.append(self.warnings[-1])
+            return
         if abs(capacity - self.budget_j) > CAPACITY_WARN_FRACTION * self.budget_j:
             self.warnings.append(
                 f"sysid {self.sysid}: its battery holds about "

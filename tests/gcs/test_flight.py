@@ -278,6 +278,10 @@ def test_a_vehicle_that_never_answers_the_parameter_still_flies() -> None:
     assert f.phase is Phase.ARMING
     assert 3 <= asks <= 6  # retried about once a second, for about 5 s
     assert f.capacity_j is None
+    assert f.warnings == [
+        f"sysid {SYSID}: no BATT_CAPACITY within 5 s; the battery check uses the "
+        "plan's 300 kJ and the vehicle's % left"
+    ]
 
 
 def test_preflight_timeout_names_what_is_missing() -> None:
