@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint format bench clean
+.PHONY: run test lint format bench clean coverage startup
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -25,11 +25,24 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# pytest-xdist workers. The tests wait on simulated vehicles and child
+# processes much of the time, so 3 workers on 2 cores finish first (measured:
+# pytest -n 2: 3:50, -n 3 --dist worksteal: 3:06 on the CI's 2 cores).
+WORKERS ?= 3
+
 test: lint
 	@# pytest exit 5 = "no tests collected": a failure, never a pass.
-	$(BIN)/python -m pytest -q; rc=$$?; \
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
+
+# Line coverage of gcs/ and sitl/ by the default suite (in-process code only).
+coverage: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal --cov=gcs --cov=sitl --cov-report=term
+
+# Start-up times of `gcs --help` and `gcs plan missions/area.csv` (a table).
+startup: $(STAMP)
+	$(BIN)/python scripts/measure_startup.py
 
 # The paper's evaluation, issue 7's acceptance sweeps (fair vs OR-Tools given 30 s at
 # 60/120 targets; fair at 1 000 targets) + the scale run -> docs/benchmarks.md,

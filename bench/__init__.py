@@ -8,7 +8,11 @@
 - :mod:`bench.paper`: the paper's Sec. VII grids (Figs. 10, 11, 13, Table 3).
 - :mod:`bench.scale`: 500 .. 10 000 targets, time and peak memory per phase.
 - :mod:`bench.report`: CSV, PNG plots and ``docs/benchmarks.md``.
+- :mod:`bench.files`: outputs replaced whole (temp file, rename).
+- :mod:`bench.cli`: the command line, ``python -m bench WHAT`` (``paper``,
+  ``acceptance``, ``scale``, ``report``, ``sweep``); ``gcs bench WHAT`` is
+  the same command.
 
-Entry point: ``gcs bench paper|scale|sweep`` (:mod:`gcs.commands.bench`).
-Unlike the planner, this package reads clocks and writes files.
+Unlike the planner, this package reads clocks and writes files. It imports
+the planner and never ``gcs`` or ``sitl`` (import-linter contracts).
 """

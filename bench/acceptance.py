@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from bench.cells import REFERENCE, Cell, CellOptions, Row
+from bench.files import replace_text
 from bench.paper import ROW_FIELDS, write_rows
-from gcs.atomic import atomic_write_text
 
 __all__ = [
     "CHECKS",
@@ -143,5 +143,5 @@ def write_outputs(
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = write_rows(out_dir / f"{grid.name}.csv", rows, CSV_FIELDS)
     meta_path = out_dir / f"{grid.name}-meta.json"
-    atomic_write_text(meta_path, json.dumps({**run, **grid.meta()}, indent=2) + "\n")
+    replace_text(meta_path, json.dumps({**run, **grid.meta()}, indent=2) + "\n")
     return [csv_path, meta_path]

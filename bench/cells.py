@@ -27,10 +27,10 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from gcs.params import time_limit_stop
 from planner.routing import split_method
 from planner.scenario_gen import paper_scenario
 from planner.solve import over_budget, plan, plan_from_tours
+from planner.stop import time_limit_stop
 from planner.types import METHODS, Plan, PlanParams
 
 __all__ = [
@@ -130,7 +130,12 @@ def _solve(cell: Cell) -> tuple[Plan, float]:
     if cell.method == "fair":
         limit = cell.options.fair_time_limit_s
         params = PlanParams(n_uavs=n_uavs, method="fair", time_limit_s=limit)
-        p = plan(scenario, params, seed=cell.seed, stop=time_limit_stop(params))
+        p = plan(
+            scenario,
+            params,
+            seed=cell.seed,
+            stop=time_limit_stop(params, time.monotonic),
+        )
     else:
         p = plan(scenario, params, seed=cell.seed)
     return p, time.perf_counter() - started

@@ -14,6 +14,7 @@ and the PNG plots into a directory.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.cells import Cell, CellOptions, Row, known_methods
+from bench.files import replace_text
 
 __all__ = [
     "DEFAULT_GROUPS",
@@ -197,12 +199,11 @@ ROW_FIELDS: tuple[str, ...] = (
 def _write_csv(
     path: Path, header: Sequence[str], rows: Iterable[Sequence[Any]]
 ) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
-    tmp.replace(path)
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    replace_text(path, buf.getvalue())
 
 
 def write_rows(

@@ -23,6 +23,7 @@ from typing import Any
 
 from bench.acceptance import CHECKS, CheckGrid, grid_from_meta
 from bench.cells import CellOptions, Row
+from bench.files import replace_text
 from bench.paper import LABELS, PaperGrid, Point, summarise
 
 __all__ = ["ISSUE7", "Criterion", "acceptance", "load_paper_rows", "write_markdown"]
@@ -537,10 +538,7 @@ def write_markdown(bench_dir: Path, out: Path) -> Path:
     if notes.exists():
         md += ["", notes.read_text(encoding="utf-8").rstrip(), ""]
     text = "\n".join(md).rstrip() + "\n"
-    tmp = out.with_suffix(".md.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(out)
-    return out
+    return replace_text(out, text)
 
 
 def _paper_section(

@@ -56,8 +56,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
-    """The parser; the command named in ``argv`` (all of them if none) is complete."""
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; only the command named in ``argv`` is complete.
+
+    With ``argv`` None every command is complete (tests, documentation). With
+    an ``argv`` that names no command (``gcs --help``, a typo) none is: each
+    command is then only its name and one-line help, so no command module,
+    and none of the planner, scipy or matplotlib behind them, is imported.
+    """
     parser = _Parser(
         prog="gcs",
         description=(
@@ -71,7 +77,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    chosen = next((a for a in argv if a in COMMANDS), None)
+    chosen = None if argv is None else next((a for a in argv if a in COMMANDS), "")
     for name, (module, text) in COMMANDS.items():
         if chosen is None or name == chosen:
             import_module(f"gcs.commands.{module}").register(sub)

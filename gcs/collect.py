@@ -1,71 +1,80 @@
-"""RSSI measurements and the telemetry log.
+"""RSSI measurements: geotag, attribute and dedupe them into the journal.
 
-:class:`Collector` turns each ``NAMED_VALUE_FLOAT name="RSSI<beacon>"`` into a
-journal record (``out/measurements.jsonl``, the format of
-:mod:`gcs.journal`, written by its
-:class:`~gcs.journal.JournalWriter`): geotagged with the vehicle's ``GLOBAL_POSITION_INT``
-interpolated at the sample's ``time_boot_ms`` (relative altitude), and
-attributed to (target, anchor) through the plan's waypoint map and the
-vehicle's ``MISSION_CURRENT`` (or ``MISSION_ITEM_REACHED``) as it was when
-the sample arrived. A sample that came before any item was heard (a gcs that
-has just started, e.g. ``--resume``) waits while a replay of it is asked for,
-since a replay carries its item (:mod:`gcs.delivery`); from a vehicle that
-does not answer replays it is placed by the track alone. Samples outside a measurement hover are kept
-with ``hover: false`` and no target. Duplicates (key ``(sysid, time_boot_ms, beacon)``) are dropped, so a
-link-layer duplicate or a ``--resume`` over an existing journal never adds a
-sample twice.
+:class:`Collector` is the one measurement pipeline of the gcs: the live
+flight feeds it the messages its links decode (``gcs fly``), and a telemetry
+log is replayed through it message by message with the log's timestamps as
+its clock (:mod:`gcs.tlog_samples`, ``gcs locate --tlog``), so both give the
+same samples, geotags and attribution.
+
+It turns each ``NAMED_VALUE_FLOAT name="RSSI<beacon>"`` (and each
+``DEBUG_VECT`` replay of one, :mod:`gcs.delivery`) into a journal record
+(:class:`gcs.journal.Sample`, ``out/measurements.jsonl``): geotagged with the
+vehicle's ``GLOBAL_POSITION_INT`` at the sample's ``time_boot_ms`` (relative
+altitude), and attributed to (target, anchor) through the plan's waypoint
+map and the vehicle's ``MISSION_CURRENT`` (or ``MISSION_ITEM_REACHED``) as it
+was when the sample arrived. A sample that came before any item was heard (a
+gcs that has just started, e.g. ``--resume``) waits while a replay of it is
+asked for, since a replay carries its item; from a vehicle that does not
+answer replays it is placed by the track alone. Samples outside a
+measurement hover are kept with ``hover: false`` and no target. Duplicates
+(:attr:`gcs.journal.Sample.key`) are dropped, so a link-layer duplicate, a
+replay or a ``--resume`` over an existing journal never adds a sample twice.
 
 Geotagging. A sample is held until a position at or after its time has
 arrived (or :attr:`Collector.max_wait_s` passed), then placed by linear
 interpolation between the two positions that bracket it. While a vehicle
 holds at a waypoint it is stationary, so a position report *inside* the hold
-(within :data:`HOLD_RADIUS_M` of the waypoint and within the hold time of the
-sample) is the position at the sample's time; it is preferred over
-interpolating across the hold's edges, which at a high simulator speedup can
-span tens of metres of flight. With no report inside the hold, the sample is
-interpolated along the path actually flown (straight to the waypoint, the
-hold, straight on), not along the chord between the two reports.
-
-:class:`TlogWriter` appends every frame to ``out/flight.tlog`` in the
-standard MAVLink telemetry-log format: an 8-byte big-endian timestamp
-(microseconds since the Unix epoch) before each raw frame, which pymavlink's
-``mavutil.mavlink_connection("x.tlog")`` replays.
+(at most :data:`STATIONARY_M_S` fast, within :data:`HOLD_RADIUS_M` of the
+waypoint and within the hold time of the sample, with no report beyond that
+radius between the two) is the position at the sample's time; it is preferred over interpolating across the hold's edges,
+which at a high simulator speedup can span tens of metres of flight. With no
+report inside the hold, the sample is interpolated along the path actually
+flown (straight to the waypoint, the hold, straight on), not along the chord
+between the two reports.
 """
 
 from __future__ import annotations
 
 import bisect
-import contextlib
 import math
-import os
-import queue
-import struct
-import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import IO, Any
+
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.delivery import (
     REPLAY_COMMAND,
     REPLAY_REFUSED,
     DeliveryLedger,
+    ReplayRequest,
     replay_request,
 )
 from gcs.flight import WaypointInfo
-from gcs.journal import JournalWriter, Sample, read_journal
-from gcs.rssi_names import COUNT_NAME, beacon_of, item_of, text_of
+from gcs.journal import Sample, SampleKey, sample_key
+from gcs.mavlink import Message, text_of
+from gcs.rssi_names import COUNT_NAME, beacon_of, item_of
 
 __all__ = [
     "HOLD_RADIUS_M",
+    "MAX_SPEED_M_S",
+    "STATIONARY_M_S",
     "Collector",
     "Position",
-    "TlogWriter",
-    "complete_tlog_length",
-    "read_journal_keys",
 ]
 
+# One set of geotagging constants, the live flight's: a tlog is replayed
+# through this same collector (gcs.tlog_samples), and the flight tests pin
+# the live behaviour. The log reader's former 5 m radius, flat-earth metres
+# per degree and fixed 10 s window are gone with it: the window is the hold
+# time of the waypoint (a report further from the sample than that cannot
+# be in the same hold), and the radius is below.
 HOLD_RADIUS_M = 3.0
+"""How far from its waypoint a report still counts as inside the hold (metres,
+horizontal and vertical). A multirotor holds within its acceptance radius
+(2 m in sitl, and ArduCopter's WPNAV_RADIUS default) plus its position
+error; much wider would let reports of the approach or departure stand for
+the hold, and bound the impossible-path check (:data:`MAX_SPEED_M_S`) less
+tightly."""
 STATIONARY_M_S = 0.5
 """A report at most this fast inside a hold is where the vehicle stopped."""
 COUNT_WAIT_S = 1.5
@@ -73,63 +82,8 @@ COUNT_WAIT_S = 1.5
 MAX_SPEED_M_S = 40.0
 """Faster than any multirotor we plan for: a path that needs more is not the one flown."""
 _EARTH_R_M = 6_371_008.8
-
-
-def complete_tlog_length(data: bytes) -> int:
-    """Length of the leading run of whole records (timestamp + MAVLink frame)."""
-    p = 0
-    while p + 8 + 3 <= len(data):
-        magic = data[p + 8]
-        if magic == 0xFD:
-            n = 12 + data[p + 9] + (13 if data[p + 10] & 0x01 else 0)
-        elif magic == 0xFE:
-            n = 8 + data[p + 9]
-        else:
-            break
-        if p + 8 + n > len(data):
-            break
-        p += 8 + n
-    return p
-
-
-class TlogWriter:
-    """Append frames to a .tlog (8-byte big-endian µs timestamp + frame).
-
-    Appending to an existing log (``gcs fly --resume``) first cuts a record
-    torn by a crash, so the log stays replayable. The file is flushed at
-    least every :attr:`flush_s` seconds of traffic.
-    """
-
-    flush_s = 0.5
-
-    def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.path = path
-        if path.exists():
-            data = path.read_bytes()
-            keep = complete_tlog_length(data)
-            if keep < len(data):
-                with path.open("r+b") as f:
-                    f.truncate(keep)
-        self._f: IO[bytes] = path.open("ab")
-        self.frames = 0
-        self._flushed_s = 0.0
-
-    def write(self, wall_s: float, frame: bytes) -> None:
-        self._f.write(struct.pack(">Q", int(wall_s * 1e6)) + frame)
-        self.frames += 1
-        if wall_s - self._flushed_s >= self.flush_s:
-            self._f.flush()
-            self._flushed_s = wall_s
-
-    def flush(self) -> None:
-        self._f.flush()
-
-    def close(self) -> None:
-        if not self._f.closed:
-            self._f.flush()
-            os.fsync(self._f.fileno())
-            self._f.close()
+"""Mean Earth radius (m): distances are equirectangular on it, which is
+exact enough for the few kilometres a hold check spans."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,19 +131,6 @@ def _at(wp: WaypointInfo, t_ms: int) -> Position:
     return Position(t_ms, wp.lat_deg, wp.lon_deg, wp.alt_m)
 
 
-# -- journal ------------------------------------------------------------------
-
-
-def read_journal_keys(path: Path) -> tuple[set[tuple[int, int, int]], float]:
-    """Dedupe keys of an existing journal and its largest ``received_s``
-    (a torn last line is ignored, see :func:`gcs.journal.read_journal`)."""
-    if not path.exists():
-        return set(), 0.0
-    read = read_journal(path)
-    last = max((x.received_s for x in read.samples), default=0.0)
-    return {x.key for x in read.samples}, last
-
-
 # -- collector ------------------------------------------------------------------
 
 
@@ -203,7 +144,7 @@ class Collector:
 
     waypoints: Mapping[tuple[int, int], WaypointInfo]
     sink: Callable[[Sample], object]
-    seen: set[tuple[int, int, int]] = field(default_factory=set)
+    seen: set[SampleKey] = field(default_factory=set)
     max_wait_s: float = 1.0
     item_wait_s: float = 3.0
     vehicles: dict[int, _Vehicle] = field(default_factory=dict)
@@ -228,13 +169,17 @@ class Collector:
         return v
 
     def on_message(
-        self, sysid: int, msg: Any, received_s: float, arrival_s: float | None = None
+        self,
+        sysid: int,
+        msg: Message,
+        received_s: float,
+        arrival_s: float | None = None,
     ) -> None:
         """Feed one message; ``received_s`` goes into the record, ``arrival_s``
         (the clock :meth:`flush` is called with; default ``received_s``) times
         the wait for a position."""
-        kind = msg.get_type()
-        if kind == "GLOBAL_POSITION_INT":
+        arrival = received_s if arrival_s is None else arrival_s
+        if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             v = self._vehicle(sysid)
             p = Position(
                 int(msg.time_boot_ms),
@@ -250,59 +195,79 @@ class Collector:
             bisect.insort(v.positions, p, key=lambda q: q.time_boot_ms)
             if len(v.positions) > 4000:
                 del v.positions[:1000]
-        elif kind == "COMMAND_ACK" and int(msg.command) == REPLAY_COMMAND:
-            if int(msg.result) in REPLAY_REFUSED:
+        elif isinstance(msg, mavlink2.MAVLink_command_ack_message):
+            if int(msg.command) == REPLAY_COMMAND and int(msg.result) in REPLAY_REFUSED:
                 self.ledger.refused(sysid)
-        elif kind == "MISSION_CURRENT":
+        elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             self._vehicle(sysid).current_seq = int(msg.seq)
-        elif kind == "MISSION_ITEM_REACHED":
+        elif isinstance(msg, mavlink2.MAVLink_mission_item_reached_message):
             # REACHED k says item k is done (ArduPilot sends it when a hold
             # ends): k + 1 is in progress, even if its MISSION_CURRENT is lost.
             v = self._vehicle(sysid)
             v.current_seq = max(v.current_seq or 0, int(msg.seq) + 1)
-        elif kind in ("NAMED_VALUE_FLOAT", "DEBUG_VECT"):
+        elif isinstance(msg, mavlink2.MAVLink_named_value_float_message):
             beacon = beacon_of(msg.name)
-            if beacon is None:
-                return
-            if kind == "DEBUG_VECT":  # a replay (gcs.delivery)
-                t_ms, seq = int(msg.time_usec) // 1000, item_of(msg.y)
-                if seq is None:
-                    return
-            else:
-                t_ms, seq = int(msg.time_boot_ms), None
-            key = (sysid, t_ms, beacon)
-            if key in self.seen:
-                self.duplicates += 1
-                if seq is not None:
-                    self._learn_item(sysid, t_ms, beacon, seq)
-                return
-            self.seen.add(key)
-            self.ledger.sample(sysid, t_ms)  # delivered, whatever its value
-            if seq is not None:
-                self.replayed += 1
-            dbm = float(msg.value if seq is None else msg.x)
-            if not math.isfinite(dbm):
-                self.not_finite += 1  # no range in it; the journal stays valid JSON
-                return
-            v = self._vehicle(sysid)
-            v.pending.append(
-                _Pending(
+            if beacon is not None:
+                t_ms = int(msg.time_boot_ms)
+                self._sample(
+                    sysid,
                     t_ms,
                     beacon,
-                    dbm,
-                    received_s,
-                    received_s if arrival_s is None else arrival_s,
-                    v.current_seq,
-                    seq,
+                    float(msg.value),
+                    seq=None,
+                    received_s=received_s,
+                    arrival_s=arrival,
                 )
-            )
-        elif kind == "NAMED_VALUE_INT" and text_of(msg.name) == COUNT_NAME:
-            self.ledger.marker(
-                sysid,
-                int(msg.time_boot_ms),
-                int(msg.value),
-                received_s if arrival_s is None else arrival_s,
-            )
+        elif isinstance(msg, mavlink2.MAVLink_debug_vect_message):
+            # A replay (gcs.delivery): x the dBm, y the item it hovered at.
+            beacon, seq = beacon_of(msg.name), item_of(msg.y)
+            if beacon is not None and seq is not None:
+                t_ms = int(msg.time_usec) // 1000
+                self._sample(
+                    sysid,
+                    t_ms,
+                    beacon,
+                    float(msg.x),
+                    seq=seq,
+                    received_s=received_s,
+                    arrival_s=arrival,
+                )
+        elif (
+            isinstance(msg, mavlink2.MAVLink_named_value_int_message)
+            and text_of(msg.name) == COUNT_NAME
+        ):
+            self.ledger.marker(sysid, int(msg.time_boot_ms), int(msg.value), arrival)
+
+    def _sample(
+        self,
+        sysid: int,
+        t_ms: int,
+        beacon: int,
+        dbm: float,
+        *,
+        seq: int | None,
+        received_s: float,
+        arrival_s: float,
+    ) -> None:
+        """One RSSI sample, live (``seq`` None) or a replay carrying its item:
+        dedupe it, count it as delivered, queue it for its position."""
+        key = sample_key(sysid, t_ms, beacon)
+        if key in self.seen:
+            self.duplicates += 1
+            if seq is not None:
+                self._learn_item(sysid, t_ms, beacon, seq)
+            return
+        self.seen.add(key)
+        self.ledger.sample(sysid, t_ms)  # delivered, whatever its value
+        if seq is not None:
+            self.replayed += 1
+        if not math.isfinite(dbm):
+            self.not_finite += 1  # no range in it; the journal stays valid JSON
+            return
+        v = self._vehicle(sysid)
+        v.pending.append(
+            _Pending(t_ms, beacon, dbm, received_s, arrival_s, v.current_seq, seq)
+        )
 
     def _learn_item(self, sysid: int, t_ms: int, beacon: int, seq: int) -> None:
         """A replay of a sample still waiting without its item gives it one."""
@@ -326,7 +291,7 @@ class Collector:
             and (counts or now_s - p.arrival_s < COUNT_WAIT_S)
         ]
 
-    def replay_requests(self, now_s: float) -> list[tuple[int, Any]]:
+    def replay_requests(self, now_s: float) -> list[tuple[int, ReplayRequest]]:
         """``(sysid, message)`` asking vehicles for samples we are missing
         (:mod:`gcs.delivery`), and for the items of samples that came before
         any MISSION_CURRENT (a replay carries its item); ``now_s`` on the
@@ -389,23 +354,31 @@ class Collector:
         self, v: _Vehicle, wp: WaypointInfo, t_ms: int
     ) -> Position | None:
         """A report inside the hold at ``wp`` within the hold time of ``t_ms``
-        (the one nearest the waypoint, then nearest in time)."""
+        (the one nearest the waypoint, then nearest in time).
+
+        Only reports the vehicle made without leaving the waypoint count: a
+        report beyond :data:`HOLD_RADIUS_M` between one and the sample says
+        the sample was taken before the vehicle arrived or after it left.
+        """
         span = int(1000 * max(wp.hold_s, 0.0))
-        lo = bisect.bisect_left(v.positions, t_ms - span, key=lambda q: q.time_boot_ms)
+        ps = v.positions
+        i = bisect.bisect_left(ps, t_ms, key=lambda q: q.time_boot_ms)
         best: tuple[float, int, Position] | None = None
-        for p in v.positions[lo:]:
-            if p.time_boot_ms > t_ms + span:
-                break
-            if p.speed_m_s > STATIONARY_M_S:
-                continue  # arriving or leaving, not where it sampled
-            near = _horizontal_m(p.lat_deg, p.lon_deg, wp.lat_deg, wp.lon_deg)
-            if near > HOLD_RADIUS_M or abs(p.alt_m - wp.alt_m) > HOLD_RADIUS_M:
-                continue
-            # Reports while arriving or leaving are inside the radius too; the
-            # one nearest the waypoint is where the vehicle stopped.
-            rank = (round(near, 2), abs(p.time_boot_ms - t_ms), p)
-            if best is None or rank[:2] < best[:2]:
-                best = rank
+        for run in (range(i - 1, -1, -1), range(i, len(ps))):  # back, then on
+            for k in run:
+                p = ps[k]
+                if abs(p.time_boot_ms - t_ms) > span:
+                    break
+                near = _horizontal_m(p.lat_deg, p.lon_deg, wp.lat_deg, wp.lon_deg)
+                if near > HOLD_RADIUS_M or abs(p.alt_m - wp.alt_m) > HOLD_RADIUS_M:
+                    break  # away from the waypoint, so the hold is over
+                if p.speed_m_s > STATIONARY_M_S:
+                    continue  # arriving or leaving, not where it sampled
+                # Reports while arriving or leaving are inside the radius too;
+                # the one nearest the waypoint is where the vehicle stopped.
+                rank = (round(near, 2), abs(p.time_boot_ms - t_ms), p)
+                if best is None or rank[:2] < best[:2]:
+                    best = rank
         return None if best is None else best[2]
 
     def _hold_anywhere(
@@ -593,54 +566,3 @@ class Collector:
         self.written += 1
         self.counts[sysid] = self.counts.get(sysid, 0) + 1
         self.last[sysid] = f"RSSI{beacon} {rssi:.1f} dBm"
-
-
-class JournalThread:
-    """A :class:`gcs.journal.JournalWriter` on its own thread.
-
-    Every line is still flushed and fsynced on its own, but the driver's loop
-    only queues the sample, so an fsync (milliseconds each) never delays the
-    reading of the links. :meth:`close` writes what is queued, then closes.
-    """
-
-    def __init__(self, path: Path) -> None:
-        self.writer = JournalWriter(path)
-        self.writer.open()
-        self._queue: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
-        self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="journal", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            batch = [self._queue.get()]
-            with contextlib.suppress(queue.Empty):
-                while len(batch) < 512:
-                    batch.append(self._queue.get_nowait())
-            samples = [s for s in batch if s is not None]
-            try:
-                # One call per batch: a group-committing extend() (one fsync
-                # for the batch) would remove the backlog under heavy traffic.
-                self.writer.extend(samples)
-            except BaseException as err:  # surfaced by close()
-                self.error = err
-                return
-            if len(samples) < len(batch):
-                return
-
-    def append(self, sample: Sample) -> None:
-        self._queue.put(sample)
-
-    def close(self) -> None:
-        if self._thread.is_alive():
-            self._queue.put(None)
-            self._thread.join()
-        self.writer.close()
-        if self.error is not None:
-            err, self.error = self.error, None
-            raise err
-
-
-def open_journal(path: Path) -> JournalThread:
-    """The journal (:class:`gcs.journal.JournalWriter`, on a writer thread)."""
-    return JournalThread(path)

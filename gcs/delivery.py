@@ -19,11 +19,19 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["REPLAY_COMMAND", "REPLAY_REFUSED", "DeliveryLedger", "replay_request"]
+from gcs import mavlink
+
+__all__ = [
+    "REPLAY_COMMAND",
+    "REPLAY_REFUSED",
+    "DeliveryLedger",
+    "ReplayRequest",
+    "replay_request",
+]
 
 REPLAY_COMMAND: int = mavlink2.MAV_CMD_USER_1
 REPLAY_REFUSED = frozenset(
@@ -37,23 +45,15 @@ REPLAY_REFUSED = frozenset(
 is a full queue: ask again later)."""
 
 
-def replay_request(sysid: int, first_ms: int, last_ms: int) -> Any:
-    """``COMMAND_INT`` asking ``sysid`` to send its samples of a window again."""
-    return mavlink2.MAVLink_command_int_message(
-        target_system=sysid,
-        target_component=1,
-        frame=mavlink2.MAV_FRAME_MISSION,
-        command=REPLAY_COMMAND,
-        current=0,
-        autocontinue=0,
-        param1=0.0,
-        param2=0.0,
-        param3=0.0,
-        param4=0.0,
-        x=first_ms,
-        y=last_ms,
-        z=0.0,
-    )
+ReplayRequest: TypeAlias = mavlink2.MAVLink_command_int_message
+"""What a replay request is: a ``COMMAND_INT`` of :data:`REPLAY_COMMAND`."""
+
+
+def replay_request(sysid: int, first_ms: int, last_ms: int) -> ReplayRequest:
+    """``COMMAND_INT`` asking ``sysid`` (its autopilot component) to send its
+    samples of the window ``first_ms``..``last_ms`` (``time_boot_ms``,
+    inclusive) again: x = first, y = last, everything else zero."""
+    return mavlink.command_int(sysid, REPLAY_COMMAND, x=first_ms, y=last_ms)
 
 
 @dataclass(slots=True)
@@ -138,9 +138,9 @@ class DeliveryLedger:
         del b.markers[:done]
         return short
 
-    def requests(self, now_s: float) -> list[tuple[int, Any]]:
+    def requests(self, now_s: float) -> list[tuple[int, ReplayRequest]]:
         """``(sysid, COMMAND_INT)`` replay requests due now."""
-        out: list[tuple[int, Any]] = []
+        out: list[tuple[int, ReplayRequest]] = []
         for sysid, b in sorted(self.books.items()):
             short = self._check(b, now_s)
             if not short or now_s < b.next_ask_s or b.no_replays:

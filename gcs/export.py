@@ -1,10 +1,12 @@
-"""The files other tools read, rendered in memory from a :class:`~planner.types.Plan`.
+"""The files other tools read, rendered in memory from a plan's record.
 
-:func:`render_outputs` returns ``{file name: contents}`` for
+:func:`render_record` returns ``{file name: contents}`` for
 ``vehicle-<sysid>.plan`` (QGroundControl), ``vehicle-<sysid>.waypoints`` (QGC
 WPL 110, for Mission Planner / MAVProxy), ``routes.geojson`` (RFC 7946),
-``map.png`` and ``report.md``. Nothing touches the disk here; the caller
-writes everything with :func:`write_outputs` (temp file + rename per file,
+``map.png`` and ``report.md``, from a :class:`~planner.planfile.PlanRecord`: its
+missions, firmware and timing (computed once, when the record was made or
+read; :func:`render_outputs` is the same from a :class:`~planner.types.Plan`).
+Nothing touches the disk here; the caller writes everything with :func:`write_outputs` (temp file + rename per file,
 after every file has rendered, so a failure leaves nothing half-written).
 
 Formats and the rules followed: ``docs/formats.md``.
@@ -12,114 +14,90 @@ Formats and the rules followed: ``docs/formats.md``.
 
 from __future__ import annotations
 
-import argparse
-import io
 import json
-import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
 from gcs.atomic import atomic_write_files
+from gcs.errors import UsageError
+from gcs.map_png import plan_scene, render_png, route_colour
 from gcs.report import plan_table
-from planner.geo import LocalFrame
-from planner.mission import FIRMWARES, build_missions, deg_to_e7, route_geodetic
+from planner.mission import deg_to_e7, route_geodetic
 from planner.missionfile import mission_to_plan, mission_to_wpl
+from planner.planfile import PlanRecord
 from planner.timing import Timing, plan_timing, synchronise
 from planner.types import Firmware, Plan
 
 __all__ = [
     "ALL_KINDS",
     "OutputKind",
-    "add_export_arguments",
-    "map_figure",
-    "map_legend",
+    "export_timing",
+    "reexport",
     "render_geojson",
     "render_map_png",
     "render_outputs",
+    "render_record",
     "render_report",
-    "route_colour",
-    "timing_from_args",
     "write_outputs",
 ]
 
 OutputKind = Literal["plan", "waypoints", "geojson", "map", "report"]
 ALL_KINDS: tuple[OutputKind, ...] = ("plan", "waypoints", "geojson", "map", "report")
 
-# Colour per group (Okabe-Ito first: colour-blind safe), then tab20's darker half.
-_GROUP_COLOURS = (
-    "#0072B2",
-    "#D55E00",
-    "#009E73",
-    "#CC79A7",
-    "#E69F00",
-    "#56B4E9",
-    "#000000",
-    "#F0E442",
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-)
-# The three vehicles of a group: same colour, different line style and marker.
-_SLOT_STYLES = (("-", "o"), ("--", "s"), (":", "^"))
 
-
-def route_colour(group: int) -> str:
-    """The ``#rrggbb`` colour of a group's routes (map and GeoJSON agree)."""
-    return _GROUP_COLOURS[group % len(_GROUP_COLOURS)]
-
-
-def add_export_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--firmware``, ``--sync`` and ``--max-spread-s``, shared with ``gcs plan``."""
-    group = parser.add_argument_group("missions")
-    group.add_argument(
-        "--firmware",
-        choices=FIRMWARES,
-        default="ardupilot",
-        help="autopilot the missions are for: ardupilot adds the seq-0 home "
-        "placeholder and writes firmwareType 3; px4 writes 12 (default ardupilot)",
-    )
-    group.add_argument(
-        "--sync",
-        action="store_true",
-        help="lengthen hover times so the three UAVs of a group finish each "
-        "target's measurements within --max-spread-s of each other",
-    )
-    group.add_argument(
-        "--max-spread-s",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="largest allowed measurement spread per target with --sync, s "
-        "(default 0: all three at once)",
-    )
-
-
-def timing_from_args(plan: Plan, args: argparse.Namespace) -> Timing:
-    """The plan's timing, padded by ``--sync`` when asked (:mod:`planner.timing`)."""
-    if getattr(args, "sync", False):
-        return synchronise(plan, max_spread_s=args.max_spread_s)
+def export_timing(
+    plan: Plan, *, sync: bool = False, max_spread_s: float = 0.0
+) -> Timing:
+    """The plan's timing, its holds padded to ``max_spread_s`` when ``sync``
+    (:func:`planner.timing.synchronise`; else :func:`~planner.timing.plan_timing`)."""
+    if sync:
+        return synchronise(plan, max_spread_s=max_spread_s)
     return plan_timing(plan)
+
+
+def reexport(
+    record: PlanRecord,
+    *,
+    firmware: Firmware | None = None,
+    sync: bool | None = None,
+    max_spread_s: float | None = None,
+) -> PlanRecord:
+    """``record`` itself, or re-derived where ``firmware``/``sync`` ask otherwise.
+
+    None keeps what plan.json records (and ``sync`` False does too: the
+    record's holds stay); ``sync`` pads the holds to ``max_spread_s``
+    (default 0) unless they already are.
+
+    Raises
+    ------
+    UsageError
+        ``max_spread_s`` without ``sync`` (``--max-spread-s applies only with
+        --sync``).
+    """
+    chosen: Firmware = firmware or record.firmware
+    timing = record.timing
+    goal = max_spread_s
+    if sync:
+        goal = 0.0 if goal is None else goal
+        if timing.max_spread_s != goal:
+            timing = synchronise(record.plan, max_spread_s=goal)
+    elif goal is not None:
+        raise UsageError("--max-spread-s applies only with --sync")
+    if chosen == record.firmware and timing is record.timing:
+        return record
+    return PlanRecord(plan=record.plan, firmware=chosen, timing=timing)
 
 
 # --------------------------------------------------------------------------- missions
 
 
-def _mission_files(
-    plan: Plan, firmware: Firmware, timing: Timing, kinds: Iterable[OutputKind]
-) -> dict[str, bytes]:
+def _mission_files(record: PlanRecord, kinds: Iterable[OutputKind]) -> dict[str, bytes]:
     wanted = set(kinds)
-    missions = build_missions(plan, firmware=firmware, holds_s=timing.holds_s)
-    home = plan.scenario.home
+    firmware, timing = record.firmware, record.timing
+    home = record.plan.scenario.home
     out: dict[str, bytes] = {}
-    for mission in missions:
+    for mission in record.missions:
         stem = f"vehicle-{mission.sysid}"
         if "plan" in wanted:
             out[f"{stem}.plan"] = mission_to_plan(
@@ -160,7 +138,7 @@ def render_geojson(plan: Plan, *, timing: Timing | None = None) -> str:
     timing = plan_timing(plan) if timing is None else timing
     sc = plan.scenario
     budget = plan.params.energy.budget_j
-    frame = LocalFrame(sc.home)
+    frame = plan.frame
     features = [
         _feature(
             {
@@ -248,151 +226,10 @@ def render_geojson(plan: Plan, *, timing: Timing | None = None) -> str:
 # --------------------------------------------------------------------------- map
 
 
-def _nice_length_m(span_m: float) -> float:
-    """A round scale-bar length near a fifth of ``span_m``."""
-    target = max(span_m / 5.0, 1.0)
-    exp = 10 ** math.floor(math.log10(target))
-    return float(max(m * exp for m in (1, 2, 5) if m * exp <= target))
-
-
-def _emptiest_corner(plan: Plan) -> str:
-    """The axes corner with the fewest drawn points, for the scale bar."""
-    pts = [(0.0, 0.0)] + [
-        (float(x), float(y)) for r in plan.routes for x, y, _ in r.waypoints_enu
-    ]
-    pts += [(float(x), float(y)) for x, y, _ in plan.targets_enu]
-    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
-    x_lo, x_hi, y_lo, y_hi = min(xs), max(xs), min(ys), max(ys)
-    w, h = max(x_hi - x_lo, 1.0), max(y_hi - y_lo, 1.0)
-
-    def count(right: bool, upper: bool) -> int:
-        return sum(
-            1
-            for x, y in pts
-            if ((x - x_lo) / w > 0.7 if right else (x - x_lo) / w < 0.3)
-            and ((y - y_lo) / h > 0.8 if upper else (y - y_lo) / h < 0.2)
-        )
-
-    corners = {
-        "lower right": count(True, False),
-        "lower left": count(False, False),
-        "upper right": count(True, True),
-        "upper left": count(False, True),
-    }
-    return min(corners, key=lambda c: corners[c])
-
-
-def map_figure(plan: Plan, *, timing: Timing | None = None) -> Any:
-    """The plan map as a matplotlib ``Figure`` (Agg canvas; no pyplot, no network).
-
-    Axes are metres east/north of home. Each route line has ``gid``
-    ``route-<sysid>`` so tests can measure what was drawn.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from mpl_toolkits.axes_grid1.anchored_artists import (  # type: ignore[import-untyped]
-        AnchoredSizeBar,
-    )
-
-    timing = plan_timing(plan) if timing is None else timing
-    budget = plan.params.energy.budget_j
-    # A fixed layout: "constrained" costs about half a second per map.
-    fig = Figure(figsize=(11.0, 8.0), dpi=100)
-    fig.subplots_adjust(left=0.07, right=0.70, bottom=0.08, top=0.93)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    for r in plan.routes:
-        xy = [(0.0, 0.0), *((float(x), float(y)) for x, y, _ in r.waypoints_enu)]
-        xy.append((0.0, 0.0))
-        style, marker = _SLOT_STYLES[r.slot % 3]
-        energy = r.energy_j + timing.vehicle(r.sysid).extra_hover_j
-        ax.plot(
-            [p[0] for p in xy],
-            [p[1] for p in xy],
-            linestyle=style,
-            marker=marker,
-            markersize=4,
-            markevery=list(range(1, len(xy) - 1)),
-            linewidth=1.6,
-            color=route_colour(r.group),
-            alpha=0.9,
-            gid=f"route-{r.sysid}",
-            label=f"UAV {r.sysid} (group {r.group + 1}): {100 * energy / budget:.1f} %",
-            zorder=2,
-        )
-    anchors = plan.anchors_enu.reshape(-1, 3)
-    ax.scatter(
-        anchors[:, 0],
-        anchors[:, 1],
-        s=14,
-        facecolors="none",
-        edgecolors="0.45",
-        linewidths=0.8,
-        label="measurement positions",
-        zorder=3,
-    )
-    ax.scatter(
-        plan.targets_enu[:, 0],
-        plan.targets_enu[:, 1],
-        marker="x",
-        s=36,
-        color="black",
-        label="targets",
-        zorder=4,
-    )
-    for t, (x, y, _z) in zip(plan.scenario.targets, plan.targets_enu, strict=True):
-        ax.annotate(
-            t.name, (x, y), xytext=(4, 4), textcoords="offset points", fontsize=7
-        )
-    ax.scatter([0.0], [0.0], marker="*", s=220, color="#d62728", label="home", zorder=5)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("east of home (m)")
-    ax.set_ylabel("north of home (m)")
-    ax.grid(True, linewidth=0.4, alpha=0.5)
-    ax.margins(0.06)
-    x0, x1 = ax.get_xlim()
-    bar_m = _nice_length_m(x1 - x0)
-    ax.add_artist(
-        AnchoredSizeBar(
-            ax.transData,
-            bar_m,
-            f"{bar_m:g} m",
-            _emptiest_corner(plan),
-            pad=0.6,
-            sep=4,
-            frameon=True,
-            size_vertical=(x1 - x0) / 300.0,
-        )
-    )
-    ax.set_title(
-        f"{len(plan.scenario.targets)} targets, {len(plan.routes)} UAVs in "
-        f"{len(plan.tours)} groups: max energy {plan.max_energy_j / 1000:.1f} kJ "
-        f"({100 * plan.max_energy_j / budget:.1f} % of battery), "
-        f"worst δt {timing.worst_spread_s:.0f} s",
-        fontsize=10,
-    )
-    map_legend(ax)
-    return fig
-
-
-def map_legend(ax: Any) -> None:
-    """(Re)draw the map's legend beside the axes, from every labelled artist."""
-    ax.legend(
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=8,
-        title="energy, % of battery",
-        title_fontsize=8,
-        frameon=False,
-    )
-
-
 def render_map_png(plan: Plan, *, timing: Timing | None = None) -> bytes:
-    """``map.png`` bytes (no timestamp metadata, so equal plans give equal files)."""
-    fig = map_figure(plan, timing=timing)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    return buf.getvalue()
+    """``map.png`` bytes: :func:`gcs.map_png.plan_scene`, drawn (no timestamp
+    metadata, so equal plans give equal files)."""
+    return render_png(plan_scene(plan, timing=timing))
 
 
 # --------------------------------------------------------------------------- report
@@ -423,7 +260,7 @@ def render_report(
         "## Plan",
         "",
         "```text",
-        plan_table(plan),
+        plan_table(plan, timing=timing),
         "```",
         "",
         "## Vehicles: timing and energy with hover padding",
@@ -550,6 +387,32 @@ def render_report(
 # --------------------------------------------------------------------------- all
 
 
+def render_record(
+    record: PlanRecord, *, kinds: Iterable[OutputKind] = ALL_KINDS
+) -> dict[str, bytes]:
+    """Every output file of ``record``, rendered in memory: ``{file name: bytes}``.
+
+    The missions, firmware (seq 0, ``firmwareType``) and timing (ETAs, holds,
+    ``--sync`` hover energy) are the record's. ``kinds`` picks the outputs:
+    ``plan``, ``waypoints``, ``geojson``, ``map``, ``report``.
+    """
+    wanted = tuple(kinds)
+    unknown = set(wanted) - set(ALL_KINDS)
+    if unknown:
+        raise ValueError(f"unknown output kinds {sorted(unknown)}")
+    plan, timing = record.plan, record.timing
+    out = _mission_files(record, wanted)
+    if "geojson" in wanted:
+        out["routes.geojson"] = render_geojson(plan, timing=timing).encode()
+    if "map" in wanted:
+        out["map.png"] = render_map_png(plan, timing=timing)
+    if "report" in wanted:
+        out["report.md"] = render_report(
+            plan, firmware=record.firmware, timing=timing
+        ).encode()
+    return out
+
+
 def render_outputs(
     plan: Plan,
     *,
@@ -557,36 +420,14 @@ def render_outputs(
     timing: Timing | None = None,
     kinds: Iterable[OutputKind] = ALL_KINDS,
 ) -> dict[str, bytes]:
-    """Every output file for ``plan``, rendered in memory: ``{file name: bytes}``.
+    """:func:`render_record` of ``PlanRecord.from_plan(plan, firmware=, timing=)``.
 
-    Parameters
-    ----------
-    plan
-        The plan.
-    firmware
-        ``"ardupilot"`` or ``"px4"``: seq 0 of the missions and ``firmwareType``.
-    timing
-        ETAs and hold times (default :func:`planner.timing.plan_timing`); pass
-        :func:`planner.timing.synchronise`'s result for ``--sync``: its padded
-        holds go into the missions and its extra hover energy into the tables.
-    kinds
-        Which outputs: ``plan``, ``waypoints``, ``geojson``, ``map``, ``report``.
+    ``timing`` defaults to :func:`planner.timing.plan_timing`; pass
+    :func:`planner.timing.synchronise`'s result for ``--sync``.
     """
-    wanted = tuple(kinds)
-    unknown = set(wanted) - set(ALL_KINDS)
-    if unknown:
-        raise ValueError(f"unknown output kinds {sorted(unknown)}")
-    timing = plan_timing(plan) if timing is None else timing
-    out = _mission_files(plan, firmware, timing, wanted)
-    if "geojson" in wanted:
-        out["routes.geojson"] = render_geojson(plan, timing=timing).encode()
-    if "map" in wanted:
-        out["map.png"] = render_map_png(plan, timing=timing)
-    if "report" in wanted:
-        out["report.md"] = render_report(
-            plan, firmware=firmware, timing=timing
-        ).encode()
-    return out
+    return render_record(
+        PlanRecord.from_plan(plan, firmware=firmware, timing=timing), kinds=kinds
+    )
 
 
 def write_outputs(out_dir: Path, files: Mapping[str, bytes]) -> list[Path]:

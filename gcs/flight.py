@@ -1,8 +1,10 @@
 """Flying the planned missions: the plan on disk, preflight, arm, start, monitor.
 
-:func:`load_flight_plan` reads ``out/plan.json`` and rebuilds exactly the
-missions ``gcs plan`` exported (same firmware, same hold times), the waypoint
-map that attributes measurements, and each vehicle's planned energy.
+:func:`load_flight_plan` reads ``out/plan.json`` (:func:`gcs.plan_files.read_plan_file`)
+into a :class:`FlightPlan`: a view of its :class:`~planner.planfile.PlanRecord`
+with exactly the missions ``gcs plan`` exported (same firmware, same hold
+times), the waypoint map that attributes measurements, and each vehicle's
+planned energy.
 
 :class:`VehicleFlight` is one vehicle's flight as a pure state machine (fed
 messages and an injected time, returns the messages to send)::
@@ -37,23 +39,22 @@ A vehicle that lands after an early RTL (battery failsafe) ends LANDED with a
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.errors import UsageError
+from gcs import mavlink
+from gcs.mavlink import Message
 from gcs.mission_client import statustext
-from planner.errors import InvalidScenarioError
-from planner.mission import build_missions
-from planner.planfile import load_plan
-from planner.types import Firmware, GeoPoint, Mission, Plan
+from gcs.plan_files import plan_path, read_plan_file
+from planner.planfile import PlanRecord
+from planner.types import Firmware, GeoPoint, MeasurementWaypoint, Mission, Plan
 
 __all__ = [
     "FlightPlan",
@@ -64,7 +65,6 @@ __all__ = [
     "load_flight_plan",
 ]
 
-VEHICLE_COMPID = 1
 _ARDUPILOT_AUTO = 3
 _ARDUPILOT_GUIDED = 4
 _ARDUPILOT_RTL = 6
@@ -95,33 +95,40 @@ def autopilot_id(firmware: str) -> int:
     return int(mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA)
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
-class WaypointInfo:
-    """A measurement waypoint of one vehicle: which target and anchor it serves."""
-
-    sysid: int
-    seq: int
-    target: str
-    target_index: int
-    anchor: int
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    hold_s: float
+WaypointInfo = MeasurementWaypoint
+"""The measurement waypoint type (:class:`planner.types.MeasurementWaypoint`)."""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class FlightPlan:
-    """Everything the flight needs from ``out/plan.json``."""
+    """Everything the flight needs from ``out/plan.json``: a view of its record.
+
+    ``missions`` are keyed by sysid; ``planned_energy_j`` includes any
+    ``--sync`` hover energy.
+    """
 
     path: Path
-    plan: Plan
-    firmware: Firmware
-    missions: Mapping[int, Mission]
-    waypoints: Mapping[tuple[int, int], WaypointInfo]
-    planned_energy_j: Mapping[int, float]
-    budget_j: float
-    home: GeoPoint
+    record: PlanRecord
+    plan: Plan = field(init=False)
+    firmware: Firmware = field(init=False)
+    missions: Mapping[int, Mission] = field(init=False)
+    waypoints: Mapping[tuple[int, int], WaypointInfo] = field(init=False)
+    planned_energy_j: Mapping[int, float] = field(init=False)
+    budget_j: float = field(init=False)
+    home: GeoPoint = field(init=False)
+
+    def __post_init__(self) -> None:
+        r = self.record
+        for name, value in (
+            ("plan", r.plan),
+            ("firmware", r.firmware),
+            ("missions", MappingProxyType({m.sysid: m for m in r.missions})),
+            ("waypoints", r.waypoints),
+            ("planned_energy_j", MappingProxyType(r.planned_energy_j)),
+            ("budget_j", r.plan.params.energy.budget_j),
+            ("home", r.plan.scenario.home),
+        ):
+            object.__setattr__(self, name, value)
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -129,71 +136,14 @@ class FlightPlan:
 
 
 def load_flight_plan(out_dir: Path) -> FlightPlan:
-    """Read ``OUT/plan.json`` and rebuild the exported missions.
+    """Read ``OUT/plan.json`` (or the plan file ``out_dir``) into a :class:`FlightPlan`.
 
     Raises
     ------
     UsageError
         No plan.json, or one that is not valid (the message names the field).
     """
-    path = out_dir / "plan.json" if out_dir.is_dir() else out_dir
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(
-            f"{path}: no such file; run 'gcs plan CSV --out {out_dir}' first"
-        ) from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
-    try:
-        plan = load_plan(text, source=str(path))
-    except InvalidScenarioError as err:
-        raise UsageError(str(err)) from None
-    doc = json.loads(text)
-    firmware: Firmware = doc.get("missions", {}).get("firmware", "ardupilot")
-    holds: dict[int, tuple[float, ...]] = {}
-    planned: dict[int, float] = {}
-    info: dict[tuple[int, int], WaypointInfo] = {}
-    wmap = {
-        (int(w["sysid"]), int(w["seq"])): w
-        for w in doc.get("missions", {}).get("waypoint_map", [])
-    }
-    for v in doc["vehicles"]:
-        sysid = int(v["sysid"])
-        holds[sysid] = tuple(float(x["hold_s"]) for x in v["visits"])
-        planned[sysid] = float(v["energy_j"]) + float(v.get("extra_hover_j", 0.0))
-    missions = {
-        m.sysid: m for m in build_missions(plan, firmware=firmware, holds_s=holds)
-    }
-    by_vehicle = {int(v["sysid"]): v["visits"] for v in doc["vehicles"]}
-    for (sysid, seq), w in wmap.items():
-        visits = by_vehicle[sysid]
-        visit = next(
-            x
-            for x in visits
-            if x["target_index"] == w["target_index"] and x["anchor"] == w["anchor"]
-        )
-        info[(sysid, seq)] = WaypointInfo(
-            sysid=sysid,
-            seq=seq,
-            target=str(w["target"]),
-            target_index=int(w["target_index"]),
-            anchor=int(w["anchor"]),
-            lat_deg=float(visit["lat_deg"]),
-            lon_deg=float(visit["lon_deg"]),
-            alt_m=float(visit["alt_m"]),
-            hold_s=float(visit["hold_s"]),
-        )
-    return FlightPlan(
-        path=path,
-        plan=plan,
-        firmware=firmware,
-        missions=missions,
-        waypoints=info,
-        planned_energy_j=planned,
-        budget_j=plan.params.energy.budget_j,
-        home=plan.scenario.home,
-    )
+    return FlightPlan(path=plan_path(out_dir), record=read_plan_file(out_dir))
 
 
 class Phase(Enum):
@@ -206,6 +156,9 @@ class Phase(Enum):
     FAILED = "failed"
 
 
+# The MAVLink boundary (gcs.mavlink); these belong in the import block at the
+# top of the module.
+
 _RETRY_RESULTS = {
     int(mavlink2.MAV_RESULT_TEMPORARILY_REJECTED),
     int(mavlink2.MAV_RESULT_FAILED),
@@ -215,10 +168,15 @@ _RETRY_RESULTS = {
 
 @dataclass(slots=True)
 class _Pending:
-    command: int
-    params: tuple[float, ...]
+    """A COMMAND_LONG waiting for its COMMAND_ACK (re-sent as it is)."""
+
+    msg: mavlink.CommandLong
     sent_s: float
     tries: int = 1
+
+    @property
+    def command(self) -> int:
+        return int(self.msg.command)
 
 
 @dataclass(slots=True)
@@ -318,15 +276,14 @@ class VehicleFlight:
             return None
         return self.capacity_mah * 3.6 * volts
 
-    def start(self, now_s: float, *, resume: bool = False) -> list[Any]:
+    def start(self, now_s: float, *, resume: bool = False) -> list[Message]:
         self.phase = Phase.RESUMING if resume else Phase.PREFLIGHT
         self._phase_start_s = now_s
         return []
 
     # telemetry -----------------------------------------------------------
-    def _observe(self, msg: Any, now_s: float) -> None:
-        kind = msg.get_type()
-        if kind == "HEARTBEAT":
+    def _observe(self, msg: Message, now_s: float) -> None:
+        if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
             self.heartbeat_seen = True
             self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             self.custom_mode = int(msg.custom_mode)
@@ -335,11 +292,11 @@ class VehicleFlight:
                     self.armed_in_flight = True
                 if self._in_auto():
                     self.auto_seen = True
-        elif kind == "GPS_RAW_INT":
+        elif isinstance(msg, mavlink2.MAVLink_gps_raw_int_message):
             self.fix_type = int(msg.fix_type)
-        elif kind == "HOME_POSITION":
+        elif isinstance(msg, mavlink2.MAVLink_home_position_message):
             self.home_seen = True
-        elif kind == "BATTERY_STATUS":
+        elif isinstance(msg, mavlink2.MAVLink_battery_status_message):
             if int(msg.energy_consumed) >= 0:
                 self.consumed_j = 100.0 * int(msg.energy_consumed)  # hJ -> J
             if int(msg.battery_remaining) >= 0:
@@ -348,35 +305,35 @@ class VehicleFlight:
             if cells:
                 # One entry is the pack voltage on ArduPilot; cells add up.
                 self.voltage_v = sum(cells) / 1000.0
-        elif kind == "SYS_STATUS":
+        elif isinstance(msg, mavlink2.MAVLink_sys_status_message):
             if self.voltage_v is None and 0 < int(msg.voltage_battery) < 0xFFFF:
                 self.voltage_v = int(msg.voltage_battery) / 1000.0
-        elif kind == "PARAM_VALUE" and self.capacity_param is not None:
-            name = msg.param_id
-            if isinstance(name, bytes):
-                name = name.decode(errors="replace")
-            if str(name).rstrip("\x00") == self.capacity_param:
+        elif (
+            isinstance(msg, mavlink2.MAVLink_param_value_message)
+            and self.capacity_param is not None
+        ):
+            if mavlink.text_of(msg.param_id) == self.capacity_param:
                 value = float(msg.param_value)
                 if math.isfinite(value) and value > 0:
                     self.capacity_mah = value
-        elif kind == "MISSION_CURRENT":
+        elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             self.current_seq = int(msg.seq)
             if self.phase is Phase.FLYING and self.auto_seen and self.armed:
                 self.flown_seq = max(self.flown_seq, self.current_seq)
-        elif kind == "MISSION_ITEM_REACHED":
+        elif isinstance(msg, mavlink2.MAVLink_mission_item_reached_message):
             if self.phase is Phase.FLYING:
                 self.reached_seq = max(self.reached_seq, int(msg.seq))
-        elif kind == "EXTENDED_SYS_STATE":
+        elif isinstance(msg, mavlink2.MAVLink_extended_sys_state_message):
             self.landed_state = int(msg.landed_state)
             if self.landed_state in (
                 mavlink2.MAV_LANDED_STATE_IN_AIR,
                 mavlink2.MAV_LANDED_STATE_LANDING,
             ):
                 self.airborne_seen = True
-        elif kind == "GLOBAL_POSITION_INT":
+        elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             if int(msg.relative_alt) > 2000:
                 self.airborne_seen = True
-        elif kind == "STATUSTEXT":
+        elif isinstance(msg, mavlink2.MAVLink_statustext_message):
             text = statustext(msg)
             reached = _REACHED_TEXT.match(text)
             if reached and self.phase is Phase.FLYING:
@@ -433,36 +390,12 @@ class VehicleFlight:
         return self.custom_mode in (_ARDUPILOT_RTL, _ARDUPILOT_LAND)
 
     # commands ------------------------------------------------------------
-    def _command(self, command: int, params: tuple[float, ...], now_s: float) -> Any:
-        self._pending = _Pending(command, params, now_s)
-        return self._command_msg(command, params)
+    def _command(self, msg: mavlink.CommandLong, now_s: float) -> Message:
+        """Send ``msg`` and wait for its COMMAND_ACK (re-sent on silence)."""
+        self._pending = _Pending(msg, now_s)
+        return msg
 
-    def _command_msg(self, command: int, params: tuple[float, ...]) -> Any:
-        p = [*params, *([0.0] * (7 - len(params)))]
-        return mavlink2.MAVLink_command_long_message(
-            target_system=self.sysid,
-            target_component=VEHICLE_COMPID,
-            command=command,
-            confirmation=0,
-            param1=p[0],
-            param2=p[1],
-            param3=p[2],
-            param4=p[3],
-            param5=p[4],
-            param6=p[5],
-            param7=p[6],
-        )
-
-    def _param_request(self) -> Any:
-        assert self.capacity_param is not None
-        return mavlink2.MAVLink_param_request_read_message(
-            target_system=self.sysid,
-            target_component=VEHICLE_COMPID,
-            param_id=self.capacity_param.encode(),
-            param_index=-1,
-        )
-
-    def _fail(self, cause: str) -> list[Any]:
+    def _fail(self, cause: str) -> list[Message]:
         self.phase = Phase.FAILED
         self.cause = cause
         self._pending = None
@@ -504,37 +437,22 @@ class VehicleFlight:
         self._pending = None
         self._next_try_s = now_s
 
-    def _start_msgs(self, now_s: float) -> list[Any]:
+    def _start_msgs(self, now_s: float) -> list[Message]:
         """The next command of the start sequence for this autopilot."""
         if self.firmware == "px4":
-            return [
-                self._command(
-                    mavlink2.MAV_CMD_DO_SET_MODE,
-                    (
-                        float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                        float(_PX4_AUTO),
-                        float(_PX4_MISSION),
-                    ),
-                    now_s,
-                )
-            ]
+            auto_mission = mavlink.do_set_mode(self.sysid, _PX4_AUTO, _PX4_MISSION)
+            return [self._command(auto_mission, now_s)]
         if self._start_step == 0:
-            return [
-                self._command(
-                    mavlink2.MAV_CMD_DO_SET_MODE,
-                    (
-                        float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                        float(_ARDUPILOT_AUTO),
-                    ),
-                    now_s,
-                )
-            ]
-        return [self._command(mavlink2.MAV_CMD_MISSION_START, (0.0, 0.0), now_s)]
+            auto = mavlink.do_set_mode(self.sysid, _ARDUPILOT_AUTO)
+            return [self._command(auto, now_s)]
+        return [self._command(mavlink.mission_start(self.sysid), now_s)]
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
         if int(msg.get_srcSystem()) != self.sysid:
             return []
-        if self.lost_since_s is not None and msg.get_type() == "HEARTBEAT":
+        if self.lost_since_s is not None and isinstance(
+            msg, mavlink2.MAVLink_heartbeat_message
+        ):
             self.events.append(
                 f"sysid {self.sysid}: link restored after "
                 f"{now_s - self.lost_since_s:.1f} s"
@@ -542,22 +460,21 @@ class VehicleFlight:
             self.lost_since_s = None
         self._observe(msg, now_s)
         if (
-            msg.get_type() == "COMMAND_ACK"
+            isinstance(msg, mavlink2.MAVLink_command_ack_message)
             and self._pending is not None
             and int(msg.command) == self._pending.command
         ):
             return self._on_ack(int(msg.result), now_s)
         return self.poll(now_s)
 
-    def _on_ack(self, result: int, now_s: float) -> list[Any]:
+    def _on_ack(self, result: int, now_s: float) -> list[Message]:
         pending = self._pending
         assert pending is not None
         if result == mavlink2.MAV_RESULT_IN_PROGRESS:
             return []  # a final ACK follows
         self._pending = None
         accepted = result == mavlink2.MAV_RESULT_ACCEPTED
-        name = mavlink2.enums["MAV_RESULT"].get(result)
-        rname = name.name if name is not None else str(result)
+        rname = mavlink.enum_name("MAV_RESULT", result)
         why = f" ({self._why()})" if self._why() else ""
         if self.phase is Phase.ARMING:
             setting_mode = pending.command == mavlink2.MAV_CMD_DO_SET_MODE
@@ -629,18 +546,19 @@ class VehicleFlight:
             )
             self.events.append(self.warnings[-1])
 
-    def _preflight(self, now_s: float, elapsed: float) -> list[Any]:
-        out: list[Any] = []
+    def _preflight(self, now_s: float, elapsed: float) -> list[Message]:
+        out: list[Message] = []
+        param = self.capacity_param
         asking = (
-            self.capacity_param is not None
+            param is not None
             and self.capacity_mah is None
             and self.heartbeat_seen
             and elapsed < _PARAM_WAIT_S
         )
-        if asking and now_s >= self._param_next_s:
+        if asking and param is not None and now_s >= self._param_next_s:
             self._param_asks += 1
             self._param_next_s = now_s + _PARAM_RETRY_S
-            out.append(self._param_request())
+            out.append(mavlink.param_request_read(self.sysid, param))
         remaining = self.remaining_j
         missing = self._missing(remaining)
         if not missing and remaining is not None and not asking:
@@ -666,7 +584,7 @@ class VehicleFlight:
             )
         return out
 
-    def poll(self, now_s: float) -> list[Any]:
+    def poll(self, now_s: float) -> list[Message]:
         if self.done:
             return []
         if (
@@ -687,7 +605,7 @@ class VehicleFlight:
                 )
             self._pending.tries += 1
             self._pending.sent_s = now_s
-            return [self._command_msg(self._pending.command, self._pending.params)]
+            return [self._pending.msg]
         if self.phase is Phase.RESUMING:
             if self.heartbeat_seen and self.landed_state:
                 if (
@@ -716,21 +634,9 @@ class VehicleFlight:
                     )
                     return self._fail(f"{what} for {self.arm_timeout_s:.0f} s{why}")
                 if self.firmware != "px4" and not self._position_mode_ok:
-                    return [
-                        self._command(
-                            mavlink2.MAV_CMD_DO_SET_MODE,
-                            (
-                                float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                                float(_ARDUPILOT_GUIDED),
-                            ),
-                            now_s,
-                        )
-                    ]
-                return [
-                    self._command(
-                        mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0), now_s
-                    )
-                ]
+                    guided = mavlink.do_set_mode(self.sysid, _ARDUPILOT_GUIDED)
+                    return [self._command(guided, now_s)]
+                return [self._command(mavlink.arm(self.sysid), now_s)]
             return []
         if self.phase is Phase.FLYING:
             if (

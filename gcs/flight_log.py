@@ -1,7 +1,7 @@
 """Flight records for the energy calibration, from ``OUT/plan.json`` + a tlog.
 
 :func:`read_flight_records` decodes a flight's telemetry log (frames parsed
-by :func:`gcs.tlog_samples.iter_tlog_messages`) into one
+by :func:`gcs.tlog.iter_tlog_messages`) into one
 :class:`planner.calibration.FlightRecord` per planned vehicle. From each
 vehicle (source sysid) it takes:
 
@@ -23,7 +23,7 @@ vehicle (source sysid) it takes:
 
 The mission's roles (takeoff, measurement waypoints and their holds, RTL),
 the planned tour and energy come from ``plan.json``
-(:func:`gcs.flight.load_flight_plan`).
+(:func:`gcs.flight.load_flight_plan`, a view of the plan's record).
 """
 
 from __future__ import annotations
@@ -33,10 +33,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import UsageError
 from gcs.flight import CAPACITY_PARAM, FlightPlan, load_flight_plan
-from gcs.tlog_samples import TlogScan, iter_tlog_messages, read_tlog_bytes
+from gcs.mavlink import text_of
+from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
 from planner.calibration import FlightRecord, TelemetrySample
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
@@ -89,8 +91,7 @@ def _decode(data: bytes, sysids: set[int], source: str) -> dict[int, _Vehicle]:
         if v is None:
             continue  # the gcs's own frames, other systems
         v.messages += 1
-        kind = msg.get_type()
-        if kind == "GLOBAL_POSITION_INT":
+        if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             if msg.lat == 0 and msg.lon == 0:
                 continue  # no position estimate yet (ArduPilot sends zeros)
             v.fixes.append(
@@ -102,18 +103,15 @@ def _decode(data: bytes, sysids: set[int], source: str) -> dict[int, _Vehicle]:
                     msg.relative_alt / 1000.0,
                 )
             )
-        elif kind == "MISSION_CURRENT":
+        elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             v.current.append((stamp_us, int(msg.seq)))
-        elif kind == "SYS_STATUS":
+        elif isinstance(msg, mavlink2.MAVLink_sys_status_message):
             if int(msg.voltage_battery) not in (0, _UINT16_UNKNOWN):
                 v.voltages_v.append(msg.voltage_battery / 1000.0)
-        elif kind == "PARAM_VALUE":
-            name = msg.param_id
-            if isinstance(name, bytes):
-                name = name.decode(errors="replace")
-            if str(name).rstrip("\x00") in _CAPACITY_NAMES and msg.param_value > 0:
+        elif isinstance(msg, mavlink2.MAVLink_param_value_message):
+            if text_of(msg.param_id) in _CAPACITY_NAMES and msg.param_value > 0:
                 v.capacity_mah = float(msg.param_value)
-        elif kind == "BATTERY_STATUS" and int(msg.id) == 0:
+        elif isinstance(msg, mavlink2.MAVLink_battery_status_message) and msg.id == 0:
             v.battery_seen = True
             volts = int(msg.voltages[0])
             if volts not in (0, _UINT16_UNKNOWN):
@@ -195,12 +193,11 @@ def _record(fp: FlightPlan, sysid: int, v: _Vehicle, label: str) -> FlightRecord
     rtl = next(i.seq for i in mission.items if i.command == MavCmd.NAV_RETURN_TO_LAUNCH)
     seqs = sorted(seq for (s, seq) in fp.waypoints if s == sysid)
     route = fp.plan.route(sysid)
-    frame = LocalFrame(fp.plan.scenario.home)
     try:
         return FlightRecord(
             label=label,
             sysid=sysid,
-            samples=_samples(v, frame),
+            samples=_samples(v, fp.plan.frame),
             waypoints_enu=route.waypoints_enu,
             waypoint_seqs=tuple(seqs),
             holds_s=tuple(fp.waypoints[(sysid, s)].hold_s for s in seqs),

@@ -16,36 +16,52 @@ Format (version 1; UTF-8, one JSON object per line, LF)::
 - ``beacon`` is the ``N`` of ``RSSI<N>``: the target's 1-based CSV row order.
 - ``received_s``: GCS monotonic seconds since the flight started.
 
-A sample's identity is ``(sysid, time_boot_ms, beacon)``: a retransmitted or
-duplicated sample has the same key and is stored once.
+A sample's identity is ``(sysid, time_boot_ms, beacon)`` (:func:`sample_key`,
+:attr:`Sample.key`: the one definition every reader and writer dedupes by):
+a retransmitted, duplicated or replayed sample has the same key and is
+stored once.
 
 The writer flushes and fsyncs every line, so a crash loses at most the line
 being written; the reader tolerates that torn last line (no LF, not JSON) and
 reports any other bad line as ``FILE:LINE: what``. Unknown keys are ignored
 (a later writer may add fields); missing or mistyped ones are errors.
+
+During a flight the writer runs on its own thread (:class:`JournalThread`,
+:func:`open_journal`), so an fsync never delays the reading of the links; a
+write that fails stops it, and the next :meth:`JournalThread.append` raises
+:class:`JournalWriteError` naming the file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import queue
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
 
-from gcs.errors import UsageError
+from gcs.errors import MissionFailedError, UsageError
 
 __all__ = [
     "JOURNAL_VERSION",
     "JournalError",
     "JournalRead",
+    "JournalThread",
+    "JournalWriteError",
     "JournalWriter",
     "Sample",
+    "SampleKey",
+    "open_journal",
     "read_journal",
+    "read_journal_keys",
     "sample_from_dict",
+    "sample_key",
     "sample_to_line",
 ]
 
@@ -63,6 +79,19 @@ class JournalError(UsageError):
         if more:
             shown.append(f"... and {more} more bad line(s)")
         super().__init__("\n".join(shown))
+
+
+class JournalWriteError(MissionFailedError):
+    """The journal could not be written during a flight (exit 1); names the file."""
+
+
+SampleKey = tuple[int, int, int]
+"""``(sysid, time_boot_ms, beacon)``: what makes two samples the same sample."""
+
+
+def sample_key(sysid: int, time_boot_ms: int, beacon: int) -> SampleKey:
+    """The dedupe key of a sample (also of one not yet geotagged)."""
+    return (sysid, time_boot_ms, beacon)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -84,9 +113,9 @@ class Sample:
     received_s: float
 
     @property
-    def key(self) -> tuple[int, int, int]:
-        """The dedupe key ``(sysid, time_boot_ms, beacon)``."""
-        return (self.sysid, self.time_boot_ms, self.beacon)
+    def key(self) -> SampleKey:
+        """The dedupe key (:func:`sample_key`)."""
+        return sample_key(self.sysid, self.time_boot_ms, self.beacon)
 
 
 _INT = ("sysid", "time_boot_ms", "beacon")
@@ -118,11 +147,11 @@ def sample_to_line(sample: Sample) -> str:
     return json.dumps(doc, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def _is_int(v: Any) -> bool:
+def _is_int(v: object) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def sample_from_dict(doc: Any) -> Sample:
+def sample_from_dict(doc: object) -> Sample:
     """Validate one decoded line.
 
     Raises
@@ -222,7 +251,7 @@ def read_journal(path: Path) -> JournalRead:
     lines, tail = _split(data)
     problems: list[str] = []
     samples: list[Sample] = []
-    seen: set[tuple[int, int, int]] = set()
+    seen: set[SampleKey] = set()
     duplicates = 0
     torn = False
 
@@ -269,7 +298,7 @@ class JournalWriter:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self._seen: set[tuple[int, int, int]] = set()
+        self._seen: set[SampleKey] = set()
         self._file: BinaryIO | None = None
 
     def __enter__(self) -> JournalWriter:
@@ -333,6 +362,111 @@ class JournalWriter:
     def extend(self, samples: Iterable[Sample]) -> int:
         """Append several samples; returns how many were new."""
         return sum(self.append(s) for s in samples)
+
+
+def read_journal_keys(path: Path) -> tuple[set[SampleKey], float]:
+    """Keys of an existing journal and its largest ``received_s`` (a resumed
+    flight's starting point; a torn last line is ignored, see
+    :func:`read_journal`)."""
+    if not path.exists():
+        return set(), 0.0
+    read = read_journal(path)
+    last = max((x.received_s for x in read.samples), default=0.0)
+    return {x.key for x in read.samples}, last
+
+
+class JournalThread:
+    """A :class:`JournalWriter` on its own thread.
+
+    Every line is still flushed and fsynced on its own, but the driver's loop
+    only queues the sample, so an fsync (milliseconds each) never delays the
+    reading of the links. :meth:`close` writes what is queued, then closes.
+
+    A write that fails (a full disk, a removed drive) stops the thread. From
+    then on every :meth:`append` raises :class:`JournalWriteError` naming the
+    file, so the flight learns it at once instead of measuring on into a
+    journal that no longer records; :meth:`close` raises it too unless an
+    append already did.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.writer = JournalWriter(path)
+        self.writer.open()
+        self._queue: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
+        self.error: BaseException | None = None
+        self._reported = False
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="journal", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            batch = [self._queue.get()]
+            with contextlib.suppress(queue.Empty):
+                while len(batch) < 512:
+                    batch.append(self._queue.get_nowait())
+            samples = [s for s in batch if s is not None]
+            try:
+                # One call per batch: a group-committing extend() (one fsync
+                # for the batch) would remove the backlog under heavy traffic.
+                self.writer.extend(samples)
+            except BaseException as err:  # raised by the next append() or close()
+                self.error = err
+                return
+            if len(samples) < len(batch):
+                return
+
+    def _failure(self) -> JournalWriteError:
+        err = self.error
+        what = (
+            err.strerror
+            if isinstance(err, OSError) and err.strerror
+            else str(err) or type(err).__name__
+        )
+        self._reported = True
+        return JournalWriteError(
+            f"{self.path}: cannot write the journal ({what}); the samples from "
+            "here on are not in it: fix that, then 'gcs fly --resume' collects "
+            "the rest"
+        )
+
+    def append(self, sample: Sample) -> None:
+        """Queue ``sample`` for writing.
+
+        Raises
+        ------
+        JournalWriteError
+            The writer thread stopped on a failed write (chained to it).
+        RuntimeError
+            The journal was closed.
+        """
+        if self.error is not None:
+            raise self._failure() from self.error
+        if self._closed:
+            raise RuntimeError(f"{self.path}: journal closed")
+        self._queue.put(sample)
+
+    def close(self) -> None:
+        """Write what is queued, then close the file.
+
+        Raises
+        ------
+        JournalWriteError
+            A write failed and no :meth:`append` has said so yet.
+        """
+        self._closed = True
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self.writer.close()
+        if self.error is not None and not self._reported:
+            raise self._failure() from self.error
+
+
+def open_journal(path: Path) -> JournalThread:
+    """The journal of a flight: a :class:`JournalWriter` on a writer thread."""
+    return JournalThread(path)
 
 
 def iter_lines(samples: Iterable[Sample]) -> Iterator[str]:

@@ -1,17 +1,29 @@
-"""MAVLink links to vehicles: UDP (connect or listen) and TCP, routed by sysid.
+"""MAVLink links to vehicles: UDP (connect or listen), TCP and in memory,
+routed by sysid.
 
-A :class:`Link` owns one socket and its own pymavlink dialect object
-(``pymavlink.dialects.v20.common.MAVLink``: MAVLink 2, GCS sysid 255 / compid
-190), never mavutil's process globals. Many vehicles may share one link: every
-received frame is attributed to its source sysid, and :meth:`Link.send` sends a
-message to the address that sysid last spoke from (or, before it has spoken,
-to every configured remote; a vehicle ignores messages for other sysids).
+A :class:`Link` owns one transport and its own pymavlink dialect object
+(``pymavlink.dialects.v20.common.MAVLink``: MAVLink 2, GCS sysid
+:data:`~gcs.mavlink.GCS_SYSID` / compid :data:`~gcs.mavlink.GCS_COMPID`), never
+mavutil's process globals. Many vehicles may share one link: every received
+frame is attributed to its source sysid, and :meth:`Link.send` sends a message
+to the address that sysid last spoke from (or, before it has spoken, to every
+configured remote; a vehicle ignores messages for other sysids).
+
+:class:`MemoryLink` is the in-process transport (tests, and drivers run
+against simulated vehicles): the same packed, signed MAVLink bytes, handed to
+and taken from a :class:`MemoryPeer` in the same thread, with no socket and no
+reader thread. Time on such a link is a :class:`VirtualClock` shared with the
+peer, which moves only when the fleet polls.
 
 :class:`Fleet` sits on top of one or more links: it keeps a sysid -> link
 table, sends our HEARTBEAT at 1 Hz on every link, records when each vehicle's
 heartbeat was last heard, and reports a vehicle whose heartbeats stopped for
 :data:`LINK_LOSS_S` seconds. Every received frame can be handed to a tap (the
-tlog writer).
+tlog writer). Over sockets, :meth:`Fleet.poll` waits (wall time) for what the
+reader threads queue; over memory links it steps the peers on the virtual
+clock, event by event, up to the same timeout, so a driver loop written as
+``while fleet.clock() < deadline: fleet.poll(0.05)`` runs unchanged on both
+and in virtual time costs only the work done.
 
 Endpoint strings (``parse_endpoints``)::
 
@@ -25,6 +37,7 @@ Endpoint strings (``parse_endpoints``)::
 from __future__ import annotations
 
 import contextlib
+import math
 import queue
 import re
 import select
@@ -33,11 +46,14 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal, Protocol, TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs import mavlink
 from gcs.errors import LinkError, UsageError
+from gcs.frames import FrameDecoder
+from gcs.mavlink import GCS_COMPID, GCS_SYSID, Message
 from gcs.streams import StreamService
 
 __all__ = [
@@ -45,24 +61,30 @@ __all__ = [
     "GCS_SYSID",
     "HEARTBEAT_PERIOD_S",
     "LINK_LOSS_S",
+    "Address",
     "Endpoint",
     "Fleet",
+    "Heartbeat",
     "Link",
+    "MemoryLink",
+    "MemoryPeer",
     "Received",
     "TcpLink",
     "UdpLink",
+    "VirtualClock",
     "open_links",
     "parse_endpoints",
     "parse_signing_key",
 ]
 
-GCS_SYSID = 255
-GCS_COMPID = 190
 HEARTBEAT_PERIOD_S = 1.0
 LINK_LOSS_S = 3.0
 _SIGNING_EPOCH_S = 1_420_070_400  # 2015-01-01 00:00 UTC
 
 Kind = Literal["udp", "udpin", "tcp"]
+Address: TypeAlias = tuple[str, int] | None
+"""Where a datagram came from (UDP); None on a stream or in-memory link."""
+Heartbeat: TypeAlias = mavlink2.MAVLink_heartbeat_message
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -139,9 +161,10 @@ def parse_signing_key(text: str | None) -> bytes | None:
 
 @dataclass(frozen=True, slots=True)
 class Received:
-    """One decoded message with its raw frame, source and wall arrival time."""
+    """One decoded message with its raw frame, source and arrival time (s, on
+    the fleet's clock)."""
 
-    msg: Any
+    msg: Message
     frame: bytes
     sysid: int
     time_s: float
@@ -159,7 +182,9 @@ class _Capture:
         self.chunks.append(bytes(buf))
 
 
-def _dialect(signing_key: bytes | None, link_id: int) -> tuple[Any, _Capture]:
+def _dialect(
+    signing_key: bytes | None, link_id: int
+) -> tuple[mavlink2.MAVLink, _Capture]:
     cap = _Capture()
     mav = mavlink2.MAVLink(cap, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
     mav.robust_parsing = True
@@ -180,8 +205,8 @@ class Link:
 
     def __init__(self, *, signing_key: bytes | None = None, link_id: int = 0) -> None:
         self.mav, self._cap = _dialect(signing_key, link_id)
+        self.frames = FrameDecoder(self.mav)  # parses with the link's own dialect
         self.sent_frames = 0
-        self.bad_frames = 0
         self.sysids: set[int] = set()
         self._closing = threading.Event()
         self._reader: threading.Thread | None = None
@@ -191,7 +216,7 @@ class Link:
     def fileno(self) -> int:
         raise NotImplementedError
 
-    def _read(self) -> list[tuple[bytes, Any]]:
+    def _read(self) -> list[tuple[bytes, Address]]:
         raise NotImplementedError
 
     def _write(self, data: bytes, sysid: int | None) -> None:
@@ -208,7 +233,9 @@ class Link:
             self._reader = None
         self._close_socket()
 
-    def start_reader(self, inbox: queue.SimpleQueue[tuple[Link, bytes, Any]]) -> None:
+    def start_reader(
+        self, inbox: queue.SimpleQueue[tuple[Link, bytes, Address]]
+    ) -> None:
         """Drain the socket on a daemon thread into ``inbox``.
 
         The kernel's receive buffer is then emptied even while the driver is
@@ -236,13 +263,13 @@ class Link:
         self._reader.start()
 
     # common ----------------------------------------------------------------
-    def pack(self, msg: Any) -> bytes:
+    def pack(self, msg: Message) -> bytes:
         """Encode ``msg`` (signed when a key is set) into one frame."""
         self.mav.send(msg)
         chunks, self._cap.chunks = self._cap.chunks, []
         return b"".join(chunks)
 
-    def send(self, msg: Any, sysid: int | None = None) -> bytes:
+    def send(self, msg: Message, sysid: int | None = None) -> bytes:
         """Send ``msg`` towards vehicle ``sysid`` (None: every known peer)."""
         frame = self.pack(msg)
         self._write(frame, sysid)
@@ -256,19 +283,23 @@ class Link:
             out.extend(self.decode(data, addr, now_s))
         return out
 
-    def decode(self, data: bytes, addr: Any, now_s: float) -> list[Received]:
-        """Decode one datagram (or TCP chunk) from ``addr``."""
+    @property
+    def bad_frames(self) -> int:
+        """Frames dropped as invalid (bad CRC, garbage between frames)."""
+        return self.frames.bad_frames
+
+    def decode(self, data: bytes, addr: Address, now_s: float) -> list[Received]:
+        """Decode one datagram (or TCP chunk) from ``addr``.
+
+        With :class:`gcs.frames.FrameDecoder`, the gcs's one frame parser, on
+        the link's dialect object (its signing state, and the tail of a frame
+        a TCP chunk cut). Invalid frames and frames of a message id the
+        common dialect does not know are counted there and dropped (the
+        latter kept for :class:`Fleet`'s tap, the tlog); so are our own frames (sysid :data:`~gcs.mavlink.GCS_SYSID`) echoed back.
+        """
         out: list[Received] = []
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except mavlink2.MAVError:
-            self.bad_frames += 1
-            return out
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.bad_frames += 1
-                continue
-            sysid = int(msg.get_srcSystem())
+        for msg in self.frames.decode(data):
+            sysid = msg.get_srcSystem()
             if sysid == GCS_SYSID:
                 continue
             self._learn(sysid, addr)
@@ -276,7 +307,7 @@ class Link:
             out.append(Received(msg, bytes(msg.get_msgbuf()), sysid, now_s))
         return out
 
-    def _learn(self, sysid: int, addr: Any) -> None:
+    def _learn(self, sysid: int, addr: Address) -> None:
         return None
 
 
@@ -319,8 +350,8 @@ class UdpLink(Link):
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def _read(self) -> list[tuple[bytes, Any]]:
-        out: list[tuple[bytes, Any]] = []
+    def _read(self) -> list[tuple[bytes, Address]]:
+        out: list[tuple[bytes, Address]] = []
         for _ in range(256):
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -328,11 +359,12 @@ class UdpLink(Link):
                 break
             except ConnectionRefusedError:
                 continue  # ICMP port unreachable from an earlier send
-            out.append((data, addr))
+            out.append((data, (str(addr[0]), int(addr[1]))))
         return out
 
-    def _learn(self, sysid: int, addr: Any) -> None:
-        self.peers[sysid] = (str(addr[0]), int(addr[1]))
+    def _learn(self, sysid: int, addr: Address) -> None:
+        if addr is not None:
+            self.peers[sysid] = addr
 
     def _write(self, data: bytes, sysid: int | None) -> None:
         if sysid is not None and sysid in self.peers:
@@ -373,8 +405,8 @@ class TcpLink(Link):
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def _read(self) -> list[tuple[bytes, Any]]:
-        chunks: list[tuple[bytes, Any]] = []
+    def _read(self) -> list[tuple[bytes, Address]]:
+        chunks: list[tuple[bytes, Address]] = []
         while True:
             try:
                 data = self.sock.recv(65536)
@@ -394,6 +426,123 @@ class TcpLink(Link):
 
     def _close_socket(self) -> None:
         self.sock.close()
+
+
+class VirtualClock:
+    """Monotonic seconds that move only when told: the time of memory links.
+
+    Call it for the time (it stands in for ``time.monotonic``). A
+    :class:`Fleet` over memory links moves it forward as it polls; a test may
+    move it too. It never runs backwards.
+    """
+
+    __slots__ = ("_now_s",)
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        self._now_s = float(start_s)
+
+    def __call__(self) -> float:
+        return self._now_s
+
+    def __repr__(self) -> str:
+        return f"VirtualClock({self._now_s!r})"
+
+    def advance_to(self, t_s: float) -> None:
+        """Move to ``t_s`` (no-op if that is not later than now)."""
+        if t_s > self._now_s:
+            self._now_s = float(t_s)
+
+    def advance(self, dt_s: float) -> None:
+        """Move ``dt_s`` seconds forward.
+
+        Raises
+        ------
+        ValueError
+            ``dt_s`` is negative or not finite.
+        """
+        if not (math.isfinite(dt_s) and dt_s >= 0):
+            raise ValueError(f"a clock only moves forward, got dt_s={dt_s}")
+        self._now_s += dt_s
+
+
+class MemoryPeer(Protocol):
+    """The far end of a :class:`MemoryLink`: vehicles run in this process.
+
+    It runs on ``clock`` (shared with the link's fleet) and only when asked:
+    :meth:`advance` runs it to a time; it must not act on its own between
+    calls. ``tests/memory_sim.py`` puts the simulator's vehicles behind it.
+    """
+
+    @property
+    def clock(self) -> VirtualClock:
+        """The time the peer runs on."""
+        ...
+
+    def deliver(self, data: bytes, sysid: int | None) -> None:
+        """Bytes the gcs sent now, towards vehicle ``sysid`` (None: every one)."""
+        ...
+
+    def collect(self) -> list[bytes]:
+        """Bytes the peer has sent to the gcs since the last call (due by now)."""
+        ...
+
+    def advance(self, until_s: float) -> None:
+        """Handle what was delivered and run everything due up to ``until_s``."""
+        ...
+
+    def next_event_s(self) -> float:
+        """When the peer next does something, after everything due by the
+        last :meth:`advance` (a tick, a delayed frame; inf: nothing)."""
+        ...
+
+
+class MemoryLink(Link):
+    """An in-process link: real MAVLink bytes to and from a :class:`MemoryPeer`.
+
+    Frames are packed (and signed, with ``signing_key``) by this link's own
+    dialect object and decoded by it, exactly as over a socket; only the
+    transport differs: no socket, no reader thread, and time is the peer's
+    :class:`VirtualClock`. A :class:`Fleet` of memory links must run on that
+    clock: ``Fleet([link], clock=link.clock)``.
+    """
+
+    def __init__(
+        self,
+        peer: MemoryPeer,
+        *,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
+        name: str = "memory",
+    ) -> None:
+        super().__init__(signing_key=signing_key, link_id=link_id)
+        self.peer = peer
+        self.name = name
+
+    @property
+    def clock(self) -> VirtualClock:
+        return self.peer.clock
+
+    def start_reader(
+        self, inbox: queue.SimpleQueue[tuple[Link, bytes, Address]]
+    ) -> None:
+        raise LinkError(f"{self.name} is an in-process link: it has no reader thread")
+
+    def _read(self) -> list[tuple[bytes, Address]]:
+        return [(data, None) for data in self.peer.collect()]
+
+    def _write(self, data: bytes, sysid: int | None) -> None:
+        self.peer.deliver(data, sysid)
+
+    def _close_socket(self) -> None:
+        return None
+
+    def pump(self, until_s: float) -> None:
+        """Let the peer handle what we sent and run up to ``until_s``."""
+        self.peer.advance(until_s)
+
+    def next_event_s(self) -> float:
+        """When the peer next does something (inf: nothing scheduled)."""
+        return self.peer.next_event_s()
 
 
 def open_links(
@@ -435,8 +584,11 @@ class _Peer:
     link: Link
     first_s: float
     last_heartbeat_s: float | None = None
-    heartbeat: Any = None
+    heartbeat: Heartbeat | None = None
     lost_reported: bool = False
+
+
+_Chunk: TypeAlias = tuple[Link, bytes, Address]
 
 
 @dataclass(slots=True)
@@ -444,7 +596,14 @@ class Fleet:
     """The links of one ground-station session, routed by vehicle sysid.
 
     ``clock`` is injected (wall monotonic seconds by default) so tests can
-    drive heartbeat and loss timing.
+    drive heartbeat and loss timing. Over memory links (:class:`MemoryLink`)
+    it must be their peers' :class:`VirtualClock`, which :meth:`poll` then
+    moves.
+
+    Raises
+    ------
+    ValueError
+        Memory and socket links mixed, or memory links with another clock.
     """
 
     links: list[Link]
@@ -454,11 +613,26 @@ class Fleet:
     """Asks each vehicle for the telemetry the gcs relies on (gcs.streams)."""
     peers: dict[int, _Peer] = field(default_factory=dict)
     _next_heartbeat_s: float = 0.0
-    _inbox: queue.SimpleQueue[tuple[Link, bytes, Any]] = field(
-        default_factory=queue.SimpleQueue
-    )
+    _inbox: queue.SimpleQueue[_Chunk] = field(default_factory=queue.SimpleQueue)
+    _memory: list[MemoryLink] = field(default_factory=list, init=False)
+    _virtual: VirtualClock | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
+        memory = [link for link in self.links if isinstance(link, MemoryLink)]
+        if memory:
+            if len(memory) != len(self.links):
+                raise ValueError("a Fleet runs memory links or socket links, not both")
+            clock = self.clock
+            if not isinstance(clock, VirtualClock) or any(
+                link.clock is not clock for link in memory
+            ):
+                raise ValueError(
+                    "a Fleet of memory links runs on their peers' VirtualClock: "
+                    "pass clock=link.clock"
+                )
+            self._memory = memory
+            self._virtual = clock
+            return
         for link in self.links:
             link.start_reader(self._inbox)
 
@@ -472,7 +646,12 @@ class Fleet:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def send(self, msg: Any, sysid: int) -> None:
+    @property
+    def virtual(self) -> bool:
+        """The links are in memory: :meth:`poll` moves the virtual clock."""
+        return self._virtual is not None
+
+    def send(self, msg: Message, sysid: int) -> None:
         """Send ``msg`` to vehicle ``sysid`` over its link (every link if unknown)."""
         peer = self.peers.get(sysid)
         links = [peer.link] if peer is not None else self.links
@@ -487,43 +666,44 @@ class Fleet:
     def send_heartbeat(self, now_s: float) -> None:
         """Our 1 Hz GCS heartbeat on every link, to every peer and remote."""
         self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
-        hb = mavlink2.MAVLink_heartbeat_message(
-            type=mavlink2.MAV_TYPE_GCS,
-            autopilot=mavlink2.MAV_AUTOPILOT_INVALID,
-            base_mode=0,
-            custom_mode=0,
-            system_status=mavlink2.MAV_STATE_ACTIVE,
-            mavlink_version=3,
-        )
+        hb = mavlink.heartbeat()
         for link in self.links:
             frame = link.send(hb, None)
             if self.tap is not None:
                 self.tap(time.time(), frame)
 
     def poll(self, timeout_s: float) -> list[Received]:
-        """Wait up to ``timeout_s`` for traffic; heartbeats go out when due."""
+        """Wait up to ``timeout_s`` for traffic; heartbeats go out when due.
+
+        Over memory links "waiting" is stepping the peers on the virtual
+        clock, from one of their events to the next, until one sends
+        something or ``timeout_s`` has passed on that clock.
+        """
         now = self.clock()
         if self.heartbeat_due(now):
             self.send_heartbeat(now)
-        chunks: list[tuple[Link, bytes, Any]] = []
-        try:
-            chunks.append(self._inbox.get(timeout=max(0.0, timeout_s)))
-            while len(chunks) < 2048:
-                chunks.append(self._inbox.get_nowait())
-        except queue.Empty:
-            pass
+        chunks = self._step(timeout_s) if self.virtual else self._wait(timeout_s)
         now = self.clock()
         wall = time.time()
         out: list[Received] = []
         for link, data, addr in chunks:
-            for rec in link.decode(data, addr, now):
+            received = link.decode(data, addr, now)
+            if self.tap is not None:
+                # Frames of ids the common dialect lacks (ArduPilot's own
+                # messages) are unverified, so they route nothing; the tlog
+                # still records them, as every ground station's does.
+                for frame in link.frames.take_unknown():
+                    self.tap(wall, frame)
+            else:
+                link.frames.take_unknown()
+            for rec in received:
                 out.append(rec)
                 if self.tap is not None:
                     self.tap(wall, rec.frame)
                 peer = self.peers.get(rec.sysid)
                 if peer is None:
                     peer = self.peers[rec.sysid] = _Peer(link=link, first_s=now)
-                if rec.msg.get_type() == "HEARTBEAT":
+                if isinstance(rec.msg, mavlink2.MAVLink_heartbeat_message):
                     restored = (
                         peer.last_heartbeat_s is not None
                         and now - peer.last_heartbeat_s >= LINK_LOSS_S
@@ -542,7 +722,39 @@ class Fleet:
                 self.send(msg, sysid)
         return out
 
-    def heartbeat_of(self, sysid: int) -> Any:
+    def _wait(self, timeout_s: float) -> list[_Chunk]:
+        """What the reader threads queue within ``timeout_s`` (wall time)."""
+        chunks: list[_Chunk] = []
+        try:
+            chunks.append(self._inbox.get(timeout=max(0.0, timeout_s)))
+            while len(chunks) < 2048:
+                chunks.append(self._inbox.get_nowait())
+        except queue.Empty:
+            pass
+        return chunks
+
+    def _step(self, timeout_s: float) -> list[_Chunk]:
+        """Run the memory links' peers on the virtual clock, event by event,
+        until they send something or ``timeout_s`` has passed on it."""
+        clock = self._virtual
+        assert clock is not None
+        end = clock() + max(0.0, timeout_s)
+        while True:
+            now = clock()
+            for link in self._memory:
+                link.pump(now)
+            chunks: list[_Chunk] = [
+                (link, data, addr)
+                for link in self._memory
+                for data, addr in link._read()
+            ]
+            if chunks or now >= end:
+                return chunks
+            nxt = min(link.next_event_s() for link in self._memory)
+            # A peer must schedule past what it just ran; never spin on it.
+            clock.advance_to(min(nxt, end) if nxt > now else end)
+
+    def heartbeat_of(self, sysid: int) -> Heartbeat | None:
         peer = self.peers.get(sysid)
         return None if peer is None else peer.heartbeat
 
@@ -571,7 +783,7 @@ class Fleet:
         timeout_s: float,
         count: int | None = None,
         on_message: Callable[[Received], None] | None = None,
-    ) -> dict[int, Any]:
+    ) -> dict[int, Heartbeat]:
         """Wait until every sysid in ``sysids`` (or ``count`` vehicles) has sent
         a heartbeat; returns sysid -> HEARTBEAT for those heard."""
         want = None if sysids is None else set(sysids)

@@ -33,14 +33,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs import mavlink
 from gcs.errors import (
     GcsError,
     LinkTimeoutError,
     MissionRejectedError,
+)
+from gcs.link import Fleet, Received
+from gcs.mavlink import (
+    AUTOPILOT_COMPID,
+    BROADCAST_SYSID,
+    GCS_SYSID,
+    Message,
+    statustext,
 )
 from planner.types import MissionItem
 
@@ -58,23 +66,19 @@ __all__ = [
     "statustext",
 ]
 
-VEHICLE_COMPID = 1
-_ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
-_INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
-
-
-def statustext(msg: Any) -> str:
-    """A STATUSTEXT's text as a string (pymavlink may give bytes, NUL-padded)."""
-    text = msg.text
-    if isinstance(text, bytes):
-        text = text.decode(errors="replace")
-    return str(text).rstrip("\x00").strip()
+_ACCEPTED: int = mavlink2.MAV_MISSION_ACCEPTED
+_INVALID_SEQUENCE: int = mavlink2.MAV_MISSION_INVALID_SEQUENCE
+_NO_SPACE: int = mavlink2.MAV_MISSION_NO_SPACE
+_FOR_US = (BROADCAST_SYSID, GCS_SYSID)
+_REQUESTS = (
+    mavlink2.MAVLink_mission_request_int_message,
+    mavlink2.MAVLink_mission_request_message,
+)
 
 
 def result_name(result: int) -> str:
     """``MAV_MISSION_DENIED`` for 14, and so on."""
-    entry = mavlink2.enums["MAV_MISSION_RESULT"].get(result)
-    return entry.name if entry is not None else f"MAV_MISSION_RESULT {result}"
+    return mavlink.enum_name("MAV_MISSION_RESULT", result)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -90,28 +94,15 @@ class Timeouts:
     ready_retry_s: float = 1.0
 
 
-def item_to_msg(sysid: int, item: MissionItem, *, compid: int = VEHICLE_COMPID) -> Any:
-    """A MISSION_ITEM_INT for ``item`` addressed to ``sysid``."""
-    return mavlink2.MAVLink_mission_item_int_message(
-        target_system=sysid,
-        target_component=compid,
-        seq=item.seq,
-        frame=item.frame,
-        command=item.command,
-        current=item.current,
-        autocontinue=item.autocontinue,
-        param1=item.param1,
-        param2=item.param2,
-        param3=item.param3,
-        param4=item.param4,
-        x=item.x_e7,
-        y=item.y_e7,
-        z=item.z_m,
-        mission_type=item.mission_type,
-    )
+def item_to_msg(
+    sysid: int, item: MissionItem, *, compid: int = AUTOPILOT_COMPID
+) -> mavlink2.MAVLink_mission_item_int_message:
+    """A MISSION_ITEM_INT for ``item`` addressed to ``sysid``
+    (:func:`gcs.mavlink.mission_item_int`)."""
+    return mavlink.mission_item_int(sysid, item, target_component=compid)
 
 
-def item_from_msg(msg: Any) -> MissionItem:
+def item_from_msg(msg: mavlink2.MAVLink_mission_item_int_message) -> MissionItem:
     """A :class:`MissionItem` from a received MISSION_ITEM_INT."""
     return MissionItem(
         seq=int(msg.seq),
@@ -229,7 +220,8 @@ class Transfer:
     sysid: int
     mission_type: int = 0
     timeouts: Timeouts = field(default_factory=Timeouts)
-    compid: int = VEHICLE_COMPID
+    compid: int = AUTOPILOT_COMPID
+    """The component the transfer talks to (the autopilot)."""
     done: bool = False
     error: GcsError | None = None
     retries_used: int = 0
@@ -239,13 +231,13 @@ class Transfer:
     _misses: int = 0
 
     # The driver's interface ----------------------------------------------
-    def start(self, now_s: float) -> list[Any]:
+    def start(self, now_s: float) -> list[Message]:
         raise NotImplementedError
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
         raise NotImplementedError
 
-    def poll(self, now_s: float) -> list[Any]:
+    def poll(self, now_s: float) -> list[Message]:
         """Re-send on timeout; fail after the allowed retries."""
         if self.done or now_s < self._deadline_s:
             return []
@@ -261,15 +253,18 @@ class Transfer:
         return (0, 0)
 
     # helpers -------------------------------------------------------------
-    def _mine(self, msg: Any) -> bool:
+    def _mine(self, msg: Message) -> bool:
         return (
             int(msg.get_srcSystem()) == self.sysid
             and int(getattr(msg, "mission_type", 0)) == self.mission_type
-            and int(getattr(msg, "target_system", 0)) in (0, 255)
+            and int(getattr(msg, "target_system", BROADCAST_SYSID)) in _FOR_US
         )
 
-    def _note_text(self, msg: Any) -> None:
-        if msg.get_type() == "STATUSTEXT" and int(msg.get_srcSystem()) == self.sysid:
+    def _note_text(self, msg: Message) -> None:
+        if (
+            isinstance(msg, mavlink2.MAVLink_statustext_message)
+            and int(msg.get_srcSystem()) == self.sysid
+        ):
             self.vehicle_text = statustext(msg)
 
     def _said(self) -> str:
@@ -281,7 +276,7 @@ class Transfer:
     def _progressed(self) -> None:
         self._misses = 0
 
-    def _fail(self, err: GcsError) -> list[Any]:
+    def _fail(self, err: GcsError) -> list[Message]:
         self.done = True
         self.error = err
         self._deadline_s = math.inf
@@ -291,10 +286,10 @@ class Transfer:
         self.done = True
         self._deadline_s = math.inf
 
-    def _resend(self, now_s: float) -> list[Any]:
+    def _resend(self, now_s: float) -> list[Message]:
         raise NotImplementedError
 
-    def _on_give_up(self, now_s: float) -> list[Any]:
+    def _on_give_up(self, now_s: float) -> list[Message]:
         return self._fail(
             LinkTimeoutError(
                 f"sysid {self.sysid}: no answer to the mission protocol after "
@@ -302,12 +297,12 @@ class Transfer:
             )
         )
 
-    def _ack(self, result: int = _ACCEPTED) -> Any:
-        return mavlink2.MAVLink_mission_ack_message(
-            target_system=self.sysid,
-            target_component=self.compid,
-            type=result,
+    def _ack(self, result: int = _ACCEPTED) -> Message:
+        return mavlink.mission_ack(
+            self.sysid,
+            result,
             mission_type=self.mission_type,
+            target_component=self.compid,
         )
 
 
@@ -328,12 +323,17 @@ class Upload(Transfer):
     def progress(self) -> tuple[int, int]:
         return (len(self.served), len(self.items))
 
-    def _count(self) -> Any:
-        return mavlink2.MAVLink_mission_count_message(
-            target_system=self.sysid,
-            target_component=self.compid,
-            count=len(self.items),
+    def _count(self) -> Message:
+        return mavlink.mission_count(
+            self.sysid,
+            len(self.items),
             mission_type=self.mission_type,
+            target_component=self.compid,
+        )
+
+    def _item(self, seq: int) -> Message:
+        return mavlink.mission_item_int(
+            self.sysid, self.items[seq], target_component=self.compid
         )
 
     @property
@@ -341,20 +341,20 @@ class Upload(Transfer):
         """The vehicle answered NO_SPACE while booting; the upload retries."""
         return self._waiting_since_s is not None
 
-    def start(self, now_s: float) -> list[Any]:
+    def start(self, now_s: float) -> list[Message]:
         self._started_s = now_s
         self._arm(now_s, self.timeouts.ack_s)
         return [self._count()]
 
-    def _resend(self, now_s: float) -> list[Any]:
+    def _resend(self, now_s: float) -> list[Message]:
         self._arm(now_s, self.timeouts.ack_s)
         if self._waiting_since_s is not None:
             return [self._count()]
         if self._last_sent is None:
             return [self._count()]
-        return [item_to_msg(self.sysid, self.items[self._last_sent])]
+        return [self._item(self._last_sent)]
 
-    def _no_space(self, now_s: float) -> list[Any]:
+    def _no_space(self, now_s: float) -> list[Message]:
         """NO_SPACE: a store of 0 items is a vehicle still booting; retry then."""
         text = self.vehicle_text or ""
         booting = "Only 0 items" in text or not text.startswith("Only ")
@@ -380,12 +380,12 @@ class Upload(Transfer):
                 f"sysid {self.sysid} has no room for the {len(self.items)} "
                 f"mission items: MAV_MISSION_NO_SPACE{waited}{self._said()}",
                 sysid=self.sysid,
-                result=int(mavlink2.MAV_MISSION_NO_SPACE),
+                result=_NO_SPACE,
                 seq=self._last_sent,
             )
         )
 
-    def _on_give_up(self, now_s: float) -> list[Any]:
+    def _on_give_up(self, now_s: float) -> list[Message]:
         if self._last_sent == len(self.items) - 1 and self.items:
             # Every item was served; only the final ACK is missing. The
             # read-back comparison decides whether the mission is on board.
@@ -393,12 +393,11 @@ class Upload(Transfer):
             return []
         return super(Upload, self)._on_give_up(now_s)
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
         self._note_text(msg)
         if self.done or not self._mine(msg):
             return []
-        kind = msg.get_type()
-        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+        if isinstance(msg, _REQUESTS):
             seq = int(msg.seq)
             if not 0 <= seq < len(self.items):
                 return []
@@ -409,8 +408,8 @@ class Upload(Transfer):
             self.served.add(seq)
             self._last_sent = seq
             self._arm(now_s, self.timeouts.ack_s)
-            return [item_to_msg(self.sysid, self.items[seq], compid=self.compid)]
-        if kind == "MISSION_ACK":
+            return [self._item(seq)]
+        if isinstance(msg, mavlink2.MAVLink_mission_ack_message):
             result = int(msg.type)
             if result == _ACCEPTED:
                 if self._last_sent is None and self.items:
@@ -420,7 +419,7 @@ class Upload(Transfer):
                 return []
             if result == _INVALID_SEQUENCE:
                 return []  # recoverable: the vehicle asks for the right item again
-            if result == mavlink2.MAV_MISSION_NO_SPACE:
+            if result == _NO_SPACE:
                 return self._no_space(now_s)
             return self._fail(
                 MissionRejectedError(
@@ -449,41 +448,38 @@ class Download(Transfer):
     def progress(self) -> tuple[int, int]:
         return (len(self.received), self.count or 0)
 
-    def _list(self) -> Any:
-        return mavlink2.MAVLink_mission_request_list_message(
-            target_system=self.sysid,
-            target_component=self.compid,
-            mission_type=self.mission_type,
+    def _list(self) -> Message:
+        return mavlink.mission_request_list(
+            self.sysid, mission_type=self.mission_type, target_component=self.compid
         )
 
-    def _request(self, seq: int) -> Any:
-        return mavlink2.MAVLink_mission_request_int_message(
-            target_system=self.sysid,
-            target_component=self.compid,
-            seq=seq,
+    def _request(self, seq: int) -> Message:
+        return mavlink.mission_request_int(
+            self.sysid,
+            seq,
             mission_type=self.mission_type,
+            target_component=self.compid,
         )
 
-    def start(self, now_s: float) -> list[Any]:
+    def start(self, now_s: float) -> list[Message]:
         self._arm(now_s, self.timeouts.ack_s)
         return [self._list()]
 
     def _next(self) -> int:
         return len(self.received)
 
-    def _resend(self, now_s: float) -> list[Any]:
+    def _resend(self, now_s: float) -> list[Message]:
         if self.count is None:
             self._arm(now_s, self.timeouts.ack_s)
             return [self._list()]
         self._arm(now_s, self.timeouts.item_s)
         return [self._request(self._next())]
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
         self._note_text(msg)
         if self.done or not self._mine(msg):
             return []
-        kind = msg.get_type()
-        if kind == "MISSION_COUNT":
+        if isinstance(msg, mavlink2.MAVLink_mission_count_message):
             if self.count is not None:
                 return []
             self.count = int(msg.count)
@@ -493,7 +489,10 @@ class Download(Transfer):
                 return [self._ack()]
             self._arm(now_s, self.timeouts.item_s)
             return [self._request(0)]
-        if kind == "MISSION_ITEM_INT" and self.count is not None:
+        if (
+            isinstance(msg, mavlink2.MAVLink_mission_item_int_message)
+            and self.count is not None
+        ):
             seq = int(msg.seq)
             if seq != self._next() or seq >= self.count:
                 return []
@@ -504,7 +503,10 @@ class Download(Transfer):
                 return [self._ack()]
             self._arm(now_s, self.timeouts.item_s)
             return [self._request(self._next())]
-        if kind == "MISSION_ACK" and int(msg.type) != _ACCEPTED:
+        if (
+            isinstance(msg, mavlink2.MAVLink_mission_ack_message)
+            and int(msg.type) != _ACCEPTED
+        ):
             result = int(msg.type)
             return self._fail(
                 MissionRejectedError(
@@ -522,24 +524,26 @@ class Download(Transfer):
 class Clear(Transfer):
     """MISSION_CLEAR_ALL until the vehicle acknowledges."""
 
-    def _clear(self) -> Any:
-        return mavlink2.MAVLink_mission_clear_all_message(
-            target_system=self.sysid,
-            target_component=self.compid,
-            mission_type=self.mission_type,
+    def _clear(self) -> Message:
+        return mavlink.mission_clear_all(
+            self.sysid, mission_type=self.mission_type, target_component=self.compid
         )
 
-    def start(self, now_s: float) -> list[Any]:
+    def start(self, now_s: float) -> list[Message]:
         self._arm(now_s, self.timeouts.ack_s)
         return [self._clear()]
 
-    def _resend(self, now_s: float) -> list[Any]:
+    def _resend(self, now_s: float) -> list[Message]:
         self._arm(now_s, self.timeouts.ack_s)
         return [self._clear()]
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
         self._note_text(msg)
-        if self.done or not self._mine(msg) or msg.get_type() != "MISSION_ACK":
+        if (
+            self.done
+            or not self._mine(msg)
+            or not isinstance(msg, mavlink2.MAVLink_mission_ack_message)
+        ):
             return []
         result = int(msg.type)
         if result == _ACCEPTED:
@@ -556,11 +560,11 @@ class Clear(Transfer):
 
 
 def run_transfers(
-    fleet: Any,
+    fleet: Fleet,
     transfers: Mapping[int, Transfer],
     *,
     on_progress: Callable[[Mapping[int, Transfer]], None] | None = None,
-    on_message: Callable[[Any], None] | None = None,
+    on_message: Callable[[Received], None] | None = None,
     max_s: float = 120.0,
 ) -> None:
     """Drive ``transfers`` (sysid -> transfer) over ``fleet`` until all are done.

@@ -1,14 +1,16 @@
-"""Mission parameters from flags and ``--config mission.toml`` (same names).
+"""Mission parameters from settings and ``--config mission.toml`` (same names).
 
-Precedence: a flag given on the command line, then the config file, then the
-paper's Table 2 defaults (:class:`planner.types.PlanParams`). TOML keys are
-the flag names without the dashes (``uavs = 12``, ``e-eta = 300000`` or
-``e_eta = 300000``); an unknown key is an error naming the file and line.
+:data:`SETTINGS` names every mission parameter (the flag names without the
+dashes: ``uavs``, ``e-mo``, ...; the command-line flags are built from it in
+:mod:`gcs.commands.options`). Precedence (:func:`resolve_params`): a setting
+given (on the command line), then the config file, then the paper's Table 2
+defaults (:class:`planner.types.PlanParams`). TOML keys are those names
+(``uavs = 12``, ``e-eta = 300000`` or ``e_eta = 300000``); an unknown key is
+an error naming the file and line.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -18,22 +20,21 @@ from pathlib import Path
 from typing import Any
 
 from planner.errors import InvalidScenarioError
+from planner.stop import time_limit_stop as planner_time_limit_stop
 from planner.types import ANCHOR_MODES, METHODS, EnergyModel, GeoPoint, PlanParams
 
 __all__ = [
-    "add_plan_arguments",
+    "SETTINGS",
     "config_text",
-    "params_from_args",
     "parse_home",
     "read_config",
+    "resolve_params",
     "time_limit_stop",
 ]
 
 _DEFAULT = PlanParams()
 
-# flag name -> (type, help). argparse defaults stay None so a config file can
-# fill what the command line left out.
-_FLAGS: dict[str, tuple[type, str]] = {
+SETTINGS: Mapping[str, tuple[type, str]] = {
     "uavs": (int, f"number of UAVs, a multiple of 3 (default {_DEFAULT.n_uavs})"),
     "seed": (int, "random seed for anchor placement and random allocation (default 0)"),
     "method": (str, f"planner: {' | '.join(METHODS)} (default {_DEFAULT.method})"),
@@ -87,26 +88,8 @@ _FLAGS: dict[str, tuple[type, str]] = {
         f"fair: ruin-and-recreate rounds, the reproducible budget (default {_DEFAULT.iterations})",
     ),
 }
-
-
-def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
-    """The mission-parameter flags shared by the commands that plan."""
-    group = parser.add_argument_group("mission parameters (flags override --config)")
-    group.add_argument(
-        "--config", type=Path, metavar="TOML", help="mission.toml with the same names"
-    )
-    group.add_argument(
-        "--home",
-        metavar="LAT,LON[,ALT]",
-        help="home station, overriding the CSV's home row (ALT m AMSL, default 0)",
-    )
-    for name, (kind, text) in _FLAGS.items():
-        choices = (
-            METHODS if name == "method" else ANCHOR_MODES if name == "anchors" else None
-        )
-        group.add_argument(
-            f"--{name}", type=kind, default=None, help=text, choices=choices
-        )
+"""Mission parameter name (a flag without its dashes, a mission.toml key) ->
+(type, help); ``home`` (``LAT,LON[,ALT]``) is one more, a string."""
 
 
 def parse_home(text: str) -> GeoPoint:
@@ -152,12 +135,12 @@ def _load_config(path: Path) -> dict[str, Any]:
         line = next(
             (i for i, t in enumerate(text, 1) if t.strip().startswith(key)), None
         )
-        if name not in _FLAGS and name != "home":
-            known = ", ".join(sorted([*_FLAGS, "home"]))
+        if name not in SETTINGS and name != "home":
+            known = ", ".join(sorted([*SETTINGS, "home"]))
             raise InvalidScenarioError(
                 f"unknown setting {key!r}; known: {known}", source=source, line=line
             )
-        kind = _FLAGS[name][0] if name in _FLAGS else str
+        kind = SETTINGS[name][0] if name in SETTINGS else str
         ok = isinstance(value, kind) and not isinstance(value, bool)
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value, ok = float(value), True
@@ -192,9 +175,9 @@ def config_text(settings: Mapping[str, float | int | str], *, header: str = "") 
     """
     lines = [f"# {h}".rstrip() for h in header.splitlines()]
     for key, value in settings.items():
-        if key not in _FLAGS and key != "home":
+        if key not in SETTINGS and key != "home":
             raise ValueError(f"{key!r} is not a mission parameter")
-        kind = _FLAGS[key][0] if key in _FLAGS else str
+        kind = SETTINGS[key][0] if key in SETTINGS else str
         if kind is float and isinstance(value, (int, float)):
             number = float(value)
             if not math.isfinite(number):
@@ -210,17 +193,31 @@ def config_text(settings: Mapping[str, float | int | str], *, header: str = "") 
     return "\n".join(lines) + "\n"
 
 
-def params_from_args(
-    args: argparse.Namespace,
+def resolve_params(
+    settings: Mapping[str, float | int | str | None],
+    *,
+    config: Path | None = None,
 ) -> tuple[PlanParams, int, GeoPoint | None]:
-    """Merge flags, config and defaults into ``(params, seed, home override)``."""
-    config = _load_config(args.config) if args.config is not None else {}
+    """Merge ``settings``, the ``config`` file and the defaults into
+    ``(params, seed, home override)``.
+
+    ``settings`` are by :data:`SETTINGS` name (``e-mo``, ``home``...); a
+    missing or None one comes from ``config`` (:func:`read_config`), then
+    from :class:`planner.types.PlanParams`' defaults (seed 0, no home).
+
+    Raises
+    ------
+    InvalidScenarioError
+        A bad config file, ``home`` or seed, or parameters that
+        :class:`planner.types.PlanParams` refuses.
+    """
+    from_file = _load_config(config) if config is not None else {}
 
     def pick(name: str, default: Any) -> Any:
-        value = getattr(args, name.replace("-", "_"))
+        value = settings.get(name)
         if value is not None:
             return value
-        return config.get(name, default)
+        return from_file.get(name, default)
 
     home_text = pick("home", None)
     home = parse_home(home_text) if home_text is not None else None
@@ -251,24 +248,10 @@ def params_from_args(
     return params, seed, home
 
 
-_TIME_LIMIT_MARGIN = 0.05
-
-
 def time_limit_stop(params: PlanParams) -> Callable[[int], bool]:
-    """A stop criterion for ``fair``: true 5 % before ``params.time_limit_s`` is up.
+    """:func:`planner.stop.time_limit_stop` on the wall clock (``time.monotonic``).
 
     The clock lives here, at the edge; the planner only calls it. The limit
-    runs from this call, so build it right before ``plan()`` (as
-    ``bench.cells`` does): the planner then fits the whole plan, start,
-    search, allocation and finishing phase, into it (``planner.solve.plan``).
+    runs from this call, so build it right before ``plan()``.
     """
-    # Stop 5 % early: after the last poll the plan still allocates the groups
-    # and builds the routes: 10-25 ms at 120 targets (more on a loaded
-    # machine: 2 % was not enough in a 2-worker sweep), 0.14 s at 1 000.
-    deadline = time.monotonic() + (1.0 - _TIME_LIMIT_MARGIN) * params.time_limit_s
-
-    def stop(rounds: int) -> bool:
-        del rounds
-        return time.monotonic() >= deadline
-
-    return stop
+    return planner_time_limit_stop(params, time.monotonic)

@@ -28,9 +28,11 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs import mavlink
+from gcs.mavlink import Message
 
 __all__ = [
     "DEFAULT_INTERVALS_S",
@@ -39,7 +41,6 @@ __all__ = [
     "wanted_intervals",
 ]
 
-VEHICLE_COMPID = 1
 _ID = {
     "GLOBAL_POSITION_INT": mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
     "GPS_RAW_INT": mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT,
@@ -125,7 +126,7 @@ class StreamKeeper:
         """Every request was answered (accepted, refused or given up)."""
         return self._started and self._pending is None and not self._queue
 
-    def request_all(self, now_s: float) -> list[Any]:
+    def request_all(self, now_s: float) -> list[Message]:
         """Ask for every wanted message again (connect, reboot, link back)."""
         self._started = True
         self.refused.clear()
@@ -135,7 +136,7 @@ class StreamKeeper:
             self._asked_s[name] = now_s
         return self._next(now_s)
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
         """Feed one message from this vehicle."""
         kind = msg.get_type()
         if kind in self.intervals_s:
@@ -151,7 +152,7 @@ class StreamKeeper:
                 self.rerequests += 1
                 return self.request_all(now_s)
         if (
-            kind == "COMMAND_ACK"
+            isinstance(msg, mavlink2.MAVLink_command_ack_message)
             and self._pending is not None
             and int(msg.command) == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
         ):
@@ -165,12 +166,12 @@ class StreamKeeper:
             return self._next(now_s)
         return []
 
-    def link_restored(self, now_s: float) -> list[Any]:
+    def link_restored(self, now_s: float) -> list[Message]:
         """The vehicle's heartbeat came back after a silence: ask again."""
         self.rerequests += 1
         return self.request_all(now_s)
 
-    def poll(self, now_s: float) -> list[Any]:
+    def poll(self, now_s: float) -> list[Message]:
         """Retries on silence; re-asks for what stopped arriving."""
         if not self._started:
             return []
@@ -201,49 +202,34 @@ class StreamKeeper:
         return self._next(now_s)
 
     # internals -------------------------------------------------------------
-    def _next(self, now_s: float) -> list[Any]:
+    def _next(self, now_s: float) -> list[Message]:
         if self._pending is not None or not self._queue:
             return []
         name = self._queue.pop(0)
         self._tries = 0
         return self._send(name, now_s)
 
-    def _send(self, name: str, now_s: float) -> list[Any]:
+    def _send(self, name: str, now_s: float) -> list[Message]:
         self._pending = name
         self._pending_sent_s = now_s
         self._tries += 1
         self.requests_sent += 1
         return [
-            mavlink2.MAVLink_command_long_message(
-                target_system=self.sysid,
-                target_component=VEHICLE_COMPID,
-                command=mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+            mavlink.set_message_interval(
+                self.sysid,
+                _ID[name],
+                self.intervals_s[name],
                 confirmation=self._tries - 1,
-                param1=float(_ID[name]),
-                param2=self.intervals_s[name] * 1e6,
-                param3=0.0,
-                param4=0.0,
-                param5=0.0,
-                param6=0.0,
-                param7=0.0,
             )
         ]
 
-    def _fall_back(self, name: str) -> list[Any]:
+    def _fall_back(self, name: str) -> list[Message]:
         stream = _STREAM_OF.get(name)
         if stream is None:
             return []
         self.fallback.add(name)
         hz = max(1, round(1.0 / self.intervals_s[name]))
-        return [
-            mavlink2.MAVLink_request_data_stream_message(
-                target_system=self.sysid,
-                target_component=VEHICLE_COMPID,
-                req_stream_id=stream,
-                req_message_rate=hz,
-                start_stop=1,
-            )
-        ]
+        return [mavlink.request_data_stream(self.sysid, stream, hz)]
 
 
 @dataclass(slots=True)
@@ -258,7 +244,7 @@ class StreamService:
     only: frozenset[int] | None = None
     keepers: dict[int, StreamKeeper] = field(default_factory=dict)
 
-    def on_message(self, sysid: int, msg: Any, now_s: float) -> list[Any]:
+    def on_message(self, sysid: int, msg: Message, now_s: float) -> list[Message]:
         if self.only is not None and sysid not in self.only:
             return []
         keeper = self.keepers.get(sysid)
@@ -269,11 +255,11 @@ class StreamService:
             return keeper.request_all(now_s)
         return keeper.handle(msg, now_s)
 
-    def on_link_restored(self, sysid: int, now_s: float) -> list[Any]:
+    def on_link_restored(self, sysid: int, now_s: float) -> list[Message]:
         keeper = self.keepers.get(sysid)
         return [] if keeper is None else keeper.link_restored(now_s)
 
-    def poll(self, now_s: float) -> Iterable[tuple[int, Any]]:
+    def poll(self, now_s: float) -> Iterable[tuple[int, Message]]:
         for sysid, keeper in self.keepers.items():
             for msg in keeper.poll(now_s):
                 yield sysid, msg

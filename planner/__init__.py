@@ -23,15 +23,20 @@ if TYPE_CHECKING:
     from planner.localize import locate as locate
     from planner.mission import build_missions as build_missions
     from planner.mission import waypoint_map as waypoint_map
+    from planner.planfile import PlanRecord as PlanRecord
     from planner.planfile import dump_plan as dump_plan
+    from planner.planfile import dump_record as dump_record
     from planner.planfile import load_plan as load_plan
+    from planner.planfile import read_plan_record as read_plan_record
     from planner.solve import check_reachable as check_reachable
     from planner.solve import over_budget as over_budget
     from planner.solve import plan as plan
     from planner.solve import plan_from_tours as plan_from_tours
     from planner.solve import smallest_feasible_groups as smallest_feasible_groups
+    from planner.stop import time_limit_stop as time_limit_stop
     from planner.types import EnergyModel as EnergyModel
     from planner.types import GeoPoint as GeoPoint
+    from planner.types import MeasurementWaypoint as MeasurementWaypoint
     from planner.types import Mission as Mission
     from planner.types import MissionItem as MissionItem
     from planner.types import Plan as Plan
@@ -60,10 +65,15 @@ _EXPORTS: dict[str, str] = {
     "check_reachable": "planner.solve",
     "dump_plan": "planner.planfile",
     "load_plan": "planner.planfile",
+    "PlanRecord": "planner.planfile",
+    "dump_record": "planner.planfile",
+    "read_plan_record": "planner.planfile",
+    "MeasurementWaypoint": "planner.types",
     "over_budget": "planner.solve",
     "plan": "planner.solve",
     "read_scenario": "planner.io",
     "smallest_feasible_groups": "planner.solve",
+    "time_limit_stop": "planner.stop",
     "write_scenario": "planner.io",
 }
 
@@ -74,23 +84,28 @@ __all__ = [
     "InfeasiblePlanError",
     "InvalidScenarioError",
     "LocalFrame",
+    "MeasurementWaypoint",
     "Mission",
     "MissionItem",
     "Plan",
     "PlanParams",
+    "PlanRecord",
     "PlannerError",
     "Scenario",
     "Target",
     "build_missions",
     "check_reachable",
     "dump_plan",
+    "dump_record",
     "load_plan",
     "locate",
     "over_budget",
     "plan",
     "plan_from_tours",
+    "read_plan_record",
     "read_scenario",
     "smallest_feasible_groups",
+    "time_limit_stop",
     "waypoint_map",
     "write_scenario",
 ]

@@ -69,7 +69,11 @@ def best_orientation(
 
     period = 2.0 * np.pi / 3.0
     grid = np.arange(steps) * (period / steps)
-    values = [worst(float(t)) for t in grid]
+    # worst() on the whole grid at once: the same arithmetic element by element
+    ang = grid[:, None] + _UNIT_ANGLES[None, :]
+    u = radius_m * np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (steps, 3, 2)
+    legs = np.linalg.norm(first + u, axis=-1) + np.linalg.norm(last + u, axis=-1)
+    values = [float(v) for v in legs.max(axis=1)]
     best = int(np.argmin(values))
     lo, hi = grid[best] - period / steps, grid[best] + period / steps
     g = (np.sqrt(5.0) - 1.0) / 2.0

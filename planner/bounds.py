@@ -262,7 +262,8 @@ def _far_forest(triples: FloatArray, n_groups: int, energy: EnergyModel) -> floa
     reach = home_transport(triples)
     order = np.argsort(-reach)
     best = 0.0
-    sizes = np.unique(np.linspace(1, m, min(m, _RHO_STEPS)).astype(int))
+    # sorted(set()), not np.unique: that imports numpy.ma (30 ms) on first use
+    sizes = sorted(set(np.linspace(1, m, min(m, _RHO_STEPS)).astype(int).tolist()))
     for size in sizes:
         members = order[:size]
         rho = float(reach[members].min())

@@ -130,12 +130,6 @@ class _Search:
         c = self.costs if costs is None else costs
         return (max(c), sum(c))
 
-    def _with(self, changes: dict[int, float]) -> list[float]:
-        c = list(self.costs)
-        for g, v in changes.items():
-            c[g] = v
-        return c
-
     # -- moves ---------------------------------------------------------------
     def two_opt(self, g: int) -> bool:
         r = self.routes[g]
@@ -151,7 +145,7 @@ class _Search:
         c, e = path[j + 1], path[j + 2]
         gain = d[a, b] + d[c, e] - d[a, c] - d[b, e]
         gain = np.where(j > i, gain, -np.inf)
-        k = int(np.argmax(gain))
+        k = int(gain.argmax())
         bi, bj = divmod(k, n)
         if gain[bi, bj] <= _EPS:
             return False
@@ -194,7 +188,7 @@ class _Search:
                 + d[xs[:, None], pb[None, 1:]]
                 - d[pb[None, :-1], pb[None, 1:]]
             )  # (na, nb + 1)
-            pos = np.argmin(delta, axis=1)
+            pos = delta.argmin(axis=1)
             extra = delta[np.arange(len(xs)), pos]
             if self.routes[b]:
                 new_b = self.costs[b] + self.e_mo * extra + self.e_p
@@ -204,7 +198,7 @@ class _Search:
             rest_max = max(others) if others else 0.0
             new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
             score = self._score(new_max, new_a + new_b + sum(others))
-            i = int(np.argmin(score))
+            i = int(score.argmin())
             if score[i] < 0 and (best is None or score[i] < best[0]):
                 best = (float(score[i]), b, i, int(pos[i]))
         if best is None:
@@ -237,7 +231,7 @@ class _Search:
         new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
         new_sum = new_a + new_b + rest_sum
         score = self._score(new_max, new_sum)
-        k = int(np.argmin(score))
+        k = int(score.argmin())
         i, j = divmod(k, len(rb))
         if not score[i, j] < 0:
             return False
@@ -271,7 +265,7 @@ class _Search:
         new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
         new_sum = new_a + new_b + sum(others)
         score = self._score(new_max, new_sum)
-        k = int(np.argmin(score))
+        k = int(score.argmin())
         bi, bj = divmod(k, nb + 1)
         if not score[bi, bj] < 0:
             return False
@@ -332,13 +326,14 @@ class _Search:
             for g, r in enumerate(self.routes):
                 a, b, ab = edges[g]
                 delta = col[a] + row[b] - ab
-                k = int(np.argmin(delta))
+                k = int(delta.argmin())
                 new = (
                     self.costs[g] + self.e_mo * float(delta[k]) + self.e_p
                     if r
                     else self.cost([int(x)])
                 )
-                cand = self._with({g: new})
+                cand = list(self.costs)
+                cand[g] = new
                 key = (max(cand), sum(cand), g, k)
                 if best is None or key < best:
                     best = key

@@ -56,7 +56,6 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import brentq, least_squares
 
 from planner.errors import InvalidScenarioError
 from planner.types import FloatArray, PathLossModel, readonly
@@ -290,6 +289,9 @@ def error_radius_m(
     hi = k * math.sqrt(lam[1]) * 1.001
     if excess(lo) >= 0.0:
         return lo
+    # scipy loads on first use, so `gcs locate --help` does not pay for it.
+    from scipy.optimize import brentq
+
     return float(brentq(excess, lo, hi, xtol=1e-12 * hi, rtol=1e-12))
 
 
@@ -445,6 +447,8 @@ def trilaterate(
         lower = np.full(2, -np.inf)
         upper = np.full(2, np.inf)
     try:
+        from scipy.optimize import least_squares
+
         sol = least_squares(
             resid,
             x0,

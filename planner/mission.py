@@ -29,8 +29,16 @@ from enum import IntEnum
 import numpy as np
 
 from planner.errors import InvalidScenarioError
-from planner.geo import LocalFrame
-from planner.types import Firmware, GeoPoint, Mission, MissionItem, Plan, VehicleRoute
+from planner.timing import Timing
+from planner.types import (
+    Firmware,
+    GeoPoint,
+    MeasurementWaypoint,
+    Mission,
+    MissionItem,
+    Plan,
+    VehicleRoute,
+)
 
 __all__ = [
     "FIRMWARES",
@@ -39,9 +47,11 @@ __all__ = [
     "MavFrame",
     "MavType",
     "build_missions",
+    "check_firmware",
     "deg_to_e7",
     "first_visit_seq",
     "home_item",
+    "measurement_waypoints",
     "route_geodetic",
     "waypoint_map",
 ]
@@ -83,7 +93,8 @@ def deg_to_e7(deg: float) -> int:
     return round(deg * 1e7)
 
 
-def _check_firmware(firmware: str) -> Firmware:
+def check_firmware(firmware: str) -> Firmware:
+    """``firmware`` as a :data:`Firmware`, or InvalidScenarioError naming the choices."""
     if firmware == "ardupilot":
         return "ardupilot"
     if firmware == "px4":
@@ -93,7 +104,7 @@ def _check_firmware(firmware: str) -> Firmware:
 
 def first_visit_seq(firmware: Firmware) -> int:
     """The seq of a mission's first measurement waypoint (after home and takeoff)."""
-    return 2 if _check_firmware(firmware) == "ardupilot" else 1
+    return 2 if check_firmware(firmware) == "ardupilot" else 1
 
 
 def route_geodetic(plan: Plan, route: VehicleRoute) -> tuple[GeoPoint, ...]:
@@ -105,11 +116,10 @@ def route_geodetic(plan: Plan, route: VehicleRoute) -> tuple[GeoPoint, ...]:
     """
     if not route.visits:
         return ()
-    frame = LocalFrame(plan.scenario.home)
     enu = np.array(route.waypoints_enu, dtype=np.float64)
     ground = enu.copy()
     ground[:, 2] = 0.0
-    lat_lon_h = frame.to_geodetic(ground)
+    lat_lon_h = plan.frame.to_geodetic(ground)
     return tuple(
         GeoPoint(lat_deg=float(lat), lon_deg=float(lon), alt_m=float(z))
         for (lat, lon, _h), z in zip(lat_lon_h, enu[:, 2], strict=True)
@@ -218,7 +228,7 @@ def build_missions(
         Unknown firmware, a negative hover time, or hold times that do not match
         the visits.
     """
-    fw = _check_firmware(firmware)
+    fw = check_firmware(firmware)
     hover = plan.params.hover_s if hover_s is None else float(hover_s)
     if not math.isfinite(hover) or hover < 0:
         raise InvalidScenarioError(f"--hover-s {hover} must be >= 0")
@@ -241,3 +251,37 @@ def waypoint_map(
         for r in plan.routes
         for k, (target, anchor) in enumerate(r.visits)
     }
+
+
+def measurement_waypoints(
+    plan: Plan, *, firmware: Firmware, timing: Timing
+) -> dict[tuple[int, int], MeasurementWaypoint]:
+    """``(sysid, seq) -> MeasurementWaypoint`` for every measurement waypoint.
+
+    The keys are :func:`waypoint_map`'s; positions are :func:`route_geodetic`'s
+    (what the missions fly), hold times and ETAs ``timing``'s, whose vehicles
+    must follow ``plan.routes`` visit for visit.
+    """
+    first = first_visit_seq(firmware)
+    names = [t.name for t in plan.scenario.targets]
+    out: dict[tuple[int, int], MeasurementWaypoint] = {}
+    for r in plan.routes:
+        when = timing.vehicle(r.sysid).visits
+        points = route_geodetic(plan, r)
+        for k, ((t_idx, a_idx), point, at, enu) in enumerate(
+            zip(r.visits, points, when, r.waypoints_enu, strict=True)
+        ):
+            out[(r.sysid, first + k)] = MeasurementWaypoint(
+                sysid=r.sysid,
+                seq=first + k,
+                target=names[t_idx],
+                target_index=t_idx,
+                anchor=a_idx,
+                lat_deg=point.lat_deg,
+                lon_deg=point.lon_deg,
+                alt_m=point.alt_m,
+                hold_s=at.hold_s,
+                enu_m=(float(enu[0]), float(enu[1]), float(enu[2])),
+                eta_s=at.arrive_s,
+            )
+    return out

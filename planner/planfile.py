@@ -26,29 +26,45 @@ Schema (``"format": "uav-trilat-plan", "version": 1``), top-level keys:
 - ``missions``: the firmware and the waypoint map ``(sysid, seq) -> (target,
   anchor)`` that attributes measurements.
 
-``load_plan`` reads what the plan is made of (scenario, parameters, seed,
-tours, visits, anchors, bounds, search); ``timing`` and ``missions`` are
-derived and rebuilt from it.
+:class:`PlanRecord` is all of it in memory: the :class:`Plan` (with its
+frame), the firmware, the :class:`~planner.timing.Timing` as recorded
+(``--sync`` holds included), the missions and the measurement waypoints
+``(sysid, seq) -> MeasurementWaypoint``. :meth:`PlanRecord.from_plan` builds
+one from a fresh plan, :func:`read_plan_record` from the text; either way the
+missions and waypoints are derived once, in :class:`PlanRecord`, and the
+reader checks that the file's waypoint map and visit positions agree with
+them. :func:`dump_record` writes it back byte for byte.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
-from planner.mission import waypoint_map
-from planner.timing import Timing, plan_timing
+from planner.mission import (
+    FIRMWARES,
+    build_missions,
+    check_firmware,
+    first_visit_seq,
+    measurement_waypoints,
+)
+from planner.timing import Timing, VehicleTiming, VisitTime, plan_timing
 from planner.types import (
     EnergyModel,
     Firmware,
     GeoPoint,
     GroupTour,
     LowerBound,
+    MeasurementWaypoint,
+    Mission,
     Plan,
     PlanParams,
     Scenario,
@@ -57,10 +73,126 @@ from planner.types import (
     VehicleRoute,
 )
 
-__all__ = ["FORMAT", "VERSION", "dump_plan", "load_plan", "plan_to_dict"]
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "PlanRecord",
+    "dump_plan",
+    "dump_record",
+    "load_plan",
+    "plan_to_dict",
+    "read_plan_record",
+    "record_to_dict",
+]
 
 FORMAT = "uav-trilat-plan"
 VERSION = 1
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class PlanRecord:
+    """Everything ``plan.json`` holds: the plan, firmware, timing, and what follows.
+
+    ``timing`` is kept as given (as recorded: ``--sync`` holds, ETAs and extra
+    hover energy are never recomputed); its vehicles must follow
+    ``plan.routes`` visit for visit. ``missions`` (one per vehicle, in route
+    order, with ``timing``'s holds) and ``waypoints`` (``(sysid, seq) ->``
+    :class:`~planner.types.MeasurementWaypoint`, read-only) are derived here,
+    once. Compare records through :func:`dump_record`.
+
+    Raises
+    ------
+    InvalidScenarioError
+        Unknown firmware, duplicate sysids, or a timing that is not the plan's.
+    """
+
+    plan: Plan
+    timing: Timing
+    firmware: Firmware = "ardupilot"
+    missions: tuple[Mission, ...] = field(init=False)
+    waypoints: Mapping[tuple[int, int], MeasurementWaypoint] = field(init=False)
+
+    def __post_init__(self) -> None:
+        firmware = check_firmware(self.firmware)
+        plan, timing = self.plan, self.timing
+        sysids = [r.sysid for r in plan.routes]
+        if len(set(sysids)) != len(sysids):
+            raise InvalidScenarioError(f"duplicate vehicle sysids {sysids}")
+        if [v.sysid for v in timing.vehicles] != sysids:
+            raise InvalidScenarioError(
+                f"timing is for sysids {[v.sysid for v in timing.vehicles]}, "
+                f"the plan has {sysids}"
+            )
+        for r, v in zip(plan.routes, timing.vehicles, strict=True):
+            if tuple((x.target, x.anchor) for x in v.visits) != r.visits:
+                raise InvalidScenarioError(
+                    f"timing of sysid {r.sysid} does not follow its route's visits"
+                )
+        if len(timing.spread_s) != len(plan.scenario.targets):
+            raise InvalidScenarioError(
+                f"timing has {len(timing.spread_s)} spreads for "
+                f"{len(plan.scenario.targets)} targets"
+            )
+        object.__setattr__(
+            self,
+            "missions",
+            build_missions(plan, firmware=firmware, holds_s=timing.holds_s),
+        )
+        object.__setattr__(
+            self,
+            "waypoints",
+            MappingProxyType(
+                measurement_waypoints(plan, firmware=firmware, timing=timing)
+            ),
+        )
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # The derived fields (one a read-only mapping) are rebuilt, not pickled.
+        return (_make_record, (self.plan, self.timing, self.firmware))
+
+    @classmethod
+    def from_plan(
+        cls,
+        plan: Plan,
+        *,
+        firmware: Firmware = "ardupilot",
+        timing: Timing | None = None,
+    ) -> PlanRecord:
+        """The record of a plan in memory; ``timing`` defaults to
+        :func:`planner.timing.plan_timing` (pass :func:`planner.timing.synchronise`'s
+        for ``--sync``)."""
+        return cls(
+            plan=plan,
+            firmware=firmware,
+            timing=plan_timing(plan) if timing is None else timing,
+        )
+
+    @property
+    def frame(self) -> LocalFrame:
+        """The plan's ENU frame (origin = home)."""
+        return self.plan.frame
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        """The vehicles' sysids, in route order."""
+        return tuple(r.sysid for r in self.plan.routes)
+
+    def mission(self, sysid: int) -> Mission:
+        """The mission of vehicle ``sysid`` (KeyError if it has none)."""
+        for m in self.missions:
+            if m.sysid == sysid:
+                return m
+        raise KeyError(sysid)
+
+    @property
+    def planned_energy_j(self) -> dict[int, float]:
+        """``sysid -> planned energy (J)``: the route's plus any ``--sync`` hover."""
+        extra = self.timing.extra_hover_j
+        return {r.sysid: r.energy_j + extra[r.sysid] for r in self.plan.routes}
+
+
+def _make_record(plan: Plan, timing: Timing, firmware: Firmware) -> PlanRecord:
+    return PlanRecord(plan=plan, timing=timing, firmware=firmware)
 
 
 def _r(value: float, digits: int | None = None) -> float:
@@ -111,13 +243,19 @@ def plan_to_dict(
     ``timing`` (default :func:`planner.timing.plan_timing`) the ETAs, holds and
     δ_t recorded with it (pass :func:`planner.timing.synchronise`'s for ``--sync``).
     """
-    timing = plan_timing(plan) if timing is None else timing
+    return record_to_dict(PlanRecord.from_plan(plan, firmware=firmware, timing=timing))
+
+
+def record_to_dict(record: PlanRecord) -> dict[str, Any]:
+    """The JSON-ready structure of ``plan.json`` for ``record``."""
+    plan, timing, firmware = record.plan, record.timing, record.firmware
     sc = plan.scenario
-    frame = LocalFrame(sc.home)
     m = len(sc.targets)
     flat = plan.anchors_enu.reshape(-1, 3).copy()
     flat[:, 2] = 0.0
-    anchor_geo = frame.to_geodetic(flat).reshape(m, 3, 3) if m else np.zeros((0, 3, 3))
+    anchor_geo = (
+        plan.frame.to_geodetic(flat).reshape(m, 3, 3) if m else np.zeros((0, 3, 3))
+    )
     budget = plan.params.energy.budget_j
     targets = []
     for i, t in enumerate(sc.targets):
@@ -247,15 +385,13 @@ def plan_to_dict(
             "firmware": firmware,
             "waypoint_map": [
                 {
-                    "sysid": sysid,
-                    "seq": seq,
-                    "target": sc.targets[t_idx].name,
-                    "target_index": t_idx,
-                    "anchor": a_idx,
+                    "sysid": w.sysid,
+                    "seq": w.seq,
+                    "target": w.target,
+                    "target_index": w.target_index,
+                    "anchor": w.anchor,
                 }
-                for (sysid, seq), (t_idx, a_idx) in sorted(
-                    waypoint_map(plan, firmware).items()
-                )
+                for _, w in sorted(record.waypoints.items())
             ],
         },
     }
@@ -265,7 +401,12 @@ def dump_plan(
     plan: Plan, *, firmware: Firmware = "ardupilot", timing: Timing | None = None
 ) -> str:
     """``plan.json`` text (2-space indent, LF, trailing newline); see :func:`plan_to_dict`."""
-    doc = plan_to_dict(plan, firmware=firmware, timing=timing)
+    return dump_record(PlanRecord.from_plan(plan, firmware=firmware, timing=timing))
+
+
+def dump_record(record: PlanRecord) -> str:
+    """``plan.json`` text of ``record``; :func:`read_plan_record` reads it back."""
+    doc = record_to_dict(record)
     return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
@@ -299,6 +440,16 @@ class _Reader:
             raise self.fail(f"{path}.{key}", "not a finite number")
         return value
 
+    def nonneg(self, obj: Any, key: str, path: str) -> float:
+        value = self.num(obj, key, path)
+        if value < 0:
+            raise self.fail(f"{path}.{key}", f"{value!r} is negative")
+        return value
+
+    def integer(self, obj: Any, key: str, path: str) -> int:
+        value: int = self.get(obj, key, path, int)
+        return value
+
     def geo(self, obj: Any, path: str) -> GeoPoint:
         return GeoPoint(
             lat_deg=self.num(obj, "lat_deg", path),
@@ -307,13 +458,291 @@ class _Reader:
         )
 
 
-def load_plan(text: str, *, source: str = "plan.json") -> Plan:
-    """Rebuild a :class:`Plan` from ``plan.json`` text.
+def _read_params(rd: _Reader, doc: Any) -> PlanParams:
+    pr = rd.get(doc, "parameters", "$", dict)
+    path = "$.parameters"
+    return PlanParams(
+        n_uavs=rd.integer(pr, "n_uavs", path),
+        method=rd.get(pr, "method", path, str),
+        altitude_m=rd.num(pr, "altitude_m", path),
+        energy=EnergyModel(
+            move_j_per_m=rd.num(pr, "e_mo_j_per_m", path),
+            measure_j=rd.num(pr, "e_p_j", path),
+            budget_j=rd.num(pr, "e_eta_j", path),
+            vertical_j_per_m=rd.num(pr, "vertical_j_per_m", path)
+            if "vertical_j_per_m" in pr
+            else 0.0,
+        ),
+        anchor_radius_m=rd.num(pr, "anchor_radius_m", path),
+        anchor_mode=rd.get(pr, "anchor_mode", path, str),
+        speed_m_s=rd.num(pr, "speed_m_s", path),
+        hover_s=rd.num(pr, "hover_s", path),
+        iterations=rd.integer(pr, "iterations", path),
+        time_limit_s=rd.num(pr, "time_limit_s", path),
+    )
+
+
+def _read_scenario(rd: _Reader, doc: Any) -> Scenario:
+    sc_doc = rd.get(doc, "scenario", "$", dict)
+    home = rd.geo(rd.get(sc_doc, "home", "$.scenario", dict), "$.scenario.home")
+    targets = []
+    for i, td in enumerate(rd.get(sc_doc, "targets", "$.scenario", list)):
+        path = f"$.scenario.targets[{i}]"
+        given = td.get("anchors_given") if isinstance(td, dict) else None
+        if given is not None and not isinstance(given, list):
+            raise rd.fail(f"{path}.anchors_given", "expected a list or null")
+        targets.append(
+            Target(
+                name=rd.get(td, "name", path, str),
+                beacon=rd.integer(td, "beacon", path),
+                position=rd.geo(rd.get(td, "position", path, dict), f"{path}.position"),
+                anchors=tuple(
+                    rd.geo(a, f"{path}.anchors_given[{k}]") for k, a in enumerate(given)
+                )
+                if given
+                else (),
+            )
+        )
+    return Scenario(home=home, targets=tuple(targets))
+
+
+def _read_routes(rd: _Reader, doc: Any, m: int) -> tuple[VehicleRoute, ...]:
+    routes = []
+    seen: set[int] = set()
+    for j, v in enumerate(rd.get(doc, "vehicles", "$", list)):
+        path = f"$.vehicles[{j}]"
+        visits_doc = rd.get(v, "visits", path, list)
+        visits = tuple(
+            (
+                rd.integer(x, "target_index", f"{path}.visits[{k}]"),
+                rd.integer(x, "anchor", f"{path}.visits[{k}]"),
+            )
+            for k, x in enumerate(visits_doc)
+        )
+        for k, (t_idx, a_idx) in enumerate(visits):
+            if not (0 <= t_idx < m and 0 <= a_idx < 3):
+                raise rd.fail(
+                    f"{path}.visits[{k}]", "target or anchor index out of range"
+                )
+        wp = np.array(
+            [
+                rd.get(x, "enu_m", f"{path}.visits[{k}]", list)
+                for k, x in enumerate(visits_doc)
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 3)
+        sysid = rd.integer(v, "sysid", path)
+        if sysid in seen:
+            raise rd.fail(f"{path}.sysid", f"sysid {sysid} appears twice")
+        seen.add(sysid)
+        routes.append(
+            VehicleRoute(
+                sysid=sysid,
+                group=rd.integer(v, "group", path),
+                slot=rd.integer(v, "slot", path),
+                visits=visits,
+                waypoints_enu=wp,
+                tour_length_m=rd.num(v, "tour_length_m", path),
+                energy_j=rd.num(v, "energy_j", path),
+            )
+        )
+    return tuple(routes)
+
+
+def _read_plan(rd: _Reader, doc: Any) -> Plan:
+    params = _read_params(rd, doc)
+    scenario = _read_scenario(rd, doc)
+    m = len(scenario.targets)
+    tdoc = rd.get(doc, "targets", "$", list)
+    if len(tdoc) != m:
+        raise rd.fail("$.targets", f"{len(tdoc)} entries for {m} scenario targets")
+    targets_enu = np.array(
+        [rd.get(t, "enu_m", f"$.targets[{i}]", list) for i, t in enumerate(tdoc)],
+        dtype=np.float64,
+    ).reshape(m, 3)
+    anchors_enu = np.array(
+        [
+            [
+                rd.get(a, "enu_m", f"$.targets[{i}].anchors[{k}]", list)
+                for k, a in enumerate(rd.get(t, "anchors", f"$.targets[{i}]", list))
+            ]
+            for i, t in enumerate(tdoc)
+        ],
+        dtype=np.float64,
+    ).reshape(m, 3, 3)
+    tours = tuple(
+        GroupTour(
+            group=rd.integer(g, "group", f"$.groups[{j}]"),
+            target_order=tuple(
+                int(v) for v in rd.get(g, "target_indices", f"$.groups[{j}]", list)
+            ),
+        )
+        for j, g in enumerate(rd.get(doc, "groups", "$", list))
+    )
+    summary = rd.get(doc, "summary", "$", dict)
+    bounds = tuple(
+        LowerBound(
+            name=rd.get(b, "name", f"$.summary.lower_bounds[{k}]", str),
+            energy_j=rd.num(b, "energy_j", f"$.summary.lower_bounds[{k}]"),
+            why=rd.get(b, "why", f"$.summary.lower_bounds[{k}]", str),
+        )
+        for k, b in enumerate(rd.get(summary, "lower_bounds", "$.summary", list))
+    )
+    sd = doc.get("search")
+    search = (
+        None
+        if sd is None
+        else SearchInfo(
+            rounds=rd.integer(sd, "rounds", "$.search"),
+            stopped_by=rd.get(sd, "stopped_by", "$.search", str),
+            start_max_energy_j=rd.num(sd, "start_max_energy_j", "$.search"),
+            allocation_optimal=rd.get(sd, "allocation_optimal", "$.search", bool),
+        )
+    )
+    return Plan(
+        search=search,
+        scenario=scenario,
+        params=params,
+        seed=rd.integer(doc, "seed", "$"),
+        targets_enu=targets_enu,
+        anchors_enu=anchors_enu,
+        tours=tours,
+        routes=_read_routes(rd, doc, m),
+        lower_bounds=bounds,
+    )
+
+
+def _positive(rd: _Reader, obj: Any, key: str, path: str) -> float:
+    value = rd.num(obj, key, path)
+    if value <= 0:
+        raise rd.fail(f"{path}.{key}", f"{value!r} is not > 0")
+    return value
+
+
+def _read_timing(rd: _Reader, doc: Any, plan: Plan) -> Timing:
+    """``$.timing`` and the vehicles' ``eta_s``/``hold_s``/``extra_hover_j``/``end_s``,
+    as recorded (``padding_s`` is what :func:`planner.timing.synchronise` computes
+    from the holds)."""
+    td = rd.get(doc, "timing", "$", dict)
+    hover = rd.nonneg(td, "hover_s", "$.timing")
+    synced = rd.get(td, "synchronised", "$.timing", bool)
+    goal = rd.nonneg(td, "max_spread_s", "$.timing") if synced else None
+    if not synced and td.get("max_spread_s", None) is not None:
+        raise rd.fail("$.timing.max_spread_s", "set, but synchronised is false")
+    spreads = rd.get(td, "spread_s", "$.timing", dict)
+    names = [t.name for t in plan.scenario.targets]
+    if sorted(spreads) != sorted(names):
+        raise rd.fail("$.timing.spread_s", "not one entry per scenario target")
+    vehicles = []
+    # The vehicles' shape was checked by _read_routes.
+    for j, v in enumerate(doc["vehicles"]):
+        path = f"$.vehicles[{j}]"
+        visits = []
+        for k, x in enumerate(v["visits"]):
+            at = f"{path}.visits[{k}]"
+            visits.append(
+                VisitTime(
+                    target=x["target_index"],
+                    anchor=x["anchor"],
+                    arrive_s=rd.nonneg(x, "eta_s", at),
+                    hold_s=rd.nonneg(x, "hold_s", at),
+                )
+            )
+        holds = sum(x.hold_s for x in visits)
+        vehicles.append(
+            VehicleTiming(
+                sysid=v["sysid"],
+                group=v["group"],
+                visits=tuple(visits),
+                end_s=rd.nonneg(v, "end_s", path),
+                padding_s=max(holds - hover * len(visits), 0.0) if synced else 0.0,
+                extra_hover_j=rd.nonneg(v, "extra_hover_j", path),
+            )
+        )
+    return Timing(
+        speed_m_s=_positive(rd, td, "speed_m_s", "$.timing"),
+        hover_s=hover,
+        climb_m_s=_positive(rd, td, "climb_m_s", "$.timing"),
+        vehicles=tuple(vehicles),
+        spread_s=tuple(rd.nonneg(spreads, n, "$.timing.spread_s") for n in names),
+        max_spread_s=goal,
+    )
+
+
+def _read_firmware(rd: _Reader, doc: Any) -> Firmware:
+    md = rd.get(doc, "missions", "$", dict)
+    name = rd.get(md, "firmware", "$.missions", str)
+    for fw in FIRMWARES:
+        if name == fw:
+            return fw
+    raise rd.fail("$.missions.firmware", f"{name!r}; expected one of {FIRMWARES}")
+
+
+_DEG_TOL = 1e-9
+"""Degrees (about 0.1 mm) within which a recorded position must match its ENU."""
+_M_TOL = 1e-6
+
+
+def _check_recorded(rd: _Reader, doc: Any, record: PlanRecord) -> None:
+    """The file's waypoint map and visit positions agree with what they derive from."""
+    first = first_visit_seq(record.firmware)
+    names = [t.name for t in record.plan.scenario.targets]
+    for j, v in enumerate(doc["vehicles"]):
+        for k, x in enumerate(v["visits"]):
+            at = f"$.vehicles[{j}].visits[{k}]"
+            w = record.waypoints[(v["sysid"], first + k)]
+            name = rd.get(x, "target", at, str)
+            if name != names[w.target_index]:
+                raise rd.fail(
+                    f"{at}.target",
+                    f"{name!r}, but target_index {w.target_index} is "
+                    f"{names[w.target_index]!r}",
+                )
+            for field_name, want, tol in (
+                ("lat_deg", w.lat_deg, _DEG_TOL),
+                ("lon_deg", w.lon_deg, _DEG_TOL),
+                ("alt_m", w.alt_m, _M_TOL),
+            ):
+                if abs(rd.num(x, field_name, at) - want) > tol:
+                    raise rd.fail(
+                        f"{at}.{field_name}", f"does not match its enu_m ({want!r})"
+                    )
+    entries = rd.get(doc["missions"], "waypoint_map", "$.missions", list)
+    for k, e in enumerate(entries):
+        at = f"$.missions.waypoint_map[{k}]"
+        key = (rd.integer(e, "sysid", at), rd.integer(e, "seq", at))
+        got = (
+            rd.get(e, "target", at, str),
+            rd.integer(e, "target_index", at),
+            rd.integer(e, "anchor", at),
+        )
+        found = record.waypoints.get(key)
+        if found is None or got != (found.target, found.target_index, found.anchor):
+            raise rd.fail(
+                at,
+                f"(sysid {key[0]}, seq {key[1]}) -> {got[0]} anchor {got[2]} is not "
+                f"a measurement waypoint of the vehicles' visits ({record.firmware})",
+            )
+    keys = {(e["sysid"], e["seq"]) for e in entries}
+    if len(entries) != len(record.waypoints) or len(keys) != len(entries):
+        raise rd.fail(
+            "$.missions.waypoint_map",
+            f"{len(entries)} entries for {len(record.waypoints)} measurement waypoints",
+        )
+
+
+def read_plan_record(text: str, *, source: str = "plan.json") -> PlanRecord:
+    """Read ``plan.json`` text into a :class:`PlanRecord`, checking every field read.
+
+    The plan, the firmware and the timing are read as recorded; the missions
+    and measurement waypoints are derived from them, and the file's waypoint
+    map and visit positions must agree with those.
 
     Raises
     ------
     InvalidScenarioError
-        Naming the file and the JSON path of the first bad field.
+        Naming ``source`` and the JSON path of the first bad field (line and
+        column when the text is not JSON).
     """
     try:
         doc = json.loads(text)
@@ -332,140 +761,14 @@ def load_plan(text: str, *, source: str = "plan.json") -> Plan:
             "$.version", f"version {doc.get('version')!r}; this gcs reads {VERSION}"
         )
     try:
-        pr = rd.get(doc, "parameters", "$", dict)
-        params = PlanParams(
-            n_uavs=int(rd.num(pr, "n_uavs", "$.parameters")),
-            method=rd.get(pr, "method", "$.parameters", str),
-            altitude_m=rd.num(pr, "altitude_m", "$.parameters"),
-            energy=EnergyModel(
-                move_j_per_m=rd.num(pr, "e_mo_j_per_m", "$.parameters"),
-                measure_j=rd.num(pr, "e_p_j", "$.parameters"),
-                budget_j=rd.num(pr, "e_eta_j", "$.parameters"),
-                vertical_j_per_m=rd.num(pr, "vertical_j_per_m", "$.parameters")
-                if "vertical_j_per_m" in pr
-                else 0.0,
-            ),
-            anchor_radius_m=rd.num(pr, "anchor_radius_m", "$.parameters"),
-            anchor_mode=rd.get(pr, "anchor_mode", "$.parameters", str),
-            speed_m_s=rd.num(pr, "speed_m_s", "$.parameters"),
-            hover_s=rd.num(pr, "hover_s", "$.parameters"),
-            iterations=int(rd.num(pr, "iterations", "$.parameters")),
-            time_limit_s=rd.num(pr, "time_limit_s", "$.parameters"),
+        plan = _read_plan(rd, doc)
+        record = PlanRecord(
+            plan=plan,
+            firmware=_read_firmware(rd, doc),
+            timing=_read_timing(rd, doc, plan),
         )
-        sc_doc = rd.get(doc, "scenario", "$", dict)
-        home = rd.geo(rd.get(sc_doc, "home", "$.scenario", dict), "$.scenario.home")
-        targets = []
-        for i, td in enumerate(rd.get(sc_doc, "targets", "$.scenario", list)):
-            path = f"$.scenario.targets[{i}]"
-            given = td.get("anchors_given") if isinstance(td, dict) else None
-            targets.append(
-                Target(
-                    name=rd.get(td, "name", path, str),
-                    beacon=int(rd.num(td, "beacon", path)),
-                    position=rd.geo(
-                        rd.get(td, "position", path, dict), f"{path}.position"
-                    ),
-                    anchors=tuple(
-                        rd.geo(a, f"{path}.anchors_given[{k}]")
-                        for k, a in enumerate(given)
-                    )
-                    if given
-                    else (),
-                )
-            )
-        scenario = Scenario(home=home, targets=tuple(targets))
-        m = len(targets)
-        tdoc = rd.get(doc, "targets", "$", list)
-        if len(tdoc) != m:
-            raise rd.fail("$.targets", f"{len(tdoc)} entries for {m} scenario targets")
-        targets_enu = np.array(
-            [rd.get(t, "enu_m", f"$.targets[{i}]", list) for i, t in enumerate(tdoc)],
-            dtype=np.float64,
-        ).reshape(m, 3)
-        anchors_enu = np.array(
-            [
-                [
-                    rd.get(a, "enu_m", f"$.targets[{i}].anchors[{k}]", list)
-                    for k, a in enumerate(rd.get(t, "anchors", f"$.targets[{i}]", list))
-                ]
-                for i, t in enumerate(tdoc)
-            ],
-            dtype=np.float64,
-        ).reshape(m, 3, 3)
-        tours = tuple(
-            GroupTour(
-                group=int(rd.num(g, "group", f"$.groups[{j}]")),
-                target_order=tuple(
-                    int(v) for v in rd.get(g, "target_indices", f"$.groups[{j}]", list)
-                ),
-            )
-            for j, g in enumerate(rd.get(doc, "groups", "$", list))
-        )
-        routes = []
-        for j, v in enumerate(rd.get(doc, "vehicles", "$", list)):
-            path = f"$.vehicles[{j}]"
-            visits_doc = rd.get(v, "visits", path, list)
-            visits = tuple(
-                (
-                    int(rd.num(x, "target_index", f"{path}.visits[{k}]")),
-                    int(rd.num(x, "anchor", f"{path}.visits[{k}]")),
-                )
-                for k, x in enumerate(visits_doc)
-            )
-            for k, (t_idx, a_idx) in enumerate(visits):
-                if not (0 <= t_idx < m and 0 <= a_idx < 3):
-                    raise rd.fail(
-                        f"{path}.visits[{k}]", "target or anchor index out of range"
-                    )
-            wp = np.array(
-                [
-                    rd.get(x, "enu_m", f"{path}.visits[{k}]", list)
-                    for k, x in enumerate(visits_doc)
-                ],
-                dtype=np.float64,
-            ).reshape(-1, 3)
-            routes.append(
-                VehicleRoute(
-                    sysid=int(rd.num(v, "sysid", path)),
-                    group=int(rd.num(v, "group", path)),
-                    slot=int(rd.num(v, "slot", path)),
-                    visits=visits,
-                    waypoints_enu=wp,
-                    tour_length_m=rd.num(v, "tour_length_m", path),
-                    energy_j=rd.num(v, "energy_j", path),
-                )
-            )
-        summary = rd.get(doc, "summary", "$", dict)
-        bounds = tuple(
-            LowerBound(
-                name=rd.get(b, "name", f"$.summary.lower_bounds[{k}]", str),
-                energy_j=rd.num(b, "energy_j", f"$.summary.lower_bounds[{k}]"),
-                why=rd.get(b, "why", f"$.summary.lower_bounds[{k}]", str),
-            )
-            for k, b in enumerate(rd.get(summary, "lower_bounds", "$.summary", list))
-        )
-        sd = doc.get("search")
-        search = (
-            None
-            if sd is None
-            else SearchInfo(
-                rounds=int(rd.num(sd, "rounds", "$.search")),
-                stopped_by=rd.get(sd, "stopped_by", "$.search", str),
-                start_max_energy_j=rd.num(sd, "start_max_energy_j", "$.search"),
-                allocation_optimal=rd.get(sd, "allocation_optimal", "$.search", bool),
-            )
-        )
-        return Plan(
-            search=search,
-            scenario=scenario,
-            params=params,
-            seed=int(rd.num(doc, "seed", "$")),
-            targets_enu=targets_enu,
-            anchors_enu=anchors_enu,
-            tours=tours,
-            routes=tuple(routes),
-            lower_bounds=bounds,
-        )
+        _check_recorded(rd, doc, record)
+        return record
     except InvalidScenarioError as err:
         if err.source is None:
             raise InvalidScenarioError(err.message, source=source) from None
@@ -474,3 +777,8 @@ def load_plan(text: str, *, source: str = "plan.json") -> Plan:
         raise InvalidScenarioError(
             f"malformed plan ({err}); regenerate it with 'gcs plan'", source=source
         ) from None
+
+
+def load_plan(text: str, *, source: str = "plan.json") -> Plan:
+    """Rebuild the :class:`Plan` of ``plan.json`` text (:func:`read_plan_record`'s)."""
+    return read_plan_record(text, source=source).plan

@@ -29,6 +29,12 @@ are small). The cycle is rotated to start at home.
 
 The paper's approximation ratio (Theorems 1-2) is not claimed: its proof drops
 the legs from home, and one far target already breaks it.
+
+The MST is first computed without scipy (``import scipy.spatial`` takes about
+0.45 s, as long as a default plan's search): :func:`minimum_spanning_tree`
+explains why that gives the same edges whenever it is used. networkx stays
+imported here, at the top: Christofides needs it in nearly every plan, and an
+import inside :func:`planner.solve.plan` would eat into ``--time-limit``.
 """
 
 from __future__ import annotations
@@ -39,7 +45,6 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import Delaunay, QhullError
 
 from planner.tours import quick_tour
 from planner.types import EnergyModel, FloatArray, GroupTour
@@ -53,6 +58,15 @@ __all__ = [
 ]
 
 _COMPLETE_GRAPH_LIMIT = 2000
+# Up to this many points the MST is tried without Delaunay (O(n^2) memory).
+_DENSE_MST_LIMIT = 1000
+# Clearances (relative to an edge's squared length, and to the squared extent
+# of the points) that a Gabriel edge must keep for Qhull to be certain to
+# have it: far above Qhull's rounding, which is ~1e-13 of the squared extent.
+_GABRIEL_REL = 1e-6
+_GABRIEL_ABS = 1e-10
+# No two points may be closer than this (squared, relative to the extent).
+_DISTINCT_REL = 1e-9
 
 
 def candidate_edges(points_xy: FloatArray) -> list[tuple[int, int]]:
@@ -62,6 +76,8 @@ def candidate_edges(points_xy: FloatArray) -> list[tuple[int, int]]:
     triangulation vertex. Collinear or tiny inputs fall back to the complete
     graph (or a joggled triangulation past a few thousand points).
     """
+    from scipy.spatial import Delaunay, QhullError  # ~0.45 s: only when needed
+
     n = len(points_xy)
     if n < 2:
         return []
@@ -86,7 +102,90 @@ def candidate_edges(points_xy: FloatArray) -> list[tuple[int, int]]:
 
 
 def minimum_spanning_tree(points_xy: FloatArray) -> list[tuple[int, int, float]]:
-    """Euclidean MST (a forest only if there is a single point) as weighted edges."""
+    """Euclidean MST (a forest only if there is a single point) as weighted edges.
+
+    The reference is Kruskal (networkx) on :func:`candidate_edges`: edges
+    sorted by weight, ties in ``(a, b)`` order, i.e. the unique MST under the
+    strict order ``(weight, a, b)``. :func:`_dense_mst` finds the unique MST
+    of *all* pairs under that same order, with the same weights. The two
+    agree whenever the dense tree's edges are all candidate edges (a spanning
+    tree of the candidates that is minimum among all pairs is minimum among
+    the candidates), and that is certain when each of its edges is a Gabriel
+    edge with a clear margin (no other point in or near the circle on the
+    edge as diameter): such an edge is in every Delaunay triangulation Qhull
+    can compute, and no point is then near enough to another for Qhull to
+    drop it. Otherwise (duplicates, near-cocircular points, more than
+    :data:`_DENSE_MST_LIMIT` points) the reference itself runs.
+    """
+    dense = _dense_mst(points_xy)
+    return dense if dense is not None else _delaunay_mst(points_xy)
+
+
+def _dense_mst(points_xy: FloatArray) -> list[tuple[int, int, float]] | None:
+    """Prim under the order ``(weight, a, b)`` on all pairs, or None (see above)."""
+    pts = np.asarray(points_xy, dtype=np.float64)
+    n = len(pts)
+    if n < 2:
+        return []
+    if n > _DENSE_MST_LIMIT:
+        return None
+    dx = pts[:, None, 0] - pts[None, :, 0]
+    dy = pts[:, None, 1] - pts[None, :, 1]
+    d2 = dx * dx + dy * dy
+    extent2 = float(np.max(np.sum(pts * pts, axis=1))) + 1.0
+    if float((d2 + np.diag(np.full(n, np.inf))).min()) <= _DISTINCT_REL * extent2:
+        return None  # points this close may be merged by Qhull
+    dist = np.sqrt(d2)  # |p - q| as np.linalg.norm computes it for one pair
+    inside = np.zeros(n, dtype=bool)
+    inside[0] = True
+    best_w = dist[0].copy()  # lightest edge from the tree to each vertex ...
+    best_u = np.zeros(n, dtype=np.int64)  # ... and its tree end
+    idx = np.arange(n)
+    edges: list[tuple[int, int]] = []
+    for _ in range(n - 1):
+        out = idx[~inside]
+        w = best_w[out]
+        tied = out[w == w.min()]
+        if len(tied) > 1:  # the smallest (min end, max end) among equal weights
+            lo = np.minimum(best_u[tied], tied)
+            hi = np.maximum(best_u[tied], tied)
+            tied = tied[np.lexsort((hi, lo))[:1]]
+        v = int(tied[0])
+        u = int(best_u[v])
+        edges.append((min(u, v), max(u, v)))
+        inside[v] = True
+        # does the edge (v, x) come before the current best edge of x?
+        w_new = dist[v]
+        lo_new, hi_new = np.minimum(v, idx), np.maximum(v, idx)
+        lo_old, hi_old = np.minimum(best_u, idx), np.maximum(best_u, idx)
+        better = (w_new < best_w) | (
+            (w_new == best_w)
+            & ((lo_new < lo_old) | ((lo_new == lo_old) & (hi_new < hi_old)))
+        )
+        better &= ~inside
+        best_w[better] = w_new[better]
+        best_u[better] = v
+    a = np.array([e[0] for e in edges], dtype=np.int64)
+    b = np.array([e[1] for e in edges], dtype=np.int64)
+    # Gabriel with a margin: |p - r|^2 + |q - r|^2 - |p - q|^2 is twice the
+    # clearance of r outside the circle on pq as diameter.
+    clear = d2[a] + d2[b] - d2[a, b][:, None]
+    clear[np.arange(n - 1), a] = np.inf
+    clear[np.arange(n - 1), b] = np.inf
+    margin = _GABRIEL_REL * d2[a, b] + _GABRIEL_ABS * extent2
+    if not bool(np.all(clear > margin[:, None])):
+        return None
+    out_edges = []
+    for p, q in sorted(edges):
+        w = float(np.linalg.norm(pts[p] - pts[q]))  # the reference's weight
+        if w != float(dist[p, q]):
+            return None  # this numpy's norm rounds differently: no shortcut
+        out_edges.append((p, q, w))
+    return out_edges
+
+
+def _delaunay_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
+    """The reference: networkx Kruskal on the Delaunay candidate edges."""
     g = nx.Graph()
     g.add_nodes_from(range(len(points_xy)))
     for a, b in candidate_edges(points_xy):

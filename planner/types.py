@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from planner.errors import InvalidScenarioError
+
+if TYPE_CHECKING:
+    from planner.geo import LocalFrame
 
 __all__ = [
     "AnchorMode",
@@ -28,6 +31,7 @@ __all__ = [
     "GeoPoint",
     "GroupTour",
     "LowerBound",
+    "MeasurementWaypoint",
     "Method",
     "Mission",
     "MissionItem",
@@ -321,11 +325,28 @@ class Plan:
     routes: tuple[VehicleRoute, ...]
     lower_bounds: tuple[LowerBound, ...]
     search: SearchInfo | None = None
+    _frame: LocalFrame | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         m = len(self.scenario.targets)
         object.__setattr__(self, "targets_enu", readonly(self.targets_enu, (m, 3)))
         object.__setattr__(self, "anchors_enu", readonly(self.anchors_enu, (m, 3, 3)))
+
+    @property
+    def frame(self) -> LocalFrame:
+        """The ENU frame around ``scenario.home`` every ``_enu`` array is in.
+
+        Built on first use and kept (one pyproj pipeline per plan).
+        """
+        frame = self._frame
+        if frame is None:
+            from planner.geo import LocalFrame  # geo imports this module
+
+            frame = LocalFrame(self.scenario.home)
+            object.__setattr__(self, "_frame", frame)
+        return frame
 
     @property
     def max_energy_j(self) -> float:
@@ -348,6 +369,61 @@ class Plan:
             if r.sysid == sysid:
                 return r
         raise KeyError(sysid)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MeasurementWaypoint:
+    """A measurement waypoint of one vehicle's mission: where it hovers, for whom.
+
+    ``(sysid, seq)`` is the mission item (its seq depends on the firmware);
+    ``target``/``target_index`` and ``anchor`` (0..2) what it measures;
+    ``lat_deg``/``lon_deg`` the hover position and ``alt_m`` its altitude above
+    home; ``enu_m`` the same position in the plan's frame; ``hold_s`` the hold
+    time (``param1``) and ``eta_s`` the planned arrival, seconds after takeoff.
+    ``enu_m`` and ``eta_s`` are None only for a waypoint built by hand.
+    """
+
+    sysid: int
+    seq: int
+    target: str
+    target_index: int
+    anchor: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    hold_s: float
+    enu_m: tuple[float, float, float] | None = None
+    eta_s: float | None = None
+
+    def __post_init__(self) -> None:
+        where = f"waypoint (sysid {self.sysid}, seq {self.seq})"
+        if not 1 <= self.sysid <= 255:
+            raise InvalidScenarioError(f"{where}: sysid outside 1..255")
+        if self.seq < 0:
+            raise InvalidScenarioError(f"{where}: seq is negative")
+        if not self.target:
+            raise InvalidScenarioError(f"{where}: empty target name")
+        if self.target_index < 0 or not 0 <= self.anchor < 3:
+            raise InvalidScenarioError(
+                f"{where}: target index {self.target_index} < 0 or anchor "
+                f"{self.anchor} outside 0..2"
+            )
+        for name in ("lat_deg", "lon_deg", "alt_m", "hold_s"):
+            _finite(name, getattr(self, name))
+        if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
+            raise InvalidScenarioError(
+                f"{where}: position {self.lat_deg}, {self.lon_deg} is outside "
+                "-90..90 / -180..180 degrees"
+            )
+        if self.hold_s < 0:
+            raise InvalidScenarioError(f"{where}: hold {self.hold_s} s < 0")
+        if self.eta_s is not None:
+            _finite("eta_s", self.eta_s)
+        if self.enu_m is not None:
+            if len(self.enu_m) != 3:
+                raise InvalidScenarioError(f"{where}: enu_m needs 3 values")
+            for v in self.enu_m:
+                _finite("enu_m", v)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

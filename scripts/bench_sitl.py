@@ -3,7 +3,7 @@
 
 Starts ``python -m sitl --vehicles N --speedup S --boot-s 0`` as a child
 process, asks every vehicle for its telemetry (SET_MESSAGE_INTERVAL at
-``sitl.harness.TELEMETRY_HZ``, as a GCS must: an ArduPilot sends only HEARTBEAT
+``tests.sitl_harness.TELEMETRY_HZ``, as a GCS must: an ArduPilot sends only HEARTBEAT
 until asked), uploads a long survey mission to every vehicle, arms them and
 starts the missions, then listens to all telemetry for ``--seconds`` of wall
 time. It reports:
@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from planner.geo import LocalFrame
 from planner.types import MissionItem
 from sitl.autopilot import DEFAULT_HOME
-from sitl.harness import MavClient, SimProcess
+from tests.sitl_harness import MavClient, SimProcess
 
 
 def survey(sysid: int, n_wps: int = 40) -> list[MissionItem]:

@@ -10,5 +10,7 @@ Modules, pure first:
 - :mod:`sitl.autopilot`: one vehicle's MAVLink behaviour (no sockets)
 - :mod:`sitl.faults`: link fault injection
 - :mod:`sitl.server`: the UDP loop; :mod:`sitl.cli`: ``python -m sitl``
-- :mod:`sitl.harness`: start a simulator and talk to it (tests, benchmarks)
+
+The test tooling that starts a simulator and talks to it lives in
+``tests/sitl_harness.py``, not here.
 """

@@ -25,7 +25,7 @@ from __future__ import annotations
 import bisect
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -37,6 +37,9 @@ REPLAY_PER_TICK = 200
 """Replay messages sent per simulator tick, so a replay never floods the link."""
 REPLAY_BACKLOG = 50_000
 """A replay request that would queue more than this is rejected (retry later)."""
+
+Message: TypeAlias = mavlink2.MAVLink_message
+"""A common-dialect message the payload sends (sitl has no gcs.mavlink)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,7 +61,7 @@ class PayloadLog:
     """What the payload sent since boot, and the replays still to send."""
 
     instants: list[Instant] = field(default_factory=list)
-    backlog: deque[Any] = field(default_factory=deque)
+    backlog: deque[Message] = field(default_factory=deque)
 
     @property
     def sent(self) -> int:
@@ -66,11 +69,11 @@ class PayloadLog:
 
     def record(
         self, time_boot_ms: int, seq: int, samples: tuple[tuple[int, float], ...]
-    ) -> list[Any]:
+    ) -> list[Message]:
         """Log one instant; return its live messages (samples, then marker)."""
         inst = Instant(time_boot_ms, seq, samples, self.sent + len(samples))
         self.instants.append(inst)
-        out: list[Any] = [
+        out: list[Message] = [
             mavlink2.MAVLink_named_value_float_message(
                 time_boot_ms=time_boot_ms, name=f"RSSI{b}".encode(), value=dbm
             )
@@ -79,7 +82,9 @@ class PayloadLog:
         out.append(self.marker(inst))
         return out
 
-    def marker(self, inst: Instant | None = None) -> Any:
+    def marker(
+        self, inst: Instant | None = None
+    ) -> mavlink2.MAVLink_named_value_int_message:
         """The ``RSSI_N`` count of ``inst`` (default the latest instant)."""
         if inst is None:
             inst = self.instants[-1] if self.instants else Instant(0, 0, (), 0)
@@ -109,7 +114,7 @@ class PayloadLog:
             self.backlog.append(self.marker(inst))
         return True
 
-    def drain(self, limit: int = REPLAY_PER_TICK) -> list[Any]:
+    def drain(self, limit: int = REPLAY_PER_TICK) -> list[Message]:
         """Up to ``limit`` queued replay messages."""
         n = min(limit, len(self.backlog))
         return [self.backlog.popleft() for _ in range(n)]

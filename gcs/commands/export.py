@@ -1,4 +1,12 @@
-"""``gcs export OUT_DIR``: the files other tools read, from ``OUT_DIR/plan.json``."""
+"""``gcs export OUT_DIR``: the files other tools read, from ``OUT_DIR/plan.json``.
+
+The files follow plan.json's record: its firmware and hold times (``--sync``
+included). ``--firmware`` or ``--sync`` asking for something else re-derive
+the record (:func:`gcs.export.reexport`) and rewrite plan.json with
+it, so ``gcs upload``/``gcs fly`` fly what the files show; that is refused
+once the folder holds a flight (its samples were attributed through the old
+waypoint map).
+"""
 
 from __future__ import annotations
 
@@ -7,16 +15,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.commands.options import add_export_arguments, record_from_args
 from gcs.errors import UsageError
-from gcs.export import (
-    ALL_KINDS,
-    OutputKind,
-    add_export_arguments,
-    render_outputs,
-    timing_from_args,
-    write_outputs,
-)
-from planner.planfile import load_plan
+from gcs.export import ALL_KINDS, OutputKind, render_record, write_outputs
+from gcs.plan_files import PLAN_FILE, read_plan_file
+from planner.planfile import dump_record
 
 __all__ = ["register", "run"]
 
@@ -37,7 +40,8 @@ def register(sub: Any) -> None:
         description=(
             "Read OUT_DIR/plan.json and write, per vehicle, vehicle-<sysid>.plan "
             "(QGroundControl) and vehicle-<sysid>.waypoints (QGC WPL 110, Mission "
-            "Planner), plus routes.geojson, map.png and report.md. Every file is "
+            "Planner), plus routes.geojson, map.png and report.md, for the "
+            "firmware and hold times plan.json records. Every file is "
             "rendered before the first is written, and each write is atomic. "
             "Exit 2 on a missing or bad plan.json."
         ),
@@ -51,30 +55,27 @@ def register(sub: Any) -> None:
         default="all",
         help="what to write (default all)",
     )
-    add_export_arguments(p)
+    add_export_arguments(p, from_plan=True)
     p.set_defaults(func=run)
+
+
+_FLIGHT_FILES = ("measurements.jsonl", "flight.tlog")
 
 
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out_dir
-    source = out / "plan.json"
-    try:
-        text = source.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(
-            f"{source}: no such file; run `gcs plan CSV --out {out}` first"
-        ) from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{source}: not UTF-8 text") from None
-    except OSError as err:
-        raise UsageError(f"{source}: cannot read ({err.strerror})") from None
-    plan = load_plan(text, source=str(source))
-    files = render_outputs(
-        plan,
-        firmware=args.firmware,
-        timing=timing_from_args(plan, args),
-        kinds=_FORMATS[args.format],
-    )
+    recorded = read_plan_file(out)
+    record = record_from_args(recorded, args)
+    files = render_record(record, kinds=_FORMATS[args.format])
+    if record is not recorded:
+        flown = [name for name in _FLIGHT_FILES if (out / name).exists()]
+        if flown:
+            raise UsageError(
+                f"{out / flown[0]}: a flight was recorded with plan.json's "
+                f"{recorded.firmware} missions and hold times; export them as "
+                "planned (without --firmware/--sync), or plan into a new folder"
+            )
+        files[PLAN_FILE] = dump_record(record).encode()
     for path in write_outputs(out, files):
         print(f"wrote {path}", file=sys.stderr)
     return 0

@@ -7,21 +7,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.errors import UsageError
-from gcs.export import (
+from gcs.commands.options import (
     add_export_arguments,
-    render_outputs,
+    add_plan_arguments,
+    add_world_arguments,
+    params_from_args,
     timing_from_args,
-    write_outputs,
+    world_files_from_args,
 )
-from gcs.params import add_plan_arguments, params_from_args, time_limit_stop
+from gcs.errors import UsageError
+from gcs.export import write_outputs
+from gcs.planning import check_feasible, plan_outputs, plan_scenario, read_targets
 from gcs.report import plan_table
-from gcs.world_files import add_world_arguments, world_files
-from planner.errors import InfeasiblePlanError
-from planner.io import read_scenario
-from planner.planfile import dump_plan
-from planner.solve import check_reachable, over_budget, plan, smallest_feasible_groups
-from planner.types import Plan
+from planner.planfile import PlanRecord
 
 __all__ = ["register"]
 
@@ -58,76 +56,29 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def read_csv(path: Path, home: Any = None) -> Any:
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise UsageError(f"{path}: no such file") from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
-    return read_scenario(data, source=str(path), home=home)
-
-
-def make_plan(args: argparse.Namespace) -> Plan:
-    """Read, validate and plan: shared by the commands that start from a CSV."""
-    params, seed, home = params_from_args(args)
-    scenario = read_csv(args.csv, home)
-    check_reachable(scenario, params, source=str(args.csv))
-    return plan(scenario, params, seed=seed, stop=time_limit_stop(params))
-
-
-def refuse_if_infeasible(result: Plan, allow: bool) -> None:
-    """Exit 1 with the facts when some UAV needs more than the battery."""
-    over = over_budget(result)
-    if not over or allow:
-        return
-    budget = result.params.energy.budget_j
-    worst = sorted(over, key=lambda o: -o.energy_j)
-    shown = ", ".join(
-        f"sysid {o.sysid} needs {o.energy_j / 1000:.1f} kJ (+{o.excess_j / 1000:.1f} kJ)"
-        for o in worst[:4]
-    ) + (f" and {len(worst) - 4} more" if len(worst) > 4 else "")
-    fits = smallest_feasible_groups(
-        result.scenario,
-        result.params,
-        seed=result.seed,
-        make_stop=lambda: time_limit_stop(result.params),
-    )
-    hint = (
-        f"--uavs {3 * fits} ({fits} groups) fits"
-        if fits is not None
-        else "no group count fits: the farthest targets are out of reach"
-    )
-    raise InfeasiblePlanError(
-        f"{len(over)} of {len(result.routes)} UAVs exceed the battery "
-        f"({budget / 1000:.1f} kJ); the best plan needs "
-        f"{result.max_energy_j / 1000:.1f} kJ ({100 * result.max_energy_j / budget:.0f} % "
-        f"of the battery): {shown}; {hint}, or pass --allow-infeasible",
-        over_budget=over,
-        groups_that_fit=fits,
-    )
-
-
-def plan_files(args: argparse.Namespace) -> tuple[Plan, dict[str, bytes]]:
+def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     """Plan, print the table, refuse an infeasible plan, render every output.
 
-    Shared by ``gcs plan`` and ``gcs run``; nothing is written yet.
+    Shared by ``gcs plan`` and ``gcs run``; nothing is written yet. The record
+    is what plan.json holds (firmware, timing), so later steps need not read it.
     """
     out: Path = args.out
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a folder")
-    result = make_plan(args)
-    timing = timing_from_args(result, args)
-    print(plan_table(result, timing=timing))
-    refuse_if_infeasible(result, args.allow_infeasible)
-    return result, {
-        "plan.json": dump_plan(result, firmware=args.firmware, timing=timing).encode(),
-        **render_outputs(result, firmware=args.firmware, timing=timing),
-    }
+    params, seed, home = params_from_args(args)
+    scenario = read_targets(args.csv, home=home)
+    result = plan_scenario(scenario, params, seed=seed, source=str(args.csv))
+    record = PlanRecord.from_plan(
+        result, firmware=args.firmware, timing=timing_from_args(result, args)
+    )
+    print(plan_table(result, timing=record.timing))
+    check_feasible(result, allow=args.allow_infeasible)
+    return record, plan_outputs(record)
 
 
 def run(args: argparse.Namespace) -> int:
-    result, files = plan_files(args)
-    paths = write_outputs(args.out, {**files, **world_files(result, args)})
+    record, files = plan_files(args)
+    world = world_files_from_args(record.plan, args)
+    paths = write_outputs(args.out, {**files, **world})
     print(f"wrote {len(paths)} files to {args.out}/", file=sys.stderr)
     return 0

@@ -13,10 +13,10 @@ import pytest
 import bench.sweep
 from bench.acceptance import CHECKS, CSV_FIELDS, CheckGrid, grid_from_meta
 from bench.cells import Cell, CellOptions, Row
+from bench.cli import _CHECKS, build_parser
 from bench.paper import write_rows
 from bench.report import ISSUE7, acceptance, load_paper_rows, write_markdown
-from gcs.cli import build_parser, main
-from gcs.commands.bench import _CHECKS
+from gcs.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -46,7 +46,7 @@ def test_presets_are_issue_7s_grids_and_the_cli_lists_them() -> None:
         (10,),
         {"fair", "tdca"},
     )
-    # 10 s for the whole plan: gcs.params.time_limit_stop stops 5 % early
+    # 10 s for the whole plan: planner.stop.time_limit_stop stops 5 % early
     assert large.options.fair_time_limit_s == 10.0
     # OR-Tools cells (the long ones) are handed out first
     assert {c.method for c in o30.cells()[:20]} == {"ortools"}
@@ -54,9 +54,7 @@ def test_presets_are_issue_7s_grids_and_the_cli_lists_them() -> None:
     # the --help text of `gcs bench acceptance` shows each sweep's grid
     assert set(_CHECKS) == set(CHECKS)
     for name, flags in _CHECKS.items():
-        args = build_parser(["bench"]).parse_args(
-            ["bench", "acceptance", name, *shlex.split(flags)]
-        )
+        args = build_parser().parse_args(["acceptance", name, *shlex.split(flags)])
         grid = CHECKS[name]
         assert args.targets == grid.targets
         assert args.groups == grid.groups

@@ -1,12 +1,15 @@
-"""``gcs bench`` in-process on tiny grids: CSV, plots and docs/benchmarks.md appear."""
+"""``gcs bench`` (and ``python -m bench``) in-process on tiny grids: CSV, plots and docs/benchmarks.md appear."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from bench.cells import Cell, run_cell
+from bench.cli import main as bench_main
 from gcs.cli import main
 from planner.types import PlanParams
 
@@ -48,6 +51,27 @@ def test_bench_sweep_prints_csv_and_rejects_unknown_methods(
     assert out[0].startswith("n_targets,n_groups,seed,method")
     assert len(out) == 3
     assert main([*args[:-4], "--methods", "nope"]) == 2
+    assert "gcs bench: error: unknown method(s) nope" in capsys.readouterr().err
+
+
+def test_python_m_bench_is_the_same_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["sweep", "--scheduler", "serial", "--no-progress", "--targets", "5",
+            "--groups", "1", "--seeds", "1", "--methods", "tdca",
+            "--journal", str(tmp_path / "s.jsonl")]  # fmt: skip
+    assert bench_main(args) == 0
+    assert capsys.readouterr().out.startswith("n_targets,n_groups,seed,method")
+    assert bench_main([*args[:-4], "--methods", "nope"]) == 2
+    assert "python -m bench: error: unknown method(s) nope" in capsys.readouterr().err
+    done = subprocess.run(
+        [sys.executable, "-m", "bench", "acceptance", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "ortools30" in done.stdout
 
 
 def test_ortools_reference_gives_a_valid_plan() -> None:

@@ -13,10 +13,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.cli import main
+from gcs.commands.options import add_plan_arguments, params_from_args
 from gcs.errors import UsageError
 from gcs.flight import load_flight_plan
 from gcs.flight_log import flight_records_from_bytes, read_flight_records
-from gcs.params import add_plan_arguments, config_text, params_from_args
+from gcs.params import config_text
 from planner.calibration import fit_energy_model
 from planner.geo import LocalFrame
 from tests.conftest import MISSIONS

@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.collect import Collector
-from gcs.delivery import REPLAY_COMMAND, DeliveryLedger
+from gcs.delivery import REPLAY_COMMAND, DeliveryLedger, replay_request
 from gcs.journal import Sample
 from sitl.payload import REPLAY_BACKLOG, PayloadLog
 from tests.gcs.test_flight import SYSID, WP, current, from_vehicle, position, rssi
@@ -42,6 +42,20 @@ def windows(ledger: DeliveryLedger, now_s: float) -> list[tuple[int, int, int]]:
         assert msg.target_system == sysid
         out.append((sysid, msg.x, msg.y))
     return out
+
+
+def test_replay_request_is_the_documented_command_int_byte_for_byte() -> None:
+    """COMMAND_INT to the autopilot component, x/y the window, the rest zero:
+    the frame a payload parses (pinned, so a builder change cannot move it)."""
+    msg = replay_request(7, 123_456, 987_654)
+    assert (msg.target_system, msg.target_component) == (7, 1)
+    assert msg.frame == mavlink2.MAV_FRAME_MISSION
+    assert (msg.current, msg.autocontinue, msg.param1, msg.z) == (0, 0, 0.0, 0.0)
+    mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    assert msg.pack(mav).hex() == (
+        "fd21000000ffbe4b00000000000000000000000000000000000040e2010006120f00"
+        "000000002279070102ded0"
+    )
 
 
 # -- ledger --------------------------------------------------------------------

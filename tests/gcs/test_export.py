@@ -14,7 +14,9 @@ from pymavlink import mavutil, mavwp
 
 from gcs import export
 from gcs.cli import main
-from gcs.export import map_figure, render_geojson, render_outputs, route_colour
+from gcs.export import render_geojson, render_outputs
+from gcs.flight import load_flight_plan
+from gcs.map_png import Polyline, plan_scene, route_colour, view_limits
 from planner.io import read_scenario
 from planner.mission import MavAutopilot, MavCmd, MavFrame, MavType, build_missions
 from planner.missionfile import parse_mission_file
@@ -277,23 +279,25 @@ def test_png_is_produced_and_not_trivial(
     assert len(png) > 30_000  # lines, markers, legend, text: not a blank canvas
 
 
+def test_map_png_is_the_same_for_the_same_plan(
+    small_plan: Plan, outputs: dict[Firmware, dict[str, bytes]]
+) -> None:
+    again = render_outputs(small_plan, kinds=("map",))["map.png"]
+    assert again == outputs["ardupilot"]["map.png"]
+
+
 def test_map_route_extents_match_the_plan(small_plan: Plan) -> None:
-    fig = map_figure(small_plan)
-    ax = fig.axes[0]
-    routes = [
-        line for line in ax.get_lines() if (line.get_gid() or "").startswith("route-")
-    ]
-    assert len(routes) == len(small_plan.routes)
-    xs = np.concatenate([line.get_xdata() for line in routes])
-    ys = np.concatenate([line.get_ydata() for line in routes])
+    scene = plan_scene(small_plan)
+    routes = [line for line in scene.layer("routes") if isinstance(line, Polyline)]
+    assert len(routes) == len(scene.layer("routes")) == len(small_plan.routes)
+    for line, r in zip(routes, small_plan.routes, strict=True):
+        # home -> measurement positions -> home
+        assert line.points_enu[0] == line.points_enu[-1] == (0.0, 0.0)
+        np.testing.assert_allclose(line.points_enu[1:-1], r.waypoints_enu[:, :2])
     pts = np.vstack(
         [np.zeros((1, 2))] + [r.waypoints_enu[:, :2] for r in small_plan.routes]
     )
-    assert (xs.min(), xs.max()) == pytest.approx((pts[:, 0].min(), pts[:, 0].max()))
-    assert (ys.min(), ys.max()) == pytest.approx((pts[:, 1].min(), pts[:, 1].max()))
-    fig.canvas.draw()
-    x0, x1 = ax.get_xlim()
-    y0, y1 = ax.get_ylim()
+    x0, x1, y0, y1 = view_limits(scene)
     assert x0 <= pts[:, 0].min()
     assert pts[:, 0].max() <= x1
     assert y0 <= pts[:, 1].min()
@@ -302,22 +306,22 @@ def test_map_route_extents_match_the_plan(small_plan: Plan) -> None:
     assert (np.ptp(pts[:, 0]) / (x1 - x0)) > 0.6 or (
         np.ptp(pts[:, 1]) / (y1 - y0)
     ) > 0.6
-    legend = [t.get_text() for t in ax.get_legend().get_texts()]
     budget = small_plan.params.energy.budget_j
     for r in small_plan.routes:
         assert any(
             f"UAV {r.sysid} " in t and f"{100 * r.energy_j / budget:.1f} %" in t
-            for t in legend
+            for t in scene.legend
         )
-    # the three UAVs of a group share a colour but not a line style
+    # the three UAVs of a group share a colour but not a line style or marker
     for g in range(len(small_plan.tours)):
         lines = [
             line
             for line, r in zip(routes, small_plan.routes, strict=True)
             if r.group == g
         ]
-        assert len({line.get_color() for line in lines}) == 1
-        assert len({line.get_linestyle() for line in lines}) == 3
+        assert {line.colour for line in lines} == {route_colour(g)}
+        assert len({line.dashes_pt for line in lines}) == 3
+        assert len({line.marker for line in lines}) == 3
 
 
 # ---------------------------------------------------------------- report
@@ -376,6 +380,8 @@ def test_cli_export_one_format(out_dir: Path, fmt: str, pattern: str) -> None:
 def test_cli_export_sync(out_dir: Path) -> None:
     assert main(["export", str(out_dir), "--format", "report", "--sync"]) == 0
     assert "--sync to within 0 s" in (out_dir / "report.md").read_text()
+    # the padded holds are plan.json's now, as the files show them
+    assert json.loads((out_dir / "plan.json").read_text())["timing"]["synchronised"]
 
 
 def test_cli_export_missing_or_bad_plan_exits_2(
@@ -439,3 +445,83 @@ def test_mission_items_pack_as_mission_item_int(
             assert same(back.param1, item.param1, 1e-6)
             assert same(back.param4, item.param4, 0.0)
             assert same(back.z, item.z_m, 1e-4)
+
+
+def _plan_into(out: Path, *flags: str) -> dict[str, bytes]:
+    """`gcs plan missions/small.csv` into ``out``; what it wrote, by name."""
+    csv = str(ROOT / "missions" / "small.csv")
+    argv = ["plan", csv, "--uavs", "6", "--method", "tdca", "--out", str(out)]
+    assert main([*argv, *flags]) == 0
+    return {p.name: p.read_bytes() for p in out.iterdir()}
+
+
+@pytest.mark.parametrize("flags", [("--firmware", "px4"), ("--sync",)])
+def test_cli_export_writes_what_plan_wrote(
+    tmp_path: Path, flags: tuple[str, ...]
+) -> None:
+    """`gcs export` follows plan.json: its firmware (a PX4 plan gives PX4
+    files, firmwareType 12, yaw NaN) and its --sync holds, byte for byte
+    what `gcs plan` wrote; plan.json is left as it was."""
+    planned = _plan_into(tmp_path, *flags)
+    for name in planned:
+        if name != "plan.json":
+            (tmp_path / name).unlink()
+    assert main(["export", str(tmp_path)]) == 0
+    for name, data in planned.items():
+        assert (tmp_path / name).read_bytes() == data, name
+    doc = json.loads((tmp_path / "vehicle-1.plan").read_text())
+    rows = (tmp_path / "vehicle-1.waypoints").read_text().splitlines()
+    takeoff = rows[2].split("\t")  # row 0 is WPL's home row in both firmwares
+    assert takeoff[3] == str(int(MavCmd.NAV_TAKEOFF))
+    if "px4" in flags:
+        assert doc["mission"]["firmwareType"] == MavAutopilot.PX4
+        assert takeoff[7] == "nan"  # PX4: keep the current yaw
+    else:
+        assert doc["mission"]["firmwareType"] == MavAutopilot.ARDUPILOTMEGA
+        recorded = json.loads(planned["plan.json"])["vehicles"][0]["visits"]
+        holds = [i["params"][0] for i in doc["mission"]["items"][1:-1]]
+        assert holds == [v["hold_s"] for v in recorded]
+        assert max(holds) > min(holds)  # padded by --sync
+
+
+def test_cli_export_another_firmware_rewrites_plan_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An explicit --firmware that is not the plan's re-derives the missions
+    and plan.json's waypoint map, so upload and fly follow the files."""
+    planned = _plan_into(tmp_path, "--firmware", "px4")
+    capsys.readouterr()
+    same = ["export", str(tmp_path), "--firmware", "px4", "--format", "plan"]
+    assert main(same) == 0
+    assert "plan.json" not in capsys.readouterr().err  # same firmware: untouched
+    assert main(["export", str(tmp_path), "--firmware", "ardupilot"]) == 0
+    assert f"wrote {tmp_path / 'plan.json'}" in capsys.readouterr().err
+    before = json.loads(planned["plan.json"])
+    after = json.loads((tmp_path / "plan.json").read_text())
+    assert after["missions"]["firmware"] == "ardupilot"
+    assert [w["seq"] - 1 for w in after["missions"]["waypoint_map"]] == [
+        w["seq"] for w in before["missions"]["waypoint_map"]
+    ]
+    assert {k: v for k, v in after.items() if k != "missions"} == {
+        k: v for k, v in before.items() if k != "missions"
+    }
+    doc = json.loads((tmp_path / "vehicle-1.plan").read_text())
+    assert doc["mission"]["firmwareType"] == MavAutopilot.ARDUPILOTMEGA
+    assert load_flight_plan(tmp_path).firmware == "ardupilot"
+
+
+def test_cli_export_refuses_to_rederive_a_flown_plan(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    planned = _plan_into(tmp_path, "--firmware", "px4")
+    (tmp_path / "measurements.jsonl").write_text("")
+    capsys.readouterr()
+    for flags in (["--firmware", "ardupilot"], ["--sync"]):
+        assert main(["export", str(tmp_path), *flags]) == 2
+        err = capsys.readouterr().err
+        assert "measurements.jsonl: a flight was recorded" in err
+        assert "px4" in err
+    for name, data in planned.items():
+        assert (tmp_path / name).read_bytes() == data
+    assert main(["export", str(tmp_path), "--max-spread-s", "5"]) == 2
+    assert "--max-spread-s applies only with --sync" in capsys.readouterr().err

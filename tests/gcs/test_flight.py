@@ -540,7 +540,7 @@ def test_sample_away_from_any_hover_is_kept_and_marked() -> None:
 def test_tlog_records_replay_and_a_torn_tail_is_cut(tmp_path: Any) -> None:
     import os
 
-    from gcs.collect import TlogWriter, complete_tlog_length
+    from gcs.tlog import TlogWriter, complete_tlog_length
 
     class Sink:
         data = b""

@@ -1,19 +1,29 @@
-"""gcs.journal: the measurements.jsonl format, durability and crash tolerance."""
+"""gcs.journal: the measurements.jsonl format, durability and crash tolerance,
+and the writer thread a flight journals through."""
 
 from __future__ import annotations
 
+import errno
+import io
 import json
+import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from gcs.errors import UsageError
 from gcs.journal import (
     JournalError,
+    JournalThread,
+    JournalWriteError,
     JournalWriter,
     Sample,
+    open_journal,
     read_journal,
+    read_journal_keys,
+    sample_key,
     sample_to_line,
 )
 
@@ -142,3 +152,64 @@ def test_unknown_keys_are_ignored_and_a_missing_file_is_an_error(
     assert read_journal(path).samples == (BASE,)
     with pytest.raises(JournalError, match="no such file"):
         read_journal(tmp_path / "absent.jsonl")
+
+
+class _FullDisk(io.BytesIO):
+    """A journal file on a disk that has just filled up."""
+
+    def write(self, data: Any) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def fill_the_disk(journal: JournalThread) -> None:
+    """From now on every write of ``journal``'s writer fails."""
+    assert journal.writer._file is not None
+    journal.writer._file.close()
+    journal.writer._file = _FullDisk()
+
+
+def test_a_journal_writer_that_died_fails_the_next_append(tmp_path: Path) -> None:
+    """The writer thread stops on a failed write; the flight hears it at the
+    next append, not only when it lands and closes the journal."""
+    path = tmp_path / "measurements.jsonl"
+    journal = open_journal(path)
+    journal.append(BASE)
+    journal.close()
+    journal = open_journal(path)
+    fill_the_disk(journal)
+    journal.append(samples(2)[1])  # queued; the thread's write fails
+    deadline = time.monotonic() + 5.0
+    with pytest.raises(JournalWriteError) as info:  # noqa: PT012
+        while time.monotonic() < deadline:
+            journal.append(samples(3)[2])
+            time.sleep(0.01)
+    assert time.monotonic() < deadline
+    assert str(path) in str(info.value)
+    assert "No space left on device" in str(info.value)
+    assert info.value.exit_code == 1
+    with pytest.raises(JournalWriteError):  # and every append after it
+        journal.append(samples(4)[3])
+    journal.close()  # already said: closes quietly
+    assert read_journal(path).samples == (BASE,)
+
+
+def test_close_reports_a_failure_no_append_reported(tmp_path: Path) -> None:
+    journal = open_journal(tmp_path / "m.jsonl")
+    fill_the_disk(journal)
+    journal.append(BASE)
+    with pytest.raises(JournalWriteError, match=r"m\.jsonl: cannot write"):
+        journal.close()
+    closed = open_journal(tmp_path / "n.jsonl")
+    closed.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        closed.append(BASE)
+
+
+def test_journal_keys_and_last_time_of_a_resumed_flight(tmp_path: Path) -> None:
+    path = tmp_path / "m.jsonl"
+    assert read_journal_keys(path) == (set(), 0.0)
+    later = replace(BASE, beacon=6, received_s=50.5)
+    path.write_text(sample_to_line(BASE) + sample_to_line(later) + '{"v": 1, "sy')
+    keys, last = read_journal_keys(path)
+    assert keys == {BASE.key, later.key} == {sample_key(2, 81234, 5), (2, 81234, 6)}
+    assert last == 50.5

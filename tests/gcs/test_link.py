@@ -12,13 +12,15 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs import mavlink
 from gcs.errors import LinkError, LinkTimeoutError, UsageError
 from gcs.link import (
-    LINK_LOSS_S,
     Endpoint,
     Fleet,
+    Link,
     TcpLink,
     UdpLink,
     open_links,
@@ -26,14 +28,12 @@ from gcs.link import (
     parse_signing_key,
 )
 from gcs.mission_client import (
-    Download,
     Timeouts,
     Upload,
-    compare_missions,
     run_transfers,
 )
 from planner.types import MissionItem
-from sitl.harness import SimProcess, free_port_block
+from tests.sitl_harness import SimProcess, free_port_block
 
 KEY_HEX = "42" * 32
 
@@ -95,6 +95,54 @@ def _vehicle_heartbeat(sysid: int) -> bytes:
         mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3, 3
     )
     return Sink.data
+
+
+def test_decode_drops_bad_unknown_and_own_frames() -> None:
+    """Link.decode is gcs.frames.FrameDecoder on the link's own dialect object:
+    a bad CRC and a message id the common dialect lacks (ArduPilot's AHRS2)
+    are counted and dropped, our own frames skipped, a split frame joined."""
+    link = Link()
+    assert link.frames.mav is link.mav
+    beat = _vehicle_heartbeat(9)
+    corrupt = bytearray(beat)
+    corrupt[12] ^= 0xFF  # a payload byte: the CRC no longer holds
+    ahrs2 = ardupilotmega.MAVLink_ahrs2_message(0.0, 0.0, 0.0, 100.0, 0, 0)
+    unknown = ahrs2.pack(ardupilotmega.MAVLink(None, srcSystem=7, srcComponent=1))
+    own = mavlink.heartbeat().pack(
+        mavlink2.MAVLink(
+            None, srcSystem=mavlink.GCS_SYSID, srcComponent=mavlink.GCS_COMPID
+        )
+    )
+    got = link.decode(bytes(corrupt) + unknown + own + beat[:5], None, 1.0)
+    assert got == []
+    (rec,) = link.decode(beat[5:], None, 2.0)  # the rest of a TCP chunk
+    assert isinstance(rec.msg, mavlink2.MAVLink_heartbeat_message)
+    assert (rec.sysid, rec.time_s, rec.frame) == (9, 2.0, beat)
+    assert (link.bad_frames, link.frames.unknown_frames) == (1, 1)
+    assert link.sysids == {9}  # the unknown frame's sysid 7 was not learnt
+
+
+@pytest.mark.timeout(20)
+def test_unknown_dialect_frames_reach_the_tlog_tap_but_route_nothing() -> None:
+    """ArduPilot's own messages (not in the common dialect) are logged as
+    received, but create no peer: nothing verified them."""
+    ahrs2 = ardupilotmega.MAVLink_ahrs2_message(0.0, 0.0, 0.0, 100.0, 0, 0)
+    unknown = ahrs2.pack(ardupilotmega.MAVLink(None, srcSystem=7, srcComponent=1))
+    beat = _vehicle_heartbeat(9)
+    tapped: list[bytes] = []
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle,
+        Fleet([UdpLink()], tap=lambda _t, frame: tapped.append(frame)) as fleet,
+    ):
+        (link,) = fleet.links
+        assert isinstance(link, UdpLink)
+        vehicle.sendto(unknown + beat, ("127.0.0.1", link.port))
+        deadline = time.monotonic() + 5.0
+        while beat not in tapped and time.monotonic() < deadline:
+            fleet.poll(0.05)
+    assert unknown in tapped
+    assert beat in tapped
+    assert set(fleet.peers) == {9}
 
 
 @pytest.mark.timeout(20)
@@ -176,10 +224,7 @@ def test_one_socket_many_vehicles_routed_by_sysid(sim3: SimProcess) -> None:
         )
         # A command to sysid 2 is answered by sysid 2 alone.
         fleet.send(
-            mavlink2.MAVLink_command_long_message(
-                2, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0
-            ),
-            2,
+            mavlink.request_message(2, mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION), 2
         )
         acks: list[int] = []
         deadline = time.monotonic() + 3
@@ -188,44 +233,6 @@ def test_one_socket_many_vehicles_routed_by_sysid(sim3: SimProcess) -> None:
                 r.sysid for r in fleet.poll(0.05) if r.msg.get_type() == "COMMAND_ACK"
             ]
         assert acks == [2]
-
-
-@pytest.mark.integration
-@pytest.mark.timeout(60)
-def test_upload_and_verify_three_vehicles_concurrently(sim3: SimProcess) -> None:
-    items = {s: _items(3 + s) for s in (1, 2, 3)}
-    with Fleet(open_links(parse_endpoints(_spec(sim3)))) as fleet:
-        fleet.wait_heartbeats([1, 2, 3], timeout_s=5)
-        ups = {s: Upload(s, items=items[s]) for s in items}
-        run_transfers(fleet, ups, max_s=20)
-        assert all(u.error is None for u in ups.values())
-        downs = {s: Download(s) for s in items}
-        run_transfers(fleet, downs, max_s=20)
-        for s, d in downs.items():
-            assert d.error is None
-            assert compare_missions(items[s], d.items) == []
-
-
-@pytest.mark.integration
-@pytest.mark.timeout(60)
-def test_link_loss_reported_within_three_seconds() -> None:
-    with (
-        SimProcess(
-            ["--vehicles", "2", "--base-port", "0", "--kill-vehicle", "2@2"]
-        ) as sim,
-        Fleet(open_links(parse_endpoints(_spec(sim)))) as fleet,
-    ):
-        fleet.wait_heartbeats([1, 2], timeout_s=5)
-        lost: dict[int, float] = {}
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and 2 not in lost:
-            fleet.poll(0.05)
-            for s in fleet.lost(fleet.clock()):
-                lost[s] = fleet.silent_s(s, fleet.clock()) or 0.0
-        assert list(lost) == [2]
-        # Reported once, as soon as the silence reached the threshold.
-        assert LINK_LOSS_S <= lost[2] < LINK_LOSS_S + 0.5
-        assert fleet.lost(fleet.clock()) == []
 
 
 @pytest.mark.integration

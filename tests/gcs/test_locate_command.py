@@ -266,9 +266,10 @@ def test_plan_world_flags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 
 
 def test_fixes_map_draws_each_fix_and_the_truth(tmp_path: Path) -> None:
-    """fixes.png is written with the fixes; the figure puts each located
-    target where fixes.csv says, and the title states the error to truth."""
-    from gcs.fixes_map import fixes_figure
+    """fixes.png is written with the fixes; the map puts each located target
+    once, where fixes.csv says, each true position as a cross, and states the
+    error to truth in the title and, per target, in the inset."""
+    from gcs.map_png import fixes_scene
     from planner.geo import LocalFrame
     from planner.planfile import load_plan
     from planner.types import GeoPoint
@@ -298,10 +299,24 @@ def test_fixes_map_draws_each_fix_and_the_truth(tmp_path: Path) -> None:
         )
         for b in world["beacons"]
     }
-    fig = fixes_figure(plan, [*rows, ("S9", None, math.nan)], truth=truth)
-    (drawn,) = [c for c in fig.axes[0].collections if c.get_gid() == "fixes"]
+    scene = fixes_scene(plan, [*rows, ("S9", None, math.nan)], truth=truth)
+    (drawn,) = scene.layer("fixes")
     frame = LocalFrame(plan.scenario.home)
     want = np.array([frame.point_to_enu(p)[:2] for _, p, _ in rows])
-    np.testing.assert_allclose(np.asarray(drawn.get_offsets()), want, atol=1e-6)
-    assert "located 8/9: error to truth mean" in fig.axes[0].get_title()
-    assert len(fig.axes) == 2  # the error inset
+    np.testing.assert_allclose(np.asarray(drawn.points_enu), want, atol=1e-6)
+    (crosses,) = scene.layer("truth")
+    true = np.array([frame.point_to_enu(p)[:2] for p in truth.values()])
+    np.testing.assert_allclose(np.asarray(crosses.points_enu), true, atol=1e-6)
+    assert "fixes (8/9 located)" in scene.legend
+    assert "true positions" in scene.legend
+    assert scene.title[-1].startswith("located 8/9: error to truth mean")
+    assert scene.inset is not None
+    assert scene.inset.names == tuple(name for name, _, _ in rows)
+    errors = [
+        math.dist(frame.point_to_enu(p)[:2], frame.point_to_enu(truth[n])[:2])
+        for n, p, _ in rows
+    ]
+    np.testing.assert_allclose(scene.inset.error_m, errors, atol=1e-6)
+    assert scene.inset.sigma_m == tuple(e for _, _, e in rows)
+    png = (out / "fixes.png").read_bytes()
+    assert struct.unpack(">II", png[16:24]) == (1100, 800)

@@ -17,6 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import LinkTimeoutError, MissionRejectedError
+from gcs.mavlink import AUTOPILOT_COMPID, GCS_COMPID, GCS_SYSID
 from gcs.mission_client import (
     Clear,
     Download,
@@ -30,7 +31,7 @@ from gcs.mission_client import (
 from planner.types import MissionItem
 from sitl.mission_server import MissionServer
 
-GCS = (255, 190)
+GCS = (GCS_SYSID, GCS_COMPID)
 SYSID = 3
 HOME = MissionItem(seq=0, frame=0, command=16, x_e7=473977420, y_e7=85455940, z_m=488)
 
@@ -67,10 +68,11 @@ class Wire:
 
     def __init__(self) -> None:
         self._vs, self._gs = _Sink(), _Sink()
-        self.vehicle_tx = mavlink2.MAVLink(self._vs, srcSystem=SYSID, srcComponent=1)
-        self.gcs_tx = mavlink2.MAVLink(self._gs, srcSystem=255, srcComponent=190)
-        self.gcs_rx = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
-        self.vehicle_rx = mavlink2.MAVLink(None, srcSystem=SYSID, srcComponent=1)
+        vehicle = (SYSID, AUTOPILOT_COMPID)
+        self.vehicle_tx = mavlink2.MAVLink(self._vs, *vehicle)
+        self.gcs_tx = mavlink2.MAVLink(self._gs, *GCS)
+        self.gcs_rx = mavlink2.MAVLink(None, *GCS)
+        self.vehicle_rx = mavlink2.MAVLink(None, *vehicle)
 
     def _cross(self, msg: Any, tx: Any, sink: _Sink, rx: Any) -> Any:
         sink.data = b""
@@ -251,7 +253,7 @@ class BootingVehicle:
                     6, f"{self.text} are supported".encode()
                 ),
                 mavlink2.MAVLink_mission_ack_message(
-                    255, 190, mavlink2.MAV_MISSION_NO_SPACE, 0
+                    *GCS, mavlink2.MAV_MISSION_NO_SPACE, 0
                 ),
             ]
         return self.server.handle(msg, now_s)
@@ -323,17 +325,17 @@ def test_upload_serves_legacy_requests_in_any_order_and_shrugs_off_invalid_seque
             if state["i"] == 4:  # a stray INVALID_SEQUENCE is not fatal
                 return [
                     mavlink2.MAVLink_mission_ack_message(
-                        255, 190, mavlink2.MAV_MISSION_INVALID_SEQUENCE, 0
+                        *GCS, mavlink2.MAV_MISSION_INVALID_SEQUENCE, 0
                     ),
-                    mavlink2.MAVLink_mission_request_message(255, 190, seq, 0),
+                    mavlink2.MAVLink_mission_request_message(*GCS, seq, 0),
                 ]
             cls = (
                 mavlink2.MAVLink_mission_request_message
                 if legacy
                 else mavlink2.MAVLink_mission_request_int_message
             )
-            return [cls(255, 190, seq, 0)]
-        return [mavlink2.MAVLink_mission_ack_message(255, 190, 0, 0)]
+            return [cls(*GCS, seq, 0)]
+        return [mavlink2.MAVLink_mission_ack_message(*GCS, 0, 0)]
 
     up = Upload(SYSID, items=items)
     drive(up, None, vehicle=vehicle)
@@ -360,9 +362,9 @@ def test_upload_without_final_ack_ends_unconfirmed() -> None:
 def test_ignores_other_vehicles_and_other_mission_types() -> None:
     up = Upload(SYSID, items=survey(1))
     up.start(0.0)
-    fence = mavlink2.MAVLink_mission_request_int_message(255, 190, 0, 1)
+    fence = mavlink2.MAVLink_mission_request_int_message(*GCS, 0, 1)
     fence._header = mavlink2.MAVLink_header(0, srcSystem=SYSID, srcComponent=1)
-    other = mavlink2.MAVLink_mission_request_int_message(255, 190, 0, 0)
+    other = mavlink2.MAVLink_mission_request_int_message(*GCS, 0, 0)
     other._header = mavlink2.MAVLink_header(0, srcSystem=SYSID + 1, srcComponent=1)
     assert up.handle(fence, 0.1) == []
     assert up.handle(other, 0.1) == []
@@ -482,7 +484,7 @@ def _fields(item: MissionItem) -> dict[str, Any]:
 
 def test_item_round_trip_and_result_names() -> None:
     item = survey(1)[2]
-    msg = Wire().to_gcs(item_to_msg(255, item))
+    msg = Wire().to_gcs(item_to_msg(GCS_SYSID, item))
     from gcs.mission_client import item_from_msg
 
     assert item_from_msg(msg) == item

@@ -23,7 +23,7 @@ from gcs.cli import main
 from gcs.flight import load_flight_plan
 from planner.geo import LocalFrame
 from planner.world import dump_world, load_world, world_from_scenario
-from sitl.harness import MavClient, SimProcess
+from tests.sitl_harness import MavClient, SimProcess
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ROOT / "missions" / "small.csv"
@@ -338,70 +338,6 @@ def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> No
     assert m is not None, done.stdout[-2000:]
     assert 30 <= int(m[3]) <= 52
     assert (out / "fixes.png").read_bytes()[:4] == b"\x89PNG"
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(150)
-def test_vehicle_killed_mid_flight_reported_by_sysid(tmp_path: Path) -> None:
-    """PX4 numbering and MAVLink 2 signing on both sides, one vehicle dies."""
-    out = tmp_path / "out"
-    done = gcs(
-        "run",
-        str(SMALL),
-        "--uavs",
-        "6",
-        "--firmware",
-        "px4",
-        "--signing-key",
-        "5a" * 32,
-        "--iterations",
-        "10",
-        "--speedup",
-        "100",
-        "--out",
-        str(out),
-        # A short boot window, so the kill at 5 s falls in the flight.
-        "--sitl-arg=--boot-s=1",
-        "--sitl-arg=--kill-vehicle=2@5",
-    )
-    assert done.returncode == 1, done.stderr[-3000:]
-    assert re.search(
-        r"fly: sysid 2: link lost \(no heartbeat for 3\.\d s\)", done.stderr
-    )
-    assert re.search(r"sysid 2: link lost \(no heartbeat for 10\.\d s\)", done.stderr)
-    rows = energy_rows(done.stdout)
-    assert rows[2][2].startswith("failed: link lost")
-    assert [rows[s][2] for s in (1, 3, 4, 5, 6)] == ["ok"] * 5
-
-
-@pytest.mark.timeout(90)
-def test_battery_failsafe_reported_with_vehicle_and_cause(tmp_path: Path) -> None:
-    """A smaller battery than planned with a reserve: every vehicle turns home
-    early; each is named with the cause and the run exits 1."""
-    out = tmp_path / "out"
-    done = gcs(
-        "run",
-        str(SMALL),
-        "--uavs",
-        "6",
-        "--iterations",
-        "5",
-        "--speedup",
-        "100",
-        "--out",
-        str(out),
-        "--sitl-arg=--boot-s=1",
-        "--sitl-arg=--battery-j=120000",
-        "--sitl-arg=--reserve-j=60000",
-    )
-    assert done.returncode == 1, done.stderr[-3000:]
-    for sysid in range(1, 7):
-        assert re.search(
-            rf"sysid {sysid}: early RTL at item \d+ \(Battery reserve reached: RTL\)",
-            done.stderr,
-        )
-    rows = energy_rows(done.stdout)
-    assert all(r[2].startswith("landed: early RTL") for r in rows.values())
 
 
 @pytest.mark.slow

@@ -12,8 +12,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from planner.types import MissionItem
 from sitl.autopilot import VehicleConfig
 from sitl.faults import Faults, FaultSpec
-from sitl.harness import MavClient, read_back, running_simulator, same_items
 from sitl.server import ServerConfig
+from tests.sitl_harness import MavClient, read_back, running_simulator, same_items
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]
 

@@ -15,9 +15,15 @@ from planner.geo import LocalFrame
 from planner.types import Beacon, GeoPoint, MissionItem, PathLossModel, World
 from planner.world import dump_world as world_to_json  # the writer gcs uses
 from sitl.autopilot import DEFAULT_BOOT_S, DEFAULT_HOME, VehicleConfig
-from sitl.harness import MavClient, SimProcess, read_back, running_simulator, same_items
 from sitl.radio import path_loss_dbm
 from sitl.server import ServerConfig
+from tests.sitl_harness import (
+    MavClient,
+    SimProcess,
+    read_back,
+    running_simulator,
+    same_items,
+)
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

@@ -11,7 +11,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from planner.geo import LocalFrame
 from planner.types import MissionItem
 from sitl.autopilot import DEFAULT_HOME, VehicleConfig
-from sitl.harness import (
+from sitl.server import ServerConfig
+from tests.sitl_harness import (
     TELEMETRY_HZ,
     MavClient,
     SimProcess,
@@ -20,7 +21,6 @@ from sitl.harness import (
     running_simulator,
     same_items,
 )
-from sitl.server import ServerConfig
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

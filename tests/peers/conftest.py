@@ -14,8 +14,8 @@ from collections.abc import Iterator
 import pytest
 
 from sitl.autopilot import DEFAULT_BOOT_S
-from sitl.harness import SimProcess
 from tests.peers.peer_support import Fleet, free_udp_port
+from tests.sitl_harness import SimProcess
 
 
 @pytest.fixture(scope="session")

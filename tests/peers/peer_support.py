@@ -5,7 +5,7 @@ from __future__ import annotations
 import socket
 from dataclasses import dataclass
 
-from sitl.harness import SimProcess
+from tests.sitl_harness import SimProcess
 
 
 @dataclass(frozen=True)

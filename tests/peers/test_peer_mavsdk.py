@@ -17,9 +17,9 @@ from typing import Any
 import pytest
 
 from planner.types import MissionItem
-from sitl.harness import SimProcess
 from sitl.storage import ardupilot_stored
 from tests.peers.peer_support import Fleet, free_udp_port
+from tests.sitl_harness import SimProcess
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.allocate import PERMUTATIONS, allocation_lengths_m
+from planner.allocate import PERMUTATIONS
 from planner.anchors import best_orientation, circle_anchors, random_anchors
 from planner.bounds import _triple_lengths, lower_bounds
 from planner.energy import closed_tour_length_m, route_energy_j
@@ -47,11 +47,16 @@ def test_best_orientation_beats_every_grid_angle() -> None:
 
 
 def _brute_min_max(anchors: np.ndarray) -> float:
-    best = np.inf
-    for rows in itertools.product(range(6), repeat=len(anchors)):
-        alloc = PERMUTATIONS[list(rows)]
-        best = min(best, float(allocation_lengths_m(anchors, alloc).max()))
-    return best
+    """The exact min-max closed tour over every allocation, all at once: an
+    oracle independent of the planner's own length code (home at the origin)."""
+    n = len(anchors)
+    rows = np.array(list(itertools.product(range(6), repeat=n)), dtype=np.int64)
+    alloc = PERMUTATIONS[rows]  # (6**n, n, 3): anchor of each target per slot
+    pos = anchors[np.arange(n)[None, :, None], alloc]  # (6**n, n, 3, 2)
+    home = np.zeros((len(rows), 1, 3, 2))
+    path = np.concatenate([home, pos, home], axis=1)
+    lengths = np.linalg.norm(np.diff(path, axis=1), axis=3).sum(axis=1)  # (6**n, 3)
+    return float(lengths.max(axis=1).min())
 
 
 @pytest.mark.parametrize("seed", range(5))

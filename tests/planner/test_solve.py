@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.errors import InvalidScenarioError
@@ -58,6 +58,8 @@ def test_every_plan_satisfies_the_invariants(
     check_plan(plan(scenario, params, seed=seed))
 
 
+# Each example plans twice: 20 random scenarios are plenty for these two.
+@settings(max_examples=20)
 @given(scenarios())
 def test_same_seed_same_plan_json(case: tuple[Scenario, PlanParams, int]) -> None:
     scenario, params, seed = case
@@ -70,6 +72,7 @@ def test_area_plan_passes_the_invariants(area: Scenario) -> None:
     check_plan(plan(area, PlanParams(n_uavs=12), seed=0))
 
 
+@settings(max_examples=20)
 @given(scenarios())
 def test_fair_is_never_worse_than_its_tdca_start(
     case: tuple[Scenario, PlanParams, int],

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from scipy.sparse.csgraph import minimum_spanning_tree as dense_mst
 from scipy.spatial.distance import cdist
 
+from planner import tdca as tdca_module
 from planner.tdca import christofides_order, decompose_tree, minimum_spanning_tree, tdca
 from planner.types import EnergyModel
 
@@ -21,6 +22,34 @@ def test_delaunay_mst_weighs_the_same_as_the_dense_mst(n: int, seed: int) -> Non
     ours = sum(w for _, _, w in minimum_spanning_tree(pts))
     ref = dense_mst(cdist(pts, pts)).sum()
     assert ours == pytest.approx(ref, rel=1e-9)
+
+
+@given(
+    st.integers(2, 120),
+    st.integers(0, 10_000),
+    st.sampled_from(["uniform", "grid", "clustered", "circle"]),
+)
+def test_the_fast_mst_is_exactly_the_delaunay_reference(
+    n: int, seed: int, layout: str
+) -> None:
+    """The spanning tree computed without scipy is used only where it equals
+    Kruskal on the Delaunay candidates edge for edge (same ties, same
+    weights), so plans stay byte for byte what they were; awkward layouts
+    (grids: equal weights; circles: co-circular points) included."""
+    rng = np.random.default_rng(seed)
+    if layout == "uniform":
+        pts = rng.random((n, 2)) * 5000
+    elif layout == "grid":
+        side = int(np.ceil(np.sqrt(n)))
+        pts = 100.0 * np.array([(i % side, i // side) for i in range(n)], float)
+    elif layout == "clustered":
+        pts = rng.normal(0, 30, (n, 2)) + rng.integers(0, 4, (n, 1)) * 2000.0
+    else:
+        a = 2 * np.pi * np.arange(n) / n
+        pts = 800.0 * np.c_[np.cos(a), np.sin(a)]
+    assert minimum_spanning_tree(pts) == tdca_module._delaunay_mst(pts)
+    if layout == "uniform":  # the fast path is really taken, not only the fallback
+        assert tdca_module._dense_mst(pts) is not None
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,9 @@
   pymavlink's generated dialect (its own ``MAVLink`` object, no mavutil
   globals), with a retrying mission upload/download client.
 
-This is test tooling, not the project's ground station (that is ``gcs``).
+This is test tooling, not the project's ground station (that is ``gcs``):
+it lives in ``tests``, where gcs and sitl may meet, and ships in no package.
+``scripts/bench_sitl.py`` uses it too (scripts run from a checkout).
 """
 
 from __future__ import annotations

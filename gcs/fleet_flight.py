@@ -1,0 +1,515 @@
+"""Fly the planned fleet: the driver loop, its files, and what it reports.
+
+Per vehicle (``gcs.flight.VehicleFlight``): heartbeat, 3D fix, battery >=
+planned energy + ``reserve_j``, then arm (retrying while temporarily
+rejected), start the mission the way the autopilot expects, and monitor until
+it lands. :func:`fly` drives one state machine per planned vehicle over a
+:class:`gcs.link.Fleet` (sockets, or memory links on a virtual clock) and
+feeds every message to the RSSI :class:`gcs.collect.Collector`; after landing
+it waits up to ``settle_s`` for the replays of samples lost on the way.
+
+:func:`open_flight` opens a flight's files in ``OUT/``: the journal
+(``measurements.jsonl``, ``gcs.journal``) the collector writes to, and the
+telemetry log (``flight.tlog``) of every frame; closing them closes every one
+even when one fails, and raises the first failure. :func:`fly_mission` is
+``gcs fly``: open, connect, verify the missions on board, fly.
+
+Options are a :class:`FlightOptions` (checked when built); progress text goes
+to ``say``, the live table (one row per vehicle, once a second) to ``show``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+from gcs.collect import Collector
+from gcs.errors import FlightFailedError, UsageError
+from gcs.flight import CAPACITY_PARAM, FlightPlan, Phase, VehicleFlight, energy_text
+from gcs.journal import JournalThread, open_journal, read_journal_keys
+from gcs.link import Fleet, Received
+from gcs.session import (
+    LinkOptions,
+    Progress,
+    Say,
+    connect,
+    quiet,
+    verify_missions,
+)
+from gcs.tlog import TlogWriter
+
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "JOURNAL",
+    "TLOG",
+    "FlightFiles",
+    "FlightOptions",
+    "FlightOptionsError",
+    "FlightResult",
+    "energy_note",
+    "fly",
+    "fly_mission",
+    "open_flight",
+    "report",
+    "summary_rows",
+    "view_rows",
+]
+
+JOURNAL = "measurements.jsonl"
+TLOG = "flight.tlog"
+CALIBRATE_HINT_FRACTION = 0.10
+SETTLE_MIN_S = 0.3
+"""Late samples still on the way: waited for even with ``settle_s`` 0."""
+
+
+class FlightOptionsError(UsageError):
+    """A :class:`FlightOptions` field out of range: ``option`` (the field's
+    name) must be a finite number ``need`` (``">= 0"`` or ``"> 0"``)."""
+
+    def __init__(self, option: str, value: float, need: str) -> None:
+        super().__init__(f"{option} must be a number {need}, got {value:g}")
+        self.option = option
+        self.value = value
+        self.need = need
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FlightOptions:
+    """How a flight is flown; every time in wall seconds.
+
+    ``reserve_j``: energy a battery must hold beyond the planned energy.
+    ``ready_timeout_s``: how long a vehicle may take to be ready (3D fix, home,
+    battery) before it fails preflight. ``arm_timeout_s``: how long to keep
+    asking a vehicle whose pre-arm checks fail to arm. ``link_timeout_s``: a
+    vehicle silent this long fails. ``settle_s``: after landing, how long to
+    wait for replays of lost RSSI samples. ``max_flight_s``: when to give up
+    monitoring. ``position_hz``: the GLOBAL_POSITION_INT rate to ask for
+    (None: the link's default).
+
+    Raises
+    ------
+    FlightOptionsError
+        A value is not finite, negative, or zero where it must be positive.
+    """
+
+    reserve_j: float = 0.0
+    ready_timeout_s: float = 60.0
+    arm_timeout_s: float = 30.0
+    link_timeout_s: float = 10.0
+    settle_s: float = 10.0
+    max_flight_s: float = 3600.0
+    position_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, value, positive in (
+            ("reserve_j", self.reserve_j, False),
+            ("settle_s", self.settle_s, False),
+            ("link_timeout_s", self.link_timeout_s, True),
+            ("ready_timeout_s", self.ready_timeout_s, True),
+            ("arm_timeout_s", self.arm_timeout_s, True),
+            ("max_flight_s", self.max_flight_s, True),
+            ("position_hz", self.position_hz, True),
+        ):
+            if value is None:
+                continue
+            if not math.isfinite(value) or value < 0 or (positive and value == 0):
+                raise FlightOptionsError(name, value, "> 0" if positive else ">= 0")
+
+
+DEFAULT_OPTIONS = FlightOptions()
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FlightResult:
+    """What a flight did, per vehicle."""
+
+    flights: dict[int, VehicleFlight]
+    samples: int
+    duplicates: int
+    counts: dict[int, int]
+    wall_s: float
+    replayed: int = 0
+    sent: dict[int, int] = field(default_factory=dict)
+    missing: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def failures(self) -> dict[int, str]:
+        return {
+            s: f.cause or f.phase.value for s, f in self.flights.items() if not f.ok
+        }
+
+
+def view_rows(
+    fp: FlightPlan, flights: dict[int, VehicleFlight], collector: Collector
+) -> str:
+    """The live table: one row per vehicle."""
+    lines = [
+        f"{'sysid':>5}  {'item':>7}  {'used/planned kJ':>16}  {'samples':>7}  "
+        f"{'last measurement':<22}  state"
+    ]
+    for s, f in sorted(flights.items()):
+        energy = f"{energy_text(f.used_j)}/{energy_text(fp.planned_energy_j[s])}"
+        lines.append(
+            f"{s:>5}  {f.progress_text():>7}  {energy:>16}  "
+            f"{collector.counts.get(s, 0):>7}  {collector.last.get(s, '-'):<22}  "
+            f"{f.state_text}"
+        )
+    return "\n".join(lines)
+
+
+def fly(
+    fp: FlightPlan,
+    fleet: Fleet,
+    collector: Collector,
+    options: FlightOptions = DEFAULT_OPTIONS,
+    *,
+    resume: bool = False,
+    feed: Callable[[Received], None] | None = None,
+    show: Callable[[str], None] | None = None,
+    say: Say = quiet,
+) -> FlightResult:
+    """Drive one :class:`VehicleFlight` per planned vehicle to the end.
+
+    ``resume``: the vehicles are flying already (no arming, no start).
+    ``feed`` gets every message received (the collector's input), ``show``
+    the live table once a second, ``say`` each vehicle's events.
+
+    Raises
+    ------
+    JournalWriteError
+        The collector's journal stopped recording.
+    """
+    t0 = fleet.clock()
+    flights = {
+        s: VehicleFlight(
+            sysid=s,
+            firmware=fp.firmware,
+            planned_j=fp.planned_energy_j[s],
+            budget_j=fp.budget_j,
+            n_items=len(fp.missions[s].items),
+            reserve_j=options.reserve_j,
+            link_timeout_s=options.link_timeout_s,
+            preflight_timeout_s=options.ready_timeout_s,
+            arm_timeout_s=options.arm_timeout_s,
+            capacity_param=CAPACITY_PARAM.get(fp.firmware),
+        )
+        for s in fp.sysids
+    }
+    for f in flights.values():
+        f.start(t0, resume=resume)
+    last_view = t0
+    last_wait_note = t0
+    announced: dict[int, int] = {}
+    while True:
+        for rec in fleet.poll(0.02):
+            if feed is not None:
+                feed(rec)
+            vf = flights.get(rec.sysid)
+            if vf is not None:
+                for out in vf.handle(rec.msg, rec.time_s):
+                    fleet.send(out, rec.sysid)
+        now = fleet.clock()
+        for sysid in fleet.lost(now):
+            lost = flights.get(sysid)
+            if lost is not None:
+                lost.link_lost(fleet.silent_s(sysid, now) or 0.0, now)
+        for s, f in flights.items():
+            for out in f.poll(now):
+                fleet.send(out, s)
+        collector.flush(now)
+        _ask_replays(fleet, collector, flights, now)
+        for s, f in flights.items():
+            for e in f.events[announced.get(s, 0) :]:
+                say(f"fly: {e}")
+            announced[s] = len(f.events)
+        if now - last_wait_note >= 5.0:
+            last_wait_note = now
+            waiting = {s: f.waiting_for for s, f in flights.items() if f.waiting_for}
+            for s, what in sorted(waiting.items()):
+                say(
+                    f"fly: sysid {s}: waiting for {', '.join(what)} "
+                    f"({now - t0:.0f} s of {options.ready_timeout_s:.0f} s)"
+                )
+        if show is not None and now - last_view >= 1.0:
+            last_view = now
+            show(view_rows(fp, flights, collector))
+        if all(f.done for f in flights.values()):
+            break
+        if now - t0 > options.max_flight_s:
+            for f in flights.values():
+                f.abort(f"still {f.phase.value} after {options.max_flight_s:.0f} s")
+            break
+    _settle(fleet, collector, flights, options.settle_s, feed)
+    sent = collector.ledger.sent()
+    missing = {
+        s: n for s, n in collector.ledger.missing().items() if n and s in flights
+    }
+    for s, n in sorted(missing.items()):
+        say(
+            f"fly: sysid {s}: {n} of the {sent[s]} RSSI samples it sent are not "
+            "in the journal (lost, and not replayed in time)"
+        )
+    if collector.not_finite:
+        say(
+            f"fly: {collector.not_finite} RSSI samples were not finite numbers "
+            "(NaN or infinite) and were dropped"
+        )
+    if collector.unplaced:
+        say(
+            f"fly: {collector.unplaced} RSSI samples came from vehicles that never "
+            "reported a position and were dropped"
+        )
+    return FlightResult(
+        flights=flights,
+        samples=collector.written,
+        duplicates=collector.duplicates,
+        counts=dict(collector.counts),
+        wall_s=fleet.clock() - t0,
+        replayed=collector.replayed,
+        sent=sent,
+        missing=missing,
+    )
+
+
+def _settle(
+    fleet: Fleet,
+    collector: Collector,
+    flights: dict[int, VehicleFlight],
+    settle_s: float,
+    feed: Callable[[Received], None] | None,
+) -> None:
+    """Late samples still in flight, then the replays of what got lost: until
+    every vehicle that landed has announced its count once more and we hold
+    all it sent, or ``settle_s`` passed; then journal what is pending."""
+    landed_s = fleet.clock()
+    end = landed_s + max(settle_s, SETTLE_MIN_S)
+    while fleet.clock() < end:
+        for rec in fleet.poll(0.02):
+            if feed is not None:
+                feed(rec)
+        now = fleet.clock()
+        collector.flush(now)
+        _ask_replays(fleet, collector, flights, now)
+        alive = {s for s, f in flights.items() if f.phase is not Phase.FAILED}
+        if now - landed_s >= SETTLE_MIN_S and collector.ledger.delivered(
+            landed_s, alive
+        ):
+            break
+    collector.flush(fleet.clock(), force=True)
+
+
+def _ask_replays(
+    fleet: Fleet,
+    collector: Collector,
+    flights: dict[int, VehicleFlight],
+    now_s: float,
+) -> None:
+    """Send the replay requests for samples we miss (gcs.delivery)."""
+    for sysid, msg in collector.replay_requests(now_s):
+        f = flights.get(sysid)
+        if f is not None and f.phase is not Phase.FAILED:
+            fleet.send(msg, sysid)
+
+
+@dataclass(slots=True, kw_only=True)
+class FlightFiles:
+    """A flight's collector and the files it writes; a context manager.
+
+    ``feed`` is the collector's input (every message received); ``tlog.write``
+    is the fleet's tap.
+    """
+
+    collector: Collector
+    journal: JournalThread
+    tlog: TlogWriter
+    feed: Callable[[Received], None]
+
+    def close(self) -> None:
+        """Journal what the collector still holds, close the journal, close
+        (and fsync) the tlog: every step runs, whatever an earlier one
+        raised, and the first error is raised at the end."""
+        first: BaseException | None = None
+        for step in (self._flush, self.journal.close, self.tlog.close):
+            try:
+                step()
+            except BaseException as err:
+                if first is None:
+                    first = err
+        if first is not None:
+            raise first
+
+    def _flush(self) -> None:
+        self.collector.flush(math.inf, force=True)
+
+    def __enter__(self) -> FlightFiles:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        err: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if err is None:
+            self.close()
+            return
+        # The flight's own error comes first (a journal that died mid-flight
+        # raises there already); what closing raises is secondary.
+        try:
+            self.close()
+        except BaseException as also:
+            if str(also) != str(err):  # not the dead journal saying it again
+                err.add_note(f"and closing the flight's files: {also}")
+
+
+def open_flight(
+    fp: FlightPlan, out: Path, *, resume: bool, say: Say = quiet
+) -> FlightFiles:
+    """The journal, tlog and collector of a flight in ``out``.
+
+    A new flight (not ``resume``) replaces the journal and tlog of an earlier
+    one; a resumed one appends to them and skips the samples the journal
+    already holds.
+    """
+    journal_path = out / JOURNAL
+    tlog_path = out / TLOG
+    if not resume:
+        for path in (journal_path, tlog_path):
+            if path.exists() and path.stat().st_size:
+                say(f"fly: starting a new flight; replacing {path}")
+            path.unlink(missing_ok=True)
+    seen, last_s = read_journal_keys(journal_path)
+    with contextlib.ExitStack() as opened:
+        journal = open_journal(journal_path)
+        opened.callback(journal.close)
+        tlog = TlogWriter(tlog_path)
+        opened.pop_all()
+    start = time.monotonic() - last_s
+    collector = Collector(waypoints=fp.waypoints, sink=journal.append, seen=seen)
+
+    def feed(rec: Received) -> None:
+        collector.on_message(rec.sysid, rec.msg, time.monotonic() - start, rec.time_s)
+
+    return FlightFiles(collector=collector, journal=journal, tlog=tlog, feed=feed)
+
+
+def fly_mission(
+    fp: FlightPlan,
+    out: Path,
+    link: LinkOptions,
+    options: FlightOptions,
+    *,
+    resume: bool = False,
+    say: Say = quiet,
+    show: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
+) -> FlightResult:
+    """``gcs fly``: open the flight's files in ``out``, connect, check that
+    every mission on board is the plan's (unless ``resume``), :func:`fly`.
+
+    Raises what :func:`gcs.session.connect`, :func:`verify_missions`,
+    :func:`fly` and closing the files raise.
+    """
+    with (
+        open_flight(fp, out, resume=resume, say=say) as files,
+        connect(
+            fp,
+            link,
+            tap=files.tlog.write,
+            on_message=files.feed,
+            position_hz=options.position_hz,
+        ) as fleet,
+    ):
+        if not resume:
+            verify_missions(fleet, fp, on_message=files.feed, progress=progress)
+        return fly(
+            fp,
+            fleet,
+            files.collector,
+            options,
+            resume=resume,
+            feed=files.feed,
+            show=show,
+            say=say,
+        )
+
+
+def summary_rows(fp: FlightPlan, result: FlightResult) -> str:
+    """Per vehicle: energy planned and flown, samples, result."""
+    lines = [
+        f"{'sysid':>5}  {'planned kJ':>10}  {'flown kJ':>9}  {'diff':>7}  "
+        f"{'samples':>7}  result"
+    ]
+    for s, f in sorted(result.flights.items()):
+        planned = fp.planned_energy_j[s]
+        used = f.used_j
+        diff = (
+            f"{100 * (used - planned) / planned:+.1f}%"
+            if used is not None and planned > 0
+            else "-"
+        )
+        lines.append(
+            f"{s:>5}  {planned / 1000:>10.1f}  {energy_text(used):>9}  {diff:>7}  "
+            f"{result.counts.get(s, 0):>7}  {'ok' if f.ok else f.state_text}"
+        )
+    return "\n".join(lines)
+
+
+def energy_note(fp: FlightPlan, result: FlightResult, out: Path) -> str:
+    """The model the plan's energies came from, and what to do when the
+    vehicles did not follow it."""
+    e = fp.plan.params.energy
+    lines = [
+        f"planned with e-mo {e.move_j_per_m:g} J/m, e-p {e.measure_j:g} J, "
+        f"vertical-j-per-m {e.vertical_j_per_m:g} J/m, battery "
+        f"{e.budget_j / 1000:g} kJ ({fp.path})"
+    ]
+    off = [
+        (used - fp.planned_energy_j[s]) / fp.planned_energy_j[s]
+        for s, f in result.flights.items()
+        if (used := f.used_j) is not None and fp.planned_energy_j[s] > 0
+    ]
+    worst = max(off, key=abs, default=0.0)
+    if abs(worst) > CALIBRATE_HINT_FRACTION:
+        lines.append(
+            f"the vehicles used up to {100 * worst:+.0f} % of the plan's energy: "
+            f"fit the model to this flight with 'gcs calibrate {out}' and plan "
+            f"the next one with --config {out / 'mission.toml'}"
+        )
+    return "\n".join(f"fly: {line}" for line in lines)
+
+
+def report(result: FlightResult, *, say: Say = quiet) -> int:
+    """Say how many vehicles completed and what was journaled; 0, or raise.
+
+    Raises
+    ------
+    FlightFailedError
+        Some vehicles failed: each named with its cause.
+    """
+    failures = result.failures
+    delivery = ""
+    if result.sent:
+        held = sum(result.sent.values()) - sum(result.missing.values())
+        delivery = (
+            f"; {held} of the {sum(result.sent.values())} the vehicles sent, "
+            f"{result.replayed} of them replayed"
+        )
+    say(
+        f"fly: {len(result.flights) - len(failures)} of {len(result.flights)} "
+        f"vehicles completed; {result.samples} samples journaled "
+        f"({result.duplicates} duplicates dropped{delivery}) in "
+        f"{result.wall_s:.1f} s"
+    )
+    if failures:
+        raise FlightFailedError(
+            "flight failed: "
+            + "; ".join(f"sysid {s}: {c}" for s, c in sorted(failures.items())),
+            failures=failures,
+        )
+    return 0

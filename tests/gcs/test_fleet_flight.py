@@ -1,0 +1,240 @@
+"""gcs.fleet_flight's options and files, and the commands' stderr (gcs.live_view).
+
+Flights themselves (fly, run_mission) run in memory in test_memory_link.py.
+"""
+
+from __future__ import annotations
+
+import errno
+import io
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.cli import build_parser
+from gcs.commands.fly import flight_options
+from gcs.errors import UsageError
+from gcs.fleet_flight import (
+    DEFAULT_OPTIONS,
+    FlightFiles,
+    FlightOptions,
+    FlightOptionsError,
+    open_flight,
+)
+from gcs.flight import FlightPlan, load_flight_plan
+from gcs.journal import JournalWriteError, read_journal
+from gcs.live_view import Console
+from gcs.mission_client import Download
+from tests.conftest import MISSIONS
+
+# -- FlightOptions --------------------------------------------------------------------
+
+
+def fly_args(*flags: str) -> Any:
+    argv = ["fly", "OUT", *flags]
+    return build_parser(argv).parse_args(argv)
+
+
+def test_the_flags_defaults_are_the_options_defaults() -> None:
+    assert flight_options(fly_args()) == FlightOptions() == DEFAULT_OPTIONS
+    assert FlightOptions().position_hz is None  # the link's default rate
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "need"),
+    [
+        ("reserve_j", -1.0, ">= 0"),
+        ("reserve_j", math.inf, ">= 0"),
+        ("settle_s", math.nan, ">= 0"),
+        ("link_timeout_s", 0.0, "> 0"),
+        ("ready_timeout_s", -5.0, "> 0"),
+        ("arm_timeout_s", 0.0, "> 0"),
+        ("max_flight_s", math.inf, "> 0"),
+        ("position_hz", 0.0, "> 0"),
+    ],
+)
+def test_options_out_of_range_are_refused_naming_the_field(
+    field: str, value: float, need: str
+) -> None:
+    with pytest.raises(FlightOptionsError) as info:
+        FlightOptions(**{field: value})
+    err = info.value
+    assert (err.option, err.need) == (field, need)
+    assert str(err) == f"{field} must be a number {need}, got {value:g}"
+    assert isinstance(err, UsageError)  # exit 2
+
+
+def test_zero_is_a_reserve_and_a_settle_time() -> None:
+    opts = FlightOptions(reserve_j=0.0, settle_s=0.0, position_hz=2.5)
+    assert (opts.reserve_j, opts.settle_s, opts.position_hz) == (0.0, 0.0, 2.5)
+    with pytest.raises(AttributeError):
+        opts.settle_s = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "need"),
+    [
+        ("--reserve-j", "-1", ">= 0"),
+        ("--position-hz", "0", "> 0"),
+        ("--ready-timeout", "nan", "> 0"),
+        ("--arm-timeout", "-1", "> 0"),
+        ("--link-timeout", "0", "> 0"),
+        ("--settle-s", "-0.5", ">= 0"),
+        ("--max-flight-s", "inf", "> 0"),
+    ],
+)
+def test_the_command_line_names_the_flag(flag: str, value: str, need: str) -> None:
+    with pytest.raises(UsageError) as info:
+        flight_options(fly_args(flag, value))
+    assert str(info.value) == f"{flag} must be a number {need}, got {float(value):g}"
+
+
+def test_flags_become_the_options() -> None:
+    args = fly_args("--reserve-j", "500", "--ready-timeout", "5", "--position-hz", "8")
+    assert flight_options(args) == FlightOptions(
+        reserve_j=500.0, ready_timeout_s=5.0, position_hz=8.0
+    )
+
+
+# -- the flight's files -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory: pytest.TempPathFactory) -> FlightPlan:
+    from gcs.cli import main
+
+    out = tmp_path_factory.mktemp("plan")
+    small = str(MISSIONS / "small.csv")
+    assert main(["plan", small, "--uavs", "6", "--out", str(out)]) == 0
+    return load_flight_plan(out)
+
+
+def _from_vehicle(msg: Any, sysid: int = 1) -> Any:
+    msg._header = mavlink2.MAVLink_header(msg.id, srcSystem=sysid, srcComponent=1)
+    return msg
+
+
+def _pending_sample(files: FlightFiles, t_ms: int) -> None:
+    """One RSSI sample the collector holds (a position, then the sample)."""
+    c = files.collector
+    position = mavlink2.MAVLink_global_position_int_message(
+        t_ms + 100, 473977420, 85455940, 0, 50_000, 0, 0, 0, 0
+    )
+    c.on_message(1, _from_vehicle(position), 1.0)
+    sample = mavlink2.MAVLink_named_value_float_message(t_ms, b"RSSI1", -60.0)
+    c.on_message(1, _from_vehicle(sample), 1.0)
+
+
+def _kill_writer(files: FlightFiles) -> None:
+    """The journal's disk fills: its writer thread dies on the next write."""
+
+    def full(samples: Any) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    files.journal.writer.extend = full  # type: ignore[method-assign]
+    _pending_sample(files, 800)
+    files.collector.flush(math.inf, force=True)  # queued: the thread fails on it
+    deadline = time.monotonic() + 5.0
+    while files.journal.error is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert isinstance(files.journal.error, OSError)
+
+
+FRAME = bytes.fromhex("fd09000000ffbe000000") + bytes(11)
+"""A MAVLink 2 HEARTBEAT-shaped frame (the tlog writer does not check it)."""
+
+
+def test_a_failing_journal_flush_still_closes_journal_and_tlog(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    """The last flush raising (a dead journal writer) used to skip both
+    closes, so the tlog was never flushed nor fsynced."""
+    files = open_flight(plan, tmp_path, resume=False)
+    files.tlog.write(0.1, FRAME)  # buffered: only close() writes it out
+    _kill_writer(files)
+    _pending_sample(files, 900)  # the last flush appends it: that raises
+    with pytest.raises(JournalWriteError, match=r"measurements\.jsonl: cannot write"):
+        files.close()
+    assert files.tlog._f.closed
+    assert files.journal.writer._file is None
+    stamp = (100_000).to_bytes(8, "big")  # 0.1 s in microseconds
+    assert (tmp_path / "flight.tlog").read_bytes() == stamp + FRAME
+
+
+def test_a_journal_that_fails_on_close_still_closes_the_tlog(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    files = open_flight(plan, tmp_path, resume=False)
+    _kill_writer(files)  # nothing appended since: close() reports it
+    with pytest.raises(JournalWriteError):
+        files.close()
+    assert files.tlog._f.closed
+
+
+def test_the_flights_own_error_comes_first(plan: FlightPlan, tmp_path: Path) -> None:
+    """Closing after a failed flight raises the flight's error; a failure to
+    close is noted on it."""
+    files = open_flight(plan, tmp_path, resume=False)
+    _kill_writer(files)
+    with pytest.raises(RuntimeError, match="link went away") as info, files:
+        raise RuntimeError("link went away")
+    assert files.tlog._f.closed
+    assert any("cannot write the journal" in n for n in info.value.__notes__)
+
+
+def test_a_clean_close_writes_what_the_collector_held(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    with open_flight(plan, tmp_path, resume=False) as files:
+        _pending_sample(files, 900)
+    assert len(read_journal(tmp_path / "measurements.jsonl").samples) == 1
+    assert files.tlog._f.closed
+
+
+def test_a_new_flight_says_it_replaces_the_last_ones_files(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    (tmp_path / "flight.tlog").write_bytes(b"old")
+    said: list[str] = []
+    with open_flight(plan, tmp_path, resume=False, say=said.append):
+        pass
+    assert said == [f"fly: starting a new flight; replacing {tmp_path / 'flight.tlog'}"]
+    assert (tmp_path / "flight.tlog").read_bytes() == b""
+
+
+# -- the console -----------------------------------------------------------------
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_off_a_terminal_only_messages_are_written() -> None:
+    out = io.StringIO()
+    console = Console(out)
+    assert (console.show, console.transfers) == (None, None)
+    console.progress("upload", {1: Download(1)})
+    console.say("fly: sysid 1: armed")
+    assert out.getvalue() == "fly: sysid 1: armed\n"
+
+
+def test_on_a_terminal_progress_and_table_are_redrawn_in_place() -> None:
+    out = _Terminal()
+    console = Console(out)
+    assert console.show is not None
+    assert console.transfers is not None
+    console.progress("upload", {1: Download(1)})
+    console.say("upload: sysid 1: mission store not ready yet")  # ends the line
+    console.table("a\nb")
+    console.table("c\nd")  # over the last table
+    console.say("note")
+    console.table("e")  # below the note
+    assert out.getvalue() == (
+        "\rupload 1:0/0\nupload: sysid 1: mission store not ready yet\n"
+        "a\nb\n\x1b[2F\x1b[Jc\nd\nnote\ne\n"
+    )
