@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint format bench clean coverage startup
+.PHONY: run test pytest lint format bench clean coverage startup
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -26,19 +26,26 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 # pytest-xdist workers. The tests wait on simulated vehicles and child
-# processes much of the time, so 3 workers on 2 cores finish first (measured:
-# pytest -n 2: 3:50, -n 3 --dist worksteal: 3:06 on the CI's 2 cores).
+# processes much of the time, so on 2 cores 3 workers finished first (the
+# same suite: -n 2 in 3:50, -n 3 --dist worksteal in 3:06, -n 4 in 4:35).
 WORKERS ?= 3
 
-test: lint
+# The linters run beside the suite: they use one core, and the suite leaves
+# room for them while its workers wait on simulated vehicles.
+test: $(STAMP)
+	@$(MAKE) --no-print-directory -j2 lint pytest
+
+pytest: $(STAMP)
 	@# pytest exit 5 = "no tests collected": a failure, never a pass.
 	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
-# Line coverage of gcs/ and sitl/ by the default suite (in-process code only).
+# Line coverage of gcs/ and sitl/ by the default suite, in-process code only
+# (the ArduCopter tests, which drive child processes, are left out).
 coverage: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal --cov=gcs --cov=sitl --cov-report=term
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist worksteal -m "not bench and not autopilot" \
+		--cov=gcs --cov=sitl --cov-report=term
 
 # Start-up times of `gcs --help` and `gcs plan missions/area.csv` (a table).
 startup: $(STAMP)

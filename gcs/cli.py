@@ -62,7 +62,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     With ``argv`` None every command is complete (tests, documentation). With
     an ``argv`` that names no command (``gcs --help``, a typo) none is: each
     command is then only its name and one-line help, so no command module,
-    and none of the planner, scipy or matplotlib behind them, is imported.
+    and none of the planner, scipy or networkx behind them, is imported.
     """
     parser = _Parser(
         prog="gcs",

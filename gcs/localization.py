@@ -42,6 +42,7 @@ import numpy as np
 
 from gcs.atomic import atomic_write_files
 from gcs.errors import UsageError
+from gcs.inputs import read_input_text
 from gcs.journal import Sample, read_journal
 from gcs.map_png import fixes_scene, render_png
 from gcs.tlog_samples import read_tlog_samples
@@ -198,15 +199,7 @@ def read_world_file(path: Path) -> World:
     InvalidScenarioError
         Not a valid world (names the file and field).
     """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{path}: not UTF-8 text") from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
-    return load_world(text, source=str(path))
+    return load_world(read_input_text(path), source=str(path))
 
 
 def radio_model(

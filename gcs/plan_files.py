@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from gcs.errors import UsageError
+from gcs.inputs import read_input_text
 from planner.errors import InvalidScenarioError
 from planner.planfile import PlanRecord, read_plan_record
 
@@ -35,16 +36,9 @@ def read_plan_file(out: Path) -> PlanRecord:
         unreadable, or invalid (the message names the JSON path).
     """
     path = plan_path(out)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(
-            f"{path}: no such file; run 'gcs plan CSV --out {path.parent}' first"
-        ) from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{path}: not UTF-8 text") from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
+    text = read_input_text(
+        path, missing_hint=f"; run 'gcs plan CSV --out {path.parent}' first"
+    )
     try:
         return read_plan_record(text, source=str(path))
     except InvalidScenarioError as err:

@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gcs.errors import UsageError
 from gcs.export import render_record
+from gcs.inputs import read_input_bytes
 from gcs.params import time_limit_stop
 from planner.errors import InfeasiblePlanError
 from planner.io import read_scenario
@@ -35,13 +35,7 @@ def read_targets(path: Path, *, home: GeoPoint | None = None) -> Scenario:
     InvalidScenarioError
         A bad row or value, naming the file, line and column.
     """
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise UsageError(f"{path}: no such file") from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
-    return read_scenario(data, source=str(path), home=home)
+    return read_scenario(read_input_bytes(path), source=str(path), home=home)
 
 
 def plan_scenario(

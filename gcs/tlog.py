@@ -27,6 +27,7 @@ from typing import IO
 
 from gcs.errors import UsageError
 from gcs.frames import FrameDecoder, frame_length
+from gcs.inputs import read_input_bytes
 from gcs.mavlink import Message
 
 __all__ = [
@@ -171,9 +172,4 @@ def read_tlog_bytes(path: Path) -> bytes:
     UsageError
         The file does not exist or cannot be read (the message names it).
     """
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise UsageError(f"{path}: no such file") from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
+    return read_input_bytes(path)

@@ -9,6 +9,8 @@ Modules, pure first:
 - :mod:`sitl.modes`: ArduPilot / PX4 mode numbering
 - :mod:`sitl.autopilot`: one vehicle's MAVLink behaviour (no sockets)
 - :mod:`sitl.faults`: link fault injection
+- :mod:`sitl.endpoint`: one vehicle's end of a link: frames, duplicates,
+  decoding, signing, counters (no sockets)
 - :mod:`sitl.server`: the UDP loop; :mod:`sitl.cli`: ``python -m sitl``
 
 The test tooling that starts a simulator and talks to it lives in

@@ -2,10 +2,11 @@
 
 Tests are where gcs and sitl meet: :class:`MemorySim` builds the same
 :class:`sitl.autopilot.SimVehicle` objects :class:`sitl.server.Simulator` runs,
-from the same :class:`sitl.server.ServerConfig`, and moves bytes between them
-and the gcs the way the server does (frames split, decoded by each vehicle's
-own dialect object with the same signing policy, link-layer duplicates
-dropped, the same fault lines per direction, reboot silence), but with no
+from the same :class:`sitl.server.ServerConfig`, each behind the same
+:class:`sitl.endpoint.VehicleEndpoint` (frames split, decoded by the
+vehicle's own dialect object with the same signing policy, link-layer
+duplicates dropped, the same fault lines per direction, reboot silence), and
+moves bytes between them and the gcs the way the server does, but with no
 socket and on a :class:`gcs.link.VirtualClock` shared with the gcs's
 :class:`gcs.link.Fleet`::
 
@@ -25,61 +26,26 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
-
-from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.link import Fleet, MemoryLink, VirtualClock
 from sitl.autopilot import SimVehicle, VehicleConfig
-from sitl.faults import FaultLine
+from sitl.endpoint import VehicleEndpoint
 from sitl.modes import Autopilot
-from sitl.server import (
-    DEDUPE_WINDOW,
-    PROTECTED_MESSAGES,
-    REBOOT_SILENCE_S,
-    SIGNING_EPOCH_OFFSET_S,
-    ServerConfig,
-    split_frames,
-)
+from sitl.server import ServerConfig
 
 __all__ = ["MemorySim"]
 
-
-class _Capture:
-    __slots__ = ("frames",)
-
-    def __init__(self) -> None:
-        self.frames: list[bytes] = []
-
-    def write(self, buf: bytes) -> None:
-        self.frames.append(bytes(buf))
-
-
-@dataclass(slots=True)
-class _Node:
-    """One vehicle and its end of the link (the server's ``_Node`` minus the socket)."""
-
-    index: int
-    sim: SimVehicle
-    mav: mavlink2.MAVLink
-    capture: _Capture
-    inbound: FaultLine
-    outbound: FaultLine
-    recent: deque[bytes] = field(default_factory=lambda: deque(maxlen=DEDUPE_WINDOW))
-    alive: bool = True
-    down_until_s: float | None = None
-    mute_until_s: float = -math.inf
-    counters: dict[str, int] = field(default_factory=dict)
-
-    @property
-    def sysid(self) -> int:
-        return self.sim.config.sysid
-
-    def count(self, name: str) -> None:
-        self.counters[name] = self.counters.get(name, 0) + 1
+# What :meth:`MemorySim.counters` reports, when not zero ("muted" besides).
+_COUNTED = (
+    "datagrams_in",
+    "messages_in",
+    "not_for_us",
+    "duplicates_dropped",
+    "unsigned_rejected",
+    "bad_frames",
+)
 
 
 class _Port:
@@ -143,24 +109,13 @@ class MemorySim:
         self.ticks = 0
         self.sim_time_s = 0.0
         self.notes: list[str] = []
-        self.nodes: list[_Node] = []
-        for i, vconf in enumerate(config.vehicles):
-            capture = _Capture()
-            mav = mavlink2.MAVLink(
-                capture, srcSystem=vconf.sysid, srcComponent=vconf.compid
-            )
-            seed = config.seed * 1000 + 2 * vconf.sysid
-            node = _Node(
-                index=i,
-                sim=SimVehicle(vconf, world=config.world, now_s=now),
-                mav=mav,
-                capture=capture,
-                inbound=FaultLine(config.faults.inbound, seed=seed),
-                outbound=FaultLine(config.faults.outbound, seed=seed + 1),
-            )
-            if config.signing_key is not None:
-                self._setup_signing(node, config.signing_key)
-            self.nodes.append(node)
+        # Frames a vehicle packed while muted, and until when it is (by sysid).
+        self._muted: dict[int, int] = {}
+        self._mute_until_s: dict[int, float] = {}
+        self.nodes = [
+            config.endpoint(v, now_s=now, unix_time=self._unix_time, logger=None)
+            for v in config.vehicles
+        ]
 
     @classmethod
     def of(
@@ -202,7 +157,13 @@ class MemorySim:
         return self._node(sysid).sim
 
     def counters(self, sysid: int) -> dict[str, int]:
-        return dict(self._node(sysid).counters)
+        """The vehicle's counts that are not zero; ``messages_in`` are those
+        for it (not ``not_for_us``), ``muted`` frames lost to :meth:`mute`."""
+        c = self._node(sysid).counters
+        counts = {name: getattr(c, name) for name in _COUNTED}
+        counts["messages_in"] -= c.not_for_us
+        counts["muted"] = self._muted.get(sysid, 0)
+        return {name: n for name, n in counts.items() if n}
 
     def kill(self, sysid: int) -> None:
         """The vehicle stops answering, for good."""
@@ -211,25 +172,25 @@ class MemorySim:
     def mute(self, sysid: int, for_s: float) -> None:
         """Everything the vehicle sends in the next ``for_s`` seconds is lost
         (a radio dropout); it keeps flying and hearing."""
-        self._node(sysid).mute_until_s = self.clock() + for_s
+        self._mute_until_s[self._node(sysid).sysid] = self.clock() + for_s
 
     def reboot(self, sysid: int) -> None:
         """Power-cycle now: silent for the server's reboot time, then fresh."""
-        self._start_reboot(self._node(sysid), self.clock())
+        self._node(sysid).start_reboot(self.clock())
 
     # -- MemoryPeer, shared by the ports -------------------------------------------
 
     def deliver(self, data: bytes, sysid: int | None) -> None:
         now = self.clock()
-        for node in self.nodes:
+        for index, node in enumerate(self.nodes):
             if sysid is not None and node.sysid != sysid and self._has(sysid):
                 continue
-            if not node.alive or node.down_until_s is not None:
+            if node.silent:
                 continue
-            node.count("datagrams_in")
+            node.counters.datagrams_in += 1
             for release, payload in node.inbound.push(data, now_s=now):
                 self._seq += 1
-                heapq.heappush(self._inbound, (release, self._seq, node.index, payload))
+                heapq.heappush(self._inbound, (release, self._seq, index, payload))
 
     def next_event_s(self) -> float:
         first_in = self._inbound[0][0] if self._inbound else math.inf
@@ -253,70 +214,29 @@ class MemorySim:
     def _has(self, sysid: int) -> bool:
         return any(n.sysid == sysid for n in self.nodes)
 
-    def _node(self, sysid: int) -> _Node:
+    def _node(self, sysid: int) -> VehicleEndpoint:
         for n in self.nodes:
             if n.sysid == sysid:
                 return n
         raise KeyError(sysid)
 
-    def _datagram(self, node: _Node, data: bytes, now: float) -> None:
-        if not node.alive or node.down_until_s is not None:
+    def _datagram(self, node: VehicleEndpoint, data: bytes, now: float) -> None:
+        if node.silent:
             return
-        for frame in split_frames(data).frames:
-            if frame in node.recent:
-                node.count("duplicates_dropped")
-                continue
-            node.recent.append(frame)
-            msg = self._decode(node, frame, now)
-            if msg is None:
-                continue
-            if getattr(msg, "target_system", 0) not in (0, node.sysid):
-                node.count("not_for_us")
-                continue
-            node.count("messages_in")
+        for msg in node.accept(
+            data, sender=None, reply=lambda m: self._send(node, m, now)
+        ):
             self._send(node, node.sim.handle(msg, now_s=now), now)
             if node.sim.reboot_requested:
-                self._start_reboot(node, now)
+                node.start_reboot(now)
 
-    def _decode(
-        self, node: _Node, frame: bytes, now: float
-    ) -> mavlink2.MAVLink_message | None:
-        try:
-            msg = node.mav.decode(bytearray(frame))
-        except mavlink2.MAVError as err:
-            if "signature" in str(err):
-                node.count("unsigned_rejected")
-                if node.counters["unsigned_rejected"] == 1:
-                    text = mavlink2.MAVLink_statustext_message(
-                        severity=mavlink2.MAV_SEVERITY_WARNING,
-                        text=b"Rejected unsigned/badly signed message",
-                        id=0,
-                        chunk_seq=0,
-                    )
-                    self._send(node, [text], now)
-            else:
-                node.count("bad_frames")
-            return None
-        if msg.get_type().startswith(("UNKNOWN", "BAD_DATA")):
-            node.count("bad_frames")
-            return None
-        return msg
-
-    def _send(
-        self, node: _Node, messages: list[mavlink2.MAVLink_message], now: float
-    ) -> None:
-        if not messages or not node.alive or node.down_until_s is not None:
+    def _send(self, node: VehicleEndpoint, messages: list[Any], now: float) -> None:
+        if not messages or node.silent:
             return
-        if node.mav.signing.secret_key is not None:
-            node.mav.signing.timestamp = max(
-                node.mav.signing.timestamp, self._signing_timestamp()
-            )
-        for msg in messages:
-            node.mav.send(msg)
-        frames, node.capture.frames = node.capture.frames, []
-        if now < node.mute_until_s:
-            for _ in frames:
-                node.count("muted")
+        unix_s = self._unix_time() if node.signing else None
+        frames = node.pack(messages, unix_s=unix_s)
+        if now < self._mute_until_s.get(node.sysid, -math.inf):
+            self._muted[node.sysid] = self._muted.get(node.sysid, 0) + len(frames)
             return
         for frame in frames:
             for port in self._ports:
@@ -338,36 +258,11 @@ class MemorySim:
             sysid, _ = self._reboots.pop(0)
             node = self._node(sysid)
             if node.alive:
-                self._start_reboot(node, now)
+                node.start_reboot(now)
         for node in self.nodes:
-            if not node.alive:
+            out = node.tick(now_s=now, dt_sim_s=dt_sim)
+            if out is None:
                 continue
-            if node.down_until_s is not None:
-                if now < node.down_until_s:
-                    continue
-                node.down_until_s = None
-                node.sim.reboot(now)
-                node.recent.clear()
-            self._send(node, node.sim.tick(now_s=now, dt_sim_s=dt_sim), now)
+            self._send(node, out, now)
             self.notes.extend(node.sim.notes)
             node.sim.notes.clear()
-
-    def _start_reboot(self, node: _Node, now: float) -> None:
-        node.sim.reboot_requested = False
-        node.down_until_s = now + REBOOT_SILENCE_S
-
-    def _signing_timestamp(self) -> int:
-        return int((self._unix_time() - SIGNING_EPOCH_OFFSET_S) * 100_000)
-
-    def _setup_signing(self, node: _Node, key: bytes) -> None:
-        signing = node.mav.signing
-        signing.secret_key = key
-        signing.sign_outgoing = True
-        signing.link_id = 0
-        signing.timestamp = self._signing_timestamp()
-        signing.allow_unsigned_callback = _allow_unsigned
-
-
-def _allow_unsigned(_mav: mavlink2.MAVLink, msg_id: int) -> bool:
-    """The server's policy: telemetry may be unsigned; commands and missions not."""
-    return msg_id not in PROTECTED_MESSAGES

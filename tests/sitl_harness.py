@@ -35,6 +35,7 @@ from typing import IO, Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from planner.types import MissionItem
+from sitl.endpoint import FrameCapture
 from sitl.mission_server import item_from_message, item_message
 from sitl.server import ServerConfig, Simulator, split_frames
 from sitl.storage import ardupilot_stored, px4_stored
@@ -182,16 +183,6 @@ def running_simulator(config: ServerConfig) -> Iterator[Simulator]:
         sim.close()
 
 
-class _Capture:
-    __slots__ = ("frames",)
-
-    def __init__(self) -> None:
-        self.frames: list[bytes] = []
-
-    def write(self, buf: bytes) -> None:
-        self.frames.append(bytes(buf))
-
-
 class MavClient:
     """A minimal GCS on one UDP socket (sysid 255, compid 190 by default)."""
 
@@ -208,7 +199,7 @@ class MavClient:
         self.sock.bind(bind)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.remote = remote
-        self._capture = _Capture()
+        self._capture = FrameCapture()
         self.mav = mavlink2.MAVLink(self._capture, srcSystem=sysid, srcComponent=compid)
         self.sysid, self.compid = sysid, compid
         self.peers: dict[int, tuple[str, int]] = {}  # vehicle sysid -> address

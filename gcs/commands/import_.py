@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.errors import UsageError
+from gcs.inputs import read_input_text
 from planner.missionfile import GLOBAL_FRAMES, MissionFile, parse_mission_file
 from planner.types import Mission, MissionItem
 
@@ -42,18 +42,7 @@ _FORMAT_NAMES = {
 
 def read_mission_file(path: Path) -> MissionFile:
     """Read and parse a mission file; errors name the file (and line)."""
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise UsageError(f"{path}: no such file") from None
-    except OSError as err:
-        raise UsageError(f"{path}: cannot read ({err.strerror})") from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as err:
-        line = data[: err.start].count(b"\n") + 1
-        raise UsageError(f"{path}:{line}: not UTF-8 text") from None
-    return parse_mission_file(text, source=str(path))
+    return parse_mission_file(read_input_text(path), source=str(path))
 
 
 def _sysid_from_name(path: Path) -> int:

@@ -38,7 +38,7 @@ def test_missing_plan_names_the_command_that_writes_it(tmp_path: Path) -> None:
 def test_unreadable_plans_are_usage_errors(tmp_path: Path) -> None:
     path = tmp_path / "plan.json"
     path.write_bytes(b'{"format": "\xff"}')
-    with pytest.raises(UsageError, match=r"plan\.json: not UTF-8 text"):
+    with pytest.raises(UsageError, match=r"plan\.json:\d+: not UTF-8 text"):
         read_plan_file(tmp_path)
     path.write_text("{\n  nope\n", encoding="utf-8")
     with pytest.raises(UsageError, match=r"plan\.json:2:3: not valid JSON"):
