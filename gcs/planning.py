@@ -1,5 +1,7 @@
 """Plan a fleet from a targets file: read, check, plan, refuse an infeasible
-plan with the facts, render every output in memory.
+plan with the facts, render every output in memory, write them into OUT and
+remove what an earlier plan left there (an earlier flight's data only when
+asked).
 
 The library behind ``gcs plan`` and ``gcs run``; typed arguments, no argparse.
 The planner itself is :func:`planner.solve.plan` (TDCA, the two-step greedy,
@@ -9,10 +11,13 @@ it loads networkx, which ``--help`` should not wait for.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gcs.export import render_record
+from gcs.errors import UsageError
+from gcs.export import render_record, write_outputs
 from gcs.inputs import read_input_bytes
 from gcs.params import time_limit_stop
 from planner.errors import InfeasiblePlanError
@@ -22,7 +27,25 @@ from planner.planfile import PlanRecord, dump_record
 if TYPE_CHECKING:
     from planner.types import GeoPoint, Plan, PlanParams, Scenario
 
-__all__ = ["check_feasible", "plan_outputs", "plan_scenario", "read_targets"]
+__all__ = [
+    "check_feasible",
+    "plan_outputs",
+    "plan_scenario",
+    "read_targets",
+    "refuse_flight_data",
+    "write_plan_outputs",
+]
+
+# What an earlier plan, and the flight and localization of it, left in OUT
+# besides the files every plan writes again; a new plan removes those it does
+# not write. The vehicle files are matched by our own naming only.
+_VEHICLE_FILE = re.compile(r"vehicle-[0-9]+\.(plan|waypoints)")
+_PLAN_EXTRAS = ("routes.geojson", "map.png", "report.md", "world.json")
+# A flight's data (gcs.fleet_flight's JOURNAL and TLOG): removed only when asked.
+_FLIGHT_DATA = ("measurements.jsonl", "flight.tlog")
+# Derived from the flight (gcs locate, gcs calibrate, the simulator's log).
+_FLIGHT_EXTRAS = ("fixes.csv", "fixes.geojson", "fixes.png", "calibration.md",
+                  "sitl.log")  # fmt: skip
 
 
 def read_targets(path: Path, *, home: GeoPoint | None = None) -> Scenario:
@@ -93,3 +116,55 @@ def check_feasible(result: Plan, *, allow: bool = False) -> None:
 def plan_outputs(record: PlanRecord) -> dict[str, bytes]:
     """``plan.json`` and every export of ``record``, in memory (nothing written)."""
     return {"plan.json": dump_record(record).encode(), **render_record(record)}
+
+
+def refuse_flight_data(out: Path) -> None:
+    """:class:`UsageError` (exit 2) if ``out`` holds an earlier flight's data."""
+    flown = [name for name in _FLIGHT_DATA if (out / name).is_file()]
+    if flown:
+        raise UsageError(
+            f"--out {out} holds an earlier flight's {' and '.join(flown)}; "
+            "choose another --out, remove them, or pass --overwrite"
+        )
+
+
+def _stale_outputs(
+    out: Path, names: Mapping[str, bytes], *, overwrite: bool
+) -> list[Path]:
+    """The files in ``out`` an earlier plan (or its flight) left that ``names``
+    does not write again; an earlier flight's data is refused (exit 2) unless
+    ``overwrite``. Nothing is touched."""
+    if not overwrite:
+        refuse_flight_data(out)
+    if not out.is_dir():
+        return []
+    known = (*_PLAN_EXTRAS, *_FLIGHT_DATA, *_FLIGHT_EXTRAS)
+    return sorted(
+        path
+        for path in out.iterdir()
+        if path.name not in names
+        and (path.name in known or _VEHICLE_FILE.fullmatch(path.name))
+        and (path.is_file() or path.is_symlink())
+    )
+
+
+def write_plan_outputs(
+    out: Path,
+    files: Mapping[str, bytes],
+    *,
+    overwrite: bool,
+    say: Callable[[str], None] = lambda _text: None,
+) -> list[Path]:
+    """Write a new plan's rendered ``files`` into ``out``, then remove what an
+    earlier plan left there (:func:`_stale_outputs`), each named through ``say``.
+
+    Shared by ``gcs plan`` (``overwrite`` is its flag) and ``gcs run``
+    (``overwrite=True``: a re-run replaces the earlier flight, as ``gcs fly``
+    does). Returns the paths written.
+    """
+    stale = _stale_outputs(out, files, overwrite=overwrite)
+    paths = write_outputs(out, files)
+    for path in stale:
+        path.unlink(missing_ok=True)
+        say(f"removed stale {path}")
+    return paths

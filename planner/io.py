@@ -8,6 +8,8 @@ Format: UTF-8 (a BOM is allowed), a required header ``kind,name,lat,lon,alt``,
 one record per line, plain comma separation (no quoting, so names cannot hold
 commas or ``#``). Everything from ``#`` to the end of a line is a comment;
 blank lines are skipped. ``alt`` may be empty or left off (default 0).
+Every number must be finite: ``lat`` in -90..90, ``lon`` in -180..180 and
+``alt`` in ``ALT_MIN_M``..``ALT_MAX_M`` (-1 000..10 000 m).
 
 - ``home,NAME,LAT,LON,ALT``: exactly one (unless ``home`` is given by the
   caller); ALT is metres AMSL.
@@ -24,9 +26,13 @@ from dataclasses import dataclass
 from planner.errors import InvalidScenarioError
 from planner.types import GeoPoint, Scenario, Target
 
-__all__ = ["HEADER", "read_scenario", "write_scenario"]
+__all__ = ["ALT_MAX_M", "ALT_MIN_M", "HEADER", "read_scenario", "write_scenario"]
 
 HEADER = ("kind", "name", "lat", "lon", "alt")
+ALT_MIN_M = -1_000.0
+"""Lowest ``alt`` accepted (missions/README.md): below any land AMSL, 1 km below home."""
+ALT_MAX_M = 10_000.0
+"""Highest ``alt`` accepted (missions/README.md): above Everest, far above any UAV."""
 KINDS = ("home", "target", "anchor")
 
 
@@ -111,6 +117,14 @@ def _point(row: _Row, source: str) -> GeoPoint:
             source=source,
             line=row.line,
             col=lon_f.col,
+        )
+    if not ALT_MIN_M <= alt <= ALT_MAX_M:
+        raise InvalidScenarioError(
+            f"altitude {alt_f.text} is outside {ALT_MIN_M:g}..{ALT_MAX_M:g} m; "
+            "write metres (AMSL for home, above home otherwise)",
+            source=source,
+            line=row.line,
+            col=alt_f.col,
         )
     return GeoPoint(lat_deg=lat, lon_deg=lon, alt_m=alt)
 

@@ -22,6 +22,10 @@ Reading
       lines, a missing final newline. In 110, row 0 is the home position when it
       is a NAV_WAYPOINT (or Mission Planner's all-zero command 0 row, meaning
       "no home"); any other row 0 is kept as the first item.
+    - Items in a global frame need finite latitude, longitude and altitude
+      (NaN/null refused), except a ``.plan`` altitude left null by QGC's
+      AltitudeMode 3 (calc above terrain), kept as NaN with a note. At most
+      :data:`MAX_ITEMS` items (rows for WPL), counted before they are parsed.
 
 Every problem raises :class:`~planner.errors.InvalidScenarioError` with the file
 and line (``FILE:LINE: what is wrong``).
@@ -29,10 +33,12 @@ and line (``FILE:LINE: what is wrong``).
 
 from __future__ import annotations
 
+import bisect
 import json
 import json.decoder
 import json.scanner
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Literal
@@ -50,6 +56,7 @@ from planner.types import Firmware, GeoPoint, Mission, MissionItem
 
 __all__ = [
     "GLOBAL_FRAMES",
+    "MAX_ITEMS",
     "FileFormat",
     "MissionFile",
     "mission_to_plan",
@@ -63,6 +70,9 @@ FileFormat = Literal["plan", "wpl110", "wpl120"]
 
 GLOBAL_FRAMES: frozenset[int] = frozenset({0, 3, 5, 6, 10, 11})
 """Frames whose x/y are latitude/longitude (x 1e7 on the wire, degrees in files)."""
+
+MAX_ITEMS = 65_535
+"""Most items one mission can hold: MAVLink's MISSION_COUNT ``count`` is a uint16."""
 
 _FIRMWARE_TYPES: dict[int, Firmware] = {
     MavAutopilot.ARDUPILOTMEGA: "ardupilot",
@@ -123,6 +133,12 @@ class MissionFile:
             )
         for item in self.items:
             items.append(_renumber(item, len(items), current=0))
+        if len(items) > MAX_ITEMS:
+            raise InvalidScenarioError(
+                f"{len(items)} items as the {fw} mission (home at seq 0), more than "
+                f"the {MAX_ITEMS} a MAVLink mission holds; split the mission",
+                source=self.source,
+            )
         if items:
             items[0] = _renumber(items[0], 0, current=1)
         return Mission(sysid=sysid, items=tuple(items))
@@ -298,51 +314,70 @@ class _JsonObject(dict[str, Any]):
         self.key_pos = key_pos
 
 
-def _key_positions(s: str, start: int, stop: int) -> dict[str, int]:
-    """Offsets of the keys of the object whose body is ``s[start:stop]``."""
+_KEY_OR_NESTED = re.compile(r'["{\[]')
+_STRING_BODY = re.compile(r'(?:[^"\\]|\\.)*"', re.S)
+_NOT_SPACE = re.compile(r"[^ \t\r\n]")
+
+
+def _key_positions(
+    s: str, start: int, stop: int, spans: Mapping[int, int]
+) -> dict[str, int]:
+    """Offsets of the keys of the object whose body is ``s[start:stop]``.
+
+    ``spans`` maps the offset of every nested object or array already parsed
+    to the offset just past it, so each character is scanned at one level only
+    (the parse stays linear in the file size).
+    """
     out: dict[str, int] = {}
-    depth = 0
     i = start
-    while i < stop:
-        c = s[i]
-        if c == '"':
-            j = i + 1
-            while s[j] != '"':
-                j += 2 if s[j] == "\\" else 1
-            if depth == 0:
-                k = j + 1
-                while s[k] in " \t\r\n":
-                    k += 1
-                if s[k] == ":":
-                    out.setdefault(json.loads(s[i : j + 1]), i)
-            i = j + 1
+    while (m := _KEY_OR_NESTED.search(s, i, stop)) is not None:
+        i = m.start()
+        if s[i] != '"':
+            i = spans[i]
             continue
-        if c in "{[":
-            depth += 1
-        elif c in "}]":
-            depth -= 1
-        i += 1
+        end = _STRING_BODY.match(s, i + 1)
+        assert end is not None  # the decoder accepted this string
+        j = end.end()  # just past the closing quote
+        colon = _NOT_SPACE.search(s, j, stop)
+        if colon is not None and s[colon.start()] == ":":
+            raw = s[i + 1 : j - 1]
+            out.setdefault(json.loads(s[i:j]) if "\\" in raw else raw, i)
+        i = j
     return out
 
 
-def _parse_object(
-    s_and_end: tuple[str, int],
-    strict: bool,
-    scan_once: Callable[[str, int], tuple[Any, int]],
-    object_hook: Any,
-    object_pairs_hook: Any,
-    memo: dict[str, str] | None = None,
-) -> tuple[_JsonObject, int]:
-    s, end = s_and_end
-    value, new_end = json.decoder.JSONObject(  # type: ignore[attr-defined]
-        s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo
-    )
-    return _JsonObject(value, end - 1, _key_positions(s, end, new_end - 1)), new_end
-
-
 def _load_json(text: str) -> Any:
+    """``json.loads`` whose objects are :class:`_JsonObject` (offsets of keys)."""
+    spans: dict[int, int] = {}
+
+    def parse_object(
+        s_and_end: tuple[str, int],
+        strict: bool,
+        scan_once: Callable[[str, int], tuple[Any, int]],
+        object_hook: Any,
+        object_pairs_hook: Any,
+        memo: dict[str, str] | None = None,
+    ) -> tuple[_JsonObject, int]:
+        s, end = s_and_end
+        value, new_end = json.decoder.JSONObject(  # type: ignore[attr-defined]
+            s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo
+        )
+        spans[end - 1] = new_end
+        keys = _key_positions(s, end, new_end - 1, spans)
+        return _JsonObject(value, end - 1, keys), new_end
+
+    def parse_array(
+        s_and_end: tuple[str, int], scan_once: Callable[[str, int], tuple[Any, int]]
+    ) -> tuple[list[Any], int]:
+        value, new_end = json.decoder.JSONArray(  # type: ignore[attr-defined]
+            s_and_end, scan_once
+        )
+        spans[s_and_end[1] - 1] = new_end
+        return value, new_end
+
     decoder = json.JSONDecoder()
-    decoder.parse_object = _parse_object  # type: ignore[attr-defined]
+    decoder.parse_object = parse_object  # type: ignore[attr-defined]
+    decoder.parse_array = parse_array  # type: ignore[attr-defined]
     decoder.scan_once = json.scanner.py_make_scanner(decoder)  # type: ignore[attr-defined]
     return decoder.decode(text)
 
@@ -353,9 +388,12 @@ class _Plan:
     def __init__(self, text: str, source: str) -> None:
         self.text = text
         self.source = source
+        self._line_starts: list[int] | None = None
 
     def line_of(self, pos: int) -> int:
-        return self.text.count("\n", 0, pos) + 1
+        if self._line_starts is None:  # built once: a count per call is O(n^2)
+            self._line_starts = [m.end() for m in re.finditer("\n", self.text)]
+        return bisect.bisect_right(self._line_starts, pos) + 1
 
     def error(
         self, obj: _JsonObject, key: str | None, message: str
@@ -391,6 +429,12 @@ class _Plan:
                 obj, key, f"{where}: {key!r} is {value:g}, not an integer 0..{upper}"
             )
         return int(value)
+
+
+def _non_finite(value: object) -> str:
+    if value is None:
+        return "null"
+    return "NaN" if isinstance(value, float) and math.isnan(value) else f"{value!r}"
 
 
 def _is_number(value: object) -> bool:
@@ -438,6 +482,7 @@ def _check_versioned(
 
 def parse_plan(text: str, *, source: str) -> MissionFile:
     """Parse QGroundControl ``.plan`` JSON text (see the module docstring)."""
+    _refuse_too_many_plan_items(text, source)
     try:
         top = _load_json(text)
     except json.JSONDecodeError as err:
@@ -507,6 +552,27 @@ def parse_plan(text: str, *, source: str) -> MissionFile:
     )
 
 
+def _refuse_too_many_plan_items(text: str, source: str) -> None:
+    """Count ``mission.items`` with the C parser before the slower located parse.
+
+    Anything malformed is left to :func:`_load_json`, which locates the error.
+    """
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return
+    mission = doc.get("mission") if isinstance(doc, dict) else None
+    items = mission.get("items") if isinstance(mission, dict) else None
+    if isinstance(items, list) and len(items) > MAX_ITEMS:
+        key = re.search(r'"items"\s*:', text)
+        raise InvalidScenarioError(
+            f"mission has {len(items)} items, more than the {MAX_ITEMS} a MAVLink "
+            "mission holds (MISSION_COUNT is a uint16); split the mission",
+            source=source,
+            line=text.count("\n", 0, key.start()) + 1 if key else 1,
+        )
+
+
 def _planned_home(p: _Plan, mission: _JsonObject, notes: list[str]) -> GeoPoint | None:
     raw = p.require(mission, "plannedHomePosition", "mission")
     if not isinstance(raw, list) or len(raw) != 3:
@@ -571,9 +637,29 @@ def _plan_item(
                 f"{where}: param{k} must be a number or null, not {_kind(v)}",
             )
     values = [math.nan if v is None else float(v) for v in params]
+    if frame in GLOBAL_FRAMES:
+        for k, name in ((4, "latitude"), (5, "longitude"), (6, "altitude")):
+            if math.isfinite(values[k]):
+                continue
+            if k == 6 and params[6] is None and raw.get("AltitudeMode") == 3:
+                # QGC writes null here until it has looked up the terrain height.
+                notes.append(
+                    f"line {p.line_of(raw.pos)}: {where} has AltitudeMode 3 (calc "
+                    "above terrain) and no AMSL altitude yet (params[6] null); "
+                    "imported with altitude NaN: open it in QGroundControl to "
+                    "compute it"
+                )
+                continue
+            raise p.error(
+                raw,
+                "params",
+                f"{where}: {name} (param{k + 1}) is "
+                f"{_non_finite(params[k])}; every item "
+                f"in a global frame (frame {frame}) needs a finite {name}",
+            )
     try:
         x_e7, y_e7 = _xy_e7(
-            frame, values[4], values[5], notes, f"line {p.line_of(raw.pos)}"
+            frame, values[4], values[5], notes, lambda: p.line_of(raw.pos)
         )
         return MissionItem(
             seq=seq,
@@ -594,14 +680,15 @@ def _plan_item(
 
 
 def _xy_e7(
-    frame: int, x: float, y: float, notes: list[str], where: str
+    frame: int, x: float, y: float, notes: list[str], line: int | Callable[[], int]
 ) -> tuple[int, int]:
-    """File x/y -> MISSION_ITEM_INT x/y: degrees x 1e7 for global frames."""
+    """File x/y -> MISSION_ITEM_INT x/y: degrees x 1e7 for global frames.
+
+    The callers have refused a non-finite latitude/longitude in a global frame.
+    ``line`` is the item's line, or gives it (called only when a note is made).
+    """
     if frame in GLOBAL_FRAMES:
-        if math.isinf(x) or math.isinf(y):
-            raise InvalidScenarioError("latitude/longitude must be finite")
-        lat = 0.0 if math.isnan(x) else x
-        lon = 0.0 if math.isnan(y) else y
+        lat, lon = x, y
         if not -90.0 <= lat <= 90.0:
             raise InvalidScenarioError(f"latitude {lat!r} is outside -90..90 degrees")
         if not -180.0 <= lon <= 180.0:
@@ -618,7 +705,8 @@ def _xy_e7(
             raise InvalidScenarioError(f"{name} {v:g} does not fit an int32")
         if not v.is_integer():
             notes.append(
-                f"{where}: {name} {v:g} of frame {frame} rounded to an integer "
+                f"line {line if isinstance(line, int) else line()}: {name} {v:g} "
+                f"of frame {frame} rounded to an integer "
                 "(MISSION_ITEM_INT carries x/y as integers)"
             )
         out.append(round(v))
@@ -658,6 +746,13 @@ def parse_wpl(text: str, *, source: str) -> MissionFile:
             line=header_line,
         )
     fmt: FileFormat = "wpl110" if tokens[2] == "110" else "wpl120"
+    if len(numbered) - 1 > MAX_ITEMS:  # every row is one seq, row 0 included
+        raise InvalidScenarioError(
+            f"{len(numbered) - 1} rows, more than the {MAX_ITEMS} items a MAVLink "
+            "mission holds (MISSION_COUNT is a uint16); split the mission",
+            source=source,
+            line=numbered[MAX_ITEMS + 1][0],
+        )
     rows = [(n, _wpl_fields(line, n, source)) for n, line in numbered[1:]]
     notes: list[str] = []
     home: GeoPoint | None = None
@@ -683,8 +778,18 @@ def parse_wpl(text: str, *, source: str) -> MissionFile:
             )
     items = []
     for seq, (n, f) in enumerate(rows, start=1):
+        if int(f[2]) in GLOBAL_FRAMES:
+            for k in (8, 9, 10):
+                if math.isnan(f[k]):
+                    raise InvalidScenarioError(
+                        f"item {seq}: field {k + 1} ({_WPL_FIELDS[k]}) is nan; every "
+                        f"item in a global frame (frame {int(f[2])}) needs a finite "
+                        f"{_WPL_FIELDS[k].lower()}",
+                        source=source,
+                        line=n,
+                    )
         try:
-            x_e7, y_e7 = _xy_e7(int(f[2]), f[8], f[9], notes, f"line {n}")
+            x_e7, y_e7 = _xy_e7(int(f[2]), f[8], f[9], notes, n)
             items.append(
                 MissionItem(
                     seq=seq,

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.atomic import check_folder
 from gcs.commands.options import (
     add_export_arguments,
     add_plan_arguments,
@@ -15,13 +16,18 @@ from gcs.commands.options import (
     timing_from_args,
     world_files_from_args,
 )
-from gcs.errors import UsageError
-from gcs.export import write_outputs
-from gcs.planning import check_feasible, plan_outputs, plan_scenario, read_targets
+from gcs.planning import (
+    check_feasible,
+    plan_outputs,
+    plan_scenario,
+    read_targets,
+    refuse_flight_data,
+    write_plan_outputs,
+)
 from gcs.report import plan_table
 from planner.planfile import PlanRecord
 
-__all__ = ["register"]
+__all__ = ["plan_files", "register"]
 
 
 def register(sub: Any) -> None:
@@ -43,7 +49,20 @@ def register(sub: Any) -> None:
         "csv", type=Path, metavar="CSV", help="targets file (see missions/README.md)"
     )
     p.add_argument(
-        "--out", type=Path, default=Path("out"), help="output folder (default out/)"
+        "--out",
+        type=Path,
+        default=Path("out"),
+        help="output folder (default out/); files of an earlier plan there that "
+        "this one does not write again (vehicle-*.plan/.waypoints, world.json, "
+        "fixes.*, ...) are removed once every new file is written; an earlier "
+        "flight's measurements.jsonl or flight.tlog there is refused unless "
+        "--overwrite",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="remove an earlier flight's measurements.jsonl and flight.tlog from "
+        "OUT too (gcs run always does)",
     )
     p.add_argument(
         "--allow-infeasible",
@@ -62,9 +81,7 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     Shared by ``gcs plan`` and ``gcs run``; nothing is written yet. The record
     is what plan.json holds (firmware, timing), so later steps need not read it.
     """
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a folder")
+    check_folder(args.out, flag="--out")
     params, seed, home = params_from_args(args)
     scenario = read_targets(args.csv, home=home)
     result = plan_scenario(scenario, params, seed=seed, source=str(args.csv))
@@ -76,9 +93,17 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     return record, plan_outputs(record)
 
 
+def _say(text: str) -> None:
+    print(text, file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
+    if not args.overwrite:
+        refuse_flight_data(args.out)  # before the search, not after it
     record, files = plan_files(args)
     world = world_files_from_args(record.plan, args)
-    paths = write_outputs(args.out, {**files, **world})
+    paths = write_plan_outputs(
+        args.out, {**files, **world}, overwrite=args.overwrite, say=_say
+    )
     print(f"wrote {len(paths)} files to {args.out}/", file=sys.stderr)
     return 0

@@ -18,6 +18,7 @@ import argparse
 import math
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -36,12 +37,13 @@ from gcs.embedded_run import (
     sitl_argv,
 )
 from gcs.errors import GcsError, UsageError
-from gcs.export import write_outputs
 from gcs.fleet_flight import energy_note, report
 from gcs.flight import FlightPlan
 from gcs.link import parse_signing_key
 from gcs.live_view import Console
 from gcs.plan_files import PLAN_FILE
+from gcs.planning import write_plan_outputs
+from gcs.session import quiet
 from gcs.world_files import world_files
 from planner.planfile import PlanRecord
 
@@ -62,7 +64,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument("csv", type=Path, metavar="CSV", help="targets file")
     p.add_argument(
-        "--out", type=Path, default=Path("out"), help="output folder (default out/)"
+        "--out",
+        type=Path,
+        default=Path("out"),
+        help="output folder (default out/); an earlier plan's or run's files "
+        "there (its flight's journal and tlog included) are replaced, and those "
+        "this run does not write again are removed, each named on stderr",
     )
     p.add_argument(
         "--allow-infeasible",
@@ -122,9 +129,12 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run, position_hz=None)
 
 
-def _write_plan(args: argparse.Namespace) -> tuple[PlanRecord, Path]:
-    """Plan and write OUT/ like ``gcs plan``, plus world.json; the plan's record
-    (the same firmware and timing plan.json was written with) and world.json."""
+def _write_plan(
+    args: argparse.Namespace, say: Callable[[str], None] = quiet
+) -> tuple[PlanRecord, Path]:
+    """Plan and write OUT/ like ``gcs plan --overwrite``, plus world.json; the
+    plan's record (the same firmware and timing plan.json was written with) and
+    world.json."""
     record, files = plan_files(args)
     files |= world_files(
         record.plan,
@@ -133,7 +143,9 @@ def _write_plan(args: argparse.Namespace) -> tuple[PlanRecord, Path]:
         shadowing_db=args.shadowing_db,
         world_seed=record.plan.seed,
     )
-    write_outputs(args.out, files)
+    # A re-run into the same OUT (`make run`) replaces the earlier flight's
+    # journal and tlog, as `gcs fly` does; each removed file is named on stderr.
+    write_plan_outputs(args.out, files, overwrite=True, say=say)
     return record, args.out / "world.json"
 
 
@@ -164,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         )
     console = Console()
     phases = Phases(say=console.say)
-    record, world = _write_plan(args)
+    record, world = _write_plan(args, console.say)
     plan = record.plan
     phases.done(
         "plan", f"({len(plan.routes)} vehicles, {len(plan.scenario.targets)} targets)"

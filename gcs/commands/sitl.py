@@ -3,7 +3,10 @@
 gcs never imports sitl (DESIGN.md): this command starts
 ``sys.executable -m sitl`` with the flags given here, lets it print to this
 terminal, and on Ctrl-C or SIGTERM ends it by its PID (SIGINT, then SIGKILL
-after :data:`STOP_TIMEOUT_S`). The exit code is the simulator's.
+after :data:`STOP_TIMEOUT_S`); the child gets SIGTERM if this process dies
+(``PR_SET_PDEATHSIG``). Exit codes: the simulator's own (0 done, 2 bad
+input), 1 when the simulator was killed by a signal this command did not
+send (named on stderr), 130 after Ctrl-C.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import sys
 from types import FrameType
 from typing import Any
 
-__all__ = ["STOP_TIMEOUT_S", "register", "run", "sitl_argv"]
+__all__ = ["STOP_TIMEOUT_S", "exit_code", "register", "run", "sitl_argv"]
 
 STOP_TIMEOUT_S = 10.0
 
@@ -73,7 +76,8 @@ def register(subparsers: Any) -> None:
         description=(
             "Start N simulated MAVLink vehicles in a child process "
             "(`python -m sitl`); vehicle i listens on udp 127.0.0.1:base+i. "
-            "Ctrl-C stops it."
+            "Ctrl-C stops it. Exit 0 done (--duration), 2 bad input, 1 the "
+            "simulator was killed by a signal (named), 130 after Ctrl-C."
         ),
     )
     for flag, kind, text in _FLAGS:
@@ -97,15 +101,19 @@ def sitl_argv(args: argparse.Namespace) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    child = subprocess.Popen(sitl_argv(args))
+    from gcs.ardupilot_sitl import die_with_parent
+
+    child = subprocess.Popen(sitl_argv(args), preexec_fn=die_with_parent)
+    sent: set[int] = set()
 
     def forward(signum: int, frame: FrameType | None) -> None:
         if child.poll() is None:
+            sent.add(signal.SIGTERM)
             os.kill(child.pid, signal.SIGTERM)
 
     old = signal.signal(signal.SIGTERM, forward)
     try:
-        return child.wait()
+        return exit_code(child.wait(), child.pid, sent)
     except KeyboardInterrupt:
         if child.poll() is None:
             os.kill(child.pid, signal.SIGINT)
@@ -120,3 +128,20 @@ def run(args: argparse.Namespace) -> int:
         if child.poll() is None:
             os.kill(child.pid, signal.SIGKILL)
             child.wait()
+
+
+def exit_code(returncode: int, pid: int, sent: set[int]) -> int:
+    """The simulator's exit code, or 1 (named on stderr) when a signal this
+    command did not send killed it (Popen's negative return code, which as an
+    exit status would read 247 for SIGKILL)."""
+    if returncode >= 0:
+        return returncode
+    signum = -returncode
+    if signum in sent:
+        return 0
+    name = signal.Signals(signum).name if signum in signal.valid_signals() else signum
+    print(
+        f"gcs sitl: the simulator (pid {pid}) was killed by {name}",
+        file=sys.stderr,
+    )
+    return 1

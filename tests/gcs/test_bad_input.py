@@ -150,3 +150,34 @@ def test_run_on_a_real_autopilot_refuses_before_writing_anything(
     assert code == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["plan", "run"])
+def test_out_under_a_file_exits_2_naming_it(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder\n")
+    out = afile / "sub"
+    argv = [command, str(MISSIONS / "small.csv"), "--uavs", "3", "--out", str(out)]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"gcs: error: --out {out}: {afile} is a file, not a folder; " in err
+    assert "Traceback" not in err
+    assert afile.read_text() == "not a folder\n"
+    assert sorted(tmp_path.iterdir()) == [afile], "no partial output"
+
+
+def test_a_write_into_a_folder_under_a_file_writes_nothing(tmp_path: Path) -> None:
+    """Every command writes through atomic_write_files (export, locate's
+    fixes.*, calibrate's TOML): the bad folder is found before the first file."""
+    from gcs.atomic import atomic_write_files
+    from gcs.errors import UsageError
+
+    afile = tmp_path / "afile"
+    afile.write_bytes(b"")
+    good = tmp_path / "good" / "a.csv"
+    with pytest.raises(UsageError, match="afile is a file, not a folder"):
+        atomic_write_files({good: b"a", afile / "sub" / "b.csv": b"b"})
+    assert sorted(tmp_path.iterdir()) == [afile]

@@ -16,10 +16,13 @@ REAL = sorted(p for p in (DATA / "real").iterdir() if p.name != "README.md")
 
 # corrupt file -> (line named in the message, what the message says)
 CORRUPT = {
+    "plan_altitude_null.plan": (36, "item 2: altitude (param7) is null"),
     "plan_autocontinue_int.plan": (32, "autoContinue must be true or false"),
     "plan_bad_json.plan": (9, "not valid JSON"),
     "plan_empty_rallypoints.plan": (56, "rallyPoints is missing the required keys"),
     "plan_home_two_values.plan": (48, "plannedHomePosition must be"),
+    "plan_latitude_nan.plan": (36, "item 2: latitude (param5) is NaN"),
+    "plan_latitude_null.plan": (36, "item 2: latitude (param5) is null"),
     "plan_latitude_out_of_range.plan": (36, "latitude 95.0 is outside"),
     "plan_missing_firmware.plan": (9, "missing the required key 'firmwareType'"),
     "plan_missing_rallypoints.plan": (1, "missing the required key 'rallyPoints'"),
@@ -31,9 +34,11 @@ CORRUPT = {
     "plan_unknown_version.plan": (60, "plan version 2 is not supported"),
     "plan_wrong_filetype.plan": (2, "fileType is 'Mission', expected 'Plan'"),
     "wpl_11_fields.waypoints": (4, "row has 11 fields, expected 12"),
+    "wpl_altitude_nan.waypoints": (4, "item 2: field 11 (ALTITUDE) is nan"),
     "wpl_autocontinue_7.waypoints": (5, "AUTOCONTINUE) '7' is not an integer"),
     "wpl_command_not_integer.waypoints": (4, "COMMAND) '16.5' is not an integer"),
     "wpl_empty.waypoints": (1, "empty file"),
+    "wpl_latitude_nan.waypoints": (4, "item 2: field 9 (LATITUDE) is nan"),
     "wpl_latitude_out_of_range.waypoints": (4, "latitude -135.3625 is outside"),
     "wpl_no_header.txt": (1, "expected a 'QGC WPL 110' header"),
     "wpl_non_numeric.waypoints": (4, "PARAM1) 'two' is not a number"),
@@ -132,3 +137,42 @@ def test_fixture_copies_are_byte_exact() -> None:
     assert set(sums) == {p.name for p in REAL}
     for path in REAL:
         assert hashlib.sha256(path.read_bytes()).hexdigest() == sums[path.name]
+
+
+def test_calc_above_terrain_null_altitude_imports_with_a_warning(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """QGC writes params[6] = null for AltitudeMode 3 until it knows the terrain."""
+    path = DATA / "real" / "qgc_test_ArduPilotSITL-ArduCopter.plan"
+    assert main(["import", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert "item 6 has AltitudeMode 3 (calc above terrain)" in err
+
+
+@pytest.mark.parametrize("suffix", [".plan", ".waypoints"])
+def test_more_items_than_mission_count_holds_exit_2(
+    suffix: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """65 536 items do not fit MISSION_COUNT (uint16): refused before parsing them."""
+    n = 65_536
+    path = tmp_path / f"big{suffix}"
+    if suffix == ".plan":
+        item = (
+            '{"autoContinue":true,"command":16,"doJumpId":1,"frame":3,'
+            '"params":[0,0,0,null,47.4,8.5,20],"type":"SimpleItem"}'
+        )
+        path.write_text(
+            '{"fileType":"Plan","geoFence":{"circles":[],"polygons":[],'
+            '"version":2},"groundStation":"QGroundControl","mission":'
+            '{"firmwareType":3,"items":['
+            + ",".join([item] * n)
+            + '],"plannedHomePosition":[47.4,8.5,500],"version":2},'
+            '"rallyPoints":{"points":[],"version":2},"version":1}\n'
+        )
+        where = f"{path}:1: mission has {n} items"
+    else:
+        row = "0\t3\t16\t0\t0\t0\t0\t47.4\t8.5\t20\t1\n"
+        path.write_text("QGC WPL 110\n" + "".join(f"{i}\t{row}" for i in range(n)))
+        where = f"{path}:{n + 1}: {n} rows, more than the 65535 items"
+    assert main(["import", str(path)]) == 2
+    assert where in capsys.readouterr().err

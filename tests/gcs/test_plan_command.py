@@ -186,3 +186,65 @@ def test_time_limit_stop_leaves_room_for_what_follows_the_search(
     assert not stop(0)
     now[0] = 100.951
     assert stop(0)
+
+
+def _plan(out: Path, *flags: str) -> int:
+    return main(["plan", str(MISSIONS / "small.csv"), "--out", str(out), *flags])
+
+
+def test_a_smaller_replan_removes_the_earlier_vehicle_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert _plan(out, "--uavs", "6") == 0
+    (out / "vehicle-7.plan.bak").write_text("mine")  # not our naming: kept
+    capsys.readouterr()
+    assert _plan(out, "--uavs", "3") == 0
+    err = capsys.readouterr().err
+    names = {p.name for p in out.iterdir()}
+    assert {n for n in names if n.startswith("vehicle-")} == {
+        *(f"vehicle-{i}.{ext}" for i in (1, 2, 3) for ext in ("plan", "waypoints")),
+        "vehicle-7.plan.bak",
+    }
+    for i in (4, 5, 6):
+        assert f"removed stale {out / f'vehicle-{i}.plan'}" in err
+        assert f"removed stale {out / f'vehicle-{i}.waypoints'}" in err
+
+
+def test_a_replan_without_world_removes_the_earlier_world_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert _plan(out, "--uavs", "3", "--world") == 0
+    assert (out / "world.json").is_file()
+    capsys.readouterr()
+    assert _plan(out, "--uavs", "3") == 0
+    assert not (out / "world.json").exists()
+    assert f"removed stale {out / 'world.json'}" in capsys.readouterr().err
+
+
+def test_an_earlier_flight_is_refused_without_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert _plan(out, "--uavs", "6") == 0
+    (out / "measurements.jsonl").write_text('{"flight": 1}\n')
+    (out / "flight.tlog").write_bytes(b"\x00tlog")
+    (out / "fixes.csv").write_text("target_id\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    assert _plan(out, "--uavs", "3") == 2
+    err = capsys.readouterr().err
+    assert (
+        f"--out {out} holds an earlier flight's measurements.jsonl and flight.tlog; "
+        in err
+    )
+    assert "--overwrite" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before, "unchanged"
+
+    assert _plan(out, "--uavs", "3", "--overwrite") == 0
+    err = capsys.readouterr().err
+    for name in ("measurements.jsonl", "flight.tlog", "fixes.csv", "vehicle-6.plan"):
+        assert not (out / name).exists()
+        assert f"removed stale {out / name}" in err
+    assert json.loads((out / "plan.json").read_text())["parameters"]["n_uavs"] == 3

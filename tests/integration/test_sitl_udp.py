@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -274,6 +276,20 @@ def test_gcs_sitl_ends_its_child_on_sigterm() -> None:
         assert sim.stop(sig=signal.SIGTERM) == 0
     assert sim.stopped is not None
     assert sim.stopped["event"] == "stopped"
+
+
+def test_gcs_sitl_names_a_simulator_killed_under_it_and_exits_1() -> None:
+    """A simulator child killed by someone else's SIGKILL: exit 1 and the
+    signal named, not Popen's -9 turned into exit status 247."""
+    with SimProcess(
+        ["--vehicles", "1", "--base-port", "0"], launcher=("-m", "gcs", "sitl")
+    ) as sim:
+        children = Path(f"/proc/{sim.pid}/task/{sim.pid}/children").read_text()
+        (child,) = (int(c) for c in children.split())
+        os.kill(child, signal.SIGKILL)
+        assert sim.proc.wait(timeout=20) == 1
+        err = sim.stderr_text()
+    assert f"gcs sitl: the simulator (pid {child}) was killed by SIGKILL" in err
 
 
 def test_taken_port_is_a_clear_error() -> None:

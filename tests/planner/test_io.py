@@ -57,3 +57,27 @@ def test_write_then_read_is_the_same_scenario() -> None:
     sc = paper_scenario(15, seed=4)
     back = read_scenario(write_scenario(sc, comment="two\nlines").encode("utf-8"))
     assert back == sc
+
+
+@pytest.mark.parametrize(
+    ("alt", "col"), [("1e300", 27), ("-1e300", 27), ("10000.5", 27), ("-1001", 27)]
+)
+def test_implausible_altitude_names_the_alt_column(alt: str, col: int) -> None:
+    """Finite but absurd altitudes stop at the reader, before any arithmetic."""
+    data = (
+        "kind,name,lat,lon,alt\nhome,base,47.397742,8.545594,488.0\n"
+        f"target,T01,47.4012,8.5521,{alt}\n"
+    ).encode()
+    with pytest.raises(InvalidScenarioError) as info:
+        read_scenario(data, source="f.csv")
+    assert (info.value.line, info.value.col) == (3, col)
+    assert f"altitude {alt} is outside -1000..10000 m" in str(info.value)
+
+
+def test_altitude_bounds_are_inclusive() -> None:
+    data = (
+        b"kind,name,lat,lon,alt\nhome,base,47.397742,8.545594,-1000\n"
+        b"target,T01,47.4012,8.5521,10000\n"
+    )
+    sc = read_scenario(data)
+    assert (sc.home.alt_m, sc.targets[0].position.alt_m) == (-1000.0, 10000.0)

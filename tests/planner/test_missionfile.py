@@ -15,6 +15,8 @@ from planner.errors import InvalidScenarioError
 from planner.mission import home_item
 from planner.missionfile import (
     GLOBAL_FRAMES,
+    MAX_ITEMS,
+    MissionFile,
     mission_to_plan,
     mission_to_wpl,
     parse_mission_file,
@@ -28,7 +30,7 @@ REAL = DATA / "real"
 HOME = GeoPoint(lat_deg=-35.363261, lon_deg=149.16523, alt_m=584.0)
 
 
-def load(name: str):
+def load(name: str) -> MissionFile:
     path = REAL / name
     return parse_mission_file(path.read_text(encoding="utf-8"), source=str(path))
 
@@ -299,10 +301,8 @@ def test_writers_refuse_infinite_values() -> None:
 
 # ---------------------------------------------------------------- round trips
 
-floats = st.one_of(
-    st.floats(min_value=-1e6, max_value=1e6, allow_nan=False),
-    st.just(math.nan),
-)
+finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+floats = st.one_of(finite, st.just(math.nan))
 
 
 @st.composite
@@ -333,7 +333,8 @@ def missions(draw: st.DrawFn, firmware: Firmware) -> tuple[Mission, GeoPoint]:
                 param4=draw(floats),
                 x_e7=x,
                 y_e7=y,
-                z_m=draw(floats),
+                # lat, lon and alt of a global-frame item must be finite
+                z_m=draw(finite if frame in GLOBAL_FRAMES else floats),
                 current=int(not items),
             )
         )
@@ -358,3 +359,37 @@ def test_random_missions_round_trip(firmware: Firmware, data: st.DataObject) -> 
     got = back.to_mission(sysid=mission.sysid, firmware=firmware)
     # 8 decimals for params, 6 for altitude: MP's precision, below float32's.
     assert_same_mission(got, mission, tol=1e-6)
+
+
+@pytest.mark.parametrize("fmt", ["plan", "wpl"])
+def test_twenty_thousand_items_parse(fmt: str) -> None:
+    """Large files parse completely (timings: scripts/measure_import.py)."""
+    n = 20_000
+    items = [replace(home_item(HOME), current=1)] + [
+        MissionItem(
+            seq=i, frame=3, command=16, x_e7=473_977_420 + i, y_e7=85_455_940 - i,
+            z_m=30.0 + i % 7,
+        )
+        for i in range(1, n + 1)
+    ]  # fmt: skip
+    mission = Mission(sysid=1, items=tuple(items))
+    if fmt == "plan":
+        text = mission_to_plan(mission, firmware="ardupilot", home=HOME)
+    else:
+        text = mission_to_wpl(mission, firmware="ardupilot", home=HOME)
+    back = parse_mission_file(text, source=f"big.{fmt}")
+    assert len(back.items) == n
+    assert_same_mission(back.to_mission(sysid=1), mission, tol=0.0)
+
+
+def test_to_mission_refuses_more_than_mission_count_holds() -> None:
+    """65 535 file items + ArduPilot's home at seq 0 overflow MISSION_COUNT."""
+    item = MissionItem(seq=1, frame=3, command=16, z_m=20.0)
+    f = MissionFile(
+        source="big.plan", format="plan", home=HOME, items=(item,) * MAX_ITEMS
+    )
+    assert len(f.to_mission(firmware="px4").items) == MAX_ITEMS
+    with pytest.raises(
+        InvalidScenarioError, match="65536 items as the ardupilot mission"
+    ):
+        f.to_mission(firmware="ardupilot")
