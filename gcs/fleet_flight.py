@@ -31,6 +31,7 @@ from types import TracebackType
 from gcs.collect import Collector
 from gcs.errors import FlightFailedError, UsageError
 from gcs.flight import CAPACITY_PARAM, FlightPlan, Phase, VehicleFlight, energy_text
+from gcs.folder_lock import FolderLock, hold_folder
 from gcs.journal import JournalThread, open_journal, read_journal_keys
 from gcs.link import Fleet, Received
 from gcs.session import (
@@ -328,13 +329,18 @@ class FlightFiles:
     journal: JournalThread
     tlog: TlogWriter
     feed: Callable[[Received], None]
+    lock: FolderLock | None = None
+    """The plan folder's lock (:mod:`gcs.folder_lock`), released last."""
 
     def close(self) -> None:
         """Journal what the collector still holds, close the journal, close
-        (and fsync) the tlog: every step runs, whatever an earlier one
-        raised, and the first error is raised at the end."""
+        (and fsync) the tlog, release the folder: every step runs, whatever
+        an earlier one raised, and the first error is raised at the end."""
         first: BaseException | None = None
-        for step in (self._flush, self.journal.close, self.tlog.close):
+        steps = [self._flush, self.journal.close, self.tlog.close]
+        if self.lock is not None:
+            steps.append(self.lock.release)
+        for step in steps:
             try:
                 step()
             except BaseException as err:
@@ -374,8 +380,25 @@ def open_flight(
 
     A new flight (not ``resume``) replaces the journal and tlog of an earlier
     one; a resumed one appends to them and skips the samples the journal
-    already holds.
+    already holds. The folder is locked first, so a second gcs flying from
+    it is refused before it touches them.
+
+    Raises
+    ------
+    UsageError
+        Another process flies from ``out`` (named).
     """
+    lock = hold_folder(out)
+    try:
+        return _open_flight(fp, out, resume=resume, say=say, lock=lock)
+    except BaseException:
+        lock.release()
+        raise
+
+
+def _open_flight(
+    fp: FlightPlan, out: Path, *, resume: bool, say: Say, lock: FolderLock
+) -> FlightFiles:
     journal_path = out / JOURNAL
     tlog_path = out / TLOG
     if not resume:
@@ -395,7 +418,9 @@ def open_flight(
     def feed(rec: Received) -> None:
         collector.on_message(rec.sysid, rec.msg, time.monotonic() - start, rec.time_s)
 
-    return FlightFiles(collector=collector, journal=journal, tlog=tlog, feed=feed)
+    return FlightFiles(
+        collector=collector, journal=journal, tlog=tlog, feed=feed, lock=lock
+    )
 
 
 def fly_mission(

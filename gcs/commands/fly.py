@@ -93,8 +93,10 @@ def register(sub: Any) -> None:
             "Preflight (heartbeat, 3D fix, battery, mission on board equals the "
             "plan), arm, start each mission and monitor until every vehicle has "
             "landed, writing OUT/measurements.jsonl and OUT/flight.tlog. "
-            "--resume reconnects after a crash without re-uploading. Exit 0 all "
-            "landed, 1 a vehicle failed (named with its cause), 2 bad input."
+            "--resume reconnects after a crash without re-uploading. One gcs "
+            "flies from a folder at a time (a second is refused, naming the "
+            "first). Exit 0 all landed, 1 a vehicle failed (named with its "
+            "cause), 2 bad input."
         ),
     )
     p.add_argument(

@@ -37,8 +37,9 @@ from gcs.embedded_run import (
     sitl_argv,
 )
 from gcs.errors import GcsError, UsageError
-from gcs.fleet_flight import energy_note, report
+from gcs.fleet_flight import FlightOptions, energy_note, report
 from gcs.flight import FlightPlan
+from gcs.folder_lock import hold_folder
 from gcs.link import parse_signing_key
 from gcs.live_view import Console
 from gcs.plan_files import PLAN_FILE
@@ -174,6 +175,15 @@ def run(args: argparse.Namespace) -> int:
         enter_autopilot_namespace(
             args.autopilot, firmware=args.firmware, signing=bool(args.signing_key)
         )
+    # One job per folder: a second gcs run (or fly) into it is refused before
+    # it replaces the plan under a flight in progress.
+    with hold_folder(args.out):
+        return _run_locked(args, options, key)
+
+
+def _run_locked(
+    args: argparse.Namespace, options: FlightOptions, key: bytes | None
+) -> int:
     console = Console()
     phases = Phases(say=console.say)
     record, world = _write_plan(args, console.say)

@@ -8,6 +8,8 @@ from __future__ import annotations
 import errno
 import io
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,7 @@ from gcs.fleet_flight import (
     open_flight,
 )
 from gcs.flight import FlightPlan, load_flight_plan
+from gcs.folder_lock import hold_folder
 from gcs.journal import JournalWriteError, read_journal
 from gcs.live_view import Console
 from gcs.mission_client import Download
@@ -238,3 +241,54 @@ def test_on_a_terminal_progress_and_table_are_redrawn_in_place() -> None:
         "\rupload 1:0/0\nupload: sysid 1: mission store not ready yet\n"
         "a\nb\n\x1b[2F\x1b[Jc\nd\nnote\ne\n"
     )
+
+
+def test_a_second_gcs_flying_from_the_same_folder_is_refused_naming_the_first(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    """Another process holds OUT: opening a flight there is refused with its
+    pid, and the other flight's journal is left as it was; once it is gone,
+    the folder is free (the lock dies with its process)."""
+    journal = tmp_path / "measurements.jsonl"
+    journal.write_text("the other flight's samples\n")
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pathlib import Path; "
+            "from gcs.folder_lock import hold_folder; "
+            "lock = hold_folder(Path(sys.argv[1])); print('held', flush=True); "
+            "time.sleep(60)",
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout is not None
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(
+            UsageError, match=rf"in use by another gcs \(pid {holder.pid}"
+        ):
+            open_flight(plan, tmp_path, resume=False)
+        assert journal.read_text() == "the other flight's samples\n"
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+        if holder.stdout is not None:
+            holder.stdout.close()
+    with open_flight(plan, tmp_path, resume=False) as files:
+        assert files.lock is not None
+    with open_flight(plan, tmp_path, resume=True):  # released at close
+        pass
+
+
+def test_the_folder_lock_is_reentrant_within_one_process(tmp_path: Path) -> None:
+    """gcs run holds OUT for the whole job; the flight it starts takes it again."""
+    with hold_folder(tmp_path) as outer:
+        with hold_folder(tmp_path) as inner:
+            assert inner is outer
+        again = hold_folder(tmp_path)  # still held by the outer one
+        again.release()
+    with hold_folder(tmp_path):
+        pass
