@@ -388,7 +388,7 @@ def open_flight(
     UsageError
         Another process flies from ``out`` (named).
     """
-    lock = hold_folder(out)
+    lock = hold_folder(out, flag=None)  # OUT is gcs fly's argument, not a flag
     try:
         return _open_flight(fp, out, resume=resume, say=say, lock=lock)
     except BaseException:

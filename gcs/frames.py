@@ -63,8 +63,10 @@ class FrameDecoder:
     ``ardupilotmega`` messages). The latter are dropped because nothing in
     the gcs reads them and nothing can check them: pymavlink verifies neither
     their CRC (it needs the message's CRC extra) nor their signature. Their
-    bytes are kept in :attr:`unknown` until taken (:meth:`take_unknown`), so a
-    log can still hold the whole conversation.
+    bytes, from the last :meth:`decode` only, are in :attr:`unknown` until
+    taken (:meth:`take_unknown`), so a log can still hold the whole
+    conversation (and a reader that never takes them holds no more than one
+    datagram's worth).
     """
 
     def __init__(self, mav: mavlink2.MAVLink | None = None) -> None:
@@ -77,12 +79,13 @@ class FrameDecoder:
         self.unknown: list[bytes] = []
 
     def take_unknown(self) -> list[bytes]:
-        """The raw unknown-id frames dropped since the last call (for a log)."""
+        """The raw unknown-id frames the last :meth:`decode` dropped (for a log)."""
         taken, self.unknown = self.unknown, []
         return taken
 
     def decode(self, data: bytes) -> list[Message]:
         """The messages in ``data`` (whole frames; a partial one waits for more)."""
+        self.unknown = []
         try:
             msgs = self.mav.parse_buffer(bytearray(data)) or []
         except mavlink2.MAVError:

@@ -84,7 +84,7 @@ def test_import_gcs_loads_nothing_heavy() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["True"] or done.stdout.splitlines() == ["", "True"]
+    assert done.stdout.splitlines() == ["", "True"]  # nothing heavy, then gcs.link
 
 
 def test_planner_types_loads_no_scipy_or_networkx() -> None:

@@ -120,6 +120,12 @@ def test_decode_drops_bad_unknown_and_own_frames() -> None:
     assert (rec.sysid, rec.time_s, rec.frame) == (9, 2.0, beat)
     assert (link.bad_frames, link.frames.unknown_frames) == (1, 1)
     assert link.sysids == {9}  # the unknown frame's sysid 7 was not learnt
+    # Only the last datagram's unknown frames wait for a log, so a reader
+    # that never takes them holds no more.
+    assert link.frames.unknown == []
+    link.decode(unknown, None, 3.0)
+    link.decode(unknown + unknown, None, 4.0)
+    assert link.frames.take_unknown() == [unknown, unknown]
 
 
 @pytest.mark.timeout(20)

@@ -52,33 +52,13 @@ from sitl.faults import Faults, FaultSpec
 from sitl.server import ServerConfig
 from sitl.vehicle import FlightParams
 from tests.conftest import MISSIONS
+from tests.gcs.test_mission_client import survey
 from tests.memory_sim import MemorySim
 
 # Every loop below is bounded on the virtual clock; this guards the stepping itself.
 pytestmark = pytest.mark.timeout(60)
 
 KEY = bytes.fromhex("42" * 32)
-HOME = MissionItem(seq=0, frame=0, command=16, x_e7=473977420, y_e7=85455940, z_m=488)
-
-
-def survey(n: int, *, home: bool = True) -> tuple[MissionItem, ...]:
-    """Takeoff, ``n`` waypoints with a hold, RTL (after ArduPilot's home slot)."""
-    items = [HOME] if home else []
-    items.append(MissionItem(seq=len(items), frame=3, command=22, z_m=50.0))
-    for k in range(n):
-        items.append(
-            MissionItem(
-                seq=len(items),
-                frame=3,
-                command=16,
-                param1=2.0,
-                x_e7=473980000 + 500 * k,
-                y_e7=85460000 - 300 * k,
-                z_m=50.0,
-            )
-        )
-    items.append(MissionItem(seq=len(items), frame=2, command=20))
-    return tuple(items)
 
 
 def upload_and_verify(
