@@ -20,6 +20,22 @@ measurement hover are kept with ``hover: false`` and no target. Duplicates
 (:attr:`gcs.journal.Sample.key`) are dropped, so a link-layer duplicate, a
 replay or a ``--resume`` over an existing journal never adds a sample twice.
 
+Samples belong to this flight. A vehicle that stays powered between flights
+(a simulator, a vehicle on ground power) keeps its ``time_boot_ms`` and its
+payload's count, so the first flight's samples can still be replayed during
+the second. The vehicle's flight begins when it arms: the collector watches
+its ``HEARTBEAT`` and, once it has seen the vehicle disarmed, takes the
+latest ``time_boot_ms`` it heard from it before the first armed heartbeat
+or the first position in the air (positions, counts, samples; without any,
+the first position after arming) as the flight's start (:class:`gcs.delivery.FlightStart`). A sample at or
+before it is an earlier flight's: never journaled, and never asked for
+(:meth:`gcs.delivery.DeliveryLedger.begin_flight`); so is anything a
+vehicle sends while it is on the ground before its flight. A vehicle first
+seen armed (``--resume``, a log that starts in the air) flies the flight
+given in :attr:`Collector.starts` (``gcs fly --resume`` reads it from the
+start of the flight's own tlog: :func:`gcs.tlog_samples.read_flight_starts`),
+else one that began at boot; so does a vehicle never heard in a heartbeat.
+
 Geotagging. A sample is held until a position at or after its time has
 arrived (or :attr:`Collector.max_wait_s` passed), then placed by linear
 interpolation between the two positions that bracket it. While a vehicle
@@ -36,6 +52,7 @@ between the two reports.
 from __future__ import annotations
 
 import bisect
+import enum
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -43,9 +60,11 @@ from dataclasses import dataclass, field, replace
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.delivery import (
+    FROM_BOOT,
     REPLAY_COMMAND,
     REPLAY_REFUSED,
     DeliveryLedger,
+    FlightStart,
     ReplayRequest,
     replay_request,
 )
@@ -81,6 +100,13 @@ COUNT_WAIT_S = 1.5
 """How long an unknown vehicle gets to show it counts (its count streams at 1 Hz)."""
 MAX_SPEED_M_S = 40.0
 """Faster than any multirotor we plan for: a path that needs more is not the one flown."""
+AIRBORNE_M = 2.0
+"""A vehicle reported higher than this above home is in the air (as
+:class:`gcs.flight.VehicleFlight` judges it): its flight has begun, even if
+the armed heartbeat is late or lost."""
+REBOOT_BACK_MS = 60_000
+"""A position this far before the vehicle's last one (or before its flight's
+start) says it rebooted: its clock and its count started again."""
 _EARTH_R_M = 6_371_008.8
 """Mean Earth radius (m): distances are equirectangular on it, which is
 exact enough for the few kilometres a hold check spans."""
@@ -118,12 +144,31 @@ class _Pending:
     replay_seq: int | None = None  # the item a replay says it hovered at
 
 
+class _Stage(enum.Enum):
+    """Where a vehicle is in its flight, as the collector has seen it."""
+
+    UNKNOWN = "unknown"  # no heartbeat heard: judged from boot
+    GROUND = "ground"  # seen disarmed, not yet armed: before its flight
+    ARMED = "armed"  # armed, but no time heard before: the next position starts it
+    FLYING = "flying"  # its flight's start is known (``after_ms``)
+
+
 @dataclass(slots=True)
 class _Vehicle:
     positions: list[Position] = field(default_factory=list)
     current_seq: int | None = None
     pending: list[_Pending] = field(default_factory=list)
     next_item_ask_s: float = 0.0
+    stage: _Stage = _Stage.UNKNOWN
+    heard_ms: int = -1  # the latest time heard while before its flight
+    ground_s: float = math.inf  # when it was first heard on the ground
+    after_ms: int = -1  # FLYING: its samples are those after this time
+
+    def earlier(self, t_ms: int) -> bool:
+        """Whether a sample at ``t_ms`` is an earlier flight's."""
+        if self.stage is _Stage.GROUND:
+            return True
+        return self.stage is _Stage.FLYING and t_ms <= self.after_ms
 
 
 def _at(wp: WaypointInfo, t_ms: int) -> Position:
@@ -139,7 +184,11 @@ class Collector:
     """Geotag, attribute, dedupe and journal RSSI samples (fed by the driver).
 
     ``clock`` returns the flight's monotonic seconds (``received_s``);
-    ``sink`` receives each finished record (the journal's append).
+    ``sink`` receives each finished record (the journal's append);
+    ``seen`` the keys journaled already and ``starts`` where each vehicle's
+    flight began (both for ``--resume``: vehicles in ``starts`` are flying
+    that flight, whatever their heartbeats say); ``earlier`` counts the
+    samples of earlier flights that were dropped.
     """
 
     waypoints: Mapping[tuple[int, int], WaypointInfo]
@@ -156,11 +205,75 @@ class Collector:
     last: dict[int, str] = field(default_factory=dict)
     ledger: DeliveryLedger = field(default_factory=DeliveryLedger)
     replayed: int = 0
+    starts: Mapping[int, FlightStart] = field(default_factory=dict)
+    earlier: int = 0
 
     def __post_init__(self) -> None:
         # Samples already journaled (``--resume``) count as held.
         for sysid, t_ms, _beacon in sorted(self.seen):
             self.ledger.sample(sysid, t_ms)
+        for sysid, start in self.starts.items():
+            self._begin(sysid, self._vehicle(sysid), start)
+
+    def _begin(self, sysid: int, v: _Vehicle, start: FlightStart) -> None:
+        v.stage, v.after_ms = _Stage.FLYING, start.after_ms
+        self.ledger.begin_flight(sysid, start)
+
+    def flight_starts(self) -> dict[int, FlightStart]:
+        """Where the flight of each vehicle seen flying began, with the
+        count before it when known; for one still on the ground before its
+        flight, everything heard from it so far."""
+        out = {}
+        for sysid, v in sorted(self.vehicles.items()):
+            if v.stage is _Stage.FLYING:
+                start = self.ledger.flight_start(sysid)
+                out[sysid] = start or FlightStart(after_ms=v.after_ms)
+            elif v.stage is _Stage.GROUND and v.heard_ms >= 0:
+                out[sysid] = FlightStart(
+                    after_ms=v.heard_ms,
+                    sent_before=self.ledger.counted_by(sysid, v.heard_ms),
+                )
+        return out
+
+    def _heard(self, v: _Vehicle, t_ms: int) -> None:
+        """A vehicle time heard: before its flight, it moves the start on."""
+        if v.stage is _Stage.GROUND:
+            v.heard_ms = max(v.heard_ms, t_ms)
+
+    def _takeoff(self, sysid: int, v: _Vehicle, after_ms: int, now_s: float) -> None:
+        """The flight of a vehicle seen on the ground begins after
+        ``after_ms``. A payload repeats its count while it has one, so a
+        vehicle heard on the ground for :data:`COUNT_WAIT_S` without any had
+        counted nothing (an ArduPilot Lua payload counts only once it has
+        sampled); else the count before the flight comes from its markers."""
+        quiet = (
+            now_s - v.ground_s >= COUNT_WAIT_S
+            and self.ledger.counted_by(sysid, after_ms) is None
+        )
+        start = FlightStart(after_ms=after_ms, sent_before=0 if quiet else None)
+        self._begin(sysid, v, start)
+
+    def _heartbeat(
+        self, sysid: int, msg: mavlink2.MAVLink_heartbeat_message, now_s: float
+    ) -> None:
+        """The vehicle's armed state: its flight begins when it first arms
+        after it was seen on the ground."""
+        autopilot = int(msg.autopilot) != mavlink2.MAV_AUTOPILOT_INVALID
+        if not autopilot or int(msg.type) == mavlink2.MAV_TYPE_GCS:
+            return  # not the autopilot (a companion, a camera, a gcs)
+        armed = bool(int(msg.base_mode) & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        v = self._vehicle(sysid)
+        if v.stage is _Stage.UNKNOWN:
+            if armed:  # in the air already, and no start given: from boot
+                self._begin(sysid, v, FROM_BOOT)
+            else:
+                v.stage, v.ground_s = _Stage.GROUND, now_s
+                self.ledger.await_flight(sysid)
+        elif v.stage is _Stage.GROUND and armed:
+            if v.heard_ms >= 0:
+                self._takeoff(sysid, v, v.heard_ms, now_s)
+            else:
+                v.stage = _Stage.ARMED
 
     def _vehicle(self, sysid: int) -> _Vehicle:
         v = self.vehicles.get(sysid)
@@ -179,7 +292,9 @@ class Collector:
         (the clock :meth:`flush` is called with; default ``received_s``) times
         the wait for a position."""
         arrival = received_s if arrival_s is None else arrival_s
-        if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
+        if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
+            self._heartbeat(sysid, msg, arrival)
+        elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             v = self._vehicle(sysid)
             p = Position(
                 int(msg.time_boot_ms),
@@ -189,9 +304,24 @@ class Collector:
                 math.sqrt(int(msg.vx) ** 2 + int(msg.vy) ** 2 + int(msg.vz) ** 2)
                 / 100.0,
             )
-            if v.positions and p.time_boot_ms < v.positions[-1].time_boot_ms - 60_000:
-                v.positions.clear()  # the vehicle rebooted: a new timeline
+            last_ms = v.positions[-1].time_boot_ms if v.positions else v.after_ms
+            if p.time_boot_ms < last_ms - REBOOT_BACK_MS:
+                # The vehicle rebooted: a new timeline, a new count, and
+                # its next heartbeat says where it is in a flight.
+                v.positions.clear()
+                v.stage, v.heard_ms, v.ground_s = _Stage.UNKNOWN, -1, math.inf
+                v.after_ms = -1
                 self.ledger.reset(sysid)
+            if v.stage is _Stage.GROUND and p.alt_m > AIRBORNE_M and v.heard_ms >= 0:
+                # In the air, its armed heartbeat lost or late: the flight
+                # began before this report, so the start stops short of it.
+                self._takeoff(sysid, v, v.heard_ms, arrival)
+            elif v.stage is _Stage.GROUND and p.alt_m > AIRBORNE_M:
+                v.stage = _Stage.ARMED
+            self._heard(v, p.time_boot_ms)
+            if v.stage is _Stage.ARMED:
+                # Armed before any time was heard: its flight starts now.
+                self._takeoff(sysid, v, max(-1, p.time_boot_ms - 1), arrival)
             bisect.insort(v.positions, p, key=lambda q: q.time_boot_ms)
             if len(v.positions) > 4000:
                 del v.positions[:1000]
@@ -236,6 +366,7 @@ class Collector:
             isinstance(msg, mavlink2.MAVLink_named_value_int_message)
             and text_of(msg.name) == COUNT_NAME
         ):
+            self._heard(self._vehicle(sysid), int(msg.time_boot_ms))
             self.ledger.marker(sysid, int(msg.time_boot_ms), int(msg.value), arrival)
 
     def _sample(
@@ -250,7 +381,13 @@ class Collector:
         arrival_s: float,
     ) -> None:
         """One RSSI sample, live (``seq`` None) or a replay carrying its item:
-        dedupe it, count it as delivered, queue it for its position."""
+        drop it if an earlier flight's, dedupe it, count it as delivered,
+        queue it for its position."""
+        v = self._vehicle(sysid)
+        self._heard(v, t_ms)
+        if v.earlier(t_ms):
+            self.earlier += 1
+            return
         key = sample_key(sysid, t_ms, beacon)
         if key in self.seen:
             self.duplicates += 1
@@ -264,7 +401,6 @@ class Collector:
         if not math.isfinite(dbm):
             self.not_finite += 1  # no range in it; the journal stays valid JSON
             return
-        v = self._vehicle(sysid)
         v.pending.append(
             _Pending(t_ms, beacon, dbm, received_s, arrival_s, v.current_seq, seq)
         )
@@ -318,6 +454,10 @@ class Collector:
             keep: list[_Pending] = []
             asking = set(map(id, self._awaiting_item(sysid, v, now_s)))
             for sample in v.pending:
+                if v.earlier(sample.time_boot_ms):
+                    # It came before the vehicle's flight was known to begin.
+                    self.earlier += 1
+                    continue
                 ready = latest is not None and latest >= sample.time_boot_ms
                 # A sample without its item waits for the replay that says it.
                 wait = self.item_wait_s if id(sample) in asking else self.max_wait_s

@@ -8,7 +8,18 @@ therefore knows exactly how many samples it should hold. A window that came
 up short (lost on the link, or sent while this gcs was not running) is asked
 for again with ``MAV_CMD_USER_1`` (``COMMAND_INT`` x = first, y = last
 ``time_boot_ms``); the vehicle answers with ``DEBUG_VECT`` replays and the
-markers of the window, and duplicates are dropped by the journal key.
+markers of the window (the first of them the count *before* the window),
+and duplicates are dropped by the journal key.
+
+The count runs from boot, and a vehicle that stays powered flies several
+flights on one count. So the ledger judges only the vehicle's current
+flight (:meth:`DeliveryLedger.begin_flight`): samples at or before the
+flight's start (:class:`FlightStart`, a ``time_boot_ms``) are an earlier
+flight's; the latest marker at or before it says how many of the count they
+are, so they are neither counted as missing nor asked for. Until a vehicle's
+flight begins (:meth:`DeliveryLedger.await_flight`: it is on the ground
+before it) nothing it sent is asked for. A vehicle the ledger was told
+nothing about is judged from boot.
 
 :class:`DeliveryLedger` is pure: it is told the samples and markers and the
 time, and returns the requests to send. A vehicle that never sends markers
@@ -26,9 +37,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from gcs import mavlink
 
 __all__ = [
+    "FROM_BOOT",
     "REPLAY_COMMAND",
     "REPLAY_REFUSED",
     "DeliveryLedger",
+    "FlightStart",
     "ReplayRequest",
     "replay_request",
 ]
@@ -56,14 +69,46 @@ def replay_request(sysid: int, first_ms: int, last_ms: int) -> ReplayRequest:
     return mavlink.command_int(sysid, REPLAY_COMMAND, x=first_ms, y=last_ms)
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FlightStart:
+    """Where a vehicle's current flight begins on its own clock.
+
+    ``after_ms``: its samples are those taken after this ``time_boot_ms``
+    (-1: every sample since boot); ``sent_before``: the payload's count at
+    ``after_ms`` (the latest ``RSSI_N`` at or before it), the samples of
+    earlier flights, or None while no such marker was heard.
+    """
+
+    after_ms: int
+    sent_before: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.after_ms < -1:
+            raise ValueError(f"after_ms must be >= -1, got {self.after_ms}")
+        if self.sent_before is not None and self.sent_before < 0:
+            raise ValueError(f"sent_before must be >= 0, got {self.sent_before}")
+
+
+FROM_BOOT = FlightStart(after_ms=-1, sent_before=0)
+"""A flight that began at boot: every sample the vehicle counted is its."""
+
+
 @dataclass(slots=True)
 class _Book:
-    """One vehicle: samples held, markers not yet verified."""
+    """One vehicle: samples held, markers not yet verified.
+
+    ``after_ms`` None: the vehicle's flight has not begun (nothing is
+    judged); else the verified prefix starts at ``after_ms`` with
+    ``before_n``, the count before the flight (None while unknown: then the
+    prefix cannot move on).
+    """
 
     times: list[int] = field(default_factory=list)  # one entry per sample
     markers: list[tuple[int, int, float]] = field(default_factory=list)
+    after_ms: int | None = -1
+    before_n: int | None = 0
     verified_ms: int = -1
-    verified_n: int = 0
+    verified_n: int | None = 0
     latest: tuple[int, int] | None = None
     next_ask_s: float = 0.0
     heard_s: float = float("-inf")  # when the latest marker arrived
@@ -74,6 +119,18 @@ class _Book:
     def held(self, after_ms: int, upto_ms: int) -> int:
         t = self.times
         return bisect.bisect_right(t, upto_ms) - bisect.bisect_right(t, after_ms)
+
+    def earlier(self, time_boot_ms: int, count: int) -> bool:
+        """Whether a marker is of an earlier flight; if so its count may be
+        the one the flight starts from (the largest such: counts only grow).
+        The prefix moves on only from the right count (a smaller one makes
+        the first window look short), so it is still at ``after_ms`` here."""
+        if self.after_ms is None or time_boot_ms > self.after_ms:
+            return False
+        self.before_n = max(self.before_n or 0, count)
+        if self.verified_ms == self.after_ms:
+            self.verified_n = self.before_n
+        return True
 
 
 @dataclass(slots=True)
@@ -107,7 +164,7 @@ class DeliveryLedger:
         b.heard_s = max(b.heard_s, now_s)
         if b.latest is None or time_boot_ms >= b.latest[0]:
             b.latest = (time_boot_ms, count)
-        if time_boot_ms <= b.verified_ms:
+        if b.earlier(time_boot_ms, count) or time_boot_ms <= b.verified_ms:
             return
         i = bisect.bisect_left(b.markers, time_boot_ms, key=lambda m: m[0])
         if i < len(b.markers) and b.markers[i][0] == time_boot_ms:
@@ -118,6 +175,12 @@ class DeliveryLedger:
         """Advance the verified prefix; return the short windows."""
         short: list[tuple[int, int]] = []
         prev_ms, prev_n = b.verified_ms, b.verified_n
+        if prev_n is None:
+            # The count before the flight is unknown, so no window can be
+            # judged yet. A replay starts with the count before its window:
+            # the (empty) window just after the flight's start asks for it.
+            settled = any(now_s - m[2] >= self.settle_s for m in b.markers)
+            return [(prev_ms + 1, prev_ms + 1)] if settled else []
         prefix = True
         done = 0
         for t_ms, n, arrived_s in b.markers:
@@ -142,6 +205,8 @@ class DeliveryLedger:
         """``(sysid, COMMAND_INT)`` replay requests due now."""
         out: list[tuple[int, ReplayRequest]] = []
         for sysid, b in sorted(self.books.items()):
+            if b.after_ms is None:
+                continue  # on the ground before its flight: nothing is ours
             short = self._check(b, now_s)
             if not short or now_s < b.next_ask_s or b.no_replays:
                 continue
@@ -161,30 +226,91 @@ class DeliveryLedger:
         samples but cannot send them again, so lost ones stay lost."""
         self._book(sysid).no_replays = True
 
+    def await_flight(self, sysid: int) -> None:
+        """``sysid`` is on the ground before its flight: everything it sent
+        so far is an earlier flight's, so nothing is asked for until
+        :meth:`begin_flight` (its markers are kept: one of them will say the
+        count the flight starts from)."""
+        b = self._book(sysid)
+        b.after_ms = b.before_n = b.verified_n = None
+        b.verified_ms = -1
+
+    def begin_flight(self, sysid: int, start: FlightStart) -> None:
+        """``sysid``'s flight began at ``start``: judge only what it sent
+        after ``start.after_ms``; the markers at or before it (those heard
+        already and any that come later) give the count before the flight,
+        unless ``start.sent_before`` already does."""
+        b = self._book(sysid)
+        b.after_ms = b.verified_ms = start.after_ms
+        b.before_n = b.verified_n = start.sent_before
+        b.markers = [m for m in b.markers if not b.earlier(m[0], m[1])]
+
+    def flight_start(self, sysid: int) -> FlightStart | None:
+        """Where ``sysid``'s flight began (None: not begun or never told),
+        with the count before it as far as it is known."""
+        b = self.books.get(sysid)
+        if b is None or b.after_ms is None:
+            return None
+        return FlightStart(after_ms=b.after_ms, sent_before=b.before_n)
+
+    def counted_by(self, sysid: int, time_boot_ms: int) -> int | None:
+        """The largest count ``sysid`` announced for a time at or before
+        ``time_boot_ms``, among the markers not yet verified and the count
+        before its flight (None: no such count is known)."""
+        b = self.books.get(sysid)
+        if b is None:
+            return None
+        counts = [n for t, n, _ in b.markers if t <= time_boot_ms]
+        begun = b.after_ms is not None and b.after_ms <= time_boot_ms
+        if begun and b.before_n is not None:
+            counts.append(b.before_n)
+        return max(counts, default=None)
+
     def delivered(self, since_s: float, sysids: set[int]) -> bool:
         """Each of ``sysids`` that counts has counted since ``since_s`` and
-        nothing it counted is missing (vehicles that never count pass)."""
-        missing = self.missing()
+        nothing it counted in this flight is missing, or it cannot replay
+        (vehicles that never count pass)."""
         return all(
-            b.heard_s >= since_s and (b.no_replays or not missing.get(s, 0))
+            b.heard_s >= since_s and (b.no_replays or self._missing(b) == 0)
             for s, b in self.books.items()
             if s in sysids and b.latest is not None
         )
 
     def reset(self, sysid: int) -> None:
-        """The vehicle rebooted: its counts and times start again. (Markers
-        alone cannot tell: a replay's markers also go back in time.)"""
+        """The vehicle rebooted: its counts and times start again, from boot.
+        (Markers alone cannot tell: a replay's markers also go back in time.)"""
         self.books.pop(sysid, None)
 
-    def sent(self) -> dict[int, int]:
-        """Per vehicle, the latest count it announced."""
-        return {s: b.latest[1] for s, b in self.books.items() if b.latest is not None}
+    def _sent(self, b: _Book) -> int | None:
+        """Samples the vehicle counted in this flight (None: the count
+        before the flight is unknown)."""
+        if b.latest is None or b.after_ms is None or b.latest[0] <= b.after_ms:
+            return 0
+        if b.before_n is None:
+            return None
+        return max(0, b.latest[1] - b.before_n)
 
-    def missing(self) -> dict[int, int]:
-        """Per vehicle with markers, samples it sent that we do not hold."""
+    def _missing(self, b: _Book) -> int | None:
+        sent = self._sent(b)
+        if sent is None or b.latest is None or b.after_ms is None:
+            return sent
+        return max(0, sent - b.held(b.after_ms, b.latest[0]))
+
+    def sent(self) -> dict[int, int]:
+        """Per vehicle with markers, the samples it counted in this flight
+        (a vehicle whose count before the flight is still unknown is left
+        out)."""
         out = {}
         for s, b in self.books.items():
-            if b.latest is not None:
-                t_ms, n = b.latest
-                out[s] = max(0, n - b.held(-1, t_ms))
+            if b.latest is not None and (n := self._sent(b)) is not None:
+                out[s] = n
+        return out
+
+    def missing(self) -> dict[int, int]:
+        """Per vehicle with markers, samples it counted in this flight that
+        we do not hold (left out as :meth:`sent` leaves it out)."""
+        out = {}
+        for s, b in self.books.items():
+            if b.latest is not None and (n := self._missing(b)) is not None:
+                out[s] = n
         return out

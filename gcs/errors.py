@@ -8,6 +8,7 @@ The tree::
     └── MissionFailedError      a run-time failure: rejected mission, timeout, energy (exit 1)
         ├── LinkError           a link could not be opened or was lost
         │   └── LinkTimeoutError  no answer within the protocol's timeouts and retries
+        │       └── SigningError    no answer, and signing says why (no key, another key)
         ├── MissionRejectedError  a vehicle NACKed a mission transfer (result, seq)
         ├── MissionMismatchError  the mission read back differs from the plan
         └── FlightFailedError   one or more vehicles failed in flight (sysid, cause)
@@ -26,6 +27,7 @@ __all__ = [
     "MissionFailedError",
     "MissionMismatchError",
     "MissionRejectedError",
+    "SigningError",
     "UsageError",
     "VehicleMismatchError",
 ]
@@ -59,6 +61,12 @@ class LinkError(MissionFailedError):
 
 class LinkTimeoutError(LinkError):
     """No answer within the protocol's timeouts and retries."""
+
+
+class SigningError(LinkTimeoutError):
+    """A vehicle does not answer, and MAVLink 2 signing explains it: it signs
+    and we have no key, it signs with another key, or it does not sign and
+    we only accept signed frames."""
 
 
 class MissionRejectedError(MissionFailedError):

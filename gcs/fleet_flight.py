@@ -33,7 +33,7 @@ from gcs.errors import FlightFailedError, UsageError
 from gcs.flight import CAPACITY_PARAM, FlightPlan, Phase, VehicleFlight, energy_text
 from gcs.folder_lock import FolderLock, hold_folder
 from gcs.journal import JournalThread, open_journal, read_journal_keys
-from gcs.link import Fleet, Received
+from gcs.link import Fleet, LinkReport, Received
 from gcs.session import (
     LinkOptions,
     Progress,
@@ -43,6 +43,7 @@ from gcs.session import (
     verify_missions,
 )
 from gcs.tlog import TlogWriter
+from gcs.tlog_samples import read_flight_starts
 
 __all__ = [
     "DEFAULT_OPTIONS",
@@ -137,6 +138,8 @@ class FlightResult:
     replayed: int = 0
     sent: dict[int, int] = field(default_factory=dict)
     missing: dict[int, int] = field(default_factory=dict)
+    link: LinkReport | None = None
+    """What the links refused during the flight (signing, strangers)."""
 
     @property
     def failures(self) -> dict[int, str]:
@@ -206,10 +209,13 @@ def fly(
     last_view = t0
     last_wait_note = t0
     announced: dict[int, int] = {}
+    changes_said = 0
     while True:
         for rec in fleet.poll(0.02):
             if feed is not None:
                 feed(rec)
+            if not rec.routable:
+                continue  # an unsigned allow-listed frame speaks for no vehicle
             vf = flights.get(rec.sysid)
             if vf is not None:
                 for out in vf.handle(rec.msg, rec.time_s):
@@ -228,6 +234,10 @@ def fly(
             for e in f.events[announced.get(s, 0) :]:
                 say(f"fly: {e}")
             announced[s] = len(f.events)
+        changes = fleet.address_changes()
+        for change in changes[changes_said:]:
+            say(f"fly: warning: {change}")
+        changes_said = len(changes)
         if now - last_wait_note >= 5.0:
             last_wait_note = now
             waiting = {s: f.waiting_for for s, f in flights.items() if f.waiting_for}
@@ -274,6 +284,7 @@ def fly(
         replayed=collector.replayed,
         sent=sent,
         missing=missing,
+        link=fleet.report(),
     )
 
 
@@ -407,13 +418,18 @@ def _open_flight(
                 say(f"fly: starting a new flight; replacing {path}")
             path.unlink(missing_ok=True)
     seen, last_s = read_journal_keys(journal_path)
+    # Resumed, the vehicles are heard in the air: where their flight began
+    # (so which samples are its) is in the start of its tlog.
+    starts = read_flight_starts(tlog_path, fp.sysids) if resume else {}
     with contextlib.ExitStack() as opened:
         journal = open_journal(journal_path)
         opened.callback(journal.close)
         tlog = TlogWriter(tlog_path)
         opened.pop_all()
     start = time.monotonic() - last_s
-    collector = Collector(waypoints=fp.waypoints, sink=journal.append, seen=seen)
+    collector = Collector(
+        waypoints=fp.waypoints, sink=journal.append, seen=seen, starts=starts
+    )
 
     def feed(rec: Received) -> None:
         collector.on_message(rec.sysid, rec.msg, time.monotonic() - start, rec.time_s)
@@ -531,6 +547,9 @@ def report(result: FlightResult, *, say: Say = quiet) -> int:
         f"({result.duplicates} duplicates dropped{delivery}) in "
         f"{result.wall_s:.1f} s"
     )
+    if result.link is not None:
+        for line in result.link.lines():
+            say(f"fly: link: {line}")
     if failures:
         raise FlightFailedError(
             "flight failed: "

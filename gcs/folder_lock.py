@@ -12,6 +12,7 @@ again.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import sys
@@ -31,16 +32,29 @@ _HELD: dict[Path, FolderLock] = {}
 class FolderLock:
     """The held lock of one folder; :meth:`release` (or ``with``) ends it."""
 
-    def __init__(self, folder: Path, fd: int) -> None:
+    def __init__(self, folder: Path, fd: int, *, created: Path | None = None) -> None:
         self.folder = folder
         self._fd = fd
         self._depth = 1
+        self._created = created  # the outermost folder the lock created
 
     def release(self) -> None:
+        """Unlock (the last holder in this process). A folder this lock
+        created and nothing else wrote to (a run refused before it wrote a
+        file) is removed with its lock file: no output is left behind."""
         self._depth -= 1
         if self._depth > 0:
             return
         _HELD.pop(self.folder, None)
+        if self._created is not None:
+            with contextlib.suppress(OSError):
+                if [p.name for p in self.folder.iterdir()] == [LOCK_FILE]:
+                    (self.folder / LOCK_FILE).unlink()
+                    self.folder.rmdir()
+                    for parent in self.folder.parents:
+                        if not parent.is_relative_to(self._created):
+                            break
+                        parent.rmdir()  # fails (and stops) unless empty
         fcntl.flock(self._fd, fcntl.LOCK_UN)
         os.close(self._fd)
 
@@ -69,8 +83,10 @@ def hold_folder(folder: Path, *, flag: str | None = "--out") -> FolderLock:
         its pid and command).
     """
     check_folder(folder, flag=flag)
+    missing = [p for p in (folder, *folder.parents) if not p.exists()]
     folder.mkdir(parents=True, exist_ok=True)
     key = folder.resolve()
+    created = missing[-1].resolve() if missing else None
     held = _HELD.get(key)
     if held is not None:
         held._depth += 1
@@ -92,5 +108,5 @@ def hold_folder(folder: Path, *, flag: str | None = "--out") -> FolderLock:
     os.ftruncate(fd, 0)
     command = " ".join(["gcs", *sys.argv[1:3]]) if sys.argv else "gcs"
     os.pwrite(fd, f"pid {os.getpid()}: {command}\n".encode(), 0)
-    lock = _HELD[key] = FolderLock(key, fd)
+    lock = _HELD[key] = FolderLock(key, fd, created=created)
     return lock

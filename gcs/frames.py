@@ -83,18 +83,28 @@ class FrameDecoder:
         taken, self.unknown = self.unknown, []
         return taken
 
-    def decode(self, data: bytes) -> list[Message]:
-        """The messages in ``data`` (whole frames; a partial one waits for more)."""
+    def decode(self, data: bytes, *, datagram: bool = False) -> list[Message]:
+        """The messages in ``data``: whole frames; a partial one at the end
+        waits for more (a stream), or, with ``datagram``, is dropped and
+        counted. A datagram holds whole frames, so what it leaves over is
+        garbage, and keeping it would swallow the start of the next one."""
         self.unknown = []
         try:
             msgs = self.mav.parse_buffer(bytearray(data)) or []
         except mavlink2.MAVError:
             self.bad_frames += 1
-            return []
+            msgs = []
+        if datagram and self.mav.buf_len() > 0:
+            self.bad_frames += 1
+            self.mav.buf = bytearray()
+            self.mav.buf_index = 0
+            self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
         out: list[Message] = []
         for msg in msgs:
             if isinstance(msg, mavlink2.MAVLink_bad_data):
-                self.bad_frames += 1
+                # A signature refused is counted by the signing dialect.
+                if msg.reason != "Invalid signature":
+                    self.bad_frames += 1
             elif isinstance(msg, mavlink2.MAVLink_unknown):
                 self.unknown_frames += 1
                 self.unknown.append(bytes(msg.get_msgbuf()))

@@ -1,13 +1,17 @@
 """MAVLink links to vehicles: UDP (connect or listen), TCP and in memory,
 routed by sysid.
 
-A :class:`Link` owns one transport and its own pymavlink dialect object
-(``pymavlink.dialects.v20.common.MAVLink``: MAVLink 2, GCS sysid
-:data:`~gcs.mavlink.GCS_SYSID` / compid :data:`~gcs.mavlink.GCS_COMPID`), never
-mavutil's process globals. Many vehicles may share one link: every received
-frame is attributed to its source sysid, and :meth:`Link.send` sends a message
-to the address that sysid last spoke from (or, before it has spoken, to every
-configured remote; a vehicle ignores messages for other sysids).
+A :class:`Link` owns one transport and its own dialect object
+(:class:`gcs.signing.SigningDialect`, the generated MAVLink 2 ``common``
+dialect signing as the gcs does; GCS sysid :data:`~gcs.mavlink.GCS_SYSID` /
+compid :data:`~gcs.mavlink.GCS_COMPID`), never mavutil's process globals.
+Many vehicles may share one link: every received frame is attributed to its
+source sysid, and :meth:`Link.send` sends a message to the address that sysid
+is routed to (or, before it has spoken, to every configured remote; a vehicle
+ignores messages for other sysids). A sysid is routed to the first address
+it speaks from; frames claiming it from another address are a stranger's
+and dropped (:meth:`UdpLink._admit` says when the route moves instead). With
+a signing key only frames signed with it are taken, and only those route.
 
 :class:`MemoryLink` is the in-process transport (tests, and drivers run
 against simulated vehicles): the same packed, signed MAVLink bytes, handed to
@@ -54,6 +58,7 @@ from gcs import mavlink
 from gcs.errors import LinkError, UsageError
 from gcs.frames import FrameDecoder
 from gcs.mavlink import GCS_COMPID, GCS_SYSID, Message
+from gcs.signing import SigningCounters, SigningDialect
 from gcs.streams import StreamService
 
 __all__ = [
@@ -62,10 +67,12 @@ __all__ = [
     "HEARTBEAT_PERIOD_S",
     "LINK_LOSS_S",
     "Address",
+    "AddressChange",
     "Endpoint",
     "Fleet",
     "Heartbeat",
     "Link",
+    "LinkReport",
     "MemoryLink",
     "MemoryPeer",
     "Received",
@@ -79,7 +86,6 @@ __all__ = [
 
 HEARTBEAT_PERIOD_S = 1.0
 LINK_LOSS_S = 3.0
-_SIGNING_EPOCH_S = 1_420_070_400  # 2015-01-01 00:00 UTC
 
 Kind = Literal["udp", "udpin", "tcp"]
 Address: TypeAlias = tuple[str, int] | None
@@ -162,12 +168,73 @@ def parse_signing_key(text: str | None) -> bytes | None:
 @dataclass(frozen=True, slots=True)
 class Received:
     """One decoded message with its raw frame, source and arrival time (s, on
-    the fleet's clock)."""
+    the fleet's clock).
+
+    ``routable`` is False for a frame that may not speak for its sysid: an
+    unsigned allow-listed frame on a signing link (:data:`gcs.signing.UNSIGNED_ALLOWED`).
+    It is passed on for what it says, but it neither creates nor moves a
+    vehicle's route.
+    """
 
     msg: Message
     frame: bytes
     sysid: int
     time_s: float
+    routable: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class AddressChange:
+    """A sysid heard from a second address (UDP), reported once per address.
+
+    ``followed``: the route moved to ``new`` (a signed frame from it, or the
+    configured remote replacing an address it had not been told); otherwise
+    frames from ``new`` are dropped as a stranger's.
+    """
+
+    sysid: int
+    old: tuple[str, int]
+    new: tuple[str, int]
+    followed: bool
+
+    def __str__(self) -> str:
+        what = "now routed there" if self.followed else "its frames from there dropped"
+        return (
+            f"sysid {self.sysid} spoke from udp:{self.new[0]}:{self.new[1]}, not "
+            f"udp:{self.old[0]}:{self.old[1]} ({what})"
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LinkReport:
+    """What a fleet's links refused: by signing (``signing``; ``keyed``: a
+    key was in use), as a stranger's (``strangers`` frames, ``changes``),
+    or as invalid (``bad_frames``)."""
+
+    signing: SigningCounters
+    keyed: bool
+    strangers: int
+    changes: tuple[AddressChange, ...]
+    bad_frames: int
+
+    @property
+    def rejected(self) -> int:
+        return self.signing.rejected + self.strangers + self.bad_frames
+
+    def lines(self) -> list[str]:
+        """One line per kind of refusal seen (none: no lines)."""
+        out: list[str] = []
+        if self.keyed:
+            out.append(f"signing: {self.signing.describe()}")
+        if self.strangers:
+            out.append(
+                f"{self.strangers} frames dropped from addresses that are not "
+                "their vehicle's"
+            )
+        out.extend(str(c) for c in self.changes)
+        if self.bad_frames:
+            out.append(f"{self.bad_frames} invalid frames dropped (bad CRC, garbage)")
+        return out
 
 
 class _Capture:
@@ -184,17 +251,9 @@ class _Capture:
 
 def _dialect(
     signing_key: bytes | None, link_id: int
-) -> tuple[mavlink2.MAVLink, _Capture]:
+) -> tuple[SigningDialect, _Capture]:
     cap = _Capture()
-    mav = mavlink2.MAVLink(cap, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
-    mav.robust_parsing = True
-    if signing_key is not None:
-        mav.signing.secret_key = signing_key
-        mav.signing.sign_outgoing = True
-        mav.signing.link_id = link_id
-        mav.signing.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 100_000)
-        # Telemetry from a vehicle may be unsigned; we only sign what we send.
-        mav.signing.allow_unsigned_callback = lambda _mav, _msg_id: True
+    mav = SigningDialect(cap, key=signing_key, link_id=link_id, unix_s=time.time())
     return mav, cap
 
 
@@ -202,12 +261,19 @@ class Link:
     """Base of the transports: one socket, one dialect object, routing by sysid."""
 
     name: str
+    datagrams = False
+    """Each read is a datagram of whole frames (UDP, memory), not a byte
+    stream (TCP) whose frames may be cut across reads."""
 
     def __init__(self, *, signing_key: bytes | None = None, link_id: int = 0) -> None:
         self.mav, self._cap = _dialect(signing_key, link_id)
         self.frames = FrameDecoder(self.mav)  # parses with the link's own dialect
         self.sent_frames = 0
         self.sysids: set[int] = set()
+        self.strangers = 0
+        """Frames dropped because their sysid speaks from another address."""
+        self.changes: list[AddressChange] = []
+        """Sysids heard from a second address, in order (UDP links)."""
         self._closing = threading.Event()
         self._reader: threading.Thread | None = None
         self.eof = False  # the peer closed the connection (TCP)
@@ -288,31 +354,53 @@ class Link:
         """Frames dropped as invalid (bad CRC, garbage between frames)."""
         return self.frames.bad_frames
 
+    @property
+    def signing(self) -> SigningCounters:
+        """What the signing check accepted and refused on this link."""
+        return self.mav.counters
+
+    def signing_hint(self, sysid: int) -> str | None:
+        """Why ``sysid`` may be ignoring us, if signing explains it."""
+        sender = self.mav.senders.get(sysid)
+        return None if sender is None else sender.hint(self.mav.keyed)
+
     def decode(self, data: bytes, addr: Address, now_s: float) -> list[Received]:
         """Decode one datagram (or TCP chunk) from ``addr``.
 
         With :class:`gcs.frames.FrameDecoder`, the gcs's one frame parser, on
-        the link's dialect object (its signing state, and the tail of a frame
-        a TCP chunk cut). Invalid frames and frames of a message id the
-        common dialect does not know are counted there and dropped (the
-        latter kept for :class:`Fleet`'s tap, the tlog); so are our own frames (sysid :data:`~gcs.mavlink.GCS_SYSID`) echoed back.
+        the link's dialect object (its signing policy, :mod:`gcs.signing`, and
+        the tail of a frame a TCP chunk cut). Invalid frames, frames refused
+        by signing and frames of a message id the common dialect does not
+        know are counted there and dropped (the last kept for
+        :class:`Fleet`'s tap, the tlog); so are our own frames (sysid
+        :data:`~gcs.mavlink.GCS_SYSID`) echoed back, and frames a UDP link
+        takes for a stranger's (:meth:`UdpLink._admit`).
         """
         out: list[Received] = []
-        for msg in self.frames.decode(data):
+        keyed = self.mav.keyed
+        for msg in self.frames.decode(data, datagram=self.datagrams):
             sysid = msg.get_srcSystem()
             if sysid == GCS_SYSID:
                 continue
-            self._learn(sysid, addr)
-            self.sysids.add(sysid)
-            out.append(Received(msg, bytes(msg.get_msgbuf()), sysid, now_s))
+            authentic = bool(getattr(msg, "_signed", False))
+            if not self._admit(sysid, addr, authentic=authentic):
+                continue
+            routable = authentic or not keyed
+            if routable:
+                self.sysids.add(sysid)
+            out.append(Received(msg, bytes(msg.get_msgbuf()), sysid, now_s, routable))
         return out
 
-    def _learn(self, sysid: int, addr: Address) -> None:
-        return None
+    def _admit(self, sysid: int, addr: Address, *, authentic: bool) -> bool:
+        """Whether a frame claiming ``sysid`` from ``addr`` is taken (and
+        learn its route); only UDP links have addresses to judge."""
+        return True
 
 
 class UdpLink(Link):
     """UDP: send to vehicle ports (``remotes``) and/or listen on ``bind``."""
+
+    datagrams = True
 
     def __init__(
         self,
@@ -336,6 +424,8 @@ class UdpLink(Link):
             ) from None
         self.sock.setblocking(False)
         self.peers: dict[int, tuple[str, int]] = {}
+        self._remote_set = frozenset(self.remotes)
+        self._reported: set[tuple[int, tuple[str, int]]] = set()
         self.name = (
             f"udp:{self.remotes[0][0]}:{self.remotes[0][1]}"
             + (f"+{len(self.remotes) - 1}" if len(self.remotes) > 1 else "")
@@ -362,9 +452,38 @@ class UdpLink(Link):
             out.append((data, (str(addr[0]), int(addr[1]))))
         return out
 
-    def _learn(self, sysid: int, addr: Address) -> None:
-        if addr is not None:
+    def _admit(self, sysid: int, addr: Address, *, authentic: bool) -> bool:
+        """Route ``sysid`` to the first address it speaks from; refuse its
+        frames from any other.
+
+        A vehicle answers from the port it is reached at, so a second address
+        claiming the same sysid is a stranger, and its frames are dropped
+        (counted in :attr:`strangers`, reported once in :attr:`changes`).
+        Two exceptions move the route: a frame signed with our key (a
+        signing link only routes on those), and, on a link told where its
+        vehicles are (``remotes``), a configured remote replacing an address
+        that is not one.
+        """
+        if addr is None:
+            return True
+        keyed = self.mav.keyed
+        if keyed and not authentic:
+            return True  # passed on (allow-listed), routes nothing
+        known = self.peers.get(sysid)
+        if known is None or known == addr:
             self.peers[sysid] = addr
+            return True
+        follow = (keyed and authentic) or (
+            addr in self._remote_set and known not in self._remote_set
+        )
+        if (sysid, addr) not in self._reported:
+            self._reported.add((sysid, addr))
+            self.changes.append(AddressChange(sysid, known, addr, follow))
+        if follow:
+            self.peers[sysid] = addr
+            return True
+        self.strangers += 1
+        return False
 
     def _write(self, data: bytes, sysid: int | None) -> None:
         if sysid is not None and sysid in self.peers:
@@ -505,6 +624,8 @@ class MemoryLink(Link):
     :class:`VirtualClock`. A :class:`Fleet` of memory links must run on that
     clock: ``Fleet([link], clock=link.clock)``.
     """
+
+    datagrams = True  # the peer hands over datagrams, as a UDP socket would
 
     def __init__(
         self,
@@ -700,6 +821,8 @@ class Fleet:
                 out.append(rec)
                 if self.tap is not None:
                     self.tap(wall, rec.frame)
+                if not rec.routable:
+                    continue
                 peer = self.peers.get(rec.sysid)
                 if peer is None:
                     peer = self.peers[rec.sysid] = _Peer(link=link, first_s=now)
@@ -753,6 +876,42 @@ class Fleet:
             nxt = min(link.next_event_s() for link in self._memory)
             # A peer must schedule past what it just ran; never spin on it.
             clock.advance_to(min(nxt, end) if nxt > now else end)
+
+    def signing_hint(self, sysid: int) -> str | None:
+        """Why ``sysid`` may be ignoring us or unheard, if signing explains it
+        (:meth:`gcs.signing.SenderSigning.hint`)."""
+        for link in self.links:
+            hint = link.signing_hint(sysid)
+            if hint is not None:
+                return hint
+        return None
+
+    @property
+    def signing(self) -> SigningCounters:
+        """The signing counters of all links together."""
+        total = SigningCounters()
+        for link in self.links:
+            total.add(link.signing)
+        return total
+
+    @property
+    def strangers(self) -> int:
+        """Frames dropped on all links as a stranger's (another address)."""
+        return sum(link.strangers for link in self.links)
+
+    def address_changes(self) -> list[AddressChange]:
+        """Every sysid heard from a second address, on any link."""
+        return [c for link in self.links for c in link.changes]
+
+    def report(self) -> LinkReport:
+        """What the links refused so far."""
+        return LinkReport(
+            signing=self.signing,
+            keyed=any(link.mav.keyed for link in self.links),
+            strangers=self.strangers,
+            changes=tuple(self.address_changes()),
+            bad_frames=sum(link.bad_frames for link in self.links),
+        )
 
     def heartbeat_of(self, sysid: int) -> Heartbeat | None:
         peer = self.peers.get(sysid)

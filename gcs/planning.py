@@ -1,7 +1,7 @@
-"""Plan a fleet from a targets file: read, check, plan, refuse an infeasible
-plan with the facts, render every output in memory, write them into OUT and
-remove what an earlier plan left there (an earlier flight's data only when
-asked).
+"""Plan a fleet from a targets file: read, check the anchors' geometry and
+the battery's reach, plan, refuse an infeasible plan with the facts, render
+every output in memory, write them into OUT and remove what an earlier plan
+left there (an earlier flight's data only when asked).
 
 The library behind ``gcs plan`` and ``gcs run``; typed arguments, no argparse.
 The planner itself is :func:`planner.solve.plan` (TDCA, the two-step greedy,
@@ -23,6 +23,7 @@ from gcs.params import time_limit_stop
 from planner.errors import InfeasiblePlanError
 from planner.io import read_scenario
 from planner.planfile import PlanRecord, dump_record
+from planner.types import RADIO_RANGE_M
 
 if TYPE_CHECKING:
     from planner.types import GeoPoint, Plan, PlanParams, Scenario
@@ -62,13 +63,43 @@ def read_targets(path: Path, *, home: GeoPoint | None = None) -> Scenario:
 
 
 def plan_scenario(
-    scenario: Scenario, params: PlanParams, *, seed: int, source: str
+    scenario: Scenario,
+    params: PlanParams,
+    *,
+    seed: int,
+    source: str,
+    max_anchor_range_m: float = RADIO_RANGE_M,
+    allow_infeasible: bool = False,
+    warn: Callable[[str], None] = lambda _text: None,
 ) -> Plan:
-    """Check every target is reachable, then plan within ``params.time_limit_s``
-    on the wall clock (:func:`gcs.params.time_limit_stop`)."""
-    from planner.solve import check_reachable, plan
+    """Check the geometry and that every target is reachable, then plan within
+    ``params.time_limit_s`` on the wall clock (:func:`gcs.params.time_limit_stop`).
 
-    check_reachable(scenario, params, source=source)
+    Raises
+    ------
+    InvalidScenarioError
+        Anchors that cannot locate their target, or farther from it than
+        ``max_anchor_range_m`` (:func:`planner.solve.check_geometry`): exit 2.
+    InfeasiblePlanError
+        A target beyond the battery's reach (:func:`planner.solve.check_reachable`):
+        exit 1; with ``allow_infeasible`` each such target is named through
+        ``warn`` instead, and the plan is made.
+    """
+    from planner.solve import check_geometry, check_reachable, plan
+
+    check_geometry(scenario, params, source=source, max_range_m=max_anchor_range_m)
+    try:
+        check_reachable(scenario, params, source=source)
+    except InfeasiblePlanError as err:
+        if not allow_infeasible:
+            raise
+        for u in err.unreachable:
+            at = f"{source}:{u.line}" if u.line is not None else source
+            warn(
+                f"{at}: target {u.target} is {u.distance_m / 1000:.1f} km from "
+                f"home, beyond the battery's reach ({u.reach_m / 1000:.1f} km); "
+                "planned anyway (--allow-infeasible)"
+            )
     return plan(scenario, params, seed=seed, stop=time_limit_stop(params))
 
 

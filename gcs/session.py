@@ -21,9 +21,11 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 from gcs.errors import (
+    GcsError,
     LinkTimeoutError,
     MissionFailedError,
     MissionMismatchError,
+    SigningError,
     VehicleMismatchError,
 )
 from gcs.flight import FlightPlan, autopilot_id
@@ -249,6 +251,15 @@ def check_vehicles(fleet: Fleet, fp: FlightPlan, endpoints: Sequence[Endpoint]) 
     heard = {s for s, p in fleet.peers.items() if p.heartbeat is not None}
     missing = [s for s in fp.sysids if s not in heard]
     if missing:
+        hints = [(s, fleet.signing_hint(s)) for s in missing]
+        named = [f"sysid {s}: {h}" for s, h in hints if h is not None]
+        if named:
+            raise SigningError(
+                "no heartbeat accepted from sysid "
+                + ", ".join(map(str, missing))
+                + ": "
+                + "; ".join(named)
+            )
         raise LinkTimeoutError(
             "no heartbeat from sysid "
             + ", ".join(map(str, missing))
@@ -278,16 +289,36 @@ def _reporter(
     return report
 
 
-def _raise_errors(transfers: Mapping[int, Transfer], what: str) -> None:
-    errors = [(s, t.error) for s, t in sorted(transfers.items()) if t.error]
+def _signing_explains(fleet: Fleet, sysid: int, err: GcsError) -> GcsError:
+    """``err`` as a :class:`SigningError` naming the cause when a timeout has
+    one in signing (the vehicle signs and we do not, or not with our key)."""
+    hint = fleet.signing_hint(sysid)
+    if hint is None or not isinstance(err, LinkTimeoutError):
+        return err
+    return SigningError(f"{err}: {hint}".replace("; is the vehicle connected?", ""))
+
+
+def _raise_errors(fleet: Fleet, transfers: Mapping[int, Transfer], what: str) -> None:
+    errors = [
+        (s, _signing_explains(fleet, s, t.error))
+        for s, t in sorted(transfers.items())
+        if t.error
+    ]
     if not errors:
         return
     if len(errors) == 1:
         raise errors[0][1]
-    raise MissionFailedError(
-        f"{what} failed for {len(errors)} vehicles: "
-        + "; ".join(str(e) for _, e in errors)
+    # One line per distinct cause, naming its vehicles ("sysid 1, 2: ...").
+    causes: dict[str, list[int]] = {}
+    for sysid, err in errors:
+        causes.setdefault(str(err).removeprefix(f"sysid {sysid}: "), []).append(sysid)
+    text = f"{what} failed for {len(errors)} vehicles: " + "; ".join(
+        f"sysid {', '.join(map(str, sysids))}: {cause}"
+        for cause, sysids in causes.items()
     )
+    if all(isinstance(err, SigningError) for _, err in errors):
+        raise SigningError(text)
+    raise MissionFailedError(text)
 
 
 def upload_missions(
@@ -314,7 +345,7 @@ def upload_missions(
         on_progress=_reporter("upload", say, progress),
         on_message=on_message,
     )
-    _raise_errors(uploads, "upload")
+    _raise_errors(fleet, uploads, "upload")
     return uploads
 
 
@@ -344,7 +375,7 @@ def verify_missions(
         on_progress=_reporter("verify", quiet, progress),
         on_message=on_message,
     )
-    _raise_errors(downloads, "download")
+    _raise_errors(fleet, downloads, "download")
     diffs = {
         s: compare_missions(fp.missions[s].items, d.items, firmware=fp.firmware)
         for s, d in downloads.items()

@@ -22,16 +22,23 @@ log's first frame (the flight's clock starts a little earlier, so live
 values are some tens of milliseconds larger), a resumed flight's journal
 counts it without the time no gcs was running, and its collector started
 over at ``--resume`` while a log replays the whole flight in one pass.
+
+A flight's log also says where each vehicle's flight began (it starts on
+the ground, before arming: :mod:`gcs.collect`, "Samples belong to this
+flight"): :func:`read_flight_starts` replays its beginning for ``gcs fly
+--resume``, whose collector hears the vehicles only in the air.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.collect import Collector
+from gcs.delivery import FROM_BOOT, FlightStart
+from gcs.errors import UsageError
 from gcs.flight import WaypointInfo
 from gcs.journal import Sample
 from gcs.mavlink import GCS_SYSID
@@ -40,6 +47,8 @@ from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
 __all__ = [
     "POLL_S",
     "TlogRead",
+    "flight_starts_from_bytes",
+    "read_flight_starts",
     "read_tlog_samples",
     "tlog_samples_from_bytes",
 ]
@@ -134,3 +143,44 @@ def read_tlog_samples(
     """
     data = read_tlog_bytes(path)
     return tlog_samples_from_bytes(data, waypoints=waypoints, source=str(path))
+
+
+def flight_starts_from_bytes(
+    data: bytes, sysids: Collection[int], *, source: str = "<tlog>"
+) -> dict[int, FlightStart]:
+    """Where the flight of each of ``sysids`` began, from the start of its
+    log: the log's messages through a :class:`gcs.collect.Collector` until
+    each vehicle's start and the count before it are known.
+
+    Every one of ``sysids`` gets a start: one the log does not show began
+    at boot (:data:`gcs.delivery.FROM_BOOT`); one whose count before its
+    start the log lacks gets ``sent_before`` None. A log cut short or
+    corrupted says what it says up to there.
+    """
+    collector = Collector(waypoints={}, sink=lambda _sample: None)
+    wanted = set(sysids)
+    scan = TlogScan()
+    try:
+        for stamp_us, msg in iter_tlog_messages(data, scan, source=source):
+            sysid = int(msg.get_srcSystem())
+            if sysid not in wanted:
+                continue  # our own frames, and vehicles not in the plan
+            first_us = stamp_us if scan.first_us is None else scan.first_us
+            collector.on_message(sysid, msg, (stamp_us - first_us) / 1e6)
+            starts = collector.flight_starts()
+            if all(s in starts and starts[s].sent_before is not None for s in wanted):
+                break
+    except UsageError:
+        pass  # a corrupted record: what came before it still holds
+    starts = collector.flight_starts()
+    return {s: starts.get(s, FROM_BOOT) for s in sorted(wanted)}
+
+
+def read_flight_starts(path: Path, sysids: Collection[int]) -> dict[int, FlightStart]:
+    """:func:`flight_starts_from_bytes` of the log at ``path``; from boot
+    for every vehicle when there is no log to read."""
+    try:
+        data = read_tlog_bytes(path)
+    except UsageError:
+        return dict.fromkeys(sorted(sysids), FROM_BOOT)
+    return flight_starts_from_bytes(data, sysids, source=str(path))

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from planner.planfile import dump_record as dump_record
     from planner.planfile import load_plan as load_plan
     from planner.planfile import read_plan_record as read_plan_record
+    from planner.solve import check_geometry as check_geometry
     from planner.solve import check_reachable as check_reachable
     from planner.solve import over_budget as over_budget
     from planner.solve import plan as plan
@@ -62,6 +63,7 @@ _EXPORTS: dict[str, str] = {
     "PlannerError": "planner.errors",
     "Scenario": "planner.types",
     "Target": "planner.types",
+    "check_geometry": "planner.solve",
     "check_reachable": "planner.solve",
     "dump_plan": "planner.planfile",
     "load_plan": "planner.planfile",
@@ -94,6 +96,7 @@ __all__ = [
     "Scenario",
     "Target",
     "build_missions",
+    "check_geometry",
     "check_reachable",
     "dump_plan",
     "dump_record",

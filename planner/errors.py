@@ -5,7 +5,8 @@ The tree, so callers can choose how broadly to catch::
     PlannerError
     ├── InvalidScenarioError (also ValueError)   bad input data: CSV, parameters, files
     │     carries ``source``, ``line``, ``col`` when it comes from a file
-    ├── InfeasiblePlanError                      the best plan exceeds the battery e_eta
+    ├── InfeasiblePlanError                      the best plan exceeds the battery e_eta,
+    │     or a target is beyond the battery's reach (``unreachable``)
     └── DegenerateGeometryError (also ValueError) geometry the method cannot use
 """
 
@@ -70,8 +71,31 @@ class OverBudget:
         return self.energy_j - self.budget_j
 
 
+@dataclass(frozen=True, slots=True)
+class Unreachable:
+    """A target no UAV can fly to and back from on one battery.
+
+    ``distance_m`` is from home to the target's nearest possible measurement
+    position (a given anchor's ``line`` when it is one of those), ``need_j``
+    the round trip with one measurement (climb included), ``reach_m`` the
+    farthest distance the battery allows.
+    """
+
+    target: str
+    line: int | None
+    distance_m: float
+    need_j: float
+    reach_m: float
+
+
 class InfeasiblePlanError(PlannerError):
-    """The plan's maximum energy exceeds the battery budget e_eta (paper C6-4)."""
+    """The plan's maximum energy exceeds the battery budget e_eta (paper C6-4).
+
+    ``over_budget`` names the vehicles of a plan over the battery and
+    ``groups_that_fit`` the smallest group count that fits (None: none);
+    ``unreachable`` the targets beyond the battery's reach, found before
+    planning (then ``over_budget`` is empty: no plan was made).
+    """
 
     def __init__(
         self,
@@ -79,9 +103,11 @@ class InfeasiblePlanError(PlannerError):
         *,
         over_budget: tuple[OverBudget, ...],
         groups_that_fit: int | None,
+        unreachable: tuple[Unreachable, ...] = (),
     ) -> None:
         self.over_budget = over_budget
         self.groups_that_fit = groups_that_fit
+        self.unreachable = unreachable
         super().__init__(message)
 
 

@@ -16,15 +16,23 @@ Every number must be finite: ``lat`` in -90..90, ``lon`` in -180..180 and
 - ``target,NAME,LAT,LON,ALT``: ALT is metres above home. Beacon numbers are
   the 1-based order of the target rows.
 - ``anchor,TARGET,LAT,LON,ALT``: exactly three per target, or none.
+
+Lines end at LF, CRLF or CR (universal newlines); every other character
+stays in its row. A name (the second column of every row) may not hold what
+:data:`planner.types.NAME_RULE` refuses (control characters, line
+separators, bidirectional-text controls); the error names the line and the
+column of the character. Whether the anchors can be flown and trilaterated
+is checked before planning (:func:`planner.solve.check_geometry`).
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from planner.errors import InvalidScenarioError
-from planner.types import GeoPoint, Scenario, Target
+from planner.types import NAME_RULE, GeoPoint, Scenario, Target, name_problem
 
 __all__ = ["ALT_MAX_M", "ALT_MIN_M", "HEADER", "read_scenario", "write_scenario"]
 
@@ -34,12 +42,20 @@ ALT_MIN_M = -1_000.0
 ALT_MAX_M = 10_000.0
 """Highest ``alt`` accepted (missions/README.md): above Everest, far above any UAV."""
 KINDS = ("home", "target", "anchor")
+# Universal newlines, as open() and the csv module read them. str.splitlines
+# would also break at VT, FF, FS, GS, RS, NEL, U+2028 and U+2029, cutting a
+# row in two where a name holds one: those stay in the row and are refused
+# by the name rule, with their column.
+_LINE_BREAK = re.compile("\r\n|\r|\n")
+_NOT_LINE_ENDS = frozenset("\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029")
 
 
 @dataclass(frozen=True, slots=True)
 class _Field:
     text: str
     col: int  # 1-based character column of the field's first character
+    raw: str = ""  # the field as written, padding included
+    raw_col: int = 0  # 1-based column of raw's first character
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,9 +88,29 @@ def _split(raw: str) -> tuple[_Field, ...]:
     start = 0
     for part in body.split(","):
         lead = len(part) - len(part.lstrip())
-        fields.append(_Field(part.strip(), start + lead + 1))
+        fields.append(_Field(part.strip(), start + lead + 1, part, start + 1))
         start += len(part) + 1
     return tuple(fields)
+
+
+def _check_name(f: _Field, source: str, line: int) -> None:
+    """Refuse a name that breaks :data:`planner.types.NAME_RULE`, at its column.
+
+    The raw field is checked (only spaces and tabs around it are padding), so
+    a control character that ``str.strip`` would drop is refused too.
+    """
+    body = f.raw.strip(" \t")
+    problem = name_problem(body)
+    if problem is None:
+        return
+    index, what = problem
+    lead = len(f.raw) - len(f.raw.lstrip(" \t"))
+    raise InvalidScenarioError(
+        f"name {body!r} holds {what}; {NAME_RULE}: retype the name",
+        source=source,
+        line=line,
+        col=f.raw_col + lead + index,
+    )
 
 
 def _number(
@@ -132,16 +168,25 @@ def _point(row: _Row, source: str) -> GeoPoint:
 def _rows(text: str, source: str) -> list[_Row]:
     header_seen = False
     rows: list[_Row] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
+    for number, raw in enumerate(_LINE_BREAK.split(text), start=1):
         fields = _split(raw)
         if len(fields) == 1 and not fields[0].text:
             continue  # blank or comment-only line
         if not header_seen:
             names = tuple(f.text.lower() for f in fields)
             if names != HEADER:
+                shown = ",".join(f.text for f in fields)
+                if len(shown) > 60:  # one line: not a whole file without line ends
+                    shown = shown[:60] + "..."
+                odd = next((c for c in raw if c in _NOT_LINE_ENDS), None)
+                hint = (
+                    f" (U+{ord(odd):04X} does not end a line: use LF, CRLF or CR)"
+                    if odd is not None
+                    else ""
+                )
                 raise InvalidScenarioError(
-                    f"header is {','.join(f.text for f in fields)!r}; the first "
-                    f"line must be '{','.join(HEADER)}'",
+                    f"header is {shown!r}; the first line must be "
+                    f"'{','.join(HEADER)}'{hint}",
                     source=source,
                     line=number,
                     col=1,
@@ -172,6 +217,7 @@ def _rows(text: str, source: str) -> list[_Row]:
                 line=number,
                 col=fields[0].col,
             )
+        _check_name(fields[1], source, number)
         if not fields[1].text:
             raise InvalidScenarioError(
                 "empty name; give every row a name",

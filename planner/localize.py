@@ -70,6 +70,7 @@ __all__ = [
     "average_hover",
     "closed_form_enu",
     "error_radius_m",
+    "geometry_problem",
     "locate",
     "pooled_sigma_db",
     "range_to_rssi_dbm",
@@ -301,6 +302,43 @@ def _is_collinear(anchors_enu: FloatArray) -> bool:
     return bool(s[0] <= 0.0 or s[1] <= _COLLINEAR_RATIO * s[0])
 
 
+def _unresolved(receivers_enu: FloatArray, target_enu: FloatArray, free: int) -> bool:
+    """Whether the directions from the receivers to the target leave one of the
+    ``free`` coordinates (2: horizontal, height known; 3: all) unresolved."""
+    diff = target_enu - receivers_enu
+    dist2 = np.maximum(np.sum(diff * diff, axis=1), 1e-18)
+    unit = diff[:, :free] / np.sqrt(dist2)[:, None]
+    return bool(np.linalg.cond(unit.T @ unit) > _MAX_CONDITION)
+
+
+def geometry_problem(
+    receivers_enu: npt.ArrayLike,
+    target_enu: npt.ArrayLike,
+    *,
+    height_known: bool = True,
+) -> str | None:
+    """Why :func:`trilaterate` would call this geometry degenerate, or None.
+
+    The tests :func:`trilaterate` applies (``"degenerate-geometry"``), here on
+    planned positions before a flight: the receivers ``(K, 3)`` on a line
+    (horizontal spread thinner than 1e-3 of its extent; two or three at one
+    point included), or the directions from them to ``target_enu`` ``(3,)``
+    leaving a coordinate unresolved (condition number over 1e6: the target
+    far outside a small triangle, or, with ``height_known`` False, in the
+    receivers' plane).
+    """
+    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
+    x = np.asarray(target_enu, dtype=np.float64).reshape(3)
+    if _is_collinear(a):
+        return "the measurement positions are on a line"
+    if _unresolved(a, x, 2 if height_known else 3):
+        return (
+            "the geometry leaves a direction unresolved (target in the UAVs' "
+            "plane, or far outside their triangle)"
+        )
+    return None
+
+
 def closed_form_enu(
     anchors_enu: npt.ArrayLike,
     ranges_m: npt.ArrayLike,
@@ -485,8 +523,7 @@ def trilaterate(
     # Geometry alone: the directions from the UAVs to the target. A direction
     # in which they barely change (target in the UAVs' plane, or far outside
     # a small triangle) cannot be resolved whatever the noise.
-    unit = diff[:, :free] / np.sqrt(dist2)[:, None]
-    if np.linalg.cond(unit.T @ unit) > _MAX_CONDITION:
+    if _unresolved(a, pos, free):
         return fail(
             "degenerate-geometry",
             "the geometry leaves a direction unresolved (target in the UAVs' "

@@ -26,6 +26,9 @@ Reading
       (NaN/null refused), except a ``.plan`` altitude left null by QGC's
       AltitudeMode 3 (calc above terrain), kept as NaN with a note. At most
       :data:`MAX_ITEMS` items (rows for WPL), counted before they are parsed.
+    - Every param1-4 and altitude (and the home altitude) must fit the
+      float32 MISSION_ITEM_INT carries (:data:`FLOAT32_MAX`; NaN stays NaN):
+      1e300 or Infinity would reach the vehicle as infinity.
 
 Every problem raises :class:`~planner.errors.InvalidScenarioError` with the file
 and line (``FILE:LINE: what is wrong``).
@@ -55,6 +58,7 @@ from planner.mission import (
 from planner.types import Firmware, GeoPoint, Mission, MissionItem
 
 __all__ = [
+    "FLOAT32_MAX",
     "GLOBAL_FRAMES",
     "MAX_ITEMS",
     "FileFormat",
@@ -73,6 +77,9 @@ GLOBAL_FRAMES: frozenset[int] = frozenset({0, 3, 5, 6, 10, 11})
 
 MAX_ITEMS = 65_535
 """Most items one mission can hold: MAVLink's MISSION_COUNT ``count`` is a uint16."""
+
+FLOAT32_MAX = 3.4028234663852886e38
+"""Largest magnitude of MISSION_ITEM_INT's float fields (param1-4, z): a float32."""
 
 _FIRMWARE_TYPES: dict[int, Firmware] = {
     MavAutopilot.ARDUPILOTMEGA: "ardupilot",
@@ -437,6 +444,18 @@ def _non_finite(value: object) -> str:
     return "NaN" if isinstance(value, float) and math.isnan(value) else f"{value!r}"
 
 
+def _over_float32(value: float) -> bool:
+    """True for a value a float32 field cannot carry (NaN can: it stays NaN)."""
+    return not math.isnan(value) and not abs(value) <= FLOAT32_MAX
+
+
+def _float32_message(name: str, value: float) -> str:
+    return (
+        f"{name} {value:g} does not fit the float32 a MAVLink mission item carries "
+        f"(at most {FLOAT32_MAX:.1e} in magnitude)"
+    )
+
+
 def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
@@ -590,6 +609,12 @@ def _planned_home(p: _Plan, mission: _JsonObject, notes: list[str]) -> GeoPoint 
     if any(v is None for v in raw):
         notes.append("plannedHomePosition has null entries: no home position")
         return None
+    if _is_number(raw[2]) and _over_float32(float(raw[2])):
+        raise p.error(
+            mission,
+            "plannedHomePosition",
+            f"plannedHomePosition: {_float32_message('altitude', float(raw[2]))}",
+        )
     try:
         return GeoPoint(lat_deg=raw[0], lon_deg=raw[1], alt_m=raw[2])
     except InvalidScenarioError as err:
@@ -637,6 +662,13 @@ def _plan_item(
                 f"{where}: param{k} must be a number or null, not {_kind(v)}",
             )
     values = [math.nan if v is None else float(v) for v in params]
+    for k in (0, 1, 2, 3, 6):
+        if _over_float32(values[k]):
+            raise p.error(
+                raw,
+                "params",
+                f"{where}: {_float32_message(f'param{k + 1}', values[k])}",
+            )
     if frame in GLOBAL_FRAMES:
         for k, name in ((4, "latitude"), (5, "longitude"), (6, "altitude")):
             if math.isfinite(values[k]):
@@ -844,6 +876,10 @@ def _wpl_fields(line: str, n: int, source: str) -> list[float]:
         elif math.isinf(value):
             raise InvalidScenarioError(
                 f"{name} {text!r} is not finite", source=source, line=n
+            )
+        elif k not in (8, 9) and _over_float32(value):
+            raise InvalidScenarioError(
+                _float32_message(name, value), source=source, line=n
             )
         out.append(value)
     return out

@@ -14,6 +14,7 @@ Methods are ``<routing>`` or ``<routing>-rand`` (:mod:`planner.routing`).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -29,14 +30,21 @@ from planner.allocate import (
 from planner.anchors import best_orientation, circle_anchors, random_anchors
 from planner.bounds import lower_bounds
 from planner.energy import route_energy_j, sortie_j
-from planner.errors import InvalidScenarioError, OverBudget
+from planner.errors import (
+    InfeasiblePlanError,
+    InvalidScenarioError,
+    OverBudget,
+    Unreachable,
+)
 from planner.exact_allocation import exact_allocation
 from planner.fair import StopCriterion, fair_routes, triple_matrix
 from planner.geo import LocalFrame
+from planner.localize import geometry_problem
 from planner.rebalance import rebalance
 from planner.routing import ROUTING, split_method
 from planner.tdca import tdca
 from planner.types import (
+    RADIO_RANGE_M,
     FloatArray,
     GroupTour,
     LowerBound,
@@ -48,6 +56,7 @@ from planner.types import (
 )
 
 __all__ = [
+    "check_geometry",
     "check_reachable",
     "over_budget",
     "plan",
@@ -60,6 +69,8 @@ IntArray = npt.NDArray[np.int64]
 _ANCHOR_STREAM = 0
 _ALLOCATION_STREAM = 1
 _ROUTING_STREAM = 2
+_SAME_POINT_M = 0.01
+"""Two given anchors closer than this (1 cm) are named as one point."""
 _CHRISTOFIDES_LIMIT = 40
 """``fair``'s start: subtrees up to this size get Alg. 2 (Christofides), so on
 paper-sized scenarios the start is exactly TDCA-MinMax; larger ones get
@@ -96,6 +107,32 @@ def _project(
     return frame, targets.reshape(-1, 3), given
 
 
+def _unreachable(scenario: Scenario, params: PlanParams) -> tuple[Unreachable, ...]:
+    """The targets whose nearest possible measurement position is out of reach."""
+    _, targets, given = _project(scenario)
+    e = params.energy
+    spare_j = e.budget_j - e.measure_j - sortie_j(e, params.altitude_m)
+    reach_m = max(spare_j / (2.0 * e.move_j_per_m), 0.0)
+    out: list[Unreachable] = []
+    for t, c, g in zip(scenario.targets, targets, given, strict=True):
+        if g is None:
+            d = max(float(np.linalg.norm(c[:2])) - params.anchor_radius_m, 0.0)
+            line = t.line
+        else:
+            dists = np.linalg.norm(g, axis=1)
+            far = int(np.argmax(dists))
+            d = float(dists[far])
+            line = t.anchor_lines[far] if t.anchor_lines else t.line
+        need = route_energy_j(2.0 * d, 1, e, altitude_m=params.altitude_m)
+        if need > e.budget_j:
+            out.append(
+                Unreachable(
+                    target=t.name, line=line, distance_m=d, need_j=need, reach_m=reach_m
+                )
+            )
+    return tuple(out)
+
+
 def check_reachable(
     scenario: Scenario, params: PlanParams, *, source: str | None = None
 ) -> None:
@@ -105,34 +142,171 @@ def check_reachable(
     (``2 e_mo |a| + e_p + sortie <= e_eta``, the sortie's climb and descent
     from :func:`planner.energy.sortie_j`); a target whose anchors the planner
     places needs its nearest possible anchor, ``|c| - r`` away, within reach.
+
+    No group count can help such a target, so this is the infeasible case
+    found before any plan is made: exit 1 in the CLI, like a plan over the
+    battery, and ``--allow-infeasible`` plans anyway.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        With ``unreachable`` (every such target, its distance and the
+        battery's reach) and no ``over_budget``; the message starts with
+        ``source:LINE:`` of the first one and says what would fit.
     """
-    _, targets, given = _project(scenario)
+    far = _unreachable(scenario, params)
+    if not far:
+        return
     e = params.energy
     vertical = sortie_j(e, params.altitude_m)
+    reach_km = far[0].reach_m / 1000
+    battery = f"the battery holds {e.budget_j / 1000:.1f} kJ"
+    climb = (
+        f" (climb and descent included: {vertical / 1000:.1f} kJ)" if vertical else ""
+    )
+
+    def where(u: Unreachable) -> str:
+        return f"target {u.target} is {u.distance_m / 1000:.1f} km from home"
+
+    worst = max(far, key=lambda u: u.need_j)
+    within = len(scenario.targets) - len(far)
+    if len(far) == 1:
+        u = far[0]
+        what = (
+            f"{where(u)}: a round trip needs {u.need_j / 1000:.1f} kJ{climb} but "
+            f"{battery}, enough for {reach_km:.1f} km"
+        )
+        remove = f"remove {u.target}"
+    else:
+        shown = ", ".join(
+            where(u) + (f" (line {u.line})" if u.line is not None else "")
+            for u in far[:4]
+        ) + (f" and {len(far) - 4} more" if len(far) > 4 else "")
+        what = (
+            f"{len(far)} targets are beyond the battery's reach: {shown}; "
+            f"{battery}, enough for {reach_km:.1f} km, and the farthest needs "
+            f"{worst.need_j / 1000:.1f} kJ{climb}"
+        )
+        remove = "remove them"
+    fits = (
+        f"{within} of {len(scenario.targets)} targets "
+        f"{'is' if within == 1 else 'are'} within reach"
+    )
+    prefix = ""
+    if source is not None:
+        prefix = (
+            f"{source}:{far[0].line}: " if far[0].line is not None else f"{source}: "
+        )
+    raise InfeasiblePlanError(
+        f"{prefix}{what}; {fits}: {remove}, pass --e-eta {math.ceil(worst.need_j)} "
+        "(J) or more, or pass --allow-infeasible to plan anyway",
+        over_budget=(),
+        groups_that_fit=None,
+        unreachable=far,
+    )
+
+
+def check_geometry(
+    scenario: Scenario,
+    params: PlanParams,
+    *,
+    source: str | None = None,
+    max_range_m: float = RADIO_RANGE_M,
+) -> None:
+    """Refuse measurement positions that cannot locate their target.
+
+    Checked before planning, on the positions the UAVs will hover at (the
+    anchor's latitude and longitude at the flight altitude above home), with
+    the tests ``gcs locate`` applies after the flight
+    (:func:`planner.localize.geometry_problem`, the target's height known):
+
+    - a target's three given anchors on one line, two or three of them at
+      one point (all three on the target, for example), or a geometry that
+      leaves a direction unresolved: trilateration cannot tell the target
+      from its mirror image (``degenerate-geometry``);
+    - a measurement position farther than ``max_range_m`` from its target
+      (3-D, from the flight altitude; default the simulator's radio range,
+      :data:`planner.types.RADIO_RANGE_M`): the beacon would not be heard.
+      For targets whose anchors the planner places (``--anchor-radius``,
+      ``--altitude``) this is checked on the farthest position it may choose.
+
+    One anchor right above its target is fine (its range is the height).
+
+    Raises
+    ------
+    InvalidScenarioError
+        Naming ``source``, the line (the first anchor row for the triangle,
+        the far anchor's row, or the target's row for placed anchors), the
+        target and what to change.
+    """
+    if not math.isfinite(max_range_m) or max_range_m <= 0:
+        raise InvalidScenarioError(
+            f"--max-anchor-range must be a number > 0 m, got {max_range_m!r}"
+        )
+    _, targets, given = _project(scenario)
+    alt = params.altitude_m
+    limit = f"--max-anchor-range {max_range_m:g} m"
     for t, c, g in zip(scenario.targets, targets, given, strict=True):
         if g is None:
-            dists = [max(float(np.linalg.norm(c[:2])) - params.anchor_radius_m, 0.0)]
-            lines = [t.line]
-        else:
-            dists = [float(d) for d in np.linalg.norm(g, axis=1)]
-            lines = list(t.anchor_lines) or [t.line] * 3
-        for d, line in zip(dists, lines, strict=True):
-            need = route_energy_j(2.0 * d, 1, e, altitude_m=params.altitude_m)
-            if need > e.budget_j:
+            d = math.hypot(params.anchor_radius_m, alt - float(c[2]))
+            if d > max_range_m:
                 raise InvalidScenarioError(
-                    f"target {t.name} is {d / 1000:.1f} km from home: a round trip "
-                    f"needs {need / 1000:.1f} kJ but the battery holds "
-                    f"{e.budget_j / 1000:.1f} kJ"
-                    + (
-                        f" (climb and descent included: {vertical / 1000:.1f} kJ)"
-                        if vertical
-                        else ""
-                    )
-                    + "; remove it or raise --e-eta",
+                    f"--anchor-radius {params.anchor_radius_m:g} m at --altitude "
+                    f"{alt:g} m puts target {t.name}'s measurement positions up to "
+                    f"{d:.0f} m from it, beyond {limit} (the beacon's radio "
+                    "range); lower them, or raise --max-anchor-range if the "
+                    "beacons carry that far",
                     source=source,
-                    line=line,
-                    col=1 if line is not None else None,
+                    line=t.line,
+                    col=1 if t.line is not None else None,
                 )
+            continue
+        lines = t.anchor_lines or (t.line,) * 3
+        receivers = np.column_stack([g, np.full(3, alt)])
+        rows = [str(n) for n in lines if n is not None]
+        shown = f" (lines {', '.join(rows)})" if rows else ""
+        problem = geometry_problem(receivers, c, height_known=True)
+        if problem is not None:
+            pair = [
+                (i, k)
+                for i in range(3)
+                for k in range(i + 1, 3)
+                if np.linalg.norm(g[i] - g[k]) <= _SAME_POINT_M
+            ]
+            if len(pair) == 3:
+                on = (
+                    " on the target itself"
+                    if np.linalg.norm(g[0] - c[:2]) <= _SAME_POINT_M
+                    else ""
+                )
+                what = f"are all at one point{on}"
+            elif pair:
+                i, k = pair[0]
+                what = f"include two at one point (lines {lines[i]} and {lines[k]})"
+            elif problem.endswith("on a line"):
+                what = "are on one line"
+            else:
+                what = "leave a direction unresolved (the target is far outside them)"
+            raise InvalidScenarioError(
+                f"the anchors of target {t.name}{shown} {what}: "
+                "trilateration cannot locate it from there (gcs locate would say "
+                "degenerate-geometry); spread the three around the target",
+                source=source,
+                line=lines[0],
+                col=1 if lines[0] is not None else None,
+            )
+        dists = np.linalg.norm(receivers - c, axis=1)
+        far = int(np.argmax(dists))
+        if dists[far] > max_range_m:
+            raise InvalidScenarioError(
+                f"anchor of target {t.name} is {dists[far]:.0f} m from it (from "
+                f"the flight altitude {alt:g} m), beyond {limit} (the beacon's "
+                "radio range): no RSSI would be heard there; move it closer, or "
+                "raise --max-anchor-range if the beacons carry that far",
+                source=source,
+                line=lines[far],
+                col=1 if lines[far] is not None else None,
+            )
 
 
 def plan(

@@ -23,6 +23,8 @@ if TYPE_CHECKING:
     from planner.geo import LocalFrame
 
 __all__ = [
+    "NAME_RULE",
+    "RADIO_RANGE_M",
     "AnchorMode",
     "Beacon",
     "EnergyModel",
@@ -44,6 +46,7 @@ __all__ = [
     "VehicleRoute",
     "Visit",
     "World",
+    "name_problem",
     "readonly",
 ]
 
@@ -62,6 +65,60 @@ METHODS: tuple[Method, ...] = (
     "aco-rand",
 )
 ANCHOR_MODES: tuple[AnchorMode, ...] = ("circle", "random")
+
+RADIO_RANGE_M = 1_000.0
+"""The simulator payload's hearing range, metres, 3-D (``world.json``
+``range_m``): the default :attr:`World.range_m`, and how far from its target
+``gcs plan`` accepts a measurement position (``--max-anchor-range``)."""
+
+NAME_RULE = (
+    "names may not hold control characters (U+0000-U+001F, U+007F-U+009F), "
+    "line separators (U+2028, U+2029) or bidirectional-text controls "
+    "(U+202A-U+202E, U+2066-U+2069)"
+)
+"""The one rule for every name read from a file (targets CSV, plan.json,
+world.json): :func:`name_problem`."""
+
+# Bidirectional embeddings and overrides (U+202A-U+202E) and isolates
+# (U+2066-U+2069): they reorder how a terminal, report or map shows the text
+# around them ("Trojan Source"), so a name could read as another.
+_BIDI_CONTROLS = frozenset(
+    chr(c) for c in (*range(0x202A, 0x202F), *range(0x2066, 0x206A))
+)
+
+
+def name_problem(name: str) -> tuple[int, str] | None:
+    """The first character of ``name`` that :data:`NAME_RULE` refuses, or None.
+
+    Returns ``(index, what)``: the 0-based index of the character in ``name``
+    and a description such as ``"U+0000, a control character"``. Refused:
+    C0 controls (U+0000-U+001F, tab and line breaks included), DEL and the C1
+    controls (U+007F-U+009F), the line and paragraph separators U+2028 and
+    U+2029, and the bidirectional-text controls U+202A-U+202E and
+    U+2066-U+2069. A name is shown in tables, reports, maps and MAVLink
+    messages: each of these can hide it, cut it, or make it read as another.
+    """
+    for index, ch in enumerate(name):
+        code = ord(ch)
+        if code < 0x20 or 0x7F <= code <= 0x9F:
+            what = "a control character"
+        elif code in (0x2028, 0x2029):
+            what = "a line separator"
+        elif ch in _BIDI_CONTROLS:
+            what = "a bidirectional-text control"
+        else:
+            continue
+        return index, f"U+{code:04X}, {what}"
+    return None
+
+
+def _check_name(kind: str, name: str) -> None:
+    problem = name_problem(name)
+    if problem is not None:
+        raise InvalidScenarioError(
+            f"{kind} name {name!r} holds {problem[1]} at character "
+            f"{problem[0] + 1}; {NAME_RULE}"
+        )
 
 
 def readonly(values: npt.ArrayLike, shape: tuple[int | None, ...]) -> FloatArray:
@@ -130,6 +187,7 @@ class Target:
     def __post_init__(self) -> None:
         if not self.name or self.name != self.name.strip():
             raise InvalidScenarioError(f"target name {self.name!r} is empty or padded")
+        _check_name("target", self.name)
         if self.beacon < 1:
             raise InvalidScenarioError(f"beacon number {self.beacon} must be >= 1")
         if len(self.anchors) not in (0, 3):
@@ -495,6 +553,9 @@ class Beacon:
     name: str
     position: GeoPoint
 
+    def __post_init__(self) -> None:
+        _check_name("beacon", self.name)
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class World:
@@ -505,7 +566,7 @@ class World:
     radio: PathLossModel = field(default_factory=PathLossModel)
     shadowing_sigma_db: float = 0.0
     quantization_db: float | None = None
-    range_m: float = 1_000.0
+    range_m: float = RADIO_RANGE_M
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -19,7 +19,16 @@ import numpy as np
 
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
-from planner.types import Beacon, GeoPoint, PathLossModel, Scenario, World
+from planner.types import (
+    NAME_RULE,
+    RADIO_RANGE_M,
+    Beacon,
+    GeoPoint,
+    PathLossModel,
+    Scenario,
+    World,
+    name_problem,
+)
 
 __all__ = [
     "WORLD_FORMAT",
@@ -45,7 +54,7 @@ def world_from_scenario(
     radio: PathLossModel = PathLossModel(),  # noqa: B008 - frozen, harmless
     shadowing_sigma_db: float = 0.0,
     quantization_db: float | None = None,
-    range_m: float = 1_000.0,
+    range_m: float = RADIO_RANGE_M,
 ) -> World:
     """True beacon positions = CSV positions, each moved ``displacement_m`` metres.
 
@@ -199,6 +208,9 @@ def load_world(text: str, *, source: str = "world.json") -> World:
         name = b.get("name")
         if not isinstance(name, str) or not name or number != int(number):
             raise fail(where, "needs an integer number and a non-empty name")
+        problem = name_problem(name)
+        if problem is not None:
+            raise fail(f"{where}.name", f"{name!r} holds {problem[1]}; {NAME_RULE}")
         beacons.append(Beacon(number=int(number), name=name, position=point(b, where)))
     radio_doc = doc.get("radio")
     q = doc.get("quantization_db")

@@ -15,7 +15,10 @@ and outgoing messages are packed (and signed) into frames. Times are passed in.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import logging
+import struct
 from collections import deque
 from collections.abc import Callable, Hashable, Iterator
 from dataclasses import dataclass
@@ -28,12 +31,14 @@ from sitl.faults import FaultLine, Faults
 
 __all__ = [
     "DEDUPE_WINDOW",
+    "NEW_STREAM_WINDOW",
     "PROTECTED_MESSAGES",
     "REBOOT_SILENCE_S",
     "SIGNING_EPOCH_OFFSET_S",
     "EndpointCounters",
     "FrameCapture",
     "FrameSplit",
+    "SigningStreams",
     "VehicleEndpoint",
     "split_frames",
 ]
@@ -43,6 +48,8 @@ log = logging.getLogger("sitl")
 DEDUPE_WINDOW = 64
 REBOOT_SILENCE_S = 1.5
 SIGNING_EPOCH_OFFSET_S = 1_420_070_400  # 2015-01-01 in Unix seconds
+NEW_STREAM_WINDOW = 6_000_000  # 10 µs units: a new stream may lag one minute
+_TIMESTAMP = struct.Struct("<IH")
 PROTECTED_MESSAGES = frozenset(
     {
         mavlink2.MAVLINK_MSG_ID_COMMAND_LONG,
@@ -105,6 +112,54 @@ def split_frames(data: bytes) -> FrameSplit:
     return FrameSplit(frames=tuple(frames), garbage_bytes=garbage, truncated=False)
 
 
+class SigningStreams:
+    """The last accepted timestamp of each signing stream, for a simulated fleet.
+
+    The spec's stream is (link id, sysid, compid) of the sender; a vehicle
+    keeps its own table. The vehicles of one simulator share this one,
+    refined by the message's ``target_system``: an addressed frame belongs
+    to the stream of its target (so frames to different vehicles cannot
+    overtake each other), and a broadcast (target 0) one fleet-wide stream,
+    so a broadcast captured on one vehicle is a replay on every other. Only
+    a frame that passed its signature and is for the vehicle is entered.
+    """
+
+    __slots__ = ("_last",)
+
+    def __init__(self) -> None:
+        self._last: dict[tuple[int, int, int, int], int] = {}
+
+    def admit(
+        self, stream: tuple[int, int, int, int], timestamp: int, *, own: int
+    ) -> bool:
+        """Enter ``timestamp`` on ``stream`` if it is newer than the last one
+        there (a new stream: at most :data:`NEW_STREAM_WINDOW` behind ``own``,
+        the vehicle's own timestamp)."""
+        last = self._last.get(stream)
+        if last is not None:
+            if timestamp <= last:
+                return False
+        elif timestamp + NEW_STREAM_WINDOW < own:
+            return False
+        self._last[stream] = timestamp
+        return True
+
+
+class _VehicleDialect(mavlink2.MAVLink):
+    """The common dialect with the signature compared first and the stream
+    table left to :class:`SigningStreams` (pymavlink 2.4.50 stores a frame's
+    timestamp before it checks the signature: one forged frame with a huge
+    timestamp would lock the gcs out)."""
+
+    def check_signature(
+        self, msgbuf: bytearray, srcSystem: int, srcComponent: int
+    ) -> bool:
+        key = self.signing.secret_key
+        assert key is not None
+        digest = hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6]
+        return hmac.compare_digest(digest, bytes(msgbuf[-6:]))
+
+
 class FrameCapture:
     """The ``file`` a pymavlink MAVLink object writes packed frames to."""
 
@@ -132,6 +187,7 @@ class EndpointCounters:
     mavlink1_frames: int = 0
     duplicates_dropped: int = 0
     unsigned_rejected: int = 0
+    replays_rejected: int = 0
     not_for_us: int = 0
     handler_errors: int = 0
 
@@ -156,7 +212,7 @@ class VehicleEndpoint:
         self.sim = sim
         self._log = logger
         self._capture = FrameCapture()
-        self.mav = mavlink2.MAVLink(
+        self.mav = _VehicleDialect(
             self._capture,
             srcSystem=sim.config.sysid,
             srcComponent=sim.config.compid,
@@ -177,6 +233,7 @@ class VehicleEndpoint:
         self.down_until_s: float | None = None
         self._signing_warned = False
         self._logged: set[str] = set()
+        self._streams: SigningStreams | None = None
 
     @property
     def sysid(self) -> int:
@@ -194,10 +251,14 @@ class VehicleEndpoint:
 
     # -- signing ---------------------------------------------------------------
 
-    def setup_signing(self, key: bytes, *, unix_s: float) -> None:
+    def setup_signing(
+        self, key: bytes, *, unix_s: float, streams: SigningStreams | None = None
+    ) -> None:
         """Sign every outgoing frame with ``key`` (link id 0, timestamps from
-        ``unix_s``, the wall clock now) and accept only signed
-        :data:`PROTECTED_MESSAGES`."""
+        ``unix_s``, the wall clock now) and accept only signed, fresh
+        :data:`PROTECTED_MESSAGES`; ``streams`` is the fleet's replay table
+        (None: this vehicle's own)."""
+        self._streams = streams if streams is not None else SigningStreams()
         signing = self.mav.signing
         signing.secret_key = key
         signing.sign_outgoing = True
@@ -251,7 +312,52 @@ class VehicleEndpoint:
             if target not in (0, self.sysid):
                 c.not_for_us += 1
                 continue
+            if not self._fresh(msg, target, frame, reply):
+                continue
             yield msg
+
+    def _fresh(
+        self,
+        msg: mavlink2.MAVLink_message,
+        target: int,
+        frame: bytes,
+        reply: Callable[[list[Any]], None],
+    ) -> bool:
+        """A protected message passed its signature; is it newer than the
+        last of its stream (:class:`SigningStreams`)? Others always are."""
+        streams = self._streams
+        if streams is None or msg.get_msgId() not in PROTECTED_MESSAGES:
+            return True
+        low, high = _TIMESTAMP.unpack(frame[-12:-6])
+        timestamp = low | (high << 32)
+        stream = (frame[-13], msg.get_srcSystem(), msg.get_srcComponent(), target)
+        signing = self.mav.signing
+        if not streams.admit(stream, timestamp, own=signing.timestamp):
+            self.counters.replays_rejected += 1
+            self._refused("a replayed (old-timestamp) signed message", reply)
+            return False
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
+
+    def _refused(self, what: str, reply: Callable[[list[Any]], None]) -> None:
+        """Log and answer (STATUSTEXT) the first refused protected message."""
+        if self._signing_warned:
+            return
+        self._signing_warned = True
+        if self._log is not None:
+            self._log.warning(
+                "sysid %d: rejected %s (counted; logged once)", self.sysid, what
+            )
+        reply(
+            [
+                mavlink2.MAVLink_statustext_message(
+                    severity=mavlink2.MAV_SEVERITY_WARNING,
+                    text=b"Rejected unsigned/badly signed message",
+                    id=0,
+                    chunk_seq=0,
+                )
+            ]
+        )
 
     def _decode(
         self, frame: bytes, reply: Callable[[list[Any]], None]
@@ -262,24 +368,9 @@ class VehicleEndpoint:
             text = str(err)
             if "signature" in text:
                 self.counters.unsigned_rejected += 1
-                if not self._signing_warned:
-                    self._signing_warned = True
-                    if self._log is not None:
-                        self._log.warning(
-                            "sysid %d: rejected an unsigned or badly signed command "
-                            "or mission message (counted; logged once)",
-                            self.sysid,
-                        )
-                    reply(
-                        [
-                            mavlink2.MAVLink_statustext_message(
-                                severity=mavlink2.MAV_SEVERITY_WARNING,
-                                text=b"Rejected unsigned/badly signed message",
-                                id=0,
-                                chunk_seq=0,
-                            )
-                        ]
-                    )
+                self._refused(
+                    "an unsigned or badly signed command or mission message", reply
+                )
             else:
                 self.counters.bad_frames += 1
                 self.log_once("bad", f"bad frame (counted): {text}")

@@ -9,15 +9,20 @@ own card, and announces how much (docs/sitl.md, "RSSI delivery"):
   this instant, ``time_boot_ms`` = the instant. The latest one is repeated as
   a 1 Hz stream, so a gcs that lost it, or just connected, still learns it;
 - on ``MAV_CMD_USER_1`` (``COMMAND_INT`` x = first, y = last ``time_boot_ms``,
-  inclusive; ``COMMAND_LONG`` param5/param6 the same) it acknowledges and
-  sends again every sample of the window, each as one ``DEBUG_VECT``
+  inclusive; ``COMMAND_LONG`` param5/param6 the same) it acknowledges, sends
+  the ``RSSI_N`` marker of the latest instant before the window (the count
+  the window starts from; ``time_boot_ms`` 0 and count 0 when there is
+  none), then again every sample of the window, each as one ``DEBUG_VECT``
   (``name`` = ``RSSI<beacon>``, ``time_usec`` = ``time_boot_ms`` x 1000,
   ``x`` = dBm, ``y`` = the mission item it hovered at), each instant followed
   by its ``RSSI_N`` marker. A replayed sample carries its mission item
   because the gcs may have missed the ``MISSION_CURRENT`` of that time.
 
 Between two markers the gcs knows exactly how many samples it should hold,
-so it asks only for the windows that came up short.
+so it asks only for the windows that came up short. The count runs from
+boot, over every flight flown since; the marker before a window tells a gcs
+that missed the count before its own flight how many of it were earlier
+flights' samples.
 """
 
 from __future__ import annotations
@@ -93,13 +98,18 @@ class PayloadLog:
         )
 
     def replay(self, first_ms: int, last_ms: int) -> bool:
-        """Queue the instants of ``[first_ms, last_ms]``; False if too many."""
+        """Queue the count before ``[first_ms, last_ms]`` and the window's
+        instants; False if too many."""
         lo = bisect.bisect_left(self.instants, first_ms, key=_time)
         hi = bisect.bisect_right(self.instants, last_ms, key=_time)
         window = self.instants[lo:hi]
-        size = sum(len(i.samples) + 1 for i in window)
+        size = 1 + sum(len(i.samples) + 1 for i in window)
         if len(self.backlog) + size > REPLAY_BACKLOG:
             return False
+        # The count the window starts from: what was sent before it.
+        self.backlog.append(
+            self.marker(self.instants[lo - 1] if lo else Instant(0, 0, (), 0))
+        )
         for inst in window:
             for b, dbm in inst.samples:
                 self.backlog.append(

@@ -36,7 +36,7 @@ from typing import Any
 
 from planner.types import World
 from sitl.autopilot import EnergyRecord, SimVehicle, VehicleConfig
-from sitl.endpoint import FrameSplit, VehicleEndpoint, split_frames
+from sitl.endpoint import FrameSplit, SigningStreams, VehicleEndpoint, split_frames
 from sitl.errors import PortInUseError
 from sitl.faults import Faults
 
@@ -79,10 +79,12 @@ class ServerConfig:
         now_s: float,
         unix_time: Callable[[], float],
         logger: logging.Logger | None,
+        streams: SigningStreams | None = None,
     ) -> VehicleEndpoint:
         """``vehicle`` booted at ``now_s``, behind its end of the link: this
         config's world, fault lines (seeded) and signing (``unix_time`` is
-        read for the signing timestamp only with a key)."""
+        read for the signing timestamp only with a key; ``streams`` is the
+        fleet's replay table, one per simulator)."""
         endpoint = VehicleEndpoint(
             SimVehicle(vehicle, world=self.world, now_s=now_s),
             faults=self.faults,
@@ -90,7 +92,9 @@ class ServerConfig:
             logger=logger,
         )
         if self.signing_key is not None:
-            endpoint.setup_signing(self.signing_key, unix_s=unix_time())
+            endpoint.setup_signing(
+                self.signing_key, unix_s=unix_time(), streams=streams
+            )
         return endpoint
 
 
@@ -150,6 +154,7 @@ class Simulator:
         self._pending_reboots = sorted(config.reboot_at_s, key=lambda kv: kv[1])
         self.ticks = 0
         self.late_ticks = 0
+        streams = SigningStreams()  # one replay table for the simulated fleet
         try:
             for i, vconf in enumerate(config.vehicles):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -166,7 +171,11 @@ class Simulator:
                 sock.setblocking(False)
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
                 endpoint = config.endpoint(
-                    vconf, now_s=now, unix_time=self._unix_time, logger=log
+                    vconf,
+                    now_s=now,
+                    unix_time=self._unix_time,
+                    logger=log,
+                    streams=streams,
                 )
                 node = _Node(endpoint=endpoint, sock=sock, gcs=config.gcs, index=i)
                 self._nodes.append(node)

@@ -29,7 +29,14 @@ from pathlib import Path
 from typing import Any
 
 from planner.errors import InvalidScenarioError
-from planner.types import Beacon, GeoPoint, PathLossModel, World
+from planner.types import (
+    NAME_RULE,
+    Beacon,
+    GeoPoint,
+    PathLossModel,
+    World,
+    name_problem,
+)
 from sitl.errors import WorldFileError
 
 __all__ = [
@@ -107,6 +114,11 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
         name = obj["name"]
         if not isinstance(name, str) or not name:
             raise WorldFileError(source, f"{where}.name", "must be a non-empty string")
+        problem = name_problem(name)
+        if problem is not None:
+            raise WorldFileError(
+                source, f"{where}.name", f"{name!r} holds {problem[1]}; {NAME_RULE}"
+            )
         beacons.append(
             Beacon(number=number, name=name, position=_point(obj, source, where, None))
         )

@@ -31,7 +31,7 @@ from typing import Any
 
 from gcs.link import Fleet, MemoryLink, VirtualClock
 from sitl.autopilot import SimVehicle, VehicleConfig
-from sitl.endpoint import VehicleEndpoint
+from sitl.endpoint import SigningStreams, VehicleEndpoint
 from sitl.modes import Autopilot
 from sitl.server import ServerConfig
 
@@ -44,6 +44,7 @@ _COUNTED = (
     "not_for_us",
     "duplicates_dropped",
     "unsigned_rejected",
+    "replays_rejected",
     "bad_frames",
 )
 
@@ -112,8 +113,11 @@ class MemorySim:
         # Frames a vehicle packed while muted, and until when it is (by sysid).
         self._muted: dict[int, int] = {}
         self._mute_until_s: dict[int, float] = {}
+        streams = SigningStreams()  # one replay table, as the server's
         self.nodes = [
-            config.endpoint(v, now_s=now, unix_time=self._unix_time, logger=None)
+            config.endpoint(
+                v, now_s=now, unix_time=self._unix_time, logger=None, streams=streams
+            )
             for v in config.vehicles
         ]
 

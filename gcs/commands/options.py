@@ -26,7 +26,14 @@ from gcs.world_files import world_files
 from planner.mission import FIRMWARES
 from planner.planfile import PlanRecord
 from planner.timing import Timing
-from planner.types import ANCHOR_MODES, METHODS, GeoPoint, Plan, PlanParams
+from planner.types import (
+    ANCHOR_MODES,
+    METHODS,
+    RADIO_RANGE_M,
+    GeoPoint,
+    Plan,
+    PlanParams,
+)
 
 __all__ = [
     "add_export_arguments",
@@ -64,6 +71,17 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         group.add_argument(
             f"--{name}", type=kind, default=None, help=text, choices=choices
         )
+    group.add_argument(
+        "--max-anchor-range",
+        type=float,
+        default=RADIO_RANGE_M,
+        metavar="M",
+        help="refuse (exit 2) a measurement position farther than M metres from "
+        "its target, 3-D from the flight altitude: given anchors, or the "
+        "farthest --anchor-radius may place (default "
+        f"{RADIO_RANGE_M:g}, the simulator's radio range; a flag only, not a "
+        "--config key). Anchors on one line or at one point are refused too",
+    )
 
 
 def params_from_args(

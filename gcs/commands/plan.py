@@ -41,8 +41,11 @@ def register(sub: Any) -> None:
             "methods), print one row per vehicle and write OUT/: plan.json, "
             "vehicle-<sysid>.plan (QGroundControl), vehicle-<sysid>.waypoints "
             "(QGC WPL 110), routes.geojson, map.png and report.md. Nothing is "
-            "written unless every file renders. Exit 0 on success, 1 if the plan "
-            "exceeds the battery, 2 on bad input."
+            "written unless every file renders. Anchors are checked first: on one "
+            "line or at one point, or beyond --max-anchor-range from their "
+            "target, is bad input. Exit 0 on success, 1 if the plan exceeds the "
+            "battery or a target is beyond its reach (both written anyway with "
+            "--allow-infeasible), 2 on bad input (CSV, flags, anchors)."
         ),
     )
     p.add_argument(
@@ -67,7 +70,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--allow-infeasible",
         action="store_true",
-        help="write the plan even if some UAV needs more than the battery e_eta",
+        help="write the plan even if some UAV needs more than the battery e_eta "
+        "or a target is beyond its reach (each such target named on stderr)",
     )
     add_plan_arguments(p)
     add_export_arguments(p)
@@ -84,7 +88,15 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     check_folder(args.out, flag="--out")
     params, seed, home = params_from_args(args)
     scenario = read_targets(args.csv, home=home)
-    result = plan_scenario(scenario, params, seed=seed, source=str(args.csv))
+    result = plan_scenario(
+        scenario,
+        params,
+        seed=seed,
+        source=str(args.csv),
+        max_anchor_range_m=args.max_anchor_range,
+        allow_infeasible=args.allow_infeasible,
+        warn=_warn,
+    )
     record = PlanRecord.from_plan(
         result, firmware=args.firmware, timing=timing_from_args(result, args)
     )
@@ -95,6 +107,10 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
 
 def _say(text: str) -> None:
     print(text, file=sys.stderr)
+
+
+def _warn(text: str) -> None:
+    print(f"gcs: warning: {text}", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:

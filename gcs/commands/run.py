@@ -60,7 +60,8 @@ def register(sub: Any) -> None:
             "simulator (python -m sitl) on free loopback ports, upload and "
             "verify, fly, locate, and print a per-phase summary (times, energy "
             "planned vs flown per vehicle, localization). Exit 0 success, 1 a "
-            "vehicle or phase failed, 2 bad input."
+            "vehicle or phase failed, or the plan is infeasible (over the battery, "
+            "or a target beyond its reach), 2 bad input (CSV, flags, anchors)."
         ),
     )
     p.add_argument("csv", type=Path, metavar="CSV", help="targets file")
@@ -75,7 +76,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--allow-infeasible",
         action="store_true",
-        help="fly even if some UAV needs more than the battery",
+        help="fly even if some UAV needs more than the battery or a target is "
+        "beyond its reach",
     )
     sim = p.add_argument_group("simulator")
     sim.add_argument(

@@ -31,8 +31,9 @@ def test_every_case_has_a_file() -> None:
     for case in (
         "missing_column", "extra_column", "lat_not_number", "lat_out_of_range",
         "lon_out_of_range", "no_home", "two_homes", "duplicate_names", "one_anchor",
-        "two_anchors", "four_anchors", "orphan_anchor", "out_of_battery_reach",
-        "empty", "latin1_encoding",
+        "two_anchors", "four_anchors", "orphan_anchor", "empty", "latin1_encoding",
+        "anchors_on_target", "anchors_on_a_line", "anchors_two_at_one_point",
+        "anchor_beyond_radio_range",
     ):  # fmt: skip
         assert case in names
 

@@ -200,31 +200,50 @@ def test_payload_counts_each_instant_and_replays_a_window() -> None:
     assert (live[-1].time_boot_ms, live[-1].value) == (1000, 2)
     assert (log.marker().time_boot_ms, log.marker().value, log.sent) == (1400, 4, 4)
     assert log.replay(1001, 1400)
-    out = log.drain(limit=3)
+    out = log.drain(limit=4)
     assert [m.get_type() for m in out] == [
+        "NAMED_VALUE_INT",
         "DEBUG_VECT",
         "NAMED_VALUE_INT",
         "DEBUG_VECT",
     ]
-    assert (out[0].name, out[0].time_usec, out[0].x, out[0].y) == (
+    # First the count the window starts from: instant 1000's.
+    assert (out[0].name, out[0].time_boot_ms, out[0].value) == ("RSSI_N", 1000, 2)
+    assert (out[1].name, out[1].time_usec, out[1].x, out[1].y) == (
         "RSSI1",
         1_200_000,
         -61.0,
         5.0,
     )
-    assert (out[1].time_boot_ms, out[1].value) == (1200, 3)
-    assert out[2].y == 6.0
+    assert (out[2].time_boot_ms, out[2].value) == (1200, 3)
+    assert out[3].y == 6.0
     assert [m.get_type() for m in log.drain()] == ["NAMED_VALUE_INT"]
     assert log.drain() == []
+    # A window with nothing before it starts from nothing; an empty one
+    # is only that count.
+    assert log.replay(0, 999)
+    assert [(m.get_type(), m.time_boot_ms, m.value) for m in log.drain()] == [
+        ("NAMED_VALUE_INT", 0, 0)
+    ]
+    assert log.replay(1401, 1401)
+    assert [(m.time_boot_ms, m.value) for m in log.drain()] == [(1400, 4)]
 
 
 def test_payload_refuses_a_replay_beyond_its_backlog() -> None:
     log = PayloadLog()
-    for i in range(REPLAY_BACKLOG // 4):  # a sample and a marker each
+    # A sample and a marker each, and the count before the window: a replay
+    # of them all queues half the backlog, less one.
+    for i in range(REPLAY_BACKLOG // 4 - 1):
         log.record(i, 1, ((1, -70.0),))
     assert log.replay(0, REPLAY_BACKLOG)
     assert log.replay(0, REPLAY_BACKLOG)
     assert not log.replay(0, REPLAY_BACKLOG)  # a third would exceed it
+    assert len(log.backlog) == REPLAY_BACKLOG - 2
+    assert not log.replay(0, 0)  # a sample, its marker and the count before
+    empty = (REPLAY_BACKLOG, REPLAY_BACKLOG)  # no instant: only the count
+    assert log.replay(*empty)
+    assert log.replay(*empty)
+    assert not log.replay(*empty)
     assert len(log.backlog) == REPLAY_BACKLOG
     assert len(log.drain()) == 200  # one tick's worth
     assert log.replay(0, 0)  # now a small one fits again

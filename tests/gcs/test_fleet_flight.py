@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.cli import build_parser
+from gcs.cli import build_parser, main
 from gcs.commands.fly import flight_options
 from gcs.errors import UsageError
 from gcs.fleet_flight import (
@@ -292,3 +292,21 @@ def test_the_folder_lock_is_reentrant_within_one_process(tmp_path: Path) -> None
         again.release()
     with hold_folder(tmp_path):
         pass
+
+
+def test_a_run_refused_before_writing_leaves_no_folder_behind(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """gcs run takes OUT's lock before it plans; bad input must still leave
+    no output: the folder it created, and its lock file, go with the lock."""
+    out = tmp_path / "new" / "out"
+    bad = Path(__file__).parents[1] / "data" / "bad" / "lat_not_number.csv"
+    assert main(["run", str(bad), "--out", str(out)]) == 2
+    assert "lat_not_number.csv" in capsys.readouterr().err
+    assert not out.exists()
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    with hold_folder(kept):
+        pass
+    assert kept.is_dir()  # a folder it did not create stays, with its lock file

@@ -22,7 +22,12 @@ from gcs import mavlink
 from gcs.cli import main
 from gcs.collect import Collector
 from gcs.embedded_run import Phases, energy_table, run_mission
-from gcs.errors import FlightFailedError, LinkTimeoutError, VehicleMismatchError
+from gcs.errors import (
+    FlightFailedError,
+    LinkTimeoutError,
+    SigningError,
+    VehicleMismatchError,
+)
 from gcs.fleet_flight import FlightOptions, FlightResult, fly, open_flight, report
 from gcs.flight import FlightPlan, load_flight_plan
 from gcs.journal import JournalWriteError, Sample, read_journal
@@ -444,7 +449,7 @@ def test_fly_through_loss_and_duplication_replays_what_was_lost(
     vehicle landed, and the sink holds exactly what the vehicles sent, the
     lost samples fetched again by replay."""
     bad = FaultSpec(loss_pct=10, duplicate_pct=10)
-    sim = memory_sim(small_plan, faults=Faults(inbound=bad, outbound=bad), seed=5)
+    sim = memory_sim(small_plan, faults=Faults(inbound=bad, outbound=bad), seed=2)
     result, samples = fly_in_memory(small_plan, sim)
     capsys.readouterr()
     assert all(f.ok for f in result.flights.values())
@@ -657,3 +662,34 @@ def test_a_journal_that_dies_mid_flight_fails_the_flight_and_every_file_is_close
     assert complete_tlog_length(data) == len(data) > 0
     assert files.collector.written > 0  # samples came; the first write failed
     assert not read_journal(tmp_path / "measurements.jsonl").samples
+
+
+# -- signing errors say it is signing ---------------------------------------------
+
+
+def test_no_key_against_signed_vehicles_names_signing(small_plan: FlightPlan) -> None:
+    fp = small_plan
+    sim = memory_sim(fp, signing_key=KEY)
+    with (
+        join(fp, [sim.link()], clock=sim.clock, timeout_s=10.0) as fleet,
+        pytest.raises(SigningError, match="give its key with --signing-key"),
+    ):
+        upload_missions(fleet, fp, timeouts=Timeouts(ack_s=0.2, retries=2))
+
+
+@pytest.mark.parametrize(
+    ("vehicle_key", "gcs_key", "needle"),
+    [
+        (bytes(32), KEY, "signed with another key than --signing-key"),
+        (None, KEY, "sends unsigned frames"),
+    ],
+)
+def test_a_key_the_vehicles_do_not_sign_with_names_signing(
+    small_plan: FlightPlan, vehicle_key: bytes | None, gcs_key: bytes, needle: str
+) -> None:
+    fp = small_plan
+    sim = memory_sim(fp, signing_key=vehicle_key)
+    link = sim.link(signing_key=gcs_key)
+    with pytest.raises(SigningError, match=needle) as info:
+        join(fp, [link], clock=sim.clock, timeout_s=5.0)
+    assert "no heartbeat accepted from sysid" in str(info.value)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from gcs.cli import main
-from tests.conftest import MISSIONS
+from tests.conftest import DATA, MISSIONS
 
 
 def test_plan_prints_table_and_writes_plan_json(
@@ -81,6 +81,52 @@ def test_infeasible_exits_1_writes_nothing_and_suggests_groups(
     )  # fmt: skip
     assert code == 0
     assert json.loads((out / "plan.json").read_text())["summary"]["feasible"] is False
+
+
+def test_a_target_beyond_the_battery_is_infeasible_exit_1_naming_what_fits(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 16 point 15: exit 1 (infeasible), not 2; --allow-infeasible plans it."""
+    csv = DATA / "infeasible" / "out_of_battery_reach.csv"
+    out = tmp_path / "out"
+    code = main(["plan", str(csv), "--uavs", "3", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert captured.out == ""
+    assert captured.err.startswith(
+        f"gcs: infeasible: {csv}:5: target FAR is 16.8 km from home: a round trip "
+        "needs 444.3 kJ but the battery holds 300.0 kJ, enough for 11.4 km; "
+        "1 of 2 targets is within reach: remove FAR, pass --e-eta 444267 (J) or "
+        "more, or pass --allow-infeasible to plan anyway\n"
+    )
+    assert not out.exists()
+    code = main(
+        ["plan", str(csv), "--uavs", "3", "--out", str(out), "--allow-infeasible"]
+    )
+    err = capsys.readouterr().err
+    assert code == 0
+    assert (
+        f"gcs: warning: {csv}:5: target FAR is 16.8 km from home, beyond the "
+        "battery's reach (11.4 km); planned anyway (--allow-infeasible)"
+    ) in err
+    assert json.loads((out / "plan.json").read_text())["summary"]["feasible"] is False
+
+
+def test_max_anchor_range_moves_the_radio_range_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv = DATA / "bad" / "anchor_beyond_radio_range.csv"
+    out = tmp_path / "out"
+    argv = ["plan", str(csv), "--uavs", "3", "--out", str(out)]
+    assert main(argv) == 2
+    assert "beyond --max-anchor-range 1000 m" in capsys.readouterr().err
+    assert main([*argv, "--max-anchor-range", "6000"]) == 0
+    assert (out / "plan.json").is_file()
+    assert main([*argv, "--max-anchor-range", "5000"]) == 2
+    assert "beyond --max-anchor-range 5000 m" in capsys.readouterr().err
+    small = ["plan", str(MISSIONS / "small.csv"), "--uavs", "6", "--out", str(out)]
+    assert main([*small, "--anchor-radius", "1200"]) == 2
+    assert "--anchor-radius 1200 m at --altitude 100 m" in capsys.readouterr().err
 
 
 def test_config_file_and_flag_precedence(tmp_path: Path) -> None:

@@ -74,6 +74,15 @@ def expected_samples(out: Path) -> int:
     return n
 
 
+def plan_copy(plan: Path, tmp_path: Path) -> Path:
+    """``tmp_path/out``: a copy of the plan folder ``plan`` to fly from."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for f in plan.iterdir():
+        (out / f.name).write_bytes(f.read_bytes())
+    return out
+
+
 def journal(out: Path) -> list[dict[str, object]]:
     return [
         json.loads(line)
@@ -345,10 +354,7 @@ def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> No
 def test_resume_after_sigkill_loses_and_duplicates_nothing(
     small_plan: Path, tmp_path: Path
 ) -> None:
-    out = tmp_path / "out"
-    out.mkdir()
-    for f in small_plan.iterdir():
-        (out / f.name).write_bytes(f.read_bytes())
+    out = plan_copy(small_plan, tmp_path)
     args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100", "--boot-s", "1"]
     with SimProcess([*args, "--world", str(out / "world.json")]) as sim:
         spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
@@ -384,6 +390,48 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(
     m = re.search(r"; (\d+) of the (\d+) the vehicles sent", resumed.stderr)
     assert m is not None
     assert m[1] == m[2] == str(len(after))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_a_second_fly_on_the_same_simulator_journals_only_its_own_samples(
+    small_plan: Path, tmp_path: Path
+) -> None:
+    """Issue 16, point 6: ``gcs fly`` twice on one simulator that stays up
+    (its ``time_boot_ms`` and RSSI_N count run on). The second flight journals
+    its own samples only, asks for none of the first's, and locates every
+    target as exactly (the old gcs reported "1440 of the 1440 the vehicles
+    sent, 720 of them replayed")."""
+    out = plan_copy(small_plan, tmp_path)
+    args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100", "--boot-s", "1"]
+    with SimProcess([*args, "--world", str(out / "world.json")]) as sim:
+        spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
+        assert gcs("upload", str(out), "--vehicles", spec).returncode == 0
+        first = gcs("fly", str(out), "--vehicles", spec)
+        assert first.returncode == 0, first.stderr[-2000:]
+        second = gcs("fly", str(out), "--vehicles", spec)  # the missions on board
+    assert second.returncode == 0, second.stderr[-2000:]
+    expected = expected_samples(out)
+    m = re.search(
+        r"(\d+) samples journaled \(\d+ duplicates dropped; (\d+) of the (\d+) "
+        r"the vehicles sent, (\d+) of them replayed\)",
+        second.stderr,
+    )
+    assert m is not None, second.stderr[-2000:]
+    journaled, held, sent, replayed = (int(x) for x in m.groups())
+    assert journaled == held == sent == expected
+    assert replayed == 0  # nothing was lost, and nothing of the first flight
+    recs = journal(out)
+    assert len({(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}) == len(
+        recs
+    )
+    assert len(recs) == expected
+    assert not_where_taken(out, recs) == []
+    located = gcs("locate", str(out))
+    assert located.returncode == 0, located.stderr[-2000:]
+    fix = re.search(r"located 8/8: mean error [\d.]+ m, max ([\d.]+) m", located.stdout)
+    assert fix is not None, located.stdout
+    assert float(fix[1]) < 0.5
 
 
 @pytest.mark.timeout(90)

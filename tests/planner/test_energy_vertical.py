@@ -8,7 +8,7 @@ import json
 import pytest
 
 from planner.energy import route_energy_j, sortie_j
-from planner.errors import InvalidScenarioError
+from planner.errors import InfeasiblePlanError, InvalidScenarioError
 from planner.planfile import dump_plan, load_plan
 from planner.solve import check_reachable, plan
 from planner.types import EnergyModel, PlanParams, Scenario
@@ -54,7 +54,7 @@ def test_same_routes_every_energy_and_bound_shifted(small: Scenario) -> None:
 
 def test_reachability_counts_the_climb(small: Scenario) -> None:
     check_reachable(small, _params(0.0))
-    with pytest.raises(InvalidScenarioError, match="climb and descent included"):
+    with pytest.raises(InfeasiblePlanError, match="climb and descent included"):
         check_reachable(small, _params(1400.0))  # 280 kJ of 300 just to go up
 
 

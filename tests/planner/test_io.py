@@ -81,3 +81,61 @@ def test_altitude_bounds_are_inclusive() -> None:
     )
     sc = read_scenario(data)
     assert (sc.home.alt_m, sc.targets[0].position.alt_m) == (-1000.0, 10000.0)
+
+
+# -- names: one rule for every reader (planner.types.name_problem) -------------
+
+_ROWS = "kind,name,lat,lon,alt\nhome,base,47.397742,8.545594,488.0\n"
+
+
+@pytest.mark.parametrize(
+    ("field", "col", "code"),
+    [
+        ("T\x001", 9, "U+0000"),  # NUL
+        ("T\u202e01", 9, "U+202E"),  # right-to-left override
+        ("\u2066T1", 8, "U+2066"),  # left-to-right isolate
+        ("T1\x1c", 10, "U+001C"),  # str.strip() and splitlines() would eat it
+        ("T\x851", 9, "U+0085"),  # NEL, a C1 control and a splitlines() break
+        ("T\u20281", 9, "U+2028"),  # line separator
+        ("T\x0c1", 9, "U+000C"),  # form feed
+        ("T\t1", 9, "U+0009"),  # a tab inside the name (around it is padding)
+        ("T\x7f", 9, "U+007F"),  # DEL
+        (" \tT\x00", 11, "U+0000"),  # padded: the column is the character's
+    ],
+)
+def test_a_name_with_a_control_or_bidi_character_names_its_column(
+    field: str, col: int, code: str
+) -> None:
+    data = f"{_ROWS}target,{field},47.4012,8.5521,0\n".encode()
+    with pytest.raises(InvalidScenarioError) as info:
+        read_scenario(data, source="f.csv")
+    assert (info.value.line, info.value.col) == (3, col)
+    assert f"holds {code}, " in str(info.value)
+    assert str(info.value).endswith(": retype the name")
+
+
+@pytest.mark.parametrize("kind", ["home", "anchor"])
+def test_the_name_rule_holds_on_every_row(kind: str) -> None:
+    row = f"{kind},T\u202e1,47.4012,8.5521,0"
+    data = f"kind,name,lat,lon,alt\n{row}\n".encode()
+    with pytest.raises(InvalidScenarioError, match="U\\+202E") as info:
+        read_scenario(data, source="f.csv")
+    assert (info.value.line, info.value.col) == (2, len(kind) + 3)
+
+
+def test_printable_unicode_names_and_cr_line_ends_are_fine() -> None:
+    text = _ROWS + "target,Zürich-Nord,47.4012,8.5521,0\ntarget,目标 2,47.402,8.553,0\n"
+    sc = read_scenario(text.replace("\n", "\r").encode(), source="f.csv")
+    assert [t.name for t in sc.targets] == ["Zürich-Nord", "目标 2"]
+    assert [t.line for t in sc.targets] == [3, 4]
+
+
+def test_value_types_refuse_such_names_wherever_they_come_from() -> None:
+    """plan.json and world.json build Targets and Beacons: the same rule."""
+    from planner.types import Beacon, Target
+
+    home = GeoPoint(lat_deg=47.4, lon_deg=8.5)
+    with pytest.raises(InvalidScenarioError, match="U\\+202E, a bidirectional"):
+        Target(name="T\u202e1", beacon=1, position=home)
+    with pytest.raises(InvalidScenarioError, match="U\\+0000, a control character"):
+        Beacon(number=1, name="B\x00", position=home)

@@ -20,6 +20,7 @@ from planner.localize import (
     average_hover,
     closed_form_enu,
     error_radius_m,
+    geometry_problem,
     locate,
     pooled_sigma_db,
     rssi_to_range_m,
@@ -255,6 +256,26 @@ def test_target_in_the_uavs_plane_is_degenerate_when_solving_height() -> None:
     anchors = triangle(np.zeros(2), 100.0, 0.0, 100.0)
     fix = locate(hovers_for(target, anchors), params=LocalizeParams(sigma_db=1.0))
     assert fix.status == "degenerate-geometry"
+
+
+def test_geometry_problem_before_a_flight_agrees_with_locate_after_it() -> None:
+    """What gcs plan refuses (planner.solve.check_geometry) is what locate
+    would call degenerate: the same two tests."""
+    target = np.array([0.0, 30.0, 0.0])
+    line = np.array([[-100.0, 0, 100], [0.0, 0, 100], [100.0, 0, 100]])
+    assert geometry_problem(line, target) == "the measurement positions are on a line"
+    on_target = np.tile(np.array([0.0, 30.0, 100.0]), (3, 1))
+    assert geometry_problem(on_target, target) is not None
+    good = triangle(np.zeros(2), 100.0, 0.0, 100.0)
+    assert geometry_problem(good, target) is None
+    assert locate(hovers_for(target, good), params=LocalizeParams()).status == "ok"
+    # in the UAVs' plane: fine with the height known, not when solving for it
+    level = np.array([0.0, 0.0, 100.0])
+    assert geometry_problem(good, level) is None
+    assert "unresolved" in str(geometry_problem(good, level, height_known=False))
+    # far outside a 2 m triangle: a direction is unresolved
+    tiny = triangle(np.array([4000.0, 0.0]), 2.0, 0.0, 100.0)
+    assert "unresolved" in str(geometry_problem(tiny, np.zeros(3)))
 
 
 def test_repeated_hovers_are_merged() -> None:

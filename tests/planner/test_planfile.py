@@ -71,6 +71,14 @@ def test_corrupt_fields_are_named(small: Scenario, mutate, fragment: str) -> Non
     assert fragment in str(info.value)
 
 
+def test_a_hand_edited_name_breaking_the_name_rule_is_refused(small: Scenario) -> None:
+    doc = json.loads(dump_plan(plan(small, PlanParams(n_uavs=6), seed=0)))
+    doc["scenario"]["targets"][0]["name"] = "S\u202e1"
+    with pytest.raises(InvalidScenarioError) as info:
+        load_plan(json.dumps(doc), source="out/plan.json")
+    assert str(info.value).startswith("out/plan.json: target name 'S\\u202e1' holds")
+
+
 def test_not_json_names_line_and_column() -> None:
     with pytest.raises(InvalidScenarioError) as info:
         load_plan('{\n  "format": \n', source="p.json")

@@ -9,11 +9,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.errors import InvalidScenarioError
+from planner.errors import InfeasiblePlanError, InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.planfile import dump_plan
 from planner.scenario_gen import paper_scenario
-from planner.solve import check_reachable, over_budget, plan, smallest_feasible_groups
+from planner.solve import (
+    check_geometry,
+    check_reachable,
+    over_budget,
+    plan,
+    smallest_feasible_groups,
+)
 from planner.types import EnergyModel, GeoPoint, PlanParams, Scenario
 from tests.planner.invariants import check_plan, scenario_from_xy
 
@@ -184,10 +190,93 @@ def test_infeasible_plan_reports_vehicles_and_a_group_count_that_fits() -> None:
     assert over_budget(smaller)
 
 
-def test_unreachable_target_is_bad_input() -> None:
+def test_unreachable_target_is_an_infeasible_mission_with_what_fits() -> None:
+    """Issue 16 point 15: not bad input but the infeasible case (exit 1)."""
     sc = scenario_from_xy(np.array([[1000.0, 0.0], [0.0, 20_000.0]]))
-    with pytest.raises(InvalidScenarioError, match=r"T1 is 19\.9 km"):
+    with pytest.raises(InfeasiblePlanError) as info:
+        check_reachable(sc, PlanParams(n_uavs=3), source="f.csv")
+    err = info.value
+    assert (err.over_budget, err.groups_that_fit) == ((), None)
+    assert [u.target for u in err.unreachable] == ["T1"]
+    reach = (300_000.0 - 308.71) / (2 * 13.19)
+    assert err.unreachable[0].reach_m == pytest.approx(reach)
+    assert err.unreachable[0].distance_m == pytest.approx(19_900.0, abs=1.0)
+    text = str(err)
+    assert text.startswith("f.csv: target T1 is 19.9 km from home: ")
+    assert "target T1 is 19.9 km from home" in text
+    assert f"enough for {reach / 1000:.1f} km" in text
+    assert "1 of 2 targets is within reach" in text
+    assert "--allow-infeasible" in text
+
+
+def test_every_unreachable_target_is_named() -> None:
+    sc = scenario_from_xy(np.array([[1000.0, 0.0], [0.0, 20_000.0], [15_000.0, 0]]))
+    with pytest.raises(InfeasiblePlanError, match="2 targets are beyond") as info:
         check_reachable(sc, PlanParams(n_uavs=3))
+    assert [u.target for u in info.value.unreachable] == ["T1", "T2"]
+
+
+# -- geometry checks before planning (issue 16 point 14) ------------------------
+
+TARGET_XY = np.array([[600.0, 400.0]])
+
+
+def _given(offsets_xy: list[list[float]], *, at: np.ndarray = TARGET_XY) -> Scenario:
+    """One target at ``at`` (ENU m) with anchors at these offsets from it."""
+    return scenario_from_xy(at, anchors=(at + np.array(offsets_xy))[None])
+
+
+@pytest.mark.parametrize(
+    ("offsets", "what"),
+    [
+        ([[0, 0], [0, 0], [0, 0]], "are all at one point on the target itself"),
+        ([[50, 50], [50, 50], [50, 50]], "are all at one point:"),
+        ([[-80, 0], [0, 0], [80, 0]], "are on one line"),
+        ([[-80, 10], [80, -10], [160, -20]], "are on one line"),
+        ([[0, 60], [0, 60], [-50, -30]], "include two at one point"),
+    ],
+)
+def test_degenerate_anchors_are_bad_input(
+    offsets: list[list[float]], what: str
+) -> None:
+    with pytest.raises(InvalidScenarioError, match="degenerate-geometry") as info:
+        check_geometry(_given(offsets), PlanParams(n_uavs=3))
+    assert what in str(info.value)
+    assert "target T0" in str(info.value)
+
+
+def test_spread_anchors_and_one_above_the_target_pass() -> None:
+    params = PlanParams(n_uavs=3)
+    check_geometry(_given([[0, 80], [70, -40], [-70, -40]]), params)
+    check_geometry(_given([[0, 0], [70, -40], [-70, -40]]), params)  # one right above
+
+
+def test_a_target_far_outside_a_tiny_triangle_is_unresolved() -> None:
+    tiny = [[4000.0, 0.0], [4002.0, 0.0], [4000.0, 2.0]]  # 2 m, 4 km away
+    with pytest.raises(InvalidScenarioError, match="direction unresolved"):
+        check_geometry(_given(tiny), PlanParams(n_uavs=3), max_range_m=5000.0)
+
+
+def test_an_anchor_beyond_the_radio_range_is_bad_input() -> None:
+    far = _given([[0, 80], [70, -40], [-4900, 0]])
+    with pytest.raises(InvalidScenarioError, match="--max-anchor-range 1000 m") as info:
+        check_geometry(far, PlanParams(n_uavs=3))
+    assert "anchor of target T0 is 4901 m from it" in str(info.value)
+    check_geometry(far, PlanParams(n_uavs=3), max_range_m=5000.0)
+    # 3-D from the flight altitude: 990 m away is 995 m at 100 m up, 1005 m at 150 m
+    edge = _given([[0, 80], [70, -40], [-990, 0]])
+    check_geometry(edge, PlanParams(n_uavs=3, altitude_m=100.0))
+    with pytest.raises(InvalidScenarioError, match="1001 m from it"):
+        check_geometry(edge, PlanParams(n_uavs=3, altitude_m=150.0))
+
+
+def test_placed_anchors_beyond_the_radio_range_name_the_flags() -> None:
+    sc = scenario_from_xy(TARGET_XY)
+    check_geometry(sc, PlanParams(n_uavs=3, anchor_radius_m=990.0))
+    with pytest.raises(InvalidScenarioError, match="--anchor-radius 1200 m"):
+        check_geometry(sc, PlanParams(n_uavs=3, anchor_radius_m=1200.0))
+    with pytest.raises(InvalidScenarioError, match="--max-anchor-range must be"):
+        check_geometry(sc, PlanParams(n_uavs=3), max_range_m=float("nan"))
 
 
 def test_negative_seed_is_refused(small: Scenario) -> None:

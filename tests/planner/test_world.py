@@ -87,3 +87,16 @@ def test_bad_inputs_are_refused(small: Scenario) -> None:
             ),
             source="w.json",
         )
+
+
+def test_both_world_readers_refuse_a_name_breaking_the_name_rule(
+    small: Scenario,
+) -> None:
+    from sitl.errors import WorldFileError
+
+    text = dump_world(world_from_scenario(small)).replace('"S1"', '"S\\u202e1"', 1)
+    assert "\\u202e" in text
+    with pytest.raises(InvalidScenarioError, match=r"w\.json: beacons\[0\]\.name: "):
+        load_world(text, source="w.json")
+    with pytest.raises(WorldFileError, match=r"beacons\[0\]\.name.*U\+202E"):
+        parse_world(json.loads(text), source="w.json")

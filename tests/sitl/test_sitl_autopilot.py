@@ -400,7 +400,9 @@ def test_payload_counts_samples_and_replays_a_window_on_request() -> None:
     assert [(m.time_usec // 1000, m.x, m.y) for m in vec] == [
         (m.time_boot_ms, pytest.approx(m.value), 2.0) for m in live[3:6]
     ]
-    assert [m.value for m in again if m.get_type() == "NAMED_VALUE_INT"][:3] == [
+    # The count before the window (instant 3's), then each instant's.
+    assert [m.value for m in again if m.get_type() == "NAMED_VALUE_INT"][:4] == [
+        3,
         4,
         5,
         6,
