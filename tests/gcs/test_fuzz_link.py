@@ -22,6 +22,7 @@ from gcs.mission_client import Download, Upload
 from gcs.streams import StreamService
 from planner.types import MeasurementWaypoint
 from tests.gcs.test_mission_client import survey
+from tests.mavlink_fuzz import messages, pack
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -50,47 +51,6 @@ READ = (
     mavlink2.MAVLink_battery_status_message,
     mavlink2.MAVLink_radio_status_message,
 )
-_INT = {
-    "uint8_t": (0, 2**8 - 1),
-    "int8_t": (-(2**7), 2**7 - 1),
-    "uint16_t": (0, 2**16 - 1),
-    "int16_t": (-(2**15), 2**15 - 1),
-    "uint32_t": (0, 2**32 - 1),
-    "int32_t": (-(2**31), 2**31 - 1),
-    "uint64_t": (0, 2**64 - 1),
-    "int64_t": (-(2**63), 2**63 - 1),
-}
-
-
-def _value(kind: str, length: int) -> st.SearchStrategy[Any]:
-    if kind == "char":
-        return st.binary(max_size=length)
-    if kind in ("float", "double"):
-        one: st.SearchStrategy[Any] = st.floats(width=32 if kind == "float" else 64)
-    else:
-        lo, hi = _INT[kind]
-        edge = st.sampled_from([lo, hi, 0, 1])
-        one = st.one_of(edge, st.integers(lo, hi))
-    return st.lists(one, min_size=length, max_size=length) if length else one
-
-
-@st.composite
-def messages(draw: st.DrawFn) -> Any:
-    cls = draw(st.sampled_from(READ))
-    # array_lengths follow the wire order; fieldtypes the constructor's
-    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
-    values = [
-        draw(_value(kind, lengths[name]))
-        for name, kind in zip(cls.fieldnames, cls.fieldtypes, strict=True)
-    ]
-    return cls(*values)
-
-
-def pack(msg: Any, sysid: int = 1) -> bytes:
-    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
-    return bytes(msg.pack(mav))
-
-
 WP = MeasurementWaypoint(
     sysid=1,
     seq=3,
@@ -111,7 +71,9 @@ HB = pack(mavlink2.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3))
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(
-    st.lists(st.one_of(messages(), st.binary(max_size=300)), min_size=1, max_size=12)
+    st.lists(
+        st.one_of(messages(READ), st.binary(max_size=300)), min_size=1, max_size=12
+    )
 )
 def test_random_traffic_raises_nothing_and_loses_no_later_frame(
     traffic: list[Any],

@@ -259,7 +259,8 @@ def test_run_with_loss_and_duplication_both_ways(tmp_path: Path) -> None:
     keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
     assert len(keys) == len(recs) == journaled == held == sent
     assert sent == expected_samples(out)
-    assert not_where_taken(out, recs) == []
+    wrong = not_where_taken(out, recs)
+    assert wrong == [], wrong
     m = re.search(r"located 8/8: mean error [\d.]+ m, max ([\d.]+) m", done.stdout)
     assert m is not None
     assert float(m[1]) < 0.5
@@ -298,7 +299,9 @@ def not_where_taken(out: Path, recs: list[dict[str, object]]) -> list[object]:
             (radio.p0_dbm - float(r["rssi_dbm"])) / (10 * radio.exponent)  # type: ignore[arg-type]
         )
         if not r["hover"] or abs(dist - heard) > 1.0:
-            wrong.append(r)
+            wrong.append(
+                {**r, "why": f"{dist:.2f} m from the beacon, heard {heard:.2f}"}
+            )
     return wrong
 
 
@@ -386,7 +389,8 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(
     assert after[: len(before)] == before  # appended, never rewritten
     # Samples sent while no gcs listened came back by replay: none lost.
     assert len(after) == expected_samples(out)
-    assert not_where_taken(out, after) == []
+    wrong = not_where_taken(out, after)
+    assert wrong == [], wrong
     m = re.search(r"; (\d+) of the (\d+) the vehicles sent", resumed.stderr)
     assert m is not None
     assert m[1] == m[2] == str(len(after))
@@ -426,7 +430,8 @@ def test_a_second_fly_on_the_same_simulator_journals_only_its_own_samples(
         recs
     )
     assert len(recs) == expected
-    assert not_where_taken(out, recs) == []
+    wrong = not_where_taken(out, recs)
+    assert wrong == [], wrong
     located = gcs("locate", str(out))
     assert located.returncode == 0, located.stderr[-2000:]
     fix = re.search(r"located 8/8: mean error [\d.]+ m, max ([\d.]+) m", located.stdout)
