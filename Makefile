@@ -61,6 +61,7 @@ bench: $(STAMP)
 	$(BIN)/python -m gcs bench acceptance ortools30 --fresh
 	$(BIN)/python -m gcs bench acceptance large --fresh
 	$(BIN)/python -m gcs bench scale
+	$(BIN)/python -m gcs bench safety
 
 clean:
 	rm -rf $(VENV) out .mypy_cache .pytest_cache .ruff_cache

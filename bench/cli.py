@@ -1,4 +1,4 @@
-"""``python -m bench paper|acceptance|scale|sweep|report``: the paper's evaluation, measured.
+"""``python -m bench paper|acceptance|scale|safety|sweep|report``: the paper's evaluation, measured.
 
 - ``paper``: the Sec. VII sweeps (Figs. 10, 11, 13, Table 3) on Dask, then
   ``docs/bench/paper*.csv``, the PNG plots and ``docs/benchmarks.md``.
@@ -295,6 +295,26 @@ def _add_commands(bench: argparse.ArgumentParser) -> None:
     )
     scale.set_defaults(func=_reporting(run_scale))
 
+    safety = what.add_parser(
+        "safety",
+        help="the price of safety: max energy with and without deconfliction",
+    )
+    safety.add_argument(
+        "--targets",
+        default="60,120",
+        help="target counts, comma-separated (default 60,120)",
+    )
+    safety.add_argument(
+        "--groups", type=int, default=4, help="groups of three UAVs (default 4)"
+    )
+    safety.add_argument(
+        "--seeds", type=int, default=10, help="seeds 0..N-1 per size (default 10)"
+    )
+    safety.add_argument(
+        "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
+    )
+    safety.set_defaults(func=_reporting(run_safety_command))
+
     report = what.add_parser(
         "report", help="only regenerate docs/benchmarks.md from docs/bench/*.csv"
     )
@@ -568,6 +588,33 @@ def run_scale(args: argparse.Namespace) -> int:
         )
     for path in [*paths, md]:
         _log(f"wrote {path}")
+    return 0
+
+
+def run_safety_command(args: argparse.Namespace) -> int:
+    from bench.report import write_markdown
+    from bench.safety import run_safety, write_csv
+
+    try:
+        sizes = [int(x) for x in args.targets.split(",")]
+    except ValueError:
+        raise BenchUsageError(f"--targets {args.targets!r}: expected N,N,...") from None
+    if any(m < 1 for m in sizes) or args.groups < 1 or args.seeds < 1:
+        raise BenchUsageError("--targets, --groups and --seeds must be >= 1")
+    started = time.monotonic()
+    rows = run_safety(sizes, n_groups=args.groups, seeds=args.seeds, log=_log)
+    bench_dir = args.docs / "bench"
+    path = write_csv(rows, bench_dir / "safety.csv")
+    meta = {
+        "command": f"gcs bench safety --targets {args.targets} --groups "
+        f"{args.groups} --seeds {args.seeds}",
+        "wall_s": time.monotonic() - started,
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+    replace_text(bench_dir / "safety-meta.json", json.dumps(meta, indent=2) + "\n")
+    md = write_markdown(bench_dir, args.docs / "benchmarks.md")
+    for p in (path, md):
+        _log(f"wrote {p}")
     return 0
 
 

@@ -534,6 +534,10 @@ def write_markdown(bench_dir: Path, out: Path) -> Path:
     if scale_csv.exists() and scale_meta.exists():
         meta_s = json.loads(scale_meta.read_text(encoding="utf-8"))
         md += _scale_section(meta_s, _load_scale(scale_csv))
+    safety_csv, safety_meta = bench_dir / "safety.csv", bench_dir / "safety-meta.json"
+    if safety_csv.exists() and safety_meta.exists():
+        meta_f = json.loads(safety_meta.read_text(encoding="utf-8"))
+        md += _safety_section(meta_f, _load_scale(safety_csv))
     notes = bench_dir / "notes.md"
     if notes.exists():
         md += ["", notes.read_text(encoding="utf-8").rstrip(), ""]
@@ -705,3 +709,57 @@ def _scale_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> list
         "![scale](bench/scale-loglog.png)",
         "",
     ]
+
+
+def _safety_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The price of safety (issue 13): per size, mean and range over the seeds."""
+    sizes = sorted({(int(r["n_targets"]), int(r["n_groups"])) for r in rows})
+    table = []
+    for m, g in sizes:
+        sel = [r for r in rows if int(r["n_targets"]) == m and int(r["n_groups"]) == g]
+
+        def col(key: str, sel: Sequence[dict[str, Any]] = sel) -> list[float]:
+            return [float(r[key]) for r in sel]
+
+        price = col("price_kj")
+        table.append(
+            [
+                str(m),
+                str(g),
+                str(len(sel)),
+                _fmt(_mean_of(col("plan_max_kj")), 2),
+                _fmt(_mean_of(col("baseline_max_kj")), 2),
+                _fmt(_mean_of(col("safe_max_kj")), 2),
+                f"{_fmt(_mean_of(price), 2)} ({_fmt(min(price), 2)}..{_fmt(max(price), 2)})",
+                _fmt(_mean_of(col("price_pct")), 2),
+                _fmt(max(col("baseline_closest_m")), 1),
+                _fmt(min(col("safe_closest_m")), 1),
+                str(int(sum(col("conflicts")))),
+                _fmt(max(col("max_takeoff_delay_s")), 0),
+                _fmt(max(col("deconflict_s")), 2),
+            ]
+        )
+    header = ["targets", "groups", "seeds", "plan max kJ (paper model)",
+              "max kJ without", "max kJ with", "price kJ (range)", "price %",
+              "closest without m (max)", "closest with m (min)", "conflicts",
+              "longest stagger s", "deconflict s (max)"]  # fmt: skip
+    return [
+        "## The price of safety (issue 13)",
+        "",
+        f"Command: `{meta['command']}` ({meta['wall_s']:.0f} s wall, {meta['date']}). "
+        "Paper-style scenarios, the default `fair` plan, then "
+        "`planner.separation.deconflict` with the defaults (launch grid 5 m apart, "
+        "layers 100/110/120 m under the 120 m ceiling, 10 m minimum separation, "
+        "staggered takeoffs). *Without*: every vehicle from home at 100 m, all "
+        "together; *with*: own launch point and layer, staggered. Both charge the "
+        "climb and descent at 13.19 J per vertical metre (e_mo; the paper's model "
+        "has no vertical term), so the plan column (the paper's eq. 5) is lower "
+        "than both. Waiting on the ground for a staggered takeoff costs nothing.",
+        "",
+        *_table(header, table),
+        "",
+    ]
+
+
+def _mean_of(xs: Sequence[float]) -> float:
+    return sum(xs) / len(xs) if xs else 0.0

@@ -25,6 +25,11 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from gcs.abort import AbortFailedError as AbortFailedError
+    from gcs.abort import AbortResult as AbortResult
+    from gcs.abort import VehicleAbort as VehicleAbort
+    from gcs.abort import abort_fleet as abort_fleet
+    from gcs.abort import return_home as return_home
     from gcs.ardupilot_sitl import ArduPilotSitl as ArduPilotSitl
     from gcs.ardupilot_sitl import SitlConfig as SitlConfig
     from gcs.embedded_run import run_mission as run_mission
@@ -79,6 +84,7 @@ if TYPE_CHECKING:
     from gcs.planning import plan_outputs as plan_outputs
     from gcs.planning import plan_scenario as plan_scenario
     from gcs.planning import read_targets as read_targets
+    from gcs.proximity import ProximityMonitor as ProximityMonitor
     from gcs.session import LinkOptions as LinkOptions
     from gcs.session import check_vehicles as check_vehicles
     from gcs.session import connect as connect
@@ -88,6 +94,8 @@ if TYPE_CHECKING:
     from gcs.tlog_samples import read_tlog_samples as read_tlog_samples
 
 _EXPORTS: dict[str, str] = {
+    "AbortFailedError": "gcs.abort",
+    "AbortResult": "gcs.abort",
     "ArduPilotSitl": "gcs.ardupilot_sitl",
     "Clear": "gcs.mission_client",
     "Download": "gcs.mission_client",
@@ -107,6 +115,7 @@ _EXPORTS: dict[str, str] = {
     "MissionFailedError": "gcs.errors",
     "MissionMismatchError": "gcs.errors",
     "MissionRejectedError": "gcs.errors",
+    "ProximityMonitor": "gcs.proximity",
     "Received": "gcs.link",
     "Sample": "gcs.journal",
     "SitlConfig": "gcs.ardupilot_sitl",
@@ -115,9 +124,11 @@ _EXPORTS: dict[str, str] = {
     "UdpLink": "gcs.link",
     "Upload": "gcs.mission_client",
     "UsageError": "gcs.errors",
+    "VehicleAbort": "gcs.abort",
     "VehicleFlight": "gcs.flight",
     "VehicleMismatchError": "gcs.errors",
     "VirtualClock": "gcs.link",
+    "abort_fleet": "gcs.abort",
     "calibrate_flights": "gcs.energy_calibration",
     "check_feasible": "gcs.planning",
     "check_vehicles": "gcs.session",
@@ -140,6 +151,7 @@ _EXPORTS: dict[str, str] = {
     "read_tlog_samples": "gcs.tlog_samples",
     "reexport": "gcs.export",
     "render_record": "gcs.export",
+    "return_home": "gcs.abort",
     "run_mission": "gcs.embedded_run",
     "run_transfers": "gcs.mission_client",
     "samples_from_journal": "gcs.localization",
@@ -152,6 +164,8 @@ _EXPORTS: dict[str, str] = {
 }
 
 __all__ = [
+    "AbortFailedError",
+    "AbortResult",
     "ArduPilotSitl",
     "Clear",
     "Download",
@@ -171,6 +185,7 @@ __all__ = [
     "MissionFailedError",
     "MissionMismatchError",
     "MissionRejectedError",
+    "ProximityMonitor",
     "Received",
     "Sample",
     "SitlConfig",
@@ -179,9 +194,11 @@ __all__ = [
     "UdpLink",
     "Upload",
     "UsageError",
+    "VehicleAbort",
     "VehicleFlight",
     "VehicleMismatchError",
     "VirtualClock",
+    "abort_fleet",
     "calibrate_flights",
     "check_feasible",
     "check_vehicles",
@@ -204,6 +221,7 @@ __all__ = [
     "read_tlog_samples",
     "reexport",
     "render_record",
+    "return_home",
     "run_mission",
     "run_transfers",
     "samples_from_journal",

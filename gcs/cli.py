@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sitl": ("sitl", "run simulated MAVLink vehicles on loopback UDP"),
     "upload": ("upload", "upload each vehicle's mission and verify it by downloading"),
     "fly": ("fly", "arm, start and monitor every vehicle; collect RSSI"),
+    "rtl": ("rtl", "abort: command every vehicle home now (or --land in place)"),
     "locate": ("locate", "trilaterate the targets from the flight's RSSI samples"),
     "calibrate": (
         "calibrate",

@@ -306,7 +306,8 @@ def sitl_argv(
     extra: tuple[str, ...] = (),
 ) -> list[str]:
     """``python -m sitl`` for ``plan``'s vehicles on free ports, with the
-    plan's home, speed and energy model; ``extra`` flags verbatim."""
+    plan's home (from ``world``, which places each vehicle at its launch
+    point, when given), speed and energy model; ``extra`` flags verbatim."""
     params = plan.params
     home = plan.scenario.home
     argv = [
@@ -321,8 +322,6 @@ def sitl_argv(
         str(speedup),
         "--autopilot",
         firmware,
-        "--home",
-        f"{home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r}",
         "--speed",
         str(params.speed_m_s),
         "--move-j-per-m",
@@ -333,7 +332,12 @@ def sitl_argv(
     if params.hover_s > 0:
         argv += ["--hover-j-per-s", str(params.energy.measure_j / params.hover_s)]
     if world is not None:
+        # world.json holds the plan's home and each vehicle's launch point,
+        # where the simulator boots it (its HOME_POSITION); --home would
+        # put every vehicle on the one point.
         argv += ["--world", str(world)]
+    else:
+        argv += ["--home", f"{home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r}"]
     if signing_key is not None:
         argv += ["--signing-key", signing_key.hex()]
     return argv + list(extra)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from gcs.atomic import atomic_write_files
 from gcs.errors import UsageError
@@ -29,9 +29,13 @@ from planner.planfile import PlanRecord
 from planner.timing import Timing, plan_timing, synchronise
 from planner.types import Firmware, Plan
 
+if TYPE_CHECKING:
+    from planner.separation import Approach
+
 __all__ = [
     "ALL_KINDS",
     "OutputKind",
+    "approach_text",
     "export_timing",
     "reexport",
     "render_geojson",
@@ -41,6 +45,84 @@ __all__ = [
     "render_report",
     "write_outputs",
 ]
+
+
+def approach_text(record: PlanRecord, a: Approach) -> str:
+    """``sysid 1 and 4 at 12.3 m, t=45.6 s, 47.39812,8.54601 at 105 m above home``."""
+    lat, lon, _h = record.frame.to_geodetic([[a.place_enu[0], a.place_enu[1], 0.0]])[0]
+    return (
+        f"sysid {a.sysid_a} and {a.sysid_b} at {a.distance_m:.1f} m, "
+        f"t={a.time_s:.1f} s after the first takeoff, near {lat:.6f},{lon:.6f} "
+        f"at {a.place_enu[2]:.0f} m above home"
+    )
+
+
+def _safety_section(record: PlanRecord) -> list[str]:
+    """report.md's separation section: layers, launch points, stagger, the
+    closest planned approach and what the safety costs in energy."""
+    sf = record.safety
+    if sf is None:
+        return ["## Separation", "", "No separation measures recorded.", ""]
+    lines = [
+        "## Separation",
+        "",
+        f"Minimum separation {sf.params.min_separation_m:g} m, ceiling "
+        f"{sf.params.ceiling_m:g} m above home; a vehicle counts as flying more "
+        "than 2 m above its launch point (planner.separation).",
+        "",
+    ]
+    if sf.closest is not None:
+        lines += [
+            "Closest planned approach: " + approach_text(record, sf.closest) + ".",
+            "",
+        ]
+    if sf.baseline_closest is not None:
+        lines += [
+            "Without the safety measures (all from home, one altitude, together): "
+            + approach_text(record, sf.baseline_closest)
+            + ".",
+            "",
+        ]
+    if sf.conflicts:
+        lines += [
+            f"**{len(sf.conflicts)} pair(s) closer than the minimum** "
+            "(planned with --allow-conflicts):",
+            "",
+            *(f"- {approach_text(record, c)}" for c in sf.conflicts),
+            "",
+        ]
+    price = sf.max_energy_j - sf.baseline_max_energy_j
+    lines += [
+        f"Max energy with the safety measures {sf.max_energy_j / 1000:.2f} kJ, "
+        f"without {sf.baseline_max_energy_j / 1000:.2f} kJ "
+        f"({price / 1000:+.2f} kJ); climbs and descents charged at "
+        f"{sf.climb_j_per_m:g} J per vertical metre (vertical_j_per_m, or e_mo "
+        "when that is 0).",
+        "",
+    ]
+    lines += _md_table(
+        [
+            "sysid",
+            "launch (lat, lon)",
+            "layer (m)",
+            "takeoff (s)",
+            "energy (kJ)",
+            "without (kJ)",
+        ],
+        (
+            [
+                str(s),
+                f"{sf.launch_points[s].lat_deg:.7f}, {sf.launch_points[s].lon_deg:.7f}",
+                f"{sf.altitudes_m[s]:g}",
+                f"{record.timing.vehicle(s).takeoff_s:.0f}",
+                f"{sf.energy_j[s] / 1000:.2f}",
+                f"{sf.baseline_energy_j[s] / 1000:.2f}",
+            ]
+            for s in record.sysids
+        ),
+    )
+    return [*lines, ""]
+
 
 OutputKind = Literal["plan", "waypoints", "geojson", "map", "report"]
 ALL_KINDS: tuple[OutputKind, ...] = ("plan", "waypoints", "geojson", "map", "report")
@@ -86,7 +168,15 @@ def reexport(
         raise UsageError("--max-spread-s applies only with --sync")
     if chosen == record.firmware and timing is record.timing:
         return record
-    return PlanRecord(plan=record.plan, firmware=chosen, timing=timing)
+    if record.safety is None:
+        return PlanRecord(plan=record.plan, firmware=chosen, timing=timing)
+    if timing is not record.timing:
+        # New holds move every trajectory: separate again, as gcs plan did.
+        from planner.separation import deconflict
+
+        safety = deconflict(record.plan, timing, record.safety.params)
+        return PlanRecord.from_safety(record.plan, safety, firmware=chosen)
+    return PlanRecord.from_safety(record.plan, record.safety, firmware=chosen)
 
 
 # --------------------------------------------------------------------------- missions
@@ -407,9 +497,8 @@ def render_record(
     if "map" in wanted:
         out["map.png"] = render_map_png(plan, timing=timing)
     if "report" in wanted:
-        out["report.md"] = render_report(
-            plan, firmware=record.firmware, timing=timing
-        ).encode()
+        report = render_report(plan, firmware=record.firmware, timing=timing)
+        out["report.md"] = (report + "\n" + "\n".join(_safety_section(record))).encode()
     return out
 
 

@@ -28,12 +28,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
+from gcs.abort import InterruptAborted, abort_fleet, report_abort
 from gcs.collect import Collector
 from gcs.errors import FlightFailedError, UsageError
 from gcs.flight import CAPACITY_PARAM, FlightPlan, Phase, VehicleFlight, energy_text
 from gcs.folder_lock import FolderLock, hold_folder
 from gcs.journal import JournalThread, open_journal, read_journal_keys
 from gcs.link import Fleet, LinkReport, Received
+from gcs.proximity import (
+    WARN_FACTOR,
+    Approach,
+    FlatFrame,
+    ProximityMonitor,
+    approach_text,
+    position_feed,
+)
 from gcs.session import (
     LinkOptions,
     Progress,
@@ -46,6 +55,7 @@ from gcs.tlog import TlogWriter
 from gcs.tlog_samples import read_flight_starts
 
 __all__ = [
+    "DEFAULT_MIN_SEPARATION_M",
     "DEFAULT_OPTIONS",
     "JOURNAL",
     "TLOG",
@@ -56,8 +66,10 @@ __all__ = [
     "energy_note",
     "fly",
     "fly_mission",
+    "min_separation_of",
     "open_flight",
     "report",
+    "separation_line",
     "summary_rows",
     "view_rows",
 ]
@@ -66,6 +78,8 @@ JOURNAL = "measurements.jsonl"
 TLOG = "flight.tlog"
 CALIBRATE_HINT_FRACTION = 0.10
 SETTLE_MIN_S = 0.3
+DEFAULT_MIN_SEPARATION_M = 10.0
+"""The minimum separation when neither the plan nor the options give one."""
 """Late samples still on the way: waited for even with ``settle_s`` 0."""
 
 
@@ -91,7 +105,9 @@ class FlightOptions:
     vehicle silent this long fails. ``settle_s``: after landing, how long to
     wait for replays of lost RSSI samples. ``max_flight_s``: when to give up
     monitoring. ``position_hz``: the GLOBAL_POSITION_INT rate to ask for
-    (None: the link's default).
+    (None: the link's default). ``min_separation_m``: the minimum separation
+    between two vehicles; a pair measured within 1.5 times it is warned about
+    (None: the plan's, else :data:`DEFAULT_MIN_SEPARATION_M`).
 
     Raises
     ------
@@ -106,6 +122,7 @@ class FlightOptions:
     settle_s: float = 10.0
     max_flight_s: float = 3600.0
     position_hz: float | None = None
+    min_separation_m: float | None = None
 
     def __post_init__(self) -> None:
         for name, value, positive in (
@@ -116,6 +133,7 @@ class FlightOptions:
             ("arm_timeout_s", self.arm_timeout_s, True),
             ("max_flight_s", self.max_flight_s, True),
             ("position_hz", self.position_hz, True),
+            ("min_separation_m", self.min_separation_m, True),
         ):
             if value is None:
                 continue
@@ -140,6 +158,11 @@ class FlightResult:
     missing: dict[int, int] = field(default_factory=dict)
     link: LinkReport | None = None
     """What the links refused during the flight (signing, strangers)."""
+    min_separation_m: float = DEFAULT_MIN_SEPARATION_M
+    closest: Approach | None = None
+    """The closest measured approach of two airborne vehicles (gcs.proximity)."""
+    closest_text: str | None = None
+    """:attr:`closest` in words: pair, distance, time in the flight, place."""
 
     @property
     def failures(self) -> dict[int, str]:
@@ -166,6 +189,19 @@ def view_rows(
     return "\n".join(lines)
 
 
+def min_separation_of(fp: FlightPlan, options: FlightOptions) -> float:
+    """The minimum separation a flight is watched against: the options', else
+    the plan's (``min_separation_m`` of its record, when it has one), else
+    :data:`DEFAULT_MIN_SEPARATION_M`."""
+    if options.min_separation_m is not None:
+        return options.min_separation_m
+    for source in (fp, fp.record):
+        planned = getattr(source, "min_separation_m", None)
+        if isinstance(planned, int | float) and math.isfinite(planned) and planned > 0:
+            return float(planned)
+    return DEFAULT_MIN_SEPARATION_M
+
+
 def fly(
     fp: FlightPlan,
     fleet: Fleet,
@@ -181,7 +217,10 @@ def fly(
 
     ``resume``: the vehicles are flying already (no arming, no start).
     ``feed`` gets every message received (the collector's input), ``show``
-    the live table once a second, ``say`` each vehicle's events.
+    the live table once a second, ``say`` each vehicle's events, and a
+    warning when two airborne vehicles come within 1.5 times the minimum
+    separation (:func:`min_separation_of`; measured from their
+    GLOBAL_POSITION_INT by :class:`gcs.proximity.ProximityMonitor`).
 
     Raises
     ------
@@ -204,8 +243,28 @@ def fly(
         )
         for s in fp.sysids
     }
-    for f in flights.values():
+    for s, f in flights.items():
+        f.slot_s = float(fp.takeoff_s.get(s, 0.0))
+        f.go_s = None  # until every vehicle is ready
         f.start(t0, resume=resume)
+    went = False
+    separation_m = min_separation_of(fp, options)
+    monitor = ProximityMonitor(min_separation_m=separation_m)
+    frame = FlatFrame(fp.home)
+
+    def warn(a: Approach) -> None:
+        below = a.distance_m < separation_m
+        say(
+            f"fly: warning: {approach_text(a, frame, t0_s=t0)}: "
+            + (
+                f"closer than the {separation_m:g} m minimum separation"
+                if below
+                else f"within {WARN_FACTOR:g} x the {separation_m:g} m minimum "
+                "separation"
+            )
+        )
+
+    watch = position_feed(monitor, frame, frozenset(flights))
     last_view = t0
     last_wait_note = t0
     announced: dict[int, int] = {}
@@ -216,15 +275,24 @@ def fly(
                 feed(rec)
             if not rec.routable:
                 continue  # an unsigned allow-listed frame speaks for no vehicle
+            watch(rec.sysid, rec.msg, rec.time_s)
             vf = flights.get(rec.sysid)
             if vf is not None:
                 for out in vf.handle(rec.msg, rec.time_s):
                     fleet.send(out, rec.sysid)
+        for approach in monitor.update():
+            warn(approach)
         now = fleet.clock()
         for sysid in fleet.lost(now):
             lost = flights.get(sysid)
             if lost is not None:
                 lost.link_lost(fleet.silent_s(sysid, now) or 0.0, now)
+        if not went and all(f.ready or f.done for f in flights.values()):
+            # Every vehicle passed preflight: the fleet goes, each in its
+            # takeoff slot (the plan's stagger keeps them apart).
+            went = True
+            for f in flights.values():
+                f.go(now)
         for s, f in flights.items():
             for out in f.poll(now):
                 fleet.send(out, s)
@@ -285,6 +353,13 @@ def fly(
         sent=sent,
         missing=missing,
         link=fleet.report(),
+        min_separation_m=separation_m,
+        closest=monitor.closest,
+        closest_text=(
+            None
+            if monitor.closest is None
+            else approach_text(monitor.closest, frame, t0_s=t0)
+        ),
     )
 
 
@@ -449,12 +524,20 @@ def fly_mission(
     say: Say = quiet,
     show: Callable[[str], None] | None = None,
     progress: Progress | None = None,
+    rtl_on_interrupt: bool = False,
 ) -> FlightResult:
     """``gcs fly``: open the flight's files in ``out``, connect, check that
     every mission on board is the plan's (unless ``resume``), :func:`fly`.
 
+    ``rtl_on_interrupt``: on Ctrl-C (KeyboardInterrupt) during the flight,
+    command every vehicle to RTL over the same links and confirm it
+    (:func:`gcs.abort.abort_fleet`) before the interrupt goes on; without it
+    the vehicles are left flying their missions.
+
     Raises what :func:`gcs.session.connect`, :func:`verify_missions`,
-    :func:`fly` and closing the files raise.
+    :func:`fly` and closing the files raise; KeyboardInterrupt after a
+    confirmed abort, :class:`gcs.abort.AbortFailedError` after one that some
+    vehicle did not confirm.
     """
     with (
         open_flight(fp, out, resume=resume, say=say) as files,
@@ -468,16 +551,26 @@ def fly_mission(
     ):
         if not resume:
             verify_missions(fleet, fp, on_message=files.feed, progress=progress)
-        return fly(
-            fp,
-            fleet,
-            files.collector,
-            options,
-            resume=resume,
-            feed=files.feed,
-            show=show,
-            say=say,
-        )
+        try:
+            return fly(
+                fp,
+                fleet,
+                files.collector,
+                options,
+                resume=resume,
+                feed=files.feed,
+                show=show,
+                say=say,
+            )
+        except KeyboardInterrupt:
+            if not rtl_on_interrupt:
+                raise
+            say(
+                "fly: interrupted: commanding every vehicle to RTL (--rtl-on-interrupt)"
+            )
+            aborted = abort_fleet(fleet, fp.sysids, on_message=files.feed, say=say)
+            report_abort(aborted, say=say)
+            raise InterruptAborted from None
 
 
 def summary_rows(fp: FlightPlan, result: FlightResult) -> str:
@@ -525,6 +618,24 @@ def energy_note(fp: FlightPlan, result: FlightResult, out: Path) -> str:
     return "\n".join(f"fly: {line}" for line in lines)
 
 
+def separation_line(result: FlightResult) -> str:
+    """The closest measured approach of the flight against the minimum."""
+    if result.closest_text is None or result.closest is None:
+        return (
+            "closest measured approach: none (never two vehicles more than 2 m "
+            "above their homes at once)"
+        )
+    verdict = (
+        "BELOW the minimum separation"
+        if result.closest.distance_m < result.min_separation_m
+        else "at least the minimum separation"
+    )
+    return (
+        f"closest measured approach: {result.closest_text} ({verdict} of "
+        f"{result.min_separation_m:g} m)"
+    )
+
+
 def report(result: FlightResult, *, say: Say = quiet) -> int:
     """Say how many vehicles completed and what was journaled; 0, or raise.
 
@@ -547,6 +658,7 @@ def report(result: FlightResult, *, say: Say = quiet) -> int:
         f"({result.duplicates} duplicates dropped{delivery}) in "
         f"{result.wall_s:.1f} s"
     )
+    say(f"fly: {separation_line(result)}")
     if result.link is not None:
         for line in result.link.lines():
             say(f"fly: link: {line}")

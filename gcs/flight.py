@@ -27,7 +27,8 @@ messages and an injected time, returns the messages to send)::
                while in the air; ArduPilot resets MISSION_CURRENT to 0 after
                it disarms), energy from BATTERY_STATUS; failures: early RTL
                (only once the vehicle was seen in AUTO: a vehicle still in RTL
-               from an earlier landing has not failed), battery failsafe,
+               from an earlier landing has not failed; after a fence-breach
+               STATUSTEXT, "sent home by its fence"), battery failsafe,
                link loss (reported after 3 s of silence, a failure if it
                lasts link_timeout_s)
     LANDED     ON_GROUND and disarmed after having been airborne
@@ -116,6 +117,15 @@ class FlightPlan:
     planned_energy_j: Mapping[int, float] = field(init=False)
     budget_j: float = field(init=False)
     home: GeoPoint = field(init=False)
+    ceiling_m: float = field(init=False)
+    """The altitude ceiling above home (the plan's ``ceiling_m``; 120 m for a
+    plan that records none): the fence's (:mod:`gcs.fence`)."""
+    launch_points: Mapping[int, GeoPoint] = field(init=False)
+    """sysid -> its launch point (altitude above home), where the plan records
+    them (empty otherwise: every vehicle launches from home)."""
+    takeoff_s: Mapping[int, float] = field(init=False)
+    """sysid -> when it takes off, seconds after the first (the plan's
+    stagger, :mod:`planner.separation`; all 0 for a plan without one)."""
 
     def __post_init__(self) -> None:
         r = self.record
@@ -127,6 +137,9 @@ class FlightPlan:
             ("planned_energy_j", MappingProxyType(r.planned_energy_j)),
             ("budget_j", r.plan.params.energy.budget_j),
             ("home", r.plan.scenario.home),
+            ("ceiling_m", float(r.ceiling_m)),
+            ("launch_points", MappingProxyType(dict(r.launch_points))),
+            ("takeoff_s", MappingProxyType(dict(r.takeoff_s))),
         ):
             object.__setattr__(self, name, value)
 
@@ -197,6 +210,16 @@ class VehicleFlight:
     need_home: bool = True
     capacity_param: str | None = None
     """Ask the vehicle for this battery-capacity parameter (mAh) in preflight."""
+    slot_s: float = 0.0
+    """Its takeoff, seconds after the fleet's go (the plan's stagger), on the
+    vehicle's own clock (``time_boot_ms``: a simulator running faster than
+    real time waits as many of its seconds as the plan says)."""
+    go_s: float | None = 0.0
+    """When the fleet went, on the driver's clock (None: not yet; a fleet's
+    driver calls :meth:`go` once every vehicle is ready). Alone, a vehicle
+    goes as soon as it is ready."""
+    ready: bool = False
+    """Preflight passed: it waits for its slot (:attr:`slot_s` after go)."""
     phase: Phase = Phase.PREFLIGHT
     cause: str | None = None
     # telemetry
@@ -219,11 +242,16 @@ class VehicleFlight:
     armed_in_flight: bool = False
     auto_seen: bool = False
     last_text: str | None = None
+    fence_breach: str | None = None
+    """The vehicle's fence-breach text ("Polygon fence breached"), once heard
+    in flight: an early RTL after it is the fence sending the vehicle home."""
     prearm_texts: list[str] = field(default_factory=list)
     """Every distinct arming-check text, in the order first heard."""
     _arming_heard_s: dict[str, float] = field(default_factory=dict)
     last_rssi: str | None = None
     _phase_start_s: float = 0.0
+    _boot_ms: int | None = None  # the latest time_boot_ms it reported
+    _go_boot_ms: int | None = None  # ... when the fleet went
     _pending: _Pending | None = None
     _next_try_s: float = 0.0
     _start_step: int = 0
@@ -276,6 +304,19 @@ class VehicleFlight:
             return None
         return self.capacity_mah * 3.6 * volts
 
+    def go(self, now_s: float) -> None:
+        """The fleet goes now: this vehicle arms :attr:`slot_s` seconds of its
+        own clock from here."""
+        self.go_s = now_s
+        self._go_boot_ms = self._boot_ms
+
+    def _in_slot(self, now_s: float) -> bool:
+        if self.go_s is None:
+            return False
+        if self._go_boot_ms is not None and self._boot_ms is not None:
+            return self._boot_ms >= self._go_boot_ms + 1000.0 * self.slot_s
+        return now_s >= self.go_s + self.slot_s
+
     def start(self, now_s: float, *, resume: bool = False) -> list[Message]:
         self.phase = Phase.RESUMING if resume else Phase.PREFLIGHT
         self._phase_start_s = now_s
@@ -283,6 +324,11 @@ class VehicleFlight:
 
     # telemetry -----------------------------------------------------------
     def _observe(self, msg: Message, now_s: float) -> None:
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if isinstance(boot_ms, int) and (
+            self._boot_ms is None or boot_ms > self._boot_ms
+        ):
+            self._boot_ms = boot_ms
         if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
             self.heartbeat_seen = True
             self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -347,6 +393,16 @@ class VehicleFlight:
                 self.prearm_texts.append(text)
                 if self.phase in (Phase.PREFLIGHT, Phase.ARMING):
                     self.events.append(f"sysid {self.sysid}: {text}")
+            if _is_fence_breach(text) and self.phase is Phase.FLYING:
+                if self.fence_breach is None:
+                    self.events.append(
+                        f"sysid {self.sysid}: {text}: its fence sends it home"
+                    )
+                self.fence_breach = text
+                if self.cause is not None and self.cause.startswith("early RTL"):
+                    # ArduCopter's HEARTBEAT in RTL may arrive before its text.
+                    self.cause = self._fence_cause()
+                    self.events.append(f"sysid {self.sysid}: {self.cause}")
             if int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING:
                 self.last_text = text
 
@@ -575,6 +631,9 @@ class VehicleFlight:
                     f"{self.planned_j / 1000:.1f} kJ + reserve "
                     f"{self.reserve_j / 1000:.1f} kJ"
                 )
+            self.ready = True
+            if not self._in_slot(now_s):
+                return out  # ready; arms in its takeoff slot
             self._goto(Phase.ARMING, now_s)
             return out + self.poll(now_s)
         if elapsed > self.preflight_timeout_s:
@@ -645,8 +704,11 @@ class VehicleFlight:
                 and self.progress_seq < self.rtl_seq
                 and not self.cause
             ):
-                why = f" ({self.last_text})" if self.last_text else ""
-                self.cause = f"early RTL at item {self.progress_seq}{why}"
+                if self.fence_breach is not None:
+                    self.cause = self._fence_cause()
+                else:
+                    why = f" ({self.last_text})" if self.last_text else ""
+                    self.cause = f"early RTL at item {self.progress_seq}{why}"
                 self.events.append(f"sysid {self.sysid}: {self.cause}")
             if (
                 self.airborne_seen
@@ -660,8 +722,23 @@ class VehicleFlight:
                 self._goto(Phase.LANDED, now_s)
         return []
 
+    def _fence_cause(self) -> str:
+        return (
+            f"sent home by its fence at item {self.progress_seq} ({self.fence_breach})"
+        )
+
     def progress_text(self) -> str:
         return f"{self.progress_seq}/{self.rtl_seq}"
+
+
+def _is_fence_breach(text: str) -> bool:
+    """ArduPilot's "Polygon fence breached", "Max Alt and Polygon fences
+    breached" (AC_Fence::print_fence_message), and a "Geofence ..." breach or
+    violation."""
+    low = text.lower()
+    return ("fence" in low and "breached" in low) or (
+        "geofence" in low and ("violation" in low or "breach" in low)
+    )
 
 
 def energy_text(j: float | None) -> str:

@@ -46,6 +46,7 @@ __all__ = [
     "mission_request_list",
     "mission_start",
     "param_request_read",
+    "param_set",
     "request_data_stream",
     "request_message",
     "set_message_interval",
@@ -267,6 +268,20 @@ def param_request_read(
         target_component=AUTOPILOT_COMPID,
         param_id=name.encode(),
         param_index=-1,
+    )
+
+
+def param_set(
+    target_system: int, name: str, wire_value: float, param_type: int
+) -> mavlink2.MAVLink_param_set_message:
+    """PARAM_SET of parameter ``name``; ``wire_value`` is already encoded for
+    the autopilot (PX4 sends integers byte-wise in the float field)."""
+    return mavlink2.MAVLink_param_set_message(
+        target_system=target_system,
+        target_component=AUTOPILOT_COMPID,
+        param_id=name.encode(),
+        param_value=wire_value,
+        param_type=param_type,
     )
 
 

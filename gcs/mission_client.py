@@ -22,6 +22,11 @@ Protocol (formats.md §3, MAVLink spec "Mission Protocol"):
   MISSION_REQUEST_INT per seq re-sent every :attr:`Timeouts.item_s`, then
   MISSION_ACK(ACCEPTED).
 - clear: MISSION_CLEAR_ALL until the MISSION_ACK.
+- parameters (:class:`ParamWrite`, the fence's ceiling and switches): one at a
+  time, PARAM_SET (or PARAM_REQUEST_READ to only read) re-sent after ``ack_s``
+  until the vehicle's PARAM_VALUE of that name, which is the read-back: a
+  value other than the one set fails with
+  :class:`~gcs.errors.MissionMismatchError`.
 
 :func:`compare_missions` compares by meaning: ArduPilot keeps home in slot 0,
 returns frame 0 for items without a position, and keeps only the params a
@@ -31,8 +36,10 @@ command uses (its docstring lists every rule and the behaviour behind it).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -40,6 +47,7 @@ from gcs import mavlink
 from gcs.errors import (
     GcsError,
     LinkTimeoutError,
+    MissionMismatchError,
     MissionRejectedError,
 )
 from gcs.link import Fleet, Received
@@ -52,9 +60,13 @@ from gcs.mavlink import (
 )
 from planner.types import MissionItem
 
+if TYPE_CHECKING:
+    from gcs.fence import ParamValue
+
 __all__ = [
     "Clear",
     "Download",
+    "ParamWrite",
     "Timeouts",
     "Transfer",
     "Upload",
@@ -557,6 +569,99 @@ class Clear(Transfer):
                 seq=None,
             )
         )
+
+
+_PARAM_INT32 = int(mavlink2.MAV_PARAM_TYPE_INT32)
+_PARAM_REAL32 = int(mavlink2.MAV_PARAM_TYPE_REAL32)
+
+
+def _param_wire(value: float, integer: bool, firmware: str) -> float:
+    """The float a PARAM_SET carries: PX4 sends an integer's bytes, ArduPilot
+    its value (cast on the vehicle)."""
+    if integer and firmware == "px4":
+        return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+    return value
+
+
+def _param_decoded(msg: mavlink2.MAVLink_param_value_message, firmware: str) -> float:
+    value = float(msg.param_value)
+    if firmware == "px4" and int(msg.param_type) in (
+        int(mavlink2.MAV_PARAM_TYPE_INT32),
+        int(mavlink2.MAV_PARAM_TYPE_UINT32),
+        int(mavlink2.MAV_PARAM_TYPE_INT8),
+        int(mavlink2.MAV_PARAM_TYPE_UINT8),
+        int(mavlink2.MAV_PARAM_TYPE_INT16),
+        int(mavlink2.MAV_PARAM_TYPE_UINT16),
+    ):
+        return float(struct.unpack("<i", struct.pack("<f", value))[0])
+    return value
+
+
+@dataclass(slots=True)
+class ParamWrite(Transfer):
+    """Set ``params`` one at a time, each read back from the vehicle's
+    PARAM_VALUE answer; with ``write`` False only read and compare them."""
+
+    params: tuple[ParamValue, ...] = ()
+    firmware: str = "ardupilot"
+    write: bool = True
+    read_back: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def progress(self) -> tuple[int, int]:
+        return (len(self.read_back), len(self.params))
+
+    def _ask(self, now_s: float) -> list[Message]:
+        if len(self.read_back) >= len(self.params):
+            self._finish()
+            return []
+        p = self.params[len(self.read_back)]
+        self._arm(now_s, self.timeouts.ack_s)
+        if not self.write:
+            return [mavlink.param_request_read(self.sysid, p.name)]
+        ptype = _PARAM_INT32 if p.integer else _PARAM_REAL32
+        wire = _param_wire(p.value, p.integer, self.firmware)
+        return [mavlink.param_set(self.sysid, p.name, wire, ptype)]
+
+    def start(self, now_s: float) -> list[Message]:
+        return self._ask(now_s)
+
+    def _resend(self, now_s: float) -> list[Message]:
+        return self._ask(now_s)
+
+    def _on_give_up(self, now_s: float) -> list[Message]:
+        name = self.params[len(self.read_back)].name
+        return self._fail(
+            LinkTimeoutError(
+                f"sysid {self.sysid}: no PARAM_VALUE for {name} after "
+                f"{self.timeouts.retries} retries; does the vehicle have that "
+                "parameter (a fence)?"
+            )
+        )
+
+    def handle(self, msg: Message, now_s: float) -> list[Message]:
+        self._note_text(msg)
+        if (
+            self.done
+            or not isinstance(msg, mavlink2.MAVLink_param_value_message)
+            or int(msg.get_srcSystem()) != self.sysid
+        ):
+            return []
+        p = self.params[len(self.read_back)]
+        if mavlink.text_of(msg.param_id) != p.name:
+            return []
+        got = _param_decoded(msg, self.firmware)
+        self.read_back[p.name] = got
+        self._progressed()
+        if not math.isclose(got, p.value, rel_tol=1e-6, abs_tol=1e-6):
+            verb = "kept" if self.write else "has"
+            return self._fail(
+                MissionMismatchError(
+                    f"sysid {self.sysid} {verb} {p.name} = {got:g}, the plan "
+                    f"sets {p.value:g}{self._said()}"
+                )
+            )
+        return self._ask(now_s)
 
 
 def run_transfers(

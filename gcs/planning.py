@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gcs.errors import UsageError
-from gcs.export import render_record, write_outputs
+from gcs.export import approach_text, render_record, write_outputs
 from gcs.inputs import read_input_bytes
 from gcs.params import time_limit_stop
 from planner.errors import InfeasiblePlanError
@@ -26,14 +26,19 @@ from planner.planfile import PlanRecord, dump_record
 from planner.types import RADIO_RANGE_M
 
 if TYPE_CHECKING:
-    from planner.types import GeoPoint, Plan, PlanParams, Scenario
+    from planner.separation import SafetyParams
+    from planner.timing import Timing
+    from planner.types import Firmware, GeoPoint, Plan, PlanParams, Scenario
 
 __all__ = [
     "check_feasible",
+    "check_safe_energy",
     "plan_outputs",
     "plan_scenario",
     "read_targets",
     "refuse_flight_data",
+    "safe_record",
+    "safety_summary",
     "write_plan_outputs",
 ]
 
@@ -142,6 +147,103 @@ def check_feasible(result: Plan, *, allow: bool = False) -> None:
         over_budget=over,
         groups_that_fit=fits,
     )
+
+
+def safe_record(
+    plan: Plan,
+    timing: Timing,
+    params: SafetyParams,
+    *,
+    firmware: Firmware,
+    allow_conflicts: bool = False,
+    warn: Callable[[str], None] = lambda _text: None,
+) -> PlanRecord:
+    """The plan's record with its safety measures (:func:`planner.separation.deconflict`:
+    launch points, cruise layers, staggered takeoffs) and the 4-D check.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        Two planned trajectories closer than ``params.min_separation_m`` (only
+        possible with a bounded ``max_delay_s``): exit 1, naming each pair,
+        where and when; with ``allow_conflicts`` they are named through
+        ``warn`` and the record is returned.
+    InvalidScenarioError
+        Launch rows that do not match the fleet, a ceiling below the
+        measurement altitude (exit 2).
+    """
+    from planner.separation import deconflict
+
+    safety = deconflict(plan, timing, params)
+    record = PlanRecord.from_safety(plan, safety, firmware=firmware)
+    if safety.conflicts:
+        shown = "; ".join(approach_text(record, c) for c in safety.conflicts[:4])
+        more = len(safety.conflicts) - 4
+        text = (
+            f"{len(safety.conflicts)} pair(s) of planned trajectories come closer "
+            f"than --min-separation-m {params.min_separation_m:g}: {shown}"
+            + (f" and {more} more" if more > 0 else "")
+        )
+        if not allow_conflicts:
+            raise InfeasiblePlanError(
+                text + "; raise --max-takeoff-delay-s or --ceiling-m, or pass "
+                "--allow-conflicts",
+                over_budget=(),
+                groups_that_fit=None,
+            )
+        warn(text + "; planned anyway (--allow-conflicts)")
+    return record
+
+
+def check_safe_energy(record: PlanRecord, *, allow: bool = False) -> None:
+    """Refuse a plan whose separated flight (own launch point, layer climb)
+    exceeds the battery though the plan itself fits, unless ``allow``.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        Naming the vehicles over the battery with the safety measures.
+    """
+    sf = record.safety
+    budget = record.plan.params.energy.budget_j
+    if sf is None or allow:
+        return
+    over = sorted((e, s) for s, e in sf.energy_j.items() if e > budget)
+    if not over:
+        return
+    shown = ", ".join(f"sysid {s} needs {e / 1000:.1f} kJ" for e, s in over[::-1][:4])
+    raise InfeasiblePlanError(
+        f"with the safety measures (own launch point, climb to its layer) "
+        f"{len(over)} UAV(s) exceed the battery ({budget / 1000:.1f} kJ): {shown}; "
+        "lower --ceiling-m, add UAVs, or pass --allow-infeasible",
+        over_budget=(),
+        groups_that_fit=None,
+    )
+
+
+def safety_summary(record: PlanRecord) -> str:
+    """Lines for the ``gcs plan`` output: layers, stagger, closest planned
+    approach, and max energy with and without the safety measures."""
+    sf = record.safety
+    if sf is None:
+        return "no separation measures (a plan.json from before them)"
+    layers = sorted(set(sf.altitudes_m.values()))
+    stagger = max(sf.takeoff_s.values(), default=0.0)
+    lines = [
+        f"separation: minimum {sf.params.min_separation_m:g} m, ceiling "
+        f"{sf.params.ceiling_m:g} m; cruise layers "
+        + ", ".join(f"{z:g}" for z in layers)
+        + f" m; takeoffs staggered over {stagger:.0f} s",
+    ]
+    if sf.closest is not None:
+        lines.append("closest planned approach: " + approach_text(record, sf.closest))
+    price = sf.max_energy_j - sf.baseline_max_energy_j
+    lines.append(
+        f"max energy with safety {sf.max_energy_j / 1000:.2f} kJ, without "
+        f"{sf.baseline_max_energy_j / 1000:.2f} kJ ({price / 1000:+.2f} kJ; climbs "
+        f"charged at {sf.climb_j_per_m:g} J/m)"
+    )
+    return "\n".join(lines)
 
 
 def plan_outputs(record: PlanRecord) -> dict[str, bytes]:

@@ -5,9 +5,12 @@ each planned vehicle's heartbeat and refuses, before anything is sent, a
 vehicle whose sysid or autopilot does not match the plan
 (:func:`check_vehicles`); :func:`join` does the same over links the caller
 opened (memory links in tests). :func:`upload_missions` uploads every mission
-concurrently (``gcs.mission_client``), :func:`verify_missions` reads each one
-back and compares it with the plan. ``gcs upload``, ``gcs fly`` and
-``gcs run`` are built on them.
+concurrently (``gcs.mission_client``), then each vehicle's geofence
+(:mod:`gcs.fence`: the polygon as a fence plan, mission_type 1, then the
+ceiling and the switches as parameters, each read back from the vehicle's
+answer); :func:`verify_missions` reads each mission and fence back (and the
+fence parameters) and compares them with the plan. ``gcs upload``,
+``gcs fly`` and ``gcs run`` are built on them.
 
 Progress is the caller's: ``say`` gets one line of text per event (the
 command line prints it to stderr), ``progress`` the transfers at most twice a
@@ -26,7 +29,16 @@ from gcs.errors import (
     MissionFailedError,
     MissionMismatchError,
     SigningError,
+    UsageError,
     VehicleMismatchError,
+)
+from gcs.fence import (
+    CEILING_HEADROOM_M,
+    FENCE_MISSION_TYPE,
+    Fence,
+    build_fence,
+    compare_fences,
+    fence_params,
 )
 from gcs.flight import FlightPlan, autopilot_id
 from gcs.link import (
@@ -41,6 +53,7 @@ from gcs.link import (
 )
 from gcs.mission_client import (
     Download,
+    ParamWrite,
     Timeouts,
     Transfer,
     Upload,
@@ -57,10 +70,13 @@ __all__ = [
     "check_vehicles",
     "connect",
     "default_endpoints",
+    "fences_of",
     "join",
     "quiet",
+    "upload_fences",
     "upload_missions",
     "upload_plan",
+    "verify_fences",
     "verify_missions",
 ]
 
@@ -329,8 +345,10 @@ def upload_missions(
     on_message: Callable[[Received], None] | None = None,
     say: Say = quiet,
     progress: Progress | None = None,
+    fence: bool = True,
 ) -> dict[int, Upload]:
-    """Upload every planned mission concurrently; raise on any failure.
+    """Upload every planned mission concurrently, then (``fence``) every
+    vehicle's geofence (:func:`upload_fences`); raise on any failure.
 
     Raises
     ------
@@ -346,7 +364,101 @@ def upload_missions(
         on_message=on_message,
     )
     _raise_errors(fleet, uploads, "upload")
+    if fence:
+        upload_fences(
+            fleet, fp, timeouts=t, on_message=on_message, say=say, progress=progress
+        )
     return uploads
+
+
+def fences_of(fp: FlightPlan) -> dict[int, Fence]:
+    """sysid -> the fence :func:`gcs.fence.build_fence` gives its mission
+    and launch point.
+
+    Raises
+    ------
+    UsageError
+        A planned position is above the plan's ceiling.
+    """
+    out: dict[int, Fence] = {}
+    for s in fp.sysids:
+        launch = fp.launch_points.get(s)
+        # Its home is its launch point: the ceiling above home, from there.
+        ceiling = fp.ceiling_m - (launch.alt_m if launch is not None else 0.0)
+        try:
+            out[s] = build_fence(
+                fp.home,
+                fp.missions[s].items,
+                ceiling_m=ceiling,
+                also=() if launch is None else (launch,),
+            )
+        except ValueError as err:
+            raise UsageError(f"sysid {s}: no geofence: {err}") from err
+    return out
+
+
+def upload_fences(
+    fleet: Fleet,
+    fp: FlightPlan,
+    *,
+    timeouts: Timeouts | None = None,
+    on_message: Callable[[Received], None] | None = None,
+    say: Say = quiet,
+    progress: Progress | None = None,
+) -> dict[int, Fence]:
+    """Upload every vehicle's fence polygon (mission_type 1), then set its
+    ceiling and switch it on (parameters, each read back); sysid -> fence.
+
+    Raises
+    ------
+    MissionFailedError
+        A vehicle rejected its fence, kept another parameter value, or timed out.
+    """
+    t = timeouts or Timeouts()
+    fences = fences_of(fp)
+    polygons = {
+        s: Upload(s, mission_type=FENCE_MISSION_TYPE, timeouts=t, items=f.items)
+        for s, f in fences.items()
+    }
+    run_transfers(
+        fleet,
+        polygons,
+        on_progress=_reporter("fence", say, progress),
+        on_message=on_message,
+    )
+    _raise_errors(fleet, polygons, "fence upload")
+    params = {
+        s: ParamWrite(
+            s, timeouts=t, params=fence_params(f, fp.firmware), firmware=fp.firmware
+        )
+        for s, f in fences.items()
+    }
+    run_transfers(
+        fleet,
+        params,
+        on_progress=_reporter("fence", say, progress),
+        on_message=on_message,
+    )
+    _raise_errors(fleet, params, "fence parameters")
+    tight = sorted(
+        s for s, f in fences.items() if f.ceiling_m - f.highest_m < CEILING_HEADROOM_M
+    )
+    if tight:
+        f = fences[tight[0]]
+        say(
+            f"fence: warning: sysid {', '.join(map(str, tight))} fly within "
+            f"{CEILING_HEADROOM_M:.0f} m of the {f.ceiling_m:.0f} m ceiling (at "
+            f"{f.highest_m:.0f} m): an altitude overshoot trips the fence"
+        )
+    sizes = sorted(len(f.vertices_e7) for f in fences.values())
+    if sizes:
+        span = f"{sizes[0]}" if sizes[0] == sizes[-1] else f"{sizes[0]}-{sizes[-1]}"
+        say(
+            f"fence: {len(fences)} vehicles, polygons of {span} vertices "
+            f"{fences[fp.sysids[0]].margin_m:.0f} m outside every planned "
+            f"position, ceiling {fp.ceiling_m:.0f} m, RTL on breach"
+        )
+    return fences
 
 
 def verify_missions(
@@ -356,9 +468,11 @@ def verify_missions(
     timeouts: Timeouts | None = None,
     on_message: Callable[[Received], None] | None = None,
     progress: Progress | None = None,
+    fence: bool = True,
 ) -> dict[int, list[str]]:
-    """Download every mission and compare it with the plan; sysid -> the
-    differences (all empty).
+    """Download every mission (and, with ``fence``, every fence and its
+    parameters: :func:`verify_fences`) and compare it with the plan; sysid ->
+    the differences (all empty).
 
     Raises
     ------
@@ -380,6 +494,11 @@ def verify_missions(
         s: compare_missions(fp.missions[s].items, d.items, firmware=fp.firmware)
         for s, d in downloads.items()
     }
+    if fence:
+        for s, more in verify_fences(
+            fleet, fp, timeouts=t, on_message=on_message, progress=progress
+        ).items():
+            diffs[s] = diffs[s] + more
     bad = {s: d for s, d in diffs.items() if d}
     if bad:
         raise MissionMismatchError(
@@ -390,6 +509,50 @@ def verify_missions(
             + "; run 'gcs upload' again"
         )
     return diffs
+
+
+def verify_fences(
+    fleet: Fleet,
+    fp: FlightPlan,
+    *,
+    timeouts: Timeouts | None = None,
+    on_message: Callable[[Received], None] | None = None,
+    progress: Progress | None = None,
+) -> dict[int, list[str]]:
+    """Download every fence (mission_type 1) and compare it with the plan's
+    (:func:`gcs.fence.compare_fences`); sysid -> the differences. The fence
+    parameters are read again (PARAM_REQUEST_READ): one with another value
+    raises :class:`MissionMismatchError` at once."""
+    t = timeouts or Timeouts()
+    fences = fences_of(fp)
+    downloads = {
+        s: Download(s, mission_type=FENCE_MISSION_TYPE, timeouts=t) for s in fp.sysids
+    }
+    run_transfers(
+        fleet,
+        downloads,
+        on_progress=_reporter("verify", quiet, progress),
+        on_message=on_message,
+    )
+    _raise_errors(fleet, downloads, "fence download")
+    reads = {
+        s: ParamWrite(
+            s,
+            timeouts=t,
+            params=fence_params(f, fp.firmware),
+            firmware=fp.firmware,
+            write=False,
+        )
+        for s, f in fences.items()
+    }
+    run_transfers(
+        fleet,
+        reads,
+        on_progress=_reporter("verify", quiet, progress),
+        on_message=on_message,
+    )
+    _raise_errors(fleet, reads, "fence parameters")
+    return {s: compare_fences(fences[s].items, d.items) for s, d in downloads.items()}
 
 
 def upload_plan(

@@ -8,9 +8,10 @@ The schema is the one ``sitl --world`` reads (docs/sitl.md), produced by
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from gcs.errors import UsageError
-from planner.types import Plan
+from planner.types import GeoPoint, Plan
 from planner.world import dump_world, world_from_scenario
 
 __all__ = ["world_files"]
@@ -23,12 +24,15 @@ def world_files(
     truth_offset_m: float = 0.0,
     shadowing_db: float = 0.0,
     world_seed: int = 0,
+    launch_points: Mapping[int, GeoPoint] | None = None,
 ) -> dict[str, bytes]:
     """``{"world.json": ...}`` when ``world``, else ``{}``.
 
     The true beacons are the scenario's targets, each moved
     ``truth_offset_m`` in a direction seeded by ``world_seed`` (also the
-    simulator's noise seed), with log-normal shadowing of ``shadowing_db``.
+    simulator's noise seed), with log-normal shadowing of ``shadowing_db``;
+    ``launch_points`` (sysid -> point, alt above home: the record's) are where
+    the simulator boots each vehicle.
 
     Raises
     ------
@@ -49,5 +53,6 @@ def world_files(
         displacement_m=truth_offset_m,
         seed=world_seed,
         shadowing_sigma_db=shadowing_db,
+        launch_points=launch_points,
     )
     return {"world.json": dump_world(truth).encode("utf-8")}

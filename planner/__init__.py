@@ -28,6 +28,9 @@ if TYPE_CHECKING:
     from planner.planfile import dump_record as dump_record
     from planner.planfile import load_plan as load_plan
     from planner.planfile import read_plan_record as read_plan_record
+    from planner.separation import Safety as Safety
+    from planner.separation import SafetyParams as SafetyParams
+    from planner.separation import deconflict as deconflict
     from planner.solve import check_geometry as check_geometry
     from planner.solve import check_reachable as check_reachable
     from planner.solve import over_budget as over_budget
@@ -47,6 +50,9 @@ if TYPE_CHECKING:
 
 _EXPORTS: dict[str, str] = {
     "plan_from_tours": "planner.solve",
+    "Safety": "planner.separation",
+    "SafetyParams": "planner.separation",
+    "deconflict": "planner.separation",
     "locate": "planner.localize",
     "waypoint_map": "planner.mission",
     "build_missions": "planner.mission",
@@ -93,11 +99,14 @@ __all__ = [
     "PlanParams",
     "PlanRecord",
     "PlannerError",
+    "Safety",
+    "SafetyParams",
     "Scenario",
     "Target",
     "build_missions",
     "check_geometry",
     "check_reachable",
+    "deconflict",
     "dump_plan",
     "dump_record",
     "load_plan",

@@ -16,6 +16,11 @@ Every number must be finite: ``lat`` in -90..90, ``lon`` in -180..180 and
 - ``target,NAME,LAT,LON,ALT``: ALT is metres above home. Beacon numbers are
   the 1-based order of the target rows.
 - ``anchor,TARGET,LAT,LON,ALT``: exactly three per target, or none.
+- ``launch,SYSID,LAT,LON,ALT``: where vehicle SYSID (1..255) takes off and
+  lands, ALT metres above home; one row per sysid, at least
+  ``MIN_LAUNCH_GAP_M`` apart; none means a grid around home
+  (``--launch-spacing-m``). Whether they match the fleet is checked when
+  planning (:func:`planner.separation.launch_points`).
 
 Lines end at LF, CRLF or CR (universal newlines); every other character
 stays in its row. A name (the second column of every row) may not hold what
@@ -32,16 +37,32 @@ import re
 from dataclasses import dataclass
 
 from planner.errors import InvalidScenarioError
-from planner.types import NAME_RULE, GeoPoint, Scenario, Target, name_problem
+from planner.types import (
+    NAME_RULE,
+    GeoPoint,
+    LaunchPoint,
+    Scenario,
+    Target,
+    name_problem,
+)
 
-__all__ = ["ALT_MAX_M", "ALT_MIN_M", "HEADER", "read_scenario", "write_scenario"]
+__all__ = [
+    "ALT_MAX_M",
+    "ALT_MIN_M",
+    "HEADER",
+    "MIN_LAUNCH_GAP_M",
+    "read_scenario",
+    "write_scenario",
+]
 
 HEADER = ("kind", "name", "lat", "lon", "alt")
 ALT_MIN_M = -1_000.0
 """Lowest ``alt`` accepted (missions/README.md): below any land AMSL, 1 km below home."""
 ALT_MAX_M = 10_000.0
 """Highest ``alt`` accepted (missions/README.md): above Everest, far above any UAV."""
-KINDS = ("home", "target", "anchor")
+KINDS = ("home", "target", "anchor", "launch")
+MIN_LAUNCH_GAP_M = 1.0
+"""Closest two launch rows may be (m): two vehicles cannot stand on one spot."""
 # Universal newlines, as open() and the csv module read them. str.splitlines
 # would also break at VT, FF, FS, GS, RS, NEL, U+2028 and U+2029, cutting a
 # row in two where a name holds one: those stay in the row and are refused
@@ -262,6 +283,7 @@ def read_scenario(
     home_line = 0
     targets: dict[str, tuple[_Row, GeoPoint]] = {}
     anchors: dict[str, list[tuple[_Row, GeoPoint]]] = {}
+    launches: list[LaunchPoint] = []
     for row in rows:
         point = _point(row, source)
         name = row.fields[1].text
@@ -285,6 +307,8 @@ def read_scenario(
                     col=row.fields[1].col,
                 )
             targets[name] = (row, point)
+        elif row.kind == "launch":
+            _launch_row(row, point, launches, source)
         else:
             anchors.setdefault(name, []).append((row, point))
     if home is None:
@@ -335,7 +359,53 @@ def read_scenario(
         )
         for beacon, (name, (row, point)) in enumerate(targets.items(), start=1)
     )
-    return Scenario(home=home, targets=built)
+    return Scenario(home=home, targets=built, launch=tuple(launches))
+
+
+def _launch_row(
+    row: _Row, point: GeoPoint, launches: list[LaunchPoint], source: str
+) -> None:
+    """A ``launch,SYSID,LAT,LON,ALT`` row: a sysid 1..255, once, and apart from
+    every earlier launch row by at least :data:`MIN_LAUNCH_GAP_M`."""
+    f = row.fields[1]
+    if not f.text.isdigit() or not 1 <= int(f.text) <= 255:
+        raise InvalidScenarioError(
+            f"launch name {f.text!r} is not a sysid 1..255; name the vehicle "
+            "by its MAVLink system id",
+            source=source,
+            line=row.line,
+            col=f.col,
+        )
+    sysid = int(f.text)
+    for p in launches:
+        if p.sysid == sysid:
+            raise InvalidScenarioError(
+                f"sysid {sysid} already has a launch row on line {p.line}; "
+                "give each vehicle one",
+                source=source,
+                line=row.line,
+                col=f.col,
+            )
+        gap = _ground_distance_m(p.position, point)
+        if gap < MIN_LAUNCH_GAP_M:
+            raise InvalidScenarioError(
+                f"launch point of sysid {sysid} is {gap:.2f} m from sysid "
+                f"{p.sysid}'s (line {p.line}); keep them at least "
+                f"{MIN_LAUNCH_GAP_M:g} m apart",
+                source=source,
+                line=row.line,
+                col=row.fields[2].col,
+            )
+    launches.append(LaunchPoint(sysid=sysid, position=point, line=row.line))
+
+
+def _ground_distance_m(a: GeoPoint, b: GeoPoint) -> float:
+    """Equirectangular distance (m): exact enough at launch-grid scale (metres)."""
+    r = 6_371_008.8
+    lat = math.radians((a.lat_deg + b.lat_deg) / 2)
+    dn = math.radians(b.lat_deg - a.lat_deg) * r
+    de = math.radians(b.lon_deg - a.lon_deg) * r * math.cos(lat)
+    return math.hypot(dn, de)
 
 
 def _fmt(value: float) -> str:
@@ -358,4 +428,9 @@ def write_scenario(scenario: Scenario, *, comment: str = "") -> str:
             lines.append(
                 f"anchor,{t.name},{_fmt(a.lat_deg)},{_fmt(a.lon_deg)},{_fmt(a.alt_m)}"
             )
+    for lp in scenario.launch:
+        q = lp.position
+        lines.append(
+            f"launch,{lp.sysid},{_fmt(q.lat_deg)},{_fmt(q.lon_deg)},{_fmt(q.alt_m)}"
+        )
     return "\n".join(lines) + "\n"

@@ -159,22 +159,37 @@ def _hover_times(
 
 
 def _mission(
-    plan: Plan, route: VehicleRoute, firmware: Firmware, holds: tuple[float, ...]
+    plan: Plan,
+    route: VehicleRoute,
+    firmware: Firmware,
+    holds: tuple[float, ...],
+    launch: GeoPoint | None,
+    altitude_m: float | None,
 ) -> Mission:
     home = plan.scenario.home
+    # The vehicle's own launch point (alt above home) as its home, AMSL.
+    start = (
+        home
+        if launch is None
+        else GeoPoint(
+            lat_deg=launch.lat_deg,
+            lon_deg=launch.lon_deg,
+            alt_m=home.alt_m + launch.alt_m,
+        )
+    )
     yaw = math.nan if firmware == "px4" else 0.0
     items: list[MissionItem] = []
     if firmware == "ardupilot":
-        items.append(home_item(home))
+        items.append(home_item(start))
     items.append(
         MissionItem(
             seq=len(items),
             frame=MavFrame.GLOBAL_RELATIVE_ALT,
             command=MavCmd.NAV_TAKEOFF,
             param4=yaw,
-            x_e7=deg_to_e7(home.lat_deg),
-            y_e7=deg_to_e7(home.lon_deg),
-            z_m=plan.params.altitude_m,
+            x_e7=deg_to_e7(start.lat_deg),
+            y_e7=deg_to_e7(start.lon_deg),
+            z_m=plan.params.altitude_m if altitude_m is None else altitude_m,
         )
     )
     for point, hold in zip(route_geodetic(plan, route), holds, strict=True):
@@ -187,7 +202,7 @@ def _mission(
                 param4=yaw,
                 x_e7=deg_to_e7(point.lat_deg),
                 y_e7=deg_to_e7(point.lon_deg),
-                z_m=point.alt_m,
+                z_m=point.alt_m if altitude_m is None else altitude_m,
             )
         )
     items.append(
@@ -205,6 +220,8 @@ def build_missions(
     firmware: Firmware = "ardupilot",
     hover_s: float | None = None,
     holds_s: Mapping[int, Sequence[float]] | None = None,
+    launch_points: Mapping[int, GeoPoint] | None = None,
+    altitudes_m: Mapping[int, float] | None = None,
 ) -> tuple[Mission, ...]:
     """One :class:`Mission` per vehicle of ``plan``, in the plan's route order.
 
@@ -221,6 +238,11 @@ def build_missions(
         Optional per-vehicle hold times, ``sysid -> one value per visit`` (for
         example :attr:`planner.timing.Timing.holds_s` after ``--sync`` padding);
         a vehicle listed here ignores ``hover_s``.
+    launch_points, altitudes_m
+        Optional per-vehicle launch point (alt above home: the ArduPilot home
+        placeholder and the takeoff's position) and altitude above it for the
+        takeoff and every waypoint (:class:`planner.separation.Safety`); a
+        vehicle not listed takes off at home and flies ``params.altitude_m``.
 
     Raises
     ------
@@ -233,7 +255,15 @@ def build_missions(
     if not math.isfinite(hover) or hover < 0:
         raise InvalidScenarioError(f"--hover-s {hover} must be >= 0")
     return tuple(
-        _mission(plan, r, fw, _hover_times(r, hover, holds_s)) for r in plan.routes
+        _mission(
+            plan,
+            r,
+            fw,
+            _hover_times(r, hover, holds_s),
+            None if launch_points is None else launch_points.get(r.sysid),
+            None if altitudes_m is None else altitudes_m.get(r.sysid),
+        )
+        for r in plan.routes
     )
 
 
@@ -254,13 +284,18 @@ def waypoint_map(
 
 
 def measurement_waypoints(
-    plan: Plan, *, firmware: Firmware, timing: Timing
+    plan: Plan,
+    *,
+    firmware: Firmware,
+    timing: Timing,
+    altitudes_m: Mapping[int, float] | None = None,
 ) -> dict[tuple[int, int], MeasurementWaypoint]:
     """``(sysid, seq) -> MeasurementWaypoint`` for every measurement waypoint.
 
     The keys are :func:`waypoint_map`'s; positions are :func:`route_geodetic`'s
     (what the missions fly), hold times and ETAs ``timing``'s, whose vehicles
-    must follow ``plan.routes`` visit for visit.
+    must follow ``plan.routes`` visit for visit; ``altitudes_m`` (sysid ->
+    altitude above the vehicle's launch point) replaces the plan's altitude.
     """
     first = first_visit_seq(firmware)
     names = [t.name for t in plan.scenario.targets]
@@ -268,6 +303,7 @@ def measurement_waypoints(
     for r in plan.routes:
         when = timing.vehicle(r.sysid).visits
         points = route_geodetic(plan, r)
+        alt = None if altitudes_m is None else altitudes_m.get(r.sysid)
         for k, ((t_idx, a_idx), point, at, enu) in enumerate(
             zip(r.visits, points, when, r.waypoints_enu, strict=True)
         ):
@@ -279,9 +315,13 @@ def measurement_waypoints(
                 anchor=a_idx,
                 lat_deg=point.lat_deg,
                 lon_deg=point.lon_deg,
-                alt_m=point.alt_m,
+                alt_m=point.alt_m if alt is None else alt,
                 hold_s=at.hold_s,
-                enu_m=(float(enu[0]), float(enu[1]), float(enu[2])),
+                enu_m=(
+                    float(enu[0]),
+                    float(enu[1]),
+                    float(enu[2] if alt is None else alt),
+                ),
                 eta_s=at.arrive_s,
             )
     return out

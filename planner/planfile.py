@@ -24,7 +24,15 @@ Schema (``"format": "uav-trilat-plan", "version": 1``), top-level keys:
 - ``timing``: speeds, whether ``--sync`` padded the holds, δ_t per target and
   the worst; per visit ``eta_s`` (arrival, s after takeoff) and ``hold_s``,
 - ``missions``: the firmware and the waypoint map ``(sysid, seq) -> (target,
-  anchor)`` that attributes measurements.
+  anchor)`` that attributes measurements,
+- ``safety`` (absent in files written before issue 13, which read back with
+  no safety measures: every vehicle at home, one altitude): the minimum
+  separation, the ceiling, the launch spacing, per vehicle its launch point
+  (lat/lon, alt above home), cruise altitude above it and takeoff delay
+  (also ``takeoff_s`` in each vehicle), the closest planned approach (pair,
+  distance, time, ENU place and lat/lon), the pairs closer than the minimum,
+  the climb constant, and max energy with and without the safety measures
+  (:mod:`planner.separation`).
 
 :class:`PlanRecord` is all of it in memory: the :class:`Plan` (with its
 frame), the firmware, the :class:`~planner.timing.Timing` as recorded
@@ -56,6 +64,7 @@ from planner.mission import (
     first_visit_seq,
     measurement_waypoints,
 )
+from planner.separation import CEILING_HEADROOM_M, Approach, Safety, SafetyParams
 from planner.timing import Timing, VehicleTiming, VisitTime, plan_timing
 from planner.types import (
     EnergyModel,
@@ -100,6 +109,14 @@ class PlanRecord:
     :class:`~planner.types.MeasurementWaypoint`, read-only) are derived here,
     once. Compare records through :func:`dump_record`.
 
+    ``safety`` (:class:`planner.separation.Safety`, None for a plan without
+    safety measures, such as a plan.json from before them) gives each vehicle
+    its launch point and cruise altitude (the missions take off there and fly
+    there) and ``timing`` must then be ``safety.timing`` (staggered takeoffs,
+    ETAs from the launch points). :attr:`launch_points`,
+    :attr:`min_separation_m`, :attr:`ceiling_m`, :attr:`altitudes_m`,
+    :attr:`takeoff_s` and :attr:`closest_approach` read it.
+
     Raises
     ------
     InvalidScenarioError
@@ -109,6 +126,7 @@ class PlanRecord:
     plan: Plan
     timing: Timing
     firmware: Firmware = "ardupilot"
+    safety: Safety | None = None
     missions: tuple[Mission, ...] = field(init=False)
     waypoints: Mapping[tuple[int, int], MeasurementWaypoint] = field(init=False)
 
@@ -133,22 +151,80 @@ class PlanRecord:
                 f"timing has {len(timing.spread_s)} spreads for "
                 f"{len(plan.scenario.targets)} targets"
             )
+        safety = self.safety
+        if safety is not None and safety.timing is not timing:
+            raise InvalidScenarioError(
+                "a record's timing must be its safety measures' (Safety.timing)"
+            )
         object.__setattr__(
             self,
             "missions",
-            build_missions(plan, firmware=firmware, holds_s=timing.holds_s),
+            build_missions(
+                plan,
+                firmware=firmware,
+                holds_s=timing.holds_s,
+                launch_points=None if safety is None else safety.launch_points,
+                altitudes_m=None if safety is None else safety.altitudes_m,
+            ),
         )
         object.__setattr__(
             self,
             "waypoints",
             MappingProxyType(
-                measurement_waypoints(plan, firmware=firmware, timing=timing)
+                measurement_waypoints(
+                    plan,
+                    firmware=firmware,
+                    timing=timing,
+                    altitudes_m=None if safety is None else safety.altitudes_m,
+                )
             ),
         )
 
     def __reduce__(self) -> tuple[Any, ...]:
         # The derived fields (one a read-only mapping) are rebuilt, not pickled.
-        return (_make_record, (self.plan, self.timing, self.firmware))
+        return (_make_record, (self.plan, self.timing, self.firmware, self.safety))
+
+    @property
+    def launch_points(self) -> Mapping[int, GeoPoint]:
+        """``sysid -> launch point`` (alt above home); home for a record
+        without safety measures."""
+        if self.safety is not None:
+            return self.safety.launch_points
+        h = self.plan.scenario.home
+        at_home = GeoPoint(lat_deg=h.lat_deg, lon_deg=h.lon_deg, alt_m=0.0)
+        return MappingProxyType(dict.fromkeys(self.sysids, at_home))
+
+    @property
+    def altitudes_m(self) -> Mapping[int, float]:
+        """``sysid -> cruise and measurement altitude above its launch point``."""
+        if self.safety is not None:
+            return self.safety.altitudes_m
+        return MappingProxyType(dict.fromkeys(self.sysids, self.plan.params.altitude_m))
+
+    @property
+    def takeoff_s(self) -> dict[int, float]:
+        """``sysid -> planned takeoff (s after the first vehicle's start)``."""
+        return {v.sysid: v.takeoff_s for v in self.timing.vehicles}
+
+    @property
+    def min_separation_m(self) -> float:
+        """The planned minimum separation (m); 0.0 without safety measures."""
+        return 0.0 if self.safety is None else self.safety.params.min_separation_m
+
+    @property
+    def ceiling_m(self) -> float:
+        """The altitude ceiling above home (m); without safety measures the
+        legal 120 m, or the flight altitude plus the headroom the layers keep
+        (:data:`planner.separation.CEILING_HEADROOM_M`) if that is higher."""
+        if self.safety is None:
+            return max(120.0, self.plan.params.altitude_m + CEILING_HEADROOM_M)
+        return self.safety.params.ceiling_m
+
+    @property
+    def closest_approach(self) -> Approach | None:
+        """The closest planned approach of two vehicles (None without safety
+        measures or with one vehicle)."""
+        return None if self.safety is None else self.safety.closest
 
     @classmethod
     def from_plan(
@@ -166,6 +242,13 @@ class PlanRecord:
             firmware=firmware,
             timing=plan_timing(plan) if timing is None else timing,
         )
+
+    @classmethod
+    def from_safety(
+        cls, plan: Plan, safety: Safety, *, firmware: Firmware = "ardupilot"
+    ) -> PlanRecord:
+        """The record of a plan flown with ``safety`` (its timing is ``safety.timing``)."""
+        return cls(plan=plan, firmware=firmware, timing=safety.timing, safety=safety)
 
     @property
     def frame(self) -> LocalFrame:
@@ -186,13 +269,19 @@ class PlanRecord:
 
     @property
     def planned_energy_j(self) -> dict[int, float]:
-        """``sysid -> planned energy (J)``: the route's plus any ``--sync`` hover."""
+        """``sysid -> planned energy (J)``: the route's plus any ``--sync`` hover;
+        with safety measures :attr:`Safety.energy_j` (own launch point, layer
+        climb charged)."""
+        if self.safety is not None:
+            return dict(self.safety.energy_j)
         extra = self.timing.extra_hover_j
         return {r.sysid: r.energy_j + extra[r.sysid] for r in self.plan.routes}
 
 
-def _make_record(plan: Plan, timing: Timing, firmware: Firmware) -> PlanRecord:
-    return PlanRecord(plan=plan, timing=timing, firmware=firmware)
+def _make_record(
+    plan: Plan, timing: Timing, firmware: Firmware, safety: Safety | None = None
+) -> PlanRecord:
+    return PlanRecord(plan=plan, timing=timing, firmware=firmware, safety=safety)
 
 
 def _r(value: float, digits: int | None = None) -> float:
@@ -289,7 +378,7 @@ def record_to_dict(record: PlanRecord) -> dict[str, Any]:
                     "anchor": a_idx,
                     "lat_deg": _r(anchor_geo[t_idx, a_idx, 0]),
                     "lon_deg": _r(anchor_geo[t_idx, a_idx, 1]),
-                    "alt_m": _r(plan.params.altitude_m),
+                    "alt_m": _r(record.altitudes_m[r.sysid]),
                     "enu_m": [_r(v) for v in wp],
                     "eta_s": _r(when.arrive_s),
                     "hold_s": _r(when.hold_s),
@@ -305,6 +394,7 @@ def record_to_dict(record: PlanRecord) -> dict[str, Any]:
                 "battery_pct": _r(100.0 * r.energy_j / budget, 3),
                 "extra_hover_j": _r(vt.extra_hover_j),
                 "end_s": _r(vt.end_s),
+                **({"takeoff_s": _r(vt.takeoff_s)} if record.safety else {}),
                 "visits": visits,
             }
         )
@@ -394,6 +484,56 @@ def record_to_dict(record: PlanRecord) -> dict[str, Any]:
                 for _, w in sorted(record.waypoints.items())
             ],
         },
+        **(
+            {}
+            if record.safety is None
+            else {"safety": _safety_doc(record, record.safety)}
+        ),
+    }
+
+
+def _approach_doc(record: PlanRecord, a: Approach | None) -> dict[str, Any] | None:
+    if a is None:
+        return None
+    lat, lon, _h = record.frame.to_geodetic(
+        np.array([[a.place_enu[0], a.place_enu[1], 0.0]])
+    )[0]
+    return {
+        "sysids": [a.sysid_a, a.sysid_b],
+        "distance_m": _r(a.distance_m),
+        "time_s": _r(a.time_s),
+        "enu_m": [_r(v) for v in a.place_enu],
+        "lat_deg": _r(lat),
+        "lon_deg": _r(lon),
+    }
+
+
+def _safety_doc(record: PlanRecord, sf: Safety) -> dict[str, Any]:
+    p = sf.params
+    return {
+        "min_separation_m": _r(p.min_separation_m),
+        "ceiling_m": _r(p.ceiling_m),
+        "launch_spacing_m": _r(p.launch_spacing_m),
+        "max_delay_s": None if p.max_delay_s is None else _r(p.max_delay_s),
+        "delay_step_s": _r(p.delay_step_s),
+        "climb_j_per_m": _r(sf.climb_j_per_m),
+        "vehicles": [
+            {
+                "sysid": s,
+                "launch": _geo(sf.launch_points[s]),
+                "launch_enu_m": [_r(v) for v in sf.launch_enu[s]],
+                "altitude_m": _r(sf.altitudes_m[s]),
+                "takeoff_s": _r(record.timing.vehicle(s).takeoff_s),
+                "energy_j": _r(sf.energy_j[s]),
+                "baseline_energy_j": _r(sf.baseline_energy_j[s]),
+            }
+            for s in record.sysids
+        ],
+        "closest_approach": _approach_doc(record, sf.closest),
+        "baseline_closest_approach": _approach_doc(record, sf.baseline_closest),
+        "conflicts": [_approach_doc(record, c) for c in sf.conflicts],
+        "max_energy_j": _r(sf.max_energy_j),
+        "baseline_max_energy_j": _r(sf.baseline_max_energy_j),
     }
 
 
@@ -657,6 +797,7 @@ def _read_timing(rd: _Reader, doc: Any, plan: Plan) -> Timing:
                 end_s=rd.nonneg(v, "end_s", path),
                 padding_s=max(holds - hover * len(visits), 0.0) if synced else 0.0,
                 extra_hover_j=rd.nonneg(v, "extra_hover_j", path),
+                takeoff_s=rd.nonneg(v, "takeoff_s", path) if "takeoff_s" in v else 0.0,
             )
         )
     return Timing(
@@ -731,6 +872,74 @@ def _check_recorded(rd: _Reader, doc: Any, record: PlanRecord) -> None:
         )
 
 
+def _read_approach(rd: _Reader, obj: Any, path: str) -> Approach | None:
+    if obj is None:
+        return None
+    pair = rd.get(obj, "sysids", path, list)
+    enu = rd.get(obj, "enu_m", path, list)
+    if len(pair) != 2 or len(enu) != 3:
+        raise rd.fail(path, "expected two sysids and a 3-element enu_m")
+    return Approach(
+        sysid_a=int(pair[0]),
+        sysid_b=int(pair[1]),
+        distance_m=rd.nonneg(obj, "distance_m", path),
+        time_s=rd.num(obj, "time_s", path),
+        place_enu=(float(enu[0]), float(enu[1]), float(enu[2])),
+    )
+
+
+def _read_safety(rd: _Reader, doc: Any, plan: Plan, timing: Timing) -> Safety | None:
+    """``$.safety`` as recorded (None when the file has none: an older plan)."""
+    if "safety" not in doc:
+        return None
+    sd = rd.get(doc, "safety", "$", dict)
+    path = "$.safety"
+    max_delay = sd.get("max_delay_s")
+    params = SafetyParams(
+        min_separation_m=rd.num(sd, "min_separation_m", path),
+        ceiling_m=rd.num(sd, "ceiling_m", path),
+        launch_spacing_m=rd.num(sd, "launch_spacing_m", path),
+        max_delay_s=None if max_delay is None else rd.nonneg(sd, "max_delay_s", path),
+        delay_step_s=rd.num(sd, "delay_step_s", path),
+    )
+    points, enu, alts, energy, baseline = {}, {}, {}, {}, {}
+    for j, v in enumerate(rd.get(sd, "vehicles", path, list)):
+        at = f"{path}.vehicles[{j}]"
+        s = rd.integer(v, "sysid", at)
+        points[s] = rd.geo(rd.get(v, "launch", at, dict), f"{at}.launch")
+        e = rd.get(v, "launch_enu_m", at, list)
+        if len(e) != 3:
+            raise rd.fail(f"{at}.launch_enu_m", "expected 3 numbers")
+        enu[s] = (float(e[0]), float(e[1]), float(e[2]))
+        alts[s] = rd.num(v, "altitude_m", at)
+        energy[s] = rd.num(v, "energy_j", at)
+        baseline[s] = rd.num(v, "baseline_energy_j", at)
+    sysids = [r.sysid for r in plan.routes]
+    if sorted(points) != sorted(sysids):
+        raise rd.fail(f"{path}.vehicles", f"not one entry per vehicle {sysids}")
+    return Safety(
+        params=params,
+        launch_points=MappingProxyType(points),
+        launch_enu=MappingProxyType(enu),
+        altitudes_m=MappingProxyType(alts),
+        timing=timing,
+        closest=_read_approach(
+            rd, sd.get("closest_approach"), f"{path}.closest_approach"
+        ),
+        conflicts=tuple(
+            a
+            for k, c in enumerate(rd.get(sd, "conflicts", path, list))
+            if (a := _read_approach(rd, c, f"{path}.conflicts[{k}]")) is not None
+        ),
+        climb_j_per_m=rd.nonneg(sd, "climb_j_per_m", path),
+        energy_j=MappingProxyType(energy),
+        baseline_energy_j=MappingProxyType(baseline),
+        baseline_closest=_read_approach(
+            rd, sd.get("baseline_closest_approach"), f"{path}.baseline_closest_approach"
+        ),
+    )
+
+
 def read_plan_record(text: str, *, source: str = "plan.json") -> PlanRecord:
     """Read ``plan.json`` text into a :class:`PlanRecord`, checking every field read.
 
@@ -762,10 +971,12 @@ def read_plan_record(text: str, *, source: str = "plan.json") -> PlanRecord:
         )
     try:
         plan = _read_plan(rd, doc)
+        timing = _read_timing(rd, doc, plan)
         record = PlanRecord(
             plan=plan,
             firmware=_read_firmware(rd, doc),
-            timing=_read_timing(rd, doc, plan),
+            timing=timing,
+            safety=_read_safety(rd, doc, plan, timing),
         )
         _check_recorded(rd, doc, record)
         return record

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,6 +35,7 @@ __all__ = [
     "VisitTime",
     "default_hover_power_w",
     "plan_timing",
+    "retime",
     "synchronise",
 ]
 
@@ -62,7 +63,9 @@ class VehicleTiming:
 
     ``padding_s`` is the hold time added by ``--sync`` over the nominal hover
     time, and ``extra_hover_j`` what it costs; ``end_s`` is the arrival back
-    over home.
+    over home (over its own launch point after :func:`retime`);
+    ``takeoff_s`` when the vehicle leaves the ground (0 unless
+    :func:`planner.separation.deconflict` staggered it).
     """
 
     sysid: int
@@ -71,6 +74,7 @@ class VehicleTiming:
     end_s: float
     padding_s: float = 0.0
     extra_hover_j: float = 0.0
+    takeoff_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -331,3 +335,43 @@ def _first_times(n_targets: int, vehicles: Sequence[VehicleTiming]) -> list[floa
         for x in v.visits:
             firsts[x.target] = min(firsts[x.target], x.depart_s)
     return firsts
+
+
+def retime(
+    plan: Plan,
+    timing: Timing,
+    *,
+    launch_enu: Mapping[int, tuple[float, float, float]],
+    altitudes_m: Mapping[int, float],
+    takeoff_s: Mapping[int, float],
+) -> Timing:
+    """``timing`` with each vehicle's own launch point, cruise altitude and takeoff.
+
+    The same model as :func:`plan_timing`: the climb from the launch point to
+    ``altitudes_m[sysid]`` (above that point) at ``timing.climb_m_s``, then
+    the legs at ``timing.speed_m_s`` from the launch point's horizontal
+    position through the waypoints and back to it, holding each visit's
+    recorded hold; everything starts at ``takeoff_s[sysid]``. Holds, padding
+    and extra hover energy are kept; δ_t is recomputed.
+    """
+    speed, climb = timing.speed_m_s, timing.climb_m_s
+    vehicles = []
+    for r in plan.routes:
+        old = timing.vehicle(r.sysid)
+        x0, y0, _ = launch_enu[r.sysid]
+        t0 = _non_negative("takeoff time", takeoff_s[r.sysid])
+        alt = _positive("cruise altitude", altitudes_m[r.sysid])
+        xy = np.array(r.waypoints_enu, dtype=np.float64)[:, :2]
+        points = np.vstack([[[x0, y0]], xy])
+        legs = np.hypot(*np.diff(points, axis=0).T)
+        t = t0 + alt / climb
+        visits = []
+        for x, leg in zip(old.visits, legs, strict=True):
+            t += float(leg) / speed
+            visits.append(replace(x, arrive_s=t))
+            t += x.hold_s
+        back = float(np.hypot(*(points[-1] - points[0])))
+        vehicles.append(
+            replace(old, visits=tuple(visits), end_s=t + back / speed, takeoff_s=t0)
+        )
+    return replace(timing, vehicles=tuple(vehicles), spread_s=_spreads(plan, vehicles))

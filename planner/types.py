@@ -32,6 +32,7 @@ __all__ = [
     "FloatArray",
     "GeoPoint",
     "GroupTour",
+    "LaunchPoint",
     "LowerBound",
     "MeasurementWaypoint",
     "Method",
@@ -197,13 +198,39 @@ class Target:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class LaunchPoint:
+    """Where vehicle ``sysid`` takes off and lands (a CSV ``launch`` row).
+
+    ``position.alt_m`` is metres above home, like a target's.
+    """
+
+    sysid: int
+    position: GeoPoint
+    line: int | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.sysid < 1 or self.sysid > 255:
+            raise InvalidScenarioError(
+                f"launch sysid {self.sysid} is outside 1..255 (MAVLink system ids)"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Scenario:
-    """What the operator asked for: a home station (alt AMSL) and targets."""
+    """What the operator asked for: a home station (alt AMSL) and targets.
+
+    ``launch`` holds the explicit launch points of the CSV (none: a grid
+    around home, :func:`planner.separation.launch_grid`).
+    """
 
     home: GeoPoint
     targets: tuple[Target, ...]
+    launch: tuple[LaunchPoint, ...] = ()
 
     def __post_init__(self) -> None:
+        sysids = [p.sysid for p in self.launch]
+        if len(set(sysids)) != len(sysids):
+            raise InvalidScenarioError("launch sysids must be unique")
         names = [t.name for t in self.targets]
         if len(set(names)) != len(names):
             raise InvalidScenarioError("target names must be unique")
@@ -559,7 +586,11 @@ class Beacon:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class World:
-    """Ground truth for the simulator's RSSI payload (``out/world.json``)."""
+    """Ground truth for the simulator's RSSI payload (``out/world.json``).
+
+    ``launch``: where each simulated vehicle stands at boot (alt above home);
+    a vehicle without one boots at ``home``.
+    """
 
     home: GeoPoint
     beacons: tuple[Beacon, ...]
@@ -568,8 +599,12 @@ class World:
     quantization_db: float | None = None
     range_m: float = RADIO_RANGE_M
     seed: int = 0
+    launch: tuple[LaunchPoint, ...] = ()
 
     def __post_init__(self) -> None:
+        sysids = [p.sysid for p in self.launch]
+        if len(set(sysids)) != len(sysids):
+            raise InvalidScenarioError("launch sysids must be unique")
         numbers = [b.number for b in self.beacons]
         if len(set(numbers)) != len(numbers):
             raise InvalidScenarioError("beacon numbers in a world must be unique")

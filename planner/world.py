@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from planner.types import (
     RADIO_RANGE_M,
     Beacon,
     GeoPoint,
+    LaunchPoint,
     PathLossModel,
     Scenario,
     World,
@@ -55,6 +57,7 @@ def world_from_scenario(
     shadowing_sigma_db: float = 0.0,
     quantization_db: float | None = None,
     range_m: float = RADIO_RANGE_M,
+    launch_points: Mapping[int, GeoPoint] | None = None,
 ) -> World:
     """True beacon positions = CSV positions, each moved ``displacement_m`` metres.
 
@@ -116,6 +119,10 @@ def world_from_scenario(
         quantization_db=quantization_db,
         range_m=range_m,
         seed=seed,
+        launch=tuple(
+            LaunchPoint(sysid=k, position=v)
+            for k, v in sorted((launch_points or {}).items())
+        ),
     )
 
 
@@ -142,6 +149,13 @@ def world_to_dict(world: World) -> dict[str, Any]:
         "quantization_db": world.quantization_db,
         "range_m": world.range_m,
         "seed": world.seed,
+        # Written only when there are launch points, so older worlds keep
+        # their bytes; alt_m above home, like a beacon's.
+        **(
+            {"launch": [{"sysid": p.sysid, **_point(p.position)} for p in world.launch]}
+            if world.launch
+            else {}
+        ),
     }
 
 
@@ -212,6 +226,16 @@ def load_world(text: str, *, source: str = "world.json") -> World:
         if problem is not None:
             raise fail(f"{where}.name", f"{name!r} holds {problem[1]}; {NAME_RULE}")
         beacons.append(Beacon(number=int(number), name=name, position=point(b, where)))
+    raw_launch = doc.get("launch", [])
+    if not isinstance(raw_launch, list):
+        raise fail("launch", "must be a list")
+    launch = []
+    for i, lp in enumerate(raw_launch):
+        where = f"launch[{i}]"
+        sysid = num(lp, "sysid", where)
+        if sysid != int(sysid):
+            raise fail(f"{where}.sysid", "must be an integer")
+        launch.append(LaunchPoint(sysid=int(sysid), position=point(lp, where)))
     radio_doc = doc.get("radio")
     q = doc.get("quantization_db")
     try:
@@ -227,6 +251,7 @@ def load_world(text: str, *, source: str = "world.json") -> World:
             quantization_db=None if q is None else num(doc, "quantization_db", "$"),
             range_m=num(doc, "range_m", "$"),
             seed=int(num(doc, "seed", "$")),
+            launch=tuple(launch),
         )
     except InvalidScenarioError as err:
         if err.source is not None:

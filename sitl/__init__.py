@@ -11,6 +11,7 @@ Modules, pure first:
 - :mod:`sitl.faults`: link fault injection
 - :mod:`sitl.endpoint`: one vehicle's end of a link: frames, duplicates,
   decoding, signing, counters (no sockets)
+- :mod:`sitl.proximity`: the closest approach of two vehicles, from the truth
 - :mod:`sitl.server`: the UDP loop; :mod:`sitl.cli`: ``python -m sitl``
 
 The test tooling that starts a simulator and talks to it lives in

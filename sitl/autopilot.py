@@ -227,6 +227,11 @@ _AP_POSITION_MODES = frozenset(
     {Mode.GUIDED, Mode.TAKEOFF, Mode.HOLD, Mode.AUTO, Mode.RTL}
 )
 _AP_ALT_HOLD = 2
+_PX4_GF_RETURN = 3
+_FENCE_INCLUSION = 5001
+_FENCE_EXCLUSION = 5002
+_FENCE_CIRCLE_INCLUSION = 5003
+_FENCE_CIRCLE_EXCLUSION = 5004
 PAYLOAD_COUNT_INTERVAL_S = 1.0
 """The payload script repeats its RSSI_N count on its own timer: a Lua
 script's ``gcs:send_named_int`` goes out unasked, whatever the stream rates."""
@@ -325,6 +330,90 @@ class SimVehicle:
         self.critical = False
         # The payload's record restarts with time_boot_ms.
         self.payload = PayloadLog()
+        self._rebuild_fence()
+
+    def _rebuild_fence(self) -> None:
+        """The fence to enforce, from the stored fence plan and the parameters.
+
+        ArduPilot: FENCE_ENABLE 1 turns on what FENCE_TYPE names (1 max
+        altitude FENCE_ALT_MAX above home, 2 the FENCE_RADIUS circle around
+        home, 4 the stored polygons and circles); FENCE_ACTION 0 only reports.
+        PX4: GF_ACTION other than 0 turns on GF_MAX_VER_DIST, GF_MAX_HOR_DIST
+        (each when > 0) and the stored fence; only 3 (Return) is acted on.
+        """
+        p = self.params
+        if self.ardupilot:
+            types = int(p["FENCE_TYPE"]) if int(p["FENCE_ENABLE"]) == 1 else 0
+            action = int(p["FENCE_ACTION"])
+            alt_max, radius = p["FENCE_ALT_MAX"], p["FENCE_RADIUS"]
+            margin = p["FENCE_MARGIN"]
+        else:
+            gf_action = int(p["GF_ACTION"])
+            alt_max, radius, margin = p["GF_MAX_VER_DIST"], p["GF_MAX_HOR_DIST"], 0.0
+            types = 0
+            if gf_action != 0:
+                types = fm.FENCE_POLYGON
+                types |= fm.FENCE_ALT_MAX if alt_max > 0 else 0
+                types |= fm.FENCE_CIRCLE if radius > 0 else 0
+            action = 1 if gf_action == _PX4_GF_RETURN else 0
+        inclusion, exclusion, inc_circles, exc_circles = self._fence_shapes()
+        self.fence = fm.FenceModel(
+            types=types,
+            alt_max_m=alt_max,
+            radius_m=radius,
+            margin_m=margin,
+            action=action,
+            inclusion=inclusion,
+            exclusion=exclusion,
+            inclusion_circles=inc_circles,
+            exclusion_circles=exc_circles,
+        )
+        self.state = replace(self.state, rtl_ceiling_m=self.fence.rtl_ceiling_m)
+
+    def _fence_shapes(
+        self,
+    ) -> tuple[
+        tuple[tuple[tuple[float, float], ...], ...],
+        tuple[tuple[tuple[float, float], ...], ...],
+        tuple[tuple[float, float, float], ...],
+        tuple[tuple[float, float, float], ...],
+    ]:
+        """The stored fence plan in the local frame: polygons are runs of
+        vertices, each item's param1 the run's length (AC_PolyFence_loader)."""
+        items = self.missions.mission(1)
+        if not items:
+            return (), (), (), ()
+        enu = self.frame.to_enu(
+            [[it.x_e7 / 1e7, it.y_e7 / 1e7, self.config.home.alt_m] for it in items]
+        )
+        en = [(float(r[0]), float(r[1])) for r in enu]
+        polygons: dict[int, list[tuple[tuple[float, float], ...]]] = {
+            _FENCE_INCLUSION: [],
+            _FENCE_EXCLUSION: [],
+        }
+        circles: dict[int, list[tuple[float, float, float]]] = {
+            _FENCE_CIRCLE_INCLUSION: [],
+            _FENCE_CIRCLE_EXCLUSION: [],
+        }
+        i = 0
+        while i < len(items):
+            it = items[i]
+            if it.command in polygons:
+                n = max(int(it.param1), 1)
+                run = items[i : i + n]
+                if len(run) == n and all(r.command == it.command for r in run):
+                    polygons[it.command].append(tuple(en[i : i + n]))
+                i += n
+                continue
+            if it.command in circles:
+                circles[it.command].append((*en[i], float(it.param1)))
+            i += 1
+        return (
+            tuple(polygons[_FENCE_INCLUSION]),
+            tuple(polygons[_FENCE_EXCLUSION]),
+            tuple(circles[_FENCE_CIRCLE_INCLUSION]),
+            tuple(circles[_FENCE_CIRCLE_EXCLUSION]),
+        )
 
     def reboot(self, now_s: float) -> None:
         """Power-cycle: state and streams reset, stored missions survive."""
@@ -393,7 +482,11 @@ class SimVehicle:
         if dt_sim_s > 0:
             was_armed = self.state.armed
             self.state, events = fm.step(
-                self.state, plan=self.plan, dt_s=dt_sim_s, params=self.config.flight
+                self.state,
+                plan=self.plan,
+                dt_s=dt_sim_s,
+                params=self.config.flight,
+                fence=self.fence,
             )
             if self.state.mode is Mode.TAKEOFF and not self.state.queue:
                 self.state = replace(self.state, mode=Mode.HOLD)
@@ -439,6 +532,16 @@ class SimVehicle:
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
                 self._record_energy()
+            elif isinstance(ev, fm.FenceBreach):
+                what = (
+                    "report only"
+                    if ev.action is None
+                    else mode_name(ev.action, self.config.autopilot)
+                )
+                self.notes.append(
+                    f"sysid {self.config.sysid}: {fm.fence_names(ev.bits)} breached "
+                    f"{ev.distance_m:.1f} m outside at t={ev.time_s:.1f}s sim: {what}"
+                )
             elif isinstance(ev, fm.Text):
                 if ev.severity <= fm.SEVERITY_CRITICAL:
                     self.critical = True
@@ -504,6 +607,8 @@ class SimVehicle:
             self.missions, reply = self.missions.handle(msg, src=src, now_s=now_s)
             if reply.changed == 0:
                 self._rebuild_plan()
+            if reply.changed is not None:
+                self._rebuild_fence()
             return list(reply.messages)
         if kind == "COMMAND_LONG":
             params = (
@@ -551,6 +656,8 @@ class SimVehicle:
                 return []
             name = list(self.params)[index]
             self.params[name] = self._decode_param(name, msg.param_value)
+            if name.startswith(("FENCE_", "GF_")):
+                self._rebuild_fence()
             return [self._param_value(index)]
         if kind == "PING" and msg.target_system == 0:
             return [
@@ -821,20 +928,40 @@ class SimVehicle:
     def _default_params(self) -> dict[str, float]:
         battery = self.config.flight.battery
         if self.ardupilot:
+            # The fence's: ArduCopter's defaults (off, all but the floor).
             return {
                 "SYSID_THISMAV": float(self.config.sysid),
                 "BATT_CAPACITY": float(round(battery.capacity_mah)),
                 "BATT_ARM_VOLT": 0.0,
                 "BATT_ARM_MAH": 0.0,
+                "FENCE_ENABLE": 0.0,
+                "FENCE_TYPE": 7.0,
+                "FENCE_ACTION": 1.0,
+                "FENCE_ALT_MAX": 100.0,
+                "FENCE_RADIUS": 300.0,
+                "FENCE_MARGIN": 2.0,
             }
         return {
             "MAV_SYS_ID": float(self.config.sysid),
             "BAT1_CAPACITY": float(round(battery.capacity_mah)),
             "BAT1_N_CELLS": 4.0,
+            "GF_ACTION": 2.0,
+            "GF_MAX_VER_DIST": 0.0,
+            "GF_MAX_HOR_DIST": 0.0,
         }
 
     _INT_PARAMS = frozenset(
-        {"SYSID_THISMAV", "BATT_CAPACITY", "BATT_ARM_MAH", "MAV_SYS_ID", "BAT1_N_CELLS"}
+        {
+            "SYSID_THISMAV",
+            "BATT_CAPACITY",
+            "BATT_ARM_MAH",
+            "MAV_SYS_ID",
+            "BAT1_N_CELLS",
+            "FENCE_ENABLE",
+            "FENCE_TYPE",
+            "FENCE_ACTION",
+            "GF_ACTION",
+        }
     )
 
     def _param_type(self, name: str) -> int:

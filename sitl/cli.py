@@ -83,7 +83,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--takeoff-alt", type=float, default=10.0, help="m (10)")
     f.add_argument("--rtl-alt", type=float, default=15.0, help="m (15)")
     f.add_argument(
-        "--home", metavar="LAT,LON[,ALT]", help="home (default: world home, or Zurich)"
+        "--home",
+        metavar="LAT,LON[,ALT]",
+        help="home of every vehicle (default: each vehicle at its world.json "
+        "launch point, else the world home, or Zurich)",
     )
     f.add_argument("--move-j-per-m", type=float, default=13.19, help="e_mo (13.19)")
     f.add_argument(
@@ -163,6 +166,20 @@ def _home(text: str | None, world: World | None) -> GeoPoint:
         raise SitlUsageError(f"--home {text!r}: expected LAT,LON[,ALT]") from err
 
 
+def _launch_homes(world: World | None) -> dict[int, GeoPoint]:
+    """``sysid -> boot position`` (AMSL) from the world's launch points."""
+    if world is None:
+        return {}
+    return {
+        p.sysid: GeoPoint(
+            lat_deg=p.position.lat_deg,
+            lon_deg=p.position.lon_deg,
+            alt_m=world.home.alt_m + p.position.alt_m,
+        )
+        for p in world.launch
+    }
+
+
 def _at(values: list[str], flag: str, n: int) -> tuple[tuple[int, float], ...]:
     out = []
     for v in values:
@@ -232,12 +249,13 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
             latency_ms=splits["latency_ms"][side],
         )
 
+    launch = _launch_homes(world) if args.home is None else {}
     try:
         vehicles = tuple(
             VehicleConfig(
                 sysid=i + 1,
                 autopilot=args.autopilot,
-                home=home,
+                home=launch.get(i + 1, home),
                 flight=flight,
                 capacity=args.capacity,
                 gps_fix_delay_s=args.gps_fix_delay,

@@ -29,8 +29,14 @@ leaves room; ``formats.md`` §3):
   last item also gets the ack again.
 - ``home_item`` set (ArduPilot): seq 0 is home. Whatever is uploaded at seq 0
   is replaced by home, and an empty mission downloads as home alone.
-- Mission types 0 (mission), 1 (fence) and 2 (rally) are stored separately;
-  fence and rally are stored, not enforced. Anything else is UNSUPPORTED.
+- Mission types 0 (mission), 1 (fence) and 2 (rally) are stored separately.
+  Anything else is UNSUPPORTED. Fence items are checked and kept as
+  ArduPilot's ``MissionItemProtocol_Fence`` does (:func:`fence_stored`): the
+  FENCE_* commands only (else UNSUPPORTED), global frames only (else
+  UNSUPPORTED_FRAME), a finite param1 (a polygon's vertex count 0..255, else
+  INVALID_PARAM1); read back with frame 0, z 0, autocontinue 0 and only
+  param1 (a vertex count as a whole number). The vehicle enforces the fence
+  (:mod:`sitl.autopilot`); rally points are stored, not used.
 - ``stored_form`` (:mod:`sitl.storage`) turns each mission item into what the
   autopilot keeps of it (and so reads back), or refuses it with a result code.
 - Until ``ready_at_s`` (the boot window) the mission store has no room:
@@ -72,6 +78,22 @@ LATE_ITEM_WINDOW_S = 5.0
 MISSION_TYPES = (0, 1, 2)
 MISSION_TYPE_ALL = 255
 SUPPORTED_FRAMES = frozenset({0, 2, 3, 5, 6, 10, 11})
+FENCE_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+"""The global frames ArduPilot takes a fence item in."""
+FENCE_RETURN_POINT = 5000
+FENCE_POLYGON_INCLUSION = 5001
+FENCE_POLYGON_EXCLUSION = 5002
+FENCE_CIRCLE_INCLUSION = 5003
+FENCE_CIRCLE_EXCLUSION = 5004
+FENCE_COMMANDS = frozenset(
+    {
+        FENCE_RETURN_POINT,
+        FENCE_POLYGON_INCLUSION,
+        FENCE_POLYGON_EXCLUSION,
+        FENCE_CIRCLE_INCLUSION,
+        FENCE_CIRCLE_EXCLUSION,
+    }
+)
 KNOWN_COMMANDS = frozenset(int(k) for k in mavlink2.enums["MAV_CMD"])
 
 Partner = tuple[int, int]
@@ -83,6 +105,7 @@ UNSUPPORTED_FRAME = mavlink2.MAV_MISSION_UNSUPPORTED_FRAME
 UNSUPPORTED = mavlink2.MAV_MISSION_UNSUPPORTED
 NO_SPACE = mavlink2.MAV_MISSION_NO_SPACE
 INVALID = mavlink2.MAV_MISSION_INVALID
+INVALID_PARAM1 = mavlink2.MAV_MISSION_INVALID_PARAM1
 INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
 DENIED = mavlink2.MAV_MISSION_DENIED
 OPERATION_CANCELLED = mavlink2.MAV_MISSION_OPERATION_CANCELLED
@@ -265,6 +288,11 @@ class MissionServer:
             item = item_from_message(msg, mtype)
         except InvalidScenarioError:
             return idle, _reply(_ack(src, INVALID, mtype))
+        if mtype == 1:
+            kept_fence = fence_stored(item)
+            if isinstance(kept_fence, int):
+                return idle, _reply(_ack(src, kept_fence, mtype))
+            item = kept_fence
         if mtype == 0 and not (seq == 0 and self.home_item is not None):
             if item.command not in KNOWN_COMMANDS:
                 return idle, _reply(_ack(src, UNSUPPORTED, mtype))
@@ -355,6 +383,36 @@ class MissionServer:
             items = (self.home_item(), *items[1:])
         stored = tuple(items if t == mtype else self.stored[t] for t in MISSION_TYPES)
         return replace(self, stored=stored)
+
+
+def fence_stored(item: MissionItem) -> MissionItem | int:
+    """A fence item as ArduPilot keeps it (AC_PolyFenceItem: type, lat/lon,
+    a vertex count or a radius), or the MAV_MISSION_RESULT refusing it."""
+    if item.frame not in FENCE_FRAMES:
+        return int(UNSUPPORTED_FRAME)
+    if not math.isfinite(item.param1):
+        return int(INVALID_PARAM1)
+    if item.command not in FENCE_COMMANDS:
+        return int(UNSUPPORTED)
+    p1 = 0.0
+    if item.command in (FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION):
+        if not 0 <= item.param1 <= 255:
+            return int(INVALID_PARAM1)
+        p1 = float(int(item.param1))
+    elif item.command != FENCE_RETURN_POINT:
+        p1 = float(item.param1)  # a circle's radius
+    return MissionItem(
+        seq=item.seq,
+        frame=0,
+        command=item.command,
+        current=0,
+        autocontinue=0,
+        param1=p1,
+        x_e7=item.x_e7,
+        y_e7=item.y_e7,
+        z_m=0.0,
+        mission_type=1,
+    )
 
 
 def _mission_type(msg: Any) -> int:

@@ -39,6 +39,7 @@ from sitl.autopilot import EnergyRecord, SimVehicle, VehicleConfig
 from sitl.endpoint import FrameSplit, SigningStreams, VehicleEndpoint, split_frames
 from sitl.errors import PortInUseError
 from sitl.faults import Faults
+from sitl.proximity import TruthSeparation
 
 __all__ = [
     "MAX_CATCHUP_TICKS",
@@ -154,6 +155,10 @@ class Simulator:
         self._pending_reboots = sorted(config.reboot_at_s, key=lambda kv: kv[1])
         self.ticks = 0
         self.late_ticks = 0
+        self.separation = TruthSeparation({v.sysid: v.home for v in config.vehicles})
+        """The closest approach of any two vehicles, from the truth (logged
+        on :meth:`close`, in :meth:`stats`)."""
+        self._closed = False
         streams = SigningStreams()  # one replay table for the simulated fleet
         try:
             for i, vconf in enumerate(config.vehicles):
@@ -217,6 +222,12 @@ class Simulator:
             self._tick(now)
 
     def close(self) -> None:
+        """Close the sockets; log the flight's closest approach (once)."""
+        if not self._closed:
+            self._closed = True
+            closest = self.separation.closest
+            if closest is not None:
+                log.info("%s", closest.text())
         for n in self._nodes:
             with contextlib.suppress(KeyError, ValueError):
                 self._selector.unregister(n.sock)
@@ -238,6 +249,9 @@ class Simulator:
             "achieved_speedup": round(self.sim_time_s / wall, 3) if wall > 0 else 0.0,
             "ticks": self.ticks,
             "late_ticks": self.late_ticks,
+            "closest_approach": (
+                None if (c := self.separation.closest) is None else c.as_dict()
+            ),
             "vehicles": {
                 str(n.sysid): {
                     "port": n.port,
@@ -388,3 +402,7 @@ class Simulator:
             for note in ep.sim.notes:
                 log.info("%s", note)
             ep.sim.notes.clear()
+        self.separation.observe(
+            self.sim_time_s,
+            {n.sysid: n.endpoint.sim.state.pos_enu for n in self._nodes},
+        )

@@ -17,6 +17,18 @@ Energy: ``move_j_per_m`` per horizontal metre while moving horizontally, and
 descents: a rotorcraft going straight up or down still carries its weight).
 Before a climb from the ground the motors spool up for ``spool_up_s`` (the
 vehicle is still on the ground, as ArduCopter reports it after arming).
+
+Geofence (:class:`FenceModel`, ArduCopter's ``AC_Fence`` as far as a mission
+needs it): while armed and airborne, :func:`step` checks the fence every
+:data:`FENCE_CHECK_S` of simulated time (the step is cut there, so a fast
+vehicle is caught within a metre or two of the line, as ArduCopter's 10 Hz
+check would); a *new* breach (max altitude, circle, an inclusion polygon
+left or an exclusion one entered) sends the STATUSTEXT ArduCopter sends
+(NOTICE "Polygon fence breached", "Max Alt and Polygon fences breached"...)
+and, unless FENCE_ACTION is 0 (report only), switches to RTL, or to LAND
+when the vehicle is more than :data:`FENCE_GIVE_UP_M` outside. RTL then
+flies home no higher than the ceiling minus FENCE_MARGIN (ArduCopter's
+ModeRTL caps its return altitude so).
 """
 
 from __future__ import annotations
@@ -36,6 +48,8 @@ __all__ = [
     "Activity",
     "Climb",
     "Event",
+    "FenceBreach",
+    "FenceModel",
     "FlightParams",
     "FlightPlan",
     "Goto",
@@ -51,6 +65,8 @@ __all__ = [
     "arm",
     "begin_mission",
     "disarm",
+    "fence_breaches",
+    "fence_names",
     "power_w",
     "prepare_plan",
     "set_current",
@@ -78,6 +94,19 @@ _POSITIONAL = {
     CMD_NAV_LAND,
     CMD_NAV_TAKEOFF,
 }
+FENCE_ALT_MAX = 1
+FENCE_CIRCLE = 2
+FENCE_POLYGON = 4
+FENCE_CHECK_S = 0.1
+"""How often (simulated seconds) the fence is checked in flight."""
+FENCE_GIVE_UP_M = 100.0
+"""AC_FENCE_GIVE_UP_DISTANCE: further outside than this, a breach lands."""
+_FENCE_NAMES = (
+    (FENCE_ALT_MAX, "Max Alt"),
+    (FENCE_CIRCLE, "Circle"),
+    (FENCE_POLYGON, "Polygon"),
+)
+_FENCE_TOL_M = 1e-6  # a leg flown at the ceiling itself is not over it
 _EPS = 1e-9
 _FAILSAFE_TOL_J = 1e-6
 _MAX_ZERO_TIME_ADVANCES = 10_000
@@ -142,6 +171,100 @@ class FlightPlan:
     @property
     def has_items(self) -> bool:
         return len(self.items) > self.first_seq
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FenceModel:
+    """The enabled fence in the local frame (metres around home).
+
+    ``types`` is the FENCE_TYPE bitmask of what is checked (1 max altitude,
+    2 circle of ``radius_m`` around home, 4 the stored polygons and circles);
+    ``action`` FENCE_ACTION (0 report only); ``margin_m`` FENCE_MARGIN.
+    """
+
+    types: int = 0
+    alt_max_m: float = 100.0
+    radius_m: float = 300.0
+    margin_m: float = 2.0
+    action: int = 1
+    inclusion: tuple[tuple[tuple[float, float], ...], ...] = ()
+    exclusion: tuple[tuple[tuple[float, float], ...], ...] = ()
+    inclusion_circles: tuple[tuple[float, float, float], ...] = ()
+    exclusion_circles: tuple[tuple[float, float, float], ...] = ()
+
+    @property
+    def rtl_ceiling_m(self) -> float | None:
+        """The highest RTL returns at, with the altitude fence on."""
+        if self.types & FENCE_ALT_MAX:
+            return max(self.alt_max_m - self.margin_m, 0.0)
+        return None
+
+
+def _inside(poly: tuple[tuple[float, float], ...], e: float, n: float) -> bool:
+    inside = False
+    j = len(poly) - 1
+    for i in range(len(poly)):
+        (ei, ni), (ej, nj) = poly[i], poly[j]
+        if (ni > n) != (nj > n) and e < (ej - ei) * (n - ni) / (nj - ni) + ei:
+            inside = not inside
+        j = i
+    return inside
+
+
+def _to_edges(poly: tuple[tuple[float, float], ...], e: float, n: float) -> float:
+    best = math.inf
+    for i in range(len(poly)):
+        (ax, ay), (bx, by) = poly[i - 1], poly[i]
+        dx, dy = bx - ax, by - ay
+        seg = dx * dx + dy * dy
+        t = (
+            0.0
+            if seg == 0
+            else max(0.0, min(1.0, ((e - ax) * dx + (n - ay) * dy) / seg))
+        )
+        best = min(best, math.hypot(e - (ax + t * dx), n - (ay + t * dy)))
+    return best
+
+
+def fence_breaches(fence: FenceModel, pos_enu: Vec3) -> tuple[int, float]:
+    """(the FENCE_TYPE bits breached at ``pos_enu``, the distance outside m)."""
+    e, n, u = pos_enu
+    bits, dist = 0, 0.0
+    if fence.types & FENCE_ALT_MAX and u > fence.alt_max_m + _FENCE_TOL_M:
+        bits |= FENCE_ALT_MAX
+        dist = max(dist, u - fence.alt_max_m)
+    if fence.types & FENCE_CIRCLE and math.hypot(e, n) > fence.radius_m:
+        bits |= FENCE_CIRCLE
+        dist = max(dist, math.hypot(e, n) - fence.radius_m)
+    if fence.types & FENCE_POLYGON:
+        out = 0.0
+        hit = False
+        for poly in fence.inclusion:
+            if len(poly) >= 3 and not _inside(poly, e, n):
+                hit, out = True, max(out, _to_edges(poly, e, n))
+        for poly in fence.exclusion:
+            if len(poly) >= 3 and _inside(poly, e, n):
+                hit, out = True, max(out, _to_edges(poly, e, n))
+        for ce, cn, r in fence.inclusion_circles:
+            if math.hypot(e - ce, n - cn) > r:
+                hit, out = True, max(out, math.hypot(e - ce, n - cn) - r)
+        for ce, cn, r in fence.exclusion_circles:
+            if math.hypot(e - ce, n - cn) < r:
+                hit, out = True, max(out, r - math.hypot(e - ce, n - cn))
+        if hit:
+            bits |= FENCE_POLYGON
+            dist = max(dist, out)
+    return bits, dist
+
+
+def fence_names(bits: int) -> str:
+    """ArduPilot's words for ``bits`` (AC_Fence::get_fence_names): "Max Alt
+    and Polygon fences"."""
+    names = [name for bit, name in _FENCE_NAMES if bits & bit]
+    if not names:
+        return ""
+    text = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+    return text + (" fences" if len(names) > 1 else " fence")
 
 
 # Activities: the queue of what the vehicle does next.
@@ -232,6 +355,17 @@ class Landed:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class FenceBreach:
+    """The fence was breached (``bits`` newly, FENCE_TYPE bits) ``distance_m``
+    outside; ``action`` the mode it switched to (None: report only)."""
+
+    time_s: float
+    bits: int
+    distance_m: float
+    action: Mode | None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Text:
     """Something a pilot should read (sent as STATUSTEXT). Severity per MAV_SEVERITY."""
 
@@ -239,7 +373,9 @@ class Text:
     text: str
 
 
-Event: TypeAlias = ItemReached | CurrentChanged | HoverSample | Landed | Text
+Event: TypeAlias = (
+    ItemReached | CurrentChanged | HoverSample | Landed | FenceBreach | Text
+)
 
 SEVERITY_CRITICAL = 2
 SEVERITY_WARNING = 4
@@ -265,6 +401,10 @@ class VehicleState:
     consumed_j: float = 0.0
     horizontal_m: float = 0.0
     hover_s: float = 0.0
+    fence_breached: int = 0
+    """The FENCE_TYPE bits breached at the last check."""
+    rtl_ceiling_m: float | None = None
+    """RTL returns no higher than this (the altitude fence's, when on)."""
 
 
 def prepare_plan(
@@ -403,6 +543,8 @@ def _rtl_queue(
     state: VehicleState, seq: int | None, params: FlightParams
 ) -> tuple[Activity, ...]:
     alt = max(state.pos_enu[2], params.rtl_alt_m)
+    if state.rtl_ceiling_m is not None:
+        alt = min(alt, state.rtl_ceiling_m)
     return (
         Climb(target_u_m=alt),
         Goto(target_enu=(0.0, 0.0, alt)),
@@ -510,22 +652,63 @@ def _begin_item(
 
 
 def step(
-    state: VehicleState, *, plan: FlightPlan, dt_s: float, params: FlightParams
+    state: VehicleState,
+    *,
+    plan: FlightPlan,
+    dt_s: float,
+    params: FlightParams,
+    fence: FenceModel | None = None,
 ) -> tuple[VehicleState, list[Event]]:
-    """Advance ``dt_s`` simulated seconds; events carry exact times."""
+    """Advance ``dt_s`` simulated seconds; events carry exact times. With a
+    ``fence`` whose ``types`` are set, it is checked every
+    :data:`FENCE_CHECK_S` while armed and airborne."""
     events: list[Event] = []
     t_end = state.time_s + dt_s
     zero_time = 0
+    watch = fence is not None and fence.types != 0
     while t_end - state.time_s > _EPS:
         before = state.time_s
-        state, evs = _advance(state, plan, t_end, params)
+        until = t_end
+        if watch and state.armed and not state.landed:
+            until = min(t_end, state.time_s + FENCE_CHECK_S)
+        state, evs = _advance(state, plan, until, params)
         events.extend(evs)
         state, events = _battery_failsafe(state, plan, params, events)
+        if watch and fence is not None and state.time_s >= until - _EPS:
+            state, events = _fence_check(state, plan, params, fence, events)
         if state.time_s <= before:
             zero_time += 1
             if zero_time > _MAX_ZERO_TIME_ADVANCES:  # a loop in the plan
                 break
     return replace(state, time_s=t_end), events
+
+
+def _fence_check(
+    state: VehicleState,
+    plan: FlightPlan,
+    params: FlightParams,
+    fence: FenceModel,
+    events: list[Event],
+) -> tuple[VehicleState, list[Event]]:
+    """Copter::fence_check: act on a new breach while armed and flying."""
+    bits, distance = fence_breaches(fence, state.pos_enu)
+    new = bits & ~state.fence_breached
+    state = replace(state, fence_breached=bits)
+    if not new or not state.armed or state.landed:
+        return state, events
+    events.append(Text(severity=SEVERITY_NOTICE, text=f"{fence_names(new)} breached"))
+    action: Mode | None = None
+    if fence.action != 0:
+        action = Mode.LAND if distance > FENCE_GIVE_UP_M else Mode.RTL
+        if state.mode is not action and state.mode is not Mode.LAND:
+            state, evs = set_mode(state, action, plan=plan, params=params)
+            events.extend(evs)
+        else:
+            action = state.mode
+    events.append(
+        FenceBreach(time_s=state.time_s, bits=new, distance_m=distance, action=action)
+    )
+    return state, events
 
 
 def _returning(state: VehicleState) -> bool:

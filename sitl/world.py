@@ -13,10 +13,13 @@ Schema (version 1; every key required unless marked optional)::
       "shadowing_sigma_db": 0.0,
       "quantization_db": null,
       "range_m": 1000.0,
-      "seed": 0
+      "seed": 0,
+      "launch": [{"sysid": 1, "lat_deg": 47.39776, "lon_deg": 8.54557, "alt_m": 0.0}]
     }
 
 ``home.alt_m`` is AMSL metres; a beacon's ``alt_m`` is metres above home.
+``launch`` (optional) places vehicle ``sysid`` there at boot, its
+HOME_POSITION (``alt_m`` above home); a vehicle not listed boots at ``home``.
 Unknown keys are rejected so a typo never passes silently.
 """
 
@@ -33,6 +36,7 @@ from planner.types import (
     NAME_RULE,
     Beacon,
     GeoPoint,
+    LaunchPoint,
     PathLossModel,
     World,
     name_problem,
@@ -60,9 +64,11 @@ _TOP_KEYS = {
     "range_m",
     "seed",
 }
+_OPTIONAL_TOP_KEYS = {"launch"}
 _POINT_KEYS = {"lat_deg", "lon_deg", "alt_m"}
 _BEACON_KEYS = {"number", "name", *_POINT_KEYS}
 _RADIO_KEYS = {"p0_dbm", "d0_m", "exponent"}
+_LAUNCH_KEYS = {"sysid", *_POINT_KEYS}
 
 
 def load_world(path: str | Path) -> World:
@@ -90,7 +96,8 @@ def load_world(path: str | Path) -> World:
 
 def parse_world(data: Any, *, source: str = "<world>") -> World:
     """Validate decoded JSON ``data`` and build a :class:`planner.types.World`."""
-    top = _object(data, source, "(top level)", _TOP_KEYS)
+    optional = _OPTIONAL_TOP_KEYS & (data.keys() if isinstance(data, dict) else set())
+    top = _object(data, source, "(top level)", _TOP_KEYS | optional)
     if top["format"] != WORLD_FORMAT:
         raise WorldFileError(
             source, "format", f"is {top['format']!r}, expected {WORLD_FORMAT!r}"
@@ -122,6 +129,22 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
         beacons.append(
             Beacon(number=number, name=name, position=_point(obj, source, where, None))
         )
+    launch_raw = top.get("launch", [])
+    if not isinstance(launch_raw, list):
+        raise WorldFileError(source, "launch", "must be a list")
+    launch = []
+    for i, raw in enumerate(launch_raw):
+        where = f"launch[{i}]"
+        obj = _object(raw, source, where, _LAUNCH_KEYS)
+        sysid = _int(obj["sysid"], source, f"{where}.sysid")
+        try:
+            launch.append(
+                LaunchPoint(
+                    sysid=sysid, position=_point(obj, source, where, _LAUNCH_KEYS)
+                )
+            )
+        except InvalidScenarioError as err:
+            raise WorldFileError(source, where, str(err)) from err
     radio_obj = _object(top["radio"], source, "radio", _RADIO_KEYS)
     q_raw = top["quantization_db"]
     quant = None if q_raw is None else _num(q_raw, source, "quantization_db")
@@ -144,6 +167,7 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
             quantization_db=quant,
             range_m=_num(top["range_m"], source, "range_m"),
             seed=_int(top["seed"], source, "seed"),
+            launch=tuple(launch),
         )
     except InvalidScenarioError as err:
         raise WorldFileError(source, "(world)", str(err)) from err

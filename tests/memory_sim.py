@@ -33,6 +33,7 @@ from gcs.link import Fleet, MemoryLink, VirtualClock
 from sitl.autopilot import SimVehicle, VehicleConfig
 from sitl.endpoint import SigningStreams, VehicleEndpoint
 from sitl.modes import Autopilot
+from sitl.proximity import TruthSeparation
 from sitl.server import ServerConfig
 
 __all__ = ["MemorySim"]
@@ -110,6 +111,8 @@ class MemorySim:
         self.ticks = 0
         self.sim_time_s = 0.0
         self.notes: list[str] = []
+        self.separation = TruthSeparation({v.sysid: v.home for v in config.vehicles})
+        """The closest approach of two vehicles from the truth, as the server's."""
         # Frames a vehicle packed while muted, and until when it is (by sysid).
         self._muted: dict[int, int] = {}
         self._mute_until_s: dict[int, float] = {}
@@ -270,3 +273,6 @@ class MemorySim:
             self._send(node, out, now)
             self.notes.extend(node.sim.notes)
             node.sim.notes.clear()
+        self.separation.observe(
+            self.sim_time_s, {n.sysid: n.sim.state.pos_enu for n in self.nodes}
+        )

@@ -13,6 +13,17 @@ samples go to ``OUT/measurements.jsonl`` (``gcs.collect``), every frame to
 uploading, arming or starting anything, keeps appending to the same journal
 and tlog, and skips samples the journal already holds.
 
+Separation is watched from the vehicles' GLOBAL_POSITION_INT
+(``gcs.proximity``): a pair of airborne vehicles within 1.5 x the minimum
+separation (``--min-separation-m``, default the plan's, else 10 m) is warned
+about, and the summary gives the closest measured approach.
+
+Ctrl-C stops the gcs (exit 130) and leaves the vehicles flying their
+missions, as before; it then prints the ``gcs rtl`` command that brings them
+home (and ``gcs fly --resume`` to reconnect). ``--rtl-on-interrupt`` commands
+the RTL itself, over the same links, before it exits (130 when every vehicle
+confirmed, 1 naming the ones that did not).
+
 Exit 0 when every vehicle flew its mission and landed; 1 naming each vehicle
 that failed and why (link lost, early RTL or battery failsafe, rejected
 command); 2 on bad input.
@@ -21,9 +32,11 @@ command); 2 on bad input.
 from __future__ import annotations
 
 import argparse
+import shlex
 from pathlib import Path
 from typing import Any
 
+from gcs.abort import InterruptAborted
 from gcs.commands.upload import add_link_arguments, link_options
 from gcs.errors import UsageError
 from gcs.fleet_flight import (
@@ -37,7 +50,7 @@ from gcs.fleet_flight import (
 from gcs.flight import load_flight_plan
 from gcs.live_view import Console
 
-__all__ = ["add_fly_arguments", "flight_options", "register", "run"]
+__all__ = ["add_fly_arguments", "flight_options", "register", "rtl_hint", "run"]
 
 # flag, FlightOptions field (the flag's dest), default, metavar, help
 # fmt: off
@@ -62,6 +75,10 @@ _FLAGS: tuple[tuple[str, str, float | None, str, str], ...] = (
      "samples lost on the way (default 10; see docs/sitl.md)"),
     ("--max-flight-s", "max_flight_s", 3600.0, "S",
      "give up monitoring after this many wall seconds (default 3600)"),
+    ("--min-separation-m", "min_separation_m", None, "M",
+     "minimum separation between two vehicles: a pair measured within 1.5 x "
+     "it (both more than 2 m above their homes) is warned about (default: "
+     "the plan's, else 10)"),
 )
 # fmt: on
 
@@ -95,8 +112,12 @@ def register(sub: Any) -> None:
             "landed, writing OUT/measurements.jsonl and OUT/flight.tlog. "
             "--resume reconnects after a crash without re-uploading. One gcs "
             "flies from a folder at a time (a second is refused, naming the "
-            "first). Exit 0 all landed, 1 a vehicle failed (named with its "
-            "cause), 2 bad input."
+            "first). Pairs of vehicles closer than 1.5 x --min-separation-m are "
+            "warned about, and the summary gives the closest measured approach. "
+            "Ctrl-C leaves the vehicles flying their missions and prints the "
+            "'gcs rtl' command that brings them home; --rtl-on-interrupt sends "
+            "it itself. Exit 0 all landed, 1 a vehicle failed (named with its "
+            "cause), 2 bad input, 130 interrupted."
         ),
     )
     p.add_argument(
@@ -108,9 +129,31 @@ def register(sub: Any) -> None:
         help="reconnect to a flight in progress: no upload, no arming; append to "
         "the journal without duplicating samples",
     )
+    p.add_argument(
+        "--rtl-on-interrupt",
+        action="store_true",
+        help="on Ctrl-C, command every vehicle to RTL and confirm it (as 'gcs "
+        "rtl') before exiting; without it the vehicles keep flying their "
+        "missions and the 'gcs rtl' command is printed",
+    )
     add_link_arguments(p)
     add_fly_arguments(p)
     p.set_defaults(func=run)
+
+
+def rtl_hint(args: argparse.Namespace) -> str:
+    """What to type to bring the vehicles home, with this command's link."""
+    words = ["gcs", "rtl", shlex.quote(str(args.out))]
+    if args.vehicles is not None:
+        words += ["--vehicles", shlex.quote(args.vehicles)]
+    if args.signing_key is not None:
+        words += ["--signing-key", "HEX"]  # never echo the key
+    again = ["gcs", "fly", shlex.quote(str(args.out)), "--resume", *words[3:]]
+    return (
+        "fly: interrupted; the vehicles keep flying their missions. Bring them "
+        f"home now: {' '.join(words)} (--land: land in place); or reconnect: "
+        f"{' '.join(again)}"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,16 +162,23 @@ def run(args: argparse.Namespace) -> int:
     link = link_options(args)
     out = args.out if args.out.is_dir() else args.out.parent
     console = Console()
-    result = fly_mission(
-        fp,
-        out,
-        link,
-        options,
-        resume=args.resume,
-        say=console.say,
-        show=console.show,
-        progress=console.transfers,
-    )
+    try:
+        result = fly_mission(
+            fp,
+            out,
+            link,
+            options,
+            resume=args.resume,
+            say=console.say,
+            show=console.show,
+            progress=console.transfers,
+            rtl_on_interrupt=args.rtl_on_interrupt,
+        )
+    except InterruptAborted:
+        raise
+    except KeyboardInterrupt:
+        console.say(rtl_hint(args))
+        raise
     print(summary_rows(fp, result))
     console.say(energy_note(fp, result, out))
     return report(result, say=console.say)

@@ -12,7 +12,10 @@ Namespace reaches the library.
   :func:`record_from_args`: ``--firmware``, ``--sync``, ``--max-spread-s``
   (:func:`gcs.export.export_timing`, :func:`gcs.export.reexport`);
 - :func:`add_world_arguments` / :func:`world_files_from_args`: ``gcs plan
-  --world`` (:func:`gcs.world_files.world_files`).
+  --world`` (:func:`gcs.world_files.world_files`);
+- :func:`safety_from_args`: ``--min-separation-m``, ``--ceiling-m``,
+  ``--launch-spacing-m``, ``--max-takeoff-delay-s`` (declared with the
+  mission parameters) into a :class:`planner.separation.SafetyParams`.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from gcs.params import SETTINGS, resolve_params
 from gcs.world_files import world_files
 from planner.mission import FIRMWARES
 from planner.planfile import PlanRecord
+from planner.separation import SafetyParams
 from planner.timing import Timing
 from planner.types import (
     ANCHOR_MODES,
@@ -41,6 +45,7 @@ __all__ = [
     "add_world_arguments",
     "params_from_args",
     "record_from_args",
+    "safety_from_args",
     "timing_from_args",
     "world_files_from_args",
 ]
@@ -49,11 +54,15 @@ __all__ = [
 # -- mission parameters -------------------------------------------------------
 
 
-def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
+def add_plan_arguments(
+    parser: argparse.ArgumentParser, *, min_separation: bool = True
+) -> None:
     """The mission-parameter flags shared by the commands that plan.
 
     Their defaults stay None so a config file can fill what the command line
-    left out (:func:`params_from_args`).
+    left out (:func:`params_from_args`). ``min_separation`` False leaves
+    ``--min-separation-m`` to another group (``gcs run``: the flight's, one
+    flag for both, read by :func:`safety_from_args` when given).
     """
     group = parser.add_argument_group("mission parameters (flags override --config)")
     group.add_argument(
@@ -82,6 +91,50 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
         f"{RADIO_RANGE_M:g}, the simulator's radio range; a flag only, not a "
         "--config key). Anchors on one line or at one point are refused too",
     )
+    safety = parser.add_argument_group(
+        "separation (flags only, not --config keys; docs/separation.md)"
+    )
+    defaults = SafetyParams()
+    if min_separation:
+        safety.add_argument(
+            "--min-separation-m",
+            type=float,
+            default=None,
+            metavar="M",
+            help="no two planned trajectories closer than M metres while both "
+            f"fly (default {defaults.min_separation_m:g})",
+        )
+    safety.add_argument(
+        "--ceiling-m",
+        type=float,
+        default=defaults.ceiling_m,
+        metavar="M",
+        help="highest cruise layer, metres above home (default "
+        f"{defaults.ceiling_m:g}); layers are --altitude plus multiples of "
+        "--min-separation-m",
+    )
+    safety.add_argument(
+        "--launch-spacing-m",
+        type=float,
+        default=defaults.launch_spacing_m,
+        metavar="M",
+        help="spacing of the launch grid around home when the CSV has no "
+        f"launch rows (default {defaults.launch_spacing_m:g})",
+    )
+    safety.add_argument(
+        "--max-takeoff-delay-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="longest takeoff stagger per vehicle (default: unbounded, so "
+        "staggering always separates the fleet)",
+    )
+    safety.add_argument(
+        "--allow-conflicts",
+        action="store_true",
+        help="write the plan even if two planned trajectories come closer than "
+        "--min-separation-m (each pair named on stderr)",
+    )
 
 
 def params_from_args(
@@ -93,6 +146,17 @@ def params_from_args(
         name: getattr(args, name.replace("-", "_")) for name in (*SETTINGS, "home")
     }
     return resolve_params(given, config=args.config)
+
+
+def safety_from_args(args: argparse.Namespace) -> SafetyParams:
+    """The separation flags as :class:`planner.separation.SafetyParams`."""
+    given = getattr(args, "min_separation_m", None)
+    return SafetyParams(
+        min_separation_m=SafetyParams().min_separation_m if given is None else given,
+        ceiling_m=args.ceiling_m,
+        launch_spacing_m=args.launch_spacing_m,
+        max_delay_s=args.max_takeoff_delay_s,
+    )
 
 
 # -- export flags -------------------------------------------------------------
@@ -201,11 +265,14 @@ def add_world_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def world_files_from_args(plan: Plan, args: argparse.Namespace) -> dict[str, bytes]:
+def world_files_from_args(
+    record: PlanRecord, args: argparse.Namespace
+) -> dict[str, bytes]:
     """``{"world.json": ...}`` when ``--world`` was given, else ``{}``
-    (:func:`gcs.world_files.world_files`)."""
+    (:func:`gcs.world_files.world_files`), with the record's launch points."""
     return world_files(
-        plan,
+        record.plan,
+        launch_points=record.launch_points,
         world=args.world,
         truth_offset_m=args.truth_offset_m,
         shadowing_db=args.shadowing_db,

@@ -13,15 +13,19 @@ from gcs.commands.options import (
     add_plan_arguments,
     add_world_arguments,
     params_from_args,
+    safety_from_args,
     timing_from_args,
     world_files_from_args,
 )
 from gcs.planning import (
     check_feasible,
+    check_safe_energy,
     plan_outputs,
     plan_scenario,
     read_targets,
     refuse_flight_data,
+    safe_record,
+    safety_summary,
     write_plan_outputs,
 )
 from gcs.report import plan_table
@@ -40,12 +44,16 @@ def register(sub: Any) -> None:
             "search on the longest UAV route; tdca / tdca-rand are the paper's "
             "methods), print one row per vehicle and write OUT/: plan.json, "
             "vehicle-<sysid>.plan (QGroundControl), vehicle-<sysid>.waypoints "
-            "(QGC WPL 110), routes.geojson, map.png and report.md. Nothing is "
+            "(QGC WPL 110), routes.geojson, map.png and report.md. Each vehicle "
+            "launches from its own point (CSV launch rows, or a grid around home), "
+            "cruises on its own layer under --ceiling-m and takes off staggered so "
+            "no two planned trajectories come closer than --min-separation-m; the "
+            "closest planned approach is printed. Nothing is "
             "written unless every file renders. Anchors are checked first: on one "
             "line or at one point, or beyond --max-anchor-range from their "
             "target, is bad input. Exit 0 on success, 1 if the plan exceeds the "
             "battery or a target is beyond its reach (both written anyway with "
-            "--allow-infeasible), 2 on bad input (CSV, flags, anchors)."
+            "--allow-infeasible) or two trajectories conflict (--allow-conflicts), 2 on bad input (CSV, flags, anchors)."
         ),
     )
     p.add_argument(
@@ -97,11 +105,18 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
         allow_infeasible=args.allow_infeasible,
         warn=_warn,
     )
-    record = PlanRecord.from_plan(
-        result, firmware=args.firmware, timing=timing_from_args(result, args)
+    record = safe_record(
+        result,
+        timing_from_args(result, args),
+        safety_from_args(args),
+        firmware=args.firmware,
+        allow_conflicts=args.allow_conflicts,
+        warn=_warn,
     )
     print(plan_table(result, timing=record.timing))
+    print(safety_summary(record))
     check_feasible(result, allow=args.allow_infeasible)
+    check_safe_energy(record, allow=args.allow_infeasible)
     return record, plan_outputs(record)
 
 
@@ -117,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.overwrite:
         refuse_flight_data(args.out)  # before the search, not after it
     record, files = plan_files(args)
-    world = world_files_from_args(record.plan, args)
+    world = world_files_from_args(record, args)
     paths = write_plan_outputs(
         args.out, {**files, **world}, overwrite=args.overwrite, say=_say
     )

@@ -126,7 +126,8 @@ def register(sub: Any) -> None:
         default=None,
         help="MAVLink 2 signing on both sides with this 32-byte key",
     )
-    add_plan_arguments(p)
+    # --min-separation-m is the flight's flag (gcs fly), and plans too.
+    add_plan_arguments(p, min_separation=False)
     add_export_arguments(p)
     add_fly_arguments(p)
     p.set_defaults(func=run, position_hz=None)
@@ -145,6 +146,7 @@ def _write_plan(
         truth_offset_m=args.truth_offset_m,
         shadowing_db=args.shadowing_db,
         world_seed=record.plan.seed,
+        launch_points=record.launch_points,
     )
     # A re-run into the same OUT (`make run`) replaces the earlier flight's
     # journal and tlog, as `gcs fly` does; each removed file is named on stderr.

@@ -219,8 +219,11 @@ def test_a_second_plan_with_the_fitted_model_predicts_its_flight(
     assert main(["calibrate", str(out), "--out", str(toml)]) == 0
     second = tmp_path / "second"
     argv = ["plan", str(MISSIONS / "small.csv"), "--uavs", "9", "--iterations", "5"]
-    # a battery the synthetic fleet could fly this plan on (the flag wins)
-    flags = ["--config", str(toml), "--e-eta", "1e6", "--out", str(second)]
+    # a battery the synthetic fleet could fly this plan on (the flag wins); one
+    # cruise layer (the ceiling at the altitude), as the synthetic flights fly
+    # every vehicle at 100 m (tests/flight_synth.py knows no layers)
+    flags = ["--config", str(toml), "--e-eta", "1e6", "--out", str(second),
+             "--ceiling-m", "105"]  # fmt: skip
     assert main([*argv, *flags]) == 0
     (second / "flight.tlog").write_bytes(tlog_bytes(second))
     log = read_flight_records(second)

@@ -574,3 +574,40 @@ def test_tlog_records_replay_and_a_torn_tail_is_cut(tmp_path: Any) -> None:
         got.append((m.time_boot_ms, m.get_srcSystem()))
     log.close()
     assert got == [(1000, SYSID), (2000, SYSID)]
+
+
+@pytest.mark.parametrize(
+    "words", ["Polygon fence breached", "Max Alt and Polygon fences breached"]
+)
+def test_an_rtl_after_a_fence_breach_is_the_fence_sending_it_home(words: str) -> None:
+    """ArduCopter says so at NOTICE (below the warnings kept as last_text)."""
+    f = flight()
+    armed_and_started(f)
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(current(3), 1.0)
+    notice = mavlink2.MAVLink_statustext_message(
+        mavlink2.MAV_SEVERITY_NOTICE, words.encode()
+    )
+    f.handle(from_vehicle(notice), 4.0)
+    assert f.events[-1] == f"sysid {f.sysid}: {words}: its fence sends it home"
+    f.handle(heartbeat(armed=True, mode=6), 4.1)
+    assert f.cause == f"sent home by its fence at item 3 ({words})"
+    f.handle(landed(2), 5.0)
+    f.handle(heartbeat(armed=False, mode=6), 9.0)
+    f.handle(landed(1), 9.0)
+    assert f.phase is Phase.LANDED
+    assert not f.ok
+
+
+def test_a_fence_text_after_the_rtl_heartbeat_still_names_the_fence() -> None:
+    f = flight()
+    armed_and_started(f)
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(current(1), 1.0)
+    f.handle(heartbeat(armed=True, mode=6), 2.0)
+    assert f.cause == "early RTL at item 1"
+    notice = mavlink2.MAVLink_statustext_message(
+        mavlink2.MAV_SEVERITY_NOTICE, b"Max Alt fence breached"
+    )
+    f.handle(from_vehicle(notice), 2.1)
+    assert f.cause == "sent home by its fence at item 1 (Max Alt fence breached)"

@@ -66,8 +66,12 @@ def test_flight_plan_is_a_view_of_the_record(synced: Path) -> None:
         assert fp.missions[sysid].items[seq].param1 == w.hold_s
     extra = record.timing.extra_hover_j
     assert any(extra.values())
+    # With the safety measures the planned energy is the separated flight's:
+    # from its own launch point, its climb to its layer charged (issue 13).
+    assert record.safety is not None
     for r in fp.plan.routes:
-        assert fp.planned_energy_j[r.sysid] == r.energy_j + extra[r.sysid]
+        assert fp.planned_energy_j[r.sysid] == record.safety.energy_j[r.sysid]
+        assert fp.planned_energy_j[r.sysid] > r.energy_j + extra[r.sysid]
 
 
 @pytest.mark.parametrize("flags", [(), ("--sync", "--firmware", "px4")])

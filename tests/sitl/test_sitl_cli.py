@@ -143,3 +143,29 @@ def test_gcs_sitl_forwards_flags_without_importing_sitl() -> None:
     assert gcs_flags <= sim_flags
     # ... and every simulator flag can be given to gcs sitl
     assert sim_flags - gcs_flags == set()
+
+
+def test_world_launch_points_are_each_vehicles_home(tmp_path: Path) -> None:
+    """world.json's launch points (issue 13): each vehicle boots at its own,
+    so its HOME_POSITION differs; a vehicle not listed boots at the home;
+    --home puts every vehicle on one point."""
+    from planner.types import GeoPoint, Scenario, Target
+    from planner.world import dump_world, world_from_scenario
+
+    home = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    sc = Scenario(home=home, targets=(Target(name="T", beacon=1, position=home),))
+    launch = {
+        1: GeoPoint(lat_deg=47.39775, lon_deg=8.54555, alt_m=0.0),
+        2: GeoPoint(lat_deg=47.39780, lon_deg=8.54565, alt_m=1.5),
+    }
+    path = tmp_path / "world.json"
+    path.write_text(dump_world(world_from_scenario(sc, launch_points=launch)))
+    cfg = config_from_args(parse("--vehicles", "3", "--world", str(path)))
+    homes = [v.home for v in cfg.vehicles]
+    assert homes[0] == GeoPoint(lat_deg=47.39775, lon_deg=8.54555, alt_m=488.0)
+    assert homes[1] == GeoPoint(lat_deg=47.39780, lon_deg=8.54565, alt_m=489.5)
+    assert homes[2] == home
+    one = config_from_args(
+        parse("--vehicles", "3", "--world", str(path), "--home", "47.3,8.5,400")
+    )
+    assert len({v.home for v in one.vehicles}) == 1
