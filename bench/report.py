@@ -712,7 +712,7 @@ def _scale_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> list
 
 
 def _safety_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> list[str]:
-    """The price of safety (issue 13): per size, mean and range over the seeds."""
+    """The price of safety: per size, mean and range over the seeds."""
     sizes = sorted({(int(r["n_targets"]), int(r["n_groups"])) for r in rows})
     table = []
     for m, g in sizes:

@@ -25,7 +25,7 @@ Schema (``"format": "uav-trilat-plan", "version": 1``), top-level keys:
   the worst; per visit ``eta_s`` (arrival, s after takeoff) and ``hold_s``,
 - ``missions``: the firmware and the waypoint map ``(sysid, seq) -> (target,
   anchor)`` that attributes measurements,
-- ``safety`` (absent in files written before issue 13, which read back with
+- ``safety`` (absent in files written before separation was planned, which read back with
   no safety measures: every vehicle at home, one altitude): the minimum
   separation, the ceiling, the launch spacing, per vehicle its launch point
   (lat/lon, alt above home), cruise altitude above it and takeoff delay

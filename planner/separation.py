@@ -1,5 +1,5 @@
 """Separation by construction: launch points, cruise layers, staggered takeoffs,
-and the 4-D closest-approach check (issue 13).
+and the 4-D closest-approach check.
 
 The model (pure, over a :class:`~planner.types.Plan` and its
 :class:`~planner.timing.Timing`):
