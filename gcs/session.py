@@ -314,6 +314,18 @@ def _signing_explains(fleet: Fleet, sysid: int, err: GcsError) -> GcsError:
     return SigningError(f"{err}: {hint}".replace("; is the vehicle connected?", ""))
 
 
+def _run(
+    fleet: Fleet,
+    transfers: Mapping[int, Transfer],
+    what: str,
+    on_progress: Callable[[Mapping[int, Transfer]], None],
+    on_message: Callable[[Received], None] | None,
+) -> None:
+    """Run ``transfers`` together to the end; raise what failed, as ``what``."""
+    run_transfers(fleet, transfers, on_progress=on_progress, on_message=on_message)
+    _raise_errors(fleet, transfers, what)
+
+
 def _raise_errors(fleet: Fleet, transfers: Mapping[int, Transfer], what: str) -> None:
     errors = [
         (s, _signing_explains(fleet, s, t.error))
@@ -357,13 +369,7 @@ def upload_missions(
     """
     t = timeouts or Timeouts()
     uploads = {s: Upload(s, timeouts=t, items=fp.missions[s].items) for s in fp.sysids}
-    run_transfers(
-        fleet,
-        uploads,
-        on_progress=_reporter("upload", say, progress),
-        on_message=on_message,
-    )
-    _raise_errors(fleet, uploads, "upload")
+    _run(fleet, uploads, "upload", _reporter("upload", say, progress), on_message)
     if fence:
         upload_fences(
             fleet, fp, timeouts=t, on_message=on_message, say=say, progress=progress
@@ -420,26 +426,16 @@ def upload_fences(
         s: Upload(s, mission_type=FENCE_MISSION_TYPE, timeouts=t, items=f.items)
         for s, f in fences.items()
     }
-    run_transfers(
-        fleet,
-        polygons,
-        on_progress=_reporter("fence", say, progress),
-        on_message=on_message,
-    )
-    _raise_errors(fleet, polygons, "fence upload")
+    _run(fleet, polygons, "fence upload", _reporter("fence", say, progress), on_message)
     params = {
         s: ParamWrite(
             s, timeouts=t, params=fence_params(f, fp.firmware), firmware=fp.firmware
         )
         for s, f in fences.items()
     }
-    run_transfers(
-        fleet,
-        params,
-        on_progress=_reporter("fence", say, progress),
-        on_message=on_message,
+    _run(
+        fleet, params, "fence parameters", _reporter("fence", say, progress), on_message
     )
-    _raise_errors(fleet, params, "fence parameters")
     tight = sorted(
         s for s, f in fences.items() if f.ceiling_m - f.highest_m < CEILING_HEADROOM_M
     )
@@ -483,13 +479,7 @@ def verify_missions(
     """
     t = timeouts or Timeouts()
     downloads = {s: Download(s, timeouts=t) for s in fp.sysids}
-    run_transfers(
-        fleet,
-        downloads,
-        on_progress=_reporter("verify", quiet, progress),
-        on_message=on_message,
-    )
-    _raise_errors(fleet, downloads, "download")
+    _run(fleet, downloads, "download", _reporter("verify", quiet, progress), on_message)
     diffs = {
         s: compare_missions(fp.missions[s].items, d.items, firmware=fp.firmware)
         for s, d in downloads.items()
@@ -528,13 +518,13 @@ def verify_fences(
     downloads = {
         s: Download(s, mission_type=FENCE_MISSION_TYPE, timeouts=t) for s in fp.sysids
     }
-    run_transfers(
+    _run(
         fleet,
         downloads,
-        on_progress=_reporter("verify", quiet, progress),
-        on_message=on_message,
+        "fence download",
+        _reporter("verify", quiet, progress),
+        on_message,
     )
-    _raise_errors(fleet, downloads, "fence download")
     reads = {
         s: ParamWrite(
             s,
@@ -545,13 +535,13 @@ def verify_fences(
         )
         for s, f in fences.items()
     }
-    run_transfers(
+    _run(
         fleet,
         reads,
-        on_progress=_reporter("verify", quiet, progress),
-        on_message=on_message,
+        "fence parameters",
+        _reporter("verify", quiet, progress),
+        on_message,
     )
-    _raise_errors(fleet, reads, "fence parameters")
     return {s: compare_fences(fences[s].items, d.items) for s, d in downloads.items()}
 
 

@@ -91,8 +91,9 @@ def test_acceptance_sweeps_end_to_end_and_resume(
     rows = load_paper_rows(docs / "bench" / "ortools30.csv")
     assert [r["method"] for r in rows] == ["fair", "ortools"]
     ort = next(r for r in rows if r["method"] == "ortools")
-    # exactly 0.2 s: scaled with M it would be max(1, 0.2 * 8 / 60) = 1 s
-    assert ort["time_s"] < 0.9
+    # a fixed 0.2 s (scaled with M it would be max(1, 0.2 * 8 / 60) = 1 s); the
+    # key says which limit ran, not a wall time that load can stretch
+    assert "|ort=0.2|" in str(ort["key"])
     assert str(ort["key"]).endswith("|ort-fixed")
     fair = next(r for r in rows if r["method"] == "fair")
     assert fair["stopped_by"] in ("converged", "iterations", "stop")
