@@ -744,12 +744,12 @@ def _safety_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> lis
               "closest without m (max)", "closest with m (min)", "conflicts",
               "longest stagger s", "deconflict s (max)"]  # fmt: skip
     return [
-        "## The price of safety (issue 13)",
+        "## The price of safety",
         "",
         f"Command: `{meta['command']}` ({meta['wall_s']:.0f} s wall, {meta['date']}). "
         "Paper-style scenarios, the default `fair` plan, then "
         "`planner.separation.deconflict` with the defaults (launch grid 5 m apart, "
-        "layers 100/110/120 m under the 120 m ceiling, 10 m minimum separation, "
+        "layers 100 and 110 m, 5 m or more under the 120 m ceiling, 10 m minimum separation, "
         "staggered takeoffs). *Without*: every vehicle from home at 100 m, all "
         "together; *with*: own launch point and layer, staggered. Both charge the "
         "climb and descent at 13.19 J per vertical metre (e_mo; the paper's model "

@@ -34,6 +34,7 @@ ModeRTL caps its return altitude so).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import TypeAlias
 
@@ -65,8 +66,10 @@ __all__ = [
     "arm",
     "begin_mission",
     "disarm",
+    "distance_to_edges",
     "fence_breaches",
     "fence_names",
+    "inside_polygon",
     "power_w",
     "prepare_plan",
     "set_current",
@@ -200,7 +203,8 @@ class FenceModel:
         return None
 
 
-def _inside(poly: tuple[tuple[float, float], ...], e: float, n: float) -> bool:
+def inside_polygon(poly: Sequence[tuple[float, float]], e: float, n: float) -> bool:
+    """Whether (``e``, ``n``) is inside ``poly`` (even-odd rule, metres ENU)."""
     inside = False
     j = len(poly) - 1
     for i in range(len(poly)):
@@ -211,7 +215,8 @@ def _inside(poly: tuple[tuple[float, float], ...], e: float, n: float) -> bool:
     return inside
 
 
-def _to_edges(poly: tuple[tuple[float, float], ...], e: float, n: float) -> float:
+def distance_to_edges(poly: Sequence[tuple[float, float]], e: float, n: float) -> float:
+    """Metres from (``e``, ``n``) to the nearest edge of ``poly``."""
     best = math.inf
     for i in range(len(poly)):
         (ax, ay), (bx, by) = poly[i - 1], poly[i]
@@ -240,11 +245,11 @@ def fence_breaches(fence: FenceModel, pos_enu: Vec3) -> tuple[int, float]:
         out = 0.0
         hit = False
         for poly in fence.inclusion:
-            if len(poly) >= 3 and not _inside(poly, e, n):
-                hit, out = True, max(out, _to_edges(poly, e, n))
+            if len(poly) >= 3 and not inside_polygon(poly, e, n):
+                hit, out = True, max(out, distance_to_edges(poly, e, n))
         for poly in fence.exclusion:
-            if len(poly) >= 3 and _inside(poly, e, n):
-                hit, out = True, max(out, _to_edges(poly, e, n))
+            if len(poly) >= 3 and inside_polygon(poly, e, n):
+                hit, out = True, max(out, distance_to_edges(poly, e, n))
         for ce, cn, r in fence.inclusion_circles:
             if math.hypot(e - ce, n - cn) > r:
                 hit, out = True, max(out, math.hypot(e - ce, n - cn) - r)

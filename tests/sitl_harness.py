@@ -96,6 +96,7 @@ class SimProcess:
             self.ready = json.loads(line)
         except BaseException:
             self.kill()
+            self._close_files()  # a failed start leaves no open pipe behind
             raise
 
     @property
@@ -157,9 +158,12 @@ class SimProcess:
                 self.stop()
         finally:
             self.kill()
-            if self.proc.stdout is not None:
-                self.proc.stdout.close()
-            self._stderr.close()
+            self._close_files()
+
+    def _close_files(self) -> None:
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        self._stderr.close()
 
     def __enter__(self) -> SimProcess:
         return self

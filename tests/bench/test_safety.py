@@ -21,5 +21,5 @@ def test_bench_safety_writes_csv_and_markdown(tmp_path: Path) -> None:
         assert int(r["conflicts"]) == 0
         assert float(r["safe_max_kj"]) >= float(r["plan_max_kj"])
     md = (docs / "benchmarks.md").read_text(encoding="utf-8")
-    assert "## The price of safety (issue 13)" in md
+    assert "## The price of safety" in md
     assert "gcs bench safety --targets 9 --groups 2 --seeds 2" in md

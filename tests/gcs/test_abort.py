@@ -24,6 +24,7 @@ from gcs.fleet_flight import FlightOptions, fly, report
 from gcs.flight import FlightPlan
 from gcs.link import Fleet, Received
 from gcs.mavlink import Message
+from gcs.mavlink import heartbeat as heartbeat_of_a_gcs
 from gcs.session import check_vehicles, upload_missions
 from gcs.streams import StreamService
 from planner.geo import LocalFrame
@@ -152,17 +153,7 @@ def test_no_heartbeat_fails_after_its_timeout_and_other_senders_are_ignored() ->
     a = VehicleAbort(sysid=2, heartbeat_timeout_s=5.0)
     a.start(0.0)
     assert a.handle(heartbeat(3), 1.0) == []  # sysid 1's
-    gcs = _from(
-        mavlink2.MAVLink_heartbeat_message(
-            type=mavlink2.MAV_TYPE_GCS,
-            autopilot=mavlink2.MAV_AUTOPILOT_INVALID,
-            base_mode=0,
-            custom_mode=0,
-            system_status=0,
-            mavlink_version=3,
-        ),
-        2,
-    )
+    gcs = _from(heartbeat_of_a_gcs(), 2)
     assert a.handle(gcs, 2.0) == []  # a ground station with sysid 2
     assert a.poll(4.9) == []
     a.poll(5.0)

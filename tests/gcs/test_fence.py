@@ -29,6 +29,7 @@ from gcs.mission_client import Download, ParamWrite, Timeouts, Upload
 from planner.geo import LocalFrame
 from planner.types import GeoPoint, MissionItem
 from sitl.autopilot import SimVehicle, VehicleConfig
+from sitl.vehicle import distance_to_edges, inside_polygon
 from tests.gcs.test_mission_client import (
     HOME,
     SYSID,
@@ -39,28 +40,8 @@ from tests.gcs.test_mission_client import (
     survey,
 )
 
+# The simulator's own tests: a fence the gcs builds must hold what it enforces.
 HOME_POINT = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
-
-
-def _inside(poly: list[tuple[float, float]], e: float, n: float) -> bool:
-    inside = False
-    j = len(poly) - 1
-    for i in range(len(poly)):
-        (ei, ni), (ej, nj) = poly[i], poly[j]
-        if (ni > n) != (nj > n) and e < (ej - ei) * (n - ni) / (nj - ni) + ei:
-            inside = not inside
-        j = i
-    return inside
-
-
-def _edge_distance(poly: list[tuple[float, float]], e: float, n: float) -> float:
-    best = math.inf
-    for i in range(len(poly)):
-        (ax, ay), (bx, by) = poly[i - 1], poly[i]
-        dx, dy = bx - ax, by - ay
-        t = max(0.0, min(1.0, ((e - ax) * dx + (n - ay) * dy) / (dx * dx + dy * dy)))
-        best = min(best, math.hypot(e - ax - t * dx, n - ay - t * dy))
-    return best
 
 
 def _signed_area(poly: list[tuple[float, float]]) -> float:
@@ -92,8 +73,8 @@ def test_the_polygon_keeps_the_margin_from_every_point_and_is_clockwise(
     assert 3 <= len(poly) <= 255
     assert _signed_area(poly) < 0  # clockwise, as QGC and ArduPilot draw them
     for e, n in points:
-        assert _inside(poly, e, n)
-        assert _edge_distance(poly, e, n) >= margin * (1 - 1e-9) - 1e-6
+        assert inside_polygon(poly, e, n)
+        assert distance_to_edges(poly, e, n) >= margin * (1 - 1e-9) - 1e-6
 
 
 def test_a_fence_around_a_survey_holds_home_and_every_waypoint_with_the_margin() -> (
@@ -109,9 +90,9 @@ def test_a_fence_around_a_survey_holds_home_and_every_waypoint_with_the_margin()
     positioned = [it for it in items if it.x_e7 or it.y_e7]
     for it in positioned:
         e, n, _ = frame.to_enu([it.x_e7 / 1e7, it.y_e7 / 1e7, 488.0])
-        assert _inside(poly, e, n)
-        assert _edge_distance(poly, e, n) >= 19.9  # 1e-7 degree rounding
-    assert _inside(poly, 0.0, 0.0)
+        assert inside_polygon(poly, e, n)
+        assert distance_to_edges(poly, e, n) >= 19.9  # 1e-7 degree rounding
+    assert inside_polygon(poly, 0.0, 0.0)
     # The fence plan: one inclusion vertex per item, param1 the count.
     plan = fence.items
     assert [it.seq for it in plan] == list(range(len(plan)))
@@ -350,7 +331,7 @@ def test_the_fence_takes_the_launch_point_in_and_knows_the_headroom() -> None:
     enu = frame.to_enu([[a / 1e7, b / 1e7, 488.0] for a, b in fence.vertices_e7])
     poly = [(float(r[0]), float(r[1])) for r in enu]
     e, n, _ = frame.to_enu([far.lat_deg, far.lon_deg, 488.0])
-    assert _inside(poly, e, n)
-    assert _edge_distance(poly, e, n) >= 19.9
+    assert inside_polygon(poly, e, n)
+    assert distance_to_edges(poly, e, n) >= 19.9
     assert fence.highest_m == 100.0
     assert fence.ceiling_m - fence.highest_m == pytest.approx(1.0)

@@ -33,7 +33,7 @@ from gcs.mission_client import (
     run_transfers,
 )
 from planner.types import MissionItem
-from tests.sitl_harness import SimProcess, free_port_block
+from tests.sitl_harness import SimProcess
 
 KEY_HEX = "42" * 32
 
@@ -247,7 +247,6 @@ def test_listen_for_vehicles_that_push_to_us() -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    base = free_port_block(2)
     spec = f"udpin:127.0.0.1:{port}"
     with (
         Fleet(open_links(parse_endpoints(spec))) as fleet,
@@ -256,7 +255,7 @@ def test_listen_for_vehicles_that_push_to_us() -> None:
                 "--vehicles",
                 "2",
                 "--base-port",
-                str(base),
+                "0",  # any free ports: the vehicles push to us
                 "--gcs",
                 f"udp:127.0.0.1:{port}",
             ]
