@@ -55,13 +55,20 @@ startup: $(STAMP)
 # 60/120 targets; fair at 1 000 targets) + the scale run -> docs/benchmarks.md,
 # docs/bench/*.csv|png. About 17 minutes on 2 cores (paper ~7.5, ortools30 ~5.5,
 # large ~1, scale ~3); `make test` never runs it. Journals in out/bench/.
+# fair at scale adds about 6 minutes: xlarge (10 000 targets, fair 60 s and
+# TDCA, 2 seeds) ~1.5, anytime (fair at 0.5..30 s of CPU, so that a shared
+# machine still gives the curve of an unloaded one; 120 and 1 000 targets,
+# 3 seeds) ~3.5 (205 s on 2 cores under load).
 bench: $(STAMP)
 	$(BIN)/python -c 'import ortools, distributed' 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python -m gcs bench paper --fresh
 	$(BIN)/python -m gcs bench acceptance ortools30 --fresh
 	$(BIN)/python -m gcs bench acceptance large --fresh
-	$(BIN)/python -m gcs bench scale
+	$(BIN)/python -m gcs bench acceptance xlarge --fresh
+	$(BIN)/python -m gcs bench anytime --fresh --clock cpu --seeds 3
+	$(BIN)/python -m gcs bench scale --sizes 500:10,1000:10,2000:20,5000:50,10000:80,20000:80
 	$(BIN)/python -m gcs bench safety
+	$(BIN)/python scripts/bench_radio.py
 
 clean:
 	rm -rf $(VENV) out .mypy_cache .pytest_cache .ruff_cache

@@ -43,6 +43,7 @@ CSV_FIELDS: tuple[str, ...] = (
     *(f for f in ROW_FIELDS if f != "key"),
     "search_rounds",
     "stopped_by",
+    "peak_rss_mib",
     "key",
 )
 """Columns of ``<name>.csv``; ``time_s`` is the wall time of the whole plan."""
@@ -132,8 +133,19 @@ CHECKS: dict[str, CheckGrid] = {
             ortools_time_limit_s=30.0, fair_time_limit_s=10.0, ortools_scaled=False
         ),
     ),
+    "xlarge": CheckGrid(
+        name="xlarge",
+        targets=(10000,),
+        groups=(80,),
+        seeds=2,
+        methods=("fair", "tdca"),
+        options=CellOptions(
+            ortools_time_limit_s=30.0, fair_time_limit_s=60.0, ortools_scaled=False
+        ),
+    ),
 }
-"""Issue 7's grids, by name (``gcs bench acceptance NAME``)."""
+"""The acceptance grids, by name (``gcs bench acceptance NAME``); ``xlarge``
+is ``fair`` at 10 000 targets (on-demand distances, granular search)."""
 
 
 def write_outputs(

@@ -16,8 +16,10 @@ The result row holds the energies (max, mean, min over all N vehicles), the
 lower bounds, whether the battery e_eta is exceeded, and the wall time of the
 method, measured in the worker (for ``fair`` the whole
 :func:`planner.solve.plan` call, TDCA start and bounds included; its search
-rounds and why the search stopped are in the row too). Everything except the ``time_s`` column (and
-the time-limited methods' results) is a pure function of the cell.
+rounds and why the search stopped are in the row too), and the worker's peak
+memory so far (``peak_rss_mib``). Everything except the ``time_s`` and
+``peak_rss_mib`` columns (and the time-limited methods' results) is a pure
+function of the cell.
 """
 
 from __future__ import annotations
@@ -64,16 +66,22 @@ class CellOptions:
     guided local search needs more time on larger instances. With
     ``ortools_scaled=False`` it is the limit at every target count (issue 7's
     "OR-Tools given 30 s").
-    ``fair_time_limit_s`` is the ``fair`` method's wall-time limit.
+    ``fair_time_limit_s`` is the ``fair`` method's wall-time limit; with
+    ``fair_clock="cpu"`` it counts the worker process's CPU seconds instead
+    (``time.process_time``): what the limit would buy on an unloaded machine,
+    so a machine shared with other work still gives comparable curves.
     """
 
     ortools_time_limit_s: float = 2.0
     fair_time_limit_s: float = 1.0
     ortools_scaled: bool = True
+    fair_clock: str = "wall"
 
     def __post_init__(self) -> None:
         if not (self.ortools_time_limit_s > 0 and self.fair_time_limit_s > 0):
             raise ValueError(f"time limits must be > 0 s: {self}")
+        if self.fair_clock not in ("wall", "cpu"):
+            raise ValueError(f"fair_clock {self.fair_clock!r}: 'wall' or 'cpu'")
 
     def ortools_limit_for(self, n_targets: int) -> float:
         """OR-Tools' search seconds for a scenario of ``n_targets``."""
@@ -106,6 +114,7 @@ class Cell:
         o = self.options
         # a fixed OR-Tools limit is marked; scaled keys stay as they always were
         fixed = "" if o.ortools_scaled else "|ort-fixed"
+        fixed += "|cpu" if o.fair_clock == "cpu" else ""
         return (
             f"m={self.n_targets}|g={self.n_groups}|s={self.seed}|"
             f"{self.method}|ort={o.ortools_time_limit_s:g}|fair={o.fair_time_limit_s:g}"
@@ -130,15 +139,22 @@ def _solve(cell: Cell) -> tuple[Plan, float]:
     if cell.method == "fair":
         limit = cell.options.fair_time_limit_s
         params = PlanParams(n_uavs=n_uavs, method="fair", time_limit_s=limit)
-        p = plan(
-            scenario,
-            params,
-            seed=cell.seed,
-            stop=time_limit_stop(params, time.monotonic),
+        clock = (
+            time.process_time if cell.options.fair_clock == "cpu" else time.monotonic
         )
+        p = plan(scenario, params, seed=cell.seed, stop=time_limit_stop(params, clock))
     else:
         p = plan(scenario, params, seed=cell.seed)
     return p, time.perf_counter() - started
+
+
+def _peak_rss_mib() -> float | None:
+    """The worker's peak resident memory so far (MiB): an upper bound of the cell's."""
+    try:
+        import resource
+    except ImportError:  # not on every platform
+        return None
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _row(cell: Cell, p: Plan, elapsed: float) -> Row:
@@ -160,6 +176,7 @@ def _row(cell: Cell, p: Plan, elapsed: float) -> Row:
         "time_s": elapsed,
         "search_rounds": p.search.rounds if p.search is not None else None,
         "stopped_by": p.search.stopped_by if p.search is not None else None,
+        "peak_rss_mib": _peak_rss_mib(),
         "options": asdict(cell.options),
     }
 

@@ -1,4 +1,4 @@
-"""``python -m bench paper|acceptance|scale|safety|sweep|report``: the paper's evaluation, measured.
+"""``python -m bench paper|acceptance|scale|safety|anytime|sweep|report``: the paper's evaluation, measured.
 
 - ``paper``: the Sec. VII sweeps (Figs. 10, 11, 13, Table 3) on Dask, then
   ``docs/bench/paper*.csv``, the PNG plots and ``docs/benchmarks.md``.
@@ -80,6 +80,8 @@ _CHECKS: dict[str, str] = {
     "--ortools-time-limit 30 --fair-time-limit 1",
     "large": "--targets 1000 --groups 10 --seeds 5 --methods fair,tdca "
     "--fair-time-limit 10",
+    "xlarge": "--targets 10000 --groups 80 --seeds 2 --methods fair,tdca "
+    "--fair-time-limit 60",
 }
 
 
@@ -314,6 +316,39 @@ def _add_commands(bench: argparse.ArgumentParser) -> None:
         "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
     )
     safety.set_defaults(func=_reporting(run_safety_command))
+
+    anytime = what.add_parser(
+        "anytime",
+        help="fair's max energy against its time limit -> docs/benchmarks.md",
+        description="Plan the paper-style scenarios with fair under each time\n"
+        "limit (the whole plan), write docs/bench/anytime.csv, anytime-meta.json\n"
+        "and docs/img/anytime.png, and regenerate docs/benchmarks.md.",
+    )
+    _runner(anytime)
+    anytime.add_argument(
+        "--sizes",
+        default="120:4,1000:10",
+        help="TARGETS:GROUPS,... (default 120:4,1000:10)",
+    )
+    anytime.add_argument(
+        "--limits",
+        default="0.5,1,2,5,10,30",
+        help="fair's time limits, seconds (default 0.5,1,2,5,10,30)",
+    )
+    anytime.add_argument(
+        "--seeds", type=_positive_int, default=5, help="seeds per point (default 5)"
+    )
+    anytime.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="what the limits count: wall seconds (as gcs plan) or the planning "
+        "process's CPU seconds, comparable on a shared machine (default wall)",
+    )
+    anytime.add_argument(
+        "--docs", type=Path, default=_DEFAULT_DOCS, help="docs folder (default docs)"
+    )
+    anytime.set_defaults(func=_reporting(run_anytime))
 
     report = what.add_parser(
         "report", help="only regenerate docs/benchmarks.md from docs/bench/*.csv"
@@ -615,6 +650,57 @@ def run_safety_command(args: argparse.Namespace) -> int:
     md = write_markdown(bench_dir, args.docs / "benchmarks.md")
     for p in (path, md):
         _log(f"wrote {p}")
+    return 0
+
+
+def run_anytime(args: argparse.Namespace) -> int:
+    from bench.anytime import AnytimeGrid, write_outputs
+    from bench.report import write_markdown
+
+    try:
+        sizes = tuple(
+            (int(m), int(g))
+            for m, g in (part.split(":") for part in args.sizes.split(","))
+        )
+        limits = tuple(float(x) for x in args.limits.split(","))
+        grid = AnytimeGrid(
+            sizes=sizes, limits_s=limits, seeds=args.seeds, clock=args.clock
+        )
+    except ValueError as err:
+        raise BenchUsageError(
+            f"--sizes {args.sizes!r} / --limits {args.limits!r}: expected "
+            f"TARGETS:GROUPS,... and seconds > 0 ({err})"
+        ) from None
+    cells = grid.cells()
+    journal = args.journal or _DEFAULT_JOURNAL_DIR / "anytime.jsonl"
+    _log(f"bench anytime: {len(cells)} cells")
+    started = time.monotonic()
+    rows = _sweep(args, cells, journal)
+    wall = time.monotonic() - started
+    command = " ".join(
+        [
+            "gcs bench anytime",
+            f"--sizes {','.join(f'{m}:{g}' for m, g in grid.sizes)}",
+            f"--limits {','.join(f'{x:g}' for x in grid.limits_s)}",
+            f"--seeds {grid.seeds}",
+            *([f"--clock {grid.clock}"] if grid.clock != "wall" else []),
+            f"--scheduler {args.scheduler}"
+            if args.scheduler
+            else f"--workers {args.workers}",
+        ]
+    )
+    run = {
+        "command": command,
+        "cells": len(cells),
+        "wall_s": wall,
+        "cpus": os.cpu_count(),
+        "scheduler": _scheduler(args) or f"dask LocalCluster, {args.workers} workers",
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+    paths = write_outputs(grid, rows, run, args.docs)
+    md = write_markdown(args.docs / "bench", args.docs / "benchmarks.md")
+    for path in [*paths, md]:
+        _log(f"wrote {path}")
     return 0
 
 

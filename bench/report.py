@@ -522,6 +522,7 @@ def write_markdown(bench_dir: Path, out: Path) -> Path:
         "acceptance sweeps, the scale run, this page and the plots).",
         "",
         *_acceptance_section(bench_dir),
+        *_scale_search_section(bench_dir),
     ]
     paper_csv, paper_meta = bench_dir / "paper.csv", bench_dir / "paper-meta.json"
     if paper_csv.exists() and paper_meta.exists():
@@ -534,10 +535,18 @@ def write_markdown(bench_dir: Path, out: Path) -> Path:
     if scale_csv.exists() and scale_meta.exists():
         meta_s = json.loads(scale_meta.read_text(encoding="utf-8"))
         md += _scale_section(meta_s, _load_scale(scale_csv))
+    # Faithful TDCA at scale: hand-written with its commands, kept beside the CSVs.
+    tdca_scale = bench_dir / "tdca-scale.md"
+    if tdca_scale.exists():
+        md += ["", tdca_scale.read_text(encoding="utf-8").rstrip(), ""]
     safety_csv, safety_meta = bench_dir / "safety.csv", bench_dir / "safety-meta.json"
     if safety_csv.exists() and safety_meta.exists():
         meta_f = json.loads(safety_meta.read_text(encoding="utf-8"))
         md += _safety_section(meta_f, _load_scale(safety_csv))
+    # The localization-accuracy section, written whole by scripts/bench_radio.py.
+    radio = bench_dir / "radio.md"
+    if radio.exists():
+        md += ["", radio.read_text(encoding="utf-8").rstrip(), ""]
     notes = bench_dir / "notes.md"
     if notes.exists():
         md += ["", notes.read_text(encoding="utf-8").rstrip(), ""]
@@ -763,3 +772,256 @@ def _safety_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> lis
 
 def _mean_of(xs: Sequence[float]) -> float:
     return sum(xs) / len(xs) if xs else 0.0
+
+
+SCALE_TARGETS: dict[str, float] = {
+    "m120_max_kj": 205.0,  # 120 targets, 4 groups, default plan (1 s): at most
+    "m1000_max_kj": 260.0,  # 1 000 targets, 10 groups, --time-limit 10: at most
+    "m1000_gap_pct": 25.0,  # and its mean gap to the best lower bound: at most
+    "m10000_vs_tdca_pct": 40.0,  # 10 000 / 80, --time-limit 60: at least
+    "m10000_rss_mib": 500.0,  # and the worker's peak memory: at most
+    "m60_vs_ortools_pct": 1.0,  # 60 targets, 4 groups vs OR-Tools 30 s: at least
+    "m60_time_s": 1.0,  # and fair's whole plan: at most
+}
+"""Thresholds of the `fair`-at-scale table (the only numbers not from a CSV)."""
+
+
+def _mean_max(
+    idx: dict[tuple[int, int, str], dict[int, Row]], m: int, g: int
+) -> tuple[float, str]:
+    rs = idx.get((m, g, "fair"), {})
+    if not rs:
+        return math.nan, "no rows"
+    xs = [float(r["max_energy_j"]) / 1e3 for r in rs.values()]
+    sd = statistics.stdev(xs) if len(xs) > 1 else 0.0
+    return statistics.fmean(xs), f"{len(xs)} seeds, sd {sd:.1f} kJ"
+
+
+def _mean_gap(
+    idx: dict[tuple[int, int, str], dict[int, Row]], m: int, g: int
+) -> tuple[float, str]:
+    rs = idx.get((m, g, "fair"), {})
+    if not rs:
+        return math.nan, "no rows"
+    gaps = [
+        float(r["max_energy_j"]) / float(r["best_lower_bound_j"]) - 1.0
+        for r in rs.values()
+    ]
+    names = Counter(str(r["best_lower_bound"]) for r in rs.values())
+    best = ", ".join(f"{k} x{v}" for k, v in names.most_common())
+    return 100.0 * statistics.fmean(gaps), f"worst {100 * max(gaps):.1f} %; {best}"
+
+
+def _peak_rss(
+    idx: dict[tuple[int, int, str], dict[int, Row]], m: int, g: int
+) -> tuple[float, str]:
+    rss = [
+        float(r["peak_rss_mib"])
+        for (mm, gg, _), rs in idx.items()
+        if (mm, gg) == (m, g)
+        for r in rs.values()
+        if r.get("peak_rss_mib") not in (None, "")
+    ]
+    if not rss:
+        return math.nan, "no rows"
+    return max(rss), f"max over {len(rss)} plans (fair and TDCA), worker high-water"
+
+
+def _anytime_point(
+    bench_dir: Path, m: int, g: int, limit_s: float
+) -> tuple[str, tuple[float, float], int] | None:
+    """The anytime sweep's point (label, (mean max kJ, gap %), seeds), if run."""
+    from bench.anytime import curves, load_rows
+
+    csv_path, meta_path = bench_dir / "anytime.csv", bench_dir / "anytime-meta.json"
+    if not (csv_path.exists() and meta_path.exists()):
+        return None
+    clock = json.loads(meta_path.read_text(encoding="utf-8")).get("clock", "wall")
+    for p in curves(load_rows(csv_path)):
+        if (p.n_targets, p.n_groups, p.limit_s) == (m, g, limit_s):
+            label = f"{limit_s:g} s" + (" of CPU" if clock == "cpu" else "")
+            return label, (p.max_kj, p.gap_pct), p.seeds
+    return None
+
+
+def scale_criteria(bench_dir: Path) -> list[Criterion]:
+    """The `fair`-at-scale table, measured from the acceptance CSVs."""
+    checks = {n: _load_check(bench_dir, n) for n in ("ortools30", "large", "xlarge")}
+    idx = {n: _index(c.rows) if c is not None else {} for n, c in checks.items()}
+    src = {n: f"{n}.csv" if c is not None else "not run" for n, c in checks.items()}
+    lines: list[tuple[str, tuple[float, str], str, str, bool]] = [
+        (
+            "M=120, N'=4 (1 s): fair's mean max energy",
+            _mean_max(idx["ortools30"], 120, 4),
+            "m120_max_kj",
+            "ortools30",
+            False,
+        ),
+        (
+            "M=1000, N'=10 (10 s): fair's mean max energy",
+            _mean_max(idx["large"], 1000, 10),
+            "m1000_max_kj",
+            "large",
+            False,
+        ),
+        (
+            "M=1000, N'=10: fair's mean gap to the best lower bound",
+            _mean_gap(idx["large"], 1000, 10),
+            "m1000_gap_pct",
+            "large",
+            False,
+        ),
+        (
+            "M=10000, N'=80 (60 s): fair below TDCA-MinMax by",
+            _reduction(idx["xlarge"], 10000, 80, "fair", "tdca"),
+            "m10000_vs_tdca_pct",
+            "xlarge",
+            True,
+        ),
+        (
+            "M=10000, N'=80: peak memory of a plan",
+            _peak_rss(idx["xlarge"], 10000, 80),
+            "m10000_rss_mib",
+            "xlarge",
+            False,
+        ),
+        (
+            "M=60, N'=4: fair below OR-Tools ref (30 s) by",
+            _reduction(idx["ortools30"], 60, 4, "fair", "ortools"),
+            "m60_vs_ortools_pct",
+            "ortools30",
+            True,
+        ),
+        (
+            "M=60, N'=4: fair's whole plan, wall time (limit 1 s)",
+            _fair_time(idx["ortools30"], 60, 4),
+            "m60_time_s",
+            "ortools30",
+            False,
+        ),
+    ]
+    point = _anytime_point(bench_dir, 1000, 10, 10.0)
+    if point is not None:
+        label, (mx, gap), seeds = point
+        lines[3:3] = [
+            (
+                f"M=1000, N'=10 ({label}): fair's mean max energy",
+                (mx, f"{seeds} seeds, anytime sweep"),
+                "m1000_max_kj",
+                "anytime",
+                False,
+            ),
+            (
+                f"M=1000, N'=10 ({label}): fair's mean gap to the best lower bound",
+                (gap, f"{seeds} seeds, anytime sweep"),
+                "m1000_gap_pct",
+                "anytime",
+                False,
+            ),
+        ]
+        src["anytime"] = "anytime.csv"
+    units = {"kj": "kJ", "pct": "%", "mib": "MiB", "_s": "s"}
+    return [
+        Criterion(
+            item="",
+            what=what,
+            measured=found[0],
+            unit=next(u for k, u in units.items() if key.endswith(k)),
+            threshold=SCALE_TARGETS[key],
+            at_least=at_least,
+            detail=found[1],
+            source=src[name],
+        )
+        for what, found, key, name, at_least in lines
+    ]
+
+
+def _scale_search_section(bench_dir: Path) -> list[str]:
+    from bench.anytime import section as anytime_section
+
+    criteria = scale_criteria(bench_dir)
+    verdict = {True: "**holds**", False: "**FAILS**", None: "not measured"}
+    table = [
+        [
+            c.what,
+            "-" if c.holds is None else f"{c.measured:.1f} {c.unit}",
+            f"{'>=' if c.at_least else '<='} {c.threshold:g} {c.unit}",
+            verdict[c.holds],
+            c.detail,
+            f"`{c.source}`" if c.source.endswith(".csv") else c.source,
+        ]
+        for c in criteria
+    ]
+    gaps: list[list[str]] = []
+    for name in ("ortools30", "large", "xlarge"):
+        check = _load_check(bench_dir, name)
+        if check is None:
+            continue
+        idx = _index(check.rows)
+        for m in check.grid.targets:
+            for g in check.grid.groups:
+                gap, detail = _mean_gap(idx, m, g)
+                if not math.isnan(gap):
+                    gaps.append([str(m), str(g), f"{gap:.1f}", detail, f"`{name}.csv`"])
+    held = sum(c.holds is True for c in criteria)
+    failed = sum(c.holds is False for c in criteria)
+    md = [
+        "",
+        "## The `fair` search at scale",
+        "",
+        "How `fair` searches depends on the target count (module docstring of "
+        "`planner.fair`): up to 299 targets the full-neighbourhood search on a "
+        "dense matrix (unchanged); from 300 targets a granular search (each "
+        "target's 10 nearest targets; relocate, swap and 2-opt* only towards "
+        "them, every route swept, Or-opt inside routes); above 2 000 targets "
+        "the triple distances are computed on demand (a KD-tree on the "
+        "centroids finds the neighbours; no M x M array). The lower bound "
+        "far-tours (Held-Karp on the far targets' tours, `planner.bounds`) "
+        "gives the gap at 1 000 targets a meaning.",
+        "",
+        "Why the old search lost to a plain local search from 120 targets up, "
+        "as measured while choosing (numbers in the `planner.fair` docstring): "
+        "at 120 targets it is bound by its 100 rounds (about 0.6 s of the 1 s "
+        "limit), and 1 000 rounds reach about 3 kJ lower; at 1 000 targets its "
+        "first descent moved only the costliest route and scanned every "
+        "position of every route per step, so it used most of the limit, and "
+        "the lower bounds took another 3 s (now about 1 s). The moves are numpy "
+        "kernels over all candidates at once; numba was not tried. The time "
+        "limits below count wall seconds of the whole plan, so on a machine "
+        "shared with other work they measure that work too (the TDCA start "
+        "and the bounds are not cut by the limit: compare a sweep's "
+        "TDCA-MinMax times with about 1 s at 1 000 targets and 5 s at "
+        "10 000 on an idle machine to see the load); the anytime sweep counts CPU seconds "
+        "instead (`--clock cpu`), which a shared machine does not stretch.",
+        "",
+        f"{held} of {len(criteria)} hold, {failed} fail"
+        + (
+            f", {len(criteria) - held - failed} not measured"
+            if held + failed < len(criteria)
+            else ""
+        )
+        + ". From the acceptance CSVs (commands above; `xlarge.csv`: "
+        "`gcs bench acceptance xlarge`). Peak memory is the sweep worker's "
+        "high-water mark (`ru_maxrss`), so an upper bound of each plan's.",
+        "",
+        *_table(
+            ["criterion", "measured", "threshold", "result", "detail", "from"], table
+        ),
+        "",
+        "Gap to the best lower bound (mean of max / bound - 1 over the seeds):",
+        "",
+        *_table(["targets", "groups N'", "gap %", "detail", "from"], gaps),
+    ]
+    meta_path = bench_dir / "xlarge-meta.json"
+    if meta_path.exists():
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        md += [
+            "",
+            f"- `xlarge.csv`: `{meta['command']}` ({meta['cells']} cells, "
+            f"{meta['wall_s']:.0f} s wall, {meta['date']})",
+        ]
+        check = _load_check(bench_dir, "xlarge")
+        if check is not None:
+            md += ["", *_check_summary(check)]
+    md += anytime_section(bench_dir)
+    return md

@@ -1,4 +1,4 @@
-"""The price of safety (issue 13): max energy with and without deconfliction.
+"""The price of safety: max energy with and without deconfliction.
 
 For each paper-style scenario (:func:`planner.scenario_gen.paper_scenario`,
 5 km square, anchors given) the default ``fair`` plan is made once, then
@@ -6,10 +6,11 @@ For each paper-style scenario (:func:`planner.scenario_gen.paper_scenario`,
 5 m apart, cruise layers from the measurement altitude to the 120 m ceiling
 10 m apart, staggered takeoffs): one row per (targets, seed) with the max
 energy without the measures (every vehicle from home at the measurement
-altitude) and with them, both charging the climbs at the same constant
-(:func:`planner.separation.climb_j_per_m`: e_mo, 13.19 J per vertical metre,
-for the paper's model), the closest planned approach with and without, the
-longest takeoff stagger and the time the deconfliction took.
+altitude) and with them, both charging the climbs and the landing alike
+(:func:`planner.separation.climb_j_per_m`: for the paper's model the hover
+power over the vertical time, 41.2 J per vertical metre at 5 and 3 m/s, and
+:func:`planner.separation.landing_extra_j`), the closest planned approach with
+and without, the longest takeoff stagger and the time the deconfliction took.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Scale run: 500 .. 10 000 targets, time and peak memory per phase of TDCA-MinMax.
+"""Scale run: 500 .. 20 000 targets, time and peak memory per phase of TDCA-MinMax.
 
 Each size runs in a fresh spawned process (so its peak RSS is its own; one
 at a time by default, so phases do not compete for the cores) and does two
@@ -14,15 +14,18 @@ denser):
    allocator slack, so it is an upper bound on what the phase holds):
    ``scenario`` (generation, not the planner), ``project``
    (geodetic -> ENU, centroids), ``mst`` (Delaunay + MST, tdca Alg. 1 input),
-   ``decompose`` (Alg. 1), ``tours`` (Alg. 2, networkx Christofides per
-   subtree), ``allocate`` (Algs. 3-4), ``bounds`` (lower bounds).
+   ``decompose`` (Alg. 1), ``tours`` (Alg. 2, Christofides per subtree:
+   networkx's exact matching up to
+   :data:`planner.tdca.EXACT_CHRISTOFIDES_LIMIT` targets, the numpy one with
+   an approximate matching above), ``allocate`` (Algs. 3-4), ``bounds``
+   (lower bounds).
 2. **end to end**: ``planner.solve.plan`` with
    ``method="tdca"`` -- the time a user sees, and the check that it finishes.
 
 Groups scale with the targets (about 100-125 targets per group, 10 .. 80
 groups) so subtrees stay at paper-like sizes; 85 groups is the most the
-MAVLink system ids 1..255 allow (three vehicles per group), so 10 000 targets
-run with 80, not 100, groups.
+MAVLink system ids 1..255 allow (three vehicles per group), so 10 000 and
+20 000 targets run with 80, not 100 or 200, groups.
 """
 
 from __future__ import annotations
@@ -39,7 +42,17 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["DEFAULT_SIZES", "ScaleResult", "run_scale", "scale_one", "write_outputs"]
+from planner.types import METHODS, Method
+
+__all__ = [
+    "DEFAULT_SIZES",
+    "ScaleResult",
+    "main",
+    "plan_once",
+    "run_scale",
+    "scale_one",
+    "write_outputs",
+]
 
 DEFAULT_SIZES: tuple[tuple[int, int], ...] = (
     (500, 10),
@@ -47,6 +60,7 @@ DEFAULT_SIZES: tuple[tuple[int, int], ...] = (
     (2000, 20),
     (5000, 50),
     (10000, 80),
+    (20000, 80),
 )
 PHASES: tuple[str, ...] = (
     "scenario",
@@ -288,3 +302,60 @@ def write_outputs(results: Sequence[ScaleResult], out_dir: Path) -> list[Path]:
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return [csv_path, png]
+
+
+def plan_once(
+    n_targets: int, n_groups: int, method: Method = "tdca", seed: int = 0
+) -> dict[str, float]:
+    """One ``plan()`` of ``method`` on a paper-style scenario, in this process.
+
+    Returns wall and CPU seconds of the plan (CPU time is what a loaded
+    machine does not inflate), its max energy (kJ) and the process's peak
+    resident set (MiB, scenario generation included).
+    """
+    from planner.scenario_gen import paper_scenario
+    from planner.solve import plan
+    from planner.types import PlanParams
+
+    scenario = paper_scenario(n_targets, seed=seed, side_m=5000.0)
+    params = PlanParams(n_uavs=3 * n_groups, method=method)
+    before = resource.getrusage(resource.RUSAGE_SELF)
+    start = time.perf_counter()
+    p = plan(scenario, params, seed=seed)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return {
+        "plan_s": wall,
+        "cpu_s": cpu,
+        "max_energy_kj": p.max_energy_j / 1e3,
+        "peak_rss_mib": after.ru_maxrss / 1024.0,
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bench.scale TARGETS GROUPS [--method M]``: :func:`plan_once`, printed.
+
+    Run it under ``/usr/bin/time -v`` for the peak as the kernel counts it.
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m bench.scale", description=plan_once.__doc__
+    )
+    parser.add_argument("targets", type=int)
+    parser.add_argument("groups", type=int)
+    parser.add_argument("--method", default="tdca", choices=METHODS)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    r = plan_once(args.targets, args.groups, args.method, args.seed)
+    print(
+        f"{args.targets} targets, {args.groups} groups, {args.method}: plan "
+        f"{r['plan_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, max "
+        f"{r['max_energy_kj']:.1f} kJ, peak RSS {r['peak_rss_mib']:.0f} MiB"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

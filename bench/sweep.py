@@ -202,5 +202,8 @@ def run_sweep(
 
 
 def strip_times(rows: Iterable[Row]) -> list[dict[str, Any]]:
-    """Rows without their ``time_s`` column, for comparing two runs."""
-    return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
+    """Rows without their measured columns (``time_s``, ``peak_rss_mib``)."""
+    return [
+        {k: v for k, v in r.items() if k not in ("time_s", "peak_rss_mib")}
+        for r in rows
+    ]

@@ -85,6 +85,9 @@ if TYPE_CHECKING:
     from gcs.planning import plan_scenario as plan_scenario
     from gcs.planning import read_targets as read_targets
     from gcs.proximity import ProximityMonitor as ProximityMonitor
+    from gcs.refine import locate_merged as locate_merged
+    from gcs.refine import refine_scenario as refine_scenario
+    from gcs.refine import select_targets as select_targets
     from gcs.session import LinkOptions as LinkOptions
     from gcs.session import check_vehicles as check_vehicles
     from gcs.session import connect as connect
@@ -138,6 +141,7 @@ _EXPORTS: dict[str, str] = {
     "fly_mission": "gcs.fleet_flight",
     "load_flight_plan": "gcs.flight",
     "locate_flight": "gcs.localization",
+    "locate_merged": "gcs.refine",
     "open_flight": "gcs.fleet_flight",
     "open_links": "gcs.link",
     "parse_endpoints": "gcs.link",
@@ -150,12 +154,14 @@ _EXPORTS: dict[str, str] = {
     "read_targets": "gcs.planning",
     "read_tlog_samples": "gcs.tlog_samples",
     "reexport": "gcs.export",
+    "refine_scenario": "gcs.refine",
     "render_record": "gcs.export",
     "return_home": "gcs.abort",
     "run_mission": "gcs.embedded_run",
     "run_transfers": "gcs.mission_client",
     "samples_from_journal": "gcs.localization",
     "samples_from_tlog": "gcs.localization",
+    "select_targets": "gcs.refine",
     "upload_missions": "gcs.session",
     "upload_plan": "gcs.session",
     "verify_missions": "gcs.session",
@@ -208,6 +214,7 @@ __all__ = [
     "fly_mission",
     "load_flight_plan",
     "locate_flight",
+    "locate_merged",
     "open_flight",
     "open_links",
     "parse_endpoints",
@@ -220,12 +227,14 @@ __all__ = [
     "read_targets",
     "read_tlog_samples",
     "reexport",
+    "refine_scenario",
     "render_record",
     "return_home",
     "run_mission",
     "run_transfers",
     "samples_from_journal",
     "samples_from_tlog",
+    "select_targets",
     "upload_missions",
     "upload_plan",
     "verify_missions",

@@ -47,6 +47,8 @@ from gcs.errors import LinkError, UsageError
 from planner.types import GeoPoint, World
 
 __all__ = [
+    "ARDUCOPTER_CLIMB_M_S",
+    "ARDUCOPTER_DESCENT_M_S",
     "DEFAULT_PAYLOAD",
     "SCRIPTING_PARAMS",
     "ArduPilotSitl",
@@ -58,6 +60,12 @@ __all__ = [
 ]
 
 LinkKind = Literal["udpclient", "tcp"]
+
+ARDUCOPTER_CLIMB_M_S = 2.5
+"""ArduCopter's WPNAV_SPEED_UP default (250 cm/s): how fast its missions climb."""
+ARDUCOPTER_DESCENT_M_S = 1.5
+"""ArduCopter's WPNAV_SPEED_DN default (150 cm/s), its landing speed above
+LAND_ALT_LOW when LAND_SPEED_HIGH is 0."""
 
 DEFAULT_PAYLOAD = Path(__file__).resolve().parent.parent / "payload/ardupilot/rssi.lua"
 BEACONS_FILE = "rssi_beacons.txt"
@@ -85,7 +93,7 @@ class SitlConfig:
         Where the per-vehicle working directories ``vehicle-<sysid>`` go.
     homes
         One home (shared) or one per vehicle; ``alt_m`` is AMSL metres.
-        Empty: the world's home.
+        Empty: each vehicle's launch point in the world, else the world's home.
     vehicles
         Number of instances; sysids ``first_sysid ..``.
     world
@@ -150,10 +158,20 @@ class SitlConfig:
                 raise UsageError(f"parameter {name} must be finite, got {value!r}")
 
     def home_of(self, index: int) -> GeoPoint:
-        """The home (AMSL) of vehicle ``index`` (0-based)."""
+        """The home (AMSL) of vehicle ``index`` (0-based): given, else its
+        launch point in the world (where the plan has it take off), else the
+        world's home."""
         if not self.homes:
             assert self.world is not None  # checked in __post_init__
-            return self.world.home
+            home = self.world.home
+            sysid = self.first_sysid + index
+            for lp in self.world.launch:
+                if lp.sysid == sysid:
+                    p = lp.position
+                    return GeoPoint(
+                        lat_deg=p.lat_deg, lon_deg=p.lon_deg, alt_m=home.alt_m + p.alt_m
+                    )
+            return home
         return self.homes[index if len(self.homes) > 1 else 0]
 
 

@@ -47,6 +47,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "run",
         "plan, fly the fleet on the embedded simulator and locate the targets",
     ),
+    "refine": (
+        "refine",
+        "fly a second sortie for the targets located worse than asked",
+    ),
     "bench": ("bench", "reproduce the paper's evaluation; scale runs; sweeps on Dask"),
 }
 

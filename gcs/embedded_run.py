@@ -307,7 +307,9 @@ def sitl_argv(
 ) -> list[str]:
     """``python -m sitl`` for ``plan``'s vehicles on free ports, with the
     plan's home (from ``world``, which places each vehicle at its launch
-    point, when given), speed and energy model; ``extra`` flags verbatim."""
+    point, when given), speeds (cruise, climb, descent, landing), RTL loiter
+    and energy model;
+    ``extra`` flags verbatim."""
     params = plan.params
     home = plan.scenario.home
     argv = [
@@ -324,6 +326,16 @@ def sitl_argv(
         firmware,
         "--speed",
         str(params.speed_m_s),
+        "--climb-speed",
+        str(params.climb_m_s),
+        "--descent-speed",
+        str(params.descent_m_s),
+        "--land-speed",
+        str(params.land_speed_m_s),
+        "--land-alt-low",
+        str(params.land_alt_low_m),
+        "--rtl-loiter-s",
+        str(params.rtl_loiter_s),
         "--move-j-per-m",
         str(params.energy.move_j_per_m),
         "--battery-j",
@@ -448,7 +460,7 @@ class ArduPilotFleet:
                 binary=self.binary,
                 parent_dir=self.parent_dir,
                 vehicles=len(self.plan.routes),
-                homes=(self.plan.scenario.home,),
+                # No homes: each boots at its launch point in world.json.
                 world=load_world(
                     self.world.read_text(encoding="utf-8"), source=str(self.world)
                 ),

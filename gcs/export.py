@@ -21,8 +21,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from gcs.atomic import atomic_write_files
 from gcs.errors import UsageError
+from gcs.fence import Fence, fleet_fences
 from gcs.map_png import plan_scene, render_png, route_colour
-from gcs.report import plan_table
+from gcs.report import accuracy_rows, accuracy_summary, plan_table
 from planner.mission import deg_to_e7, route_geodetic
 from planner.missionfile import mission_to_plan, mission_to_wpl
 from planner.planfile import PlanRecord
@@ -96,8 +97,9 @@ def _safety_section(record: PlanRecord) -> list[str]:
         f"Max energy with the safety measures {sf.max_energy_j / 1000:.2f} kJ, "
         f"without {sf.baseline_max_energy_j / 1000:.2f} kJ "
         f"({price / 1000:+.2f} kJ); climbs and descents charged at "
-        f"{sf.climb_j_per_m:g} J per vertical metre (vertical_j_per_m, or e_mo "
-        "when that is 0).",
+        f"{sf.climb_j_per_m:g} J per vertical metre (vertical_j_per_m; when "
+        "that is 0, the hover power over the vertical time, with the RTL "
+        "loiter and the slow end of the landing).",
         "",
     ]
     lines += _md_table(
@@ -182,20 +184,40 @@ def reexport(
 # --------------------------------------------------------------------------- missions
 
 
+def _fences(record: PlanRecord) -> dict[int, Fence]:
+    """Each vehicle's geofence, as ``gcs upload`` sends it (none for a plan
+    without separation: its vehicles all start at home)."""
+    if record.safety is None:
+        return {}
+    missions = {m.sysid: m.items for m in record.missions}
+    try:
+        return fleet_fences(
+            record.plan.scenario.home,
+            missions,
+            record.launch_points,
+            record.ceiling_m,
+        )
+    except ValueError as err:
+        raise UsageError(str(err)) from err
+
+
 def _mission_files(record: PlanRecord, kinds: Iterable[OutputKind]) -> dict[str, bytes]:
     wanted = set(kinds)
     firmware, timing = record.firmware, record.timing
     home = record.plan.scenario.home
     out: dict[str, bytes] = {}
+    fences = _fences(record) if "plan" in wanted else {}
     for mission in record.missions:
         stem = f"vehicle-{mission.sysid}"
         if "plan" in wanted:
+            fence = fences.get(mission.sysid)
             out[f"{stem}.plan"] = mission_to_plan(
                 mission,
                 firmware=firmware,
                 home=home,
                 cruise_speed_m_s=timing.speed_m_s,
                 hover_speed_m_s=timing.speed_m_s,
+                fence_e7=() if fence is None else fence.vertices_e7,
             ).encode()
         if "waypoints" in wanted:
             out[f"{stem}.waypoints"] = mission_to_wpl(
@@ -352,6 +374,16 @@ def render_report(
         "```text",
         plan_table(plan, timing=timing),
         "```",
+        "",
+        "## Predicted localization accuracy",
+        "",
+        accuracy_summary(plan) + ": the Cramér-Rao bound of each target's planned "
+        "measurement positions at its coarse position (docs/sitl.md, README "
+        '"What accuracy to expect").',
+        "",
+        *_md_table(
+            ["target", "predicted 1-sigma m", "RMS bound m"], accuracy_rows(plan)
+        ),
         "",
         "## Vehicles: timing and energy with hover padding",
         "",

@@ -32,7 +32,7 @@ again with PARAM_REQUEST_READ.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from planner.geo import LocalFrame
@@ -49,6 +49,7 @@ __all__ = [
     "build_fence",
     "compare_fences",
     "fence_params",
+    "fleet_fences",
     "polygon_around",
 ]
 
@@ -244,6 +245,37 @@ def build_fence(
         margin_m=margin_m,
         highest_m=highest,
     )
+
+
+def fleet_fences(
+    home: GeoPoint,
+    missions: Mapping[int, Sequence[MissionItem]],
+    launch_points: Mapping[int, GeoPoint],
+    ceiling_m: float,
+) -> dict[int, Fence]:
+    """sysid -> :func:`build_fence` of its mission and launch point (``alt_m``
+    above home), with the plan's ceiling (above home) taken from its own
+    home, which is its launch point.
+
+    Raises
+    ------
+    ValueError
+        Naming the vehicle whose planned position is above the ceiling.
+    """
+    out: dict[int, Fence] = {}
+    for s, items in sorted(missions.items()):
+        launch = launch_points.get(s)
+        ceiling = ceiling_m - (launch.alt_m if launch is not None else 0.0)
+        try:
+            out[s] = build_fence(
+                home,
+                items,
+                ceiling_m=ceiling,
+                also=() if launch is None else (launch,),
+            )
+        except ValueError as err:
+            raise ValueError(f"sysid {s}: no geofence: {err}") from err
+    return out
 
 
 def compare_fences(

@@ -31,7 +31,14 @@ from types import TracebackType
 from gcs.abort import InterruptAborted, abort_fleet, report_abort
 from gcs.collect import Collector
 from gcs.errors import FlightFailedError, UsageError
-from gcs.flight import CAPACITY_PARAM, FlightPlan, Phase, VehicleFlight, energy_text
+from gcs.flight import (
+    CAPACITY_PARAM,
+    FlightPlan,
+    Phase,
+    VehicleFlight,
+    energy_text,
+    timeline_params,
+)
 from gcs.folder_lock import FolderLock, hold_folder
 from gcs.journal import JournalThread, open_journal, read_journal_keys
 from gcs.link import Fleet, LinkReport, Received
@@ -107,7 +114,11 @@ class FlightOptions:
     monitoring. ``position_hz``: the GLOBAL_POSITION_INT rate to ask for
     (None: the link's default). ``min_separation_m``: the minimum separation
     between two vehicles; a pair measured within 1.5 times it is warned about
-    (None: the plan's, else :data:`DEFAULT_MIN_SEPARATION_M`).
+    (None: the plan's, else :data:`DEFAULT_MIN_SEPARATION_M`). ``arm_lead_s``,
+    the one time in vehicle seconds: how long before its takeoff slot each
+    vehicle arms and switches to AUTO (:attr:`gcs.flight.VehicleFlight.arm_lead_s`).
+    ``home_tolerance_m``: how far a vehicle's own home may be from its planned
+    launch point (:attr:`gcs.flight.VehicleFlight.home_tolerance_m`).
 
     Raises
     ------
@@ -123,9 +134,16 @@ class FlightOptions:
     max_flight_s: float = 3600.0
     position_hz: float | None = None
     min_separation_m: float | None = None
+    arm_lead_s: float = 5.0
+    home_tolerance_m: float = 3.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.arm_lead_s) and 0 <= self.arm_lead_s < 10):
+            # ArduCopter disarms a vehicle left idle on the ground for
+            # DISARM_DELAY, 10 s by default.
+            raise FlightOptionsError("arm_lead_s", self.arm_lead_s, ">= 0 and < 10")
         for name, value, positive in (
+            ("home_tolerance_m", self.home_tolerance_m, True),
             ("reserve_j", self.reserve_j, False),
             ("settle_s", self.settle_s, False),
             ("link_timeout_s", self.link_timeout_s, True),
@@ -163,6 +181,8 @@ class FlightResult:
     """The closest measured approach of two airborne vehicles (gcs.proximity)."""
     closest_text: str | None = None
     """:attr:`closest` in words: pair, distance, time in the flight, place."""
+    takeoff_tolerance_s: float | None = None
+    """The plan's takeoff tolerance (None: a plan without one)."""
 
     @property
     def failures(self) -> dict[int, str]:
@@ -228,6 +248,12 @@ def fly(
         The collector's journal stopped recording.
     """
     t0 = fleet.clock()
+    # A plan with separation rests on each vehicle flying its timeline.
+    expected = (
+        timeline_params(fp.record.timing, fp.firmware)
+        if fp.record.safety is not None
+        else ()
+    )
     flights = {
         s: VehicleFlight(
             sysid=s,
@@ -240,6 +266,10 @@ def fly(
             preflight_timeout_s=options.ready_timeout_s,
             arm_timeout_s=options.arm_timeout_s,
             capacity_param=CAPACITY_PARAM.get(fp.firmware),
+            expected_params=expected,
+            arm_lead_s=options.arm_lead_s,
+            launch=fp.launch_points.get(s),
+            home_tolerance_m=options.home_tolerance_m,
         )
         for s in fp.sysids
     }
@@ -360,6 +390,7 @@ def fly(
             if monitor.closest is None
             else approach_text(monitor.closest, frame, t0_s=t0)
         ),
+        takeoff_tolerance_s=fp.takeoff_tolerance_s,
     )
 
 
@@ -636,6 +667,32 @@ def separation_line(result: FlightResult) -> str:
     )
 
 
+def takeoff_line(result: FlightResult) -> str | None:
+    """How close to their slots the vehicles took off (None: no clock told),
+    and a warning when one was later or earlier than the plan's tolerance."""
+    late = {
+        s: f.takeoff_late_s
+        for s, f in result.flights.items()
+        if f.takeoff_late_s is not None
+    }
+    if not late:
+        return None
+    worst = max(late, key=lambda s: abs(late[s]))
+    line = (
+        f"takeoffs: within {abs(late[worst]):.1f} s of their slots "
+        f"(sysid {worst} {late[worst]:+.1f} s, on its own clock)"
+    )
+    tol = result.takeoff_tolerance_s
+    off = [] if tol is None else sorted(s for s, v in late.items() if abs(v) > tol)
+    if off:
+        line += (
+            f"; WARNING: sysid {', '.join(map(str, off))} outside the plan's "
+            f"{tol:g} s takeoff tolerance: the planned separation does not "
+            "cover them (a loaded machine, a slow link; --takeoff-tolerance-s)"
+        )
+    return line
+
+
 def report(result: FlightResult, *, say: Say = quiet) -> int:
     """Say how many vehicles completed and what was journaled; 0, or raise.
 
@@ -658,6 +715,9 @@ def report(result: FlightResult, *, say: Say = quiet) -> int:
         f"({result.duplicates} duplicates dropped{delivery}) in "
         f"{result.wall_s:.1f} s"
     )
+    takeoffs = takeoff_line(result)
+    if takeoffs is not None:
+        say(f"fly: {takeoffs}")
     say(f"fly: {separation_line(result)}")
     if result.link is not None:
         for line in result.link.lines():

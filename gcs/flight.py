@@ -54,16 +54,21 @@ from gcs import mavlink
 from gcs.mavlink import Message
 from gcs.mission_client import statustext
 from gcs.plan_files import plan_path, read_plan_file
+from gcs.proximity import FlatFrame
+from gcs.vehicle_clock import BootClock
 from planner.planfile import PlanRecord
+from planner.timing import Timing
 from planner.types import Firmware, GeoPoint, MeasurementWaypoint, Mission, Plan
 
 __all__ = [
+    "ExpectedParam",
     "FlightPlan",
     "Phase",
     "VehicleFlight",
     "WaypointInfo",
     "autopilot_id",
     "load_flight_plan",
+    "timeline_params",
 ]
 
 _ARDUPILOT_AUTO = 3
@@ -126,6 +131,9 @@ class FlightPlan:
     takeoff_s: Mapping[int, float] = field(init=False)
     """sysid -> when it takes off, seconds after the first (the plan's
     stagger, :mod:`planner.separation`; all 0 for a plan without one)."""
+    takeoff_tolerance_s: float | None = field(init=False)
+    """How far off its slot a takeoff may be and the separation still hold
+    (None: a plan without separation)."""
 
     def __post_init__(self) -> None:
         r = self.record
@@ -140,6 +148,10 @@ class FlightPlan:
             ("ceiling_m", float(r.ceiling_m)),
             ("launch_points", MappingProxyType(dict(r.launch_points))),
             ("takeoff_s", MappingProxyType(dict(r.takeoff_s))),
+            (
+                "takeoff_tolerance_s",
+                None if r.safety is None else r.safety.params.takeoff_tolerance_s,
+            ),
         ):
             object.__setattr__(self, name, value)
 
@@ -192,6 +204,81 @@ class _Pending:
         return int(self.msg.command)
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ExpectedParam:
+    """A vehicle parameter the plan's timeline rests on: ``name`` should read
+    ``value`` (in the vehicle's units); ``to_plan`` turns it into the plan's
+    units (``unit``), and ``flag`` re-plans with another value."""
+
+    name: str
+    value: float
+    to_plan: float
+    unit: str
+    flag: str
+
+    def problem(self, got: float) -> str | None:
+        """Why ``got`` breaks the plan (None: within 2 %)."""
+        if math.isclose(got, self.value, rel_tol=0.02, abs_tol=1e-6):
+            return None
+        have, want = got * self.to_plan, self.value * self.to_plan
+        return (
+            f"{self.name} is {got:g} ({have:g} {self.unit}), the plan's timeline "
+            f"assumes {self.value:g} ({want:g} {self.unit}): re-plan with "
+            f"{self.flag} {have:g}, or set {self.name} {self.value:g}"
+        )
+
+
+def timeline_params(timing: Timing, firmware: str) -> tuple[ExpectedParam, ...]:
+    """The ArduCopter parameters that make a vehicle fly the plan's timeline
+    (its climbs, landing and RTL loiter; none for PX4, whose names differ):
+    WPNAV_SPEED_UP, WPNAV_SPEED_DN, LAND_SPEED (cm/s), LAND_ALT_LOW (cm),
+    RTL_LOIT_TIME (ms). A plan without the landing model (written before it)
+    is checked on its climb and descent speeds only."""
+    if firmware == "px4":
+        return ()
+    out = [
+        ExpectedParam(
+            name="WPNAV_SPEED_UP",
+            value=100.0 * timing.climb_m_s,
+            to_plan=0.01,
+            unit="m/s",
+            flag="--climb-speed",
+        ),
+        ExpectedParam(
+            name="WPNAV_SPEED_DN",
+            value=100.0 * timing.descent_m_s,
+            to_plan=0.01,
+            unit="m/s",
+            flag="--descent-speed",
+        ),
+    ]
+    if timing.land_alt_low_m > 0:
+        out += [
+            ExpectedParam(
+                name="LAND_SPEED",
+                value=100.0 * timing.land_speed_m_s,
+                to_plan=0.01,
+                unit="m/s",
+                flag="--land-speed",
+            ),
+            ExpectedParam(
+                name="LAND_ALT_LOW",
+                value=100.0 * timing.land_alt_low_m,
+                to_plan=0.01,
+                unit="m",
+                flag="--land-alt-low",
+            ),
+            ExpectedParam(
+                name="RTL_LOIT_TIME",
+                value=1000.0 * timing.rtl_loiter_s,
+                to_plan=0.001,
+                unit="s",
+                flag="--rtl-loiter-s",
+            ),
+        ]
+    return tuple(out)
+
+
 @dataclass(slots=True)
 class VehicleFlight:
     """One vehicle's preflight, arming, start and monitoring (pure)."""
@@ -210,24 +297,49 @@ class VehicleFlight:
     need_home: bool = True
     capacity_param: str | None = None
     """Ask the vehicle for this battery-capacity parameter (mAh) in preflight."""
+    expected_params: tuple[ExpectedParam, ...] = ()
+    """Parameters read in preflight that must hold the plan's values (the
+    vehicle fails preflight naming the one that does not; one it does not
+    answer for is warned about)."""
     slot_s: float = 0.0
-    """Its takeoff, seconds after the fleet's go (the plan's stagger), on the
-    vehicle's own clock (``time_boot_ms``: a simulator running faster than
-    real time waits as many of its seconds as the plan says)."""
+    """Its takeoff, seconds after the fleet's go (the plan's stagger) plus
+    :attr:`arm_lead_s`, on the vehicle's own clock (``time_boot_ms``: a
+    simulator running faster than real time waits as many of its seconds as
+    the plan says)."""
+    arm_lead_s: float = 0.0
+    """It arms and switches to AUTO this long (vehicle time) before its
+    takeoff (0 alone: it takes off once armed; a fleet's flight sets
+    :attr:`gcs.fleet_flight.FlightOptions.arm_lead_s`) and sends the command
+    that takes off (ArduPilot MISSION_START, PX4 the mission mode) at the
+    takeoff itself: one round trip left in the
+    takeoff time instead of four, which a simulator at 100 x stretches to
+    seconds of its time. Under ArduCopter's DISARM_DELAY (10 s), after which a
+    vehicle left idle on the ground disarms."""
     go_s: float | None = 0.0
     """When the fleet went, on the driver's clock (None: not yet; a fleet's
     driver calls :meth:`go` once every vehicle is ready). Alone, a vehicle
     goes as soon as it is ready."""
+    launch: GeoPoint | None = None
+    """Its planned launch point (None: not checked); ``alt_m`` is unused."""
+    home_tolerance_m: float = 3.0
+    """Its own home (HOME_POSITION) must be this close to :attr:`launch`
+    (horizontally), else it fails preflight: the plan's separation assumes
+    each vehicle starts where it was planned to."""
     ready: bool = False
     """Preflight passed: it waits for its slot (:attr:`slot_s` after go)."""
     phase: Phase = Phase.PREFLIGHT
     cause: str | None = None
+    takeoff_late_s: float | None = None
+    """How much later than its slot (plus the arm lead) the vehicle accepted
+    the command that takes off, in its own seconds (negative: earlier; None:
+    not started, or no clock to tell)."""
     # telemetry
     heartbeat_seen: bool = False
     armed: bool = False
     custom_mode: int | None = None
     fix_type: int = 0
     home_seen: bool = False
+    home_latlon: tuple[float, float] | None = None
     consumed_j: float | None = None
     remaining_pct: int | None = None
     voltage_v: float | None = None
@@ -250,8 +362,8 @@ class VehicleFlight:
     _arming_heard_s: dict[str, float] = field(default_factory=dict)
     last_rssi: str | None = None
     _phase_start_s: float = 0.0
-    _boot_ms: int | None = None  # the latest time_boot_ms it reported
-    _go_boot_ms: int | None = None  # ... when the fleet went
+    _clock: BootClock = field(default_factory=BootClock)  # its time_boot_ms
+    _go_boot_ms: float | None = None  # ... when the fleet went
     _pending: _Pending | None = None
     _next_try_s: float = 0.0
     _start_step: int = 0
@@ -259,6 +371,9 @@ class VehicleFlight:
     _param_asks: int = 0
     _param_next_s: float = 0.0
     _capacity_checked: bool = False
+    _params_checked: bool = False
+    param_values: dict[str, float] = field(default_factory=dict)
+    """What the vehicle answered for :attr:`expected_params`."""
     lost_since_s: float | None = None
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -308,14 +423,39 @@ class VehicleFlight:
         """The fleet goes now: this vehicle arms :attr:`slot_s` seconds of its
         own clock from here."""
         self.go_s = now_s
-        self._go_boot_ms = self._boot_ms
+        self._go_boot_ms = self._clock.boot_ms_now(now_s)
 
-    def _in_slot(self, now_s: float) -> bool:
+    def _late_s(self, now_s: float) -> float | None:
+        """Vehicle seconds since its takeoff was due (None without its clock)."""
+        boot_ms = self._clock.boot_ms_now(now_s)
+        if self._go_boot_ms is None or boot_ms is None:
+            return None
+        due_ms = self._go_boot_ms + 1000.0 * (self.slot_s + self.arm_lead_s)
+        return (boot_ms - due_ms) / 1000.0
+
+    def _home_offset_m(self) -> float | None:
+        """How far its own home is from its planned launch point (None: one
+        of them unknown, or a home at 0, 0: no position estimate yet)."""
+        if self.launch is None or self.home_latlon is None:
+            return None
+        lat, lon = self.home_latlon
+        if lat == 0 and lon == 0:
+            return None
+        e, n, _ = FlatFrame(self.launch).to_enu(lat, lon, self.launch.alt_m)
+        return math.hypot(e, n)
+
+    def _in_slot(self, now_s: float, *, lead_s: float = 0.0) -> bool:
+        """Its slot has come (``lead_s`` seconds later: the takeoff's moment)."""
         if self.go_s is None:
             return False
-        if self._go_boot_ms is not None and self._boot_ms is not None:
-            return self._boot_ms >= self._go_boot_ms + 1000.0 * self.slot_s
-        return now_s >= self.go_s + self.slot_s
+        boot_ms = self._clock.boot_ms_now(now_s)
+        due_s = self.slot_s + lead_s
+        if self._go_boot_ms is not None and boot_ms is not None:
+            # Predicted from the latest report at the vehicle's rate, not the
+            # latest report itself: a simulator at 100 x reports once per 2 s
+            # of its time, which would start a slot up to 2 s late.
+            return boot_ms >= self._go_boot_ms + 1000.0 * due_s
+        return now_s >= self.go_s + due_s
 
     def start(self, now_s: float, *, resume: bool = False) -> list[Message]:
         self.phase = Phase.RESUMING if resume else Phase.PREFLIGHT
@@ -324,11 +464,10 @@ class VehicleFlight:
 
     # telemetry -----------------------------------------------------------
     def _observe(self, msg: Message, now_s: float) -> None:
-        boot_ms = getattr(msg, "time_boot_ms", None)
-        if isinstance(boot_ms, int) and (
-            self._boot_ms is None or boot_ms > self._boot_ms
-        ):
-            self._boot_ms = boot_ms
+        if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
+            # The position stream's clock only: a payload's RSSI reports carry
+            # their samples' times, replays of old ones among them.
+            self._clock.observe(int(msg.time_boot_ms), now_s)
         if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
             self.heartbeat_seen = True
             self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -342,6 +481,7 @@ class VehicleFlight:
             self.fix_type = int(msg.fix_type)
         elif isinstance(msg, mavlink2.MAVLink_home_position_message):
             self.home_seen = True
+            self.home_latlon = (msg.latitude / 1e7, msg.longitude / 1e7)
         elif isinstance(msg, mavlink2.MAVLink_battery_status_message):
             if int(msg.energy_consumed) >= 0:
                 self.consumed_j = 100.0 * int(msg.energy_consumed)  # hJ -> J
@@ -354,14 +494,16 @@ class VehicleFlight:
         elif isinstance(msg, mavlink2.MAVLink_sys_status_message):
             if self.voltage_v is None and 0 < int(msg.voltage_battery) < 0xFFFF:
                 self.voltage_v = int(msg.voltage_battery) / 1000.0
-        elif (
-            isinstance(msg, mavlink2.MAVLink_param_value_message)
-            and self.capacity_param is not None
-        ):
-            if mavlink.text_of(msg.param_id) == self.capacity_param:
-                value = float(msg.param_value)
+        elif isinstance(msg, mavlink2.MAVLink_param_value_message):
+            name = mavlink.text_of(msg.param_id)
+            value = float(msg.param_value)
+            if name == self.capacity_param:
                 if math.isfinite(value) and value > 0:
                     self.capacity_mah = value
+            elif math.isfinite(value) and any(
+                p.name == name for p in self.expected_params
+            ):
+                self.param_values[name] = value
         elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             self.current_seq = int(msg.seq)
             if self.phase is Phase.FLYING and self.auto_seen and self.armed:
@@ -494,7 +636,11 @@ class VehicleFlight:
         self._next_try_s = now_s
 
     def _start_msgs(self, now_s: float) -> list[Message]:
-        """The next command of the start sequence for this autopilot."""
+        """The next command of the start sequence for this autopilot (none
+        while the one that takes off waits for its moment)."""
+        takes_off = self.firmware == "px4" or self._start_step == 1
+        if takes_off and not self._in_slot(now_s, lead_s=self.arm_lead_s):
+            return []
         if self.firmware == "px4":
             auto_mission = mavlink.do_set_mode(self.sysid, _PX4_AUTO, _PX4_MISSION)
             return [self._command(auto_mission, now_s)]
@@ -553,6 +699,7 @@ class VehicleFlight:
             if self.firmware != "px4" and self._start_step == 0:
                 self._start_step = 1
                 return self._start_msgs(now_s)
+            self.takeoff_late_s = self._late_s(now_s)
             self._goto(Phase.FLYING, now_s)
         return []
 
@@ -602,22 +749,48 @@ class VehicleFlight:
             )
             self.events.append(self.warnings[-1])
 
+    def _unanswered(self) -> list[str]:
+        """The parameters preflight still asks for."""
+        names = [
+            p.name for p in self.expected_params if p.name not in self.param_values
+        ]
+        if self.capacity_param is not None and self.capacity_mah is None:
+            names.insert(0, self.capacity_param)
+        return names
+
+    def _param_problem(self) -> str | None:
+        """The first expected parameter the vehicle holds otherwise; warns
+        once about those it did not answer for."""
+        for p in self.expected_params:
+            got = self.param_values.get(p.name)
+            if got is None:
+                self.warnings.append(
+                    f"sysid {self.sysid}: no {p.name} within {_PARAM_WAIT_S:.0f} s; "
+                    "it is assumed to fly the plan's timeline"
+                )
+                self.events.append(self.warnings[-1])
+                continue
+            problem = p.problem(got)
+            if problem is not None:
+                return problem
+        return None
+
     def _preflight(self, now_s: float, elapsed: float) -> list[Message]:
         out: list[Message] = []
-        param = self.capacity_param
-        asking = (
-            param is not None
-            and self.capacity_mah is None
-            and self.heartbeat_seen
-            and elapsed < _PARAM_WAIT_S
-        )
-        if asking and param is not None and now_s >= self._param_next_s:
+        wanted = self._unanswered()
+        asking = bool(wanted) and self.heartbeat_seen and elapsed < _PARAM_WAIT_S
+        if asking and now_s >= self._param_next_s:
             self._param_asks += 1
             self._param_next_s = now_s + _PARAM_RETRY_S
-            out.append(mavlink.param_request_read(self.sysid, param))
+            out += [mavlink.param_request_read(self.sysid, name) for name in wanted]
         remaining = self.remaining_j
         missing = self._missing(remaining)
         if not missing and remaining is not None and not asking:
+            if not self._params_checked:
+                self._params_checked = True
+                problem = self._param_problem()
+                if problem is not None:
+                    return self._fail(problem)
             self._check_capacity()
             need = self.planned_j + self.reserve_j
             if remaining < need:
@@ -630,6 +803,15 @@ class VehicleFlight:
                     f"battery {remaining / 1000:.1f} kJ{source} < planned "
                     f"{self.planned_j / 1000:.1f} kJ + reserve "
                     f"{self.reserve_j / 1000:.1f} kJ"
+                )
+            off_m = self._home_offset_m()
+            if off_m is not None and off_m > self.home_tolerance_m:
+                assert self.launch is not None
+                return self._fail(
+                    f"its home is {off_m:.1f} m from its planned launch point "
+                    f"{self.launch.lat_deg:.7f}, {self.launch.lon_deg:.7f} (more "
+                    f"than --home-tolerance-m {self.home_tolerance_m:g}): place it "
+                    "there, or give where it stands as its launch row and re-plan"
                 )
             self.ready = True
             if not self._in_slot(now_s):
@@ -696,6 +878,10 @@ class VehicleFlight:
                     guided = mavlink.do_set_mode(self.sysid, _ARDUPILOT_GUIDED)
                     return [self._command(guided, now_s)]
                 return [self._command(mavlink.arm(self.sysid), now_s)]
+            return []
+        if self.phase is Phase.STARTING:
+            if self._pending is None:
+                return self._start_msgs(now_s)
             return []
         if self.phase is Phase.FLYING:
             if (

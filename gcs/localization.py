@@ -24,7 +24,11 @@ target's height is taken as known (its CSV ``alt`` above home; Fig. 3: the
 targets are on the ground) unless ``free_altitude``. The radio model is the
 world's when known, else eq. 1 with P0 -40 dBm at 1 m, exponent 2, each
 overridable (:func:`radio_model`). The shadowing sigma is given or, by
-default, estimated from the scatter inside all hovers. With the world
+default, estimated from the scatter inside all hovers. A world with the
+realistic radio (``--radio realistic``: correlated shadowing, fading, beacon
+deviations; :attr:`planner.types.World.realistic`) is located with the
+matched estimator instead (:class:`planner.crlb.RadioModel` of the world, with
+the radio given here as its nominal eq. 1). With the world
 (``world.json``) :func:`truth_table` gives the error per target, mean and max.
 """
 
@@ -35,7 +39,7 @@ import io
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +50,7 @@ from gcs.inputs import read_input_text
 from gcs.journal import Sample, read_journal
 from gcs.map_png import fixes_scene, render_png
 from gcs.tlog_samples import read_tlog_samples
+from planner.crlb import RadioModel
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.localize import Fix, Hover, LocalizeParams, locate, pooled_sigma_db
@@ -56,6 +61,7 @@ from planner.world import load_world
 __all__ = [
     "FIXES_COLUMNS",
     "FIXES_FILES",
+    "FOREIGN_ANCHOR",
     "LocateResult",
     "SamplesRead",
     "TargetResult",
@@ -89,6 +95,11 @@ FIXES_COLUMNS = (
     "hovers",
     "status",
 )
+
+FOREIGN_ANCHOR = 1000
+"""Anchor numbers from here on are hovers at another target's waypoint
+(``FOREIGN_ANCHOR`` + 64 x that target's index + its anchor), used by the
+matched estimator."""
 
 FIXES_FILES = ("fixes.csv", "fixes.geojson", "fixes.png")
 """What :func:`write_fixes` writes into the folder, in this order."""
@@ -243,6 +254,7 @@ def locate_samples(
     floor_db: float = 0.0,
     free_altitude: bool = False,
     frame: LocalFrame | None = None,
+    model: RadioModel | None = None,
 ) -> tuple[TargetResult, ...]:
     """Locate every target of ``scenario`` from journal samples.
 
@@ -251,6 +263,15 @@ def locate_samples(
     other samples of the beacon are counted as unused. Positions go to the
     ENU frame of home (``frame``, the plan's; sample height = home alt +
     ``alt_m``). ``sigma_db`` None pools the within-hover scatter of all targets.
+    ``model`` (a radio model, its ``path_loss`` replaced by ``radio``) makes
+    every fix the maximum likelihood under it (:class:`planner.localize.LocalizeParams`),
+    and then the beacon's samples heard while hovering for *other* targets
+    count too: each such hover (vehicle, mission item) is one more position
+    (anchor number :data:`FOREIGN_ANCHOR` + 64 x its target index + its
+    anchor) when its mean is
+    clear of the sensitivity floor (:meth:`planner.crlb.RadioModel.usable_mean`).
+    More distinct positions, at other distances, are what let the fix
+    estimate the beacon's P0 and exponent and average the shadowing.
 
     Raises
     ------
@@ -268,11 +289,27 @@ def locate_samples(
             continue
         if s.hover and s.target_index == i and s.anchor is not None:
             by_target.setdefault(i, {}).setdefault((s.sysid, s.anchor), []).append(s)
+        elif (
+            model is not None
+            and s.hover
+            and s.target_index is not None
+            and s.anchor is not None
+        ):
+            # One hover per (vehicle, its own target and anchor): a second
+            # sortie's anchors are shifted (gcs.refine), so they stay apart.
+            key = (s.sysid, FOREIGN_ANCHOR + 64 * s.target_index + s.anchor)
+            by_target.setdefault(i, {}).setdefault(key, []).append(s)
         else:
             unused[i] = unused.get(i, 0) + 1
     hovers: dict[int, list[Hover]] = {}
     for i, groups in by_target.items():
         for (sysid, anchor), group in sorted(groups.items()):
+            if anchor >= FOREIGN_ANCHOR and (
+                model is None
+                or not model.usable_mean(float(np.mean([s.rssi_dbm for s in group])))
+            ):
+                unused[i] = unused.get(i, 0) + len(group)
+                continue
             geo = np.array(
                 [[s.lat_deg, s.lon_deg, home.alt_m + s.alt_m] for s in group]
             )
@@ -284,10 +321,15 @@ def locate_samples(
                     rssi_dbm=np.array([s.rssi_dbm for s in group]),
                 )
             )
-    if sigma_db is None:
+    if model is not None:
+        model = replace(model, path_loss=radio)
+        sigma_db = model.shadowing_db
+    elif sigma_db is None:
         pooled = pooled_sigma_db(h for hs in hovers.values() for h in hs)
         sigma_db = math.nan if pooled is None else pooled
-    params = LocalizeParams(radio=radio, sigma_db=sigma_db, floor_db=floor_db)
+    params = LocalizeParams(
+        radio=radio, sigma_db=sigma_db, floor_db=floor_db, model=model
+    )
     results = []
     for i, t in enumerate(scenario.targets):
         if free_altitude:
@@ -336,7 +378,9 @@ def locate_flight(
     known) adds a per-hover error floor of its quantization step / √12 and
     is kept for :func:`truth_table` and the map; ``radio`` is eq. 1 as the
     localization inverts it (:func:`radio_model`). ``sigma_db`` None
-    estimates the shadowing from the scatter inside the hovers.
+    estimates the shadowing from the scatter inside the hovers. A realistic
+    ``world`` (and no ``sigma_db``) is located with its own radio model
+    (:meth:`planner.crlb.RadioModel.from_world`).
 
     Raises
     ------
@@ -346,7 +390,11 @@ def locate_flight(
     """
     check_sigma_db(sigma_db)
     floor = 0.0
-    if world is not None and world.quantization_db is not None:
+    model = None
+    if world is not None and world.realistic and sigma_db is None:
+        # The model's own rounding term replaces the floor.
+        model = RadioModel.from_world(world)
+    elif world is not None and world.quantization_db is not None:
         floor = world.quantization_db / math.sqrt(12.0)
     try:
         targets = locate_samples(
@@ -357,6 +405,7 @@ def locate_flight(
             floor_db=floor,
             free_altitude=free_altitude,
             frame=record.frame,
+            model=model,
         )
     except InvalidScenarioError as err:
         raise UsageError(f"cannot locate: {err}") from None
@@ -490,7 +539,11 @@ def truth_table(
     errors = truth_errors_m(results, world, home, frame=frame)
     # In a noise-free world the estimate is 0 m by construction: there is no
     # 1-sigma claim to check, so say so instead of printing "no" 60 times.
-    noisy = world.shadowing_sigma_db > 0 or world.quantization_db is not None
+    noisy = (
+        world.shadowing_sigma_db > 0
+        or world.quantization_db is not None
+        or world.realistic
+    )
     lines = [f"{'target':<12} {'error m':>9} {'estimate m':>10} {'covered':>7}"]
     covered = 0
     for r in results:

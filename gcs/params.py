@@ -76,6 +76,32 @@ SETTINGS: Mapping[str, tuple[type, str]] = {
         float,
         f"cruise speed for flight-time estimates, m/s (default {_DEFAULT.speed_m_s:g})",
     ),
+    "climb-speed": (
+        float,
+        f"vertical speed up for flight-time estimates and the separation "
+        f"timeline, m/s (default {_DEFAULT.climb_m_s:g}, the embedded simulator's; "
+        "ArduCopter climbs at WPNAV_SPEED_UP, 2.5 m/s by default)",
+    ),
+    "descent-speed": (
+        float,
+        f"vertical speed down (the landing), m/s (default {_DEFAULT.descent_m_s:g}, "
+        "the embedded simulator's; ArduCopter: WPNAV_SPEED_DN, 1.5 m/s by default)",
+    ),
+    "land-speed": (
+        float,
+        f"landing speed below --land-alt-low, m/s (default {_DEFAULT.land_speed_m_s:g}, "
+        "ArduCopter's LAND_SPEED and the embedded simulator's)",
+    ),
+    "land-alt-low": (
+        float,
+        f"height where a landing slows to --land-speed, m (default "
+        f"{_DEFAULT.land_alt_low_m:g}, ArduCopter's LAND_ALT_LOW)",
+    ),
+    "rtl-loiter-s": (
+        float,
+        f"hover over the launch point before landing, s (default "
+        f"{_DEFAULT.rtl_loiter_s:g}, ArduCopter's RTL_LOIT_TIME)",
+    ),
     "hover-s": (float, f"hover time per measurement, s (default {_DEFAULT.hover_s:g})"),
     "time-limit": (
         float,
@@ -241,6 +267,11 @@ def resolve_params(
         anchor_mode=anchors,
         method=method,
         speed_m_s=float(pick("speed", _DEFAULT.speed_m_s)),
+        climb_m_s=float(pick("climb-speed", _DEFAULT.climb_m_s)),
+        descent_m_s=float(pick("descent-speed", _DEFAULT.descent_m_s)),
+        land_speed_m_s=float(pick("land-speed", _DEFAULT.land_speed_m_s)),
+        land_alt_low_m=float(pick("land-alt-low", _DEFAULT.land_alt_low_m)),
+        rtl_loiter_s=float(pick("rtl-loiter-s", _DEFAULT.rtl_loiter_s)),
         hover_s=float(pick("hover-s", _DEFAULT.hover_s)),
         iterations=int(pick("iterations", _DEFAULT.iterations)),
         time_limit_s=float(pick("time-limit", _DEFAULT.time_limit_s)),

@@ -27,6 +27,7 @@ from planner.types import RADIO_RANGE_M
 
 if TYPE_CHECKING:
     from planner.separation import SafetyParams
+    from planner.solve import GroupSearch
     from planner.timing import Timing
     from planner.types import Firmware, GeoPoint, Plan, PlanParams, Scenario
 
@@ -108,16 +109,29 @@ def plan_scenario(
     return plan(scenario, params, seed=seed, stop=time_limit_stop(params))
 
 
-def check_feasible(result: Plan, *, allow: bool = False) -> None:
+def check_feasible(
+    result: Plan,
+    *,
+    allow: bool = False,
+    clock: Callable[[], float] | None = None,
+    plan_s: float = 0.0,
+) -> None:
     """Refuse a plan some UAV cannot fly on its battery, unless ``allow``.
+
+    The search for a group count that fits (:func:`planner.solve.search_feasible_groups`:
+    galloping, then bisection) gets ``--time-limit`` again, on ``clock``
+    (default ``time.monotonic``), and the refusal says what it found by then.
+    ``plan_s``, the seconds ``result`` took, lets it skip a first plan that
+    could not end in time (a plan it starts cannot be cut short).
 
     Raises
     ------
     InfeasiblePlanError
         Naming the worst vehicles, what they need, and the smallest group count
-        that fits (re-planned for each count under the same time limit).
+        found to fit (or that none was found, and why).
     """
-    from planner.solve import over_budget, smallest_feasible_groups
+    from planner.solve import over_budget, search_feasible_groups
+    from planner.stop import Deadline
 
     over = over_budget(result)
     if not over or allow:
@@ -128,25 +142,54 @@ def check_feasible(result: Plan, *, allow: bool = False) -> None:
         f"sysid {o.sysid} needs {o.energy_j / 1000:.1f} kJ (+{o.excess_j / 1000:.1f} kJ)"
         for o in worst[:4]
     ) + (f" and {len(worst) - 4} more" if len(worst) > 4 else "")
-    fits = smallest_feasible_groups(
+    if clock is None:
+        import time
+
+        clock = time.monotonic
+    limit_s = result.params.time_limit_s
+    found = search_feasible_groups(
         result.scenario,
         result.params,
         seed=result.seed,
-        make_stop=lambda: time_limit_stop(result.params),
-    )
-    hint = (
-        f"--uavs {3 * fits} ({fits} groups) fits"
-        if fits is not None
-        else "no group count fits: the farthest targets are out of reach"
+        deadline=Deadline.after(limit_s, clock),
+        expected_plan_s=plan_s,
     )
     raise InfeasiblePlanError(
         f"{len(over)} of {len(result.routes)} UAVs exceed the battery "
         f"({budget / 1000:.1f} kJ); the best plan needs "
         f"{result.max_energy_j / 1000:.1f} kJ ({100 * result.max_energy_j / budget:.0f} % "
-        f"of the battery): {shown}; {hint}, or pass --allow-infeasible",
+        f"of the battery): {shown}; {_fits_hint(found, limit_s)}, or pass "
+        "--allow-infeasible",
         over_budget=over,
-        groups_that_fit=fits,
+        groups_that_fit=found.groups,
     )
+
+
+def _fits_hint(found: GroupSearch, limit_s: float) -> str:
+    """What the search for a group count that fits found, in a sentence."""
+    if found.no_count_fits:
+        return "no group count fits: the farthest targets are out of reach"
+    g = found.groups
+    if g is not None and found.proven:
+        return f"--uavs {3 * g} ({g} groups) fits"
+    below = max(
+        [found.given_groups, *(n for n, ok in found.tried if not ok)]
+    )  # the largest count known not to fit
+    plans = f"{len(found.tried)} plan{'' if len(found.tried) == 1 else 's'}"
+    if g is not None:  # stopped during the bisection
+        open_ = f"{below + 1}" if below + 1 == g - 1 else f"{below + 1}..{g - 1}"
+        return (
+            f"--uavs {3 * g} ({g} groups) fits, the smallest found within "
+            f"--time-limit {limit_s:g} s ({plans}; {open_} groups not decided)"
+        )
+    if found.stopped:
+        return (
+            f"no group count that fits was found within --time-limit {limit_s:g} s "
+            f"({plans}, up to {below} group{'' if below == 1 else 's'}: none "
+            f"fits); try --uavs "
+            f"{3 * (below + 1)} or more, or a longer --time-limit"
+        )
+    return f"no group count up to {found.limit} ({3 * found.limit} UAVs) fits"
 
 
 def safe_record(
@@ -241,7 +284,8 @@ def safety_summary(record: PlanRecord) -> str:
     lines.append(
         f"max energy with safety {sf.max_energy_j / 1000:.2f} kJ, without "
         f"{sf.baseline_max_energy_j / 1000:.2f} kJ ({price / 1000:+.2f} kJ; climbs "
-        f"charged at {sf.climb_j_per_m:g} J/m)"
+        f"and descents charged at {sf.climb_j_per_m:.1f} J/m, plus the RTL loiter "
+        "and landing)"
     )
     return "\n".join(lines)
 

@@ -7,6 +7,13 @@ vehicles: the time the gcs received it) and returns a warning
 (:class:`Approach`) when a pair comes within ``warn_factor`` times the minimum
 separation. It keeps the closest approach of the flight (:attr:`closest`).
 
+Report times: a report is stamped with the vehicle's own ``time_boot_ms``
+mapped onto the gcs's clock by :class:`BootClock` (a least-squares line through
+every ``(time_boot_ms, received)`` pair of that vehicle), not with the time it
+arrived: arrival jitters by milliseconds, which a simulator running 100 times
+faster than real time turns into a second of flight (5 m at cruise speed),
+while the vehicle's clock says exactly when it was there.
+
 Each vehicle's track is its reports joined by straight lines (the position
 interpolated between two reports). A pair is compared over the times both
 tracks cover: between consecutive report times of either vehicle both move
@@ -28,11 +35,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs.vehicle_clock import BootClock
 from planner.types import GeoPoint
 
 __all__ = [
@@ -43,6 +51,7 @@ __all__ = [
     "FlatFrame",
     "ProximityMonitor",
     "approach_text",
+    "closest_in_tlog",
     "position_feed",
 ]
 
@@ -428,15 +437,64 @@ def position_feed(
 ) -> Callable[[int, mavlink2.MAVLink_message, float], None]:
     """A message handler ``(sysid, msg, time_s)`` that feeds ``monitor`` the
     GLOBAL_POSITION_INT of the vehicles in ``sysids`` (lat, lon and ``alt``
-    AMSL in ``frame``; ``relative_alt`` as the height above its home); the
-    caller asks :meth:`ProximityMonitor.update` for the warnings."""
+    AMSL in ``frame``; ``relative_alt`` as the height above its home), each
+    stamped by its vehicle's :class:`BootClock`; the caller asks
+    :meth:`ProximityMonitor.update` for the warnings."""
+    clocks: dict[int, BootClock] = {}
 
     def handle(sysid: int, msg: mavlink2.MAVLink_message, time_s: float) -> None:
         if sysid not in sysids or not isinstance(
             msg, mavlink2.MAVLink_global_position_int_message
         ):
             return
-        enu = frame.to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
-        monitor.feed(sysid, time_s, enu, msg.relative_alt / 1000.0)
+        clock = clocks.setdefault(sysid, BootClock())
+        boot_ms = int(msg.time_boot_ms)
+        clock.observe(boot_ms, time_s)
+        _feed_fix(monitor, frame, sysid, msg, clock.at(boot_ms, time_s))
 
     return handle
+
+
+def _feed_fix(
+    monitor: ProximityMonitor,
+    frame: FlatFrame,
+    sysid: int,
+    msg: mavlink2.MAVLink_global_position_int_message,
+    time_s: float,
+) -> None:
+    if msg.lat == 0 and msg.lon == 0:
+        return  # no position estimate yet (ArduPilot sends zeros)
+    enu = frame.to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
+    monitor.feed(sysid, time_s, enu, msg.relative_alt / 1000.0)
+
+
+def closest_in_tlog(
+    messages: Iterable[tuple[float, mavlink2.MAVLink_message]],
+    monitor: ProximityMonitor,
+    frame: FlatFrame,
+    sysids: Collection[int],
+) -> Approach | None:
+    """The closest approach of a recorded flight: ``messages`` are
+    ``(received s, message)`` (a tlog's, :func:`gcs.tlog.iter_tlog_messages`
+    in seconds); each vehicle's clock is fitted on the whole flight first
+    (:class:`BootClock`), then its fixes are fed to ``monitor`` in time order."""
+    clocks: dict[int, BootClock] = {}
+    fixes: list[tuple[float, int, mavlink2.MAVLink_global_position_int_message]] = []
+    for received_s, msg in messages:
+        sysid = int(msg.get_srcSystem())
+        if sysid in sysids and isinstance(
+            msg, mavlink2.MAVLink_global_position_int_message
+        ):
+            clock = clocks.setdefault(sysid, BootClock())
+            clock.observe(int(msg.time_boot_ms), received_s)
+            fixes.append((received_s, sysid, msg))
+    stamped = sorted(
+        (clocks[s].at(int(m.time_boot_ms), r), s, k)
+        for k, (r, s, m) in enumerate(fixes)
+    )
+    for i, (t, s, k) in enumerate(stamped):
+        _feed_fix(monitor, frame, s, fixes[k][2], t)
+        if i % 64 == 63:
+            monitor.update()
+    monitor.update()
+    return monitor.closest

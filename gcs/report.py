@@ -1,11 +1,20 @@
-"""The per-vehicle plan table printed by ``gcs plan`` (and reused in report.md)."""
+"""The per-vehicle plan table printed by ``gcs plan`` (and reused in report.md),
+and each target's predicted localization accuracy."""
 
 from __future__ import annotations
 
-from planner.timing import Timing, plan_timing
-from planner.types import Plan
+import math
+import statistics
 
-__all__ = ["plan_table"]
+from planner.crlb import PAYLOAD_RSSI_HZ, Crlb, plan_crlb
+from planner.timing import Timing, plan_timing
+from planner.types import RADIO_RANGE_M, Plan
+from planner.world import preset_model
+
+__all__ = ["accuracy_rows", "accuracy_summary", "plan_table"]
+
+ACCURACY_RADIO = "realistic"
+"""The radio preset ``gcs plan`` predicts accuracy for (the exact one's is 0)."""
 
 
 def plan_table(plan: Plan, *, timing: Timing | None = None) -> str:
@@ -66,3 +75,33 @@ def plan_table(plan: Plan, *, timing: Timing | None = None) -> str:
             + ("optimal" if s.allocation_optimal else "best found (not proven optimal)")
         )
     return "\n".join(rows)
+
+
+def _bounds(plan: Plan) -> tuple[Crlb, ...]:
+    # Every hover in hearing range counts, as `gcs locate` uses them.
+    return plan_crlb(plan, preset_model(ACCURACY_RADIO), range_m=RADIO_RANGE_M)
+
+
+def accuracy_summary(plan: Plan) -> str:
+    """One line: the predicted 1-sigma error (Cramér-Rao bound of the planned
+    positions and hover time, ``--radio realistic``), median and worst."""
+    bounds = _bounds(plan)
+    names = [t.name for t in plan.scenario.targets]
+    if not bounds:
+        return "predicted 1-sigma: no targets"
+    finite = [(b.error_m, n) for b, n in zip(bounds, names, strict=True)]
+    worst = max(finite)
+    samples = max(1, math.floor(plan.params.hover_s * PAYLOAD_RSSI_HZ + 1e-9))
+    return (
+        f"predicted 1-sigma error (CRLB, --radio {ACCURACY_RADIO}, {samples} samples "
+        f"per hover): median {statistics.median(e for e, _ in finite):.1f} m, "
+        f"worst {worst[0]:.1f} m ({worst[1]})"
+    )
+
+
+def accuracy_rows(plan: Plan) -> list[list[str]]:
+    """Per target: name, predicted 1-sigma radius m, RMS bound m (report.md)."""
+    return [
+        [t.name, f"{b.error_m:.1f}", f"{b.rms_m:.1f}"]
+        for t, b in zip(plan.scenario.targets, _bounds(plan), strict=True)
+    ]

@@ -36,9 +36,9 @@ from gcs.fence import (
     CEILING_HEADROOM_M,
     FENCE_MISSION_TYPE,
     Fence,
-    build_fence,
     compare_fences,
     fence_params,
+    fleet_fences,
 )
 from gcs.flight import FlightPlan, autopilot_id
 from gcs.link import (
@@ -378,7 +378,7 @@ def upload_missions(
 
 
 def fences_of(fp: FlightPlan) -> dict[int, Fence]:
-    """sysid -> the fence :func:`gcs.fence.build_fence` gives its mission
+    """sysid -> the fence :func:`gcs.fence.fleet_fences` gives its mission
     and launch point.
 
     Raises
@@ -386,21 +386,11 @@ def fences_of(fp: FlightPlan) -> dict[int, Fence]:
     UsageError
         A planned position is above the plan's ceiling.
     """
-    out: dict[int, Fence] = {}
-    for s in fp.sysids:
-        launch = fp.launch_points.get(s)
-        # Its home is its launch point: the ceiling above home, from there.
-        ceiling = fp.ceiling_m - (launch.alt_m if launch is not None else 0.0)
-        try:
-            out[s] = build_fence(
-                fp.home,
-                fp.missions[s].items,
-                ceiling_m=ceiling,
-                also=() if launch is None else (launch,),
-            )
-        except ValueError as err:
-            raise UsageError(f"sysid {s}: no geofence: {err}") from err
-    return out
+    missions = {s: fp.missions[s].items for s in fp.sysids}
+    try:
+        return fleet_fences(fp.home, missions, fp.launch_points, fp.ceiling_m)
+    except ValueError as err:
+        raise UsageError(str(err)) from err
 
 
 def upload_fences(

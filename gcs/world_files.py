@@ -11,8 +11,9 @@ import math
 from collections.abc import Mapping
 
 from gcs.errors import UsageError
+from planner.errors import InvalidScenarioError
 from planner.types import GeoPoint, Plan
-from planner.world import dump_world, world_from_scenario
+from planner.world import dump_world, with_radio, world_from_scenario
 
 __all__ = ["world_files"]
 
@@ -25,6 +26,7 @@ def world_files(
     shadowing_db: float = 0.0,
     world_seed: int = 0,
     launch_points: Mapping[int, GeoPoint] | None = None,
+    radio: str = "exact",
 ) -> dict[str, bytes]:
     """``{"world.json": ...}`` when ``world``, else ``{}``.
 
@@ -32,7 +34,9 @@ def world_files(
     ``truth_offset_m`` in a direction seeded by ``world_seed`` (also the
     simulator's noise seed), with log-normal shadowing of ``shadowing_db``;
     ``launch_points`` (sysid -> point, alt above home: the record's) are where
-    the simulator boots each vehicle.
+    the simulator boots each vehicle. ``radio`` names a preset
+    (:data:`planner.world.RADIO_PRESETS`); a ``shadowing_db`` given with it
+    replaces the preset's shadowing sigma.
 
     Raises
     ------
@@ -41,9 +45,10 @@ def world_files(
         shadowing (the messages name the ``gcs plan`` flags).
     """
     if not world:
-        if truth_offset_m or shadowing_db:
+        if truth_offset_m or shadowing_db or radio != "exact":
             raise UsageError(
-                "--truth-offset-m and --shadowing-db describe world.json; add --world"
+                "--truth-offset-m, --shadowing-db and --radio describe world.json; "
+                "add --world"
             )
         return {}
     if not math.isfinite(shadowing_db) or shadowing_db < 0:
@@ -55,4 +60,8 @@ def world_files(
         shadowing_sigma_db=shadowing_db,
         launch_points=launch_points,
     )
+    try:
+        truth = with_radio(truth, radio, shadowing_sigma_db=shadowing_db or None)
+    except InvalidScenarioError as err:
+        raise UsageError(f"--radio: {err}") from None
     return {"world.json": dump_world(truth).encode("utf-8")}

@@ -31,12 +31,15 @@ if TYPE_CHECKING:
     from planner.separation import Safety as Safety
     from planner.separation import SafetyParams as SafetyParams
     from planner.separation import deconflict as deconflict
+    from planner.solve import GroupSearch as GroupSearch
     from planner.solve import check_geometry as check_geometry
     from planner.solve import check_reachable as check_reachable
     from planner.solve import over_budget as over_budget
     from planner.solve import plan as plan
     from planner.solve import plan_from_tours as plan_from_tours
+    from planner.solve import search_feasible_groups as search_feasible_groups
     from planner.solve import smallest_feasible_groups as smallest_feasible_groups
+    from planner.stop import Deadline as Deadline
     from planner.stop import time_limit_stop as time_limit_stop
     from planner.types import EnergyModel as EnergyModel
     from planner.types import GeoPoint as GeoPoint
@@ -81,14 +84,19 @@ _EXPORTS: dict[str, str] = {
     "plan": "planner.solve",
     "read_scenario": "planner.io",
     "smallest_feasible_groups": "planner.solve",
+    "search_feasible_groups": "planner.solve",
+    "GroupSearch": "planner.solve",
+    "Deadline": "planner.stop",
     "time_limit_stop": "planner.stop",
     "write_scenario": "planner.io",
 }
 
 __all__ = [
+    "Deadline",
     "DegenerateGeometryError",
     "EnergyModel",
     "GeoPoint",
+    "GroupSearch",
     "InfeasiblePlanError",
     "InvalidScenarioError",
     "LocalFrame",
@@ -116,6 +124,7 @@ __all__ = [
     "plan_from_tours",
     "read_plan_record",
     "read_scenario",
+    "search_feasible_groups",
     "smallest_feasible_groups",
     "time_limit_stop",
     "waypoint_map",

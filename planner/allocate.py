@@ -61,34 +61,52 @@ def allocation_lengths_m(anchors_xy: FloatArray, alloc: IntArray) -> FloatArray:
 
 
 def greedy(anchors_xy: FloatArray) -> IntArray:
-    """Alg. 3 on a group's anchors in tour order, ``(M', 3, 2)`` -> ``(M', 3)``."""
+    """Alg. 3 on a group's anchors in tour order, ``(M', 3, 2)`` -> ``(M', 3)``.
+
+    The longest leg of every (previous choice, choice) pair is computed for
+    all segments at once; the walk through them is then the sequential
+    Alg. 3 (the same legs, bit for bit, as one segment at a time).
+    """
     anchors = np.asarray(anchors_xy, dtype=np.float64)
     m = len(anchors)
     alloc = np.zeros((m, 3), dtype=np.int64)
     if m == 0:
         return alloc
-    alloc[0] = PERMUTATIONS[0]
+    cand = anchors[:, PERMUTATIONS]  # (m, 6, 3, 2): where each slot stands
+    # worst[i - 1, p, j]: the longest leg into target i under choice j after p
+    worst = np.linalg.norm(
+        cand[1:, None, :, :, :] - cand[:-1, :, None, :, :], axis=4
+    ).max(axis=3)
+    best = worst.argmin(axis=2).tolist()  # (m - 1, 6)
+    choice = [0] * m
     for i in range(1, m):
-        prev = anchors[i - 1][alloc[i - 1]]  # (3, 2): where each slot stands
-        # legs[j, k]: slot k's leg under choice j
-        legs = np.linalg.norm(anchors[i][PERMUTATIONS] - prev[None, :, :], axis=2)
-        alloc[i] = PERMUTATIONS[int(np.argmin(legs.max(axis=1)))]
+        choice[i] = best[i - 1][choice[i - 1]]
+    alloc[:] = PERMUTATIONS[choice]
     return alloc
 
 
 def local_adjustment(anchors_xy: FloatArray, start: IntArray) -> IntArray:
-    """Alg. 4: one pass of per-target re-choice minimising the max closed tour."""
+    """Alg. 4: one pass of per-target re-choice minimising the max closed tour.
+
+    The legs of the three closed tours are kept in one ``(3, M'+1)`` array
+    and only the two legs at a re-chosen target are recomputed, so the pass
+    is O(M') numpy calls of O(M') work, with the same numbers as computing
+    each closed tour afresh (:func:`allocation_lengths_m`: the same norms,
+    the same sum).
+    """
     anchors = np.asarray(anchors_xy, dtype=np.float64)
     alloc = np.array(start, dtype=np.int64, copy=True)
     m = len(alloc)
-    home = np.zeros(2)
+    if m == 0:
+        return alloc
+    home = np.zeros((3, 1, 2))
+    pos = np.concatenate([home, _positions(anchors, alloc), home], axis=1)
+    legs = np.linalg.norm(np.diff(pos, axis=1), axis=2)  # (3, m + 1)
     for i in range(m):
-        pos = _positions(anchors, alloc)  # (3, m, 2)
-        total = allocation_lengths_m(anchors, alloc)
-        before = pos[:, i - 1] if i > 0 else np.tile(home, (3, 1))
-        after = pos[:, i + 1] if i + 1 < m else np.tile(home, (3, 1))
-        old = np.linalg.norm(pos[:, i] - before, axis=1) + np.linalg.norm(
-            after - pos[:, i], axis=1
+        total = legs.sum(axis=1)
+        before, here, after = pos[:, i], pos[:, i + 1], pos[:, i + 2]
+        old = np.linalg.norm(here - before, axis=1) + np.linalg.norm(
+            after - here, axis=1
         )
         cand = anchors[i][PERMUTATIONS]  # (6, 3, 2)
         new = np.linalg.norm(cand - before[None], axis=2) + np.linalg.norm(
@@ -99,6 +117,10 @@ def local_adjustment(anchors_xy: FloatArray, start: IntArray) -> IntArray:
         best = int(np.argmin(worst))
         if worst[best] < worst[current]:
             alloc[i] = PERMUTATIONS[best]
+            pos[:, i + 1] = anchors[i][alloc[i]]
+            legs[:, i : i + 2] = np.linalg.norm(
+                np.diff(pos[:, i : i + 3], axis=1), axis=2
+            )
     return alloc
 
 

@@ -46,8 +46,24 @@ with closed tours from home, and for any allocation of targets to groups:
   (deterministic). It contains the farthest-target bound (K of one target)
   and the pigeonhole of ``shared-pair`` on its own candidate set.
 
-The last three use dense M x M distances and are skipped above
-:data:`DENSE_LIMIT` targets.
+- ``far-tours``: the same far set S, with the groups' tours in full: if k
+  groups visit S, their tours restricted to S and home (shortcuts, triangle
+  inequality) are k closed tours from home through every S-target, whose
+  length L is at least a Held-Karp relaxation (a spanning forest of S with k
+  trees plus the 2k cheapest home edges, under Lagrangian node penalties
+  that push every degree to 2, improved by subgradient steps). Each group's
+  mean UAV flies at least its transport tour, so some group's mean UAV costs
+  at least ``(e_mo L + e_p |S|) / k``; the bound is the minimum over k. Its
+  value at zero penalties is at least far-forest's (home edges of S are at
+  least ``rho`` long); subgradient steps run on the :data:`_LAGRANGE_SETS`
+  best far sets. On paper-style scenarios (1 000 targets, 10 groups) it is
+  the best bound, about 5 % above far-forest.
+
+``shared-pair`` and ``far-partition`` use dense M x M pair triangles and are
+skipped above :data:`DENSE_LIMIT` targets (they are never the best bound
+there on paper-style scenarios); ``far-forest`` and ``far-tours`` use the
+dense transport matrix and Prim's O(M^2) MST, and are skipped above
+:data:`LAGRANGE_LIMIT`.
 
 Every vehicle also pays the sortie's climb and descent
 (:func:`planner.energy.sortie_j`, the same constant for all), so each bound
@@ -59,20 +75,31 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import numpy.typing as npt
 
 from planner.allocate import PERMUTATIONS
 from planner.energy import sortie_j
 from planner.tdca import minimum_spanning_tree
-from planner.triples import home_transport, transport
+from planner.triples import TripleDistances, home_transport
 from planner.types import EnergyModel, FloatArray, LowerBound
 
-__all__ = ["DENSE_LIMIT", "lower_bounds"]
+__all__ = ["DENSE_LIMIT", "LAGRANGE_LIMIT", "lower_bounds"]
 
-DENSE_LIMIT = 1500
+IntArray = npt.NDArray[np.int64]
+
+DENSE_LIMIT = 500
 _RHO_STEPS = 40
+_RHO_STEPS_LARGE = 20  # far sets tried above DENSE_LIMIT targets (Prim each)
 _STARTS = 24
 _PARTITION_MAX = 20  # candidate targets of far-partition at most
 _PARTITION_NODES = 800  # branch-and-bound nodes, summed over the growing K
+LAGRANGE_LIMIT = 1500
+"""Up to this many targets far-forest and far-tours run (dense M x M distances)."""
+_LAGRANGE_STEPS = 30
+_LAGRANGE_WORK = 2.5e7  # fewer steps on big far sets: steps * |S|^2 at most this
+_LAGRANGE_START = 0.05  # first step, share of the median nearest-target distance
+_LAGRANGE_DECAY = 0.9
+_LAGRANGE_SETS = 1  # far sets given subgradient steps
 
 
 def _pair_triangles(triples: FloatArray) -> FloatArray:
@@ -253,21 +280,36 @@ def _prim_edges(d: FloatArray) -> FloatArray:
     return np.array(edges)
 
 
-def _far_forest(triples: FloatArray, n_groups: int, energy: EnergyModel) -> float:
+def _transport_matrix(triples: FloatArray) -> FloatArray:
+    """Dense ``(M, M)`` transport distances (each pair computed once)."""
     m = len(triples)
     t = np.zeros((m, m))
-    for i in range(m):
-        t[i] = transport(triples[i], triples)
-    t = np.minimum(t, t.T)
+    if m > 1:
+        i, j = np.triu_indices(m, k=1)
+        t[i, j] = TripleDistances(triples, np.zeros(m), metric="transport").pairs(i, j)
+        t[j, i] = t[i, j]
+    return t
+
+
+def _far_bounds(
+    triples: FloatArray, n_groups: int, energy: EnergyModel
+) -> tuple[float, float]:
+    """The far-forest and far-tours bounds (module docstring)."""
+    m = len(triples)
+    t = _transport_matrix(triples)
     reach = home_transport(triples)
-    order = np.argsort(-reach)
+    order = np.argsort(-reach, kind="stable")
     best = 0.0
+    tours: list[tuple[float, int]] = []
+    zero = np.zeros(m)
     # sorted(set()), not np.unique: that imports numpy.ma (30 ms) on first use
-    sizes = sorted(set(np.linspace(1, m, min(m, _RHO_STEPS)).astype(int).tolist()))
+    steps = _RHO_STEPS if m <= DENSE_LIMIT else _RHO_STEPS_LARGE
+    sizes = sorted(set(np.linspace(1, m, min(m, steps)).astype(int).tolist()))
     for size in sizes:
         members = order[:size]
         rho = float(reach[members].min())
-        weights = np.sort(_prim_edges(t[np.ix_(members, members)]))[::-1]
+        sub = t[np.ix_(members, members)]
+        weights = np.sort(_prim_edges(sub))[::-1]
         total = float(weights.sum())
         value = np.inf
         for k in range(1, min(n_groups, size) + 1):
@@ -278,6 +320,109 @@ def _far_forest(triples: FloatArray, n_groups: int, energy: EnergyModel) -> floa
                 + energy.measure_j * size / k,
             )
         best = max(best, float(value))
+        if size > 1:
+            home = reach[members]
+            lengths = _tours_lengths(weights, home, zero[:size], n_groups)
+            tours.append((_tours_value(lengths, size, energy), size))
+    far_tours = max((v for v, _ in tours), default=0.0)
+    # Held-Karp subgradient steps on the most promising far sets
+    for _, size in sorted(tours, reverse=True)[:_LAGRANGE_SETS]:
+        members = order[:size]
+        far_tours = max(
+            far_tours,
+            _lagrangian_tours(
+                t[np.ix_(members, members)], reach[members], n_groups, energy
+            ),
+        )
+    return best, max(far_tours, best)
+
+
+def _prim(c: FloatArray) -> tuple[IntArray, IntArray, FloatArray]:
+    """MST of a dense symmetric matrix (Prim, O(n^2)): edges (u, v) and weights."""
+    n = len(c)
+    best = c[0].copy()
+    parent = np.zeros(n, dtype=np.int64)
+    used = np.zeros(n, dtype=bool)
+    used[0] = True
+    best[0] = np.inf
+    us = np.zeros(n - 1, dtype=np.int64)
+    vs = np.zeros(n - 1, dtype=np.int64)
+    ws = np.zeros(n - 1)
+    for e in range(n - 1):
+        k = int(np.argmin(best))
+        us[e], vs[e], ws[e] = parent[k], k, best[k]
+        used[k] = True
+        best[k] = np.inf
+        row = c[k]
+        better = (row < best) & ~used
+        best[better] = row[better]
+        parent[better] = k
+    return us, vs, ws
+
+
+def _tours_lengths(
+    weights: FloatArray, home: FloatArray, pi: FloatArray, n_groups: int
+) -> FloatArray:
+    """Per k = 1..K, a lower bound of the length of k closed tours from home.
+
+    ``weights`` are the MST edges under the penalised costs ``d_ij + pi_i +
+    pi_j``. Without home, k tours are k paths covering every target: a
+    spanning forest of k trees, at least that MST minus its k-1 heaviest
+    edges; home adds 2k edges, at least the 2k cheapest (``home + pi``) with
+    no target used more than twice. Every target has degree 2, so the value
+    minus ``2 sum pi`` bounds the tours' length for any ``pi`` (Held-Karp).
+    """
+    heavy = np.sort(weights)[::-1]
+    k_max = min(n_groups, len(home))
+    cut = np.concatenate([[0.0], np.cumsum(heavy)])[:k_max]  # k-1 heaviest
+    near = np.repeat(np.sort(home + pi), 2)
+    depot = np.cumsum(near)[1 : 2 * k_max : 2]  # 2k cheapest home edges
+    out: FloatArray = float(heavy.sum()) - cut + depot - 2.0 * float(pi.sum())
+    return out
+
+
+def _tours_value(lengths: FloatArray, n_targets: int, energy: EnergyModel) -> float:
+    """min over k of ``(e_mo L_k + e_p |S|) / k``: some busy group's mean UAV."""
+    k = np.arange(1, len(lengths) + 1)
+    value = (energy.move_j_per_m * lengths + energy.measure_j * n_targets) / k
+    return float(value.min())
+
+
+def _lagrangian_tours(
+    c: FloatArray, home: FloatArray, n_groups: int, energy: EnergyModel
+) -> float:
+    """far-tours on one far set: the best of up to :data:`_LAGRANGE_STEPS` subgradient steps.
+
+    Each step moves the penalties by the degree excess (degree - 2) of the
+    minimising k's relaxed structure, with a step that shrinks whenever the
+    value falls.
+    """
+    m = len(c)
+    e_mo, e_p = energy.move_j_per_m, energy.measure_j
+    pi = np.zeros(m)
+    best = 0.0
+    off = c + np.diag(np.full(m, np.inf))
+    step = _LAGRANGE_START * float(np.median(off.min(axis=1)))
+    last = -np.inf
+    k_all = np.arange(1, min(n_groups, m) + 1)
+    steps = max(5, min(_LAGRANGE_STEPS, int(_LAGRANGE_WORK / max(m, 1) ** 2)))
+    for _ in range(steps):
+        us, vs, ws = _prim(c + pi[:, None] + pi[None, :])
+        lengths = _tours_lengths(ws, home, pi, n_groups)
+        value = (e_mo * lengths + e_p * m) / k_all
+        k = int(np.argmin(value))
+        best = max(best, float(value[k]))
+        heavy = np.argsort(-ws, kind="stable")[k:]  # the forest's edges
+        deg = np.bincount(us[heavy], minlength=m) + np.bincount(vs[heavy], minlength=m)
+        near_home = np.repeat(np.argsort(home + pi, kind="stable"), 2)[: 2 * (k + 1)]
+        deg += np.bincount(near_home, minlength=m)
+        g = deg - 2
+        if not g.any():
+            break
+        if value[k] < last:
+            step *= _LAGRANGE_DECAY
+        last = float(value[k])
+        pi = pi + step * g
     return best
 
 
@@ -323,9 +468,9 @@ def _horizontal_bounds(
     )
     bounds = [farthest, average]
     m = len(pts) // 3
+    triples = pts.reshape(m, 3, 2)
+    n_groups = n_uavs // 3
     if m <= DENSE_LIMIT:
-        triples = pts.reshape(m, 3, 2)
-        n_groups = n_uavs // 3
         p = _pair_triangles(triples)
         bounds.append(
             LowerBound(
@@ -335,14 +480,26 @@ def _horizontal_bounds(
                 "home -> both targets -> home",
             )
         )
+    if m <= LAGRANGE_LIMIT:
+        forest, tours = _far_bounds(triples, n_groups, energy)
         bounds.append(
             LowerBound(
                 name="far-forest",
-                energy_j=_far_forest(triples, n_groups, energy),
+                energy_j=forest,
                 why="groups reaching the far targets fly out and back and span "
                 "those targets with a forest in the anchor-triple metric",
             )
         )
+        bounds.append(
+            LowerBound(
+                name="far-tours",
+                energy_j=tours,
+                why="the groups reaching the far targets fly closed tours through "
+                "them from home, at least their Held-Karp (Lagrangian) bound in "
+                "the anchor-triple metric; some group's mean UAV flies 1/k of it",
+            )
+        )
+    if m <= DENSE_LIMIT:
         bounds.append(
             LowerBound(
                 name="far-partition",

@@ -31,7 +31,37 @@ Search (deterministic for a seed; the caller's ``stop`` may cut it short):
 
 On paper-style scenarios (60 targets, 4 groups, 100 rounds) annealing gave
 about 0.5 % lower maximum energy than keeping only improvements; longer runs
-(1000-3000 rounds) gained nothing more, so the round budget is not the limit.
+(1000-3000 rounds) gained nothing more, so the round budget is not the limit
+there. At 120 targets it is: 1000 rounds gave 213.1, 206.5 and 204.8 kJ on
+seeds 0-2 against 213.8, 209.8 and 211.5 kJ with the default 100 (which end
+in about 0.6 s, inside the default 1 s limit).
+
+At scale (module constants, chosen by measurement):
+
+- From :data:`GRANULAR_FROM` (300) targets the search is :class:`_Granular`:
+  each target keeps its 10 nearest targets (:func:`neighbour_lists`), and
+  relocate, swap and 2-opt* (two variants) are scored only where they join a
+  target to one of them, O(n k) per route instead of O(n M); each pass sweeps
+  every route near a changed one (costliest first), not only the costliest,
+  so the non-maximal routes also shorten (moves there are accepted when they
+  lower the sum without raising the maximum); inside a route 2-opt + Or-opt
+  with neighbour lists (:func:`planner.tours.improve_cycle`), after a
+  route's first descent only from the targets whose route neighbours changed
+  (don't-look bits: 266.3 against 269.2 kJ mean over seeds 0-2 at 1 000
+  targets / 10 groups, a 10 s CPU limit on the whole plan). On 1 000
+  targets / 10 groups (seeds 0-1, the search given 7 s of CPU) this gave a
+  surrogate maximum of 259-265 kJ against 282-284 kJ for the search above
+  (whose first descent alone took most of the time: only the costliest route
+  moves and every step scans all positions of all routes); at 120 targets /
+  4 groups it gave lower maxima per round (207.6 vs 211.5 kJ over seeds 0-2,
+  100 rounds) but took 3-4 times as long per round, more than the default
+  1 s allows, so small scenarios keep the search above, unchanged.
+- Above :data:`DENSE_LIMIT` (2 000) targets the distances are a
+  :class:`planner.triples.TripleDistances` (computed on demand, about 0.3 us
+  a pair, O(M) memory) and the neighbours come from a KD-tree on the triple
+  centroids; ruin and recreate read one row per reinserted target. At 10 000
+  targets / 80 groups a plan peaks at 210-250 MiB (the dense matrix alone
+  was 800 MB, and the old code allocated 1.7 GiB).
 
 ``stop`` is polled before every round and every local-search step, so a cut
 comes within one step; the caller (:func:`planner.solve.plan`) does the
@@ -48,24 +78,50 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.allocate import PERMUTATIONS
-from planner.triples import home_bottleneck, home_transport
+from planner.tours import improve_cycle
+from planner.triples import TripleDistances, home_bottleneck, home_transport
 from planner.types import EnergyModel, FloatArray
 
-__all__ = ["FairResult", "StopCriterion", "fair_routes", "triple_matrix"]
+__all__ = [
+    "DENSE_LIMIT",
+    "GRANULAR_FROM",
+    "Distances",
+    "FairResult",
+    "StopCriterion",
+    "fair_routes",
+    "neighbour_lists",
+    "triple_matrix",
+]
 
 IntArray = npt.NDArray[np.int64]
+Distances = FloatArray | TripleDistances
+"""The triple distances, home last: a dense matrix, or computed on demand."""
 StopCriterion = Callable[[int], bool]
 """Called with the number of ruin-and-recreate rounds done; True to stop."""
 
 _EPS = 1e-7
+DENSE_LIMIT = 2000
+"""Up to this many targets the triple distances are one dense matrix."""
+GRANULAR_FROM = 300
+"""From this many targets the search uses neighbour lists (:class:`_Granular`)."""
+_NEAR = 10
 _BLOCK_LEGS = 2_000_000
 _T_START, _T_END = 0.01, 0.0005  # annealing temperatures, share of the best max
+_RUIN_MAX = 25  # targets removed per round at most
 
 
 def triple_matrix(
-    triples: FloatArray, home_extra_m: FloatArray, *, metric: str = "transport"
-) -> FloatArray:
+    triples: FloatArray,
+    home_extra_m: FloatArray,
+    *,
+    metric: str = "transport",
+    dense_limit: int | None = None,
+) -> Distances:
     """``(M+1, M+1)`` distances between triples, home at index ``M``.
+
+    Above ``dense_limit`` targets (default :data:`DENSE_LIMIT`) the result is
+    a :class:`planner.triples.TripleDistances`, which computes them on demand
+    in O(M) memory; up to it, the dense matrix below.
 
     ``metric`` is ``"transport"`` or ``"bottleneck"``; ``home_extra_m`` (M,) is
     added to each target's distance from home. Built in blocks of rows from
@@ -74,6 +130,8 @@ def triple_matrix(
     """
     trip = np.asarray(triples, dtype=np.float64)
     m = len(trip)
+    if m > (DENSE_LIMIT if dense_limit is None else dense_limit):
+        return TripleDistances(trip, home_extra_m, metric=metric)
     d = np.zeros((m + 1, m + 1))
     rows = max(1, _BLOCK_LEGS // (9 * max(m, 1)))
     for lo in range(0, m, rows):
@@ -107,7 +165,7 @@ class FairResult:
 
 class _Search:
     def __init__(
-        self, d: FloatArray, energy: EnergyModel, routes: Sequence[Sequence[int]]
+        self, d: Distances, energy: EnergyModel, routes: Sequence[Sequence[int]]
     ) -> None:
         self.d = d
         self.home = len(d) - 1
@@ -151,6 +209,29 @@ class _Search:
             return False
         r[bi : bj + 1] = r[bi : bj + 1][::-1]
         self.costs[g] = self.cost(r)
+        return True
+
+    def or_opt(self, g: int, focus: Sequence[int] | None = None) -> bool:
+        """2-opt + Or-opt with neighbour lists (:func:`planner.tours.improve_cycle`).
+
+        ``focus`` (positions in the route, ``len(route)`` for home) starts
+        the descent from those targets only.
+        """
+        r = self.routes[g]
+        n = len(r)
+        if n < 4:
+            return False
+        nodes = np.array([*r, self.home])
+        sub = self.d[nodes[:, None], nodes[None, :]]
+        cycle = np.concatenate([[n], np.arange(n)])
+        t = improve_cycle(sub, cycle, focus=focus)
+        at = int(np.flatnonzero(t == n)[0])
+        new = [int(nodes[v]) for v in np.roll(t, -at)[1:]]
+        cost = self.cost(new)
+        if cost >= self.costs[g] - _EPS:
+            return False
+        self.routes[g] = new
+        self.costs[g] = cost
         return True
 
     def _score(self, new_max: FloatArray, new_sum: FloatArray) -> FloatArray:
@@ -321,7 +402,8 @@ class _Search:
         # from x's column and row.
         edges = [self._edges(r) for r in self.routes]
         for x in rng.permutation(np.array(sorted(removed))):
-            col, row = self.d[:, int(x)], self.d[int(x)]
+            row = self.d[int(x)]
+            col = row  # the distances are exactly symmetric
             best: tuple[float, float, int, int] | None = None
             for g, r in enumerate(self.routes):
                 a, b, ab = edges[g]
@@ -350,8 +432,243 @@ class _Search:
         return a, b, self.d[a, b]
 
 
+class _Granular(_Search):
+    """The search with granular neighbourhoods: moves only towards near targets.
+
+    Each target keeps its ``k`` nearest targets (a neighbour list); relocate,
+    swap and 2-opt* are scored only where they join a target to one of them,
+    O(n k) per route instead of O(n M), and a local-search pass sweeps every
+    route (costliest first) instead of only the costliest. Inside a route,
+    2-opt and Or-opt run on the route's own distance block
+    (:func:`planner.tours.improve_cycle`). Needs no dense matrix.
+    """
+
+    def __init__(
+        self,
+        d: Distances,
+        energy: EnergyModel,
+        routes: Sequence[Sequence[int]],
+        near: IntArray,
+    ) -> None:
+        super().__init__(d, energy, routes)
+        self.near = near
+        size = self.home + 1
+        self.route_of = np.full(size, -1, dtype=np.int64)
+        self.pos = np.zeros(size, dtype=np.int64)
+        self.prev = np.zeros(size, dtype=np.int64)
+        self.next = np.zeros(size, dtype=np.int64)
+        self.pref = np.zeros(size)  # path length from home to the target
+        self.total = np.zeros(len(self.routes))
+        self.changed: set[int] = set()  # routes changed since the last search
+        self.polished: dict[int, tuple[int, ...]] = {}  # route at its last intra
+
+    def index(self, groups: Sequence[int] | None = None) -> None:
+        """Refresh the per-target route, position, neighbours and prefix lengths."""
+        for g in range(len(self.routes)) if groups is None else groups:
+            r = self.routes[g]
+            if not r:
+                self.total[g] = 0.0
+                continue
+            x = np.array(r, dtype=np.int64)
+            path = np.concatenate([[self.home], x, [self.home]])
+            legs = self.d[path[:-1], path[1:]]
+            self.route_of[x] = g
+            self.pos[x] = np.arange(len(x))
+            self.prev[x] = path[:-2]
+            self.next[x] = path[2:]
+            self.pref[x] = np.cumsum(legs)[:-1]
+            self.total[g] = float(legs.sum())
+
+    def intra(self, g: int) -> bool:
+        """2-opt + Or-opt inside route ``g``; True if it got shorter.
+
+        After the first time only from the targets whose neighbours in the
+        route changed since (don't-look bits).
+        """
+        r = self.routes[g]
+        old = self.polished.get(g)
+        focus = None if old is None else _changed(old, r, self.home)
+        better = False if focus == [] else self.or_opt(g, focus)
+        self.polished[g] = tuple(self.routes[g])
+        return better
+
+    def _rest_max(self, a: int, b: IntArray) -> FloatArray:
+        """Per entry of ``b``, the largest cost of the routes other than a and b."""
+        costs = np.array(self.costs)
+        top = np.argsort(-costs, kind="stable")[:3]
+        top_c = np.append(costs[top], [0.0, 0.0, 0.0])[:3]
+        top = np.append(top, [-1, -1, -1])[:3]
+        out = np.full(b.shape, top_c[2])
+        for t in (1, 0):
+            ok = (top[t] != a) & (top[t] != b)
+            out = np.where(ok, top_c[t], out)
+        return out
+
+    def best_move(self, a: int) -> tuple[float, str, int, int, int] | None:
+        """The best granular move from route ``a``: (score, kind, x, y, variant)."""
+        ra = self.routes[a]
+        if not ra:
+            return None
+        d, e_mo, e_p = self.d, self.e_mo, self.e_p
+        xs = np.array(ra, dtype=np.int64)
+        na = len(xs)
+        px, qx = self.prev[xs], self.next[xs]
+        ys = self.near[xs]  # (na, k)
+        b = self.route_of[ys]
+        valid = (b != a) & (b >= 0)
+        if not valid.any():
+            return None
+        total_cost = sum(self.costs)
+        costs = np.array(self.costs)
+        rest = self._rest_max(a, b)
+        X = xs[:, None]
+        py, qy = self.prev[ys], self.next[ys]
+        d_xy = d[X, ys]
+        candidates: list[tuple[float, str, int, int, int]] = []
+
+        def consider(kind: str, new_a: FloatArray, new_b: FloatArray, v: int) -> None:
+            new_max = np.maximum(np.maximum(new_a, new_b), rest)
+            new_sum = total_cost - costs[a] - costs[b] + new_a + new_b
+            score = np.where(valid, self._score(new_max, new_sum), np.inf)
+            k = int(np.argmin(score))
+            if score.flat[k] < 0:
+                i, j = divmod(k, ys.shape[1])
+                candidates.append((float(score.flat[k]), kind, i, j, v))
+
+        # relocate x next to y (before it, or after it)
+        removal = d[px, xs] + d[xs, qx] - d[px, qx]
+        new_a = np.where(na > 1, costs[a] - e_mo * removal - e_p, 0.0)[:, None]
+        before = d[py, X] + d_xy - d[py, ys]
+        after = d_xy + d[X, qy] - d[ys, qy]
+        consider("relocate", new_a, costs[b] + e_mo * before + e_p, 0)
+        consider("relocate", new_a, costs[b] + e_mo * after + e_p, 1)
+        # swap x and y
+        out_x = (d[px, xs] + d[xs, qx])[:, None]
+        out_y = d[py, ys] + d[ys, qy]
+        in_y = d[px[:, None], ys] + d[ys, qx[:, None]]
+        in_x = d[py, X] + d[X, qy]
+        consider(
+            "swap",
+            costs[a] + e_mo * (in_y - out_x),
+            costs[b] + e_mo * (in_x - out_y),
+            0,
+        )
+        # 2-opt*: a[..x] + b[y..] and b[..prev y] + a[next x..] (variant 0), or
+        # b[..y] + a[x..] and a[..prev x] + b[next y..] (variant 1)
+        nb = np.array([len(r) for r in self.routes])[b]
+        pos_x, pos_y = self.pos[xs][:, None], self.pos[ys]
+        tot_a, tot_b = self.total[a], self.total[b]
+        pref_x, pref_y = self.pref[xs][:, None], self.pref[ys]
+        home = self.home
+        pref_py = np.where(py == home, 0.0, self.pref[py])
+        tail_qx = np.where(qx == home, 0.0, tot_a - self.pref[qx])[:, None]
+        pref_px = np.where(px == home, 0.0, self.pref[px])[:, None]
+        tail_qy = np.where(qy == home, 0.0, tot_b - self.pref[qy])
+        for v in (0, 1):
+            if v == 0:
+                len_a = pref_x + d_xy + (tot_b - pref_y)
+                len_b = pref_py + d[py, qx[:, None]] + tail_qx
+                cnt_a = pos_x + 1 + nb - pos_y
+                cnt_b = pos_y + na - pos_x - 1
+            else:
+                len_a = pref_y + d_xy + (tot_a - pref_x)
+                len_b = pref_px + d[px[:, None], qy] + tail_qy
+                cnt_a = pos_y + 1 + na - pos_x
+                cnt_b = pos_x + nb - pos_y - 1
+            consider(
+                "2opt*",
+                np.where(cnt_a > 0, e_mo * len_a + e_p * cnt_a, 0.0),
+                np.where(cnt_b > 0, e_mo * len_b + e_p * cnt_b, 0.0),
+                v,
+            )
+        if not candidates:
+            return None
+        return min(candidates)
+
+    def apply(self, a: int, move: tuple[float, str, int, int, int]) -> int:
+        """Apply a move of :meth:`best_move`; returns the other route."""
+        _, kind, i, j, v = move
+        ra = self.routes[a]
+        x = ra[i]
+        y = int(self.near[x, j])
+        b = int(self.route_of[y])
+        rb = self.routes[b]
+        k = int(self.pos[y])
+        if kind == "relocate":
+            ra.pop(i)
+            rb.insert(k + v, x)
+        elif kind == "swap":
+            ra[i], rb[k] = y, x
+        elif v == 0:
+            self.routes[a], self.routes[b] = ra[: i + 1] + rb[k:], rb[:k] + ra[i + 1 :]
+        else:
+            self.routes[a], self.routes[b] = rb[: k + 1] + ra[i:], ra[:i] + rb[k + 1 :]
+        for g in (a, b):
+            self.costs[g] = self.cost(self.routes[g])
+        self.index((a, b))
+        return b
+
+    def ruin_recreate(self, rng: np.random.Generator, size: int) -> None:
+        before = [list(r) for r in self.routes]
+        super().ruin_recreate(rng, size)
+        self.changed = {g for g, r in enumerate(self.routes) if r != before[g]} or set(
+            range(len(self.routes))
+        )
+
+    def _near_routes(self, groups: set[int]) -> set[int]:
+        """The routes holding a near target of a target of ``groups``."""
+        xs = [v for g in groups for v in self.routes[g]]
+        if not xs:
+            return set(groups)
+        return {int(b) for b in np.unique(self.route_of[self.near[xs]])} | groups
+
+    def local_search(self, should_stop: Callable[[], bool] | None = None) -> bool:
+        """Sweeps of the granular moves; each sweep scores only the routes near
+        a route that changed (all of them at first), costliest first."""
+        self.index()
+        dirty = self.changed if self.changed else set(range(len(self.routes)))
+        self.changed = set()
+        while True:
+            # costliest first: a search cut short has then shortened the
+            # routes that set the maximum (the routes are independent here)
+            for g in sorted(dirty, key=lambda g: (-self.costs[g], g)):
+                if should_stop is not None and should_stop():
+                    self.index(sorted(dirty))
+                    return False
+                self.intra(g)
+            if dirty:
+                self.index(sorted(dirty))
+            active = self._near_routes(dirty) | {int(np.argmax(self.costs))}
+            dirty = set()
+            for a in sorted(active, key=lambda g: (-self.costs[g], g)):
+                if should_stop is not None and should_stop():
+                    return False
+                move = self.best_move(a)
+                if move is not None:
+                    dirty |= {a, self.apply(a, move)}
+            if not dirty:
+                return True
+
+
+def _changed(old: Sequence[int], new: Sequence[int], home: int) -> list[int]:
+    """Positions in ``new`` (``len(new)`` for home) whose route neighbours differ."""
+
+    def adjacent(r: Sequence[int]) -> dict[int, frozenset[int]]:
+        path = [home, *r, home]
+        out = {v: frozenset((path[i - 1], path[i + 1])) for i, v in enumerate(r, 1)}
+        if r:
+            out[home] = frozenset((r[0], r[-1]))
+        return out
+
+    before, after = adjacent(old), adjacent(new)
+    moved = [i for i, v in enumerate(new) if before.get(v) != after[v]]
+    if before.get(home) != after.get(home):
+        moved.append(len(new))
+    return moved
+
+
 def split_giant_tour(
-    d: FloatArray, energy: EnergyModel, tours: Sequence[Sequence[int]]
+    d: Distances, energy: EnergyModel, tours: Sequence[Sequence[int]]
 ) -> list[list[int]]:
     """Route first, cluster second: cut one giant tour into balanced routes.
 
@@ -369,10 +686,12 @@ def split_giant_tour(
         return [list(t) for t in tours]
     g = np.array(giant)
     step = np.concatenate([[0.0], np.cumsum(d[g[:-1], g[1:]])])  # path length to i
+    from_home = [float(x) for x in d[home, g]]
+    step_l = [float(x) for x in step]
     e_mo, e_p = energy.move_j_per_m, energy.measure_j
 
     def piece(i: int, j: int) -> float:  # cost of giant[i..j] inclusive
-        length = float(d[home, g[i]] + step[j] - step[i] + d[g[j], home])
+        length = from_home[i] + step_l[j] - step_l[i] + from_home[j]
         return e_mo * length + e_p * (j - i + 1)
 
     def pack(limit: float) -> list[tuple[int, int]] | None:
@@ -409,8 +728,38 @@ def _lex_better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] < b[0] - _EPS or (abs(a[0] - b[0]) <= _EPS and a[1] < b[1] - _EPS)
 
 
+def neighbour_lists(d: Distances, k: int = _NEAR) -> IntArray:
+    """Each target's ``k`` nearest other targets, ``(M, k)`` (fewer if M <= k).
+
+    From the dense matrix, exactly; on demand, the nearest by triple centroid
+    (a KD-tree; the transport distance is at least the centroids' distance)
+    among ``3 k``, re-ranked by the true distance.
+    """
+    m = len(d) - 1
+    k = min(k, m - 1)
+    if k < 1:
+        return np.zeros((m, 0), dtype=np.int64)
+    if isinstance(d, TripleDistances):
+        from scipy.spatial import cKDTree  # loaded by TDCA at this size anyway
+
+        c = d.triples.mean(axis=1)
+        wide = min(3 * k + 1, m)
+        _, cand = cKDTree(c).query(c, k=wide)
+        cand = np.asarray(cand, dtype=np.int64)[:, 1:]
+        rows = np.repeat(np.arange(m), wide - 1).reshape(m, wide - 1)
+        dist = d.pairs(rows.ravel(), cand.ravel()).reshape(m, wide - 1)
+        dist = np.where(cand == rows, np.inf, dist)
+        pick = np.argsort(dist, axis=1, kind="stable")[:, :k]
+        out: IntArray = np.take_along_axis(cand, pick, axis=1)
+        return out
+    block = np.array(d[:m, :m], dtype=np.float64)
+    np.fill_diagonal(block, np.inf)
+    near: IntArray = np.argsort(block, axis=1, kind="stable")[:, :k].astype(np.int64)
+    return near
+
+
 def fair_routes(
-    d: FloatArray,
+    d: Distances,
     energy: EnergyModel,
     start: Sequence[Sequence[int]],
     rng: np.random.Generator,
@@ -433,10 +782,20 @@ def fair_routes(
     def cut() -> bool:
         return stop is not None and stop(rounds)
 
-    first = _Search(d, energy, start)
-    split = _Search(d, energy, split_giant_tour(d, energy, start))
-    search = split if split.objective() < first.objective() else first
     m = len(d) - 1
+    if m >= GRANULAR_FROM:
+        near = neighbour_lists(d)
+
+        def make(routes: Sequence[Sequence[int]]) -> _Search:
+            return _Granular(d, energy, routes, near)
+    else:
+
+        def make(routes: Sequence[Sequence[int]]) -> _Search:
+            return _Search(d, energy, routes)
+
+    first = make(start)
+    split = make(split_giant_tour(d, energy, start))
+    search = split if split.objective() < first.objective() else first
     stopped_by = "converged" if m < 2 or len(start) < 2 else "iterations"
     if not search.local_search(cut):
         stopped_by = "stop"
@@ -446,7 +805,7 @@ def fair_routes(
     current_routes = best_routes
     # Ruin about a third of the targets (up to 25): on paper-style scenarios
     # (60 targets, 4 groups) this beat a quarter and an eighth.
-    size = max(2, min(25, round(0.35 * m)))
+    size = max(2, min(_RUIN_MAX, round(0.35 * m)))
     while stopped_by == "iterations" and rounds < max_rounds:
         if cut():
             stopped_by = "stop"

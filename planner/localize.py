@@ -34,6 +34,15 @@ The pipeline, for one target:
    ``(Σ_k J_kᵀ J_k / sigma_k²)⁻¹`` with ``J_k = 10 λ / ln 10 · (x - a_k)ᵀ / |x - a_k|²``
    and ``sigma_k² = sigma² / n_k + floor²`` (``n_k`` samples of independent shadowing
    sigma dB average down; the floor, e.g. quantization step / √12, does not).
+   With a :class:`planner.crlb.RadioModel` (``LocalizeParams.model``) the
+   same solve is the maximum-likelihood (MAP for the beacon's P0 and exponent
+   deviations) estimate under that model instead: the hover means are
+   ``N(μ(x, b, δλ), C)`` with ``C`` the correlated-shadowing covariance of
+   :func:`planner.crlb.hover_covariance_db2` (shadowing shared between
+   nearby hovers and not averaged down within one), the residuals whitened
+   by ``C``'s Cholesky factor, the P0 offset ``b`` and exponent offset ``δλ``
+   solved for with their priors; the covariance is the inverse of
+   :func:`planner.crlb.information_matrix` at the fix.
    The reported 1-sigma horizontal error :attr:`Fix.error_m` is the radius of the
    circle that holds 68.27 % of the horizontal error distribution
    ``N(0, Σ_xy)`` (the probability of a 1-sigma interval in one dimension), so
@@ -57,6 +66,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from planner.crlb import RadioModel, hover_covariance_db2, information_matrix
 from planner.errors import InvalidScenarioError
 from planner.types import FloatArray, PathLossModel, readonly
 
@@ -93,6 +103,9 @@ _COLLINEAR_RATIO = 1e-3
 # to the target) worse conditioned than this leaves a direction unresolved:
 # 1e6 means some direction is seen 1000 times less well than the best one.
 _MAX_CONDITION = 1e6
+# The matched estimator tries several starts from this many distinct
+# positions on (fewer: one start; see _trilaterate_model).
+_MULTI_START_POSITIONS = 6
 # Keep the free-height root at least this far below the lowest UAV.
 _BELOW_M = 1e-3
 
@@ -216,12 +229,16 @@ class LocalizeParams:
     ``sigma_db`` is the per-sample shadowing sigma in dB (``None``: estimate it
     with :func:`pooled_sigma_db` from the hovers given to :func:`locate`);
     ``floor_db`` a per-hover error that averaging does not remove
-    (quantization step / √12, calibration of P0).
+    (quantization step / √12, calibration of P0). ``model``, when given,
+    replaces all three: the estimate is the maximum likelihood under that
+    radio model (correlated shadowing, fading, P0 and exponent estimated;
+    module docstring), and its ``path_loss`` replaces ``radio``.
     """
 
     radio: PathLossModel = field(default_factory=PathLossModel)
     sigma_db: float | None = None
     floor_db: float = 0.0
+    model: RadioModel | None = None
 
     def __post_init__(self) -> None:
         for name in ("sigma_db", "floor_db"):
@@ -241,7 +258,9 @@ class Fix:
     set for ``"ok"`` fixes with a known sigma; when the height was given its
     ``z`` row and column are zero. ``error_m`` is the 68.27 % horizontal error radius
     (NaN if unknown), ``residual_m`` the RMS of ``|x - a_k| - d_k`` over the
-    hovers, ``samples`` the RSSI samples used.
+    hovers, ``samples`` the RSSI samples used. ``p0_offset_db`` and
+    ``exponent_offset`` are the estimated deviations of the beacon's P0 and
+    exponent from the nominal ones (0 when the model does not estimate them).
     """
 
     status: FixStatus
@@ -253,6 +272,8 @@ class Fix:
     samples: int
     hovers: tuple[HoverRange, ...]
     detail: str = ""
+    p0_offset_db: float = 0.0
+    exponent_offset: float = 0.0
 
     def __post_init__(self) -> None:
         if self.position_enu is not None:
@@ -399,6 +420,7 @@ def trilaterate(
     sigma_db: float,
     floor_db: float = 0.0,
     ground_z_m: float | None = None,
+    model: RadioModel | None = None,
 ) -> Fix:
     """Locate one target from its averaged hovers: closed form, then refinement.
 
@@ -416,6 +438,9 @@ def trilaterate(
     ground_z_m
         The target's known height (ENU z), or ``None`` to solve for it below
         the UAVs.
+    model
+        The radio model to be the maximum likelihood of (module docstring,
+        step 5); ``sigma_db`` is then only reported.
 
     Returns
     -------
@@ -451,6 +476,12 @@ def trilaterate(
         return fail("degenerate-geometry", "the measurement positions are on a line")
     start = closed_form_enu(a, d, ground_z_m=ground_z_m)
 
+    if model is not None:
+        cov_db = hover_covariance_db2(a, n, model, floor_db=floor_db)
+        if np.any(np.diag(cov_db) > 0):
+            return _trilaterate_model(
+                hovers, a, n, start, model, cov_db, floor_db, ground_z_m, sigma_db
+            )
     known = math.isfinite(sigma_db)
     var_k = (sigma_db**2 if known else 0.0) / n + floor_db**2
     # Relative weights for the solve; with no (known) noise, weight by samples.
@@ -550,6 +581,178 @@ def trilaterate(
     )
 
 
+def _trilaterate_model(
+    hovers: tuple[HoverRange, ...],
+    a: FloatArray,
+    n: FloatArray,
+    start: FloatArray,
+    model: RadioModel,
+    cov_db: FloatArray,
+    floor_db: float,
+    ground_z_m: float | None,
+    sigma_db: float,
+) -> Fix:
+    """:func:`trilaterate` under ``model``: whitened ML over (x, b, δλ)."""
+    used = int(np.sum(n))
+    radio = model.path_loss
+    m = np.array([h.rssi_dbm for h in hovers], dtype=np.float64)
+    d = np.array([h.range_m for h in hovers], dtype=np.float64)
+    free = 2 if ground_z_m is not None else 3
+    nuis = model.nuisance
+    prior_sd = np.array(
+        [model.p0_sigma_db if k == "p0" else model.exponent_sigma for k in nuis]
+    )
+    # Whitening by the inverse Cholesky factor (K is a handful of hovers, so
+    # one small inverse beats a triangular solve per call).
+    unwhite = np.linalg.inv(np.linalg.cholesky(cov_db))
+
+    def white(v: FloatArray) -> FloatArray:
+        out: FloatArray = unwhite @ v
+        return out
+
+    def split(p: FloatArray) -> tuple[FloatArray, float, float]:
+        x = p[:free]
+        pos = x if ground_z_m is None else np.array([x[0], x[1], ground_z_m])
+        b = float(p[free + nuis.index("p0")]) if "p0" in nuis else 0.0
+        dl = float(p[free + nuis.index("exponent")]) if "exponent" in nuis else 0.0
+        return pos, b, dl
+
+    def resid(p: FloatArray) -> FloatArray:
+        pos, b, dl = split(p)
+        dist = np.maximum(np.linalg.norm(pos - a, axis=1), 1e-9)
+        mu = (
+            radio.p0_dbm
+            + b
+            - 10.0 * (radio.exponent + dl) * np.log10(dist / radio.d0_m)
+        )
+        out: FloatArray = np.concatenate([white(m - mu), p[free:] / prior_sd])
+        return out
+
+    def jac(p: FloatArray) -> FloatArray:
+        pos, _b, dl = split(p)
+        diff = pos - a
+        dist2 = np.maximum(np.sum(diff * diff, axis=1), 1e-18)
+        gain = 10.0 * (radio.exponent + dl) / math.log(10.0)
+        cols = [-(gain / dist2)[:, None] * diff[:, :free]]
+        for k in nuis:
+            if k == "p0":
+                cols.append(np.ones((a.shape[0], 1)))
+            else:
+                cols.append((-10.0 * np.log10(np.sqrt(dist2) / radio.d0_m))[:, None])
+        h = np.hstack(cols)
+        top = -white(h)
+        bottom = np.hstack([np.zeros((len(nuis), free)), np.diag(1.0 / prior_sd)])
+        out: FloatArray = np.vstack([top, bottom])
+        return out
+
+    def fail(status: FixStatus, detail: str, pos: FloatArray | None = None) -> Fix:
+        return Fix(
+            status=status,
+            position_enu=pos,
+            covariance_enu_m2=None,
+            error_m=math.nan,
+            residual_m=math.nan,
+            sigma_db=sigma_db,
+            samples=used,
+            hovers=hovers,
+            detail=detail,
+        )
+
+    lower = np.full(free + len(nuis), -np.inf)
+    upper = np.full(free + len(nuis), np.inf)
+    top_z = float(np.min(a[:, 2])) - _BELOW_M
+    if ground_z_m is None:
+        upper[2] = top_z
+    # Starts: the closed form of the nominal ranges (b = δλ = 0, the priors'
+    # mode). With more than three distinct positions the nuisance is
+    # identifiable and the fit can still stop in a wrong basin, so also
+    # start from the closed forms of the ranges shifted by ±1 and ±2 prior
+    # sigmas of the common offset and from the least-squares centre of the
+    # strongest hovers, and keep the fit of least cost. With three, the
+    # likelihood's second basin is more often the wrong one than the basin
+    # the priors' mode starts in (measured: docs/benchmarks.md), so one start.
+    starts = [start]
+    distinct = np.unique(np.round(a, 1), axis=0).shape[0]
+    if distinct >= _MULTI_START_POSITIONS and nuis:
+        common_db = math.hypot(
+            model.p0_sigma_db,
+            10.0 * model.exponent_sigma * math.log10(max(float(np.median(d)), 1.0)),
+        )
+        for k in (1.0, -1.0, 2.0, -2.0):
+            shifted = rssi_to_range_m(m - k * common_db, radio)
+            starts.append(closed_form_enu(a, shifted, ground_z_m=ground_z_m))
+        strong = a[np.argsort(-m)[:3]]
+        centre = np.mean(strong, axis=0)
+        centre[2] = start[2]
+        starts.append(centre)
+    from scipy.optimize import least_squares
+
+    sol = None
+    for guess in starts:
+        x0 = np.concatenate([guess[:free], np.zeros(len(nuis))])
+        if ground_z_m is None:
+            x0[2] = min(x0[2], top_z - _BELOW_M)
+        try:
+            trial = least_squares(
+                resid,
+                x0,
+                jac=jac,
+                bounds=(lower, upper),
+                method="trf",
+                xtol=1e-12,
+                ftol=1e-12,
+                gtol=1e-12,
+                max_nfev=1000,
+            )
+        except (ValueError, np.linalg.LinAlgError) as err:
+            return fail("no-convergence", f"least squares failed: {err}", start)
+        if sol is None or (trial.status > 0 and trial.cost < sol.cost):
+            sol = trial
+    assert sol is not None
+    p = np.asarray(sol.x, dtype=np.float64)
+    pos, b, dl = split(p)
+    reach = float(np.max(d)) + float(np.max(np.linalg.norm(a - a.mean(axis=0), axis=1)))
+    if (
+        sol.status <= 0
+        or not np.all(np.isfinite(p))
+        or np.linalg.norm(pos[:2] - a[:, :2].mean(axis=0)) > 10.0 * reach
+    ):
+        return fail("no-convergence", f"least squares: {sol.message}", start)
+    if ground_z_m is None and sol.active_mask[2] != 0:
+        return fail(
+            "degenerate-geometry",
+            "the best fit is at the UAVs' height: the target's height (and so "
+            "its mirror root) cannot be resolved",
+            pos,
+        )
+    if _unresolved(a, pos, free):
+        return fail(
+            "degenerate-geometry",
+            "the geometry leaves a direction unresolved (target in the UAVs' "
+            "plane, or far outside their triangle)",
+            pos,
+        )
+    info = information_matrix(
+        pos, a, n, model, height_known=ground_z_m is not None, floor_db=floor_db
+    )
+    cov = np.zeros((3, 3))
+    cov[:free, :free] = np.linalg.inv(info)[:free, :free]
+    dist = np.linalg.norm(pos - a, axis=1)
+    return Fix(
+        status="ok",
+        position_enu=pos,
+        covariance_enu_m2=cov,
+        error_m=error_radius_m(cov[:2, :2]),
+        residual_m=float(np.sqrt(np.mean((dist - d) ** 2))),
+        sigma_db=sigma_db,
+        samples=used,
+        hovers=hovers,
+        detail="",
+        p0_offset_db=b,
+        exponent_offset=dl,
+    )
+
+
 def locate(
     hovers: Sequence[Hover],
     *,
@@ -577,13 +780,17 @@ def locate(
         for (sysid, anchor), group in sorted(merged.items())
     ]
     sigma = params.sigma_db
-    if sigma is None:
+    if params.model is not None:
+        sigma = params.model.shadowing_db
+    elif sigma is None:
         pooled = pooled_sigma_db(joined)
         sigma = math.nan if pooled is None else pooled
+    radio = params.radio if params.model is None else params.model.path_loss
     return trilaterate(
-        [average_hover(h, params.radio) for h in joined],
-        radio=params.radio,
+        [average_hover(h, radio) for h in joined],
+        radio=radio,
         sigma_db=sigma,
         floor_db=params.floor_db,
         ground_z_m=ground_z_m,
+        model=params.model,
     )

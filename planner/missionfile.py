@@ -194,11 +194,14 @@ def mission_to_plan(
     home: GeoPoint,
     cruise_speed_m_s: float = 15.0,
     hover_speed_m_s: float = 5.0,
+    fence_e7: Sequence[tuple[int, int]] = (),
 ) -> str:
     """One vehicle's mission as QGroundControl ``.plan`` JSON text.
 
     For ArduPilot, seq 0 (the home placeholder) is dropped: home lives in
     ``plannedHomePosition`` and QGC re-adds it on upload. ``home.alt_m`` is AMSL.
+    ``fence_e7``: the vehicle's inclusion polygon (lat, lon degE7), written as
+    the plan's geoFence (QGC uploads it with the mission; none: an empty one).
     """
     items = []
     for jump_id, item in enumerate(_items_without_home(mission, firmware), start=1):
@@ -223,7 +226,19 @@ def mission_to_plan(
         )
     doc = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": {
+            "circles": [],
+            "polygons": [
+                {
+                    "inclusion": True,
+                    "polygon": [[lat / 1e7, lon / 1e7] for lat, lon in fence_e7],
+                    "version": 1,
+                }
+            ]
+            if fence_e7
+            else [],
+            "version": 2,
+        },
         "groundStation": "QGroundControl",
         "mission": {
             "cruiseSpeed": _json_number(cruise_speed_m_s),

@@ -317,6 +317,11 @@ def _params(p: PlanParams) -> dict[str, Any]:
         "anchor_radius_m": p.anchor_radius_m,
         "anchor_mode": p.anchor_mode,
         "speed_m_s": p.speed_m_s,
+        "climb_m_s": p.climb_m_s,
+        "descent_m_s": p.descent_m_s,
+        "land_speed_m_s": p.land_speed_m_s,
+        "land_alt_low_m": p.land_alt_low_m,
+        "rtl_loiter_s": p.rtl_loiter_s,
         "hover_s": p.hover_s,
         "iterations": p.iterations,
         "time_limit_s": p.time_limit_s,
@@ -459,6 +464,10 @@ def record_to_dict(record: PlanRecord) -> dict[str, Any]:
             "speed_m_s": _r(timing.speed_m_s),
             "hover_s": _r(timing.hover_s),
             "climb_m_s": _r(timing.climb_m_s),
+            "descent_m_s": _r(timing.descent_m_s),
+            "land_speed_m_s": _r(timing.land_speed_m_s),
+            "land_alt_low_m": _r(timing.land_alt_low_m),
+            "rtl_loiter_s": _r(timing.rtl_loiter_s),
             "synchronised": timing.max_spread_s is not None,
             "max_spread_s": None
             if timing.max_spread_s is None
@@ -516,6 +525,7 @@ def _safety_doc(record: PlanRecord, sf: Safety) -> dict[str, Any]:
         "launch_spacing_m": _r(p.launch_spacing_m),
         "max_delay_s": None if p.max_delay_s is None else _r(p.max_delay_s),
         "delay_step_s": _r(p.delay_step_s),
+        "takeoff_tolerance_s": _r(p.takeoff_tolerance_s),
         "climb_j_per_m": _r(sf.climb_j_per_m),
         "vehicles": [
             {
@@ -616,6 +626,24 @@ def _read_params(rd: _Reader, doc: Any) -> PlanParams:
         anchor_radius_m=rd.num(pr, "anchor_radius_m", path),
         anchor_mode=rd.get(pr, "anchor_mode", path, str),
         speed_m_s=rd.num(pr, "speed_m_s", path),
+        # A plan written before the vertical speeds were parameters timed its
+        # climbs and descents at the cruise speed.
+        climb_m_s=rd.num(pr, "climb_m_s", path)
+        if "climb_m_s" in pr
+        else rd.num(pr, "speed_m_s", path),
+        descent_m_s=rd.num(pr, "descent_m_s", path)
+        if "descent_m_s" in pr
+        else rd.num(pr, "speed_m_s", path),
+        # ... and landed at that speed without a loiter.
+        land_speed_m_s=rd.num(pr, "land_speed_m_s", path)
+        if "land_speed_m_s" in pr
+        else rd.num(pr, "speed_m_s", path),
+        land_alt_low_m=rd.nonneg(pr, "land_alt_low_m", path)
+        if "land_alt_low_m" in pr
+        else 0.0,
+        rtl_loiter_s=rd.nonneg(pr, "rtl_loiter_s", path)
+        if "rtl_loiter_s" in pr
+        else 0.0,
         hover_s=rd.num(pr, "hover_s", path),
         iterations=rd.integer(pr, "iterations", path),
         time_limit_s=rd.num(pr, "time_limit_s", path),
@@ -752,6 +780,18 @@ def _read_plan(rd: _Reader, doc: Any) -> Plan:
     )
 
 
+def _landing(rd: _Reader, td: Any) -> dict[str, float]:
+    """``$.timing``'s landing model; a plan written before it had one landed at
+    the descent speed without a loiter (the Timing defaults)."""
+    out = {}
+    if "land_speed_m_s" in td:
+        out["land_speed_m_s"] = _positive(rd, td, "land_speed_m_s", "$.timing")
+    for key in ("land_alt_low_m", "rtl_loiter_s"):
+        if key in td:
+            out[key] = rd.nonneg(td, key, "$.timing")
+    return out
+
+
 def _positive(rd: _Reader, obj: Any, key: str, path: str) -> float:
     value = rd.num(obj, key, path)
     if value <= 0:
@@ -804,6 +844,10 @@ def _read_timing(rd: _Reader, doc: Any, plan: Plan) -> Timing:
         speed_m_s=_positive(rd, td, "speed_m_s", "$.timing"),
         hover_s=hover,
         climb_m_s=_positive(rd, td, "climb_m_s", "$.timing"),
+        descent_m_s=_positive(rd, td, "descent_m_s", "$.timing")
+        if "descent_m_s" in td
+        else _positive(rd, td, "climb_m_s", "$.timing"),
+        **_landing(rd, td),
         vehicles=tuple(vehicles),
         spread_s=tuple(rd.nonneg(spreads, n, "$.timing.spread_s") for n in names),
         max_spread_s=goal,
@@ -901,6 +945,10 @@ def _read_safety(rd: _Reader, doc: Any, plan: Plan, timing: Timing) -> Safety | 
         launch_spacing_m=rd.num(sd, "launch_spacing_m", path),
         max_delay_s=None if max_delay is None else rd.nonneg(sd, "max_delay_s", path),
         delay_step_s=rd.num(sd, "delay_step_s", path),
+        # A plan written before the tolerance was staggered without one.
+        takeoff_tolerance_s=rd.nonneg(sd, "takeoff_tolerance_s", path)
+        if "takeoff_tolerance_s" in sd
+        else 0.0,
     )
     points, enu, alts, energy, baseline = {}, {}, {}, {}, {}
     for j, v in enumerate(rd.get(sd, "vehicles", path, list)):

@@ -31,10 +31,15 @@ The model (pure, over a :class:`~planner.types.Plan` and its
 - **Trajectories** (:func:`trajectory`) follow :func:`planner.timing.retime`:
   vertical climb at ``climb_m_s`` over the launch point, legs at
   ``speed_m_s`` at the layer, holds at the waypoints, back over the launch
-  point and a vertical descent at ``climb_m_s`` (the RTL of the mission's last
-  item). A vehicle counts as flying while it is more than
-  :data:`AIRBORNE_ABOVE_M` above its launch point, as the flight check of
-  ``out/flight.tlog`` counts it.
+  point, a loiter of ``rtl_loiter_s`` and a vertical landing at
+  ``descent_m_s`` down to ``land_alt_low_m``, ``land_speed_m_s`` below (the
+  RTL of the mission's last item as ArduCopter flies it: it returns at the
+  layer, which is above RTL_ALT, loiters RTL_LOIT_TIME and lands). A vehicle
+  counts as flying while it is more than :data:`AIRBORNE_ABOVE_M` above its
+  launch point, as the flight check of ``out/flight.tlog`` counts it.
+- **Takeoff tolerance.** The stagger keeps the minimum for takeoffs up to
+  ``takeoff_tolerance_s`` earlier or later than planned, relative to each
+  vehicle already scheduled (:func:`_stagger`).
 - **Closest approach** (:func:`closest_approach`): between two piecewise-linear
   trajectories the relative position is linear on each interval between the
   union of their knots, so the exact minimum distance on each interval is the
@@ -42,8 +47,9 @@ The model (pure, over a :class:`~planner.types.Plan` and its
 
 Energy: the climbs are charged at ``climb_j_per_m`` per metre up and down
 (:func:`climb_j_per_m`: the model's fitted ``vertical_j_per_m``, or, when it is
-0 (the paper's model), e_mo, the paper's per-metre flight energy, applied to
-vertical metres), for the plan with and without the safety measures alike.
+0 (the paper's model), the hover power over the vertical time the timing
+model gives, :func:`landing_extra_j` adding the loiter and the slow end of
+the landing), for the plan with and without the safety measures alike.
 """
 
 from __future__ import annotations
@@ -61,6 +67,8 @@ from planner.types import FloatArray, GeoPoint, Plan, readonly
 
 __all__ = [
     "AIRBORNE_ABOVE_M",
+    "MAX_TAKEOFF_TOLERANCE_S",
+    "SHIFT_STEP_S",
     "Approach",
     "Safety",
     "SafetyParams",
@@ -69,6 +77,7 @@ __all__ = [
     "closest_approach",
     "deconflict",
     "fleet_closest",
+    "landing_extra_j",
     "launch_grid",
     "layer_altitudes_m",
     "trajectory",
@@ -76,14 +85,25 @@ __all__ = [
 
 AIRBORNE_ABOVE_M = 2.0
 """A vehicle counts as flying above this height over its launch point (m)."""
+SHIFT_STEP_S = 0.25
+"""The grid of takeoff-time errors the tolerance is checked on (s): between two
+grid points a pair's distance changes by at most their relative speed times
+half a step (2.5 m at two vehicles' 10 m/s head on, 1 m climbing past each
+other)."""
+MAX_TAKEOFF_TOLERANCE_S = 60.0
+"""The largest ``--takeoff-tolerance-s`` accepted: beyond a minute a fleet's
+timeline is not a plan any more."""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SafetyParams:
-    """``--min-separation-m``, ``--ceiling-m`` (above home), ``--launch-spacing-m``.
+    """``--min-separation-m``, ``--ceiling-m`` (above home), ``--launch-spacing-m``,
+    ``--takeoff-tolerance-s``.
 
     ``max_delay_s`` bounds each vehicle's takeoff delay (None: unbounded, so
-    staggering always succeeds); ``delay_step_s`` is the delay search's step.
+    staggering always succeeds); ``delay_step_s`` is the delay search's step;
+    ``takeoff_tolerance_s`` how much earlier or later than planned, relative
+    to any other vehicle, a vehicle may take off and still keep the minimum.
     """
 
     min_separation_m: float = 10.0
@@ -91,6 +111,7 @@ class SafetyParams:
     launch_spacing_m: float = 5.0
     max_delay_s: float | None = None
     delay_step_s: float = 1.0
+    takeoff_tolerance_s: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("min_separation_m", "ceiling_m", "launch_spacing_m"):
@@ -99,6 +120,12 @@ class SafetyParams:
                 raise InvalidScenarioError(f"--{name.replace('_', '-')} must be > 0")
         if not math.isfinite(self.delay_step_s) or self.delay_step_s <= 0:
             raise InvalidScenarioError("delay_step_s must be > 0")
+        tol = self.takeoff_tolerance_s
+        if not (math.isfinite(tol) and 0 <= tol <= MAX_TAKEOFF_TOLERANCE_S):
+            raise InvalidScenarioError(
+                f"--takeoff-tolerance-s must be between 0 and "
+                f"{MAX_TAKEOFF_TOLERANCE_S:g} s, got {tol!r}"
+            )
         if self.max_delay_s is not None and not (
             math.isfinite(self.max_delay_s) and self.max_delay_s >= 0
         ):
@@ -181,9 +208,34 @@ class Safety:
 
 
 def climb_j_per_m(plan: Plan) -> float:
-    """J per vertical metre (up or down): ``vertical_j_per_m``, else e_mo."""
-    e = plan.params.energy
-    return e.vertical_j_per_m if e.vertical_j_per_m > 0 else e.move_j_per_m
+    """J per vertical metre (up or down, averaged over the two).
+
+    The model's fitted ``vertical_j_per_m`` when it has one; else the hover
+    power ``e_p / hover_s`` (a copter going straight up or down still carries
+    its weight) over the vertical time, ``(1 / climb_m_s + 1 / descent_m_s) / 2``
+    seconds per metre: 41.2 J/m with the paper's e_p = 308.71 J per 2 s hover and
+    5 / 3 m/s. With no hover time to derive a power from, e_mo.
+    """
+    p = plan.params
+    e = p.energy
+    if e.vertical_j_per_m > 0:
+        return e.vertical_j_per_m
+    if p.hover_s <= 0:
+        return e.move_j_per_m
+    return e.measure_j / p.hover_s * (1.0 / p.climb_m_s + 1.0 / p.descent_m_s) / 2.0
+
+
+def landing_extra_j(plan: Plan, timing: Timing, altitude_m: float) -> float:
+    """What the RTL's loiter and slow landing cost beyond :func:`climb_j_per_m`
+    per metre down: with no fitted ``vertical_j_per_m``, the hover power over
+    ``rtl_loiter_s`` and over the landing's extra time below
+    ``land_alt_low_m``; 0 with one (a fitted constant holds all of it)."""
+    p = plan.params
+    if p.energy.vertical_j_per_m > 0 or p.hover_s <= 0:
+        return 0.0
+    extra_s = timing.rtl_loiter_s + timing.landing_s(altitude_m)
+    extra_s -= altitude_m / timing.descent_m_s
+    return p.energy.measure_j / p.hover_s * extra_s
 
 
 def launch_grid(n: int, spacing_m: float) -> FloatArray:
@@ -308,15 +360,33 @@ def trajectory(
     for x, wp in zip(v.visits, wps, strict=True):
         times += [x.arrive_s, x.depart_s]
         points += [(wp[0], wp[1], top)] * 2
-    times += [v.end_s, v.end_s + (top - low) / climb]
-    points += [(x0, y0, top), (x0, y0, low)]
+    # The RTL: over the launch point, a loiter, the landing (two speeds).
+    times.append(v.end_s)
+    points.append((x0, y0, top))
+    t = v.end_s + timing.rtl_loiter_s
+    if timing.rtl_loiter_s > 0:
+        times.append(t)
+        points.append((x0, y0, top))
+    slow = timing.land_alt_low_m
+    floor = low - z0
+    down = timing.landing_s(altitude_m)
+    if floor < slow < altitude_m:
+        times.append(t + down - timing.landing_s(slow))
+        points.append((x0, y0, z0 + slow))
+    times.append(t + down - timing.landing_s(floor))
+    points.append((x0, y0, low))
     return Trajectory(sysid=sysid, times_s=np.array(times), points_enu=np.array(points))
 
 
 def _at(tr: Trajectory, t: FloatArray) -> FloatArray:
-    return np.column_stack(
-        [np.interp(t, tr.times_s, tr.points_enu[:, k]) for k in range(3)]
-    )
+    """Positions at times ``t`` (clamped to the flight): linear between knots."""
+    times, pts = tr.times_s, tr.points_enu
+    i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    span = times[i + 1] - times[i]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(span > 0, (t - times[i]) / span, 0.0)
+    f = np.clip(f, 0.0, 1.0)
+    return pts[i] + f[:, None] * (pts[i + 1] - pts[i])
 
 
 def closest_approach(a: Trajectory, b: Trajectory) -> Approach | None:
@@ -371,12 +441,21 @@ def fleet_closest(trajectories: Sequence[Trajectory]) -> tuple[Approach, ...]:
     return tuple(sorted(out, key=lambda x: (x.distance_m, x.sysid_a, x.sysid_b)))
 
 
-def _clearance(tr: Trajectory, others: Sequence[Trajectory]) -> float:
+def _clearance(
+    tr: Trajectory, others: list[Trajectory], below: float = -math.inf
+) -> float:
+    """``tr``'s closest approach to any of ``others`` (inf: never together);
+    once one pair is under ``below`` that pair's distance (the answer is then
+    only known to be under ``below``), and that trajectory moves to the front
+    of ``others``: the next shift most likely conflicts with it too."""
     best = math.inf
-    for o in others:
+    for i, o in enumerate(others):
         got = closest_approach(tr, o)
         if got is not None:
             best = min(best, got.distance_m)
+            if best < below:
+                others.insert(0, others.pop(i))
+                break
     return best
 
 
@@ -388,7 +467,8 @@ def _energies(
     altitudes_m: Mapping[int, float],
 ) -> dict[int, float]:
     """Eq. 5 on the closed tour from each launch point, plus the climb and descent
-    (``climb_j * 2 * altitude``) and any ``--sync`` hover."""
+    (``climb_j * 2 * altitude``, :func:`landing_extra_j`) and any ``--sync``
+    hover."""
     e = plan.params.energy
     out = {}
     for r in plan.routes:
@@ -400,9 +480,59 @@ def _energies(
             e.move_j_per_m * length
             + e.measure_j * len(r.visits)
             + climb_j * 2.0 * altitudes_m[r.sysid]
+            + landing_extra_j(plan, timing, altitudes_m[r.sysid])
             + timing.vehicle(r.sysid).extra_hover_j
         )
     return out
+
+
+def _stagger(
+    tr: Trajectory, placed: Sequence[Trajectory], params: SafetyParams
+) -> float:
+    """The smallest takeoff delay (a multiple of ``delay_step_s``) at which
+    ``tr`` keeps the minimum from every ``placed`` trajectory even when it
+    takes off up to ``takeoff_tolerance_s`` earlier or later (the clearance's
+    minimum over that window of delays, on the :data:`SHIFT_STEP_S` grid);
+    else, within ``max_delay_s``, the delay with the largest such clearance."""
+    sep = params.min_separation_m
+    tol = params.takeoff_tolerance_s
+    h = SHIFT_STEP_S
+    reach = math.ceil(tol / h - 1e-9)
+    nominal: dict[int, float] = {}
+    # With a bounded delay the best failing delay is chosen by its clearance,
+    # so it must be exact; otherwise the first pair under the minimum settles it.
+    below = sep - 1e-9 if params.max_delay_s is None else -math.inf
+    near = list(placed)
+
+    def at(k: int) -> float:
+        if k not in nominal:
+            nominal[k] = _clearance(tr.shifted(k * h), near, below)
+        return nominal[k]
+
+    # Past every placed vehicle's landing (plus the tolerance) the air is clear.
+    clear_after = max((p.times_s[-1] for p in placed), default=0.0)
+    limit = clear_after - tr.times_s[0] + params.delay_step_s + tol
+    if params.max_delay_s is not None:
+        limit = min(limit, params.max_delay_s)
+    # The nominal delay first, then outwards: a window fails on its first
+    # shift under the minimum, so a failing delay usually costs one check.
+    order = sorted(range(-reach, reach + 1), key=abs)
+    best_d, best_c = 0.0, -1.0
+    d = 0.0
+    while True:
+        centre = round(d / h)
+        c = math.inf
+        for j in order:
+            c = min(c, at(centre + j))
+            if c < sep - 1e-9:
+                break
+        if c >= sep - 1e-9:
+            return d
+        if c > best_c:
+            best_d, best_c = d, c
+        d += params.delay_step_s
+        if d > limit + 1e-9:
+            return best_d
 
 
 def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
@@ -434,26 +564,8 @@ def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
     delays: dict[int, float] = {}
     placed: list[Trajectory] = []
     for s in sysids:
-        tr = own[s]
-        # Past every placed vehicle's landing the air is clear.
-        clear_after = max((p.times_s[-1] for p in placed), default=0.0)
-        limit = clear_after - tr.times_s[0] + params.delay_step_s
-        if params.max_delay_s is not None:
-            limit = min(limit, params.max_delay_s)
-        best_d, best_c = 0.0, -1.0
-        d = 0.0
-        while True:
-            c = _clearance(tr.shifted(d), placed)
-            if c >= sep - 1e-9:
-                best_d = d
-                break
-            if c > best_c:
-                best_d, best_c = d, c
-            d += params.delay_step_s
-            if d > limit + 1e-9:
-                break
-        delays[s] = best_d
-        placed.append(tr.shifted(best_d))
+        delays[s] = _stagger(own[s], placed, params)
+        placed.append(own[s].shifted(delays[s]))
     final = retime(
         plan, timing, launch_enu=launch_enu, altitudes_m=alts, takeoff_s=delays
     )

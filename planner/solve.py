@@ -42,6 +42,7 @@ from planner.geo import LocalFrame
 from planner.localize import geometry_problem
 from planner.rebalance import rebalance
 from planner.routing import ROUTING, split_method
+from planner.stop import Deadline
 from planner.tdca import tdca
 from planner.types import (
     RADIO_RANGE_M,
@@ -56,11 +57,14 @@ from planner.types import (
 )
 
 __all__ = [
+    "MAX_GROUPS",
+    "GroupSearch",
     "check_geometry",
     "check_reachable",
     "over_budget",
     "plan",
     "plan_from_tours",
+    "search_feasible_groups",
     "smallest_feasible_groups",
 ]
 
@@ -688,33 +692,166 @@ def over_budget(p: Plan) -> tuple[OverBudget, ...]:
     )
 
 
+MAX_GROUPS = 85
+"""The most groups a plan can have: three MAVLink system ids (1..255) each."""
+_SEARCH_SHARE = 8.0
+"""A plan of the group-count search may use 1/8 of the time left (``fair``:
+whether a count fits is settled by its start and early search)."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GroupSearch:
+    """What :func:`search_feasible_groups` found.
+
+    ``groups`` is the smallest count found whose plan fits the battery (None:
+    none found); ``proven`` says the count below it was planned too and does
+    not fit (or is the given count), so no smaller count fits by the search's
+    reasoning (plans with more groups fit at least as often). ``no_count_fits``:
+    the farthest-anchor bound, which no group count lowers, exceeds the
+    battery. ``stopped``: the deadline ended the search before that.
+    ``tried`` lists ``(groups, fits)`` in the order planned; ``given_groups``
+    is the count it started above and ``limit`` the largest it could try.
+    """
+
+    given_groups: int
+    groups: int | None
+    proven: bool
+    no_count_fits: bool
+    stopped: bool
+    limit: int
+    tried: tuple[tuple[int, bool], ...]
+
+    def __post_init__(self) -> None:
+        if self.proven and self.groups is None:
+            raise ValueError("a search can only prove a count it found")
+
+
+def search_feasible_groups(
+    scenario: Scenario,
+    params: PlanParams,
+    *,
+    seed: int = 0,
+    max_groups: int | None = None,
+    deadline: Deadline | None = None,
+    make_stop: Callable[[], StopCriterion] | None = None,
+    expected_plan_s: float = 0.0,
+) -> GroupSearch:
+    """The smallest group count above ``params.n_groups`` whose plan fits.
+
+    ``params.n_groups`` is taken not to fit (the caller's plan). Counts are
+    planned with the same method, galloping (``n+1, n+2, n+4, ...``) up to
+    the first that fits, then bisecting between it and the largest that did
+    not: O(log) plans instead of one per count. Up to one group per target
+    (more only add idle ones), ``max_groups`` and :data:`MAX_GROUPS`.
+
+    With a ``deadline`` (the CLI's ``--time-limit``, on the caller's clock),
+    no plan starts once it is past, nor when the longest plan so far would
+    not end before it; each plan gets ``make_stop()`` as its stop criterion,
+    or else an eighth of the time left (:data:`_SEARCH_SHARE`,
+    :meth:`planner.stop.Deadline.share`: the shares shrink geometrically, so
+    the plans of a whole search, about ``2 log2`` of the counts, fit). The search can overrun the deadline by one
+    plan's time only where that plan took longer than every earlier one (the
+    first plan, when nothing is known: ``expected_plan_s``, for example the
+    caller's own plan's seconds, stands in for the earlier plans). The result
+    then holds the best count found so far (``stopped``, not ``proven``), or
+    None.
+    """
+    limit = min(
+        max_groups if max_groups is not None else max(len(scenario.targets), 1),
+        MAX_GROUPS,
+    )
+    lo, hi = params.n_groups, None  # lo: largest count known not to fit
+    tried: list[tuple[int, bool]] = []
+    longest_s = max(expected_plan_s, 0.0)
+
+    def result(*, stopped: bool, no_count_fits: bool = False) -> GroupSearch:
+        return GroupSearch(
+            given_groups=params.n_groups,
+            groups=hi,
+            proven=hi is not None and hi - lo == 1 and not no_count_fits,
+            no_count_fits=no_count_fits,
+            stopped=stopped,
+            limit=limit,
+            tried=tuple(tried),
+        )
+
+    def out_of_time() -> bool:
+        return deadline is not None and (
+            deadline.expired() or deadline.remaining_s() < longest_s
+        )
+
+    def fits(groups: int) -> bool | None:
+        """Plan ``groups``; None if the farthest anchor is out of reach."""
+        nonlocal longest_s
+        if make_stop is not None:
+            stop: StopCriterion | None = make_stop()
+        elif deadline is not None:
+            stop = deadline.share(deadline.remaining_s() / _SEARCH_SHARE)
+        else:
+            stop = None
+        started = deadline.clock() if deadline is not None else 0.0
+        candidate = plan(
+            scenario,
+            dataclasses.replace(params, n_uavs=3 * groups),
+            seed=seed,
+            stop=stop,
+        )
+        if deadline is not None:
+            longest_s = max(longest_s, deadline.clock() - started)
+        far = next(b for b in candidate.lower_bounds if b.name == "farthest-anchor")
+        if far.energy_j > params.energy.budget_j:
+            return None
+        ok = not over_budget(candidate)
+        tried.append((groups, ok))
+        return ok
+
+    step = 1
+    while hi is None and lo < limit:  # gallop up to the first count that fits
+        if out_of_time():
+            return result(stopped=True)
+        groups = min(params.n_groups + step, limit)
+        ok = fits(groups)
+        if ok is None:
+            return result(stopped=False, no_count_fits=True)
+        if ok:
+            hi = groups
+        else:
+            lo = groups
+        step *= 2
+    while hi is not None and hi - lo > 1:  # bisect: lo does not fit, hi does
+        if out_of_time():
+            return result(stopped=True)
+        mid = (lo + hi) // 2
+        ok = fits(mid)
+        if ok is None:
+            return result(stopped=False, no_count_fits=True)
+        if ok:
+            hi = mid
+        else:
+            lo = mid
+    return result(stopped=False)
+
+
 def smallest_feasible_groups(
     scenario: Scenario,
     params: PlanParams,
     *,
     seed: int = 0,
     max_groups: int | None = None,
+    deadline: Deadline | None = None,
     make_stop: Callable[[], StopCriterion] | None = None,
 ) -> int | None:
     """The smallest group count above ``params.n_groups`` whose plan fits, or None.
 
-    Found by planning each count in turn with the same method, up to one
-    group per target (more groups than targets only add idle ones) or
-    ``max_groups``; ``make_stop`` gives each of those plans its own stop
-    criterion (the CLI's time limit). None as soon as the farthest-anchor
-    bound, which more groups cannot lower, exceeds the battery.
+    :func:`search_feasible_groups`' count: None when no count up to the
+    limit fits, when the farthest-anchor bound (which more groups cannot
+    lower) exceeds the battery, or when the ``deadline`` came first.
     """
-    limit = max_groups if max_groups is not None else max(len(scenario.targets), 1)
-    for groups in range(params.n_groups + 1, limit + 1):
-        candidate = plan(
-            scenario,
-            dataclasses.replace(params, n_uavs=3 * groups),
-            seed=seed,
-            stop=make_stop() if make_stop is not None else None,
-        )
-        far = next(b for b in candidate.lower_bounds if b.name == "farthest-anchor")
-        if far.energy_j > params.energy.budget_j:
-            return None
-        if not over_budget(candidate):
-            return groups
-    return None
+    return search_feasible_groups(
+        scenario,
+        params,
+        seed=seed,
+        max_groups=max_groups,
+        deadline=deadline,
+        make_stop=make_stop,
+    ).groups

@@ -23,16 +23,26 @@ Reading of Alg. 1 (the pseudocode is ambiguous; these are our choices):
 4. Fewer targets than groups: every target becomes its own subtree and the
    remaining groups stay home (empty tours).
 
-Alg. 2 is networkx's Christofides on the complete graph of home + the subtree
-(networkx needs the complete graph for the odd-vertex matching; the subtrees
-are small). The cycle is rotated to start at home.
+Alg. 2 is Christofides on the complete graph of home + the subtree, the
+cycle rotated to start at home. Up to :data:`EXACT_CHRISTOFIDES_LIMIT`
+targets it is networkx's (exact minimum-weight matching of the odd vertices,
+the 3/2 guarantee); larger subtrees, where networkx's pure-Python blossom
+costs seconds each, get :mod:`planner.christofides` (numpy MST, greedy +
+2-opt matching: an approximation, no 3/2 guarantee, tours within a few per
+cent of the exact path's either way; on neighbour lists past
+:data:`planner.christofides.DENSE_LIMIT` targets).
+
+Alg. 1 runs each round as one vectorised scan (:func:`_cut`); the rounds
+stop at the first balanced decomposition, or after ``(M-1)/N'`` of them.
 
 The paper's approximation ratio (Theorems 1-2) is not claimed: its proof drops
 the legs from home, and one far target already breaks it.
 
 The MST is first computed without scipy (``import scipy.spatial`` takes about
 0.45 s, as long as a default plan's search): :func:`minimum_spanning_tree`
-explains why that gives the same edges whenever it is used. networkx stays
+explains why that gives the same edges whenever it is used; past
+:data:`_DENSE_MST_LIMIT` points Kruskal runs on the Delaunay edges, in the
+reference's order (:func:`_delaunay_mst`). networkx stays
 imported here, at the top: Christofides needs it in nearly every plan, and an
 import inside :func:`planner.solve.plan` would eat into ``--time-limit``.
 """
@@ -46,10 +56,12 @@ import networkx as nx
 import numpy as np
 import numpy.typing as npt
 
+from planner.christofides import christofides_cycle
 from planner.tours import quick_tour
 from planner.types import EnergyModel, FloatArray, GroupTour
 
 __all__ = [
+    "EXACT_CHRISTOFIDES_LIMIT",
     "candidate_edges",
     "christofides_order",
     "decompose_tree",
@@ -57,6 +69,12 @@ __all__ = [
     "tdca",
 ]
 
+EXACT_CHRISTOFIDES_LIMIT = 100
+"""Subtrees up to this many targets get Christofides with the exact matching
+(networkx's blossom: 0.1 s at 100 targets, cubic: 2-3 s at 250); larger ones
+the numpy Christofides with an approximate matching (:mod:`planner.christofides`,
+about 20 ms at 250). Paper-sized plans (60-120 targets, 4 groups: subtrees of
+at most 63 in ten seeds) stay on the exact path."""
 _COMPLETE_GRAPH_LIMIT = 2000
 # Up to this many points the MST is tried without Delaunay (O(n^2) memory).
 _DENSE_MST_LIMIT = 1000
@@ -76,35 +94,44 @@ def candidate_edges(points_xy: FloatArray) -> list[tuple[int, int]]:
     triangulation vertex. Collinear or tiny inputs fall back to the complete
     graph (or a joggled triangulation past a few thousand points).
     """
+    return [(int(a), int(b)) for a, b in _candidate_array(points_xy).tolist()]
+
+
+def _candidate_array(points_xy: FloatArray) -> npt.NDArray[np.int64]:
+    """:func:`candidate_edges` as a sorted ``(E, 2)`` array, ``a < b`` per row."""
     from scipy.spatial import Delaunay, QhullError  # ~0.45 s: only when needed
 
     n = len(points_xy)
     if n < 2:
-        return []
+        return np.zeros((0, 2), dtype=np.int64)
     if n <= 3:
-        return [(i, j) for i in range(n) for j in range(i + 1, n)]
+        return np.array(np.triu_indices(n, 1), dtype=np.int64).T
     try:
         tri = Delaunay(points_xy)
     except QhullError:
         if n <= _COMPLETE_GRAPH_LIMIT:
-            return [(i, j) for i in range(n) for j in range(i + 1, n)]
+            return np.array(np.triu_indices(n, 1), dtype=np.int64).T
         tri = Delaunay(points_xy, qhull_options="QJ")
-    simplices = np.asarray(tri.simplices)
+    simplices = np.asarray(tri.simplices, dtype=np.int64)
+    coplanar = np.asarray(tri.coplanar, dtype=np.int64).reshape(-1, 3)
     pairs = np.vstack(
-        [simplices[:, [0, 1]], simplices[:, [1, 2]], simplices[:, [0, 2]]]
+        [
+            simplices[:, [0, 1]],
+            simplices[:, [1, 2]],
+            simplices[:, [0, 2]],
+            coplanar[:, [0, 2]],  # (point, simplex, nearest vertex)
+        ]
     )
     pairs.sort(axis=1)
-    edges = {(int(a), int(b)) for a, b in np.unique(pairs, axis=0)}
-    for point, _, vertex in np.asarray(tri.coplanar).reshape(-1, 3):
-        a, b = sorted((int(point), int(vertex)))
-        edges.add((a, b))
-    return sorted(edges)
+    code = np.unique(pairs[:, 0] * n + pairs[:, 1])  # sorted by (a, b)
+    return np.column_stack([code // n, code % n])
 
 
 def minimum_spanning_tree(points_xy: FloatArray) -> list[tuple[int, int, float]]:
     """Euclidean MST (a forest only if there is a single point) as weighted edges.
 
-    The reference is Kruskal (networkx) on :func:`candidate_edges`: edges
+    The reference is Kruskal (networkx, :func:`_networkx_mst`) on
+    :func:`candidate_edges`: edges
     sorted by weight, ties in ``(a, b)`` order, i.e. the unique MST under the
     strict order ``(weight, a, b)``. :func:`_dense_mst` finds the unique MST
     of *all* pairs under that same order, with the same weights. The two
@@ -115,7 +142,8 @@ def minimum_spanning_tree(points_xy: FloatArray) -> list[tuple[int, int, float]]
     edge as diameter): such an edge is in every Delaunay triangulation Qhull
     can compute, and no point is then near enough to another for Qhull to
     drop it. Otherwise (duplicates, near-cocircular points, more than
-    :data:`_DENSE_MST_LIMIT` points) the reference itself runs.
+    :data:`_DENSE_MST_LIMIT` points) Kruskal on the candidates runs
+    (:func:`_delaunay_mst`: the reference's order and weights, compiled).
     """
     dense = _dense_mst(points_xy)
     return dense if dense is not None else _delaunay_mst(points_xy)
@@ -185,6 +213,65 @@ def _dense_mst(points_xy: FloatArray) -> list[tuple[int, int, float]] | None:
 
 
 def _delaunay_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
+    """Kruskal on the Delaunay candidate edges, exactly as :func:`_networkx_mst`.
+
+    The same order ``(weight, a, b)`` and the same weights: numpy's row-wise
+    norm, checked bit for bit against the 1-D :func:`numpy.linalg.norm` the
+    reference uses on every tree edge (any mismatch: the reference runs).
+    With all weights distinct the MST is unique and scipy's compiled Kruskal
+    finds it; with ties, union-find in that order here.
+    """
+    pts = np.asarray(points_xy, dtype=np.float64)
+    n = len(pts)
+    cand = _candidate_array(pts)
+    if n < 2 or len(cand) == 0:
+        return []
+    a, b = cand[:, 0], cand[:, 1]
+    w = np.linalg.norm(pts[a] - pts[b], axis=1)
+    order = np.lexsort((b, a, w))
+    ws = w[order]
+    chosen: npt.NDArray[np.int64]
+    if bool(np.all(ws[1:] > ws[:-1])) and ws[0] > 0.0:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import minimum_spanning_tree as sparse_mst
+
+        tree = sparse_mst(coo_matrix((w, (a, b)), shape=(n, n))).tocoo()
+        chosen = np.lexsort((tree.col, tree.row))
+        ta = np.asarray(tree.row, dtype=np.int64)[chosen]
+        tb = np.asarray(tree.col, dtype=np.int64)[chosen]
+        if len(ta) != n - 1:  # disconnected candidates: cannot happen, be safe
+            return _networkx_mst(points_xy)
+    else:
+        parent = list(range(n))
+
+        def find(x: int) -> int:
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        picked: list[tuple[int, int]] = []
+        for p, q in zip(a[order].tolist(), b[order].tolist(), strict=True):
+            rp, rq = find(p), find(q)
+            if rp != rq:
+                parent[rp] = rq
+                picked.append((p, q))
+                if len(picked) == n - 1:
+                    break
+        picked.sort()
+        ta = np.array([e[0] for e in picked], dtype=np.int64)
+        tb = np.array([e[1] for e in picked], dtype=np.int64)
+    out: list[tuple[int, int, float]] = []
+    tw = np.linalg.norm(pts[ta] - pts[tb], axis=1)
+    for p, q, wv in zip(ta.tolist(), tb.tolist(), tw.tolist(), strict=True):
+        ref = float(np.linalg.norm(points_xy[p] - points_xy[q]))
+        if ref != wv:
+            return _networkx_mst(points_xy)  # this numpy rounds differently
+        out.append((p, q, ref))
+    return out
+
+
+def _networkx_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
     """The reference: networkx Kruskal on the Delaunay candidate edges."""
     g = nx.Graph()
     g.add_nodes_from(range(len(points_xy)))
@@ -235,9 +322,32 @@ class _RootedTree:
         return cls(parent, tin, tout, size)
 
 
+@dataclass(frozen=True, slots=True)
+class _Edges:
+    """The MST's edges in Alg. 1's scan order (descending ``(-weight, a, b)``).
+
+    ``child`` is each edge's lower end in the rooted tree (cutting the edge
+    cuts off the child's subtree) and ``side`` the smaller side it could
+    leave, ``min(size, n - size)``: no floor above it can cut the edge.
+    """
+
+    child: npt.NDArray[np.int64]
+    side: npt.NDArray[np.int64]
+
+    @classmethod
+    def build(
+        cls, n: int, edges_desc: Sequence[tuple[int, int, float]], tree: _RootedTree
+    ) -> _Edges:
+        a = np.array([e[0] for e in edges_desc], dtype=np.int64)
+        b = np.array([e[1] for e in edges_desc], dtype=np.int64)
+        child = np.where(tree.parent[b] == a, b, a)
+        size = tree.size[child]
+        return cls(child, np.minimum(size, n - size))
+
+
 def _cut(
     n: int,
-    edges_desc: Sequence[tuple[int, int, float]],
+    edges: _Edges,
     n_groups: int,
     floor: int,
     tree: _RootedTree,
@@ -246,34 +356,44 @@ def _cut(
 
     Returns, per vertex, the cut root (top vertex) of its subtree.
 
-    Components are tracked by their top vertex ("cut roots"): the part below
-    a candidate edge is its child's subtree minus the subtrees already cut
-    off inside it, so each test costs O(cuts), not a traversal.
+    The scan is the paper's: edges in descending weight order, each tested
+    once against the cuts made before it. It runs vectorised from one cut to
+    the next: the edges that ``floor`` cannot reject outright (``side``) are
+    tested together under the current cuts, and the first that passes is
+    cut. Each edge keeps ``inner``, the vertices of its child's subtree cut
+    off below it, so the part it would cut off is ``size - inner``; its
+    component is the cut root above its child (``owner``, per Euler index).
+    Cost per round: O(K * cuts) numpy for the K edges with ``side >= floor``.
     """
     tin, tout, size = tree.tin, tree.tout, tree.size
-    roots: list[int] = [0]
-    above: dict[int, int] = {0: -1}  # cut root -> the cut root it hangs from
-    comp: dict[int, int] = {0: n}  # cut root -> vertices in its component
-    for a, b, _ in edges_desc:
-        if len(roots) >= n_groups:
+    keep = np.flatnonzero(edges.side >= floor)
+    c = edges.child[keep]
+    c_tin, c_tout, c_size = tin[c], tout[c], size[c]
+    inner = np.zeros(len(c), dtype=np.int64)
+    owner = np.zeros(n, dtype=np.int64)  # by Euler index: cut root above
+    comp = np.zeros(n, dtype=np.int64)  # by cut root: vertices in its component
+    comp[0] = n
+    roots, pos = 1, 0
+    while roots < n_groups and pos < len(c):
+        top = owner[c_tin[pos:]]
+        below = c_size[pos:] - inner[pos:]
+        hits = np.flatnonzero((below >= floor) & (comp[top] - below >= floor))
+        if len(hits) == 0:
             break
-        c = b if tree.parent[b] == a else a
-        top = max(
-            (r for r in roots if tin[r] <= tin[c] <= tout[r]), key=lambda r: tin[r]
+        h = int(hits[0])
+        v, t, cut_off = int(c[pos + h]), int(top[h]), int(below[h])
+        seg = owner[tin[v] : tout[v] + 1]  # a view: the cut subtree's part of t
+        seg[seg == t] = v
+        comp[v] = cut_off
+        comp[t] -= cut_off
+        # edges on the path from t down to v (exclusive) now hold v's part below
+        rest = slice(pos + h + 1, None)
+        path = (
+            (c_tin[rest] >= tin[t]) & (c_tin[rest] < tin[v]) & (c_tout[rest] >= tout[v])
         )
-        inside = [r for r in roots if tin[c] < tin[r] <= tout[c] and above[r] == top]
-        below = int(size[c]) - sum(int(size[r]) for r in inside)
-        if below >= floor and comp[top] - below >= floor:
-            roots.append(c)
-            above[c] = top
-            for r in inside:
-                above[r] = c
-            comp[c] = below
-            comp[top] -= below
-    # each vertex belongs to its nearest cut root on the way up
-    owner = np.full(n, -1, dtype=np.int64)
-    for r in sorted(roots, key=lambda r: tin[r]):
-        owner[tin[r] : tout[r] + 1] = r  # later (deeper) roots overwrite
+        inner[rest][path] += cut_off
+        roots += 1
+        pos += h + 1
     by_vertex: npt.NDArray[np.int64] = owner[tin]  # owner was indexed by tin
     return by_vertex
 
@@ -292,12 +412,13 @@ def decompose_tree(
         return [list(range(n))]
     edges_desc = sorted(mst, key=lambda e: (-e[2], e[0], e[1]))
     tree = _RootedTree.build(n, mst)
+    scan = _Edges.build(n, edges_desc, tree)
     ea = np.array([e[0] for e in mst], dtype=np.int64)
     eb = np.array([e[1] for e in mst], dtype=np.int64)
     ew = np.array([e[2] for e in mst])
     owner = np.zeros(n, dtype=np.int64)
     for floor in range(1, max(1, (n - 1) // n_groups) + 1):
-        owner = _cut(n, edges_desc, n_groups, floor, tree)
+        owner = _cut(n, scan, n_groups, floor, tree)
         kept = owner[ea] == owner[eb]
         w = np.bincount(owner[ea][kept], weights=ew[kept], minlength=n)
         count = np.bincount(owner, minlength=n)
@@ -305,20 +426,29 @@ def decompose_tree(
         cost = energy.move_j_per_m * w[used] + energy.measure_j * count[used]
         if cost.max() <= cost.sum() / (n_groups - 1):
             break
-    groups: dict[int, list[int]] = {}
-    for v, r in enumerate(owner.tolist()):
-        groups.setdefault(r, []).append(v)
-    return sorted(groups.values())
+    order = np.argsort(owner, kind="stable")
+    bounds = np.flatnonzero(np.diff(owner[order])) + 1
+    return sorted(part.tolist() for part in np.split(order, bounds))
 
 
 def christofides_order(
-    points_xy: FloatArray, members: Sequence[int]
+    points_xy: FloatArray,
+    members: Sequence[int],
+    *,
+    exact_limit: int = EXACT_CHRISTOFIDES_LIMIT,
 ) -> tuple[int, ...]:
-    """Alg. 2: closed tour home -> members -> home; returns the members in order."""
+    """Alg. 2: closed tour home -> members -> home; returns the members in order.
+
+    Up to ``exact_limit`` members: networkx's Christofides (exact matching,
+    the 3/2 guarantee). Above: :func:`planner.christofides.christofides_cycle`
+    (numpy; greedy + 2-opt matching, no guarantee claimed).
+    """
     if len(members) <= 2:
         return tuple(members)
     nodes = [-1, *members]  # -1 is home at the origin
     xy = np.vstack([np.zeros(2), points_xy[list(members)]])
+    if len(members) > exact_limit:
+        return tuple(nodes[i] for i in christofides_cycle(xy)[1:])
     g = nx.complete_graph(len(nodes))
     d = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)
     for a, b in g.edges:
@@ -340,10 +470,11 @@ def tdca(
 
     Groups are numbered by their subtree's smallest target index, so the
     result does not depend on set iteration order. ``christofides_limit``
-    (None: no limit, the paper's Alg. 2 everywhere) hands subtrees larger
-    than it :func:`planner.tours.quick_tour` (nearest neighbour + 2-opt +
-    Or-opt) instead of Christofides, whose matching grows as O(n^3); only
-    ``fair``'s start uses it.
+    (None: no limit, the paper's Alg. 2 everywhere: exact matching up to
+    :data:`EXACT_CHRISTOFIDES_LIMIT` targets, approximate above, see
+    :func:`christofides_order`) hands subtrees larger than it
+    :func:`planner.tours.quick_tour` (nearest neighbour + 2-opt + Or-opt)
+    instead of Christofides; only ``fair``'s start uses it.
     """
     mst = minimum_spanning_tree(centroids_xy)
     parts = sorted(decompose_tree(centroids_xy, mst, n_groups, energy))

@@ -3,7 +3,11 @@
 The time model (pure, over a :class:`~planner.types.Plan`):
 
 - t = 0 is the start of the takeoff at home; the climb to the flight altitude
-  takes ``altitude_m / climb_m_s`` (``climb_m_s`` defaults to the cruise speed);
+  takes ``altitude_m / climb_m_s`` (``--climb-speed``, ``PlanParams.climb_m_s``),
+  and the landing after the return, straight down as a copter's RTL lands,
+  after a ``rtl_loiter_s`` hover, at ``descent_m_s`` (``--descent-speed``)
+  down to ``land_alt_low_m`` and ``land_speed_m_s`` below (ArduCopter's
+  RTL_LOIT_TIME, WPNAV_SPEED_DN, LAND_ALT_LOW, LAND_SPEED);
 - legs are flown at ``speed_m_s`` over their horizontal length (home -> the
   route's waypoints in order -> home), as the energy model counts them;
 - at each measurement waypoint the vehicle holds for its hover time
@@ -88,9 +92,22 @@ class Timing:
     speed_m_s: float
     hover_s: float
     climb_m_s: float
+    descent_m_s: float
     vehicles: tuple[VehicleTiming, ...]
     spread_s: tuple[float, ...]
     max_spread_s: float | None = None
+    land_speed_m_s: float = 1.0
+    """The landing below ``land_alt_low_m`` (no slow part when that is 0)."""
+    land_alt_low_m: float = 0.0
+    rtl_loiter_s: float = 0.0
+    """The hover over the launch point before the landing."""
+
+    def landing_s(self, height_m: float) -> float:
+        """How long the landing from ``height_m`` takes: the descent speed down
+        to ``land_alt_low_m``, ``land_speed_m_s`` below (as ArduCopter lands)."""
+        u = max(height_m, 0.0)
+        low = min(u, self.land_alt_low_m)
+        return (u - low) / self.descent_m_s + low / self.land_speed_m_s
 
     @property
     def worst_spread_s(self) -> float:
@@ -188,15 +205,25 @@ def _resolve(
     speed_m_s: float | None,
     hover_s: float | None,
     climb_m_s: float | None,
-) -> tuple[float, float, float]:
-    speed = _positive(
-        "--speed", plan.params.speed_m_s if speed_m_s is None else speed_m_s
+    descent_m_s: float | None,
+) -> tuple[float, float, float, float]:
+    p = plan.params
+    speed = _positive("--speed", p.speed_m_s if speed_m_s is None else speed_m_s)
+    hover = _non_negative("--hover-s", p.hover_s if hover_s is None else hover_s)
+    climb = _positive("--climb-speed", p.climb_m_s if climb_m_s is None else climb_m_s)
+    descent = _positive(
+        "--descent-speed", p.descent_m_s if descent_m_s is None else descent_m_s
     )
-    hover = _non_negative(
-        "--hover-s", plan.params.hover_s if hover_s is None else hover_s
-    )
-    climb = _positive("climb speed", speed if climb_m_s is None else climb_m_s)
-    return speed, hover, climb
+    return speed, hover, climb, descent
+
+
+def _landing(plan: Plan) -> dict[str, float]:
+    p = plan.params
+    return {
+        "land_speed_m_s": p.land_speed_m_s,
+        "land_alt_low_m": p.land_alt_low_m,
+        "rtl_loiter_s": p.rtl_loiter_s,
+    }
 
 
 def _schedule(
@@ -219,21 +246,26 @@ def plan_timing(
     speed_m_s: float | None = None,
     hover_s: float | None = None,
     climb_m_s: float | None = None,
+    descent_m_s: float | None = None,
 ) -> Timing:
     """ETAs and δ_t of ``plan`` with every hold equal to ``hover_s``.
 
-    Parameters default to ``plan.params`` (``--speed``, ``--hover-s``); the
-    climb speed defaults to the cruise speed.
+    Parameters default to ``plan.params`` (``--speed``, ``--hover-s``,
+    ``--climb-speed``, ``--descent-speed``).
     """
-    speed, hover, climb = _resolve(plan, speed_m_s, hover_s, climb_m_s)
+    speed, hover, climb, descent = _resolve(
+        plan, speed_m_s, hover_s, climb_m_s, descent_m_s
+    )
     holds = {r.sysid: [hover] * len(r.visits) for r in plan.routes}
     vehicles = _schedule(plan, holds, speed=speed, climb=climb)
     return Timing(
         speed_m_s=speed,
         hover_s=hover,
         climb_m_s=climb,
+        descent_m_s=descent,
         vehicles=tuple(vehicles),
         spread_s=_spreads(plan, vehicles),
+        **_landing(plan),
     )
 
 
@@ -244,6 +276,7 @@ def synchronise(
     speed_m_s: float | None = None,
     hover_s: float | None = None,
     climb_m_s: float | None = None,
+    descent_m_s: float | None = None,
     hover_power_w: float | None = None,
 ) -> Timing:
     """Pad holds so every target's measurements complete within ``max_spread_s``.
@@ -268,7 +301,9 @@ def synchronise(
         padding can meet the goal.
     """
     goal = _non_negative("--max-spread-s", max_spread_s)
-    speed, hover, climb = _resolve(plan, speed_m_s, hover_s, climb_m_s)
+    speed, hover, climb, descent = _resolve(
+        plan, speed_m_s, hover_s, climb_m_s, descent_m_s
+    )
     power = (
         _non_negative("hover power", hover_power_w)
         if hover_power_w is not None
@@ -323,9 +358,11 @@ def synchronise(
         speed_m_s=speed,
         hover_s=hover,
         climb_m_s=climb,
+        descent_m_s=descent,
         vehicles=tuple(padded),
         spread_s=spreads,
         max_spread_s=goal,
+        **_landing(plan),
     )
 
 

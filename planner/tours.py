@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from planner.types import FloatArray
 
-__all__ = ["quick_tour"]
+__all__ = ["improve_cycle", "quick_tour"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -52,6 +52,43 @@ def quick_tour(
     return tuple(int(members[v]) for v in t)
 
 
+def improve_cycle(
+    d: FloatArray,
+    cycle: IntArray,
+    *,
+    neighbours: int = _NEIGHBOURS,
+    focus: Sequence[int] | None = None,
+) -> IntArray:
+    """``cycle`` (a permutation of ``0 .. len(d) - 1``) after 2-opt + Or-opt.
+
+    ``d`` is any dense symmetric distance matrix; the moves are those of
+    :func:`quick_tour` (neighbour lists of ``neighbours`` nodes), applied to a
+    local optimum. With ``focus`` (nodes) the descent starts from those nodes
+    only, with don't-look bits (for a cycle that was a local optimum before
+    they changed). The result never is longer.
+    """
+    n = len(d)
+    t = np.array(cycle, dtype=np.int64, copy=True)
+    if n <= 3:
+        return t
+    k = min(neighbours, n - 1)
+    off = d + np.diag(np.full(n, np.inf))
+    if k < n - 1:  # the k nearest, then sorted: O(n^2), not O(n^2 log n)
+        part = np.argpartition(off, k, axis=1)[:, :k]
+        near = np.take_along_axis(
+            part,
+            np.argsort(np.take_along_axis(off, part, axis=1), axis=1, kind="stable"),
+            axis=1,
+        )
+    else:
+        near = np.argsort(off, axis=1, kind="stable")[:, :k]
+    active = None
+    if focus is not None:
+        active = np.zeros(n, dtype=bool)
+        active[np.asarray(list(focus), dtype=np.int64)] = True
+    return _improve(np.asarray(d, dtype=np.float64), t, near, active)
+
+
 def _nearest_neighbour(d: FloatArray) -> IntArray:
     """Cycle from the last node (home) always on to the nearest unvisited node."""
     n = len(d)
@@ -66,32 +103,64 @@ def _nearest_neighbour(d: FloatArray) -> IntArray:
     return order
 
 
-def _improve(d: FloatArray, t: IntArray, near: IntArray) -> IntArray:
-    """2-opt + Or-opt with neighbour lists to a local optimum (best move first)."""
+def _improve(
+    d: FloatArray,
+    t: IntArray,
+    near: IntArray,
+    active: npt.NDArray[np.bool_] | None = None,
+) -> IntArray:
+    """2-opt + Or-opt with neighbour lists to a local optimum (best move first).
+
+    With ``active`` (per city), only moves starting at an active city are
+    scored; a city whose moves gain nothing goes inactive, and the cities a
+    move touches become active (don't-look bits, Bentley): the descent then
+    costs what the changed part of the tour needs, not the whole tour.
+    """
     n = len(t)
     cap = 50 * n  # a guard only: every applied move shortens the tour
     for _ in range(cap):
         pos = np.empty(n, dtype=np.int64)
         pos[t] = np.arange(n)
-        gain2, move2 = _best_two_opt(d, t, pos, near)
-        gain3, move3 = _best_or_opt(d, t, pos, near)
+        rows = None if active is None else np.flatnonzero(active[t])
+        if rows is not None and len(rows) == 0:
+            break
+        gain2, move2, row2 = _best_two_opt(d, t, pos, near, rows)
+        gain3, move3, row3 = _best_or_opt(d, t, pos, near, rows)
+        if active is not None and rows is not None:
+            active[t[rows[np.maximum(row2, row3) <= _EPS]]] = False
         if max(gain2, gain3) <= _EPS:
             break
         if gain2 >= gain3:
             lo, hi = move2
+            if active is not None:
+                active[t[[lo, (lo + 1) % n, hi, (hi + 1) % n]]] = True
             t[lo + 1 : hi + 1] = t[lo + 1 : hi + 1][::-1].copy()
         else:
+            if active is not None:
+                i, length, after, _ = move3
+                touched = t[(i + np.arange(-1, length + 1)) % n]
+                j = int(pos[after])
+                active[touched] = True
+                active[t[[j, (j + 1) % n]]] = True
             t = _apply_or_opt(t, *move3)
     return t
 
 
 def _best_two_opt(
-    d: FloatArray, t: IntArray, pos: IntArray, near: IntArray
-) -> tuple[float, tuple[int, int]]:
-    """Best move removing edges (t_i, t_i+1), (t_j, t_j+1), t_j a neighbour of t_i."""
+    d: FloatArray,
+    t: IntArray,
+    pos: IntArray,
+    near: IntArray,
+    rows: IntArray | None = None,
+) -> tuple[float, tuple[int, int], FloatArray]:
+    """Best move removing edges (t_i, t_i+1), (t_j, t_j+1), t_j a neighbour of t_i.
+
+    Only positions ``rows`` (default all) are tried as ``i``; also returns
+    each row's best gain.
+    """
     n = len(t)
-    i = np.arange(n)
-    a, b = t, t[(i + 1) % n]
+    i = np.arange(n) if rows is None else rows
+    a, b = t[i], t[(i + 1) % n]
     c = near[a]  # (n, k)
     j = pos[c]
     e = t[(j + 1) % n]
@@ -99,49 +168,72 @@ def _best_two_opt(
     flat = int(np.argmax(gain))
     row, col = divmod(flat, gain.shape[1])
     lo, hi = sorted((int(i[row]), int(j[row, col])))
-    return float(gain[row, col]), (lo, hi)
+    per_row: FloatArray = gain.max(axis=1)
+    return float(gain[row, col]), (lo, hi), per_row
 
 
 def _best_or_opt(
-    d: FloatArray, t: IntArray, pos: IntArray, near: IntArray
-) -> tuple[float, tuple[int, int, int, bool]]:
+    d: FloatArray,
+    t: IntArray,
+    pos: IntArray,
+    near: IntArray,
+    rows: IntArray | None = None,
+) -> tuple[float, tuple[int, int, int, bool], FloatArray]:
     """Best move of a string t_i .. t_i+L-1 (L <= 3) next to a neighbour of an end.
 
     Returns the gain and ``(i, L, c, reversed)``: the string goes right after
-    city ``c``, in tour order or reversed.
+    city ``c``, in tour order or reversed. All string lengths, ends and sides
+    are scored in one array (the first best in that order wins ties). Only
+    strings starting at positions ``rows`` (default all) are moved; also
+    returns each row's best gain.
     """
     n = len(t)
-    best: tuple[float, tuple[int, int, int, bool]] = (0.0, (0, 1, 0, False))
-    idx = np.arange(n)
+    idx = np.arange(n) if rows is None else rows
+    configs: list[tuple[int, bool, bool]] = []
+    removal, ends, others, cs, jcs, jos = [], [], [], [], [], []
     for length in range(1, min(_MAX_STRING, n - 3) + 1):
-        s0, s1 = t, t[(idx + length - 1) % n]  # the string's two ends
+        s0, s1 = t[idx], t[(idx + length - 1) % n]  # the string's two ends
         p, q = t[(idx - 1) % n], t[(idx + length) % n]
-        removal = d[p, s0] + d[s1, q] - d[p, q]  # (n,)
-        for end, other in ((s0, s1), (s1, s0)):
+        rem = d[p, s0] + d[s1, q] - d[p, q]  # (n,)
+        for starts_with_s0 in (True, False):
+            end, other = (s0, s1) if starts_with_s0 else (s1, s0)
             c = near[end]  # (n, k): c's neighbour `end` goes next to c
             jc = pos[c]
             for after in (True, False):
                 # insert between (c, succ c) if after, else (pred c, c); the
                 # string is laid so that `end` touches c
-                jo = (jc + 1) % n if after else (jc - 1) % n
-                o = t[jo]
-                add = d[c, end[:, None]] + d[other[:, None], o] - d[c, o]
-                # both ends of the insertion edge must lie outside the string
-                rel_c = (jc - idx[:, None]) % n
-                rel_o = (jo - idx[:, None]) % n
-                ok = (rel_c >= length) & (rel_o >= length)
-                gain = np.where(ok, removal[:, None] - add, -np.inf)
-                flat = int(np.argmax(gain))
-                row, col = divmod(flat, gain.shape[1])
-                g = float(gain[row, col])
-                if g > best[0]:
-                    # In tour order the string runs s0 .. s1. After c it must
-                    # start with `end`; before c it must end with `end`.
-                    starts_with_s0 = end is s0
-                    rev = starts_with_s0 != after
-                    anchor = int(c[row, col]) if after else int(o[row, col])
-                    best = (g, (row, length, anchor, rev))
-    return best
+                configs.append((length, starts_with_s0, after))
+                removal.append(rem)
+                ends.append(end)
+                others.append(other)
+                cs.append(c)
+                jcs.append(jc)
+                jos.append((jc + 1) % n if after else (jc - 1) % n)
+    if not configs:
+        return 0.0, (0, 1, 0, False), np.zeros(len(idx))
+    lengths = np.array([cfg[0] for cfg in configs])[:, None, None]
+    end_a, other_a = np.array(ends)[:, :, None], np.array(others)[:, :, None]
+    c_a, jc_a, jo_a = np.array(cs), np.array(jcs), np.array(jos)
+    o_a = t[jo_a]
+    add = d[c_a, end_a] + d[other_a, o_a] - d[c_a, o_a]
+    # both ends of the insertion edge must lie outside the string
+    ok = ((jc_a - idx[None, :, None]) % n >= lengths) & (
+        (jo_a - idx[None, :, None]) % n >= lengths
+    )
+    gain = np.where(ok, np.array(removal)[:, :, None] - add, -np.inf)
+    per_row: FloatArray = gain.max(axis=(0, 2))
+    flat = int(np.argmax(gain))
+    g = float(gain.flat[flat])
+    if not g > 0.0:
+        return 0.0, (0, 1, 0, False), per_row
+    cfg, rest = divmod(flat, len(idx) * gain.shape[2])
+    row, col = divmod(rest, gain.shape[2])
+    length, starts_with_s0, after = configs[cfg]
+    # In tour order the string runs s0 .. s1. After c it must start with
+    # `end`; before c it must end with `end`.
+    rev = starts_with_s0 != after
+    anchor = int(c_a[cfg, row, col]) if after else int(o_a[cfg, row, col])
+    return g, (int(idx[row]), length, anchor, rev), per_row
 
 
 def _apply_or_opt(t: IntArray, i: int, length: int, after: int, rev: bool) -> IntArray:

@@ -285,6 +285,20 @@ class PlanParams:
     anchor_mode: AnchorMode = "circle"
     method: Method = "fair"
     speed_m_s: float = 10.0
+    climb_m_s: float = 5.0
+    """Vertical speed up (takeoff and climbs), for flight-time estimates and
+    the separation timeline: the embedded simulator's default (ArduCopter
+    climbs at WPNAV_SPEED_UP, 2.5 m/s by default)."""
+    descent_m_s: float = 3.0
+    """Vertical speed down (the landing after the return), as ``climb_m_s``
+    (ArduCopter: WPNAV_SPEED_DN, 1.5 m/s by default)."""
+    land_speed_m_s: float = 0.5
+    """The landing's last part, below ``land_alt_low_m`` (ArduCopter's
+    LAND_SPEED, 50 cm/s, and the embedded simulator's)."""
+    land_alt_low_m: float = 10.0
+    """Where a landing slows to ``land_speed_m_s`` (ArduCopter's LAND_ALT_LOW)."""
+    rtl_loiter_s: float = 5.0
+    """The hover over home before the landing (ArduCopter's RTL_LOIT_TIME)."""
     hover_s: float = 2.0
     iterations: int = 100
     """``fair``: ruin-and-recreate rounds after the first local optimum."""
@@ -310,6 +324,14 @@ class PlanParams:
         _positive("altitude_m", self.altitude_m)
         _positive("anchor_radius_m", self.anchor_radius_m)
         _positive("speed_m_s", self.speed_m_s)
+        _positive("climb_m_s", self.climb_m_s)
+        _positive("descent_m_s", self.descent_m_s)
+        _positive("land_speed_m_s", self.land_speed_m_s)
+        for name in ("land_alt_low_m", "rtl_loiter_s"):
+            value = getattr(self, name)
+            _finite(name, value)
+            if value < 0:
+                raise InvalidScenarioError(f"{name} must be >= 0, got {value}")
         _finite("hover_s", self.hover_s)
         if self.hover_s < 0:
             raise InvalidScenarioError(f"hover_s must be >= 0, got {self.hover_s}")
@@ -590,6 +612,15 @@ class World:
 
     ``launch``: where each simulated vehicle stands at boot (alt above home);
     a vehicle without one boots at ``home``.
+
+    The radio beyond eq. 1 (docs/sitl.md, "Radio model"):
+    ``shadowing_sigma_db`` is drawn independently for every sample when
+    ``shadowing_corr_m`` is None, else it is the sigma of a spatially
+    correlated (Gudmundson, ``exp(-d / shadowing_corr_m)``) field per beacon
+    that every sample at the same place shares. ``fading_sigma_db`` is
+    per-sample Gaussian dB fading, ``sensitivity_dbm`` the level below which a
+    sample is not reported, and ``p0_sigma_db`` / ``exponent_sigma`` the
+    spread of each beacon's true ``P0`` and exponent around ``radio``.
     """
 
     home: GeoPoint
@@ -600,6 +631,11 @@ class World:
     range_m: float = RADIO_RANGE_M
     seed: int = 0
     launch: tuple[LaunchPoint, ...] = ()
+    shadowing_corr_m: float | None = None
+    fading_sigma_db: float = 0.0
+    sensitivity_dbm: float | None = None
+    p0_sigma_db: float = 0.0
+    exponent_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         sysids = [p.sysid for p in self.launch]
@@ -614,3 +650,23 @@ class World:
         if self.quantization_db is not None:
             _positive("quantization_db", self.quantization_db)
         _positive("range_m", self.range_m)
+        if self.shadowing_corr_m is not None:
+            _positive("shadowing_corr_m", self.shadowing_corr_m)
+        if self.sensitivity_dbm is not None:
+            _finite("sensitivity_dbm", self.sensitivity_dbm)
+        for name in ("fading_sigma_db", "p0_sigma_db", "exponent_sigma"):
+            value = getattr(self, name)
+            _finite(name, value)
+            if value < 0:
+                raise InvalidScenarioError(f"{name} must be >= 0, got {value!r}")
+
+    @property
+    def realistic(self) -> bool:
+        """Whether any radio effect beyond eq. 1 and i.i.d. shadowing is on."""
+        return (
+            self.shadowing_corr_m is not None
+            or self.fading_sigma_db > 0
+            or self.sensitivity_dbm is not None
+            or self.p0_sigma_db > 0
+            or self.exponent_sigma > 0
+        )

@@ -14,10 +14,13 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
+from planner.crlb import RadioModel
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.types import (
@@ -33,10 +36,15 @@ from planner.types import (
 )
 
 __all__ = [
+    "RADIO_PRESETS",
     "WORLD_FORMAT",
     "WORLD_VERSION",
+    "RadioPreset",
     "dump_world",
     "load_world",
+    "preset_model",
+    "radio_preset",
+    "with_radio",
     "world_from_scenario",
     "world_to_dict",
 ]
@@ -46,6 +54,114 @@ WORLD_VERSION = 1
 # Separates the displacement stream from the simulator's noise streams, which
 # are seeded (seed, sysid) with sysid in 1..255.
 _DISPLACEMENT_STREAM = 1_000_003
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RadioPreset:
+    """The radio fields of a :class:`~planner.types.World` that ``--radio``
+    sets (their meaning there)."""
+
+    shadowing_sigma_db: float = 0.0
+    shadowing_corr_m: float | None = None
+    fading_sigma_db: float = 0.0
+    quantization_db: float | None = None
+    sensitivity_dbm: float | None = None
+    p0_sigma_db: float = 0.0
+    exponent_sigma: float = 0.0
+
+
+RADIO_PRESETS: Mapping[str, RadioPreset] = MappingProxyType(
+    {
+        "exact": RadioPreset(),
+        # Open-terrain air-to-ground line of sight at ~100 m (docs/sitl.md,
+        # "Radio model"): shadowing of 1 dB decorrelating over 30 m, 2 dB of
+        # per-sample fading, a 1 dB receiver step and the -115 dBm floor of a
+        # sub-GHz beacon receiver, and
+        # beacons whose P0 and exponent are known to 1 dB and 0.05.
+        "realistic": RadioPreset(
+            shadowing_sigma_db=1.0,
+            shadowing_corr_m=30.0,
+            fading_sigma_db=2.0,
+            quantization_db=1.0,
+            sensitivity_dbm=-115.0,
+            p0_sigma_db=1.0,
+            exponent_sigma=0.05,
+        ),
+    }
+)
+"""``--radio NAME``: ``exact`` is eq. 1 as is, ``realistic`` every effect."""
+
+# The optional radio keys of world.json and their defaults: a key at its
+# default is not written, so a world without them keeps its bytes.
+_RADIO_OPTIONAL: Mapping[str, float | None] = MappingProxyType(
+    {
+        "shadowing_corr_m": None,
+        "fading_sigma_db": 0.0,
+        "sensitivity_dbm": None,
+        "p0_sigma_db": 0.0,
+        "exponent_sigma": 0.0,
+    }
+)
+
+
+def radio_preset(name: str) -> RadioPreset:
+    """The preset ``name`` of :data:`RADIO_PRESETS`.
+
+    Raises
+    ------
+    InvalidScenarioError
+        An unknown preset (the message lists the known ones).
+    """
+    if name not in RADIO_PRESETS:
+        raise InvalidScenarioError(
+            f"unknown radio preset {name!r}; known: {', '.join(RADIO_PRESETS)}"
+        )
+    return RADIO_PRESETS[name]
+
+
+def preset_model(
+    name: str,
+    path_loss: PathLossModel = PathLossModel(),  # noqa: B008 - frozen, harmless
+) -> RadioModel:
+    """The estimator's :class:`~planner.crlb.RadioModel` of preset ``name``
+    around the nominal ``path_loss`` (what ``gcs plan`` predicts with)."""
+    p = radio_preset(name)
+    return RadioModel(
+        path_loss=path_loss,
+        shadowing_db=p.shadowing_sigma_db,
+        shadowing_corr_m=p.shadowing_corr_m,
+        fading_db=p.fading_sigma_db,
+        quantization_db=p.quantization_db,
+        p0_sigma_db=p.p0_sigma_db,
+        exponent_sigma=p.exponent_sigma,
+        sensitivity_dbm=p.sensitivity_dbm,
+    )
+
+
+def with_radio(
+    world: World, preset: str, *, shadowing_sigma_db: float | None = None
+) -> World:
+    """``world`` with the radio fields of ``preset`` (:func:`radio_preset`);
+    ``shadowing_sigma_db``, when given, replaces the preset's shadowing sigma.
+
+    Raises
+    ------
+    InvalidScenarioError
+        An unknown preset or an invalid value.
+    """
+    p = radio_preset(preset)
+    return replace(
+        world,
+        shadowing_sigma_db=p.shadowing_sigma_db
+        if shadowing_sigma_db is None
+        else shadowing_sigma_db,
+        shadowing_corr_m=p.shadowing_corr_m,
+        fading_sigma_db=p.fading_sigma_db,
+        quantization_db=p.quantization_db,
+        sensitivity_dbm=p.sensitivity_dbm,
+        p0_sigma_db=p.p0_sigma_db,
+        exponent_sigma=p.exponent_sigma,
+    )
 
 
 def world_from_scenario(
@@ -58,6 +174,11 @@ def world_from_scenario(
     quantization_db: float | None = None,
     range_m: float = RADIO_RANGE_M,
     launch_points: Mapping[int, GeoPoint] | None = None,
+    shadowing_corr_m: float | None = None,
+    fading_sigma_db: float = 0.0,
+    sensitivity_dbm: float | None = None,
+    p0_sigma_db: float = 0.0,
+    exponent_sigma: float = 0.0,
 ) -> World:
     """True beacon positions = CSV positions, each moved ``displacement_m`` metres.
 
@@ -77,6 +198,9 @@ def world_from_scenario(
     radio, shadowing_sigma_db, quantization_db, range_m
         Eq. 1 parameters, log-normal shadowing sigma dB per sample, rounding step
         (dB) and hearing range (m, 3-D) of the payload.
+    shadowing_corr_m, fading_sigma_db, sensitivity_dbm, p0_sigma_db, exponent_sigma
+        The realistic radio (:class:`~planner.types.World`; a preset's values
+        from :func:`radio_preset`).
 
     Raises
     ------
@@ -123,6 +247,11 @@ def world_from_scenario(
             LaunchPoint(sysid=k, position=v)
             for k, v in sorted((launch_points or {}).items())
         ),
+        shadowing_corr_m=shadowing_corr_m,
+        fading_sigma_db=fading_sigma_db,
+        sensitivity_dbm=sensitivity_dbm,
+        p0_sigma_db=p0_sigma_db,
+        exponent_sigma=exponent_sigma,
     )
 
 
@@ -156,6 +285,12 @@ def world_to_dict(world: World) -> dict[str, Any]:
             if world.launch
             else {}
         ),
+        # The realistic radio's keys, each only when not at its default.
+        **{
+            key: getattr(world, key)
+            for key, default in _RADIO_OPTIONAL.items()
+            if getattr(world, key) != default
+        },
     }
 
 
@@ -238,6 +373,10 @@ def load_world(text: str, *, source: str = "world.json") -> World:
         launch.append(LaunchPoint(sysid=int(sysid), position=point(lp, where)))
     radio_doc = doc.get("radio")
     q = doc.get("quantization_db")
+
+    def opt(key: str) -> float | None:
+        return None if doc.get(key) is None else num(doc, key, "$")
+
     try:
         return World(
             home=point(doc.get("home"), "home"),
@@ -252,6 +391,11 @@ def load_world(text: str, *, source: str = "world.json") -> World:
             range_m=num(doc, "range_m", "$"),
             seed=int(num(doc, "seed", "$")),
             launch=tuple(launch),
+            shadowing_corr_m=opt("shadowing_corr_m"),
+            fading_sigma_db=opt("fading_sigma_db") or 0.0,
+            sensitivity_dbm=opt("sensitivity_dbm"),
+            p0_sigma_db=opt("p0_sigma_db") or 0.0,
+            exponent_sigma=opt("exponent_sigma") or 0.0,
         )
     except InvalidScenarioError as err:
         if err.source is not None:

@@ -276,6 +276,19 @@ class EnergyRecord:
     remaining_pct: int
 
 
+_AP_FLIGHT_PARAMS: dict[str, tuple[str, float]] = {
+    "WPNAV_SPEED": ("cruise_speed_m_s", 100.0),
+    "WPNAV_SPEED_UP": ("climb_speed_m_s", 100.0),
+    "WPNAV_SPEED_DN": ("descent_speed_m_s", 100.0),
+    "LAND_SPEED": ("land_speed_m_s", 100.0),
+    "LAND_ALT_LOW": ("land_alt_low_m", 100.0),
+    "RTL_ALT": ("rtl_alt_m", 100.0),
+    "RTL_LOIT_TIME": ("rtl_loiter_s", 1000.0),
+}
+"""ArduCopter's flight parameters (cm/s, cm, ms) -> the FlightParams field
+and the factor from its unit: the simulated copter flies what they say."""
+
+
 class SimVehicle:
     """A vehicle: mission server + flight model + payload + streams."""
 
@@ -306,6 +319,7 @@ class SimVehicle:
         self.energy_records: list[EnergyRecord] = []
         # Parameters live in EEPROM: they survive a reboot.
         self.params: dict[str, float] = self._default_params()
+        self.flight = self._flight_params()
         self._boot(now_s)
 
     # -- life cycle ----------------------------------------------------------
@@ -421,13 +435,7 @@ class SimVehicle:
         self._boot(now_s)
 
     def _set_world(self, world: World) -> None:
-        self.radio = RadioChannel.create(
-            model=world.radio,
-            shadowing_sigma_db=world.shadowing_sigma_db,
-            quantization_db=world.quantization_db,
-            seed=world.seed,
-            sysid=self.config.sysid,
-        )
+        self.radio = RadioChannel.from_world(world, sysid=self.config.sysid)
         self.range_m = world.range_m
         beacons = []
         for b in world.beacons:
@@ -485,7 +493,7 @@ class SimVehicle:
                 self.state,
                 plan=self.plan,
                 dt_s=dt_sim_s,
-                params=self.config.flight,
+                params=self.flight,
                 fence=self.fence,
             )
             if self.state.mode is Mode.TAKEOFF and not self.state.queue:
@@ -586,7 +594,9 @@ class SimVehicle:
         for number, (be, bn, bu) in self.beacons_enu:
             d = math.sqrt((e - be) ** 2 + (n - bn) ** 2 + (u - bu) ** 2)
             if d <= self.range_m:
-                samples.append((number, self.radio.sample_dbm(d)))
+                dbm = self.radio.measure_dbm(number, (e - be, n - bn, u - bu))
+                if dbm is not None:
+                    samples.append((number, dbm))
         if not samples:
             return []
         return self.payload.record(ms, ev.seq, tuple(samples))
@@ -658,6 +668,8 @@ class SimVehicle:
             self.params[name] = self._decode_param(name, msg.param_value)
             if name.startswith(("FENCE_", "GF_")):
                 self._rebuild_fence()
+            if name in _AP_FLIGHT_PARAMS:
+                self.flight = self._flight_params()
             return [self._param_value(index)]
         if kind == "PING" and msg.target_system == 0:
             return [
@@ -758,7 +770,7 @@ class SimVehicle:
         out = [self._text("Armed")]
         if self.state.mode is Mode.AUTO:
             self.state, events = fm.begin_mission(
-                self.state, plan=self.plan, first=None, params=self.config.flight
+                self.state, plan=self.plan, first=None, params=self.flight
             )
             out.extend(self._events(events))
         return RESULT_ACCEPTED, out
@@ -824,7 +836,11 @@ class SimVehicle:
             return RESULT_FAILED, [self._text("Mode AUTO refused: no mission")]
         changed = mode is not self.state.mode
         self.state, events = fm.set_mode(
-            self.state, mode, plan=self.plan, params=self.config.flight
+            self.state,
+            mode,
+            plan=self.plan,
+            params=self.flight,
+            lift_off=not self.ardupilot,
         )
         out = self._events(events)
         if changed:
@@ -846,7 +862,7 @@ class SimVehicle:
             self.state,
             plan=self.plan,
             first=start if start > 0 else None,
-            params=self.config.flight,
+            params=self.flight,
         )
         return RESULT_ACCEPTED, [*self._events(events), self._text("Mission started")]
 
@@ -859,14 +875,14 @@ class SimVehicle:
         mode = Mode.GUIDED if self.config.autopilot == "ardupilot" else Mode.TAKEOFF
         self.state = replace(self.state, mode=mode)
         alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else None
-        self.state = fm.takeoff(self.state, alt_m=alt, params=self.config.flight)
+        self.state = fm.takeoff(self.state, alt_m=alt, params=self.flight)
         return RESULT_ACCEPTED, [self._text("Taking off")]
 
     def _set_current(self, seq: int) -> tuple[int, list[Any]]:
         if not self.first_seq <= seq < len(self.plan.items):
             return RESULT_DENIED, [self._text(f"Set current refused: no item {seq}")]
         self.state, events = fm.set_current(
-            self.state, seq, plan=self.plan, params=self.config.flight
+            self.state, seq, plan=self.plan, params=self.flight
         )
         self.missions = self.missions.with_current(seq)
         return RESULT_ACCEPTED, self._events(events)
@@ -925,11 +941,30 @@ class SimVehicle:
 
     # -- parameters ----------------------------------------------------------
 
+    def _flight_params(self) -> fm.FlightParams:
+        """The flight model as its parameters say (ArduPilot: the speeds,
+        landing and RTL loiter ArduCopter reads from WPNAV_*, LAND_*, RTL_*)."""
+        if not self.ardupilot:
+            return self.config.flight
+        values: dict[str, Any] = {
+            field_name: self.params[name] / scale
+            for name, (field_name, scale) in _AP_FLIGHT_PARAMS.items()
+        }
+        try:
+            return replace(self.config.flight, **values)
+        except ValueError:
+            return self.flight  # a value the flight model refuses: keep the last
+
     def _default_params(self) -> dict[str, float]:
         battery = self.config.flight.battery
         if self.ardupilot:
+            flight = self.config.flight
             # The fence's: ArduCopter's defaults (off, all but the floor).
             return {
+                **{
+                    name: round(getattr(flight, field_name) * scale, 6)
+                    for name, (field_name, scale) in _AP_FLIGHT_PARAMS.items()
+                },
                 "SYSID_THISMAV": float(self.config.sysid),
                 "BATT_CAPACITY": float(round(battery.capacity_mah)),
                 "BATT_ARM_VOLT": 0.0,
@@ -961,6 +996,10 @@ class SimVehicle:
             "FENCE_TYPE",
             "FENCE_ACTION",
             "GF_ACTION",
+            "LAND_SPEED",
+            "LAND_ALT_LOW",
+            "RTL_ALT",
+            "RTL_LOIT_TIME",
         }
     )
 
@@ -1243,7 +1282,7 @@ class SimVehicle:
     def _current_ca(self) -> int:
         """Battery current in cA (10 mA), from the power the flight draws now."""
         battery = self.config.flight.battery
-        power = fm.power_w(self.state, self.config.flight)
+        power = fm.power_w(self.state, self.flight)
         amps = power / battery.voltage_v(self.state.consumed_j)
         return min(round(amps * 100.0), 32767)
 

@@ -83,6 +83,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--takeoff-alt", type=float, default=10.0, help="m (10)")
     f.add_argument("--rtl-alt", type=float, default=15.0, help="m (15)")
     f.add_argument(
+        "--rtl-loiter-s",
+        type=float,
+        default=5.0,
+        help="hover over home before an RTL lands, s (5, ArduCopter RTL_LOIT_TIME)",
+    )
+    f.add_argument(
+        "--land-speed",
+        type=float,
+        default=0.5,
+        help="landing speed below --land-alt-low, m/s (0.5, ArduCopter LAND_SPEED)",
+    )
+    f.add_argument(
+        "--land-alt-low",
+        type=float,
+        default=10.0,
+        help="height below which a landing slows to --land-speed, m (10, "
+        "ArduCopter LAND_ALT_LOW)",
+    )
+    f.add_argument(
         "--home",
         metavar="LAT,LON[,ALT]",
         help="home of every vehicle (default: each vehicle at its world.json "
@@ -229,6 +248,9 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
             acceptance_radius_m=args.acceptance_radius,
             takeoff_alt_m=args.takeoff_alt,
             rtl_alt_m=args.rtl_alt,
+            rtl_loiter_s=args.rtl_loiter_s,
+            land_speed_m_s=args.land_speed,
+            land_alt_low_m=args.land_alt_low,
             rssi_hz=args.rssi_hz,
             battery=battery,
         )

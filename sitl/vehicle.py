@@ -70,6 +70,7 @@ __all__ = [
     "fence_breaches",
     "fence_names",
     "inside_polygon",
+    "landing_s",
     "power_w",
     "prepare_plan",
     "set_current",
@@ -125,6 +126,13 @@ class FlightParams:
     acceptance_radius_m: float = 2.0
     takeoff_alt_m: float = 10.0
     rtl_alt_m: float = 15.0
+    rtl_loiter_s: float = 5.0
+    """ArduCopter's RTL_LOIT_TIME: the hover over home before the landing."""
+    land_speed_m_s: float = 0.5
+    """ArduCopter's LAND_SPEED: the last part of a landing, below
+    :attr:`land_alt_low_m` (above it the descent speed, WPNAV_SPEED_DN)."""
+    land_alt_low_m: float = 10.0
+    """ArduCopter's LAND_ALT_LOW."""
     rssi_hz: float = 5.0
     spool_up_s: float = 1.0
     battery: BatteryModel = field(default_factory=BatteryModel)
@@ -134,12 +142,20 @@ class FlightParams:
             "cruise_speed_m_s",
             "climb_speed_m_s",
             "descent_speed_m_s",
+            "land_speed_m_s",
             "rssi_hz",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a finite number > 0")
-        for name in ("acceptance_radius_m", "takeoff_alt_m", "rtl_alt_m", "spool_up_s"):
+        for name in (
+            "acceptance_radius_m",
+            "takeoff_alt_m",
+            "rtl_alt_m",
+            "rtl_loiter_s",
+            "land_alt_low_m",
+            "spool_up_s",
+        ):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0")
@@ -490,13 +506,21 @@ def _lift_off(
 
 
 def set_mode(
-    state: VehicleState, mode: Mode, *, plan: FlightPlan, params: FlightParams
+    state: VehicleState,
+    mode: Mode,
+    *,
+    plan: FlightPlan,
+    params: FlightParams,
+    lift_off: bool = True,
 ) -> tuple[VehicleState, list[Event]]:
-    """Switch mode. AUTO while armed starts or resumes the mission."""
+    """Switch mode. AUTO while armed starts or resumes the mission; on the
+    ground only with ``lift_off`` (PX4). ArduCopter's takeoff waits for
+    ``auto_armed``, which MISSION_START (or a raised throttle) sets, so an
+    ArduPilot vehicle armed in AUTO on the ground waits for MISSION_START."""
     events: list[Event] = []
     if mode is Mode.AUTO:
         state = replace(state, mode=mode)
-        if state.armed and not state.mission_running:
+        if state.armed and not state.mission_running and (lift_off or not state.landed):
             return begin_mission(state, plan=plan, first=None, params=params)
         return state, events
     state = replace(state, mode=mode, mission_running=False)
@@ -550,9 +574,13 @@ def _rtl_queue(
     alt = max(state.pos_enu[2], params.rtl_alt_m)
     if state.rtl_ceiling_m is not None:
         alt = min(alt, state.rtl_ceiling_m)
+    loiter: tuple[Activity, ...] = ()
+    if params.rtl_loiter_s > 0:
+        loiter = (Hold(duration_s=params.rtl_loiter_s),)
     return (
         Climb(target_u_m=alt),
         Goto(target_enu=(0.0, 0.0, alt)),
+        *loiter,
         Land(reach_seq=seq),
     )
 
@@ -731,14 +759,23 @@ def _margin_j(
     n: float,
     u: float,
 ) -> float:
-    """Energy left above what the failsafe needs: the flight home, the descent
-    (hover power) and the reserve (or, once returning, just above empty)."""
+    """Energy left above what the failsafe needs: the flight home, the loiter
+    and the landing (hover power) and the reserve (or, once returning, just
+    above empty)."""
     b = params.battery
     left = b.capacity_j - consumed_j
     if _returning(state):
         return left
-    descent_j = b.hover_j_per_s * max(u, 0.0) / params.descent_speed_m_s
+    descent_j = b.hover_j_per_s * (params.rtl_loiter_s + landing_s(u, params))
     return left - b.move_j_per_m * math.hypot(e, n) - descent_j - b.reserve_j
+
+
+def landing_s(height_m: float, params: FlightParams) -> float:
+    """How long a landing from ``height_m`` takes: the descent speed down to
+    LAND_ALT_LOW, LAND_SPEED below it."""
+    u = max(height_m, 0.0)
+    low = min(u, params.land_alt_low_m)
+    return (u - low) / params.descent_speed_m_s + low / params.land_speed_m_s
 
 
 def _goto_cut(
@@ -857,9 +894,18 @@ def _advance(
         return _advance_goto(state, head, rest, avail, params)
     if isinstance(head, Hold):
         return _advance_hold(state, head, rest, t_end, params)
-    # Land
-    need = u / params.descent_speed_m_s
+    # Land: at the descent speed down to LAND_ALT_LOW, at LAND_SPEED below.
+    low = params.land_alt_low_m
+    rate, floor = (
+        (params.descent_speed_m_s, low)
+        if u > low + _EPS
+        else (params.land_speed_m_s, 0.0)
+    )
+    need = (u - floor) / rate
     used = _air_cut(state, params, min(need, avail))
+    if need <= used and floor > 0:
+        at_low = replace(state, time_s=state.time_s + need, pos_enu=(e, n, floor))
+        return _charge(at_low, params, horizontal_m=0.0, hover_s=need), []
     if need <= used:
         done = replace(
             state,
@@ -879,7 +925,7 @@ def _advance(
             evs.insert(0, ItemReached(seq=head.reach_seq, time_s=done.time_s))
             done = replace(done, mission_complete=True)
         return _charge(done, params, horizontal_m=0.0, hover_s=need), evs
-    vz = -params.descent_speed_m_s
+    vz = -rate
     down = replace(
         state,
         time_s=state.time_s + used,

@@ -14,12 +14,21 @@ Schema (version 1; every key required unless marked optional)::
       "quantization_db": null,
       "range_m": 1000.0,
       "seed": 0,
-      "launch": [{"sysid": 1, "lat_deg": 47.39776, "lon_deg": 8.54557, "alt_m": 0.0}]
+      "launch": [{"sysid": 1, "lat_deg": 47.39776, "lon_deg": 8.54557, "alt_m": 0.0}],
+      "shadowing_corr_m": 30.0,
+      "fading_sigma_db": 2.0,
+      "sensitivity_dbm": -115.0,
+      "p0_sigma_db": 1.0,
+      "exponent_sigma": 0.05
     }
 
 ``home.alt_m`` is AMSL metres; a beacon's ``alt_m`` is metres above home.
 ``launch`` (optional) places vehicle ``sysid`` there at boot, its
 HOME_POSITION (``alt_m`` above home); a vehicle not listed boots at ``home``.
+The last five keys (optional, each a number, or ``null`` for
+``shadowing_corr_m`` and ``sensitivity_dbm``) are the realistic radio
+(:class:`planner.types.World`, :mod:`sitl.radio`); without them the radio is
+eq. 1 with i.i.d. shadowing.
 Unknown keys are rejected so a typo never passes silently.
 """
 
@@ -64,7 +73,15 @@ _TOP_KEYS = {
     "range_m",
     "seed",
 }
-_OPTIONAL_TOP_KEYS = {"launch"}
+_RADIO_OPTIONAL_KEYS = {
+    "shadowing_corr_m",
+    "fading_sigma_db",
+    "sensitivity_dbm",
+    "p0_sigma_db",
+    "exponent_sigma",
+}
+_NULLABLE_KEYS = {"shadowing_corr_m", "sensitivity_dbm"}
+_OPTIONAL_TOP_KEYS = {"launch", *_RADIO_OPTIONAL_KEYS}
 _POINT_KEYS = {"lat_deg", "lon_deg", "alt_m"}
 _BEACON_KEYS = {"number", "name", *_POINT_KEYS}
 _RADIO_KEYS = {"p0_dbm", "d0_m", "exponent"}
@@ -156,6 +173,14 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
         )
     except InvalidScenarioError as err:
         raise WorldFileError(source, "radio", str(err)) from err
+
+    def opt(key: str) -> float | None:
+        raw = top.get(key)
+        return None if raw is None and key in _NULLABLE_KEYS else _num(raw, source, key)
+
+    def spread(key: str) -> float:
+        return _num(top[key], source, key) if key in top else 0.0
+
     try:
         return World(
             home=home,
@@ -168,6 +193,11 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
             range_m=_num(top["range_m"], source, "range_m"),
             seed=_int(top["seed"], source, "seed"),
             launch=tuple(launch),
+            shadowing_corr_m=opt("shadowing_corr_m"),
+            fading_sigma_db=spread("fading_sigma_db"),
+            sensitivity_dbm=opt("sensitivity_dbm"),
+            p0_sigma_db=spread("p0_sigma_db"),
+            exponent_sigma=spread("exponent_sigma"),
         )
     except InvalidScenarioError as err:
         raise WorldFileError(source, "(world)", str(err)) from err

@@ -79,6 +79,13 @@ _FLAGS: tuple[tuple[str, str, float | None, str, str], ...] = (
      "minimum separation between two vehicles: a pair measured within 1.5 x "
      "it (both more than 2 m above their homes) is warned about (default: "
      "the plan's, else 10)"),
+    ("--home-tolerance-m", "home_tolerance_m", 3.0, "M",
+     "a vehicle whose own home (HOME_POSITION) is further than this from its "
+     "planned launch point fails preflight and does not fly (default 3)"),
+    ("--arm-lead-s", "arm_lead_s", 5.0, "S",
+     "arm and switch to AUTO this many seconds (the vehicle's clock) before "
+     "each takeoff slot, then take off with one command (default 5; under "
+     "ArduCopter's 10 s DISARM_DELAY)"),
 )
 # fmt: on
 

@@ -38,6 +38,7 @@ from planner.types import (
     Plan,
     PlanParams,
 )
+from planner.world import RADIO_PRESETS
 
 __all__ = [
     "add_export_arguments",
@@ -130,6 +131,17 @@ def add_plan_arguments(
         "staggering always separates the fleet)",
     )
     safety.add_argument(
+        "--takeoff-tolerance-s",
+        type=float,
+        default=defaults.takeoff_tolerance_s,
+        metavar="S",
+        help="keep the minimum separation even when a vehicle takes off up to S "
+        "seconds earlier or later than planned relative to another (default "
+        f"{defaults.takeoff_tolerance_s:g}: arming and mode changes take that "
+        "long; the embedded simulator starts a vehicle on its next tick, up to "
+        "0.02 x --speedup s late)",
+    )
+    safety.add_argument(
         "--allow-conflicts",
         action="store_true",
         help="write the plan even if two planned trajectories come closer than "
@@ -156,6 +168,7 @@ def safety_from_args(args: argparse.Namespace) -> SafetyParams:
         ceiling_m=args.ceiling_m,
         launch_spacing_m=args.launch_spacing_m,
         max_delay_s=args.max_takeoff_delay_s,
+        takeoff_tolerance_s=args.takeoff_tolerance_s,
     )
 
 
@@ -256,12 +269,26 @@ def add_world_arguments(p: argparse.ArgumentParser) -> None:
         help="log-normal shadowing sigma in dB added to each RSSI sample "
         "(default 0: exact eq. 1)",
     )
+    add_radio_argument(g)
     g.add_argument(
         "--world-seed",
         type=int,
         default=0,
         metavar="N",
         help="seed of the offsets and of the simulator's noise (default 0)",
+    )
+
+
+def add_radio_argument(g: argparse._ActionsContainer) -> None:
+    """``--radio exact|realistic``: the simulated radio's preset (docs/sitl.md)."""
+    g.add_argument(
+        "--radio",
+        choices=tuple(RADIO_PRESETS),
+        default="exact",
+        help="simulated radio: exact (eq. 1, default) or realistic (correlated "
+        "shadowing 1 dB over 30 m, 2 dB fading, 1 dB steps, -115 dBm floor, "
+        "beacon P0 and exponent off by 1 dB and 0.05; --shadowing-db "
+        "replaces its shadowing sigma; docs/sitl.md)",
     )
 
 
@@ -277,4 +304,5 @@ def world_files_from_args(
         truth_offset_m=args.truth_offset_m,
         shadowing_db=args.shadowing_db,
         world_seed=args.world_seed,
+        radio=args.radio,
     )

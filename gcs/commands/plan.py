@@ -28,7 +28,7 @@ from gcs.planning import (
     safety_summary,
     write_plan_outputs,
 )
-from gcs.report import plan_table
+from gcs.report import accuracy_summary, plan_table
 from planner.planfile import PlanRecord
 
 __all__ = ["plan_files", "register"]
@@ -114,6 +114,7 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
         warn=_warn,
     )
     print(plan_table(result, timing=record.timing))
+    print(accuracy_summary(result))
     print(safety_summary(record))
     check_feasible(result, allow=args.allow_infeasible)
     check_safe_energy(record, allow=args.allow_infeasible)

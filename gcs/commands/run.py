@@ -23,8 +23,13 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from gcs.ardupilot_sitl import ARDUCOPTER_CLIMB_M_S, ARDUCOPTER_DESCENT_M_S
 from gcs.commands.fly import add_fly_arguments, flight_options
-from gcs.commands.options import add_export_arguments, add_plan_arguments
+from gcs.commands.options import (
+    add_export_arguments,
+    add_plan_arguments,
+    add_radio_argument,
+)
 from gcs.commands.plan import plan_files
 from gcs.embedded_run import (
     ArduPilotFleet,
@@ -93,6 +98,7 @@ def register(sub: Any) -> None:
         metavar="SIGMA",
         help="log-normal shadowing of the simulated RSSI, dB (default 0: exact)",
     )
+    add_radio_argument(sim)
     sim.add_argument(
         "--truth-offset-m",
         type=float,
@@ -118,7 +124,8 @@ def register(sub: Any) -> None:
         "is the arducopter SITL binary (copter.parm beside it); one instance "
         "per vehicle, each with the project's Lua RSSI payload, all in a "
         "private network namespace (needs root); --speedup applies (10 is a "
-        "good value there)",
+        "good value there); the plan's --climb-speed and --descent-speed "
+        "default to ArduCopter's WPNAV_SPEED_UP and WPNAV_SPEED_DN (2.5, 1.5)",
     )
     sim.add_argument(
         "--signing-key",
@@ -147,6 +154,7 @@ def _write_plan(
         shadowing_db=args.shadowing_db,
         world_seed=record.plan.seed,
         launch_points=record.launch_points,
+        radio=args.radio,
     )
     # A re-run into the same OUT (`make run`) replaces the earlier flight's
     # journal and tlog, as `gcs fly` does; each removed file is named on stderr.
@@ -176,6 +184,11 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag} must be a number >= 0, got {value:g}")
     key = parse_signing_key(args.signing_key)
     if args.autopilot is not None:
+        # Plan the timeline with the speeds ArduCopter flies by default.
+        if args.climb_speed is None:
+            args.climb_speed = ARDUCOPTER_CLIMB_M_S
+        if args.descent_speed is None:
+            args.descent_speed = ARDUCOPTER_DESCENT_M_S
         enter_autopilot_namespace(
             args.autopilot, firmware=args.firmware, signing=bool(args.signing_key)
         )

@@ -64,6 +64,12 @@ def plan(out: Path, *extra: str, altitude_m: float = 30.0) -> dict[str, Any]:
         "--altitude",
         f"{altitude_m:g}",
         "--world",
+        # ArduCopter's WPNAV_SPEED_UP / WPNAV_SPEED_DN defaults: the
+        # separation timeline is planned with the speeds it flies.
+        "--climb-speed",
+        "2.5",
+        "--descent-speed",
+        "1.5",
         "--out",
         str(out),
         *extra,

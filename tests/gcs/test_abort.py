@@ -168,8 +168,8 @@ def plan6(tmp_path_factory: pytest.TempPathFactory) -> FlightPlan:
     return _plan(tmp_path_factory.mktemp("plan") / "out")
 
 
-CRUISE = FlightParams()
-"""10 m/s: at the simulator's 100 x, about 7 s of the clock for a tour."""
+CRUISE = FlightParams(climb_speed_m_s=20.0, descent_speed_m_s=20.0)
+"""10 m/s (climbs as the plan: 20 m/s): at the simulator's 100 x, about 7 s of the clock for a tour."""
 
 
 def say(text: str) -> None:
@@ -281,7 +281,8 @@ def test_measured_closest_approach_matches_the_simulators_truth(
             plan6,
             fleet,
             collector,
-            FlightOptions(settle_s=0.5, min_separation_m=10.0),
+            # Not where the plan launches them: the home check let through.
+            FlightOptions(settle_s=0.5, min_separation_m=10.0, home_tolerance_m=1e4),
             feed=lambda r: collector.on_message(r.sysid, r.msg, r.time_s, r.time_s),
             say=say,
         )

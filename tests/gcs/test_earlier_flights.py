@@ -19,11 +19,10 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.cli import main
 from gcs.collect import Collector
 from gcs.delivery import FROM_BOOT, REPLAY_COMMAND, DeliveryLedger, FlightStart
 from gcs.fleet_flight import FlightOptions, FlightResult, fly, open_flight
-from gcs.flight import FlightPlan, load_flight_plan
+from gcs.flight import FlightPlan
 from gcs.journal import Sample, SampleKey, read_journal
 from gcs.localization import locate_samples
 from gcs.mavlink import GCS_SYSID
@@ -33,10 +32,9 @@ from gcs.tlog_samples import flight_starts_from_bytes, read_flight_starts
 from planner.geo import LocalFrame
 from sitl.faults import Faults, FaultSpec
 from sitl.payload import PayloadLog
-from tests.conftest import MISSIONS
 from tests.gcs.test_delivery import marker, replayed, windows
 from tests.gcs.test_flight import SYSID, WP, current, heartbeat, position, rssi
-from tests.gcs.test_memory_link import memory_sim
+from tests.gcs.test_memory_link import _plan, memory_sim
 from tests.memory_sim import MemorySim
 
 pytestmark = pytest.mark.timeout(120)
@@ -253,11 +251,7 @@ def test_flight_starts_from_a_log_that_begins_on_the_ground() -> None:
 @pytest.fixture(scope="module")
 def plan(tmp_path_factory: pytest.TempPathFactory) -> FlightPlan:
     out = tmp_path_factory.mktemp("plan") / "out"
-    assert (
-        main(["plan", str(MISSIONS / "small.csv"), "--uavs", "6", "--out", str(out)])
-        == 0
-    )
-    return load_flight_plan(out)
+    return _plan(out)
 
 
 def fly_from(
@@ -407,7 +401,7 @@ def test_resumed_after_an_earlier_flight_it_recovers_only_this_flights_samples(
     fly_from(plan, sim, tmp_path / "first")
     ended = last_sampled(sim, plan)
     out = tmp_path / "second"
-    cut = fly_from(plan, sim, out, max_flight_s=0.5)  # monitoring gives up
+    cut = fly_from(plan, sim, out, max_flight_s=0.9)  # monitoring gives up
     assert all(f.cause and "still flying" in f.cause for f in cut.flights.values())
     before = read_journal(out / "measurements.jsonl").samples
     assert before

@@ -56,6 +56,21 @@ def qgc_loader_problems(text: str) -> list[str]:
         for key in ("circles", "polygons"):
             if not isinstance(fence.get(key), list):
                 bad.append(f"geoFence.{key} must be an array")
+        # QGCFencePolygon::loadFromJson: inclusion, version 1, >= 3 vertices.
+        for k, poly in enumerate(fence.get("polygons") or []):
+            vertices = poly.get("polygon") if isinstance(poly, dict) else None
+            if (
+                not isinstance(poly, dict)
+                or not isinstance(poly.get("inclusion"), bool)
+                or poly.get("version") != 1
+                or not isinstance(vertices, list)
+                or len(vertices) < 3
+                or not all(
+                    isinstance(v, list) and len(v) == 2 and all(map(_number, v))
+                    for v in vertices
+                )
+            ):
+                bad.append(f"geoFence.polygons[{k}] is not a QGC fence polygon")
     rally = doc["rallyPoints"]
     if rally.get("version") != 1:
         if rally.get("version") != 2 or not isinstance(rally.get("points"), list):
@@ -225,3 +240,30 @@ def test_area_csv_with_12_uavs_passes_qgc_and_pymavlink(
         loader = mavwp.MAVWPLoader()
         rows = len(data.decode().splitlines()) - 1
         assert loader.load(str(tmp_path / name)) == rows, name
+
+
+def test_a_separated_plan_carries_each_vehicles_geofence(small_plan: Plan) -> None:
+    """The .plan holds the inclusion polygon `gcs upload` sends the vehicle
+    (QGroundControl uploads it with the mission); the real QGC fixture with
+    fences passes the same rules."""
+    from gcs.export import render_record
+    from gcs.flight import FlightPlan
+    from gcs.planning import safe_record
+    from gcs.session import fences_of
+    from planner.separation import SafetyParams
+    from planner.timing import plan_timing
+
+    record = safe_record(
+        small_plan, plan_timing(small_plan), SafetyParams(), firmware="ardupilot"
+    )
+    fences = fences_of(FlightPlan(path=Path("plan.json"), record=record))
+    files = render_record(record)
+    for sysid, fence in fences.items():
+        text = files[f"vehicle-{sysid}.plan"].decode()
+        assert our_export_problems(text, "ardupilot") == []
+        (poly,) = json.loads(text)["geoFence"]["polygons"]
+        assert poly["inclusion"] is True
+        got = [(round(lat * 1e7), round(lon * 1e7)) for lat, lon in poly["polygon"]]
+        assert got == list(fence.vertices_e7)
+    fixture = REAL / "qgc_custom_ce_geofence_rd_2.plan"
+    assert qgc_loader_problems(fixture.read_text()) == []

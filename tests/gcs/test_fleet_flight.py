@@ -310,3 +310,33 @@ def test_a_run_refused_before_writing_leaves_no_folder_behind(
     with hold_folder(kept):
         pass
     assert kept.is_dir()  # a folder it did not create stays, with its lock file
+
+
+def test_gcs_run_starts_the_simulator_with_the_plans_speeds_and_landing() -> None:
+    """``gcs run`` starts the embedded simulator as the plan's vehicle: the
+    climb, descent and landing the separation timeline was planned with."""
+    from gcs.embedded_run import sitl_argv
+    from planner.io import read_scenario
+    from planner.solve import plan
+    from planner.types import PlanParams
+
+    root = Path(__file__).resolve().parents[2]
+    sc = read_scenario((root / "missions" / "small.csv").read_bytes(), source="small")
+    params = PlanParams(
+        n_uavs=3,
+        iterations=0,
+        climb_m_s=2.5,
+        descent_m_s=1.5,
+        land_speed_m_s=0.4,
+        land_alt_low_m=8.0,
+        rtl_loiter_s=3.0,
+    )
+    argv = sitl_argv(
+        plan(sc, params, seed=0), firmware="ardupilot", speedup=50.0, world=None
+    )
+    flags = dict(zip(argv[3::2], argv[4::2], strict=False))
+    assert flags["--climb-speed"] == "2.5"
+    assert flags["--descent-speed"] == "1.5"
+    assert flags["--land-speed"] == "0.4"
+    assert flags["--land-alt-low"] == "8.0"
+    assert flags["--rtl-loiter-s"] == "3.0"

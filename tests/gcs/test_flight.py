@@ -8,9 +8,11 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs import mavlink
 from gcs.collect import Collector
 from gcs.flight import Phase, VehicleFlight, WaypointInfo
 from gcs.journal import Sample, sample_to_line
+from planner.types import GeoPoint
 
 SYSID = 2
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -611,3 +613,201 @@ def test_a_fence_text_after_the_rtl_heartbeat_still_names_the_fence() -> None:
     )
     f.handle(from_vehicle(notice), 2.1)
     assert f.cause == "sent home by its fence at item 1 (Max Alt fence breached)"
+
+
+def test_a_fleet_vehicle_arms_ahead_and_takes_off_in_its_slot_on_its_own_clock() -> (
+    None
+):
+    """With a stagger slot of 4 s and an arm lead of 5 s, on a vehicle whose
+    clock runs 100 times faster than the gcs's (a sped-up simulator): GUIDED,
+    arm and AUTO go out at go + 4 s of vehicle time, MISSION_START at go + 9 s
+    (predicted between its position reports, which come every 2 s of its
+    time), so only that last command's round trip is in the takeoff time."""
+    f = VehicleFlight(
+        sysid=SYSID,
+        firmware="ardupilot",
+        planned_j=90_000,
+        budget_j=300_000,
+        n_items=8,
+        slot_s=4.0,
+        arm_lead_s=5.0,
+        go_s=None,
+    )
+    f.start(0.0)
+
+    def report(boot_ms: int) -> list[Any]:
+        return f.handle(position(boot_ms, 0.0, 0.0), boot_ms / 100_000)
+
+    for boot_ms in range(0, 10_001, 2000):
+        report(boot_ms)
+    assert commands(ready(f, 0.1)) == []
+    assert f.ready
+    assert f.phase is Phase.PREFLIGHT
+    f.go(0.1)  # vehicle time 10 s
+    assert f.poll(0.1399) == []  # 13.99 s
+    assert commands(f.poll(0.1401)) == [GUIDED]  # 14.01 s: its slot
+    assert commands(f.handle(ack(176), 0.1402)) == [ARM]
+    assert commands(f.handle(ack(400), 0.1403)) == [(176, 1.0, 3.0, 0.0)]
+    assert f.handle(ack(176), 0.1404) == []  # armed in AUTO: waits
+    report(16_000)
+    assert f.poll(0.1899) == []  # 18.99 s, predicted from the report at 16 s
+    assert commands(f.poll(0.1901)) == [(300, 0.0, 0.0, 0.0)]  # 19.01 s
+    f.handle(ack(300), 0.1902)
+    assert f.phase is Phase.FLYING
+    assert f.takeoff_late_s == pytest.approx(0.02)
+
+
+def test_px4_waits_to_switch_to_mission_mode_until_its_takeoff() -> None:
+    f = flight("px4")
+    f.arm_lead_s = 2.0
+    assert commands(ready(f)) == [ARM]
+    assert f.handle(ack(400), 0.2) == []  # PX4 takes off on the mode switch
+    assert f.poll(1.99) == []  # 2 s after go (0 s), on the gcs clock without reports
+    assert commands(f.poll(2.01)) == [(176, 1.0, 4.0, 4.0)]
+
+
+def home_at(lat_deg: float, lon_deg: float) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_home_position_message(
+            round(lat_deg * 1e7),
+            round(lon_deg * 1e7),
+            0,
+            0,
+            0,
+            0,
+            [1, 0, 0, 0],
+            0,
+            0,
+            0,
+        )
+    )
+
+
+@pytest.mark.parametrize(("north_m", "ok"), [(2.9, True), (3.1, False)])
+def test_a_vehicle_whose_home_is_not_its_launch_point_does_not_fly(
+    north_m: float, ok: bool
+) -> None:
+    f = VehicleFlight(
+        sysid=SYSID,
+        firmware="ardupilot",
+        planned_j=90_000,
+        budget_j=300_000,
+        n_items=8,
+        launch=GeoPoint(lat_deg=WP.lat_deg, lon_deg=WP.lon_deg),
+        home_tolerance_m=3.0,
+    )
+    f.start(0.0)
+    out: list[Any] = []
+    for m in (
+        heartbeat(),
+        gps(),
+        home_at(WP.lat_deg + north_m * DEG_PER_M, WP.lon_deg),
+    ):
+        out += f.handle(m, 0.1)
+    out += f.handle(battery(0), 0.1)
+    if ok:
+        assert commands(out) == [GUIDED]
+        return
+    assert f.phase is Phase.FAILED
+    assert f.cause is not None
+    assert f.cause.startswith("its home is 3.1 m from its planned launch point")
+    assert "--home-tolerance-m 3" in f.cause
+
+
+def test_the_summary_says_how_late_the_takeoffs_were_and_warns_beyond_the_tolerance() -> (
+    None
+):
+    from gcs.fleet_flight import FlightResult, takeoff_line
+
+    flights = {s: flight() for s in (1, 2, 3)}
+    for s, late in ((1, 0.4), (2, -1.2), (3, None)):
+        flights[s].takeoff_late_s = late
+    result = FlightResult(
+        flights=flights,
+        samples=0,
+        duplicates=0,
+        counts={},
+        wall_s=1.0,
+        takeoff_tolerance_s=3.0,
+    )
+    assert takeoff_line(result) == (
+        "takeoffs: within 1.2 s of their slots (sysid 2 -1.2 s, on its own clock)"
+    )
+    flights[3].takeoff_late_s = 4.5
+    line = takeoff_line(result)
+    assert line is not None
+    assert line.endswith(
+        "; WARNING: sysid 3 outside the plan's 3 s takeoff tolerance: the planned "
+        "separation does not cover them (a loaded machine, a slow link; "
+        "--takeoff-tolerance-s)"
+    )
+    for f in flights.values():
+        f.takeoff_late_s = None
+    assert takeoff_line(result) is None
+
+
+def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> None:
+    """ArduCopter's WPNAV_SPEED_UP at its default 250 cm/s under a plan timed
+    at 5 m/s climbs: refused, naming the parameter and the flag; a parameter
+    it does not answer for is warned about and the flight goes on."""
+    from gcs.flight import timeline_params
+    from planner.timing import Timing
+
+    timing = Timing(
+        speed_m_s=10.0,
+        hover_s=2.0,
+        climb_m_s=5.0,
+        descent_m_s=3.0,
+        vehicles=(),
+        spread_s=(),
+        land_speed_m_s=0.5,
+        land_alt_low_m=10.0,
+        rtl_loiter_s=5.0,
+    )
+    expected = timeline_params(timing, "ardupilot")
+    assert [p.name for p in expected] == [
+        "WPNAV_SPEED_UP",
+        "WPNAV_SPEED_DN",
+        "LAND_SPEED",
+        "LAND_ALT_LOW",
+        "RTL_LOIT_TIME",
+    ]
+    assert timeline_params(timing, "px4") == ()
+
+    def preflight(answers: dict[str, float]) -> VehicleFlight:
+        f = VehicleFlight(
+            sysid=SYSID,
+            firmware="ardupilot",
+            planned_j=90_000,
+            budget_j=300_000,
+            n_items=8,
+            expected_params=expected,
+        )
+        f.start(0.0)
+        asked = f.handle(heartbeat(), 0.1)
+        assert sorted(mavlink.text_of(m.param_id) for m in asked) == sorted(
+            p.name for p in expected
+        )
+        for name, value in answers.items():
+            f.handle(param(name, value), 0.2)
+        for m in (gps(), home(), battery(0)):
+            f.handle(m, 0.3)
+        f.poll(6.0)  # past the 5 s the parameters are waited for
+        return f
+
+    slow = preflight(
+        {"WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 300.0, "LAND_SPEED": 50.0}
+    )
+    assert slow.phase is Phase.FAILED
+    assert slow.cause == (
+        "WPNAV_SPEED_UP is 250 (2.5 m/s), the plan's timeline assumes 500 (5 m/s): "
+        "re-plan with --climb-speed 2.5, or set WPNAV_SPEED_UP 500"
+    )
+    good = preflight(
+        {"WPNAV_SPEED_UP": 500.0, "WPNAV_SPEED_DN": 300.0, "LAND_SPEED": 50.0}
+    )
+    assert good.phase is Phase.ARMING
+    assert [w.split(": ", 1)[1] for w in good.warnings] == [
+        "no LAND_ALT_LOW within 5 s; it is assumed to fly the plan's timeline",
+        "no RTL_LOIT_TIME within 5 s; it is assumed to fly the plan's timeline",
+    ]

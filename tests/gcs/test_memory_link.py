@@ -49,7 +49,7 @@ from gcs.tlog import (
     iter_tlog_messages,
     read_tlog_bytes,
 )
-from planner.types import MissionItem
+from planner.types import GeoPoint, MissionItem
 from planner.world import world_from_scenario
 from sitl.autopilot import VehicleConfig
 from sitl.battery import BatteryModel
@@ -365,8 +365,11 @@ def test_after_a_reboot_the_streams_are_asked_for_again() -> None:
 
 
 def _plan(out: Path, *args: str) -> FlightPlan:
+    """small.csv for 6 vehicles that climb and descend as :data:`FAST` does
+    (the gcs checks the vehicles' WPNAV_SPEED_UP/DN against the plan)."""
     small = str(MISSIONS / "small.csv")
-    assert main(["plan", small, "--uavs", "6", "--out", str(out), *args]) == 0
+    speeds = ["--climb-speed", "20", "--descent-speed", "20"]
+    assert main(["plan", small, "--uavs", "6", "--out", str(out), *speeds, *args]) == 0
     return load_flight_plan(out)
 
 
@@ -384,6 +387,15 @@ FAST = FlightParams(cruise_speed_m_s=40.0, climb_speed_m_s=20.0, descent_speed_m
 """Flown at 40 m/s, so a flight is short in simulated time too."""
 
 
+def launch_home(fp: FlightPlan, sysid: int) -> GeoPoint:
+    """Where a vehicle stands: its planned launch point (AMSL), as the
+    simulator places it from world.json."""
+    p = fp.launch_points.get(sysid)
+    if p is None:
+        return fp.home
+    return GeoPoint(lat_deg=p.lat_deg, lon_deg=p.lon_deg, alt_m=fp.home.alt_m + p.alt_m)
+
+
 def memory_sim(
     fp: FlightPlan, *, flight: FlightParams = FAST, **server: Any
 ) -> MemorySim:
@@ -391,7 +403,11 @@ def memory_sim(
     :class:`ServerConfig` fields."""
     vehicles = tuple(
         VehicleConfig(
-            sysid=s, autopilot=fp.firmware, home=fp.home, boot_s=1.0, flight=flight
+            sysid=s,
+            autopilot=fp.firmware,
+            home=launch_home(fp, s),
+            boot_s=1.0,
+            flight=flight,
         )
         for s in fp.sysids
     )

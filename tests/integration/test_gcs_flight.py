@@ -22,7 +22,7 @@ import pytest
 from gcs.cli import main
 from gcs.flight import load_flight_plan
 from planner.geo import LocalFrame
-from planner.world import dump_world, load_world, world_from_scenario
+from planner.world import load_world
 from tests.sitl_harness import MavClient, SimProcess
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -111,17 +111,19 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     done = gcs("run", str(SMALL), "--uavs", "6", "--speedup", "100", "--out", str(out))
     wall = time.monotonic() - t0
     assert done.returncode == 0, done.stderr[-3000:]
-    # Every mission verified, every vehicle landed. The simulator's battery is
-    # its own: it also pays hover power while climbing and descending, which
-    # the paper's model leaves out, so each vehicle used more than planned...
+    # Every mission verified, every vehicle landed. The simulator pays hover
+    # power while climbing and descending, as the plan charges its climbs
+    # (the hover power over the vertical time at the plan's climb and descent
+    # speeds), so each vehicle used what was planned...
     assert "every mission read back and equal to the plan" in done.stderr
     rows = energy_rows(done.stdout)
     assert sorted(rows) == [1, 2, 3, 4, 5, 6]
     for sysid, (planned, flown, result) in rows.items():
         assert result == "ok", sysid
-        assert planned < flown < 1.2 * planned, sysid
+        assert abs(flown - planned) <= 0.03 * planned, sysid
     assert "fly: planned with e-mo 13.19 J/m, e-p 308.71 J" in done.stderr
-    # ... and 'gcs calibrate' on this flight fits a model that accounts for it.
+    # ... and 'gcs calibrate' on this flight fits the vertical cost the paper's
+    # model leaves out.
     cal = gcs("calibrate", str(out), "--out", str(tmp_path / "mission.toml"))
     assert cal.returncode == 0, cal.stderr
     toml = (tmp_path / "mission.toml").read_text()
@@ -168,10 +170,10 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def small_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("plan") / "out"
-    done = gcs("plan", str(SMALL), "--uavs", "6", "--out", str(out))
+    # --world: the true beacons and each vehicle's launch point, where the
+    # simulator boots it (gcs fly refuses a vehicle whose home is not there).
+    done = gcs("plan", str(SMALL), "--uavs", "6", "--world", "--out", str(out))
     assert done.returncode == 0, done.stderr
-    scenario = load_flight_plan(out).plan.scenario
-    (out / "world.json").write_text(dump_world(world_from_scenario(scenario)))
     return out
 
 
@@ -485,3 +487,70 @@ def test_run_interrupted_stops_the_simulator(tmp_path: Path, sig: int) -> None:
             proc.stderr.close()
     with pytest.raises(ProcessLookupError):
         os.kill(sim_pid, 0)
+
+
+def closest_in_flight_log(out: Path) -> tuple[float, dict[int, tuple[float, float]]]:
+    """The closest approach of two vehicles both more than 2 m above their
+    homes, measured from OUT/flight.tlog (each vehicle's clock fitted onto the
+    log's), and each vehicle's HOME_POSITION (lat, lon)."""
+    from gcs.proximity import FlatFrame, ProximityMonitor, closest_in_tlog
+    from gcs.tlog import TlogScan, iter_tlog_messages
+    from planner.types import GeoPoint
+
+    doc = json.loads((out / "plan.json").read_text())
+    home = GeoPoint(**doc["scenario"]["home"])
+    sysids = [v["sysid"] for v in doc["safety"]["vehicles"]]
+    data = (out / "flight.tlog").read_bytes()
+    homes: dict[int, tuple[float, float]] = {}
+    messages = []
+    for stamp_us, msg in iter_tlog_messages(data, TlogScan()):
+        messages.append((stamp_us / 1e6, msg))
+        if msg.get_type() == "HOME_POSITION":
+            homes[int(msg.get_srcSystem())] = (msg.latitude / 1e7, msg.longitude / 1e7)
+    monitor = ProximityMonitor(min_separation_m=10.0)
+    got = closest_in_tlog(messages, monitor, FlatFrame(home), sysids)
+    assert got is not None
+    return got.distance_m, homes
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_a_fleet_run_keeps_its_separation_and_its_energy(tmp_path: Path) -> None:
+    """Six vehicles from six launch points: measured from the flight log the
+    closest approach keeps the 10 m minimum and is the planned one within
+    3 m, and each vehicle flies within 3 % of its planned energy."""
+    out = tmp_path / "out"
+    done = gcs(
+        "run",
+        str(SMALL),
+        "--uavs",
+        "6",
+        "--speedup",
+        "30",
+        "--out",
+        str(out),
+        timeout_s=220,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    planned = json.loads((out / "plan.json").read_text())["safety"]
+    planned_m = planned["closest_approach"]["distance_m"]
+    assert planned_m >= 10.0
+    assert "Closest planned approach" in (out / "report.md").read_text()
+    measured_m, homes = closest_in_flight_log(out)
+    assert measured_m >= 10.0, (measured_m, planned_m)
+    assert abs(measured_m - planned_m) <= 3.0, (measured_m, planned_m)
+    # Each vehicle's home is its own launch point, 5 m from its neighbours.
+    assert sorted(homes) == [1, 2, 3, 4, 5, 6]
+    frame = LocalFrame(load_world((out / "world.json").read_text()).home)
+    enu = frame.to_enu([[lat, lon, 0.0] for lat, lon in homes.values()])
+    gaps = [math.dist(a[:2], b[:2]) for i, a in enumerate(enu) for b in enu[i + 1 :]]
+    assert min(gaps) == pytest.approx(5.0, abs=0.05)
+    for sysid, (kj, flown, result) in energy_rows(done.stdout).items():
+        assert result == "ok", sysid
+        assert abs(flown - kj) <= 0.03 * kj, sysid
+    assert "fly: takeoffs: within " in done.stderr
+    m = re.search(
+        r"closest measured approach: sysid \d+ and \d+: ([\d.]+) m", done.stderr
+    )
+    assert m is not None, done.stderr[-2000:]
+    assert abs(float(m[1]) - measured_m) <= 1.0

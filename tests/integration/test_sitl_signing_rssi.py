@@ -149,8 +149,11 @@ def test_rssi_payload_from_world_file_matches_eq1(tmp_path: Path) -> None:
     records = [json.loads(line) for line in energy_log.read_text().splitlines()]
     assert records[-1]["sysid"] == 1
     # hover power for the 2 s hold and for the vertical legs: the climb to
-    # 20 m at 5 m/s and the final descent at 3 m/s (docs/sitl.md, "Battery")
-    assert records[-1]["hover_s"] == pytest.approx(2.0 + 20.0 / 5.0 + 20.0 / 3.0)
+    # 20 m at 5 m/s, RTL's 5 s loiter and the landing, 10 m at 3 m/s and the
+    # last 10 m at 0.5 m/s (docs/sitl.md, "Battery")
+    assert records[-1]["hover_s"] == pytest.approx(
+        2.0 + 20.0 / 5.0 + 5.0 + 10.0 / 3.0 + 10.0 / 0.5
+    )
     assert records[-1]["energy_used_j"] == pytest.approx(
         13.19 * records[-1]["horizontal_m"] + 154.355 * records[-1]["hover_s"],
         rel=1e-6,

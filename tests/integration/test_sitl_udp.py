@@ -147,6 +147,7 @@ def test_upload_download_fly_and_streams() -> None:
             # fly: arm, AUTO, watch it reach every item and land
             assert c2.command(2, 400, 1.0) == 0
             assert c2.command(2, 176, 1.0, 3.0) == 0
+            assert c2.command(2, 300) == 0  # ArduCopter takes off on MISSION_START
             reached: list[int] = []
             deadline = time.monotonic() + 20
             landed = False

@@ -98,6 +98,10 @@ def main() -> int:
         conn.arducopter_arm()
         out["armed"] = conn.motors_armed_wait is not None
         conn.set_mode("AUTO")
+        # On the ground ArduCopter's AUTO takes off on MISSION_START.
+        conn.mav.command_long_send(
+            sysid, 1, mavutil.mavlink.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0
+        )
         reached = []
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:

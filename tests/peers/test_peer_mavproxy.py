@@ -127,6 +127,10 @@ def test_mavproxy_wp_load_list_save_and_fly(fleet: Fleet, tmp_path: Path) -> Non
         mp.expect("Armed")
         mp.send("mode auto")
         mp.expect("Mode AUTO")
+        # On the ground ArduCopter's AUTO takes off on MISSION_START (or a
+        # raised throttle: auto_armed), as from any GCS.
+        mp.send("long MISSION_START")
+        mp.expect("Mission started")
         out = mp.expect("AP: Landed, disarmed", timeout_s=40)
         assert "Skipping" not in out  # every command in our export is simulated
     finally:

@@ -11,8 +11,16 @@ from hypothesis import strategies as st
 
 from planner.allocate import PERMUTATIONS
 from planner.anchors import best_orientation, circle_anchors, random_anchors
-from planner.bounds import _triple_lengths, lower_bounds
+from planner.bounds import (
+    _lagrangian_tours,
+    _prim,
+    _tours_lengths,
+    _transport_matrix,
+    _triple_lengths,
+    lower_bounds,
+)
 from planner.energy import closed_tour_length_m, route_energy_j
+from planner.triples import home_transport
 from planner.types import EnergyModel
 
 
@@ -94,6 +102,7 @@ def test_shared_pair_and_forest_bounds_hold_against_brute_force(seed: int) -> No
         "spanning-tree average",
         "shared-pair",
         "far-forest",
+        "far-tours",
         "far-partition",
     }
     for name, value in bounds.items():
@@ -135,3 +144,44 @@ def test_bounds_hold_against_brute_force_for_three_groups_of_four_targets(
         best = min(best, max(cost[b] for b in blocks if b))
     for b in lower_bounds(anchors, 9, e, altitude_m=100.0):
         assert b.energy_j <= best + 1e-6, b.name
+
+
+def _k_tours_exact(d: np.ndarray, home: np.ndarray, k: int) -> float:
+    """Brute force: the shortest k non-empty closed tours from home covering all."""
+    n = len(d)
+
+    def tour(block: tuple[int, ...]) -> float:
+        best = np.inf
+        for order in itertools.permutations(block):
+            inner = sum(d[a, b] for a, b in itertools.pairwise(order))
+            best = min(best, home[order[0]] + inner + home[order[-1]])
+        return float(best)
+
+    best = np.inf
+    for labels in itertools.product(range(k), repeat=n):
+        if len(set(labels)) < k or labels[0] != 0:
+            continue
+        blocks = [tuple(i for i in range(n) if labels[i] == g) for g in range(k)]
+        best = min(best, sum(tour(b) for b in blocks))
+    return float(best)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_far_tours_relaxation_is_below_the_exact_k_tours(seed: int) -> None:
+    """Held-Karp on k tours: every k's relaxed length, at any penalties, and the
+    bound itself stay below the brute-force optimum (6 targets, k <= 3)."""
+    rng = np.random.default_rng(seed)
+    triples = rng.random((6, 1, 2)) * 4000 + rng.normal(0, 100, size=(6, 3, 2))
+    d = _transport_matrix(triples)
+    home = home_transport(triples)
+    e = EnergyModel()
+    exact = [_k_tours_exact(d, home, k) for k in (1, 2, 3)]
+    for pi in (np.zeros(6), rng.normal(0, 300, size=6)):
+        _, _, w = _prim(d + pi[:, None] + pi[None, :])
+        relaxed = _tours_lengths(w, home, pi, 3)
+        assert np.all(relaxed <= np.array(exact) + 1e-6)
+    optimum = min(
+        (e.move_j_per_m * x + e.measure_j * 6) / k for k, x in enumerate(exact, start=1)
+    )
+    assert _lagrangian_tours(d, home, 3, e) <= optimum + 1e-6

@@ -7,10 +7,23 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from planner.fair import fair_routes, triple_matrix
+from planner.fair import (
+    Distances,
+    _changed,
+    _Granular,
+    fair_routes,
+    neighbour_lists,
+    triple_matrix,
+)
 from planner.scenario_gen import paper_scenario
 from planner.solve import plan
-from planner.triples import bottleneck, home_bottleneck, home_transport, transport
+from planner.triples import (
+    TripleDistances,
+    bottleneck,
+    home_bottleneck,
+    home_transport,
+    transport,
+)
 from planner.types import EnergyModel, PlanParams
 from tests.planner.invariants import check_plan
 
@@ -134,3 +147,127 @@ def test_large_subtrees_start_from_the_quick_tour_and_stay_valid() -> None:
     check_plan(p)
     assert p.search is not None
     assert p.max_energy_j <= p.search.start_max_energy_j + 1e-6
+
+
+# -- scale: distances on demand, neighbour lists, the granular search ----------
+
+
+@given(st.integers(1, 25), st.integers(0, 10_000))
+def test_distances_on_demand_equal_the_dense_matrix(m: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    triples = rng.random((m, 3, 2)) * 5000
+    extra = rng.random(m) * 50
+    for metric in ("transport", "bottleneck"):
+        dense = triple_matrix(triples, extra, metric=metric)
+        lazy = triple_matrix(triples, extra, metric=metric, dense_limit=0)
+        assert isinstance(lazy, TripleDistances)
+        assert len(lazy) == m + 1
+        assert np.allclose(lazy[:, :], dense, rtol=0, atol=1e-9)
+        assert np.array_equal(lazy[:, :], lazy[:, :].T)  # exactly symmetric
+        i = rng.integers(0, m + 1, size=(4, 3))
+        j = rng.integers(0, m + 1, size=3)
+        assert np.allclose(lazy[i, j], dense[i, j], rtol=0, atol=1e-9)
+        k = int(rng.integers(0, m + 1))
+        assert np.allclose(lazy[k], dense[k], rtol=0, atol=1e-9)
+        assert np.allclose(lazy[:, k], dense[:, k], rtol=0, atol=1e-9)
+        assert np.allclose(lazy[k, :m], dense[k, :m], rtol=0, atol=1e-9)
+
+
+def test_distances_on_demand_refuse_an_unknown_metric() -> None:
+    with pytest.raises(ValueError, match="metric"):
+        TripleDistances(np.zeros((2, 3, 2)), np.zeros(2), metric="manhattan")
+
+
+@pytest.mark.parametrize("lazy", [False, True])
+def test_neighbour_lists_are_the_nearest_other_targets(lazy: bool) -> None:
+    rng = np.random.default_rng(4)  # anchors within ~100 m of their target
+    triples = rng.random((60, 1, 2)) * 5000 + rng.normal(0, 50, size=(60, 3, 2))
+    dense = triple_matrix(triples, np.zeros(60))
+    d = triple_matrix(triples, np.zeros(60), dense_limit=0 if lazy else None)
+    near = neighbour_lists(d, 6)
+    assert near.shape == (60, 6)
+    block = np.array(dense[:60, :60])
+    np.fill_diagonal(block, np.inf)
+    for i in range(60):
+        assert i not in near[i]
+        assert len(set(near[i].tolist())) == 6
+        got = block[i, near[i]]
+        assert np.all(np.diff(got) >= -1e-9)  # nearest first
+        # exact here; the KD-tree takes 3k candidates by centroid first,
+        # which holds the nearest when anchors lie close to their target
+        assert np.allclose(np.sort(got), np.sort(block[i])[:6])
+
+
+def _granular_problem(
+    m: int, groups: int, seed: int, lazy: bool
+) -> tuple[Distances, list[list[int]]]:
+    rng = np.random.default_rng(seed)
+    triples = rng.random((m, 3, 2)) * 5000
+    d = triple_matrix(triples, np.zeros(m), dense_limit=0 if lazy else None)
+    order = rng.permutation(m).tolist()
+    return d, [order[g::groups] for g in range(groups)]
+
+
+@pytest.mark.parametrize("lazy", [False, True])
+def test_the_granular_search_partitions_improves_and_reproduces(
+    monkeypatch: pytest.MonkeyPatch, lazy: bool
+) -> None:
+    monkeypatch.setattr("planner.fair.GRANULAR_FROM", 10)
+    d, start = _granular_problem(70, 5, seed=2, lazy=lazy)
+    found = fair_routes(d, E, start, np.random.default_rng(3), max_rounds=6)
+    assert sorted(v for r in found.routes for v in r) == list(range(70))
+    assert _max_cost(d, found.routes) < _max_cost(d, start)
+    assert (found.rounds, found.stopped_by) == (6, "iterations")
+    again = fair_routes(d, E, start, np.random.default_rng(3), max_rounds=6)
+    assert again == found
+
+
+def test_the_granular_search_gives_the_same_routes_on_both_distances(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("planner.fair.GRANULAR_FROM", 10)
+    dense, start = _granular_problem(50, 4, seed=5, lazy=False)
+    lazy, _ = _granular_problem(50, 4, seed=5, lazy=True)
+    a = fair_routes(dense, E, start, np.random.default_rng(1), max_rounds=4)
+    b = fair_routes(lazy, E, start, np.random.default_rng(1), max_rounds=4)
+    assert _max_cost(dense, a.routes) == pytest.approx(_max_cost(dense, b.routes))
+
+
+def test_granular_moves_keep_the_cached_route_data_exact(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """After a descent every cached position, neighbour and prefix is the truth."""
+    d, start = _granular_problem(80, 6, seed=7, lazy=False)
+    s = _Granular(d, E, start, neighbour_lists(d))
+    s.local_search()
+    fresh = _Granular(d, E, s.routes, s.near)
+    fresh.index()
+    for name in ("route_of", "pos", "prev", "next"):
+        assert np.array_equal(getattr(s, name), getattr(fresh, name)), name
+    assert np.allclose(s.pref, fresh.pref)
+    assert np.allclose(s.total, fresh.total)
+    assert s.costs == pytest.approx([s.cost(r) for r in s.routes])
+    # a local optimum: no granular move is left
+    assert all(s.best_move(a) is None for a in range(6))
+
+
+def test_a_plan_above_the_dense_limit_is_valid(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The whole plan with on-demand distances and the granular search."""
+    monkeypatch.setattr("planner.fair.DENSE_LIMIT", 20)
+    monkeypatch.setattr("planner.fair.GRANULAR_FROM", 20)
+    sc = paper_scenario(90, seed=1)
+    p = plan(sc, PlanParams(n_uavs=12, iterations=3), seed=1)
+    check_plan(p)
+    assert p.search is not None
+    assert p.max_energy_j <= p.search.start_max_energy_j + 1e-6
+
+
+def test_changed_names_the_targets_whose_route_neighbours_moved() -> None:
+    home = 99
+    assert _changed([1, 2, 3, 4], [1, 2, 3, 4], home) == []
+    # 3 and 4 swapped: 2, 3, 4 and home see new neighbours
+    assert _changed([1, 2, 3, 4], [1, 2, 4, 3], home) == [1, 2, 3, 4]
+    # 5 inserted after 1: 1, 5 and 2 change, the rest keep theirs
+    assert _changed([1, 2, 3], [1, 5, 2, 3], home) == [0, 1, 2]
+    # reversal keeps every neighbour set
+    assert _changed([1, 2, 3], [3, 2, 1], home) == []

@@ -16,10 +16,13 @@ from planner.io import read_scenario
 from planner.planfile import PlanRecord, dump_record, read_plan_record
 from planner.separation import (
     AIRBORNE_ABOVE_M,
+    SHIFT_STEP_S,
     SafetyParams,
     Trajectory,
+    climb_j_per_m,
     closest_approach,
     deconflict,
+    landing_extra_j,
     launch_grid,
     trajectory,
 )
@@ -293,3 +296,126 @@ def test_area_fleet_separated(tmp_path: Path) -> None:
     assert sf.closest.distance_m >= 10.0 - 1e-9
     assert sorted(set(sf.altitudes_m.values())) == [100.0, 110.0]
     assert len({(q.lat_deg, q.lon_deg) for q in sf.launch_points.values()}) == 12
+
+
+def _random_two_group_plan(seed: int):  # type: ignore[no-untyped-def]
+    from planner.geo import LocalFrame
+
+    rng = np.random.default_rng(seed)
+    frame = LocalFrame(HOME)
+    xy = rng.uniform(-1500, 1500, size=(6, 2))
+    targets = tuple(
+        Target(
+            name=f"T{k}",
+            beacon=k + 1,
+            position=GeoPoint(lat_deg=float(g[0]), lon_deg=float(g[1])),
+        )
+        for k, g in enumerate(frame.to_geodetic(np.column_stack([xy, np.zeros(6)])))
+    )
+    tours = (
+        GroupTour(group=0, target_order=(0, 1, 2)),
+        GroupTour(group=1, target_order=(3, 4, 5)),
+    )
+    return plan_from_tours(
+        Scenario(home=HOME, targets=targets),
+        PlanParams(n_uavs=6, method="tdca"),
+        tours,
+        seed=seed,
+    )
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([1.0, 2.0, 3.0]))
+def test_the_minimum_holds_for_takeoffs_within_the_tolerance(
+    seed: int, tol: float
+) -> None:
+    """Any vehicle taking off up to the tolerance earlier or later than
+    planned, relative to any other: on the checked grid of shifts the pair
+    keeps the minimum exactly; between grid points it can lose at most the
+    relative speed times half a grid step."""
+    p = _random_two_group_plan(seed)
+    sf = deconflict(p, plan_timing(p), SafetyParams(takeoff_tolerance_s=tol))
+    assert not sf.conflicts
+    trs = [
+        trajectory(
+            p, sf.timing, s, launch_enu=sf.launch_enu[s], altitude_m=sf.altitudes_m[s]
+        )
+        for s in sorted(sf.altitudes_m)
+    ]
+    rng = np.random.default_rng(seed)
+    grid = np.arange(-tol, tol + 1e-9, SHIFT_STEP_S)
+    v_rel = 2 * max(p.params.speed_m_s, p.params.climb_m_s, p.params.descent_m_s)
+    for i, a in enumerate(trs):
+        for b in trs[i + 1 :]:
+            for delta in grid:
+                got = closest_approach(a, b.shifted(float(delta)))
+                assert got is None or got.distance_m >= 10.0 - 1e-6, (a.sysid, b.sysid)
+            for delta in rng.uniform(-tol, tol, 5):
+                got = closest_approach(a, b.shifted(float(delta)))
+                slack = v_rel * SHIFT_STEP_S / 2
+                assert got is None or got.distance_m >= 10.0 - slack - 1e-6
+
+
+def test_without_a_tolerance_the_stagger_is_tighter() -> None:
+    p = _random_two_group_plan(7)
+    timing = plan_timing(p)
+    loose = deconflict(p, timing, SafetyParams(takeoff_tolerance_s=0.0))
+    tight = deconflict(p, timing, SafetyParams(takeoff_tolerance_s=3.0))
+    assert not loose.conflicts
+    assert not tight.conflicts
+    assert max(tight.takeoff_s.values()) > max(loose.takeoff_s.values())
+    # Some pair at the plain minimum with no tolerance loses it when a vehicle
+    # is 3 s off its slot; with the tolerance none does.
+    trs = {
+        name: [
+            trajectory(
+                p,
+                sf.timing,
+                s,
+                launch_enu=sf.launch_enu[s],
+                altitude_m=sf.altitudes_m[s],
+            )
+            for s in sorted(sf.altitudes_m)
+        ]
+        for name, sf in (("loose", loose), ("tight", tight))
+    }
+
+    def worst(ts: list[Trajectory]) -> float:
+        best = math.inf
+        for i, a in enumerate(ts):
+            for b in ts[i + 1 :]:
+                for d in np.arange(-3.0, 3.01, 0.25):
+                    got = closest_approach(a, b.shifted(float(d)))
+                    if got is not None:
+                        best = min(best, got.distance_m)
+        return best
+
+    assert worst(trs["loose"]) < 10.0 <= worst(trs["tight"]) + 1e-9
+
+
+def test_the_descent_is_timed_at_the_descent_speed_and_the_climbs_charged() -> None:
+    p = _crossing_plan(climb_m_s=4.0, descent_m_s=2.0)
+    timing = plan_timing(p)
+    assert (timing.climb_m_s, timing.descent_m_s) == (4.0, 2.0)
+    sf = deconflict(p, timing, SafetyParams())
+    s = 1
+    tr = trajectory(
+        p, sf.timing, s, launch_enu=sf.launch_enu[s], altitude_m=sf.altitudes_m[s]
+    )
+    v = sf.timing.vehicle(s)
+    top = sf.altitudes_m[s]
+    assert tr.times_s[1] - v.takeoff_s == pytest.approx(top / 4.0)
+    # The RTL: 5 s loiter, down to 10 m at 2 m/s, then 0.5 m/s to 2 m.
+    assert tr.times_s[-1] - v.end_s == pytest.approx(
+        5.0 + (top - 10.0) / 2.0 + (10.0 - AIRBORNE_ABOVE_M) / 0.5
+    )
+    assert tuple(tr.points_enu[-2]) == pytest.approx(
+        (*sf.launch_enu[s][:2], sf.launch_enu[s][2] + 10.0)
+    )
+    # The paper's model has no vertical constant: the hover power over the
+    # vertical time, e_p / hover_s x (1/4 + 1/2) / 2 s per metre.
+    assert climb_j_per_m(p) == pytest.approx(308.71 / 2.0 * (0.25 + 0.5) / 2)
+    assert sf.climb_j_per_m == climb_j_per_m(p)
+    # ... plus the loiter and the slow last 10 m, at the same power.
+    extra_s = 5.0 + 10.0 / 0.5 - 10.0 / 2.0
+    assert landing_extra_j(p, sf.timing, top) == pytest.approx(308.71 / 2.0 * extra_s)

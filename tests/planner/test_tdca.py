@@ -47,7 +47,7 @@ def test_the_fast_mst_is_exactly_the_delaunay_reference(
     else:
         a = 2 * np.pi * np.arange(n) / n
         pts = 800.0 * np.c_[np.cos(a), np.sin(a)]
-    assert minimum_spanning_tree(pts) == tdca_module._delaunay_mst(pts)
+    assert minimum_spanning_tree(pts) == tdca_module._networkx_mst(pts)
     if layout == "uniform":  # the fast path is really taken, not only the fallback
         assert tdca_module._dense_mst(pts) is not None
 
@@ -151,12 +151,13 @@ def _reference_cut(
 def test_fast_cut_matches_the_obvious_one(
     m: int, groups: int, floor: int, seed: int
 ) -> None:
-    from planner.tdca import _cut, _RootedTree
+    from planner.tdca import _cut, _Edges, _RootedTree
 
     pts = np.random.default_rng(seed).random((m, 2)) * 5000
     mst = minimum_spanning_tree(pts)
     edges_desc = sorted(mst, key=lambda e: (-e[2], e[0], e[1]))
-    owner = _cut(m, edges_desc, groups, floor, _RootedTree.build(m, mst))
+    tree = _RootedTree.build(m, mst)
+    owner = _cut(m, _Edges.build(m, edges_desc, tree), groups, floor, tree)
     fast: dict[int, list[int]] = {}
     for v, r in enumerate(owner.tolist()):
         fast.setdefault(r, []).append(v)

@@ -37,8 +37,10 @@ def make_plan(
     *,
     hover_s: float = 2.0,
     speed_m_s: float = 10.0,
+    climb_m_s: float = 10.0,
 ) -> Plan:
-    """A plan straight from per-vehicle ENU waypoints (altitude 100 m)."""
+    """A plan straight from per-vehicle ENU waypoints (altitude 100 m; climbs
+    at ``climb_m_s``, 10 m/s so the hand-made numbers stay round)."""
     routes = []
     for k, (wp, vs) in enumerate(zip(waypoints, visits, strict=True)):
         xy = np.array([(0.0, 0.0), *wp, (0.0, 0.0)])
@@ -60,7 +62,12 @@ def make_plan(
     n_groups = math.ceil(len(routes) / 3)
     return Plan(
         scenario=Scenario(home=HOME, targets=targets),
-        params=PlanParams(n_uavs=3 * n_groups, hover_s=hover_s, speed_m_s=speed_m_s),
+        params=PlanParams(
+            n_uavs=3 * n_groups,
+            hover_s=hover_s,
+            speed_m_s=speed_m_s,
+            climb_m_s=climb_m_s,
+        ),
         seed=0,
         targets_enu=np.zeros((n_targets, 3)),
         anchors_enu=np.zeros((n_targets, 3, 3)),
@@ -98,6 +105,17 @@ def test_etas_by_hand() -> None:
     assert t.worst_spread_s == pytest.approx(20.0)
     assert t.worst_target == 0
     assert t.max_spread_s is None
+
+
+def test_the_vertical_speeds_come_from_the_plans_parameters() -> None:
+    # --climb-speed 4: the 100 m climb takes 25 s; the descent is recorded too.
+    wps = [[(100.0, 0.0)]]
+    t = plan_timing(make_plan(wps, [[(0, 0)]], 1, climb_m_s=4.0))
+    assert t.climb_m_s == 4.0
+    assert t.descent_m_s == PlanParams().descent_m_s
+    assert t.vehicles[0].visits[0].arrive_s == pytest.approx(25 + 10)
+    with pytest.raises(InvalidScenarioError, match="--descent-speed"):
+        plan_timing(make_plan(wps, [[(0, 0)]], 1), descent_m_s=0.0)
 
 
 def test_speed_hover_and_climb_overrides() -> None:

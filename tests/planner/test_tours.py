@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from planner.energy import closed_tour_length_m
 from planner.tdca import christofides_order, tdca
-from planner.tours import quick_tour
+from planner.tours import improve_cycle, quick_tour
 from planner.types import EnergyModel
 
 
@@ -74,3 +74,31 @@ def test_tdca_uses_christofides_up_to_the_limit_only() -> None:
     assert [sorted(t.target_order) for t in quick] == [
         sorted(t.target_order) for t in paper
     ]
+
+
+@given(st.integers(4, 50), st.integers(0, 10_000))
+def test_improve_cycle_keeps_a_permutation_and_never_lengthens(
+    n: int, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    pts = rng.random((n, 2)) * 1000
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    start = rng.permutation(n)
+
+    def length(t: np.ndarray) -> float:
+        return float(d[t, np.roll(t, -1)].sum())
+
+    full = improve_cycle(d, start)
+    assert sorted(full.tolist()) == list(range(n))
+    assert length(full) <= length(start) + 1e-9
+    # from a local optimum, a few changed nodes: the focused descent
+    # (don't-look bits) still gives a permutation, never longer
+    moved = full.copy()
+    i, j = sorted(rng.choice(n, size=2, replace=False).tolist())
+    moved[i], moved[j] = moved[j], moved[i]
+    focus = [int(moved[k]) for k in (i - 1, i, (i + 1) % n, j - 1, j, (j + 1) % n)]
+    again = improve_cycle(d, moved, focus=focus)
+    assert sorted(again.tolist()) == list(range(n))
+    assert length(again) <= length(moved) + 1e-9
+    # an empty focus changes nothing
+    assert np.array_equal(improve_cycle(d, moved, focus=[]), moved)

@@ -242,7 +242,8 @@ def test_fly_ardupilot_mission_with_mavsdk_style_commands() -> None:
     assert v._build(0, 0.0).custom_mode == 3
     rec = v.energy()
     assert rec.horizontal_m == pytest.approx(240.0, abs=0.1)
-    vertical_s = 50.0 / 5.0 + 50.0 / 3.0  # take off to 50 m, land from 50 m
+    # take off to 50 m; RTL: loiter 5 s, land 40 m at 3 m/s, 10 m at 0.5 m/s
+    vertical_s = 50.0 / 5.0 + 5.0 + 40.0 / 3.0 + 10.0 / 0.5
     assert rec.energy_used_j == pytest.approx(
         13.19 * rec.horizontal_m + 308.71 + 308.71 / 2 * vertical_s, rel=1e-6
     )
@@ -291,6 +292,7 @@ def test_rssi_while_hovering_matches_eq1() -> None:
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     out = run(v, 200.0, dt=0.25)
     rssi = [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
     assert len(rssi) == 10  # 2 s hover at 5 Hz, only the beacon in range
@@ -322,6 +324,7 @@ def test_rssi_geometry_is_the_reported_position_far_from_home() -> None:
     upload(v, mission((2540.0, 2500.0)))
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     out: list[Any] = []
     now = 0.0
     for _ in range(4000):
@@ -363,6 +366,7 @@ def test_no_world_no_payload() -> None:
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     out = run(v, 200.0)
     assert not [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
     assert not [m for m in out if m.get_type() == "NAMED_VALUE_INT"]
@@ -378,6 +382,7 @@ def test_payload_counts_samples_and_replays_a_window_on_request() -> None:
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     out = run(v, 200.0, dt=0.25)
     live = [m for m in out if m.get_type() == "NAMED_VALUE_FLOAT"]
     counts = [m for m in out if m.get_type() == "NAMED_VALUE_INT"]
@@ -416,6 +421,7 @@ def test_reboot_keeps_mission_resets_state() -> None:
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     run(v, 10.0)
     assert ack_of(v.handle(cmd(246, 1.0), now_s=0), 246) == mavlink2.MAV_RESULT_DENIED
     v.reboot(5.0)

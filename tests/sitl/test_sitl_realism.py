@@ -5,6 +5,7 @@ landed state, its own battery and parameters."""
 from __future__ import annotations
 
 import struct
+from dataclasses import replace
 from typing import Any
 
 import pytest
@@ -234,12 +235,43 @@ def test_download_returns_what_ardupilot_stored() -> None:
 # -- landed state and progress ---------------------------------------------------
 
 
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_auto_on_the_ground_takes_off_on_mission_start_for_ardupilot(
+    autopilot: str,
+) -> None:
+    # ArduCopter's takeoff waits for auto_armed, which MISSION_START sets; PX4
+    # takes off when its mission mode is set while armed.
+    v = vehicle(autopilot=autopilot)
+    items = mission()
+    if autopilot == "px4":  # no home item at seq 0
+        items = [replace(m, seq=m.seq - 1) for m in items[1:]]
+    upload(v, items)
+    if autopilot == "ardupilot":
+        assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0  # GUIDED
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    auto = cmd(176, 1.0, 3.0) if autopilot == "ardupilot" else cmd(176, 1.0, 4.0, 4.0)
+    assert ack_of(v.handle(auto, now_s=0), 176) == 0
+    for k in range(100):
+        v.tick(now_s=0.02 * (k + 1), dt_sim_s=0.1)
+    waited = v._build(GPI, 2.0).relative_alt
+    if autopilot == "px4":
+        assert waited > 1000
+        return
+    assert waited == 0  # 10 s armed in AUTO, still on the ground
+    assert v.state.armed
+    assert ack_of(v.handle(cmd(300), now_s=2.0), 300) == 0
+    for k in range(50):
+        v.tick(now_s=2.0 + 0.02 * (k + 1), dt_sim_s=0.1)
+    assert v._build(GPI, 3.0).relative_alt > 1000
+
+
 def test_landed_state_sequence_and_modes() -> None:
     v = vehicle()
     upload(v, mission())
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
     assert ack_of(v.handle(cmd(300, 1.0, 0.0), now_s=0), 300) == 2  # first item: no
     assert ack_of(v.handle(cmd(176, 129.0, 3.0), now_s=0), 176) == 0
+    assert ack_of(v.handle(cmd(300), now_s=0), 300) == 0
     seen: list[int] = []
     now = 0.0
     for _ in range(2000):
@@ -263,6 +295,7 @@ def test_arming_in_auto_is_refused_by_ardupilot() -> None:
     v = vehicle()
     upload(v, mission())
     v.handle(cmd(176, 129.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     out = v.handle(cmd(400, 1.0), now_s=0)
     assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
     assert texts(out) == ["Arm: Mode not armable"]
@@ -306,6 +339,7 @@ def test_battery_reports_like_a_real_one() -> None:
     upload(v, mission())
     v.handle(cmd(400, 1.0), now_s=0)
     v.handle(cmd(176, 129.0, 3.0), now_s=0)
+    v.handle(cmd(300), now_s=0)  # ArduCopter takes off on MISSION_START
     for k in range(40):
         v.tick(now_s=k * 0.02, dt_sim_s=0.5)
     st = v._build(147, 1.0)
@@ -396,3 +430,49 @@ def test_position_modes_refused_while_armed_without_a_position() -> None:
     # once the window is over the vehicle has its position
     assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=3.5), 176) == 0
     assert v.state.mode is Mode.GUIDED
+
+
+def test_the_flight_parameters_are_arducopters_and_the_copter_flies_them() -> None:
+    """WPNAV_SPEED_UP/DN, LAND_SPEED (cm/s), LAND_ALT_LOW (cm), RTL_LOIT_TIME
+    (ms) read the flight model's values, and a PARAM_SET changes how it
+    flies: at WPNAV_SPEED_UP 250 it is 25 m up 10 s into its climb."""
+    v = vehicle()
+    got = {}
+    for name in ("WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "LAND_SPEED", "LAND_ALT_LOW"):
+        (answer,) = v.handle(param_read(name), now_s=0)
+        got[name] = answer.param_value
+    (loiter,) = v.handle(param_read("RTL_LOIT_TIME"), now_s=0)
+    assert got == {
+        "WPNAV_SPEED_UP": 500.0,
+        "WPNAV_SPEED_DN": 300.0,
+        "LAND_SPEED": 50.0,
+        "LAND_ALT_LOW": 1000.0,
+    }
+    assert loiter.param_value == 5000.0
+    assert loiter.param_type == mavlink2.MAV_PARAM_TYPE_INT32
+    set_up = msg_from(
+        mavlink2.MAVLink_param_set_message(
+            1, 1, b"WPNAV_SPEED_UP", 250.0, mavlink2.MAV_PARAM_TYPE_REAL32
+        )
+    )
+    (echo,) = v.handle(set_up, now_s=0)
+    assert echo.param_value == 250.0
+    assert v.flight.climb_speed_m_s == 2.5
+    upload(v, mission())
+    assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert ack_of(v.handle(cmd(176, 1.0, 3.0), now_s=0), 176) == 0
+    assert ack_of(v.handle(cmd(300), now_s=0), 300) == 0
+    now = 0.0
+    for _ in range(55):  # 1 s spool-up + 10 s of the climb, 0.2 s steps
+        now += 0.02
+        v.tick(now_s=now, dt_sim_s=0.2)
+    assert v.state.pos_enu[2] == pytest.approx(25.0, abs=0.6)  # 5 m/s: 50 m
+    # A value the flight model refuses is kept as a parameter, not flown.
+    bad = msg_from(
+        mavlink2.MAVLink_param_set_message(
+            1, 1, b"WPNAV_SPEED_DN", -5.0, mavlink2.MAV_PARAM_TYPE_REAL32
+        )
+    )
+    v.handle(bad, now_s=0)
+    assert v.flight.descent_speed_m_s == 3.0

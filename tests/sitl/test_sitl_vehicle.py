@@ -125,8 +125,10 @@ def test_closed_tour_costs_what_the_planner_says() -> None:
     assert not state.armed
     assert any(isinstance(e, Landed) for e in events)
     planned = E_MO * 1200.0 + E_P * 2
-    # plus hover power for the vertical time: 20 s up, 100 m / 3 m/s down
-    vertical_s = 20.0 + 100.0 / 3.0
+    # plus hover power for the vertical time: 20 s up, RTL's 5 s loiter over
+    # home, 90 m down at 3 m/s and the last 10 m at 0.5 m/s (ArduCopter's
+    # RTL_LOIT_TIME, LAND_ALT_LOW, LAND_SPEED)
+    vertical_s = 20.0 + 5.0 + 90.0 / 3.0 + 10.0 / 0.5
     assert state.consumed_j == pytest.approx(planned + HOVER_W * vertical_s, rel=1e-9)
     reached = [e.seq for e in events if isinstance(e, ItemReached)]
     assert reached == [0, 1, 2, 3]
@@ -136,8 +138,11 @@ def test_flight_time_hand_computed() -> None:
     p = plan(TAKEOFF, wp(1, 600.0, 800.0), PlanItem(seq=2, command=20))
     _state, events = fly(start(p), p, 1000.0, 1.0)
     landed = next(e for e in events if isinstance(e, Landed))
-    # climb 20 s + 1000 m / 10 m/s + 1000 m back + land 100 m at 3 m/s
-    assert landed.time_s == pytest.approx(20.0 + 100.0 + 100.0 + 100.0 / 3.0)
+    # climb 20 s + 1000 m / 10 m/s + 1000 m back + loiter 5 s + land 90 m at
+    # 3 m/s and 10 m at 0.5 m/s
+    assert landed.time_s == pytest.approx(
+        20.0 + 100.0 + 100.0 + 5.0 + 90.0 / 3.0 + 10.0 / 0.5
+    )
 
 
 def test_change_speed_item() -> None:
@@ -271,8 +276,9 @@ def test_climbs_and_descents_cost_hover_power() -> None:
     p = plan(TAKEOFF, wp(1, 0.0, 0.0, alt=40.0), PlanItem(seq=2, command=21))
     state, _ = fly(start(p), p, 200.0, 0.7)
     assert state.landed
-    # up 100 m at 5 m/s, down 60 m and then 40 m at 3 m/s: all at the hover rate
-    vertical_s = 100.0 / 5.0 + 60.0 / 3.0 + 40.0 / 3.0
+    # up 100 m at 5 m/s, down 60 m at 3 m/s, then LAND: 30 m at 3 m/s and the
+    # last 10 m at 0.5 m/s (no loiter: that is RTL's); all at the hover rate
+    vertical_s = 100.0 / 5.0 + 60.0 / 3.0 + 30.0 / 3.0 + 10.0 / 0.5
     assert state.horizontal_m == 0.0
     assert state.hover_s == pytest.approx(vertical_s)
     assert state.consumed_j == pytest.approx(HOVER_W * vertical_s)

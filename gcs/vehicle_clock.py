@@ -1,0 +1,93 @@
+"""A vehicle's clock (``time_boot_ms``) on the gcs's clock.
+
+A vehicle stamps its telemetry with its own time since boot; the gcs stamps
+what it receives with its own clock. Arrival jitters by milliseconds, which a
+simulator running faster than real time turns into much more vehicle time
+(at 100 x, 5 ms is half a second of flight), so comparing two vehicles by
+arrival time misplaces them. :class:`BootClock` fits the line between the two
+clocks from every pair seen and maps either way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["BootClock"]
+
+_FIT_MIN_SPAN_S = 1.0
+"""Vehicle seconds a clock must span before its fitted line is used."""
+
+
+@dataclass(slots=True)
+class BootClock:
+    """One vehicle's ``time_boot_ms`` on the gcs's clock.
+
+    A least-squares line ``received = a + b x boot`` through every pair seen
+    (running sums, centred on the first pair so they stay exact): ``b`` is the
+    gcs seconds per vehicle second (1 for a real vehicle, 1 / speedup for a
+    simulator) and the line averages the arrival jitter out. Until the pairs
+    span :data:`_FIT_MIN_SPAN_S` of vehicle time :meth:`at` is the arrival
+    time itself. A clock that goes back (the vehicle rebooted) starts over.
+    """
+
+    _origin: tuple[float, float] | None = None
+    _n: int = 0
+    _sb: float = 0.0
+    _sr: float = 0.0
+    _sbb: float = 0.0
+    _sbr: float = 0.0
+    _last_boot_s: float = -math.inf
+    _last_received_s: float = 0.0
+
+    def observe(self, boot_ms: int, received_s: float) -> None:
+        boot_s = boot_ms / 1000.0
+        if self._origin is None or boot_s < self._last_boot_s:
+            self._origin = (boot_s, received_s)
+            self._n = 0
+            self._sb = self._sr = self._sbb = self._sbr = 0.0
+        self._last_boot_s = boot_s
+        self._last_received_s = received_s
+        b, r = boot_s - self._origin[0], received_s - self._origin[1]
+        self._n += 1
+        self._sb += b
+        self._sr += r
+        self._sbb += b * b
+        self._sbr += b * r
+
+    def _line(self) -> tuple[float, float, float, float] | None:
+        """``(boot origin, received at the mean boot, mean boot, slope)``, or
+        None until the pairs span enough vehicle time."""
+        if self._origin is None or self._n < 3:
+            return None
+        n, sb, sr = self._n, self._sb, self._sr
+        var = self._sbb - sb * sb / n
+        if var <= 0 or var / n < (_FIT_MIN_SPAN_S / 4) ** 2:
+            return None
+        slope = (self._sbr - sb * sr / n) / var
+        if not slope > 0:
+            return None
+        return self._origin[0], self._origin[1] + sr / n, sb / n, slope
+
+    def at(self, boot_ms: int, received_s: float) -> float:
+        """When the vehicle's ``boot_ms`` was on the gcs's clock (``received_s``
+        until the line is fitted)."""
+        line = self._line()
+        if line is None:
+            return received_s
+        b0, r_mean, b_mean, slope = line
+        return r_mean + slope * (boot_ms / 1000.0 - b0 - b_mean)
+
+    def boot_ms_now(self, gcs_s: float) -> float | None:
+        """The vehicle's ``time_boot_ms`` now (``gcs_s`` on the gcs's clock):
+        the latest one heard plus the gcs time since, at the fitted rate (a
+        simulator's achieved speedup drifts under load, so the latest pair is
+        a better anchor than the whole line); None before any pair, the latest
+        one heard until the line is fitted."""
+        if self._origin is None:
+            return None
+        line = self._line()
+        ahead_s = 0.0
+        if line is not None:
+            ahead_s = max(gcs_s - self._last_received_s, 0.0) / line[3]
+        return 1000.0 * (self._last_boot_s + ahead_s)

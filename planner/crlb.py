@@ -1,0 +1,362 @@
+"""The radio's statistical model, and the Cramér-Rao bound of a measurement geometry.
+
+A hover ``k`` (receiver at ``a_k``, ``n_k`` samples of one beacon) gives one
+measurement, the mean of its dBm samples::
+
+    m_k = P0 + b - 10 (λ + δλ) log10(|x - a_k| / d0) + s(a_k) + e_k
+
+- ``s`` is the shadowing. Spatially correlated (:attr:`RadioModel.shadowing_corr_m`
+  set; Gudmundson 1991): ``cov(s(a_k), s(a_l)) = sigma_sh² exp(-|a_k - a_l| /
+  d_corr)``, shared by the samples of a hover, so it does *not* average down.
+  Independent per sample (``shadowing_corr_m`` None, the original model): it
+  averages like fading, ``sigma_sh² / n_k``.
+- ``e_k`` is fading averaged over the hover, ``fading² / n_k``, plus the
+  receiver's rounding, ``q² / 12`` (taken as one error per hover: the
+  conservative end; it is small beside the shadowing), plus any ``floor_db²``.
+- ``b ~ N(0, p0_sigma²)`` and ``δλ ~ N(0, exponent_sigma²)`` are the beacon's
+  unknown deviations from the nominal ``P0`` and ``λ``: nuisance parameters,
+  estimated with the target (maximum a posteriori, their prior as the
+  regulariser) and so *estimated from the data where the data allow* — with
+  more than three distinct positions, or positions at different distances.
+
+So ``m ~ N(μ(θ), C)`` with ``C`` of :func:`hover_covariance_db2` and
+``θ = (x, b, δλ)``; its Fisher information is
+``F = Hᵀ C⁻¹ H + diag(0, 1 / p0_sigma², 1 / exponent_sigma²)`` with ``H =
+∂μ/∂θ`` (:func:`information_matrix`), and ``F⁻¹`` bounds the covariance of
+any unbiased estimate of ``x`` (the Bayesian bound for the nuisance,
+Van Trees 1968). :func:`crlb` gives its horizontal block and the 68.27 %
+radius in the sense of :attr:`planner.localize.Fix.error_m`. Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.errors import InvalidScenarioError
+from planner.types import FloatArray, PathLossModel, Plan, World, readonly
+
+__all__ = [
+    "PAYLOAD_RSSI_HZ",
+    "Crlb",
+    "RadioModel",
+    "circle_radius_m",
+    "crlb",
+    "hover_covariance_db2",
+    "information_matrix",
+    "mean_rssi_dbm",
+    "plan_crlb",
+]
+
+PAYLOAD_RSSI_HZ = 5.0
+"""Samples per second of one beacon during a hover: the simulated payload's
+rate (``sitl``'s ``rssi_hz``), what a prediction assumes; a real payload's
+rate may differ."""
+
+# Added to the diagonal of C when the shadowing is correlated, so two hovers
+# at one point (an exactly singular C) stay invertible: 1e-6 dB².
+_JITTER_DB2 = 1e-6
+_COVERAGE_1SIGMA = math.erf(1.0 / math.sqrt(2.0))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RadioModel:
+    """What the estimator and the bound assume about the radio (module docstring).
+
+    ``path_loss`` is the nominal eq. 1; ``shadowing_db`` the shadowing sigma,
+    correlated over ``shadowing_corr_m`` metres (None: independent per
+    sample); ``fading_db`` the per-sample fading sigma; ``quantization_db``
+    the receiver's step (None: none); ``p0_sigma_db`` and ``exponent_sigma``
+    how well the beacon's P0 and exponent are known; ``sensitivity_dbm`` the
+    receiver's floor (None: none), below which samples go unreported, so a
+    hover near it is biased (:meth:`usable_mean`).
+    """
+
+    path_loss: PathLossModel = field(default_factory=PathLossModel)
+    shadowing_db: float = 0.0
+    shadowing_corr_m: float | None = None
+    fading_db: float = 0.0
+    quantization_db: float | None = None
+    p0_sigma_db: float = 0.0
+    exponent_sigma: float = 0.0
+    sensitivity_dbm: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.sensitivity_dbm is not None and not math.isfinite(self.sensitivity_dbm):
+            raise InvalidScenarioError("sensitivity_dbm must be finite")
+        for name in ("shadowing_db", "fading_db", "p0_sigma_db", "exponent_sigma"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise InvalidScenarioError(f"{name} must be >= 0, got {value!r}")
+        for name in ("shadowing_corr_m", "quantization_db"):
+            value = getattr(self, name)
+            if value is not None and (not math.isfinite(value) or value <= 0):
+                raise InvalidScenarioError(f"{name} must be > 0, got {value!r}")
+
+    @classmethod
+    def from_world(cls, world: World) -> RadioModel:
+        """The model of ``world``'s radio, with its nominal eq. 1 (what a gcs
+        that knows the preset, but not the beacons' own values, assumes)."""
+        return cls(
+            path_loss=world.radio,
+            shadowing_db=world.shadowing_sigma_db,
+            shadowing_corr_m=world.shadowing_corr_m,
+            fading_db=world.fading_sigma_db,
+            quantization_db=world.quantization_db,
+            p0_sigma_db=world.p0_sigma_db,
+            exponent_sigma=world.exponent_sigma,
+            sensitivity_dbm=world.sensitivity_dbm,
+        )
+
+    def usable_mean(self, mean_dbm: float) -> bool:
+        """Whether a hover mean is clear of the sensitivity floor: at least
+        3 fading sigmas (and 3 dB) above it, where fewer than 0.2 % of the
+        samples fall below and go unreported, so the mean is not biased by
+        the missing ones. Always True without a floor."""
+        if self.sensitivity_dbm is None:
+            return True
+        return mean_dbm >= self.sensitivity_dbm + max(3.0 * self.fading_db, 3.0)
+
+    @property
+    def nuisance(self) -> tuple[str, ...]:
+        """The nuisance parameters estimated with the position, in order."""
+        return tuple(
+            name
+            for name, sigma in (
+                ("p0", self.p0_sigma_db),
+                ("exponent", self.exponent_sigma),
+            )
+            if sigma > 0
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Crlb:
+    """The bound for one target: ``covariance_xy_m2`` (2, 2) in ENU metres² and
+    ``error_m``, the radius of the circle that holds 68.27 % of
+    ``N(0, covariance_xy_m2)`` (as :attr:`planner.localize.Fix.error_m`)."""
+
+    covariance_xy_m2: FloatArray
+    error_m: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "covariance_xy_m2", readonly(self.covariance_xy_m2, (2, 2))
+        )
+
+    @property
+    def rms_m(self) -> float:
+        """``sqrt(trace)``: the bound on the horizontal RMS error."""
+        return math.sqrt(max(float(np.trace(self.covariance_xy_m2)), 0.0))
+
+
+def hover_covariance_db2(
+    receivers_enu: npt.ArrayLike,
+    samples: npt.ArrayLike,
+    model: RadioModel,
+    *,
+    floor_db: float = 0.0,
+) -> FloatArray:
+    """``C`` (K, K), dB², of the hover means at receivers ``(K, 3)`` with
+    ``samples`` ``(K,)`` each (module docstring): correlated shadowing
+    ``sigma_sh² exp(-d_kl / d_corr)`` plus ``diag(fading² / n_k + q² / 12 +
+    floor²)``; with i.i.d. shadowing ``diag((sigma_sh² + fading²) / n_k + q² /
+    12 + floor²)``."""
+    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
+    n = np.asarray(samples, dtype=np.float64).reshape(a.shape[0])
+    if np.any(n < 1):
+        raise InvalidScenarioError("every hover needs at least one sample")
+    quant2 = 0.0 if model.quantization_db is None else model.quantization_db**2 / 12
+    per_sample = model.fading_db**2
+    cov = np.zeros((a.shape[0], a.shape[0]))
+    if model.shadowing_corr_m is not None:
+        if model.shadowing_db > 0:
+            dist = np.linalg.norm(a[:, None, :] - a[None, :, :], axis=2)
+            cov += model.shadowing_db**2 * np.exp(-dist / model.shadowing_corr_m)
+            cov += _JITTER_DB2 * np.eye(a.shape[0])
+    else:
+        per_sample += model.shadowing_db**2
+    cov += np.diag(per_sample / n + quant2 + floor_db**2)
+    return cov
+
+
+def mean_rssi_dbm(
+    target_enu: npt.ArrayLike, receivers_enu: npt.ArrayLike, radio: PathLossModel
+) -> FloatArray:
+    """Nominal eq. 1 at each receiver ``(K, 3)`` for a target at ``(3,)``."""
+    x = np.asarray(target_enu, dtype=np.float64).reshape(3)
+    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
+    d = np.maximum(np.linalg.norm(a - x, axis=1), radio.d0_m)
+    return np.asarray(
+        radio.p0_dbm - 10.0 * radio.exponent * np.log10(d / radio.d0_m),
+        dtype=np.float64,
+    )
+
+
+def sensitivity(
+    target_enu: npt.ArrayLike,
+    receivers_enu: npt.ArrayLike,
+    model: RadioModel,
+    *,
+    free: int,
+) -> FloatArray:
+    """``H = ∂μ/∂θ`` (K, free + nuisance): the position's ``free`` coordinates,
+    then ``b`` (1) and ``δλ`` (``-10 log10(d_k / d0)``) when estimated."""
+    x = np.asarray(target_enu, dtype=np.float64).reshape(3)
+    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
+    radio = model.path_loss
+    diff = x - a
+    dist2 = np.maximum(np.sum(diff * diff, axis=1), 1e-18)
+    gain = 10.0 * radio.exponent / math.log(10.0)
+    cols = [-(gain / dist2)[:, None] * diff[:, :free]]
+    for name in model.nuisance:
+        if name == "p0":
+            cols.append(np.ones((a.shape[0], 1)))
+        else:
+            d = np.maximum(np.sqrt(dist2), radio.d0_m)
+            cols.append((-10.0 * np.log10(d / radio.d0_m))[:, None])
+    return np.asarray(np.hstack(cols), dtype=np.float64)
+
+
+def prior_information(model: RadioModel, free: int) -> FloatArray:
+    """``diag(0 (free), 1 / p0_sigma², 1 / exponent_sigma²)`` for the estimated
+    nuisance parameters."""
+    sig = {"p0": model.p0_sigma_db, "exponent": model.exponent_sigma}
+    diag = [0.0] * free + [1.0 / sig[name] ** 2 for name in model.nuisance]
+    return np.diag(np.asarray(diag, dtype=np.float64))
+
+
+def information_matrix(
+    target_enu: npt.ArrayLike,
+    receivers_enu: npt.ArrayLike,
+    samples: npt.ArrayLike,
+    model: RadioModel,
+    *,
+    height_known: bool = True,
+    floor_db: float = 0.0,
+) -> FloatArray:
+    """Fisher information ``Hᵀ C⁻¹ H + prior`` of ``θ = (x, y[, z], b, δλ)``
+    (module docstring; ``b`` and ``δλ`` only when their sigma is > 0).
+
+    Raises
+    ------
+    InvalidScenarioError
+        The model has no noise at all (``C`` = 0: the information is infinite).
+    """
+    free = 2 if height_known else 3
+    cov = hover_covariance_db2(receivers_enu, samples, model, floor_db=floor_db)
+    if not np.any(np.diag(cov) > 0):
+        raise InvalidScenarioError(
+            "the radio model has no noise: the bound is 0 (exact ranges)"
+        )
+    h = sensitivity(target_enu, receivers_enu, model, free=free)
+    info = h.T @ np.linalg.solve(cov, h) + prior_information(model, free)
+    return np.asarray(info, dtype=np.float64)
+
+
+def circle_radius_m(covariance_xy_m2: npt.ArrayLike) -> float:
+    """Radius of the circle holding 68.27 % of ``N(0, Σ)`` in the plane.
+
+    For ``e ~ N(0, diag(λ1, λ2))`` (the eigenvalues of Σ),
+    ``P(|e| <= r) = (1 / 2π) ∫ 1 - exp(-r² / (2 q(θ))) dθ`` with
+    ``q(θ) = λ1 cos²θ + λ2 sin²θ``; the trapezoidal rule on the smooth
+    periodic integrand is spectrally accurate, the radius found by bisection
+    between the two circular cases. (:func:`planner.localize.error_radius_m`
+    is the same function with a chosen coverage.)
+    """
+    cov = np.asarray(covariance_xy_m2, dtype=np.float64)
+    lam = np.clip(np.linalg.eigvalsh(0.5 * (cov + cov.T)), 0.0, None)
+    if lam[-1] <= 0.0:
+        return 0.0
+    theta = np.linspace(0.0, math.pi, 512, endpoint=False)
+    q = np.maximum(
+        lam[0] * np.cos(theta) ** 2 + lam[1] * np.sin(theta) ** 2, lam[-1] * 1e-18
+    )
+    k = math.sqrt(-2.0 * math.log(1.0 - _COVERAGE_1SIGMA))
+    lo = k * math.sqrt(lam[0]) * 0.999
+    hi = k * math.sqrt(lam[1]) * 1.001
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if float(np.mean(1.0 - np.exp(-(mid * mid) / (2.0 * q)))) < _COVERAGE_1SIGMA:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-12 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+def crlb(
+    target_enu: npt.ArrayLike,
+    receivers_enu: npt.ArrayLike,
+    samples: npt.ArrayLike,
+    model: RadioModel,
+    *,
+    height_known: bool = True,
+    floor_db: float = 0.0,
+) -> Crlb:
+    """The Cramér-Rao bound of the target at ``target_enu`` (3,) measured from
+    ``receivers_enu`` (K, 3) with ``samples`` (K,) samples each.
+
+    The horizontal block of ``F⁻¹`` (:func:`information_matrix`) and its
+    68.27 % radius. A model without noise gives a zero bound; a geometry that
+    leaves a direction unresolved an infinite one (``error_m`` inf).
+    """
+    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
+    free = 2 if height_known else 3
+    cov0 = hover_covariance_db2(a, samples, model, floor_db=floor_db)
+    if not np.any(np.diag(cov0) > 0):
+        return Crlb(covariance_xy_m2=np.zeros((2, 2)), error_m=0.0)
+    info = information_matrix(
+        target_enu,
+        a,
+        samples,
+        model,
+        height_known=height_known,
+        floor_db=floor_db,
+    )
+    if a.shape[0] < 3 or np.linalg.cond(info) > 1e12:
+        return Crlb(covariance_xy_m2=np.full((2, 2), math.inf), error_m=math.inf)
+    cov = np.linalg.inv(info)[:free, :free]
+    cov_xy = 0.5 * (cov[:2, :2] + cov[:2, :2].T)
+    return Crlb(covariance_xy_m2=cov_xy, error_m=circle_radius_m(cov_xy))
+
+
+def plan_crlb(
+    plan: Plan,
+    model: RadioModel,
+    *,
+    rssi_hz: float = PAYLOAD_RSSI_HZ,
+    range_m: float | None = None,
+) -> tuple[Crlb, ...]:
+    """Each target's bound (:func:`crlb`) for the plan's hovers, at its coarse
+    position (height known), with ``floor(hover_s · rssi_hz)`` samples per
+    hover (at least 1), in target order.
+
+    The positions are the target's own three and, with ``range_m``, every
+    other hover of the plan within ``range_m`` (3-D) whose expected mean is
+    clear of the sensitivity floor (:meth:`RadioModel.usable_mean`): the
+    payload samples every beacon it hears at every hover, and the matched
+    estimator uses them.
+    """
+    n = max(1, math.floor(plan.params.hover_s * rssi_hz + 1e-9))
+    every = plan.anchors_enu.reshape(-1, 3)
+    out = []
+    for i in range(len(plan.scenario.targets)):
+        x = plan.targets_enu[i]
+        own = plan.anchors_enu[i]
+        recv = own
+        if range_m is not None:
+            others = np.delete(
+                every, np.arange(i * own.shape[0], (i + 1) * own.shape[0]), axis=0
+            )
+            d = np.linalg.norm(others - x, axis=1)
+            near = others[d <= range_m]
+            mean = mean_rssi_dbm(x, near, model.path_loss)
+            keep = np.array([model.usable_mean(float(v)) for v in mean], dtype=bool)
+            recv = np.vstack([own, near[keep]]) if keep.size else own
+        out.append(crlb(x, recv, np.full(recv.shape[0], float(n)), model))
+    return tuple(out)
