@@ -759,11 +759,14 @@ def _safety_section(meta: dict[str, Any], rows: Sequence[dict[str, Any]]) -> lis
         "Paper-style scenarios, the default `fair` plan, then "
         "`planner.separation.deconflict` with the defaults (launch grid 5 m apart, "
         "layers 100 and 110 m, 5 m or more under the 120 m ceiling, 10 m minimum separation, "
-        "staggered takeoffs). *Without*: every vehicle from home at 100 m, all "
+        "staggered takeoffs that keep the minimum plus 0.5 m for takeoffs up to "
+        "3 s off their slots). *Without*: every vehicle from home at 100 m, all "
         "together; *with*: own launch point and layer, staggered. Both charge the "
-        "climb and descent at 13.19 J per vertical metre (e_mo; the paper's model "
-        "has no vertical term), so the plan column (the paper's eq. 5) is lower "
-        "than both. Waiting on the ground for a staggered takeoff costs nothing.",
+        "climb, the RTL's loiter and the landing at the hover power over their "
+        "time (41.2 J per vertical metre at 5 and 3 m/s, plus the 5 s loiter and "
+        "the last 10 m at 0.5 m/s; the paper's model has no vertical term), so "
+        "the plan column (the paper's eq. 5) is lower than both. Waiting on the "
+        "ground for a staggered takeoff costs nothing.",
         "",
         *_table(header, table),
         "",

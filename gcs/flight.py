@@ -340,6 +340,8 @@ class VehicleFlight:
     fix_type: int = 0
     home_seen: bool = False
     home_latlon: tuple[float, float] | None = None
+    prearm_ok: bool | None = None
+    """SYS_STATUS's pre-arm bit: None while the vehicle does not report it."""
     consumed_j: float | None = None
     remaining_pct: int | None = None
     voltage_v: float | None = None
@@ -494,6 +496,9 @@ class VehicleFlight:
         elif isinstance(msg, mavlink2.MAVLink_sys_status_message):
             if self.voltage_v is None and 0 < int(msg.voltage_battery) < 0xFFFF:
                 self.voltage_v = int(msg.voltage_battery) / 1000.0
+            bit = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+            if int(msg.onboard_control_sensors_present) & bit:
+                self.prearm_ok = bool(int(msg.onboard_control_sensors_health) & bit)
         elif isinstance(msg, mavlink2.MAVLink_param_value_message):
             name = mavlink.text_of(msg.param_id)
             value = float(msg.param_value)
@@ -711,6 +716,10 @@ class VehicleFlight:
                 ("3D GPS fix", self.fix_type >= 3),
                 ("home position", self.home_seen or not self.need_home),
                 ("BATTERY_STATUS", remaining is not None),
+                # A vehicle that says whether it is ready to arm (ArduPilot's
+                # SYS_STATUS pre-arm bit) is waited for: arming it earlier is
+                # refused, and each retry costs its takeoff slot a second.
+                ("pre-arm checks passing", self.prearm_ok is not False),
             )
             if not ok
         ]

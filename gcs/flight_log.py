@@ -203,7 +203,9 @@ def _record(fp: FlightPlan, sysid: int, v: _Vehicle, label: str) -> FlightRecord
             holds_s=tuple(fp.waypoints[(sysid, s)].hold_s for s in seqs),
             takeoff_seq=takeoff,
             return_seq=rtl,
-            altitude_m=fp.plan.params.altitude_m,
+            # Its own cruise layer (the plan's separation), not the plan's
+            # measurement altitude: what it climbed to and came down from.
+            altitude_m=fp.record.altitudes_m.get(sysid, fp.plan.params.altitude_m),
             planned_length_m=route.tour_length_m,
             planned_energy_j=fp.planned_energy_j[sysid],
             capacity_j=_capacity_j(v),

@@ -68,6 +68,7 @@ from planner.types import FloatArray, GeoPoint, Plan, readonly
 __all__ = [
     "AIRBORNE_ABOVE_M",
     "MAX_TAKEOFF_TOLERANCE_S",
+    "PLAN_MARGIN_M",
     "SHIFT_STEP_S",
     "Approach",
     "Safety",
@@ -90,6 +91,12 @@ SHIFT_STEP_S = 0.25
 grid points a pair's distance changes by at most their relative speed times
 half a step (2.5 m at two vehicles' 10 m/s head on, 1 m climbing past each
 other)."""
+PLAN_MARGIN_M = 0.5
+"""What the stagger keeps beyond the minimum separation: a flight measured
+from position reports (1e-7 degrees, millimetres of altitude, straight lines
+between reports) must not read a pair planned at exactly the minimum, such as
+two vehicles loitering on one layer over launch points twice the grid spacing
+apart, as a breach of it."""
 MAX_TAKEOFF_TOLERANCE_S = 60.0
 """The largest ``--takeoff-tolerance-s`` accepted: beyond a minute a fleet's
 timeline is not a plan any more."""
@@ -493,8 +500,9 @@ def _stagger(
     ``tr`` keeps the minimum from every ``placed`` trajectory even when it
     takes off up to ``takeoff_tolerance_s`` earlier or later (the clearance's
     minimum over that window of delays, on the :data:`SHIFT_STEP_S` grid);
-    else, within ``max_delay_s``, the delay with the largest such clearance."""
-    sep = params.min_separation_m
+    else, within ``max_delay_s``, the delay with the largest such clearance.
+    The stagger keeps :data:`PLAN_MARGIN_M` more than the minimum."""
+    sep = params.min_separation_m + PLAN_MARGIN_M
     tol = params.takeoff_tolerance_s
     h = SHIFT_STEP_S
     reach = math.ceil(tol / h - 1e-9)

@@ -775,13 +775,14 @@ class SimVehicle:
             out.extend(self._events(events))
         return RESULT_ACCEPTED, out
 
-    def _prearm_failure(self, now_s: float) -> str | None:
-        """Why arming is refused (ArduPilot's wording), or None."""
+    def _prearm_failure(self, now_s: float, *, mode: bool = True) -> str | None:
+        """Why arming is refused (ArduPilot's wording), or None; ``mode`` False
+        leaves out the mode's own refusal (the periodic pre-arm checks)."""
         battery = self.config.flight.battery
         if not self.has_fix(now_s):
             return "PreArm: Need Position Estimate"
         if self.ardupilot:
-            if self.state.mode is Mode.AUTO:
+            if mode and self.state.mode is Mode.AUTO:
                 return "Arm: Mode not armable"  # ModeAuto::allows_arming
             # AP_BattMonitor_Backend::arming_checks
             if self.params["BATT_ARM_VOLT"] > battery.voltage_v(self.state.consumed_j):
@@ -1104,10 +1105,18 @@ class SimVehicle:
                 | mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
                 | mavlink2.MAV_SYS_STATUS_SENSOR_GPS
             )
+            health = sensors
+            if self.ardupilot:
+                # ArduPilot's "ready to arm" bit (GCS_MAVLINK::send_sys_status):
+                # healthy while its pre-arm checks pass.
+                sensors |= mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+                health = sensors
+                if self._prearm_failure(now_s, mode=False) is not None:
+                    health &= ~mavlink2.MAV_SYS_STATUS_PREARM_CHECK
             return mavlink2.MAVLink_sys_status_message(
                 onboard_control_sensors_present=sensors,
                 onboard_control_sensors_enabled=sensors,
-                onboard_control_sensors_health=sensors,
+                onboard_control_sensors_health=health,
                 load=100,
                 voltage_battery=self._voltage_mv(),
                 current_battery=self._current_ca(),

@@ -63,7 +63,15 @@ def tlog_bytes(
             continue
         mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
         route = fp.plan.route(sysid)
-        pts = fly(TRUTH, route.waypoints_enu[:, :2].tolist(), hold_s=2.0, dt_s=0.5)
+        # Each at its own cruise layer, as the separated plan flies it.
+        layer = fp.record.altitudes_m.get(sysid, fp.plan.params.altitude_m)
+        pts = fly(
+            TRUTH,
+            route.waypoints_enu[:, :2].tolist(),
+            altitude_m=layer,
+            hold_s=2.0,
+            dt_s=0.5,
+        )
         enu = np.array([[p.east_m, p.north_m, p.alt_m] for p in pts])
         geo = frame.to_geodetic(enu)
         offset_us = sysid * 1000  # interleave the vehicles
@@ -148,7 +156,12 @@ def test_records_from_a_tlog_map_the_vehicle_clock(
     r = records[0]
     assert r.takeoff_seq == 1
     assert r.return_seq == r.waypoint_seqs[-1] + 1
-    pts = fly(TRUTH, fp.plan.route(1).waypoints_enu[:, :2].tolist(), dt_s=0.5)
+    pts = fly(
+        TRUTH,
+        fp.plan.route(1).waypoints_enu[:, :2].tolist(),
+        altitude_m=fp.record.altitudes_m[1],
+        dt_s=0.5,
+    )
     assert r.samples[-1].time_s == pytest.approx(pts[-1].time_s, abs=1e-3)
     # energy interpolated between the 1 Hz hJ readings, on the vehicle clock
     mid = len(pts) // 2
@@ -161,6 +174,19 @@ def test_records_from_a_tlog_map_the_vehicle_clock(
     )
     assert cal.model.measure_j == pytest.approx(TRUTH.hover_w * 2, rel=0.15)
     assert cal.max_abs_error_pct < 1.0
+
+
+def test_each_record_climbs_to_its_own_cruise_layer(
+    planned: Path, tmp_path: Path
+) -> None:
+    """The separated plan puts the vehicles on layers (100 and 110 m): each
+    record's altitude, what the fitted vertical term multiplies, is its own."""
+    out = _flight_dir(planned, tmp_path)
+    fp = load_flight_plan(out)
+    records, _ = flight_records_from_bytes(fp, tlog_bytes(out))
+    layers = {r.sysid: r.altitude_m for r in records}
+    assert layers == dict(fp.record.altitudes_m)
+    assert sorted(set(layers.values())) == [100.0, 110.0]
 
 
 def test_fixes_without_a_position_estimate_are_not_part_of_the_track(
@@ -220,8 +246,8 @@ def test_a_second_plan_with_the_fitted_model_predicts_its_flight(
     second = tmp_path / "second"
     argv = ["plan", str(MISSIONS / "small.csv"), "--uavs", "9", "--iterations", "5"]
     # a battery the synthetic fleet could fly this plan on (the flag wins); one
-    # cruise layer (the ceiling at the altitude), as the synthetic flights fly
-    # every vehicle at 100 m (tests/flight_synth.py knows no layers)
+    # cruise layer (the ceiling at the altitude): the same 100 m for every
+    # vehicle, as the first flight's fit was made on two
     flags = ["--config", str(toml), "--e-eta", "1e6", "--out", str(second),
              "--ceiling-m", "105"]  # fmt: skip
     assert main([*argv, *flags]) == 0

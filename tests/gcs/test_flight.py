@@ -811,3 +811,29 @@ def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> No
         "no LAND_ALT_LOW within 5 s; it is assumed to fly the plan's timeline",
         "no RTL_LOIT_TIME within 5 s; it is assumed to fly the plan's timeline",
     ]
+
+
+def sys_status(prearm: bool | None) -> Any:
+    bit = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+    present = 0 if prearm is None else bit
+    health = bit if prearm else 0
+    return from_vehicle(
+        mavlink2.MAVLink_sys_status_message(
+            present, present, health, 0, 16000, -1, -1, 0, 0, 0, 0, 0, 0
+        )
+    )
+
+
+def test_a_vehicle_not_ready_to_arm_is_not_ready_until_it_says_so() -> None:
+    """ArduPilot's SYS_STATUS pre-arm bit: a fleet goes only once every vehicle
+    passes its pre-arm checks (arming earlier is refused, then retried a
+    second later: a second of a sped-up SITL's clock is many)."""
+    f = flight()
+    f.handle(sys_status(False), 0.05)
+    assert commands(ready(f)) == []
+    assert not f.ready
+    assert f.waiting_for == ["pre-arm checks passing"]
+    assert commands(f.handle(sys_status(True), 0.2)) == [GUIDED]
+    g = flight()  # a vehicle that does not report the bit is not waited for
+    g.handle(sys_status(None), 0.05)
+    assert commands(ready(g)) == [GUIDED]

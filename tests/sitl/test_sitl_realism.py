@@ -476,3 +476,15 @@ def test_the_flight_parameters_are_arducopters_and_the_copter_flies_them() -> No
     )
     v.handle(bad, now_s=0)
     assert v.flight.descent_speed_m_s == 3.0
+
+
+def test_sys_status_says_whether_the_pre_arm_checks_pass_as_ardupilot_does() -> None:
+    bit = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+    booting = vehicle(boot_s=3.0)  # no position estimate yet
+    msg = booting._build(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 1.0)
+    assert msg.onboard_control_sensors_present & bit
+    assert not msg.onboard_control_sensors_health & bit
+    ready = booting._build(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 10.0)
+    assert ready.onboard_control_sensors_health & bit
+    px4 = vehicle(autopilot="px4")._build(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 10.0)
+    assert not px4.onboard_control_sensors_present & bit
