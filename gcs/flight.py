@@ -228,6 +228,17 @@ class ExpectedParam:
         )
 
 
+_TIMELINE_PARAMS: tuple[tuple[str, str, float, str, str, bool], ...] = (
+    # name, Timing field, vehicle units per plan unit, plan unit, flag,
+    # part of the landing model
+    ("WPNAV_SPEED_UP", "climb_m_s", 100.0, "m/s", "--climb-speed", False),
+    ("WPNAV_SPEED_DN", "descent_m_s", 100.0, "m/s", "--descent-speed", False),
+    ("LAND_SPEED", "land_speed_m_s", 100.0, "m/s", "--land-speed", True),
+    ("LAND_ALT_LOW", "land_alt_low_m", 100.0, "m", "--land-alt-low", True),
+    ("RTL_LOIT_TIME", "rtl_loiter_s", 1000.0, "s", "--rtl-loiter-s", True),
+)
+
+
 def timeline_params(timing: Timing, firmware: str) -> tuple[ExpectedParam, ...]:
     """The ArduCopter parameters that make a vehicle fly the plan's timeline
     (its climbs, landing and RTL loiter; none for PX4, whose names differ):
@@ -236,47 +247,18 @@ def timeline_params(timing: Timing, firmware: str) -> tuple[ExpectedParam, ...]:
     is checked on its climb and descent speeds only."""
     if firmware == "px4":
         return ()
-    out = [
+    landing = timing.land_alt_low_m > 0
+    return tuple(
         ExpectedParam(
-            name="WPNAV_SPEED_UP",
-            value=100.0 * timing.climb_m_s,
-            to_plan=0.01,
-            unit="m/s",
-            flag="--climb-speed",
-        ),
-        ExpectedParam(
-            name="WPNAV_SPEED_DN",
-            value=100.0 * timing.descent_m_s,
-            to_plan=0.01,
-            unit="m/s",
-            flag="--descent-speed",
-        ),
-    ]
-    if timing.land_alt_low_m > 0:
-        out += [
-            ExpectedParam(
-                name="LAND_SPEED",
-                value=100.0 * timing.land_speed_m_s,
-                to_plan=0.01,
-                unit="m/s",
-                flag="--land-speed",
-            ),
-            ExpectedParam(
-                name="LAND_ALT_LOW",
-                value=100.0 * timing.land_alt_low_m,
-                to_plan=0.01,
-                unit="m",
-                flag="--land-alt-low",
-            ),
-            ExpectedParam(
-                name="RTL_LOIT_TIME",
-                value=1000.0 * timing.rtl_loiter_s,
-                to_plan=0.001,
-                unit="s",
-                flag="--rtl-loiter-s",
-            ),
-        ]
-    return tuple(out)
+            name=name,
+            value=scale * float(getattr(timing, attr)),
+            to_plan=1.0 / scale,
+            unit=unit,
+            flag=flag,
+        )
+        for name, attr, scale, unit, flag, of_landing in _TIMELINE_PARAMS
+        if landing or not of_landing
+    )
 
 
 @dataclass(slots=True)

@@ -59,9 +59,9 @@ away).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -413,6 +413,30 @@ def closed_form_enu(
     return readonly(root_a if root_a[2] <= root_b[2] else root_b, (3,))
 
 
+def _least_squares(
+    resid: Callable[[FloatArray], FloatArray],
+    x0: FloatArray,
+    jac: Callable[[FloatArray], FloatArray],
+    lower: FloatArray,
+    upper: FloatArray,
+) -> Any:
+    """scipy's trust-region reflective solve, as every fit here runs it (scipy
+    imported here: ``import planner`` stays light)."""
+    from scipy.optimize import least_squares
+
+    return least_squares(
+        resid,
+        x0,
+        jac=jac,
+        bounds=(lower, upper),
+        method="trf",
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        max_nfev=1000,
+    )
+
+
 def trilaterate(
     ranges: Sequence[HoverRange],
     *,
@@ -516,19 +540,7 @@ def trilaterate(
         lower = np.full(2, -np.inf)
         upper = np.full(2, np.inf)
     try:
-        from scipy.optimize import least_squares
-
-        sol = least_squares(
-            resid,
-            x0,
-            jac=jac,
-            bounds=(lower, upper),
-            method="trf",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=1000,
-        )
+        sol = _least_squares(resid, x0, jac, lower, upper)
     except (ValueError, np.linalg.LinAlgError) as err:
         return fail("no-convergence", f"least squares failed: {err}", start)
     x = np.asarray(sol.x, dtype=np.float64)
@@ -685,25 +697,13 @@ def _trilaterate_model(
         centre = np.mean(strong, axis=0)
         centre[2] = start[2]
         starts.append(centre)
-    from scipy.optimize import least_squares
-
     sol = None
     for guess in starts:
         x0 = np.concatenate([guess[:free], np.zeros(len(nuis))])
         if ground_z_m is None:
             x0[2] = min(x0[2], top_z - _BELOW_M)
         try:
-            trial = least_squares(
-                resid,
-                x0,
-                jac=jac,
-                bounds=(lower, upper),
-                method="trf",
-                xtol=1e-12,
-                ftol=1e-12,
-                gtol=1e-12,
-                max_nfev=1000,
-            )
+            trial = _least_squares(resid, x0, jac, lower, upper)
         except (ValueError, np.linalg.LinAlgError) as err:
             return fail("no-convergence", f"least squares failed: {err}", start)
         if sol is None or (trial.status > 0 and trial.cost < sol.cost):
