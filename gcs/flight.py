@@ -82,6 +82,7 @@ _PX4_LAND = 6
 
 
 _REACHED_TEXT = re.compile(r"^Reached command #(\d+)")
+_PREARM = "pre-arm checks passing"
 CAPACITY_PARAM = {"ardupilot": "BATT_CAPACITY", "px4": "BAT1_CAPACITY"}
 """The battery-capacity parameter (mAh) of each firmware."""
 _PARAM_RETRY_S = 1.0
@@ -701,7 +702,7 @@ class VehicleFlight:
                 # A vehicle that says whether it is ready to arm (ArduPilot's
                 # SYS_STATUS pre-arm bit) is waited for: arming it earlier is
                 # refused, and each retry costs its takeoff slot a second.
-                ("pre-arm checks passing", self.prearm_ok is not False),
+                (_PREARM, self.prearm_ok is not False),
             )
             if not ok
         ]
@@ -809,6 +810,13 @@ class VehicleFlight:
                 return out  # ready; arms in its takeoff slot
             self._goto(Phase.ARMING, now_s)
             return out + self.poll(now_s)
+        if missing == [_PREARM] and elapsed > self.arm_timeout_s:
+            # Ready but for its own checks: as long as an arming refusal is
+            # waited for, and named by the vehicle's reasons.
+            why = f": {self._why()}" if self._why() else ""
+            return self._fail(
+                f"pre-arm checks failing for {self.arm_timeout_s:.0f} s{why}"
+            )
         if elapsed > self.preflight_timeout_s:
             return self._fail(
                 f"preflight: no {', '.join(missing)} after "

@@ -127,7 +127,8 @@ def test_a_vehicle_failing_its_prearm_check_is_named_and_the_others_fly(
     assert fly["rc"] == 1, explain(fly)
     assert "2 of 3 vehicles completed" in fly["stderr"], explain(fly)
     assert re.search(
-        r"sysid 3: arming refused for 8 s: (\S+: [^;]+; )*(Pre)?Arm: Battery 1 below "
+        r"sysid 3: pre-arm checks failing for 8 s: (\S+: [^;]+; )*(Pre)?Arm: "
+        r"Battery 1 below "
         r"minimum arming voltage",
         fly["stderr"],
     ), explain(fly)

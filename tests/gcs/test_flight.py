@@ -837,3 +837,16 @@ def test_a_vehicle_not_ready_to_arm_is_not_ready_until_it_says_so() -> None:
     g = flight()  # a vehicle that does not report the bit is not waited for
     g.handle(sys_status(None), 0.05)
     assert commands(ready(g)) == [GUIDED]
+
+
+def test_a_vehicle_whose_pre_arm_checks_keep_failing_fails_with_its_reasons() -> None:
+    f = flight()
+    f.handle(sys_status(False), 0.05)
+    f.handle(text("PreArm: Battery 1 below minimum arming voltage"), 0.06)
+    ready(f)
+    assert f.poll(29.0) == []
+    f.poll(30.5)
+    assert f.phase is Phase.FAILED
+    assert f.cause == (
+        "pre-arm checks failing for 30 s: PreArm: Battery 1 below minimum arming voltage"
+    )
