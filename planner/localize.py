@@ -413,6 +413,29 @@ def closed_form_enu(
     return readonly(root_a if root_a[2] <= root_b[2] else root_b, (3,))
 
 
+def _no_fix(
+    status: FixStatus,
+    detail: str,
+    pos: FloatArray | None,
+    *,
+    sigma_db: float,
+    samples: int,
+    hovers: tuple[HoverRange, ...],
+) -> Fix:
+    """A target not located (``status``, why), with what it was tried from."""
+    return Fix(
+        status=status,
+        position_enu=pos,
+        covariance_enu_m2=None,
+        error_m=math.nan,
+        residual_m=math.nan,
+        sigma_db=sigma_db,
+        samples=samples,
+        hovers=hovers,
+        detail=detail,
+    )
+
+
 def _least_squares(
     resid: Callable[[FloatArray], FloatArray],
     x0: FloatArray,
@@ -475,16 +498,8 @@ def trilaterate(
     used = sum(h.samples for h in hovers)
 
     def fail(status: FixStatus, detail: str, pos: FloatArray | None = None) -> Fix:
-        return Fix(
-            status=status,
-            position_enu=pos,
-            covariance_enu_m2=None,
-            error_m=math.nan,
-            residual_m=math.nan,
-            sigma_db=sigma_db,
-            samples=used,
-            hovers=hovers,
-            detail=detail,
+        return _no_fix(
+            status, detail, pos, sigma_db=sigma_db, samples=used, hovers=hovers
         )
 
     anchors_seen = {h.anchor for h in hovers}
@@ -658,16 +673,8 @@ def _trilaterate_model(
         return out
 
     def fail(status: FixStatus, detail: str, pos: FloatArray | None = None) -> Fix:
-        return Fix(
-            status=status,
-            position_enu=pos,
-            covariance_enu_m2=None,
-            error_m=math.nan,
-            residual_m=math.nan,
-            sigma_db=sigma_db,
-            samples=used,
-            hovers=hovers,
-            detail=detail,
+        return _no_fix(
+            status, detail, pos, sigma_db=sigma_db, samples=used, hovers=hovers
         )
 
     lower = np.full(free + len(nuis), -np.inf)

@@ -324,14 +324,17 @@ class PlanParams:
         _positive("altitude_m", self.altitude_m)
         _positive("anchor_radius_m", self.anchor_radius_m)
         _positive("speed_m_s", self.speed_m_s)
-        _positive("climb_m_s", self.climb_m_s)
-        _positive("descent_m_s", self.descent_m_s)
-        _positive("land_speed_m_s", self.land_speed_m_s)
-        for name in ("land_alt_low_m", "rtl_loiter_s"):
-            value = getattr(self, name)
-            _finite(name, value)
+        # Named by their flags (and --config keys): these only come from there.
+        _positive("--climb-speed", self.climb_m_s)
+        _positive("--descent-speed", self.descent_m_s)
+        _positive("--land-speed", self.land_speed_m_s)
+        for flag, value in (
+            ("--land-alt-low", self.land_alt_low_m),
+            ("--rtl-loiter-s", self.rtl_loiter_s),
+        ):
+            _finite(flag, value)
             if value < 0:
-                raise InvalidScenarioError(f"{name} must be >= 0, got {value}")
+                raise InvalidScenarioError(f"{flag} must be >= 0, got {value}")
         _finite("hover_s", self.hover_s)
         if self.hover_s < 0:
             raise InvalidScenarioError(f"hover_s must be >= 0, got {self.hover_s}")

@@ -17,20 +17,18 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from gcs.atomic import atomic_write_files, check_folder
 from gcs.commands.fly import add_fly_arguments, flight_options
+from gcs.commands.run import fly_on_console
 from gcs.embedded_run import (
     Phases,
     Simulator,
     energy_table,
-    run_mission,
     sitl_argv,
 )
 from gcs.errors import UsageError
@@ -373,24 +371,7 @@ def _fly_and_locate(
         extra=tuple(args.sitl_arg),
     )
     vehicles = Simulator(argv, out2 / "sitl.log")
-
-    def on_term(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, on_term)
-    try:
-        flown = run_mission(
-            fp,
-            out2,
-            vehicles,
-            options,
-            phases=phases,
-            say=console.say,
-            show=console.show,
-            progress=console.transfers,
-        )
-    finally:
-        signal.signal(signal.SIGTERM, old)
+    flown = fly_on_console(fp, out2, vehicles, options, console, phases)
     second = samples_from_journal(out2 / JOURNAL)
     console.say(second.note)
     result = locate_merged(

@@ -34,6 +34,7 @@ from gcs.commands.plan import plan_files
 from gcs.embedded_run import (
     ArduPilotFleet,
     Phases,
+    RunResult,
     Simulator,
     Vehicles,
     energy_table,
@@ -198,6 +199,36 @@ def run(args: argparse.Namespace) -> int:
         return _run_locked(args, options, key)
 
 
+def fly_on_console(
+    fp: FlightPlan,
+    out: Path,
+    vehicles: Vehicles,
+    options: FlightOptions,
+    console: Console,
+    phases: Phases,
+) -> RunResult:
+    """:func:`gcs.embedded_run.run_mission` with its output on ``console``; a
+    SIGTERM ends it as Ctrl-C does (the vehicles stopped, the files closed)."""
+
+    def on_term(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        return run_mission(
+            fp,
+            out,
+            vehicles,
+            options,
+            phases=phases,
+            say=console.say,
+            show=console.show,
+            progress=console.transfers,
+        )
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def _run_locked(
     args: argparse.Namespace, options: FlightOptions, key: bytes | None
 ) -> int:
@@ -226,23 +257,7 @@ def _run_locked(
         )
         vehicles = Simulator(argv, out / "sitl.log", signing_key=key)
 
-    def on_term(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, on_term)
-    try:
-        flown = run_mission(
-            fp,
-            out,
-            vehicles,
-            options,
-            phases=phases,
-            say=console.say,
-            show=console.show,
-            progress=console.transfers,
-        )
-    finally:
-        signal.signal(signal.SIGTERM, old)
+    flown = fly_on_console(fp, out, vehicles, options, console, phases)
     located, note = _locate(out, record)
     phases.done("locate", f"({note})")
     print()

@@ -294,3 +294,27 @@ def test_an_earlier_flight_is_refused_without_overwrite(
         assert not (out / name).exists()
         assert f"removed stale {out / name}" in err
     assert json.loads((out / "plan.json").read_text())["parameters"]["n_uavs"] == 3
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "says"),
+    [
+        ("--climb-speed", "0", "--climb-speed must be > 0"),
+        ("--descent-speed", "-1", "--descent-speed must be > 0"),
+        ("--land-speed", "nan", "--land-speed"),
+        ("--land-alt-low", "-3", "--land-alt-low must be >= 0"),
+        ("--rtl-loiter-s", "-1", "--rtl-loiter-s must be >= 0"),
+        (
+            "--takeoff-tolerance-s",
+            "61",
+            "--takeoff-tolerance-s must be between 0 and 60",
+        ),
+    ],
+)
+def test_a_timeline_the_vehicles_cannot_fly_is_refused_by_its_flag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str, says: str
+) -> None:
+    out = tmp_path / "out"
+    assert _plan(out, "--uavs", "6", flag, value) == 2
+    assert says in capsys.readouterr().err
+    assert not out.exists()
