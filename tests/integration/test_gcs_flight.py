@@ -319,7 +319,7 @@ def fix_positions(out: Path) -> list[tuple[str, float, float]]:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(200)
+@pytest.mark.timeout(280)
 def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> None:
     """60 targets, 3 dB log-normal shadowing, true beacons 30 m from the CSV:
     the reported 1-sigma radius should cover the actual error for about
@@ -333,7 +333,9 @@ def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> No
         "--iterations",
         "10",
         "--speedup",
-        "100",
+        # 50 x, as `make run`: at 100 x on a loaded 2-core machine a target
+        # sometimes lost one hover's samples and was not located.
+        "50",
         "--shadowing-db",
         "3",
         "--truth-offset-m",
@@ -341,7 +343,7 @@ def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> No
         "--sitl-arg=--boot-s=1",
         "--out",
         str(out),
-        timeout_s=190,
+        timeout_s=270,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     m = re.search(
