@@ -1,4 +1,4 @@
-"""Benchmarks and sweeps for the planner (issue 6): not part of the planner.
+"""Benchmarks and sweeps for the planner: not part of the planner.
 
 - :mod:`bench.ortools_ref`: the OR-Tools min-max routing yardstick (optional
   ``bench`` extra; the planner never imports it).

@@ -1,4 +1,4 @@
-"""Issue 7's acceptance sweeps: two small grids beside the paper's, with their own CSVs.
+"""Issue 7's acceptance sweeps and the reference sweeps: small grids beside the paper's.
 
 - ``ortools30``: N' = 4 groups, 60 and 120 targets, 10 seeds; ``fair`` (its
   1 s limit), TDCA-MinMax, and the OR-Tools reference given exactly 30 s per
@@ -7,9 +7,14 @@
 - ``large``: 1 000 targets, 10 groups, 5 seeds; ``fair`` with a 10 s
   ``--time-limit`` (the acceptance is 10 s for the whole plan; the stop
   criterion fires 5 % early, and after its last poll the plan still needs
-  about 0.14 s at this size), and TDCA-MinMax.
+  about 0.14 s at this size), and TDCA-MinMax;
+- ``pyvrp30``: the PyVRP reference (:mod:`bench.pyvrp_ref`) given 30 s per
+  plan at the points and seeds of ``ortools30``: a second min-max yardstick
+  beside OR-Tools (not one of the acceptance criteria). ``fair`` is compared from
+  ``ortools30``: beside two 30 s searches on a loaded 2-core machine, its 1 s
+  of wall time buys too little CPU to say what it finds.
 
-Both run on the paper sweeps' machinery (:func:`bench.sweep.run_sweep`: Dask
+All run on the paper sweeps' machinery (:func:`bench.sweep.run_sweep`: Dask
 or serial, a resumable journal, cells of :mod:`bench.cells`).
 :func:`write_outputs` writes ``<name>.csv`` (one row per cell: the columns of
 ``paper.csv`` plus fair's search rounds and stop reason) and
@@ -27,7 +32,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from bench.cells import REFERENCE, Cell, CellOptions, Row
+from bench.cells import PYVRP, REFERENCE, Cell, CellOptions, Row
 from bench.files import replace_text
 from bench.paper import ROW_FIELDS, write_rows
 
@@ -96,6 +101,8 @@ def _expected_s(cell: Cell) -> float:
     routing = 0.005 * cell.n_targets  # a TDCA plan: ~5 s at 1 000 targets
     if cell.method == REFERENCE:
         return cell.options.ortools_limit_for(cell.n_targets) + routing
+    if cell.method == PYVRP:
+        return cell.options.pyvrp_time_limit_s + routing
     if cell.method == "fair":
         return cell.options.fair_time_limit_s
     return routing
@@ -133,6 +140,16 @@ CHECKS: dict[str, CheckGrid] = {
             ortools_time_limit_s=30.0, fair_time_limit_s=10.0, ortools_scaled=False
         ),
     ),
+    "pyvrp30": CheckGrid(
+        name="pyvrp30",
+        targets=(60, 120),
+        groups=(4,),
+        seeds=10,
+        methods=("pyvrp",),
+        options=CellOptions(
+            pyvrp_time_limit_s=30.0, fair_time_limit_s=1.0, ortools_scaled=False
+        ),
+    ),
     "xlarge": CheckGrid(
         name="xlarge",
         targets=(10000,),
@@ -145,7 +162,8 @@ CHECKS: dict[str, CheckGrid] = {
     ),
 }
 """The acceptance grids, by name (``gcs bench acceptance NAME``); ``xlarge``
-is ``fair`` at 10 000 targets (on-demand distances, granular search)."""
+is ``fair`` at 10 000 targets (on-demand distances, granular search);
+``pyvrp30`` the PyVRP reference at the points of ``ortools30``."""
 
 
 def write_outputs(

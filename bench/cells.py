@@ -9,7 +9,8 @@ method sees the same scenarios and anchors.
 
 Methods are the planner's (:data:`planner.types.METHODS`, e.g. ``tdca``,
 ``tdca-rand``, ``aga``, ``aga-rand``, ``aco``, ``aco-rand``, ``fair`` once it
-exists) plus ``ortools`` (:mod:`bench.ortools_ref`). ``fair`` runs under its
+exists) plus the references ``ortools`` (:mod:`bench.ortools_ref`) and
+``pyvrp`` (:mod:`bench.pyvrp_ref`). ``fair`` runs under its
 wall-time limit (``fair_time_limit_s``), like ``gcs plan``.
 
 The result row holds the energies (max, mean, min over all N vehicles), the
@@ -46,15 +47,16 @@ __all__ = [
 ]
 
 REFERENCE = "ortools"
-NONDETERMINISTIC = frozenset({"ortools", "fair"})
+PYVRP = "pyvrp"
+NONDETERMINISTIC = frozenset({"ortools", "pyvrp", "fair"})
 """Methods whose result depends on a wall-time limit."""
 
 Row = dict[str, Any]
 
 
 def known_methods() -> tuple[str, ...]:
-    """The planner's methods plus the OR-Tools reference."""
-    return (*METHODS, REFERENCE)
+    """The planner's methods plus the OR-Tools and PyVRP references."""
+    return (*METHODS, REFERENCE, PYVRP)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -64,21 +66,25 @@ class CellOptions:
     ``ortools_time_limit_s`` is the OR-Tools search limit for a 60-target
     scenario; it scales linearly with the target count (at least 1 s), since
     guided local search needs more time on larger instances. With
-    ``ortools_scaled=False`` it is the limit at every target count (issue 7's
+    ``ortools_scaled=False`` it is the limit at every target count (the acceptance sweeps'
     "OR-Tools given 30 s").
     ``fair_time_limit_s`` is the ``fair`` method's wall-time limit; with
     ``fair_clock="cpu"`` it counts the worker process's CPU seconds instead
     (``time.process_time``): what the limit would buy on an unloaded machine,
     so a machine shared with other work still gives comparable curves.
+    ``pyvrp_time_limit_s`` is the PyVRP reference's wall seconds per plan, at
+    every target count.
     """
 
     ortools_time_limit_s: float = 2.0
     fair_time_limit_s: float = 1.0
     ortools_scaled: bool = True
     fair_clock: str = "wall"
+    pyvrp_time_limit_s: float = 2.0
 
     def __post_init__(self) -> None:
-        if not (self.ortools_time_limit_s > 0 and self.fair_time_limit_s > 0):
+        limits = (self.ortools_time_limit_s, self.fair_time_limit_s)
+        if not (min(limits) > 0 and self.pyvrp_time_limit_s > 0):
             raise ValueError(f"time limits must be > 0 s: {self}")
         if self.fair_clock not in ("wall", "cpu"):
             raise ValueError(f"fair_clock {self.fair_clock!r}: 'wall' or 'cpu'")
@@ -115,6 +121,8 @@ class Cell:
         # a fixed OR-Tools limit is marked; scaled keys stay as they always were
         fixed = "" if o.ortools_scaled else "|ort-fixed"
         fixed += "|cpu" if o.fair_clock == "cpu" else ""
+        # only a PyVRP cell names its limit: the other methods' keys stay as they were
+        fixed += f"|pyv={o.pyvrp_time_limit_s:g}" if self.method == PYVRP else ""
         return (
             f"m={self.n_targets}|g={self.n_groups}|s={self.seed}|"
             f"{self.method}|ort={o.ortools_time_limit_s:g}|fair={o.fair_time_limit_s:g}"
@@ -133,6 +141,15 @@ def _solve(cell: Cell) -> tuple[Plan, float]:
             PlanParams(n_uavs=n_uavs, method="tdca"),
             seed=cell.seed,
             time_limit_s=cell.options.ortools_limit_for(cell.n_targets),
+        )
+    if cell.method == PYVRP:
+        from bench.pyvrp_ref import pyvrp_plan
+
+        return pyvrp_plan(
+            scenario,
+            PlanParams(n_uavs=n_uavs, method="tdca"),
+            seed=cell.seed,
+            time_limit_s=cell.options.pyvrp_time_limit_s,
         )
     params = PlanParams(n_uavs=n_uavs, method=cell.method)  # type: ignore[arg-type]
     started = time.perf_counter()
@@ -190,7 +207,7 @@ def run_cell(cell: Cell) -> Row:
 def family(cell: Cell) -> tuple[Any, ...]:
     """Cells with equal families share their routes: ``<r>`` and ``<r>-rand``.
 
-    ``fair`` and ``ortools`` are families of their own.
+    ``fair``, ``ortools`` and ``pyvrp`` are families of their own.
     """
     if cell.method in NONDETERMINISTIC:
         return (cell.key,)

@@ -2,9 +2,10 @@
 
 - ``paper``: the Sec. VII sweeps (Figs. 10, 11, 13, Table 3) on Dask, then
   ``docs/bench/paper*.csv``, the PNG plots and ``docs/benchmarks.md``.
-- ``acceptance ortools30|large``: issue 7's two small sweeps (``fair``
-  against OR-Tools given 30 s at 60 and 120 targets; ``fair`` at 1 000
-  targets), then ``docs/bench/<name>.csv`` + ``-meta.json`` and
+- ``acceptance ortools30|large|xlarge|pyvrp30``: the acceptance sweeps
+  (``fair`` against OR-Tools given 30 s at 60 and 120 targets; ``fair`` at
+  1 000 and 10 000 targets) and PyVRP given 30 s at the points of
+  ``ortools30``, then ``docs/bench/<name>.csv`` + ``-meta.json`` and
   ``docs/benchmarks.md`` with its acceptance table.
 - ``scale``: 500 .. 10 000 targets, time and peak memory per phase, then
   ``docs/bench/scale.*`` and ``docs/benchmarks.md``.
@@ -15,7 +16,7 @@
 ``gcs bench ...`` is the same command (``gcs.commands.bench`` adds this
 parser to the ``gcs`` command line). The work is imported only when a
 subcommand runs, so this module loads only the standard library;
-OR-Tools and Dask come from the optional ``bench`` extra. Exit codes as for
+OR-Tools, PyVRP and Dask come from the optional ``bench`` extra. Exit codes as for
 ``gcs``: 0 success, 1 the run failed, 2 bad usage.
 """
 
@@ -82,6 +83,8 @@ _CHECKS: dict[str, str] = {
     "--fair-time-limit 10",
     "xlarge": "--targets 10000 --groups 80 --seeds 2 --methods fair,tdca "
     "--fair-time-limit 60",
+    "pyvrp30": "--targets 60,120 --groups 4 --seeds 10 --methods pyvrp "
+    "--pyvrp-time-limit 30 --fair-time-limit 1",
 }
 
 
@@ -90,7 +93,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=10, help="seeds per point (default 10)")
     p.add_argument(
         "--methods",
-        help="comma-separated methods (default: every planner method and ortools)",
+        help="comma-separated methods (default: every planner method and ortools; "
+        "pyvrp only when named)",
     )
     p.add_argument(
         "--ortools-time-limit",
@@ -98,6 +102,13 @@ def _common(p: argparse.ArgumentParser) -> None:
         default=2.0,
         metavar="S",
         help="OR-Tools search seconds at 60 targets, scaled with M (default 2)",
+    )
+    p.add_argument(
+        "--pyvrp-time-limit",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="PyVRP search seconds per plan, at every M (default 2)",
     )
     p.add_argument(
         "--fair-time-limit",
@@ -243,14 +254,16 @@ def _add_commands(bench: argparse.ArgumentParser) -> None:
 
     acc = what.add_parser(
         "acceptance",
-        help="issue 7's acceptance sweeps (ortools30, large) -> docs/benchmarks.md",
-        description="Run one of issue 7's acceptance sweeps on the paper sweeps'\n"
+        help="the acceptance sweeps (ortools30, large, xlarge) and pyvrp30 "
+        "-> docs/benchmarks.md",
+        description="Run one of the acceptance sweeps on the paper sweeps'\n"
         "machinery (Dask or serial, resumable journal out/bench/NAME.jsonl), write\n"
         "docs/bench/NAME.csv and NAME-meta.json, and regenerate docs/benchmarks.md\n"
-        "with its 'Acceptance (issue 7)' table.\n\n"
+        "with its 'Acceptance' table.\n\n"
         "OR-Tools gets exactly --ortools-time-limit seconds per plan at every\n"
-        "target count (the paper sweep scales its limit with M instead). fair's\n"
-        "times in the CSV are wall seconds of its whole plan.",
+        "target count (the paper sweep scales its limit with M instead), PyVRP\n"
+        "--pyvrp-time-limit. fair's times in the CSV are wall seconds of its\n"
+        "whole plan.",
         epilog="Sweeps (every grid option below overrides the sweep's own):\n"
         + "\n".join(f"  {k:10} {v}" for k, v in _CHECKS.items()),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -266,6 +279,12 @@ def _add_commands(bench: argparse.ArgumentParser) -> None:
         type=float,
         metavar="S",
         help="OR-Tools search seconds per plan, at every M (default 30)",
+    )
+    acc.add_argument(
+        "--pyvrp-time-limit",
+        type=float,
+        metavar="S",
+        help="PyVRP search seconds per plan, at every M (default: the sweep's)",
     )
     acc.add_argument(
         "--fair-time-limit",
@@ -370,10 +389,11 @@ def _add_commands(bench: argparse.ArgumentParser) -> None:
     sweep.set_defaults(func=_reporting(run_sweep_command))
 
 
-def _check_time_limits(ortools_s: float, fair_s: float) -> None:
+def _check_time_limits(ortools_s: float, fair_s: float, pyvrp_s: float) -> None:
     for flag, value in (
         ("--ortools-time-limit", ortools_s),
         ("--fair-time-limit", fair_s),
+        ("--pyvrp-time-limit", pyvrp_s),
     ):
         if not math.isfinite(value) or value <= 0:
             raise BenchUsageError(f"{flag} must be a number > 0 s, got {value:g}")
@@ -382,10 +402,13 @@ def _check_time_limits(ortools_s: float, fair_s: float) -> None:
 def _options(args: argparse.Namespace) -> Any:
     from bench.cells import CellOptions
 
-    _check_time_limits(args.ortools_time_limit, args.fair_time_limit)
+    _check_time_limits(
+        args.ortools_time_limit, args.fair_time_limit, args.pyvrp_time_limit
+    )
     return CellOptions(
         ortools_time_limit_s=args.ortools_time_limit,
         fair_time_limit_s=args.fair_time_limit,
+        pyvrp_time_limit_s=args.pyvrp_time_limit,
     )
 
 
@@ -442,6 +465,8 @@ def _paper_command(args: argparse.Namespace, grid: Any) -> str:
         f"--ortools-time-limit {o.ortools_time_limit_s:g}",
         f"--fair-time-limit {o.fair_time_limit_s:g}",
     ]
+    if "pyvrp" in grid.method_list():
+        parts.append(f"--pyvrp-time-limit {o.pyvrp_time_limit_s:g}")
     if args.scheduler:
         parts.append(f"--scheduler {args.scheduler}")
     else:
@@ -497,6 +522,7 @@ def run_paper(args: argparse.Namespace) -> int:
         "options": {
             "ortools_time_limit_s": options.ortools_time_limit_s,
             "fair_time_limit_s": options.fair_time_limit_s,
+            "pyvrp_time_limit_s": options.pyvrp_time_limit_s,
         },
     }
     replace_text(bench_dir / "paper-meta.json", json.dumps(meta, indent=2) + "\n")
@@ -520,8 +546,9 @@ def run_acceptance(args: argparse.Namespace) -> int:
 
     ortools_s = float(given(args.ortools_time_limit, o.ortools_time_limit_s))
     fair_s = float(given(args.fair_time_limit, o.fair_time_limit_s))
+    pyvrp_s = float(given(args.pyvrp_time_limit, o.pyvrp_time_limit_s))
     seeds = int(given(args.seeds, preset.seeds))
-    _check_time_limits(ortools_s, fair_s)
+    _check_time_limits(ortools_s, fair_s, pyvrp_s)
     if seeds < 1:
         raise BenchUsageError(f"--seeds must be >= 1, got {seeds}")
     grid = dataclasses.replace(
@@ -534,6 +561,7 @@ def run_acceptance(args: argparse.Namespace) -> int:
             o,
             ortools_time_limit_s=ortools_s,
             fair_time_limit_s=fair_s,
+            pyvrp_time_limit_s=pyvrp_s,
             ortools_scaled=False,
         ),
     )
@@ -558,6 +586,7 @@ def run_acceptance(args: argparse.Namespace) -> int:
                 if "ortools" in grid.methods
                 else []
             ),
+            *([f"--pyvrp-time-limit {pyvrp_s:g}"] if "pyvrp" in grid.methods else []),
             f"--fair-time-limit {fair_s:g}",
             f"--scheduler {args.scheduler}"
             if args.scheduler

@@ -1,6 +1,6 @@
 """The OR-Tools reference: min-max routing on the target centroids + the two-step greedy.
 
-A yardstick that is not ours (issue 6, Build 2). Subproblem 1 is handed to
+A yardstick that is not ours. Subproblem 1 is handed to
 OR-Tools' vehicle routing solver: node 0 is home, nodes 1..M the targets'
 anchor centroids, one vehicle per group. An ``Energy`` dimension accumulates
 ``e_mo * d(i, j) + e_p`` per visited city (deci-joules, integers), so a

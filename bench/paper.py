@@ -60,6 +60,7 @@ LABELS: dict[str, str] = {
     "aco-rand": "ACO-Rand",
     "fair": "fair",
     "ortools": "OR-Tools ref",
+    "pyvrp": "PyVRP ref",
 }
 
 

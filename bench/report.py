@@ -1,11 +1,12 @@
 """Write ``docs/benchmarks.md`` from the CSVs under ``docs/bench/``.
 
 Inputs (whichever exist): ``paper.csv`` + ``paper-meta.json`` (from
-``gcs bench paper``), ``ortools30.csv`` / ``large.csv`` + their
-``-meta.json`` (from ``gcs bench acceptance``) and ``scale.csv`` +
+``gcs bench paper``), ``ortools30.csv`` / ``large.csv`` / ``xlarge.csv`` /
+``pyvrp30.csv`` + their ``-meta.json`` (from ``gcs bench acceptance``) and
+``scale.csv`` +
 ``scale-meta.json`` (from ``gcs bench scale``). Every number in the page
 comes from those files, and the page names the command that produced them;
-the thresholds of issue 7's acceptance list (:data:`ISSUE7`) are the only
+the thresholds of the acceptance list (:data:`ISSUE7`) are the only
 numbers written here.
 """
 
@@ -321,6 +322,19 @@ def _ortools_label(options: CellOptions, m: int) -> str:
     return f"OR-Tools ref ({options.ortools_limit_for(m):g} s)"
 
 
+def _pyvrp_label(options: CellOptions) -> str:
+    return f"PyVRP ref ({options.pyvrp_time_limit_s:g} s)"
+
+
+def _method_label(method: str, options: CellOptions, m: int) -> str:
+    """A method's name in a sweep's tables, with a reference's time limit."""
+    if method == "ortools":
+        return _ortools_label(options, m)
+    if method == "pyvrp":
+        return _pyvrp_label(options)
+    return LABELS.get(method, method)
+
+
 def acceptance(bench_dir: Path) -> list[Criterion]:
     """Issue 7's acceptance list, measured from the CSVs in ``bench_dir``.
 
@@ -425,7 +439,7 @@ def _acceptance_section(bench_dir: Path) -> list[str]:
     held = sum(c.holds is True for c in criteria)
     failed = sum(c.holds is False for c in criteria)
     lines = [
-        "## Acceptance (issue 7)",
+        "## Acceptance",
         "",
         f"{held} of {len(criteria)} criteria hold, {failed} fail"
         + (
@@ -483,11 +497,7 @@ def _check_summary(check: _Check) -> list[str]:
                 times = [float(r["time_s"]) for r in rs]
                 stops = Counter(str(r.get("stopped_by", "")) for r in rs)
                 stops.pop("", None)
-                label = (
-                    _ortools_label(o, m)
-                    if method == "ortools"
-                    else LABELS.get(method, method)
-                )
+                label = _method_label(method, o, m)
                 sd = statistics.stdev(mx) if len(mx) > 1 else 0.0
                 rows.append([
                     str(m), str(g), label, str(len(rs)),
@@ -504,11 +514,77 @@ def _check_summary(check: _Check) -> list[str]:
         f"Command: `{check.meta['command']}` (scheduler: {check.meta['scheduler']}, "
         f"{check.meta['cpus']} CPUs). Means over seeds 0..{check.grid.seeds - 1}; "
         "times are wall seconds of the whole plan for fair and TDCA-MinMax, and of the "
-        "search plus building the plan for OR-Tools (not the TDCA plan it reads the "
-        "centroids from).",
+        "search plus building the plan for the OR-Tools and PyVRP references (not "
+        "the TDCA plan they read the centroids from).",
         "",
         *_table(header, rows),
         "",
+    ]
+
+
+def _seed_mean_kj(
+    rows: dict[int, Row], seeds: Sequence[int], key: str = "max_energy_j"
+) -> float:
+    return statistics.fmean(float(rows[s][key]) for s in seeds) / 1e3
+
+
+def _pyvrp_section(bench_dir: Path) -> list[str]:
+    """fair against both references at the points of the ``pyvrp30`` sweep."""
+    check = _load_check(bench_dir, "pyvrp30")
+    if check is None:
+        return [
+            "## The PyVRP reference",
+            "",
+            "Not run yet (`gcs bench acceptance pyvrp30`).",
+            "",
+        ]
+    ortools = _load_check(bench_dir, "ortools30")
+    idx = _index(check.rows)
+    ort_idx = _index(ortools.rows) if ortools is not None else {}
+    o = check.grid.options
+    rows: list[list[str]] = []
+    for m in check.grid.targets:
+        for g in check.grid.groups:
+            pyv = idx.get((m, g, "pyvrp"), {})
+            # fair from ortools30 (its acceptance numbers), else from this sweep
+            fair = ort_idx.get((m, g, "fair")) or idx.get((m, g, "fair"), {})
+            ort = ort_idx.get((m, g, "ortools"), {})
+            seeds = sorted(set(pyv) & set(fair) & (set(ort) if ort else set(pyv)))
+            if not seeds:
+                continue
+            f, p = _seed_mean_kj(fair, seeds), _seed_mean_kj(pyv, seeds)
+            t = _seed_mean_kj(ort, seeds) if ort else math.nan
+            rows.append([
+                str(m), str(g), str(len(seeds)), _fmt(f), _fmt(p), _fmt(t),
+                _fmt(_seed_mean_kj(pyv, seeds, "best_lower_bound_j")),
+                _fmt(100.0 * (1.0 - f / p)), _fmt(100.0 * (1.0 - p / t)),
+                _fmt(statistics.fmean(float(pyv[s]["time_s"]) for s in seeds), 2),
+            ])  # fmt: skip
+    ort_label = _ortools_label(ortools.grid.options, 60) if ortools else "OR-Tools ref"
+    header = ["targets", "groups N'", "seeds", "fair kJ", f"{_pyvrp_label(o)} kJ",
+              f"{ort_label} kJ", "best lower bound kJ", "fair below PyVRP %",
+              "PyVRP below OR-Tools %", "PyVRP mean s"]  # fmt: skip
+    return [
+        "## The PyVRP reference",
+        "",
+        "A second min-max yardstick beside OR-Tools (`bench/pyvrp_ref.py`): PyVRP "
+        "minimises the total route cost, so a cap on every route's cost (its "
+        "`max_distance`, in deci-joules of e_mo x length + e_p per target on the "
+        "anchor centroids) is bisected between a lower bound and the best maximum "
+        "found, each round a PyVRP solve from the best routes so far, then the "
+        f"two-step greedy. {o.pyvrp_time_limit_s:g} wall seconds per plan in all. "
+        "Mean max energy over the seeds every column has (the same scenarios); "
+        "fair (its default 1 s) and OR-Tools from `ortools30.csv`, PyVRP from "
+        "`pyvrp30.csv`. A negative reduction means the first method is worse. "
+        "All three limits count wall seconds, so a loaded machine gives each "
+        "less CPU than an idle one would.",
+        "",
+        *_table(header, rows),
+        "",
+        f"- `pyvrp30.csv`: `{check.meta['command']}` ({check.meta['cells']} cells, "
+        f"{check.meta['wall_s']:.0f} s wall, {check.meta['date']})",
+        "",
+        *_check_summary(check),
     ]
 
 
@@ -518,10 +594,11 @@ def write_markdown(bench_dir: Path, out: Path) -> Path:
         "# Benchmarks: the paper's evaluation, reproduced and measured",
         "",
         "Generated by `bench/report.py` from the CSVs in `docs/bench/`; do not edit by "
-        "hand. `make bench` regenerates everything (the paper sweeps, issue 7's "
+        "hand. `make bench` regenerates everything (the paper sweeps, the "
         "acceptance sweeps, the scale run, this page and the plots).",
         "",
         *_acceptance_section(bench_dir),
+        *_pyvrp_section(bench_dir),
         *_scale_search_section(bench_dir),
     ]
     paper_csv, paper_meta = bench_dir / "paper.csv", bench_dir / "paper-meta.json"

@@ -355,10 +355,19 @@ def sitl_argv(
     return argv + list(extra)
 
 
-def simulator_position_hz(plan: Plan) -> float:
-    """At least 4 position reports per hover, in vehicle time (the simulator
-    schedules streams on its own clock, at most one per tick); 5 Hz or more."""
-    return max(5.0, 4.0 / max(plan.params.hover_s, 0.5))
+POSITION_WALL_HZ = 25.0
+"""GLOBAL_POSITION_INT reports per wall second and vehicle at most, on the
+embedded simulator at a speedup (unless a hover needs more)."""
+
+
+def simulator_position_hz(plan: Plan, speedup: float) -> float:
+    """GLOBAL_POSITION_INT for the embedded simulator at ``speedup``: 5 Hz of
+    vehicle time, slower above :data:`POSITION_WALL_HZ` wall reports a second,
+    but at least one report per hover (the simulator streams on its own
+    clock, so a report falls inside every hover at that rate)."""
+    return max(
+        min(5.0, POSITION_WALL_HZ / speedup), 1.0 / max(plan.params.hover_s, 0.5)
+    )
 
 
 class Simulator:
@@ -366,9 +375,15 @@ class Simulator:
     (:func:`sitl_argv`), its log in ``log_path``."""
 
     def __init__(
-        self, argv: list[str], log_path: Path, *, signing_key: bytes | None = None
+        self,
+        argv: list[str],
+        log_path: Path,
+        *,
+        speedup: float,
+        signing_key: bytes | None = None,
     ) -> None:
         self.argv = argv
+        self.speedup = speedup
         self.log_path = log_path
         self.signing_key = signing_key
         self.child: SimChild | None = None
@@ -396,9 +411,14 @@ class Simulator:
             connect_timeout_s=CONNECT_TIMEOUT_S,
         )
         if position_hz is None:
-            position_hz = simulator_position_hz(fp.plan)
+            position_hz = simulator_position_hz(fp.plan, self.speedup)
         return connect(
-            fp, link, tap=tap, on_message=on_message, position_hz=position_hz
+            fp,
+            link,
+            tap=tap,
+            on_message=on_message,
+            position_hz=position_hz,
+            speedup=self.speedup,
         )
 
     def stop(self) -> None:
@@ -487,7 +507,12 @@ class ArduPilotFleet:
             connect_timeout_s=CONNECT_TIMEOUT_S,
         )
         return connect(
-            fp, link, tap=tap, on_message=on_message, position_hz=position_hz
+            fp,
+            link,
+            tap=tap,
+            on_message=on_message,
+            position_hz=position_hz,
+            speedup=self.speedup,
         )
 
     def stop(self) -> None:

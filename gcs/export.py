@@ -355,7 +355,11 @@ def _md_table(header: list[str], rows: Iterable[list[str]]) -> list[str]:
 
 
 def render_report(
-    plan: Plan, *, firmware: Firmware = "ardupilot", timing: Timing | None = None
+    plan: Plan,
+    *,
+    firmware: Firmware = "ardupilot",
+    timing: Timing | None = None,
+    heights_m: Mapping[int, float] | None = None,
 ) -> str:
     """``report.md``: ``gcs plan``'s table, timing, δ_t, bound, gap, parameters."""
     timing = plan_timing(plan) if timing is None else timing
@@ -377,12 +381,14 @@ def render_report(
         "",
         "## Predicted localization accuracy",
         "",
-        accuracy_summary(plan) + ": the Cramér-Rao bound of each target's planned "
-        "measurement positions at its coarse position (docs/sitl.md, README "
-        '"What accuracy to expect").',
+        accuracy_summary(plan, heights_m=heights_m)
+        + ": the Cramér-Rao bound of each target's planned "
+        "measurement positions (each at its vehicle's cruise layer) at its coarse "
+        'position (docs/sitl.md, README "What accuracy to expect").',
         "",
         *_md_table(
-            ["target", "predicted 1-sigma m", "RMS bound m"], accuracy_rows(plan)
+            ["target", "predicted 1-sigma m", "RMS bound m"],
+            accuracy_rows(plan, heights_m=heights_m),
         ),
         "",
         "## Vehicles: timing and energy with hover padding",
@@ -529,7 +535,12 @@ def render_record(
     if "map" in wanted:
         out["map.png"] = render_map_png(plan, timing=timing)
     if "report" in wanted:
-        report = render_report(plan, firmware=record.firmware, timing=timing)
+        report = render_report(
+            plan,
+            firmware=record.firmware,
+            timing=timing,
+            heights_m=record.hover_heights_m,
+        )
         out["report.md"] = (report + "\n" + "\n".join(_safety_section(record))).encode()
     return out
 

@@ -15,11 +15,12 @@ import json
 import math
 import time
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from planner.errors import InvalidScenarioError
+from planner.stop import TimeLimit
 from planner.stop import time_limit_stop as planner_time_limit_stop
 from planner.types import ANCHOR_MODES, METHODS, EnergyModel, GeoPoint, PlanParams
 
@@ -105,9 +106,12 @@ SETTINGS: Mapping[str, tuple[type, str]] = {
     "hover-s": (float, f"hover time per measurement, s (default {_DEFAULT.hover_s:g})"),
     "time-limit": (
         float,
-        f"fair: the whole plan's wall-time cap in seconds (default {_DEFAULT.time_limit_s:g}); "
-        "the search stops in time to finish within it, so a plan cut short by it may differ "
-        "between machines",
+        f"the plan's wall-time cap in seconds (default {_DEFAULT.time_limit_s:g}): fair's "
+        "start, search, allocation and lower bounds fit in it, except what no step can cut "
+        "(the MST and the routes: about 1 s of CPU at 10 000 targets); tdca, tdca-rand, aga "
+        "and aco plans are not cut (only their lower bounds are); the search for a group "
+        "count that fits gets it again, and the takeoff stagger gets it as CPU time (at "
+        "least 60 s); a plan cut short by it may differ between machines",
     ),
     "iterations": (
         int,
@@ -279,7 +283,7 @@ def resolve_params(
     return params, seed, home
 
 
-def time_limit_stop(params: PlanParams) -> Callable[[int], bool]:
+def time_limit_stop(params: PlanParams) -> TimeLimit:
     """:func:`planner.stop.time_limit_stop` on the wall clock (``time.monotonic``).
 
     The clock lives here, at the edge; the planner only calls it. The limit

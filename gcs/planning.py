@@ -43,6 +43,18 @@ __all__ = [
     "write_plan_outputs",
 ]
 
+_SCIPY_FROM_POINTS = 1000
+"""From this many points the planner's MSTs (of the targets, or of home and
+all anchors for the bounds) use scipy (:data:`planner.tdca._DENSE_MST_LIMIT`)."""
+STAGGER_MIN_S = 60.0
+"""The takeoff-stagger search (:func:`planner.separation.deconflict`) gets
+``--time-limit`` of its own, in CPU seconds of this process, but never less
+than this: 240 UAVs (10 000 targets, 80 groups) took 11-14 s of CPU (30-80 s
+wall at load 8-10) on the 2-core development machine. CPU time, because the
+fallback past it (the vehicles left take off one after another's landing:
+safe, but hours longer; a warning says so) must not depend on how loaded
+the machine is."""
+
 # What an earlier plan, and the flight and localization of it, left in OUT
 # besides the files every plan writes again; a new plan removes those it does
 # not write. The vehicle files are matched by our own naming only.
@@ -78,8 +90,14 @@ def plan_scenario(
     allow_infeasible: bool = False,
     warn: Callable[[str], None] = lambda _text: None,
 ) -> Plan:
-    """Check the geometry and that every target is reachable, then plan within
-    ``params.time_limit_s`` on the wall clock (:func:`gcs.params.time_limit_stop`).
+    """Check the geometry and that every target is reachable, plan within
+    ``params.time_limit_s`` on the wall clock (:func:`gcs.params.time_limit_stop`),
+    then check the plan against the battery (:func:`check_feasible`), before
+    any separation work: an infeasible plan fails fast.
+
+    The modules a large plan needs (scipy's Delaunay and sparse graphs, about
+    0.5 s to import) are imported before the limit's clock starts: the limit
+    is the planner's, not the interpreter's start-up.
 
     Raises
     ------
@@ -89,8 +107,12 @@ def plan_scenario(
     InfeasiblePlanError
         A target beyond the battery's reach (:func:`planner.solve.check_reachable`):
         exit 1; with ``allow_infeasible`` each such target is named through
-        ``warn`` instead, and the plan is made.
+        ``warn`` instead, and the plan is made. A plan some UAV cannot fly on
+        its battery (:func:`check_feasible`, after the search for a group
+        count that fits), unless ``allow_infeasible``.
     """
+    import time
+
     from planner.solve import check_geometry, check_reachable, plan
 
     check_geometry(scenario, params, source=source, max_range_m=max_anchor_range_m)
@@ -106,7 +128,17 @@ def plan_scenario(
                 f"home, beyond the battery's reach ({u.reach_m / 1000:.1f} km); "
                 "planned anyway (--allow-infeasible)"
             )
-    return plan(scenario, params, seed=seed, stop=time_limit_stop(params))
+    if 3 * len(scenario.targets) + 1 > _SCIPY_FROM_POINTS:
+        import scipy.sparse.csgraph
+        import scipy.spatial  # noqa: F401
+
+    started = time.monotonic()
+    result = plan(scenario, params, seed=seed, stop=time_limit_stop(params))
+    # fair uses its whole limit by design, and the search's plans are cut to
+    # their shares; any other method is not cut, so its time predicts theirs.
+    plan_s = 0.0 if params.method == "fair" else time.monotonic() - started
+    check_feasible(result, allow=allow_infeasible, plan_s=plan_s)
+    return result
 
 
 def check_feasible(
@@ -204,6 +236,10 @@ def safe_record(
     """The plan's record with its safety measures (:func:`planner.separation.deconflict`:
     launch points, cruise layers, staggered takeoffs) and the 4-D check.
 
+    The stagger search gets ``--time-limit`` of CPU time, at least
+    :data:`STAGGER_MIN_S`; if that runs out, the vehicles left take off after
+    all earlier ones have landed (safe, but long), named through ``warn``.
+
     Raises
     ------
     InfeasiblePlanError
@@ -215,10 +251,25 @@ def safe_record(
         Launch rows that do not match the fleet, a ceiling below the
         measurement altitude (exit 2).
     """
-    from planner.separation import deconflict
+    import time
 
-    safety = deconflict(plan, timing, params)
+    from planner.separation import deconflict
+    from planner.stop import Deadline
+
+    budget_s = max(plan.params.time_limit_s, STAGGER_MIN_S)
+    deadline = Deadline.after(budget_s, time.process_time)
+    safety = deconflict(plan, timing, params, stop=deadline.expired)
     record = PlanRecord.from_safety(plan, safety, firmware=firmware)
+    if safety.stagger_cut_sysid is not None:
+        late = [s for s in safety.takeoff_s if s >= safety.stagger_cut_sysid]
+        warn(
+            f"the takeoff stagger was not found within {budget_s:g} s of CPU "
+            f"(--time-limit, at least {STAGGER_MIN_S:g} s): sysid {safety.stagger_cut_sysid} and "
+            f"the {len(late) - 1} after it each take off after every earlier vehicle "
+            f"has landed (takeoffs over "
+            f"{max(safety.takeoff_s.values()) / 3600:.1f} h); safe, but raise "
+            "--time-limit for a shorter stagger"
+        )
     if safety.conflicts:
         shown = "; ".join(approach_text(record, c) for c in safety.conflicts[:4])
         more = len(safety.conflicts) - 4

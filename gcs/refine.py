@@ -25,7 +25,8 @@ plans and flies with the same library calls as ``gcs run``):
 5. **The world** (:func:`sortie_world_text`): the first sortie's
    ``world.json`` as it is (the same true beacons, radio and seed: a
    realistic world's shadowing field belongs to the place) with the second
-   plan's launch points.
+   plan's launch points and the next ``sortie`` number (fresh per-sample
+   noise).
 6. **Merge** (:func:`merge_samples`, :func:`locate_merged`): the second
    sortie's samples are re-attributed to the first plan's target indices,
    their anchor indices shifted by :data:`ANCHOR_OFFSET` (so hover
@@ -398,7 +399,9 @@ def sortie_world_text(
     """The second sortie's ``world.json`` from the first's ``text``: every
     field kept as it is (beacons, radio, noise model and its ``seed``, which
     also seeds a realistic world's shadowing field and beacon deviations)
-    except ``launch``, the second plan's points (alt above home).
+    except ``launch``, the second plan's points (alt above home), and
+    ``sortie``, one more than the first's: the place is the same, the
+    per-sample noise is drawn afresh (:func:`sitl.radio.noise_stream`).
 
     Raises
     ------
@@ -415,6 +418,10 @@ def sortie_world_text(
         {"sysid": s, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg, "alt_m": p.alt_m}
         for s, p in sorted(launch_points.items())
     ]
+    sortie = doc.get("sortie", 0)
+    if isinstance(sortie, bool) or not isinstance(sortie, int) or sortie < 0:
+        raise UsageError(f"{source}: sortie must be an integer >= 0, got {sortie!r}")
+    doc["sortie"] = sortie + 1
     return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Mapping
 
 from planner.crlb import PAYLOAD_RSSI_HZ, Crlb, plan_crlb
 from planner.timing import Timing, plan_timing
@@ -77,31 +78,42 @@ def plan_table(plan: Plan, *, timing: Timing | None = None) -> str:
     return "\n".join(rows)
 
 
-def _bounds(plan: Plan) -> tuple[Crlb, ...]:
+def _bounds(plan: Plan, heights_m: Mapping[int, float] | None) -> tuple[Crlb, ...]:
     # Every hover in hearing range counts, as `gcs locate` uses them.
-    return plan_crlb(plan, preset_model(ACCURACY_RADIO), range_m=RADIO_RANGE_M)
+    return plan_crlb(
+        plan, preset_model(ACCURACY_RADIO), range_m=RADIO_RANGE_M, heights_m=heights_m
+    )
 
 
-def accuracy_summary(plan: Plan) -> str:
+def accuracy_summary(plan: Plan, *, heights_m: Mapping[int, float] | None) -> str:
     """One line: the predicted 1-sigma error (Cramér-Rao bound of the planned
-    positions and hover time, ``--radio realistic``), median and worst."""
-    bounds = _bounds(plan)
+    positions and hover time, ``--radio realistic``), median and worst.
+
+    ``heights_m``: each vehicle's hover height above home
+    (:attr:`planner.planfile.PlanRecord.hover_heights_m`: its cruise layer
+    over its launch point); None: every hover at the plan's altitude.
+    """
+    bounds = _bounds(plan, heights_m)
     names = [t.name for t in plan.scenario.targets]
     if not bounds:
         return "predicted 1-sigma: no targets"
     finite = [(b.error_m, n) for b, n in zip(bounds, names, strict=True)]
     worst = max(finite)
     samples = max(1, math.floor(plan.params.hover_s * PAYLOAD_RSSI_HZ + 1e-9))
+    where = "" if heights_m is None else " at the cruise layers"
     return (
-        f"predicted 1-sigma error (CRLB, --radio {ACCURACY_RADIO}, {samples} samples "
-        f"per hover): median {statistics.median(e for e, _ in finite):.1f} m, "
+        f"predicted 1-sigma error (CRLB{where}, --radio {ACCURACY_RADIO}, {samples} "
+        f"samples per hover): median {statistics.median(e for e, _ in finite):.1f} m, "
         f"worst {worst[0]:.1f} m ({worst[1]})"
     )
 
 
-def accuracy_rows(plan: Plan) -> list[list[str]]:
-    """Per target: name, predicted 1-sigma radius m, RMS bound m (report.md)."""
+def accuracy_rows(
+    plan: Plan, *, heights_m: Mapping[int, float] | None
+) -> list[list[str]]:
+    """Per target: name, predicted 1-sigma radius m, RMS bound m (report.md);
+    ``heights_m`` as for :func:`accuracy_summary`."""
     return [
         [t.name, f"{b.error_m:.1f}", f"{b.rms_m:.1f}"]
-        for t, b in zip(plan.scenario.targets, _bounds(plan), strict=True)
+        for t, b in zip(plan.scenario.targets, _bounds(plan, heights_m), strict=True)
     ]

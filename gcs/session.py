@@ -120,13 +120,16 @@ def connect(
     tap: Tap | None = None,
     on_message: Callable[[Received], None] | None = None,
     position_hz: float | None = None,
+    speedup: float = 1.0,
 ) -> Fleet:
     """Open the links and wait for the vehicles; check them against the plan.
 
     Like QGroundControl and MAVProxy, the fleet asks every planned vehicle for
     the telemetry the gcs relies on as soon as it hears it (``gcs.streams``;
     GLOBAL_POSITION_INT at ``position_hz``, default 5 Hz), and again after a
-    reboot or a link that comes back.
+    reboot or a link that comes back. ``speedup``: the vehicles' clock rate
+    against the wall clock (a simulator's); the streams are asked slower
+    above :data:`gcs.streams.MAX_WALL_HZ` wall messages a second.
 
     Raises
     ------
@@ -144,6 +147,7 @@ def connect(
         tap=tap,
         on_message=on_message,
         position_hz=position_hz,
+        speedup=speedup,
     )
 
 
@@ -157,6 +161,7 @@ def join(
     tap: Tap | None = None,
     on_message: Callable[[Received], None] | None = None,
     position_hz: float | None = None,
+    speedup: float = 1.0,
 ) -> Fleet:
     """:func:`connect` over ``links`` already open (closed here on failure);
     ``endpoints`` are what they were opened from (None for memory links),
@@ -167,7 +172,9 @@ def join(
             clock=clock,
             tap=tap,
             streams=StreamService(
-                wanted_intervals(position_hz), only=frozenset(fp.sysids)
+                wanted_intervals(position_hz, speedup=speedup),
+                only=frozenset(fp.sysids),
+                speedup=speedup,
             ),
         )
     except BaseException:

@@ -64,6 +64,16 @@ DEFAULT_INTERVALS_S: Mapping[str, float] = MappingProxyType(
 )
 """What the gcs relies on, and how often (seconds of the vehicle's clock)."""
 
+MAX_WALL_HZ = 10.0
+"""A stream is asked at most this often per wall-clock second of one vehicle.
+
+A simulator at ``--speedup S`` runs its streams on its own clock (as ArduPilot
+SITL does), so 1 Hz of vehicle time is S Hz of wall time: at 100 x the
+default set would be about 1 000 messages a wall second per vehicle, more than
+the gcs decodes for a fleet of 12 (measured: uploads slowed from 4 to 37 s).
+Above ``MAX_WALL_HZ / rate`` the interval grows with the speedup instead
+(:func:`wanted_intervals`); a real vehicle (speedup 1) gets the defaults."""
+
 # ArduCopter's stream groups (GCS_MAVLink_Copter.cpp) holding each message,
 # for vehicles that refuse SET_MESSAGE_INTERVAL. HOME_POSITION is in none.
 _STREAM_OF = {
@@ -82,9 +92,17 @@ _REFUSED = {
 _BOOT_BACKWARDS_MS = 1000
 
 
-def wanted_intervals(position_hz: float | None = None) -> dict[str, float]:
-    """The default wanted set, with GLOBAL_POSITION_INT at ``position_hz``."""
-    out = dict(DEFAULT_INTERVALS_S)
+def wanted_intervals(
+    position_hz: float | None = None, *, speedup: float = 1.0
+) -> dict[str, float]:
+    """The default wanted set for vehicles whose clock runs ``speedup`` times
+    the wall clock (1 for real ones): each interval at least
+    ``speedup / MAX_WALL_HZ`` vehicle seconds, GLOBAL_POSITION_INT at
+    ``position_hz`` when given (the caller's need, not capped)."""
+    if not (math.isfinite(speedup) and speedup > 0):
+        raise ValueError(f"speedup must be > 0, got {speedup}")
+    floor_s = speedup / MAX_WALL_HZ
+    out = {name: max(s, floor_s) for name, s in DEFAULT_INTERVALS_S.items()}
     if position_hz:
         out["GLOBAL_POSITION_INT"] = 1.0 / position_hz
     return out
@@ -100,6 +118,9 @@ class StreamKeeper:
     retries: int = 3
     stale_after_s: float = 5.0
     """A wanted message unheard this long (and >= 5 of its intervals) is asked again."""
+    speedup: float = 1.0
+    """The vehicle's seconds per gcs second (a simulator's speedup): its
+    intervals are vehicle seconds, the staleness is judged on the gcs's clock."""
     requests_sent: int = 0
     rerequests: int = 0
     fallback: set[str] = field(default_factory=set)
@@ -120,6 +141,8 @@ class StreamKeeper:
         for name, s in self.intervals_s.items():
             if not math.isfinite(s) or s <= 0:
                 raise ValueError(f"{name}: interval must be > 0 s, got {s}")
+        if not (math.isfinite(self.speedup) and self.speedup > 0):
+            raise ValueError(f"speedup must be > 0, got {self.speedup}")
 
     @property
     def settled(self) -> bool:
@@ -141,8 +164,11 @@ class StreamKeeper:
         kind = msg.get_type()
         if kind in self.intervals_s:
             self._last_heard_s[kind] = now_s
+        # Only the streams asked for tell the vehicle's time *now*: a payload's
+        # RSSI sample or RSSI_N count carries the time of the instant it
+        # counts, which can be long past, and is no reboot.
         boot_ms = getattr(msg, "time_boot_ms", None)
-        if isinstance(boot_ms, int) and kind != "NAMED_VALUE_FLOAT":
+        if isinstance(boot_ms, int) and kind in self.intervals_s:
             rebooted = (
                 self._boot_ms is not None
                 and boot_ms + _BOOT_BACKWARDS_MS < self._boot_ms
@@ -191,7 +217,7 @@ class StreamKeeper:
             and name not in self.refused  # asked again only after a reboot
             and now_s
             - max(self._last_heard_s.get(name, -math.inf), self._asked_s[name])
-            > max(self.stale_after_s, 5 * interval)
+            > max(self.stale_after_s, 5 * interval / self.speedup)
         ]
         if not stale:
             return []
@@ -242,6 +268,8 @@ class StreamService:
 
     intervals_s: Mapping[str, float] = field(default_factory=wanted_intervals)
     only: frozenset[int] | None = None
+    speedup: float = 1.0
+    """As :attr:`StreamKeeper.speedup`."""
     keepers: dict[int, StreamKeeper] = field(default_factory=dict)
 
     def on_message(self, sysid: int, msg: Message, now_s: float) -> list[Message]:
@@ -251,7 +279,9 @@ class StreamService:
         if keeper is None:
             if msg.get_type() != "HEARTBEAT":
                 return []
-            keeper = self.keepers[sysid] = StreamKeeper(sysid, self.intervals_s)
+            keeper = self.keepers[sysid] = StreamKeeper(
+                sysid, self.intervals_s, speedup=self.speedup
+            )
             return keeper.request_all(now_s)
         return keeper.handle(msg, now_s)
 

@@ -20,15 +20,26 @@ individual's routes have similar lengths, i.e. the longest minus the shortest
 group route is at most ``spread_threshold_m`` (Fig. 6); the best individual
 seen is returned.
 
-Everything is vectorised over the population with numpy. The distance matrix
-is dense, ``(M + 1)^2`` floats, so the method is meant for the paper's sizes
-(up to a few hundred targets), not for the 10 000-target scale run.
+Everything is vectorised over the population with numpy. The fitness reads
+only the ``M - 1`` legs along each route and the home legs. Up to
+:data:`DENSE_LIMIT` cities they come from a dense ``(M, M)`` distance matrix;
+above it they are computed on demand from the positions with the matrix's
+arithmetic (the same floats, so a seed gives the same chromosomes on either
+path), and memory is O(population x M): a 10 000-target plan peaks at about
+130 MiB, where the matrix and its ``(M, M, 2)`` temporary alone took 2.4 GB.
+Above the limit, too, the mutations touch only each child's segment and the
+break points come from a partial sort (:func:`numpy.argpartition`) of the
+same random keys: the same children and cuts, without full-width
+temporaries or an O(M log M) sort per chromosome. The generation budget
+bounds the run time: about 30 ms of CPU a generation at 10 000 cities and 80
+groups, about a minute when all 2000 default generations run.
 The generator passed in is the only source of randomness.
 """
 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +49,7 @@ from planner.errors import InvalidScenarioError
 from planner.types import EnergyModel, FloatArray, GroupTour
 
 __all__ = [
+    "DENSE_LIMIT",
     "AGAParams",
     "AGAResult",
     "aga",
@@ -108,10 +120,51 @@ class AGAResult:
     history_j: tuple[float, ...] = field(default=(), repr=False)
 
 
-def _distances(centroids_xy: FloatArray) -> tuple[FloatArray, FloatArray]:
+DENSE_LIMIT = 2000
+"""Up to this many cities the legs come from a dense ``(M, M)`` matrix (32 MB
+at the limit); above, they are computed on demand (module docstring)."""
+
+Legs = Callable[[IntArray], FloatArray]
+"""The ``(P, M - 1)`` leg lengths (metres) along ``(P, M)`` routes."""
+
+
+def _dense_legs(d: FloatArray) -> Legs:
+    def legs(routes: IntArray) -> FloatArray:
+        out: FloatArray = d[routes[:, :-1], routes[:, 1:]]
+        return out
+
+    return legs
+
+
+def _point_legs(xy: FloatArray) -> Legs:
+    """Legs from the positions: the dense matrix's arithmetic, entry by entry.
+
+    ``sqrt(dx * dx + dy * dy)`` is what :func:`numpy.linalg.norm` does over
+    the last axis (the sign of ``dx`` does not matter once squared), so every
+    leg is the matrix entry to the bit.
+    """
+    x, y = xy[:, 0].copy(), xy[:, 1].copy()
+
+    def legs(routes: IntArray) -> FloatArray:
+        dx = np.diff(x[routes], axis=1)
+        dy = np.diff(y[routes], axis=1)
+        dx *= dx
+        dy *= dy
+        dx += dy
+        out: FloatArray = np.sqrt(dx, out=dx)
+        return out
+
+    return legs
+
+
+def _distances(centroids_xy: FloatArray) -> tuple[Legs, FloatArray]:
+    """The legs (dense up to :data:`DENSE_LIMIT` cities) and the home distances."""
     xy = np.asarray(centroids_xy, dtype=np.float64).reshape(-1, 2)
+    home_m = np.linalg.norm(xy, axis=1)
+    if len(xy) > DENSE_LIMIT:
+        return _point_legs(xy), home_m
     d = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)
-    return d, np.linalg.norm(xy, axis=1)
+    return _dense_legs(d), home_m
 
 
 def _bounds(breaks: IntArray, m: int) -> tuple[IntArray, IntArray]:
@@ -123,13 +176,13 @@ def _bounds(breaks: IntArray, m: int) -> tuple[IntArray, IntArray]:
 
 
 def _lengths_m(
-    routes: IntArray, breaks: IntArray, d: FloatArray, home_m: FloatArray
+    routes: IntArray, breaks: IntArray, legs: Legs, home_m: FloatArray
 ) -> tuple[FloatArray, IntArray]:
     """Closed length ``(P, N')`` of every group route and its city count."""
     p, m = routes.shape
     rows = np.arange(p)[:, None]
     cum = np.zeros((p, m))
-    np.cumsum(d[routes[:, :-1], routes[:, 1:]], axis=1, out=cum[:, 1:])
+    np.cumsum(legs(routes), axis=1, out=cum[:, 1:])
     start, end = _bounds(breaks, m)
     count = end - start
     first = np.minimum(start, m - 1)
@@ -160,7 +213,7 @@ def group_costs_j(
     energy
         e_mo and e_p of the paper's Table 2.
     """
-    lengths, count = _lengths_m(routes, breaks, d, home_m)
+    lengths, count = _lengths_m(routes, breaks, _dense_legs(d), home_m)
     costs: FloatArray = energy.move_j_per_m * lengths + energy.measure_j * count
     return costs
 
@@ -171,9 +224,13 @@ def _random_breaks(n: int, m: int, n_groups: int, rng: np.random.Generator) -> I
     if k == 0:
         return np.zeros((n, 0), dtype=np.int64)
     if m >= n_groups:
-        # k distinct cut positions among the M - 1 gaps between cities
+        # k distinct cut positions among the M - 1 gaps between cities: the
+        # gaps with the k smallest keys (a partial sort finds the same set)
         keys = rng.random((n, m - 1))
-        cuts = np.argsort(keys, axis=1)[:, :k] + 1
+        if m > DENSE_LIMIT:
+            cuts = np.argpartition(keys, k - 1, axis=1)[:, :k] + 1
+        else:
+            cuts = np.argsort(keys, axis=1)[:, :k] + 1
     else:
         cuts = rng.integers(0, m + 1, size=(n, k))
     return np.sort(cuts, axis=1).astype(np.int64)
@@ -189,6 +246,8 @@ def _mutate_routes(
     """
     g, m = routes.shape
     ij = np.sort(rng.integers(0, m, size=(g, 2)), axis=1)
+    if m > DENSE_LIMIT:
+        return _mutate_segments(routes, kind, ij)
     i, j, kd = ij[:, :1], ij[:, 1:], kind[:, None]
     idx = np.arange(m)[None, :]
     inside = (idx >= i) & (idx <= j)
@@ -202,6 +261,26 @@ def _mutate_routes(
         ),
     )
     out: IntArray = routes[np.arange(g)[:, None], src]
+    return out
+
+
+def _mutate_segments(routes: IntArray, kind: IntArray, ij: IntArray) -> IntArray:
+    """:func:`_mutate_routes` row by row, touching only the segments.
+
+    The same result; for long routes, where the vectorised form's
+    full-width ``(P, M)`` temporaries cost more than a loop over the rows.
+    """
+    out = routes.copy()
+    for r, (k, i, j) in enumerate(zip(kind.tolist(), *ij.T.tolist(), strict=True)):
+        row = out[r]
+        if k == 1:
+            row[i : j + 1] = row[i : j + 1][::-1].copy()
+        elif k == 2:
+            row[i], row[j] = row[j], row[i]
+        elif k == 3 and j > i:
+            first = row[i]
+            row[i:j] = row[i + 1 : j + 1].copy()
+            row[j] = first
     return out
 
 
@@ -256,13 +335,12 @@ def aga(
     if m <= 1:
         route = np.arange(m, dtype=np.int64)
         breaks = np.full(n_groups - 1, m, dtype=np.int64)
-        fitness = (
-            float(
-                group_costs_j(route[None], breaks[None], *_distances(xy), energy).max()
+        fitness = 0.0
+        if m:
+            lengths, count = _lengths_m(route[None], breaks[None], *_distances(xy))
+            fitness = float(
+                (energy.move_j_per_m * lengths + energy.measure_j * count).max()
             )
-            if m
-            else 0.0
-        )
         return AGAResult(
             route=route,
             breaks=breaks,
@@ -270,13 +348,13 @@ def aga(
             generations=0,
             stopped_by="generations",
         )
-    d, home_m = _distances(xy)
+    legs, home_m = _distances(xy)
     n = prm.population_size
     routes = np.argsort(rng.random((n, m)), axis=1).astype(np.int64)
     breaks = _random_breaks(n, m, n_groups, rng)
 
     def evaluate(r: IntArray, b: IntArray) -> tuple[FloatArray, FloatArray]:
-        lengths, count = _lengths_m(r, b, d, home_m)
+        lengths, count = _lengths_m(r, b, legs, home_m)
         cost = energy.move_j_per_m * lengths + energy.measure_j * count
         spread: FloatArray = lengths.max(axis=1) - lengths.min(axis=1)
         fit: FloatArray = cost.max(axis=1)

@@ -65,6 +65,12 @@ there on paper-style scenarios); ``far-forest`` and ``far-tours`` use the
 dense transport matrix and Prim's O(M^2) MST, and are skipped above
 :data:`LAGRANGE_LIMIT`.
 
+Under a time limit (``time_left``, :func:`lower_bounds`) the farthest-anchor
+bound is always computed and each costlier one only when its estimated cost
+(:func:`bound_costs_s`) fits in the time left or is below
+:data:`FREE_BOUND_S`; the bounds computed then say in their ``why`` which
+were skipped (the gap reported is then to a weaker bound).
+
 Every vehicle also pays the sortie's climb and descent
 (:func:`planner.energy.sortie_j`, the same constant for all), so each bound
 above holds with that constant added; with the paper's model it is 0.
@@ -73,6 +79,7 @@ above holds with that constant added; with the paper's model it is 0.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -83,7 +90,13 @@ from planner.tdca import minimum_spanning_tree
 from planner.triples import TripleDistances, home_transport
 from planner.types import EnergyModel, FloatArray, LowerBound
 
-__all__ = ["DENSE_LIMIT", "LAGRANGE_LIMIT", "lower_bounds"]
+__all__ = [
+    "DENSE_LIMIT",
+    "FREE_BOUND_S",
+    "LAGRANGE_LIMIT",
+    "bound_costs_s",
+    "lower_bounds",
+]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -100,6 +113,18 @@ _LAGRANGE_WORK = 2.5e7  # fewer steps on big far sets: steps * |S|^2 at most thi
 _LAGRANGE_START = 0.05  # first step, share of the median nearest-target distance
 _LAGRANGE_DECAY = 0.9
 _LAGRANGE_SETS = 1  # far sets given subgradient steps
+FREE_BOUND_S = 0.1
+"""A bound estimated to cost less than this (s) is computed whatever the time
+left: it fits in the time limit's margin (:data:`planner.stop.TIME_LIMIT_MARGIN`
+of the default 1 s limit is 0.05 s; this is the bounds' whole share at 120
+targets)."""
+# Cost models (CPU seconds on the 2-core development machine, 2026-12-17,
+# load 8-14): the MST of 3M + 1 points about 25 us a point (0.68 s at 10 000
+# targets), shared-pair + far-partition 3.5 us x M^2 (0.3 s at 300, 0.65 s at
+# 500), far-forest + far-tours 1.2 us x M^2 (1.1 s at 1 000, 2.1 s at 1 500).
+_MST_S_PER_POINT = 25e-6
+_DENSE_S_PER_PAIR = 3.5e-6
+_FAR_S_PER_PAIR = 1.2e-6
 
 
 def _pair_triangles(triples: FloatArray) -> FloatArray:
@@ -426,15 +451,39 @@ def _lagrangian_tours(
     return best
 
 
+def bound_costs_s(n_targets: int) -> dict[str, float]:
+    """Estimated seconds of each bound beyond ``farthest-anchor`` for
+    ``n_targets`` targets (0 where it is not computed at that size)."""
+    m = n_targets
+    return {
+        "spanning-tree average": _MST_S_PER_POINT * (3 * m + 1),
+        "shared-pair and far-partition": _DENSE_S_PER_PAIR * m * m
+        if m <= DENSE_LIMIT
+        else 0.0,
+        "far-forest and far-tours": _FAR_S_PER_PAIR * m * m
+        if m <= LAGRANGE_LIMIT
+        else 0.0,
+    }
+
+
 def lower_bounds(
-    anchors_xy: FloatArray, n_uavs: int, energy: EnergyModel, *, altitude_m: float
+    anchors_xy: FloatArray,
+    n_uavs: int,
+    energy: EnergyModel,
+    *,
+    altitude_m: float,
+    time_left: Callable[[], float] | None = None,
 ) -> tuple[LowerBound, ...]:
     """Every bound for ``(M, 3, 2)`` anchors (home at the origin).
 
     ``altitude_m`` is the flight altitude: the sortie's vertical energy, paid
     by every vehicle, is added to each bound (nothing with the paper's model).
+    ``time_left`` (seconds, e.g. :meth:`planner.stop.TimeLimit.remaining_s`):
+    a bound beyond the farthest anchor's is computed only when its estimate
+    (:func:`bound_costs_s`) is below :data:`FREE_BOUND_S` or fits in the time
+    left; the others are named as skipped in each ``why``.
     """
-    bounds = _horizontal_bounds(anchors_xy, n_uavs, energy)
+    bounds = _horizontal_bounds(anchors_xy, n_uavs, energy, time_left)
     vertical = sortie_j(energy, altitude_m)
     if not vertical:
         return bounds
@@ -445,12 +494,43 @@ def lower_bounds(
 
 
 def _horizontal_bounds(
-    anchors_xy: FloatArray, n_uavs: int, energy: EnergyModel
+    anchors_xy: FloatArray,
+    n_uavs: int,
+    energy: EnergyModel,
+    time_left: Callable[[], float] | None = None,
 ) -> tuple[LowerBound, ...]:
     """The bounds of the module docstring, without the sortie's vertical energy."""
     pts = np.asarray(anchors_xy, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 0:
         return (LowerBound(name="empty", energy_j=0.0, why="no targets"),)
+    costs = bound_costs_s(len(pts) // 3)
+    skipped: list[str] = []
+
+    def fits(name: str) -> bool:
+        cost = costs[name]
+        if time_left is None or cost < FREE_BOUND_S or cost <= time_left():
+            return True
+        skipped.append(name)
+        return False
+
+    bounds = _bounds_within(pts, n_uavs, energy, fits)
+    if not skipped:
+        return bounds
+    note = (
+        f" (weaker than it could be: {', '.join(skipped)} skipped to keep --time-limit)"
+    )
+    return tuple(
+        LowerBound(name=b.name, energy_j=b.energy_j, why=b.why + note) for b in bounds
+    )
+
+
+def _bounds_within(
+    pts: FloatArray,
+    n_uavs: int,
+    energy: EnergyModel,
+    fits: Callable[[str], bool],
+) -> tuple[LowerBound, ...]:
+    """The bounds ``fits`` allows (asked once each, cheapest first), horizontal."""
     far = float(np.linalg.norm(pts, axis=1).max())
     farthest = LowerBound(
         name="farthest-anchor",
@@ -458,19 +538,25 @@ def _horizontal_bounds(
         why="the vehicle measuring at the farthest anchor flies there and back "
         "and measures at least once",
     )
-    mst = minimum_spanning_tree(np.vstack([np.zeros(2), pts]))
-    w = sum(e[2] for e in mst)
-    average = LowerBound(
-        name="spanning-tree average",
-        energy_j=(energy.move_j_per_m * w + energy.measure_j * len(pts)) / n_uavs,
-        why="all tours meet at home, so together they are at least as long as "
-        "the MST of home and all anchors; the maximum is at least the mean",
-    )
-    bounds = [farthest, average]
+    bounds = [farthest]
+    if fits("spanning-tree average"):
+        mst = minimum_spanning_tree(np.vstack([np.zeros(2), pts]))
+        w = sum(e[2] for e in mst)
+        bounds.append(
+            LowerBound(
+                name="spanning-tree average",
+                energy_j=(energy.move_j_per_m * w + energy.measure_j * len(pts))
+                / n_uavs,
+                why="all tours meet at home, so together they are at least as "
+                "long as the MST of home and all anchors; the maximum is at "
+                "least the mean",
+            )
+        )
     m = len(pts) // 3
     triples = pts.reshape(m, 3, 2)
     n_groups = n_uavs // 3
-    if m <= DENSE_LIMIT:
+    dense = m <= DENSE_LIMIT and fits("shared-pair and far-partition")
+    if dense:
         p = _pair_triangles(triples)
         bounds.append(
             LowerBound(
@@ -480,7 +566,7 @@ def _horizontal_bounds(
                 "home -> both targets -> home",
             )
         )
-    if m <= LAGRANGE_LIMIT:
+    if m <= LAGRANGE_LIMIT and fits("far-forest and far-tours"):
         forest, tours = _far_bounds(triples, n_groups, energy)
         bounds.append(
             LowerBound(
@@ -499,7 +585,7 @@ def _horizontal_bounds(
                 "the anchor-triple metric; some group's mean UAV flies 1/k of it",
             )
         )
-    if m <= DENSE_LIMIT:
+    if dense:
         bounds.append(
             LowerBound(
                 name="far-partition",

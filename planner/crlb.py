@@ -31,6 +31,7 @@ radius in the sense of :attr:`planner.localize.Fix.error_m`. Pure: no I/O.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,14 +44,22 @@ __all__ = [
     "PAYLOAD_RSSI_HZ",
     "Crlb",
     "RadioModel",
+    "circle_radii_m",
     "circle_radius_m",
     "crlb",
+    "crlb_many",
     "hover_covariance_db2",
     "information_matrix",
     "mean_rssi_dbm",
     "plan_crlb",
 ]
 
+MAX_FOREIGN_HOVERS = 48
+"""Other targets' hovers a plan's bound counts per target at most (the
+nearest usable ones): at paper sizes every one in range (``missions/area.csv``
+has at most 33), at 10 000 targets thousands, whose correlated covariance
+costs K³ per target while the far ones, near the floor, add little. Fewer
+receivers only widen the bound."""
 PAYLOAD_RSSI_HZ = 5.0
 """Samples per second of one beacon during a hover: the simulated payload's
 rate (``sitl``'s ``rssi_hz``), what a prediction assumes; a real payload's
@@ -119,6 +128,13 @@ class RadioModel:
         if self.sensitivity_dbm is None:
             return True
         return mean_dbm >= self.sensitivity_dbm + max(3.0 * self.fading_db, 3.0)
+
+    def usable_means(self, means_dbm: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """:meth:`usable_mean` of each mean, at once (same shape)."""
+        m = np.asarray(means_dbm, dtype=np.float64)
+        if self.sensitivity_dbm is None:
+            return np.ones(m.shape, dtype=bool)
+        return np.asarray(m >= self.sensitivity_dbm + max(3.0 * self.fading_db, 3.0))
 
     @property
     def nuisance(self) -> tuple[str, ...]:
@@ -263,30 +279,110 @@ def circle_radius_m(covariance_xy_m2: npt.ArrayLike) -> float:
     For ``e ~ N(0, diag(λ1, λ2))`` (the eigenvalues of Σ),
     ``P(|e| <= r) = (1 / 2π) ∫ 1 - exp(-r² / (2 q(θ))) dθ`` with
     ``q(θ) = λ1 cos²θ + λ2 sin²θ``; the trapezoidal rule on the smooth
-    periodic integrand is spectrally accurate, the radius found by bisection
-    between the two circular cases. (:func:`planner.localize.error_radius_m`
-    is the same function with a chosen coverage.)
+    periodic integrand is spectrally accurate, the radius found between the
+    two circular cases by Newton's method kept inside the bracket (a
+    bisection step when it would leave it): a few steps instead of forty,
+    because the planner's accuracy search (:mod:`planner.accuracy`) asks for
+    thousands of bounds. (:func:`planner.localize.error_radius_m` is the same
+    function with a chosen coverage.)
     """
-    cov = np.asarray(covariance_xy_m2, dtype=np.float64)
-    lam = np.clip(np.linalg.eigvalsh(0.5 * (cov + cov.T)), 0.0, None)
-    if lam[-1] <= 0.0:
-        return 0.0
+    return float(circle_radii_m(np.asarray(covariance_xy_m2)[None])[0])
+
+
+def circle_radii_m(covariances_xy_m2: npt.ArrayLike) -> FloatArray:
+    """:func:`circle_radius_m` of each of ``(N, 2, 2)`` covariances, at once."""
+    cov = np.asarray(covariances_xy_m2, dtype=np.float64).reshape(-1, 2, 2)
+    lam = np.clip(np.linalg.eigvalsh(0.5 * (cov + cov.transpose(0, 2, 1))), 0.0, None)
+    out = np.zeros(cov.shape[0])
+    live = lam[:, -1] > 0.0
+    if not np.any(live):
+        return out
+    lam = lam[live]
     theta = np.linspace(0.0, math.pi, 512, endpoint=False)
     q = np.maximum(
-        lam[0] * np.cos(theta) ** 2 + lam[1] * np.sin(theta) ** 2, lam[-1] * 1e-18
+        lam[:, :1] * np.cos(theta) ** 2 + lam[:, 1:] * np.sin(theta) ** 2,
+        lam[:, 1:] * 1e-18,
     )
     k = math.sqrt(-2.0 * math.log(1.0 - _COVERAGE_1SIGMA))
-    lo = k * math.sqrt(lam[0]) * 0.999
-    hi = k * math.sqrt(lam[1]) * 1.001
+    lo = k * np.sqrt(lam[:, 0]) * 0.999
+    hi = k * np.sqrt(lam[:, 1]) * 1.001
+    inv = 1.0 / (2.0 * q)
+    r = 0.5 * (lo + hi)
+    todo = np.ones(r.shape, dtype=bool)
     for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if float(np.mean(1.0 - np.exp(-(mid * mid) / (2.0 * q)))) < _COVERAGE_1SIGMA:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-12 * hi:
+        g = np.exp(-(r * r)[todo, None] * inv[todo])
+        excess = 1.0 - g.mean(axis=1) - _COVERAGE_1SIGMA
+        lo_t, hi_t, r_t = lo[todo], hi[todo], r[todo]
+        lo_t = np.where(excess < 0.0, r_t, lo_t)
+        hi_t = np.where(excess < 0.0, hi_t, r_t)
+        slope = 2.0 * r_t * (g * inv[todo]).mean(axis=1)  # d excess / dr > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(slope > 0.0, r_t - excess / slope, np.nan)
+        close = np.abs(step - r_t) <= 1e-13 * hi_t  # converged (NaN: not)
+        inside = close | ((lo_t < step) & (step < hi_t))
+        step = np.where(inside, step, 0.5 * (lo_t + hi_t))
+        done = close | (hi_t - lo_t <= 1e-12 * hi_t)
+        lo[todo], hi[todo], r[todo] = lo_t, hi_t, step
+        todo[np.flatnonzero(todo)[done]] = False
+        if not np.any(todo):
             break
-    return 0.5 * (lo + hi)
+    out[live] = r
+    return out
+
+
+def crlb_many(
+    targets_enu: npt.ArrayLike,
+    receivers_enu: npt.ArrayLike,
+    samples: npt.ArrayLike,
+    model: RadioModel,
+) -> FloatArray:
+    """:attr:`Crlb.error_m` of :func:`crlb` (height known) for ``N`` targets
+    ``(N, 3)``, target ``i`` measured from ``receivers_enu[i]`` ``(N, K, 3)``
+    with ``samples`` ``(K,)`` each, at once (the accuracy search prices
+    thousands of geometries): the same arithmetic, batched."""
+    x = np.asarray(targets_enu, dtype=np.float64).reshape(-1, 3)
+    a = np.asarray(receivers_enu, dtype=np.float64).reshape(x.shape[0], -1, 3)
+    n_t, k = a.shape[0], a.shape[1]
+    if n_t == 0:
+        return np.zeros(0)
+    n = np.asarray(samples, dtype=np.float64).reshape(k)
+    if np.any(n < 1):
+        raise InvalidScenarioError("every hover needs at least one sample")
+    quant2 = 0.0 if model.quantization_db is None else model.quantization_db**2 / 12
+    per_sample = model.fading_db**2
+    cov = np.zeros((n_t, k, k))
+    if model.shadowing_corr_m is not None:
+        if model.shadowing_db > 0:
+            dist = np.linalg.norm(a[:, :, None, :] - a[:, None, :, :], axis=3)
+            cov += model.shadowing_db**2 * np.exp(-dist / model.shadowing_corr_m)
+            cov += _JITTER_DB2 * np.eye(k)
+    else:
+        per_sample += model.shadowing_db**2
+    cov += np.diag(per_sample / n + quant2)
+    if not np.any(np.diag(cov[0]) > 0):
+        return np.zeros(n_t)
+    if k < 3:
+        return np.full(n_t, math.inf)
+    radio = model.path_loss
+    diff = x[:, None, :] - a
+    dist2 = np.maximum(np.sum(diff * diff, axis=2), 1e-18)
+    gain = 10.0 * radio.exponent / math.log(10.0)
+    cols = [-(gain / dist2)[:, :, None] * diff[:, :, :2]]
+    for name in model.nuisance:
+        if name == "p0":
+            cols.append(np.ones((n_t, k, 1)))
+        else:
+            d = np.maximum(np.sqrt(dist2), radio.d0_m)
+            cols.append((-10.0 * np.log10(d / radio.d0_m))[:, :, None])
+    h = np.concatenate(cols, axis=2)
+    info = h.transpose(0, 2, 1) @ np.linalg.solve(cov, h) + prior_information(model, 2)
+    bad = np.linalg.cond(info) > 1e12
+    out = np.full(n_t, math.inf)
+    good = ~bad
+    if np.any(good):
+        c = np.linalg.inv(info[good])[:, :2, :2]
+        out[good] = circle_radii_m(0.5 * (c + c.transpose(0, 2, 1)))
+    return out
 
 
 def crlb(
@@ -325,38 +421,86 @@ def crlb(
     return Crlb(covariance_xy_m2=cov_xy, error_m=circle_radius_m(cov_xy))
 
 
+_CHUNK_TARGETS = 256
+"""Targets whose distances to every hover are computed at once."""
+
+
+def _nearest_hovers(
+    targets: FloatArray, hovers: FloatArray, per: int, range_m: float, k: int
+) -> list[npt.NDArray[np.int64]]:
+    """Per target, the indices of the ``k`` hovers nearest to it within
+    ``range_m`` (3-D), nearest first, its own ``per`` hovers (target ``i``'s
+    are ``i·per .. i·per + per - 1``) left out: distances in chunks of
+    targets, so a plan of tens of thousands of hovers needs no M x M array."""
+    out: list[npt.NDArray[np.int64]] = []
+    k = min(k, len(hovers))
+    for lo in range(0, len(targets), _CHUNK_TARGETS):
+        block = targets[lo : lo + _CHUNK_TARGETS]
+        d = np.linalg.norm(block[:, None, :] - hovers[None, :, :], axis=2)
+        for row, i in enumerate(range(lo, lo + len(block))):
+            d[row, i * per : (i + 1) * per] = np.inf
+        part = (
+            np.argpartition(d, k - 1, axis=1)[:, :k]
+            if k < d.shape[1]
+            else (np.tile(np.arange(d.shape[1]), (len(block), 1)))
+        )
+        for row in range(len(block)):
+            idx = part[row]
+            dist = d[row, idx]
+            order = np.lexsort((idx, dist))
+            idx, dist = idx[order], dist[order]
+            out.append(idx[dist <= range_m].astype(np.int64))
+    return out
+
+
 def plan_crlb(
     plan: Plan,
     model: RadioModel,
     *,
     rssi_hz: float = PAYLOAD_RSSI_HZ,
     range_m: float | None = None,
+    heights_m: Mapping[int, float] | None = None,
 ) -> tuple[Crlb, ...]:
     """Each target's bound (:func:`crlb`) for the plan's hovers, at its coarse
     position (height known), with ``floor(hover_s · rssi_hz)`` samples per
     hover (at least 1), in target order.
 
-    The positions are the target's own three and, with ``range_m``, every
-    other hover of the plan within ``range_m`` (3-D) whose expected mean is
-    clear of the sensitivity floor (:meth:`RadioModel.usable_mean`): the
-    payload samples every beacon it hears at every hover, and the matched
-    estimator uses them.
+    The positions are the target's own three and, with ``range_m``, the other
+    hovers of the plan within ``range_m`` (3-D) whose expected mean is clear
+    of the sensitivity floor (:meth:`RadioModel.usable_mean`), the nearest
+    :data:`MAX_FOREIGN_HOVERS` of them: the payload samples every beacon it
+    hears at every hover, and the matched estimator uses them.
+
+    ``heights_m`` (sysid -> height above home of that vehicle's hovers: its
+    launch point plus its cruise layer, as the separation measures fly them)
+    puts each hover at its vehicle's height; None: all at the plan's altitude.
     """
     n = max(1, math.floor(plan.params.hover_s * rssi_hz + 1e-9))
-    every = plan.anchors_enu.reshape(-1, 3)
+    anchors = np.array(plan.anchors_enu, dtype=np.float64)
+    if heights_m is not None:
+        for route in plan.routes:
+            for t, a in route.visits:
+                anchors[t, a, 2] = heights_m[route.sysid]
+    every = anchors.reshape(-1, 3)
+    per = anchors.shape[1]
+    targets = np.asarray(plan.targets_enu, dtype=np.float64).reshape(-1, 3)
+    nearest = (
+        _nearest_hovers(targets, every, per, range_m, MAX_FOREIGN_HOVERS + per)
+        if range_m is not None
+        else None
+    )
     out = []
-    for i in range(len(plan.scenario.targets)):
-        x = plan.targets_enu[i]
-        own = plan.anchors_enu[i]
+    for i in range(len(targets)):
+        x = targets[i]
+        own = anchors[i]
         recv = own
-        if range_m is not None:
-            others = np.delete(
-                every, np.arange(i * own.shape[0], (i + 1) * own.shape[0]), axis=0
-            )
-            d = np.linalg.norm(others - x, axis=1)
-            near = others[d <= range_m]
+        if nearest is not None:
+            # The expected mean falls with distance, so the nearest hovers in
+            # range are the usable ones.
+            near = every[nearest[i]]
             mean = mean_rssi_dbm(x, near, model.path_loss)
-            keep = np.array([model.usable_mean(float(v)) for v in mean], dtype=bool)
-            recv = np.vstack([own, near[keep]]) if keep.size else own
+            keep = model.usable_means(mean)
+            usable = near[keep][:MAX_FOREIGN_HOVERS] if keep.size else near[:0]
+            recv = np.vstack([own, usable]) if len(usable) else own
         out.append(crlb(x, recv, np.full(recv.shape[0], float(n)), model))
     return tuple(out)

@@ -28,6 +28,15 @@ Search (deterministic for a seed; the caller's ``stop`` may cut it short):
    reinsert each where it raises the objective least, then local search.
    The result is accepted by simulated annealing on the maximum (temperature
    falling over the round budget), and the best solution seen is kept.
+4. From :data:`PENALISED_FROM` (100) targets, the rounds (3.) work on a
+   penalised total instead: the sum of the route costs plus
+   ``_OVER_WEIGHT`` (10) times each route's excess over a cap 0.5 %
+   (``_CAP_BELOW``) below the best maximum found, lowered whenever the best
+   improves (a distance-constrained problem: a solution under the cap is a
+   new best). Its local search tries relocate from every route and swap and
+   2-opt* on every pair of routes (each once: both are symmetric), the
+   reinsertion takes the cheapest place under the total, and annealing
+   accepts on the total.
 
 On paper-style scenarios (60 targets, 4 groups, 100 rounds) annealing gave
 about 0.5 % lower maximum energy than keeping only improvements; longer runs
@@ -35,6 +44,49 @@ about 0.5 % lower maximum energy than keeping only improvements; longer runs
 there. At 120 targets it is: 1000 rounds gave 213.1, 206.5 and 204.8 kJ on
 seeds 0-2 against 213.8, 209.8 and 211.5 kJ with the default 100 (which end
 in about 0.6 s, inside the default 1 s limit).
+
+Why the penalised rounds (measured on CPU time, ``time.process_time``, on a
+shared 2-core machine; seeds 0-9 unless said): at 120 targets / 4 groups
+the four routes of a local optimum cost within about 1 % of each other, so
+the maximum only falls with the total; under (max, sum) a move that shortens
+the total but lifts one route a little is refused, under the cap it is
+taken. Whole plans, 1 s CPU limit, the old search and this one interleaved
+seed by seed: 211.3 -> 210.0 kJ mean max (seeds 10-19: 212.2 -> 211.2 kJ),
+and 210.9 -> 209.5 kJ once relocate scored all the other routes' edges in
+one array (the same moves, faster: about 90 instead of 40 rounds a
+second). At 60 targets the penalised rounds were no
+better per round (183.9 against 183.7 kJ with 100 rounds each) and, before
+that faster relocate, slower (a 1 s plan no longer ran its 100 rounds:
+184.7 against 184.0 kJ), hence the threshold. On the granular search (1 000 targets / 10 groups, 7 s of
+search, seeds 0-4) they gave 268.0 against 265.6 kJ, so it keeps
+(max, sum). A cap 0.3 % or 1 % below, or a weight of 3 or 30, were within
+0.5 kJ of these or worse.
+
+Tried and not kept (same measure, the search alone given 0.6 s at
+120 targets, surrogate maximum; the old search gave 211.4 kJ): a smaller or
+larger ruin (10, 15, 35 targets: 214.3, 213.2, 213.1); Or-opt inside every
+changed route in each descent (214.7: slower rounds); relocations from the
+other routes too (211.3); the ruin seeded in the costliest route (211.0 and
+211.6 for always and half the time); the sum of squared route costs as the
+second criterion (211.7; at 1 000 targets 265.7 against 265.6 over seeds
+0-4); re-routing the costliest route with another as one tour
+(2-opt + Or-opt) cut at its best two places (216.2: about four times
+slower rounds); a final Or-opt polish of the best routes (within
+0.2 kJ); other annealing temperatures (210.6-211.8); the reinsertion at the
+cheapest place, or with a penalty above the maximum, while the rounds keep
+(max, sum) (212.5, 211.5). At 1 000 targets, a 50-target ruin gave 264.2
+against 265.6 kJ (seeds 0-4), within the spread of the seeds (the same
+search gives 260.1 kJ on seeds 5-9), so it was not taken.
+
+Time limit: with ``until_stop`` (and a stop criterion) the rounds go on
+until ``stop`` fires, in cycles of ``max_rounds`` rounds (one annealing
+schedule each) that each restart from the best routes: 120 targets, 5 s of
+search, 209.0 -> 208.2 kJ, but whole plans at the 1 s default gave 209.8
+without and 210.1 kJ with it (the 100 rounds end at 0.7-0.95 s).
+:func:`planner.solve.plan` does not ask for it: it would make every
+``gcs plan`` (which always passes its ``--time-limit``) run to the limit and
+depend on the machine, while ``--iterations`` gives a reproducible plan
+whenever its rounds fit in the limit.
 
 At scale (module constants, chosen by measurement):
 
@@ -85,6 +137,7 @@ from planner.types import EnergyModel, FloatArray
 __all__ = [
     "DENSE_LIMIT",
     "GRANULAR_FROM",
+    "PENALISED_FROM",
     "Distances",
     "FairResult",
     "StopCriterion",
@@ -104,10 +157,15 @@ DENSE_LIMIT = 2000
 """Up to this many targets the triple distances are one dense matrix."""
 GRANULAR_FROM = 300
 """From this many targets the search uses neighbour lists (:class:`_Granular`)."""
+PENALISED_FROM = 100
+"""From this many targets (below :data:`GRANULAR_FROM`) the rounds lower a
+penalised total under a cap instead of (max, sum)."""
 _NEAR = 10
 _BLOCK_LEGS = 2_000_000
 _T_START, _T_END = 0.01, 0.0005  # annealing temperatures, share of the best max
 _RUIN_MAX = 25  # targets removed per round at most
+_CAP_BELOW = 0.005  # the penalised search's cap: this share below the best max
+_OVER_WEIGHT = 10.0  # penalty per joule a route costs above the cap
 
 
 def triple_matrix(
@@ -173,6 +231,9 @@ class _Search:
         self.e_p = energy.measure_j
         self.routes = [list(r) for r in routes]
         self.costs = [self.cost(r) for r in self.routes]
+        # None: the lexicographic (max, sum) objective; a number: the
+        # penalised total (:meth:`penalised`) with this cap on a route's cost
+        self.cap: float | None = None
 
     # -- costs ---------------------------------------------------------------
     def length(self, r: Sequence[int]) -> float:
@@ -187,6 +248,28 @@ class _Search:
     def objective(self, costs: Sequence[float] | None = None) -> tuple[float, float]:
         c = self.costs if costs is None else costs
         return (max(c), sum(c))
+
+    def term(self, c: FloatArray) -> FloatArray:
+        """A route's share of the total the moves lower: its cost, plus the
+        penalty above :attr:`cap` when that is set."""
+        if self.cap is None:
+            return c
+        out: FloatArray = c + _OVER_WEIGHT * np.maximum(0.0, c - self.cap)
+        return out
+
+    def rest_total(self, costs: Sequence[float]) -> float:
+        """The :meth:`term` sum of the routes a move leaves unchanged."""
+        if self.cap is None:
+            return sum(costs)
+        return self.penalised(costs)
+
+    def penalised(self, costs: Sequence[float] | None = None) -> float:
+        """Sum of the route costs plus ``_OVER_WEIGHT`` times their excess over the cap."""
+        cap = self.cap
+        c = self.costs if costs is None else costs
+        if cap is None:
+            return float(sum(c))
+        return float(sum(x + _OVER_WEIGHT * max(0.0, x - cap) for x in c))
 
     # -- moves ---------------------------------------------------------------
     def two_opt(self, g: int) -> bool:
@@ -235,7 +318,14 @@ class _Search:
         return True
 
     def _score(self, new_max: FloatArray, new_sum: FloatArray) -> FloatArray:
-        """Lexicographic (max, sum) improvement as one number: < 0 is better."""
+        """Lexicographic (max, sum) improvement as one number: < 0 is better.
+
+        With a cap, ``new_sum`` is the penalised total and only it counts.
+        """
+        if self.cap is not None:
+            old = self.penalised()
+            lower: FloatArray = np.where(new_sum < old - _EPS, new_sum - old, np.inf)
+            return lower
         old_max, old_sum = self.objective()
         tie = np.abs(new_max - old_max) <= _EPS
         score: FloatArray = np.where(
@@ -259,31 +349,41 @@ class _Search:
         new_a = self.costs[a] - self.e_mo * removal - self.e_p
         if len(ra) == 1:
             new_a = np.zeros(1)
-        best: tuple[float, int, int, int] | None = None
-        for b in range(len(self.routes)):
-            if b == a:
-                continue
-            pb = np.array([self.home, *self.routes[b], self.home])
-            delta = (
-                d[pb[None, :-1], xs[:, None]]
-                + d[xs[:, None], pb[None, 1:]]
-                - d[pb[None, :-1], pb[None, 1:]]
-            )  # (na, nb + 1)
-            pos = delta.argmin(axis=1)
-            extra = delta[np.arange(len(xs)), pos]
-            if self.routes[b]:
-                new_b = self.costs[b] + self.e_mo * extra + self.e_p
-            else:
-                new_b = self.e_mo * 2.0 * d[self.home, xs] + self.e_p
-            others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
-            rest_max = max(others) if others else 0.0
-            new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
-            score = self._score(new_max, new_a + new_b + sum(others))
-            i = int(score.argmin())
-            if score[i] < 0 and (best is None or score[i] < best[0]):
-                best = (float(score[i]), b, i, int(pos[i]))
-        if best is None:
+        # every other route's edges at once (an empty route: home -> home)
+        bs = [b for b in range(len(self.routes)) if b != a]
+        if not bs:
             return False
+        paths = [np.array([self.home, *self.routes[b], self.home]) for b in bs]
+        starts = np.cumsum([0] + [len(pb) - 1 for pb in paths[:-1]])
+        tail = np.concatenate([pb[:-1] for pb in paths])
+        head = np.concatenate([pb[1:] for pb in paths])
+        delta = (
+            d[tail[None, :], xs[:, None]]
+            + d[xs[:, None], head[None, :]]
+            - d[tail[None, :], head[None, :]]
+        )  # (na, edges of all the other routes)
+        extra = np.minimum.reduceat(delta, starts, axis=1)  # (na, len(bs))
+        costs_b = np.array([self.costs[b] for b in bs])
+        new_b = costs_b[None, :] + self.e_mo * extra + self.e_p
+        rest_max = np.zeros(len(bs))
+        rest = np.zeros(len(bs))
+        for k, b in enumerate(bs):
+            others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
+            rest_max[k] = max(others) if others else 0.0
+            rest[k] = self.rest_total(others)
+        new_a_col = new_a[:, None]
+        new_max = np.maximum(np.maximum(new_a_col, new_b), rest_max[None, :])
+        score = self._score(
+            new_max, self.term(new_a_col) + self.term(new_b) + rest[None, :]
+        ).T  # (len(bs), na): the first route, then the first target, on ties
+        flat = int(score.argmin())
+        kb, i = divmod(flat, len(xs))
+        if not score[kb, i] < 0:
+            return False
+        b = bs[kb]
+        lo = int(starts[kb])
+        k = int(delta[i, lo : lo + len(paths[kb]) - 1].argmin())
+        best = (float(score[kb, i]), b, i, k)
         _, b, i, k = best
         x = ra.pop(i)
         self.routes[b].insert(k, int(x))
@@ -308,9 +408,9 @@ class _Search:
         new_b = self.costs[b] + self.e_mo * (in_b.T - out_b[None, :])
         others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
         rest_max = max(others) if others else 0.0
-        rest_sum = sum(others)
+        rest_sum = self.rest_total(others)
         new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
-        new_sum = new_a + new_b + rest_sum
+        new_sum = self.term(new_a) + self.term(new_b) + rest_sum
         score = self._score(new_max, new_sum)
         k = int(score.argmin())
         i, j = divmod(k, len(rb))
@@ -344,7 +444,8 @@ class _Search:
         others = [c for g, c in enumerate(self.costs) if g not in (a, b)]
         rest_max = max(others) if others else 0.0
         new_max = np.maximum(np.maximum(new_a, new_b), rest_max)
-        new_sum = new_a + new_b + sum(others)
+        rest_sum = self.rest_total(others)
+        new_sum = self.term(new_a) + self.term(new_b) + rest_sum
         score = self._score(new_max, new_sum)
         k = int(score.argmin())
         bi, bj = divmod(k, nb + 1)
@@ -361,6 +462,8 @@ class _Search:
         """Descend to a local optimum; False if ``should_stop`` cut it short.
 
         2-opt runs only on routes changed since they were last optimised.
+        Under (max, sum) the moves start from the costliest route; with a
+        :attr:`cap`, from every route (each lowers the penalised total).
         """
         groups = range(len(self.routes))
         dirty = set(groups)
@@ -373,6 +476,18 @@ class _Search:
             dirty.clear()
             before = [list(r) for r in self.routes]
             order = sorted(groups, key=lambda g: -self.costs[g])
+            if self.cap is not None:
+                # the penalised total: every route's moves can lower it
+                # (swap and 2-opt* are symmetric: each pair once)
+                moved = any(self.relocate(a) for a in order) or any(
+                    self.swap(a, b) or self.two_opt_star(a, b)
+                    for i, a in enumerate(order)
+                    for b in order[i + 1 :]
+                )
+                if not moved:
+                    return True
+                dirty = {g for g in groups if self.routes[g] != before[g]}
+                continue
             moved = self.relocate(order[0])
             if not moved:
                 # Moves start from the costliest route: only it can lower the
@@ -405,6 +520,9 @@ class _Search:
             row = self.d[int(x)]
             col = row  # the distances are exactly symmetric
             best: tuple[float, float, int, int] | None = None
+            if self.cap is not None:
+                terms = [self.penalised([c]) for c in self.costs]
+                total = sum(terms)
             for g, r in enumerate(self.routes):
                 a, b, ab = edges[g]
                 delta = col[a] + row[b] - ab
@@ -414,9 +532,12 @@ class _Search:
                     if r
                     else self.cost([int(x)])
                 )
-                cand = list(self.costs)
-                cand[g] = new
-                key = (max(cand), sum(cand), g, k)
+                if self.cap is None:
+                    cand = list(self.costs)
+                    cand[g] = new
+                    key = (max(cand), sum(cand), g, k)
+                else:
+                    key = (total + self.penalised([new]) - terms[g], 0.0, g, k)
                 if best is None or key < best:
                     best = key
             assert best is not None
@@ -767,6 +888,7 @@ def fair_routes(
     max_rounds: int,
     stop: StopCriterion | None = None,
     on_local_optimum: Callable[[Sequence[Sequence[int]]], None] | None = None,
+    until_stop: bool = False,
 ) -> FairResult:
     """Improve ``start`` routes on distance matrix ``d`` (home last).
 
@@ -803,34 +925,61 @@ def fair_routes(
     best_routes = [list(r) for r in search.routes]
     best_obj = current_obj = search.objective()
     current_routes = best_routes
+    # From PENALISED_FROM targets the small search's rounds lower a penalised
+    # total: the sum of the route costs plus _OVER_WEIGHT times their excess
+    # over a cap just below the best maximum (a distance-constrained problem;
+    # a solution under the cap is a new best). The others keep (max, sum).
+    penalise = m >= PENALISED_FROM and not isinstance(search, _Granular)
+
+    def new_cap() -> float:
+        """Set the cap below the best maximum; the current routes' total under it."""
+        search.cap = best_obj[0] * (1.0 - _CAP_BELOW)
+        return search.penalised([search.cost(r) for r in current_routes])
+
+    current_total = new_cap() if penalise else 0.0
     # Ruin about a third of the targets (up to 25): on paper-style scenarios
     # (60 targets, 4 groups) this beat a quarter and an eighth.
     size = max(2, min(_RUIN_MAX, round(0.35 * m)))
-    while stopped_by == "iterations" and rounds < max_rounds:
+    # `until_stop` (with a stop criterion): rounds go on until it fires, in
+    # cycles of `max_rounds` rounds (one annealing schedule each), each
+    # cycle from the best routes found.
+    anytime = until_stop and stop is not None and max_rounds > 0
+    cycle = max(max_rounds, 1)
+    while stopped_by == "iterations" and (anytime or rounds < max_rounds):
         if cut():
             stopped_by = "stop"
             break
+        if rounds and rounds % cycle == 0:  # a new cycle, from the best
+            current_routes, current_obj = best_routes, best_obj
+            search.routes = [list(r) for r in current_routes]
+            search.costs = [search.cost(r) for r in search.routes]
+            if penalise:
+                current_total = new_cap()
         search.ruin_recreate(rng, size)
         finished = search.local_search(cut)
         seen()
-        # Simulated-annealing acceptance on the maximum (the temperature falls
-        # geometrically from 1 % to 0.05 % of the best maximum over the round
-        # budget): accepting slightly worse solutions lets the search leave a
-        # local optimum that ruin-and-recreate alone returns to.
+        # Simulated-annealing acceptance (the temperature falls geometrically
+        # from 1 % to 0.05 % of the best maximum over a cycle): accepting
+        # slightly worse solutions lets the search leave a local optimum that
+        # ruin-and-recreate alone returns to.
         temperature = (
-            best_obj[0]
-            * _T_START
-            * (_T_END / _T_START) ** (rounds / max(max_rounds, 1))
+            best_obj[0] * _T_START * (_T_END / _T_START) ** ((rounds % cycle) / cycle)
         )
-        draw = float(rng.random())
+        slack = -temperature * np.log(max(float(rng.random()), 1e-300))
         rounds += 1
         obj = search.objective()
         if _lex_better(obj, best_obj):
             best_routes, best_obj = [list(r) for r in search.routes], obj
-        if _lex_better(obj, current_obj) or obj[0] < current_obj[0] - (
-            temperature * np.log(max(draw, 1e-300))
-        ):
+            if penalise:
+                current_total = new_cap()
+        if penalise:
+            accept = search.penalised() < current_total + slack
+        else:
+            accept = _lex_better(obj, current_obj) or obj[0] < current_obj[0] + slack
+        if accept:
             current_routes, current_obj = [list(r) for r in search.routes], obj
+            if penalise:
+                current_total = search.penalised()
         else:
             search.routes = [list(r) for r in current_routes]
             search.costs = [search.cost(r) for r in search.routes]

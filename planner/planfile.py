@@ -202,6 +202,14 @@ class PlanRecord:
         return MappingProxyType(dict.fromkeys(self.sysids, self.plan.params.altitude_m))
 
     @property
+    def hover_heights_m(self) -> Mapping[int, float]:
+        """``sysid -> height above home of that vehicle's hovers``: its launch
+        point plus its cruise layer, as the separation measures fly them."""
+        return MappingProxyType(
+            {s: self.launch_points[s].alt_m + self.altitudes_m[s] for s in self.sysids}
+        )
+
+    @property
     def takeoff_s(self) -> dict[int, float]:
         """``sysid -> planned takeoff (s after the first vehicle's start)``."""
         return {v.sysid: v.takeoff_s for v in self.timing.vehicles}

@@ -44,6 +44,18 @@ The model (pure, over a :class:`~planner.types.Plan` and its
   trajectories the relative position is linear on each interval between the
   union of their knots, so the exact minimum distance on each interval is the
   clipped minimum of a quadratic; no sampling.
+- **At scale** (:func:`_staggered`, :func:`_closest_and_under`): the same
+  delays and the same closest pairs as checking every pair at every shift
+  (:func:`_stagger`, :func:`fleet_closest`: the reference the tests compare
+  against), but only segments that come near are checked: every trajectory
+  is cut into pieces no longer than the minimum separation, pieces are paired
+  on a grid of cells (place, and for the closing check also time), pairs
+  whose segments never come within the minimum (plus the plan margin) are
+  dropped, and the rest are evaluated exactly, vectorised, at the shifts
+  where they share time. 240 UAVs (10 000 targets) took 11-14 s of CPU, more
+  than 8 minutes before. A ``stop`` criterion bounds the search
+  (:func:`deconflict`): the vehicles it leaves take off one after another's
+  landing, which is safe but long.
 
 Energy: the climbs are charged at ``climb_j_per_m`` per metre up and down
 (:func:`climb_j_per_m`: the model's fitted ``vertical_j_per_m``, or, when it is
@@ -55,11 +67,12 @@ the landing), for the plan with and without the safety measures alike.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
+import numpy.typing as npt
 
 from planner.errors import InvalidScenarioError
 from planner.timing import Timing, retime
@@ -97,6 +110,8 @@ from position reports (1e-7 degrees, millimetres of altitude, straight lines
 between reports) must not read a pair planned at exactly the minimum, such as
 two vehicles loitering on one layer over launch points twice the grid spacing
 apart, as a breach of it."""
+IntArray = npt.NDArray[np.int64]
+
 MAX_TAKEOFF_TOLERANCE_S = 60.0
 """The largest ``--takeoff-tolerance-s`` accepted: beyond a minute a fleet's
 timeline is not a plan any more."""
@@ -186,6 +201,9 @@ class Safety:
     pairs closer than the minimum, worst first; ``energy_j`` per sysid with the
     safety measures, ``baseline_energy_j`` without (home launch, the
     measurement altitude), both charging the climbs at ``climb_j_per_m``.
+    ``stagger_cut_sysid``: the first vehicle whose delay the time limit left
+    to the fallback (it and every later one take off after all earlier ones
+    landed; not recorded in plan.json); None when every delay was searched.
     """
 
     params: SafetyParams
@@ -199,6 +217,7 @@ class Safety:
     energy_j: Mapping[int, float]
     baseline_energy_j: Mapping[int, float]
     baseline_closest: Approach | None = field(default=None)
+    stagger_cut_sysid: int | None = field(default=None)
 
     @property
     def takeoff_s(self) -> dict[int, float]:
@@ -501,11 +520,12 @@ def _stagger(
     takes off up to ``takeoff_tolerance_s`` earlier or later (the clearance's
     minimum over that window of delays, on the :data:`SHIFT_STEP_S` grid);
     else, within ``max_delay_s``, the delay with the largest such clearance.
-    The stagger keeps :data:`PLAN_MARGIN_M` more than the minimum."""
+    The stagger keeps :data:`PLAN_MARGIN_M` more than the minimum.
+
+    Every placed trajectory is checked at every shift: the reference that
+    :func:`_staggered` (what :func:`deconflict` runs) must agree with."""
     sep = params.min_separation_m + PLAN_MARGIN_M
-    tol = params.takeoff_tolerance_s
     h = SHIFT_STEP_S
-    reach = math.ceil(tol / h - 1e-9)
     nominal: dict[int, float] = {}
     # With a bounded delay the best failing delay is chosen by its clearance,
     # so it must be exact; otherwise the first pair under the minimum settles it.
@@ -517,9 +537,216 @@ def _stagger(
             nominal[k] = _clearance(tr.shifted(k * h), near, below)
         return nominal[k]
 
-    # Past every placed vehicle's landing (plus the tolerance) the air is clear.
     clear_after = max((p.times_s[-1] for p in placed), default=0.0)
-    limit = clear_after - tr.times_s[0] + params.delay_step_s + tol
+    return _search_delay(float(tr.times_s[0]), float(clear_after), params, at)
+
+
+_EPS_M = 1e-6
+"""Slack (m) on the pruning radius, far above the rounding of the piece geometry."""
+_EPS_T = 1e-6
+"""Slack (s) on the pruning's time windows, likewise."""
+_BLOCK_PAIRS = 250_000
+"""Piece pairs measured at once (bounds the temporaries to tens of MB)."""
+_PIECE_S = 2.0
+"""The closing check's pieces last at most this long (s): pairs are found
+on a grid of place and time, so vehicles the stagger keeps apart in time
+are not paired at all."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Pieces:
+    """Every trajectory cut into straight pieces of at most ``piece_m``: each
+    piece's midpoint, trajectory (``owner``, an index), segment (knot ``seg``
+    to ``seg + 1``) and time window (unshifted)."""
+
+    mid: FloatArray
+    owner: IntArray
+    seg: IntArray
+    t0: FloatArray
+    t1: FloatArray
+    half: FloatArray  # (P, 3): from the midpoint to the piece's end
+
+    @classmethod
+    def cut(
+        cls, trs: Sequence[Trajectory], piece_m: float, piece_s: float = math.inf
+    ) -> _Pieces:
+        """Pieces of at most ``piece_m`` and at most ``piece_s`` seconds."""
+        parts: list[
+            tuple[FloatArray, IntArray, IntArray, FloatArray, FloatArray, FloatArray]
+        ] = []
+        for o, tr in enumerate(trs):
+            p, t = tr.points_enu, tr.times_s
+            a, step = p[:-1], np.diff(p, axis=0)
+            n = np.ceil(np.linalg.norm(step, axis=1) / piece_m)
+            if math.isfinite(piece_s):
+                n = np.maximum(n, np.ceil(np.diff(t) / piece_s))
+            n = np.maximum(n, 1).astype(np.int64)
+            seg = np.repeat(np.arange(len(a), dtype=np.int64), n)
+            j = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+            f0, f1 = j / n[seg], (j + 1) / n[seg]
+            dt = np.diff(t)[seg]
+            mid = a[seg] + ((f0 + f1) / 2)[:, None] * step[seg]
+            parts.append(
+                (
+                    mid,
+                    np.full(len(seg), o, dtype=np.int64),
+                    seg,
+                    t[:-1][seg] + f0 * dt,
+                    t[:-1][seg] + f1 * dt,
+                    ((f1 - f0) / 2)[:, None] * step[seg],
+                )
+            )
+        if not parts:
+            z = np.zeros(0)
+            i0 = z.astype(np.int64)
+            return cls(np.zeros((0, 3)), i0, i0, z, z, np.zeros((0, 3)))
+        mid, owner, seg, t0, t1, half = (
+            np.concatenate(x) for x in zip(*parts, strict=True)
+        )
+        return cls(mid, owner, seg, t0, t1, half)
+
+
+def _near_pairs(
+    pcs: _Pieces, reach_m: float, piece_s: float | None = None
+) -> tuple[IntArray, IntArray]:
+    """Pieces ``(i, j)`` of different trajectories, ``owner[i] > owner[j]``,
+    whose midpoints are at most ``reach_m`` apart and, with ``piece_s`` (the
+    pieces' longest duration), whose time windows meet: a grid of ``reach_m``
+    cells (east, north, up; or east, north and ``piece_s`` of time), each
+    cell joined with itself and half of its neighbours."""
+    n = len(pcs.mid)
+    none = np.zeros(0, dtype=np.int64)
+    if n < 2:
+        return none, none
+    if piece_s is None:
+        coords = pcs.mid / reach_m
+    else:
+        t_mid = (pcs.t0 + pcs.t1) / 2
+        coords = np.column_stack([pcs.mid[:, :2] / reach_m, t_mid / piece_s])
+    cell = np.floor(coords).astype(np.int64)
+    cell -= cell.min(axis=0) - 1  # >= 1: neighbours stay >= 0
+    dims = cell.max(axis=0) + 2
+    code = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    order = np.argsort(code, kind="stable")
+    sorted_code = code[order]
+    offsets = [
+        (dx, dy, dz)
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        for dz in (-1, 0, 1)
+        if (dx, dy, dz) > (0, 0, 0)
+    ]
+    out_i: list[IntArray] = []
+    out_j: list[IntArray] = []
+    for dx, dy, dz in [(0, 0, 0), *offsets]:
+        q = code + (dx * dims[1] + dy) * dims[2] + dz
+        lo = np.searchsorted(sorted_code, q, side="left")
+        cnt = np.searchsorted(sorted_code, q, side="right") - lo
+        total = int(cnt.sum())
+        if total == 0:
+            continue
+        i = np.repeat(np.arange(n, dtype=np.int64), cnt)
+        j = order[
+            np.repeat(lo, cnt) + np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        ]
+        keep = pcs.owner[i] != pcs.owner[j]
+        if (dx, dy, dz) == (0, 0, 0):
+            keep &= i < j
+        if piece_s is not None:
+            keep &= (pcs.t0[i] <= pcs.t1[j] + _EPS_T) & (
+                pcs.t0[j] <= pcs.t1[i] + _EPS_T
+            )
+        i, j = i[keep], j[keep]
+        d = pcs.mid[i] - pcs.mid[j]
+        near = np.einsum("ij,ij->i", d, d) <= reach_m * reach_m
+        out_i.append(i[near])
+        out_j.append(j[near])
+    if not out_i:
+        return none, none
+    i, j = np.concatenate(out_i), np.concatenate(out_j)
+    later = pcs.owner[i] > pcs.owner[j]
+    return np.where(later, i, j), np.where(later, j, i)
+
+
+@dataclass(frozen=True, slots=True)
+class _Knots:
+    """Every trajectory's knots in flat arrays (``start[o]``: its first)."""
+
+    times: FloatArray
+    points: FloatArray
+    start: IntArray
+
+    @classmethod
+    def of(cls, trs: Sequence[Trajectory]) -> _Knots:
+        sizes = [len(tr.times_s) for tr in trs]
+        start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        return cls(
+            np.concatenate([tr.times_s for tr in trs]),
+            np.concatenate([tr.points_enu for tr in trs]),
+            start,
+        )
+
+
+def _segment_minima(
+    kn: _Knots,
+    a: IntArray,
+    shift_a: FloatArray,
+    b: IntArray,
+    shift_b: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """Closest approach of segment pairs while both fly: knot indices ``a``
+    and ``b`` (into ``kn``, each the first knot of its segment), each
+    trajectory ``shift`` seconds later. On their common time both move
+    linearly, so the minimum is :func:`closest_approach`'s clipped quadratic.
+    Returns the distance, the time, both positions then, and which pairs share
+    any time at all."""
+    ta0, ta1 = kn.times[a] + shift_a, kn.times[a + 1] + shift_a
+    tb0, tb1 = kn.times[b] + shift_b, kn.times[b + 1] + shift_b
+    lo, hi = np.maximum(ta0, tb0), np.minimum(ta1, tb1)
+    both = hi >= lo
+
+    def at(k: IntArray, t0: FloatArray, t1: FloatArray, t: FloatArray) -> FloatArray:
+        span = t1 - t0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(span > 0, (t - t0) / span, 0.0)
+        f = np.clip(f, 0.0, 1.0)
+        p0 = kn.points[k]
+        out: FloatArray = p0 + f[:, None] * (kn.points[k + 1] - p0)
+        return out
+
+    pa_lo, pa_hi = at(a, ta0, ta1, lo), at(a, ta0, ta1, hi)
+    pb_lo, pb_hi = at(b, tb0, tb1, lo), at(b, tb0, tb1, hi)
+    d0 = pa_lo - pb_lo
+    delta = (pa_hi - pb_hi) - d0
+    dd = np.einsum("ij,ij->i", delta, delta)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(dd > 0, -np.einsum("ij,ij->i", d0, delta) / dd, 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    dist = np.linalg.norm(d0 + s[:, None] * delta, axis=1)
+    when = lo + s * (hi - lo)
+    pos_a = pa_lo + s[:, None] * (pa_hi - pa_lo)
+    pos_b = pb_lo + s[:, None] * (pb_hi - pb_lo)
+    return dist, when, pos_a, pos_b, both
+
+
+def _search_delay(
+    start_s: float,
+    clear_after_s: float,
+    params: SafetyParams,
+    at: Callable[[int], float],
+) -> float:
+    """:func:`_stagger`'s search over delays, given ``at(k)``: the clearance
+    when the vehicle takes off ``k`` :data:`SHIFT_STEP_S` later (exact when
+    under the minimum; any value at or above it otherwise). ``start_s``: the
+    vehicle's first airborne time undelayed; ``clear_after_s``: the last
+    landing of the vehicles scheduled before it."""
+    sep = params.min_separation_m + PLAN_MARGIN_M
+    tol = params.takeoff_tolerance_s
+    h = SHIFT_STEP_S
+    reach = math.ceil(tol / h - 1e-9)
+    # Past every placed vehicle's landing (plus the tolerance and the shift
+    # grid's rounding) the air is clear: an unbounded search ends there.
+    limit = clear_after_s - start_s + params.delay_step_s + tol + 2 * h
     if params.max_delay_s is not None:
         limit = min(limit, params.max_delay_s)
     # The nominal delay first, then outwards: a window fails on its first
@@ -543,7 +770,253 @@ def _stagger(
             return best_d
 
 
-def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
+def _after_all_s(start_s: float, clear_after_s: float, params: SafetyParams) -> float:
+    """The fallback delay: the first multiple of the delay step at which the
+    vehicle, even ``takeoff_tolerance_s`` early, takes off after every
+    vehicle scheduled before it has landed (within ``max_delay_s``)."""
+    need = clear_after_s - start_s + params.takeoff_tolerance_s + 2 * SHIFT_STEP_S
+    d = max(math.ceil(need / params.delay_step_s), 0) * params.delay_step_s
+    return d if params.max_delay_s is None else min(d, params.max_delay_s)
+
+
+def _piece_distances(pcs: _Pieces, i: IntArray, j: IntArray) -> FloatArray:
+    """The least distance between pieces ``i`` and ``j`` (straight segments,
+    whenever each is flown): the interior closest points where both lie
+    inside, else the nearest of the four end-to-segment distances."""
+    p0, u = pcs.mid[i] - pcs.half[i], 2 * pcs.half[i]
+    q0, v = pcs.mid[j] - pcs.half[j], 2 * pcs.half[j]
+
+    def to_segment(x: FloatArray, a: FloatArray, d: FloatArray) -> FloatArray:
+        dd = np.einsum("ij,ij->i", d, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(dd > 0, np.einsum("ij,ij->i", x - a, d) / dd, 0.0)
+        gap: FloatArray = np.linalg.norm(
+            x - (a + np.clip(f, 0.0, 1.0)[:, None] * d), axis=1
+        )
+        return gap
+
+    best = np.minimum.reduce(
+        [
+            to_segment(p0, q0, v),
+            to_segment(p0 + u, q0, v),
+            to_segment(q0, p0, u),
+            to_segment(q0 + v, p0, u),
+        ]
+    )
+    w = p0 - q0
+    a, b, c = (np.einsum("ij,ij->i", x, y) for x, y in ((u, u), (u, v), (v, v)))
+    d, e = np.einsum("ij,ij->i", u, w), np.einsum("ij,ij->i", v, w)
+    den = a * c - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sa = np.where(den > 1e-12 * a * c, (b * e - c * d) / den, -1.0)
+        tb = np.where(den > 1e-12 * a * c, (a * e - b * d) / den, -1.0)
+    inside = (sa >= 0) & (sa <= 1) & (tb >= 0) & (tb <= 1)
+    gap = np.linalg.norm(w + sa[:, None] * u - tb[:, None] * v, axis=1)
+    out: FloatArray = np.where(inside, np.minimum(best, gap), best)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _NearSegments:
+    """Segment pairs of two trajectories that come within reach somewhere:
+    the first knots ``knot_a`` of the later trajectory (``owner_a``) and
+    ``knot_b`` of the earlier one (into :class:`_Knots`), and the window
+    ``[lo_s, hi_s]`` of delays of the later relative to the earlier at which
+    some pair of their near pieces shares time; sorted by ``owner_a``."""
+
+    owner_a: IntArray
+    owner_b: IntArray
+    knot_a: IntArray
+    knot_b: IntArray
+    lo_s: FloatArray
+    hi_s: FloatArray
+
+    @classmethod
+    def find(
+        cls, pcs: _Pieces, kn: _Knots, reach_m: float, within_m: float
+    ) -> _NearSegments:
+        later, earlier = _near_pairs(pcs, reach_m)
+        # of those, only pieces that really come within_m of each other
+        # (in blocks: each needs a dozen (n, 3) temporaries)
+        keep = np.zeros(len(later), dtype=bool)
+        for first in range(0, len(later), _BLOCK_PAIRS):
+            part = slice(first, first + _BLOCK_PAIRS)
+            gap = _piece_distances(pcs, later[part], earlier[part])
+            keep[part] = gap <= within_m + _EPS_M
+        later, earlier = later[keep], earlier[keep]
+        oa, ob = pcs.owner[later], pcs.owner[earlier]
+        ka = kn.start[oa] + pcs.seg[later]
+        kb = kn.start[ob] + pcs.seg[earlier]
+        key = ka * len(kn.times) + kb
+        uniq, inv = np.unique(key, return_inverse=True)
+        lo = np.full(len(uniq), math.inf)
+        hi = np.full(len(uniq), -math.inf)
+        np.minimum.at(lo, inv, pcs.t0[earlier] - pcs.t1[later])
+        np.maximum.at(hi, inv, pcs.t1[earlier] - pcs.t0[later])
+        ka, kb = uniq // len(kn.times), uniq % len(kn.times)
+        owner = np.repeat(
+            np.arange(len(kn.start), dtype=np.int64),
+            np.diff([*kn.start, len(kn.times)]),
+        )
+        oa, ob = owner[ka], owner[kb]
+        by = np.argsort(oa, kind="stable")
+        return cls(oa[by], ob[by], ka[by], kb[by], lo[by], hi[by])
+
+
+def _shift_clearances(
+    kn: _Knots, near: _NearSegments, sel: slice, delays: FloatArray
+) -> tuple[int, FloatArray]:
+    """The later trajectory's clearance from the scheduled ones (delayed by
+    ``delays``) at every shift ``k`` :data:`SHIFT_STEP_S` at which its near
+    segments ``near[sel]`` can meet them: ``(k_min, clearance[k - k_min])``,
+    inf where none can; exact wherever the pruning radius could matter."""
+    h = SHIFT_STEP_S
+    db = delays[near.owner_b[sel]]
+    k0 = np.ceil((near.lo_s[sel] + db - _EPS_T) / h).astype(np.int64)
+    k1 = np.floor((near.hi_s[sel] + db + _EPS_T) / h).astype(np.int64)
+    cnt = np.maximum(k1 - k0 + 1, 0)
+    total = int(cnt.sum())
+    if total == 0:
+        return 0, np.zeros(0)
+    pair = np.repeat(np.arange(len(k0)), cnt)
+    k = np.repeat(k0, cnt) + np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    dist, *_, both = _segment_minima(
+        kn, near.knot_a[sel][pair], k * h, near.knot_b[sel][pair], db[pair]
+    )
+    k_min = int(k.min())
+    clear = np.full(int(k.max()) - k_min + 1, math.inf)
+    np.minimum.at(clear, k[both] - k_min, dist[both])
+    return k_min, clear
+
+
+def _staggered(
+    trs: Sequence[Trajectory],
+    params: SafetyParams,
+    stop: Callable[[], bool] | None = None,
+) -> tuple[list[float], int | None]:
+    """Every vehicle's takeoff delay, in order (:func:`_stagger` on each
+    against those before it, the same delays), with the pairs that can come
+    within reach found first: each trajectory is cut into pieces no longer
+    than the minimum separation, and only segments with pieces whose
+    midpoints are within twice it (plus the plan margin) are checked,
+    exactly, at the shifts where those pieces share time.
+
+    ``stop`` is polled before each vehicle; once it is true, that vehicle and
+    every later one take off after all earlier ones have landed
+    (:func:`_after_all_s`: safe, but long). Returns the delays and the index
+    of the first vehicle so delayed (None: all searched).
+    """
+    n = len(trs)
+    piece_m = params.min_separation_m
+    reach_m = params.min_separation_m + PLAN_MARGIN_M + piece_m + _EPS_M
+    kn = _Knots.of(trs)
+    near = _NearSegments.find(
+        _Pieces.cut(trs, piece_m), kn, reach_m, params.min_separation_m + PLAN_MARGIN_M
+    )
+    bounds = np.searchsorted(near.owner_a, np.arange(n + 1))
+    delays = np.zeros(n)
+    ends = np.array([tr.times_s[-1] for tr in trs])
+    cut: int | None = None
+    for a, tr in enumerate(trs):
+        start = float(tr.times_s[0])
+        clear_after = float((ends[:a] + delays[:a]).max()) if a else 0.0
+        if cut is None and stop is not None and stop():
+            cut = a
+        if cut is not None:
+            delays[a] = _after_all_s(start, clear_after, params)
+            continue
+        sel = slice(int(bounds[a]), int(bounds[a + 1]))
+        k_min, clear = _shift_clearances(kn, near, sel, delays)
+
+        def at(k: int, k_min: int = k_min, clear: FloatArray = clear) -> float:
+            i = k - k_min
+            return float(clear[i]) if 0 <= i < len(clear) else math.inf
+
+        delays[a] = _search_delay(start, clear_after, params, at)
+    return [float(x) for x in delays], cut
+
+
+def _near_minima(trs: Sequence[Trajectory], radius_m: float) -> list[Approach]:
+    """Each pair's closest approach (pairs in index order), exact for every
+    pair that comes within ``radius_m``; pairs not listed stay farther."""
+    piece_m = radius_m / 2
+    pcs = _Pieces.cut(trs, piece_m, _PIECE_S)
+    kn = _Knots.of(trs)
+    later, earlier = _near_pairs(pcs, radius_m + piece_m + _EPS_M, _PIECE_S)
+    if len(later) == 0:
+        return []
+    oa, ob = pcs.owner[earlier], pcs.owner[later]
+    ka = kn.start[oa] + pcs.seg[earlier]
+    kb = kn.start[ob] + pcs.seg[later]
+    _, first = np.unique(ka * len(kn.times) + kb, return_index=True)
+    oa, ob, ka, kb = oa[first], ob[first], ka[first], kb[first]
+    zero = np.zeros(len(ka))
+    dist, when, pos_a, pos_b, both = _segment_minima(kn, ka, zero, kb, zero)
+    oa, ob, dist, when = oa[both], ob[both], dist[both], when[both]
+    pos_a, pos_b = pos_a[both], pos_b[both]
+    pair = oa * len(trs) + ob
+    # per pair its smallest distance, the earliest on ties (as closest_approach)
+    order = np.lexsort((when, dist, pair))
+    keep = (
+        order[np.r_[True, pair[order][1:] != pair[order][:-1]]] if len(order) else order
+    )
+    out = []
+    for k in keep.tolist():
+        mid = (pos_a[k] + pos_b[k]) / 2
+        out.append(
+            Approach(
+                sysid_a=trs[int(oa[k])].sysid,
+                sysid_b=trs[int(ob[k])].sysid,
+                distance_m=float(dist[k]),
+                time_s=float(when[k]),
+                place_enu=(float(mid[0]), float(mid[1]), float(mid[2])),
+            )
+        )
+    return out
+
+
+def _closest_and_under(
+    trs: Sequence[Trajectory], under_m: float | None
+) -> tuple[Approach | None, tuple[Approach, ...]]:
+    """What :func:`fleet_closest` gives ``deconflict``: the closest pair, and
+    (with ``under_m``) every pair closer than it, closest first; only pairs
+    that come near are computed (:func:`_near_minima`, the radius growing
+    until it holds the closest pair; all pairs past the fleet's extent)."""
+    if len(trs) < 2:
+        return None, ()
+    first = closest_approach(trs[0], trs[1])
+    if under_m is None and first is not None and first.distance_m == 0.0:
+        return first, ()  # nothing is closer, and ties go to the smallest sysids
+    pts = np.concatenate([tr.points_enu for tr in trs])
+    extent = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    radius = 2.0 * max(under_m or 0.0, 1.0)
+    while radius <= 4 * extent:
+        found = sorted(
+            _near_minima(trs, radius),
+            key=lambda x: (x.distance_m, x.sysid_a, x.sysid_b),
+        )
+        if found and found[0].distance_m <= radius:
+            under = (
+                ()
+                if under_m is None
+                else tuple(x for x in found if x.distance_m < under_m - 1e-9)
+            )
+            return found[0], under
+        radius *= 4
+    every = fleet_closest(trs)
+    closest = every[0] if every else None
+    if under_m is None:
+        return closest, ()
+    return closest, tuple(x for x in every if x.distance_m < under_m - 1e-9)
+
+
+def deconflict(
+    plan: Plan,
+    timing: Timing,
+    params: SafetyParams,
+    *,
+    stop: Callable[[], bool] | None = None,
+) -> Safety:
     """Launch points, cruise layers and takeoff delays for ``plan`` (module doc).
 
     Parameters
@@ -552,6 +1025,12 @@ def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
         The plan and its timing (holds as recorded, ``--sync`` padding included).
     params
         Minimum separation, ceiling, launch spacing, delay bound.
+    stop
+        Polled before each vehicle's delay search (``gcs plan``'s time
+        limit); once it is true that vehicle and every later one take off
+        after all earlier ones have landed: safe, but a much longer stagger
+        (:attr:`Safety.stagger_cut_sysid` names the first). The closing 4-D
+        check runs in full either way.
 
     Raises
     ------
@@ -569,11 +1048,8 @@ def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
         for s in sysids
     }
     sep = params.min_separation_m
-    delays: dict[int, float] = {}
-    placed: list[Trajectory] = []
-    for s in sysids:
-        delays[s] = _stagger(own[s], placed, params)
-        placed.append(own[s].shifted(delays[s]))
+    found, cut = _staggered([own[s] for s in sysids], params, stop)
+    delays = dict(zip(sysids, found, strict=True))
     final = retime(
         plan, timing, launch_enu=launch_enu, altitudes_m=alts, takeoff_s=delays
     )
@@ -581,16 +1057,17 @@ def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
         trajectory(plan, final, s, launch_enu=launch_enu[s], altitude_m=alts[s])
         for s in sysids
     ]
-    pairs = fleet_closest(trs)
+    closest, conflicts = _closest_and_under(trs, sep)
     climb_j = climb_j_per_m(plan)
     home_enu = dict.fromkeys(sysids, (0.0, 0.0, 0.0))
     flat = dict.fromkeys(sysids, plan.params.altitude_m)
     plain = retime(plan, timing, launch_enu=home_enu, altitudes_m=flat, takeoff_s=zero)
-    plain_pairs = fleet_closest(
+    plain_closest, _ = _closest_and_under(
         [
             trajectory(plan, plain, s, launch_enu=home_enu[s], altitude_m=flat[s])
             for s in sysids
-        ]
+        ],
+        None,
     )
     return Safety(
         params=params,
@@ -598,12 +1075,13 @@ def deconflict(plan: Plan, timing: Timing, params: SafetyParams) -> Safety:
         launch_enu=MappingProxyType(launch_enu),
         altitudes_m=MappingProxyType(alts),
         timing=final,
-        closest=pairs[0] if pairs else None,
-        conflicts=tuple(p for p in pairs if p.distance_m < sep - 1e-9),
+        closest=closest,
+        conflicts=conflicts,
         climb_j_per_m=climb_j,
         energy_j=MappingProxyType(_energies(plan, final, climb_j, launch_enu, alts)),
         baseline_energy_j=MappingProxyType(
             _energies(plan, timing, climb_j, home_enu, flat)
         ),
-        baseline_closest=plain_pairs[0] if plain_pairs else None,
+        baseline_closest=plain_closest,
+        stagger_cut_sysid=None if cut is None else sysids[cut],
     )

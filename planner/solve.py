@@ -28,7 +28,7 @@ from planner.allocate import (
     random_allocation,
 )
 from planner.anchors import best_orientation, circle_anchors, random_anchors
-from planner.bounds import lower_bounds
+from planner.bounds import FREE_BOUND_S, bound_costs_s, lower_bounds
 from planner.energy import route_energy_j, sortie_j
 from planner.errors import (
     InfeasiblePlanError,
@@ -37,13 +37,13 @@ from planner.errors import (
     Unreachable,
 )
 from planner.exact_allocation import exact_allocation
-from planner.fair import StopCriterion, fair_routes, triple_matrix
+from planner.fair import FairResult, StopCriterion, fair_routes, triple_matrix
 from planner.geo import LocalFrame
 from planner.localize import geometry_problem
 from planner.rebalance import rebalance
 from planner.routing import ROUTING, split_method
-from planner.stop import Deadline
-from planner.tdca import tdca
+from planner.stop import Deadline, TimeLimit
+from planner.tdca import tdca_within
 from planner.types import (
     RADIO_RANGE_M,
     FloatArray,
@@ -80,6 +80,23 @@ _CHRISTOFIDES_LIMIT = 40
 paper-sized scenarios the start is exactly TDCA-MinMax; larger ones get
 :func:`planner.tours.quick_tour` (Christofides' matching is cubic: seconds at
 a few hundred targets, while the quick tour is shorter on average)."""
+_START_SHARE = 0.5
+"""Under a :class:`planner.stop.TimeLimit`, ``fair``'s start may use this
+share of the time left: Alg. 1 is cut (the sweep start, :func:`_sweep_tours`,
+takes over) or its remaining subtrees get the numpy Christofides, and the
+start's Alg. 4 is skipped for the groups it reaches after the share."""
+_SEARCH_SETUP_S_PER_TARGET = 1.2e-4
+"""The search starts only when the time left covers this per target: its
+set-up before the first poll (neighbour lists, route-first split, the first
+scores) took 0.5-0.6 s of CPU at 10 000 targets on the development machine,
+twice that for load."""
+_FINISH_S_PER_TARGET = 1.2e-4
+"""What follows the search, estimated per target: Alg. 3 + 4 of every group
+and the routes took about 1.2 s of CPU at 10 000 targets."""
+_RESERVE_SHARE = 0.25
+"""The search stops early by the estimated cost of what follows it (the
+allocation, and with circle anchors the bounds, which need the chosen
+orientations), at most this share of the limit (:func:`_reserve_s`)."""
 _REBALANCE_EVALUATIONS = 200
 """``fair``'s finishing phase (:mod:`planner.rebalance`) scores at most this
 many neighbourhoods, so it is reproducible without ``stop``; on paper-style
@@ -332,13 +349,21 @@ def plan(
         Seeds anchor placement (``--anchors random``), random allocation and
         the ``fair`` search.
     stop
-        ``fair`` only: called between search steps with the rounds done;
+        ``fair``: called between search steps with the rounds done;
         returning True ends the search (the CLI's ``--time-limit``), and it is
         polled again before each group's exact allocation and before each
-        neighbourhood of the finishing phase (:mod:`planner.rebalance`), so a
-        time limit counted from before this call covers the whole plan.
+        neighbourhood of the finishing phase (:mod:`planner.rebalance`).
         Without it the search runs ``params.iterations`` rounds and the phase
         at most ``_REBALANCE_EVALUATIONS`` neighbourhoods, reproducibly.
+        A :class:`planner.stop.TimeLimit` (the CLI's) also bounds what comes
+        before and after the search, so a limit counted from before this call
+        covers the whole plan: the start gets :data:`_START_SHARE` of it
+        (polled in Alg. 1 and per subtree and group), the search is skipped
+        when its set-up would not fit, Alg. 4 is skipped for groups reached
+        after the limit itself, and the costlier lower bounds are computed
+        only when their estimate fits (:func:`planner.bounds.lower_bounds`).
+        The other methods (the paper's ``tdca`` and ``tdca-rand``, ``aga``,
+        ``aco``) are never cut: the limit bounds only their lower bounds.
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
@@ -350,40 +375,59 @@ def plan(
     rng_routing = np.random.default_rng([seed, _ROUTING_STREAM])
     search: SearchInfo | None = None
     bounds: tuple[LowerBound, ...] | None = None
+    limit = stop if isinstance(stop, TimeLimit) else None
+    if limit is not None:
+        ctx = dataclasses.replace(ctx, limit=limit)
     if routing == "fair":
         # The caller's stop criterion runs from before this call, so the time
-        # limit covers the whole plan: the start and the bounds come first,
-        # the search polls `stop`, and so do the exact allocation and the
-        # finishing phase after it (planner.fair, planner.rebalance).
-        start_tours = tdca(
-            centroids,
-            params.n_groups,
-            params.energy,
-            christofides_limit=_CHRISTOFIDES_LIMIT,
+        # limit covers the whole plan: the start and the bounds come first
+        # (within shares of a TimeLimit), the search polls `stop`, and so do
+        # the exact allocation and the finishing phase after it
+        # (planner.fair, planner.rebalance).
+        start_stop = None if limit is None else limit.share(_START_SHARE)
+        start_tours = _fair_start(centroids, params, start_stop)
+        start = ctx.build(  # = TDCA-MinMax when nothing was cut
+            start_tours, "greedy", rng_alloc, adjust_stop=start_stop
         )
-        start = ctx.build(start_tours, "greedy", rng_alloc)  # = TDCA-MinMax
         if placed.all():  # the bounds do not depend on the routes: do them now
             bounds = lower_bounds(
                 anchors_xy,
                 params.n_uavs,
                 params.energy,
                 altitude_m=params.altitude_m,
+                time_left=None if limit is None else limit.remaining_s,
             )
+        if limit is not None:  # keep time for what follows the search
+            stop = limit.minus(
+                _reserve_s(len(centroids), params.time_limit_s, bounds is None)
+            )
+        search_fits = (
+            limit is None
+            or limit.remaining_s() >= _SEARCH_SETUP_S_PER_TARGET * len(centroids)
+        )
         # Circle targets count as their centre (their group shares one
         # orientation, so inner legs equal the centre distance) plus half the
         # radius on the home legs (planner.fair).
         triples = np.where(placed[:, None, None], anchors_xy, centers[:, None, :])
         extra = np.where(placed, 0.0, r / 2.0)
-        found = fair_routes(
-            triple_matrix(triples, extra),
-            params.energy,
-            sorted(
-                (t.target_order for t in start_tours),
-                key=lambda order: _bearing(centroids, order),
-            ),
-            rng_routing,
-            max_rounds=params.iterations,
-            stop=stop,
+        found = (
+            fair_routes(
+                triple_matrix(triples, extra),
+                params.energy,
+                sorted(
+                    (t.target_order for t in start_tours),
+                    key=lambda order: _bearing(centroids, order),
+                ),
+                rng_routing,
+                max_rounds=params.iterations,
+                stop=stop,
+            )
+            if search_fits
+            else FairResult(  # no time for the search: the start, as it is
+                routes=tuple(t.target_order for t in start_tours),
+                rounds=0,
+                stopped_by="stop",
+            )
         )
         tours = tuple(
             GroupTour(group=g, target_order=t) for g, t in enumerate(found.routes)
@@ -410,7 +454,67 @@ def plan(
     else:
         tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
         built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
-    return _assemble(scenario, params, seed, targets_enu, tours, built, search, bounds)
+    return _assemble(
+        scenario,
+        params,
+        seed,
+        targets_enu,
+        tours,
+        built,
+        search,
+        bounds,
+        time_left=None if limit is None else limit.remaining_s,
+    )
+
+
+def _fair_start(
+    centroids: FloatArray, params: PlanParams, stop: TimeLimit | None
+) -> tuple[GroupTour, ...]:
+    """``fair``'s start: TDCA (:data:`_CHRISTOFIDES_LIMIT`), cut by ``stop``
+    (:func:`planner.tdca.tdca_within`), or the sweep when Alg. 1 was cut."""
+    found = tdca_within(
+        centroids,
+        params.n_groups,
+        params.energy,
+        christofides_limit=_CHRISTOFIDES_LIMIT,
+        stop=stop,
+        time_left=None if stop is None else stop.remaining_s,
+    )
+    return found[0] if found is not None else _sweep_tours(centroids, params.n_groups)
+
+
+def _sweep_tours(centroids: FloatArray, n_groups: int) -> tuple[GroupTour, ...]:
+    """The start when TDCA does not fit the time, O(M log M): the targets by
+    bearing from home, cut into ``n_groups`` runs of equal size; each run is
+    flown out through its first half (by bearing) nearest first and back
+    through the other half farthest first (a petal)."""
+    bearing = np.arctan2(centroids[:, 1], centroids[:, 0])
+    dist = np.linalg.norm(centroids, axis=1)
+    order = np.lexsort((dist, bearing))
+    tours: list[GroupTour] = []
+    for run in np.array_split(order, n_groups):
+        out, back = run[: len(run) // 2], run[len(run) // 2 :]
+        petal = np.concatenate(
+            [
+                out[np.argsort(dist[out], kind="stable")],
+                back[np.argsort(-dist[back], kind="stable")],
+            ]
+        )
+        tours.append(GroupTour(group=len(tours), target_order=tuple(petal.tolist())))
+    return tuple(tours)
+
+
+def _reserve_s(n_targets: int, limit_s: float, bounds_after: bool) -> float:
+    """Seconds the search leaves for what follows it, at most
+    :data:`_RESERVE_SHARE` of the limit: the allocation and routes
+    (:data:`_FINISH_S_PER_TARGET`) and, when ``bounds_after``, the bounds
+    (:func:`planner.bounds.bound_costs_s`); estimates below
+    :data:`planner.bounds.FREE_BOUND_S` count as nothing (the margin holds
+    them), so small plans search as long as before."""
+    costs = [_FINISH_S_PER_TARGET * n_targets]
+    if bounds_after:
+        costs += bound_costs_s(n_targets).values()
+    return min(sum(c for c in costs if c >= FREE_BOUND_S), _RESERVE_SHARE * limit_s)
 
 
 def plan_from_tours(
@@ -466,6 +570,8 @@ def _assemble(
     built: _Built,
     search: SearchInfo | None,
     bounds: tuple[LowerBound, ...] | None = None,
+    *,
+    time_left: Callable[[], float] | None = None,
 ) -> Plan:
     m = len(scenario.targets)
     if bounds is None:
@@ -474,6 +580,7 @@ def _assemble(
             params.n_uavs,
             params.energy,
             altitude_m=params.altitude_m,
+            time_left=time_left,
         )
     anchors_enu = np.concatenate(
         [built.anchors_xy, np.full((m, 3, 1), params.altitude_m)], axis=2
@@ -523,6 +630,10 @@ class _Context:
     placed: npt.NDArray[np.bool_]
     centers: FloatArray
     centroids: FloatArray
+    limit: TimeLimit | None = None  # the plan's, when it has one
+    # the last greedy build, by its tours: an exact build of the same tours
+    # with no time left is that build (the search was skipped)
+    memo: dict[tuple[GroupTour, ...], _Built] = dataclasses.field(default_factory=dict)
 
     def build(
         self,
@@ -531,14 +642,22 @@ class _Context:
         rng: np.random.Generator,
         *,
         stop: Callable[[], bool] | None = None,
+        adjust_stop: Callable[[], bool] | None = None,
     ) -> _Built:
         """Routes for ``tours`` with ``allocation`` greedy (Alg. 3 + 4), exact or random.
 
         ``exact`` starts from Alg. 3 + 4 and runs the dynamic programme group
         by group, costliest first, while ``stop`` (polled before each group)
         stays False; a group it cuts keeps its Alg. 3 + 4 slots (valid, not
-        proven optimal) and ``cut`` says so.
+        proven optimal) and ``cut`` says so. Alg. 4 (one Python step per
+        target: 0.9 s at 10 000) is skipped, from the group where it first
+        says so, once ``adjust_stop`` (default: the plan's limit itself,
+        :meth:`planner.stop.TimeLimit.overdue`) is true; ``cut`` says so too.
         """
+        if adjust_stop is None and self.limit is not None:
+            adjust_stop = self.limit.overdue
+        if allocation == "exact" and stop is not None and tours in self.memo and stop():
+            return dataclasses.replace(self.memo[tours], optimal=False, cut=True)
         r = self.params.anchor_radius_m
         anchors_xy = self.anchors_xy.copy()
         optimal, cut = True, False
@@ -556,6 +675,8 @@ class _Context:
                 anchors_xy[circle] = circle_anchors(self.centers[circle], r, theta)
             if allocation == "random":
                 alloc = random_allocation(len(order), rng)
+            elif cut or (adjust_stop is not None and adjust_stop()):
+                alloc, cut = greedy(anchors_xy[order]), True  # no time for Alg. 4
             else:
                 alloc = local_adjustment(anchors_xy[order], greedy(anchors_xy[order]))
             orders.append(order)
@@ -581,7 +702,11 @@ class _Context:
                 )
                 allocs[g], optimal = exact.alloc, optimal and exact.optimal
                 lengths[g] = allocation_lengths_m(group_anchors, allocs[g])
-        return self._built(tours, anchors_xy, allocs, thetas, optimal, cut)
+        built = self._built(tours, anchors_xy, allocs, thetas, optimal, cut)
+        if allocation == "greedy" and self.limit is not None:
+            self.memo.clear()
+            self.memo[tours] = built
+        return built
 
     def rebalance(
         self, built: _Built, *, stop: Callable[[], bool] | None = None
@@ -592,6 +717,8 @@ class _Context:
         another group takes that group's; groups that lost or gained a
         target are no longer proven optimal.
         """
+        if stop is not None and stop():  # before the set-up: nothing to do
+            return dataclasses.replace(built, cut=True)
         m = len(self.placed)
         by_group: FloatArray
         if self.placed.all():

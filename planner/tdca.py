@@ -49,7 +49,7 @@ import inside :func:`planner.solve.plan` would eat into ``--time-limit``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import networkx as nx
@@ -62,11 +62,13 @@ from planner.types import EnergyModel, FloatArray, GroupTour
 
 __all__ = [
     "EXACT_CHRISTOFIDES_LIMIT",
+    "QUICK_TOUR_S_PER_PAIR",
     "candidate_edges",
     "christofides_order",
     "decompose_tree",
     "minimum_spanning_tree",
     "tdca",
+    "tdca_within",
 ]
 
 EXACT_CHRISTOFIDES_LIMIT = 100
@@ -75,6 +77,10 @@ EXACT_CHRISTOFIDES_LIMIT = 100
 the numpy Christofides with an approximate matching (:mod:`planner.christofides`,
 about 20 ms at 250). Paper-sized plans (60-120 targets, 4 groups: subtrees of
 at most 63 in ten seeds) stay on the exact path."""
+QUICK_TOUR_S_PER_PAIR = 2.5e-6
+"""Estimated seconds of :func:`planner.tours.quick_tour` per squared target
+count (CPU on the 2-core development machine: 0.04 s at 125 targets, 20 s
+for one subtree of about 3 000)."""
 _COMPLETE_GRAPH_LIMIT = 2000
 # Up to this many points the MST is tried without Delaunay (O(n^2) memory).
 _DENSE_MST_LIMIT = 1000
@@ -405,6 +411,19 @@ def decompose_tree(
     energy: EnergyModel,
 ) -> list[list[int]]:
     """Alg. 1: split the MST into at most ``n_groups`` subtrees (vertex lists)."""
+    parts = _decompose(points_xy, mst, n_groups, energy)
+    assert parts is not None  # no stop criterion: never cut
+    return parts
+
+
+def _decompose(
+    points_xy: FloatArray,
+    mst: Sequence[tuple[int, int, float]],
+    n_groups: int,
+    energy: EnergyModel,
+    stop: Callable[[], bool] | None = None,
+) -> list[list[int]] | None:
+    """:func:`decompose_tree`, with ``stop`` polled before each round (None: cut)."""
     n = len(points_xy)
     if n == 0:
         return []
@@ -418,6 +437,8 @@ def decompose_tree(
     ew = np.array([e[2] for e in mst])
     owner = np.zeros(n, dtype=np.int64)
     for floor in range(1, max(1, (n - 1) // n_groups) + 1):
+        if stop is not None and stop():
+            return None
         owner = _cut(n, scan, n_groups, floor, tree)
         kept = owner[ea] == owner[eb]
         w = np.bincount(owner[ea][kept], weights=ew[kept], minlength=n)
@@ -476,13 +497,53 @@ def tdca(
     :func:`planner.tours.quick_tour` (nearest neighbour + 2-opt + Or-opt)
     instead of Christofides; only ``fair``'s start uses it.
     """
+    found = tdca_within(
+        centroids_xy, n_groups, energy, christofides_limit=christofides_limit
+    )
+    assert found is not None  # no stop criterion: never cut
+    return found[0]
+
+
+def tdca_within(
+    centroids_xy: FloatArray,
+    n_groups: int,
+    energy: EnergyModel,
+    *,
+    christofides_limit: int | None = None,
+    stop: Callable[[], bool] | None = None,
+    time_left: Callable[[], float] | None = None,
+) -> tuple[tuple[GroupTour, ...], int] | None:
+    """:func:`tdca` under a stop criterion, polled before each round of
+    Alg. 1 and before each subtree's tour.
+
+    None: ``stop`` came during Alg. 1 (no decomposition yet). Otherwise the
+    tours, and how many subtrees got their tour after ``stop`` came: those
+    get the numpy Christofides (:mod:`planner.christofides`, a few ms per
+    hundred targets) instead of the quick tour or the exact matching. So
+    does a subtree whose quick tour is estimated (:data:`QUICK_TOUR_S_PER_PAIR`)
+    to take longer than ``time_left()`` (the quick tour cannot be cut: 20 s
+    of CPU for one subtree of a few thousand targets). The MST before Alg. 1
+    is one step (0.2 s at 10 000 targets).
+    """
     mst = minimum_spanning_tree(centroids_xy)
-    parts = sorted(decompose_tree(centroids_xy, mst, n_groups, energy))
-    tours = [
-        quick_tour(centroids_xy, part)
-        if christofides_limit is not None and len(part) > christofides_limit
-        else christofides_order(centroids_xy, part)
-        for part in parts
-    ]
+    parts = _decompose(centroids_xy, mst, n_groups, energy, stop)
+    if parts is None:
+        return None
+    tours: list[tuple[int, ...]] = []
+    late = 0
+    for part in sorted(parts):
+        if late or (stop is not None and stop()):
+            late += 1
+            tours.append(christofides_order(centroids_xy, part, exact_limit=0))
+        elif christofides_limit is not None and len(part) > christofides_limit:
+            if time_left is not None and QUICK_TOUR_S_PER_PAIR * len(part) ** 2 > (
+                time_left()
+            ):
+                tours.append(christofides_order(centroids_xy, part, exact_limit=0))
+            else:
+                tours.append(quick_tour(centroids_xy, part))
+        else:
+            tours.append(christofides_order(centroids_xy, part))
     tours += [()] * (n_groups - len(tours))
-    return tuple(GroupTour(group=g, target_order=t) for g, t in enumerate(tours))
+    groups = tuple(GroupTour(group=g, target_order=t) for g, t in enumerate(tours))
+    return groups, late

@@ -624,6 +624,11 @@ class World:
     per-sample Gaussian dB fading, ``sensitivity_dbm`` the level below which a
     sample is not reported, and ``p0_sigma_db`` / ``exponent_sigma`` the
     spread of each beacon's true ``P0`` and exponent around ``radio``.
+
+    ``sortie`` counts the flights over this world (0 for the first): the
+    place's randomness (the shadowing field, the beacon deviations) comes from
+    ``seed`` alone, the per-sample noise of a later sortie from its own
+    streams, so a second flight does not repeat the first one's fading.
     """
 
     home: GeoPoint
@@ -639,8 +644,11 @@ class World:
     sensitivity_dbm: float | None = None
     p0_sigma_db: float = 0.0
     exponent_sigma: float = 0.0
+    sortie: int = 0
 
     def __post_init__(self) -> None:
+        if self.sortie < 0:
+            raise InvalidScenarioError(f"sortie must be >= 0, got {self.sortie}")
         sysids = [p.sysid for p in self.launch]
         if len(set(sysids)) != len(sysids):
             raise InvalidScenarioError("launch sysids must be unique")

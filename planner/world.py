@@ -285,6 +285,9 @@ def world_to_dict(world: World) -> dict[str, Any]:
             if world.launch
             else {}
         ),
+        # A later sortie's noise streams (written only then: first-flight
+        # worlds keep their bytes).
+        **({"sortie": world.sortie} if world.sortie else {}),
         # The realistic radio's keys, each only when not at its default.
         **{
             key: getattr(world, key)
@@ -292,6 +295,14 @@ def world_to_dict(world: World) -> dict[str, Any]:
             if getattr(world, key) != default
         },
     }
+
+
+def _sortie(doc: Mapping[str, Any]) -> int:
+    """``sortie`` of a world document (0 when absent)."""
+    raw = doc.get("sortie", 0)
+    if isinstance(raw, bool) or not isinstance(raw, int):
+        raise InvalidScenarioError(f"sortie: must be an integer, got {raw!r}")
+    return raw
 
 
 def dump_world(world: World) -> str:
@@ -396,6 +407,7 @@ def load_world(text: str, *, source: str = "world.json") -> World:
             sensitivity_dbm=opt("sensitivity_dbm"),
             p0_sigma_db=opt("p0_sigma_db") or 0.0,
             exponent_sigma=opt("exponent_sigma") or 0.0,
+            sortie=_sortie(doc),
         )
     except InvalidScenarioError as err:
         if err.source is not None:

@@ -2,9 +2,11 @@
 """Benchmark: can N simulated vehicles keep their clock at the requested speedup?
 
 Starts ``python -m sitl --vehicles N --speedup S --boot-s 0`` as a child
-process, asks every vehicle for its telemetry (SET_MESSAGE_INTERVAL at
-``tests.sitl_harness.TELEMETRY_HZ``, as a GCS must: an ArduPilot sends only HEARTBEAT
-until asked), uploads a long survey mission to every vehicle, arms them and
+process, asks every vehicle for its telemetry (SET_MESSAGE_INTERVAL, as a GCS
+must: an ArduPilot sends only HEARTBEAT until asked) at the rates ``gcs run``
+asks at that speedup (``tests.sitl_harness.TELEMETRY_HZ``, each capped at
+``gcs.streams.MAX_WALL_HZ`` wall messages a second, GLOBAL_POSITION_INT at
+``gcs.embedded_run.POSITION_WALL_HZ``), uploads a long survey mission to every vehicle, arms them and
 starts the missions, then listens to all telemetry for ``--seconds`` of wall
 time. It reports:
 
@@ -13,9 +15,8 @@ time. It reports:
 - the speedup seen from outside: per vehicle, the slope of GLOBAL_POSITION_INT
   ``time_boot_ms`` (simulated) against the wall clock of arrival;
 - the GLOBAL_POSITION_INT rate each vehicle delivered, in wall Hz and per
-  simulated second. Streams run on the vehicle's clock, at most one of each
-  per 20 ms tick: 5 Hz of vehicle time at speedup 50 is capped at one per tick,
-  50 Hz wall or 1 per simulated second.
+  simulated second. Streams run on the vehicle's clock at their rate, however
+  long a tick (the simulator steps from one due time to the next).
 
 Usage::
 
@@ -33,10 +34,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.embedded_run import POSITION_WALL_HZ
+from gcs.streams import MAX_WALL_HZ
 from planner.geo import LocalFrame
 from planner.types import MissionItem
 from sitl.autopilot import DEFAULT_HOME
-from tests.sitl_harness import MavClient, SimProcess
+from tests.sitl_harness import TELEMETRY_HZ, MavClient, SimProcess
 
 
 def survey(sysid: int, n_wps: int = 40) -> list[MissionItem]:
@@ -91,8 +96,13 @@ def main() -> int:
             gcs.peers[sysid] = ("127.0.0.1", port)
             gcs.heartbeat(to=sysid)
         t_setup = time.monotonic()
+        position = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+        rates = {
+            m: min(hz, (POSITION_WALL_HZ if m == position else MAX_WALL_HZ) / a.speedup)
+            for m, hz in TELEMETRY_HZ.items()
+        }
         for sysid in ports:
-            if set(gcs.request_streams(sysid).values()) != {0}:
+            if set(gcs.request_streams(sysid, rates).values()) != {0}:
                 print(f"stream request to sysid {sysid} refused", file=sys.stderr)
                 return 1
             if gcs.upload(sysid, survey(sysid), timeout_s=10) != 0:

@@ -233,6 +233,11 @@ _FENCE_EXCLUSION = 5002
 _FENCE_CIRCLE_INCLUSION = 5003
 _FENCE_CIRCLE_EXCLUSION = 5004
 PAYLOAD_COUNT_INTERVAL_S = 1.0
+MIN_SCHEDULER_STEP_S = 1.0 / 400.0
+"""ArduCopter's main loop rate (400 Hz): no stream is sent more often."""
+MAX_SCHEDULER_STEPS = 400
+"""Scheduler steps per wall-clock tick at most (a tick that long slows streams)."""
+_STEP_EPS_S = 1e-9
 """The payload script repeats its RSSI_N count on its own timer: a Lua
 script's ``gcs:send_named_int`` goes out unasked, whatever the stream rates."""
 
@@ -485,14 +490,32 @@ class SimVehicle:
         return now_s - self.boot_wall_s >= self.config.ready_after_s
 
     def tick(self, *, now_s: float, dt_sim_s: float) -> list[Any]:
-        """Advance the flight by ``dt_sim_s`` and emit due streams and timeouts."""
+        """Advance the flight by ``dt_sim_s`` and emit due streams and timeouts.
+
+        The flight advances from one stream's due time to the next (at most
+        :data:`MAX_SCHEDULER_STEPS` steps, none shorter than
+        :data:`MIN_SCHEDULER_STEP_S`), each step followed by the streams due
+        then: an autopilot's scheduler loop runs on its own clock,
+        so a stream keeps its rate in vehicle time however long the wall-clock
+        tick was (a 100 x speedup, a loaded machine). One report per tick
+        instead left whole hovers without a position report.
+        """
         out: list[Any] = []
-        if dt_sim_s > 0:
+        end_s = self.state.time_s + dt_sim_s
+        steps = 0
+        while dt_sim_s > 0 and self.state.time_s < end_s - _STEP_EPS_S:
+            steps += 1
+            step = end_s - self.state.time_s
+            if steps < MAX_SCHEDULER_STEPS:  # else the rest in one step
+                step = min(
+                    step,
+                    max(self._next_due_s() - self.state.time_s, MIN_SCHEDULER_STEP_S),
+                )
             was_armed = self.state.armed
             self.state, events = fm.step(
                 self.state,
                 plan=self.plan,
-                dt_s=dt_sim_s,
+                dt_s=step,
                 params=self.flight,
                 fence=self.fence,
             )
@@ -501,6 +524,8 @@ class SimVehicle:
             out.extend(self._events(events))
             if was_armed and not self.state.armed:
                 self._after_disarm()
+            if self.state.time_s < end_s - _STEP_EPS_S:
+                out.extend(self._due_streams(now_s))
         out.extend(self.payload.drain())
         if self.radio is not None and now_s >= self.count_due_s:
             self.count_due_s = max(self.count_due_s + PAYLOAD_COUNT_INTERVAL_S, now_s)
@@ -509,13 +534,26 @@ class SimVehicle:
             now_s=now_s
         )
         out.extend(polled.messages)
+        out.extend(self._due_streams(now_s))
+        return out
+
+    def _next_due_s(self) -> float:
+        """When the next stream is due (vehicle seconds; inf with none)."""
+        return min(
+            (self.next_due_s[m] for m, i in self.intervals_s.items() if i > 0),
+            default=math.inf,
+        )
+
+    def _due_streams(self, now_s: float) -> list[Any]:
+        """The stream messages due at the vehicle's current time."""
+        out: list[Any] = []
         sim_now = self.state.time_s
         for msg_id, interval in self.intervals_s.items():
-            if interval <= 0 or sim_now < self.next_due_s[msg_id]:
+            if interval <= 0 or sim_now < self.next_due_s[msg_id] - _STEP_EPS_S:
                 continue
-            # At most one of each per tick (an ArduPilot sends a due message
-            # once per scheduler loop); stay on the nominal grid unless the
-            # tick was longer than the interval.
+            # At most one of each per scheduler step (an ArduPilot sends a due
+            # message once per scheduler loop); stay on the nominal grid unless
+            # the step was longer than the interval.
             due = self.next_due_s[msg_id] + interval
             self.next_due_s[msg_id] = due if due > sim_now else sim_now + interval
             msg = self._build(msg_id, now_s)

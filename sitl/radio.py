@@ -21,7 +21,8 @@ switched on by the world file (docs/sitl.md, "Radio model"):
 Everything is seeded from the world's ``seed``: the fields and the beacon
 deviations from ``(seed, stream, beacon)`` (the same for every vehicle: they
 belong to the place and the emitter), the per-sample noise from
-``(seed, sysid)``. This code is deliberately independent of
+``(seed, sysid)``, or ``(seed, sysid, sortie)`` for a later sortie over the
+same world (:func:`noise_stream`). This code is deliberately independent of
 ``planner.localize`` (which inverts eq. 1): a sign or unit error in one cannot
 cancel out in the other during an end-to-end test.
 """
@@ -42,6 +43,7 @@ __all__ = [
     "RadioChannel",
     "ShadowingField",
     "beacon_radio",
+    "noise_stream",
     "path_loss_dbm",
 ]
 
@@ -54,6 +56,17 @@ _FIELD_STREAM = 2_000_003
 _BEACON_STREAM = 3_000_017
 # A drawn exponent never goes below this (eq. 1 needs λ > 0).
 _MIN_EXPONENT = 0.5
+
+
+def noise_stream(world: World, sysid: int) -> list[int]:
+    """The seed of vehicle ``sysid``'s per-sample noise in ``world``.
+
+    The first sortie keeps the original ``(seed, sysid)``; a later one adds
+    its number, so its fading is drawn afresh while the place stays the same.
+    """
+    return (
+        [world.seed, sysid] if world.sortie == 0 else [world.seed, sysid, world.sortie]
+    )
 
 
 def path_loss_dbm(distance_m: float, model: PathLossModel) -> float:
@@ -189,7 +202,7 @@ class RadioChannel:
             model=world.radio,
             shadowing_sigma_db=0.0 if correlated else world.shadowing_sigma_db,
             quantization_db=world.quantization_db,
-            rng=np.random.default_rng([world.seed, sysid]),
+            rng=np.random.default_rng(noise_stream(world, sysid)),
             fading_sigma_db=world.fading_sigma_db,
             sensitivity_dbm=world.sensitivity_dbm,
             beacons={b.number: beacon_radio(world, b.number) for b in world.beacons},

@@ -19,7 +19,8 @@ Schema (version 1; every key required unless marked optional)::
       "fading_sigma_db": 2.0,
       "sensitivity_dbm": -115.0,
       "p0_sigma_db": 1.0,
-      "exponent_sigma": 0.05
+      "exponent_sigma": 0.05,
+      "sortie": 1
     }
 
 ``home.alt_m`` is AMSL metres; a beacon's ``alt_m`` is metres above home.
@@ -28,7 +29,9 @@ HOME_POSITION (``alt_m`` above home); a vehicle not listed boots at ``home``.
 The last five keys (optional, each a number, or ``null`` for
 ``shadowing_corr_m`` and ``sensitivity_dbm``) are the realistic radio
 (:class:`planner.types.World`, :mod:`sitl.radio`); without them the radio is
-eq. 1 with i.i.d. shadowing.
+eq. 1 with i.i.d. shadowing. ``sortie`` (optional integer >= 0, default 0)
+counts earlier flights over the same world: a later sortie draws its
+per-sample noise from its own streams (``gcs refine`` writes it).
 Unknown keys are rejected so a typo never passes silently.
 """
 
@@ -81,7 +84,7 @@ _RADIO_OPTIONAL_KEYS = {
     "exponent_sigma",
 }
 _NULLABLE_KEYS = {"shadowing_corr_m", "sensitivity_dbm"}
-_OPTIONAL_TOP_KEYS = {"launch", *_RADIO_OPTIONAL_KEYS}
+_OPTIONAL_TOP_KEYS = {"launch", "sortie", *_RADIO_OPTIONAL_KEYS}
 _POINT_KEYS = {"lat_deg", "lon_deg", "alt_m"}
 _BEACON_KEYS = {"number", "name", *_POINT_KEYS}
 _RADIO_KEYS = {"p0_dbm", "d0_m", "exponent"}
@@ -198,6 +201,7 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
             sensitivity_dbm=opt("sensitivity_dbm"),
             p0_sigma_db=spread("p0_sigma_db"),
             exponent_sigma=spread("exponent_sigma"),
+            sortie=_int(top["sortie"], source, "sortie") if "sortie" in top else 0,
         )
     except InvalidScenarioError as err:
         raise WorldFileError(source, "(world)", str(err)) from err

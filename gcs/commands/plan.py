@@ -29,6 +29,7 @@ from gcs.planning import (
     write_plan_outputs,
 )
 from gcs.report import accuracy_summary, plan_table
+from planner.accuracy import DEFAULT_MIN_ALTITUDE_M
 from planner.planfile import PlanRecord
 
 __all__ = ["plan_files", "register"]
@@ -53,7 +54,8 @@ def register(sub: Any) -> None:
             "line or at one point, or beyond --max-anchor-range from their "
             "target, is bad input. Exit 0 on success, 1 if the plan exceeds the "
             "battery or a target is beyond its reach (both written anyway with "
-            "--allow-infeasible) or two trajectories conflict (--allow-conflicts), 2 on bad input (CSV, flags, anchors)."
+            "--allow-infeasible), two trajectories conflict (--allow-conflicts) "
+            "or no geometry meets --accuracy-m, 2 on bad input (CSV, flags, anchors)."
         ),
     )
     p.add_argument(
@@ -82,6 +84,32 @@ def register(sub: Any) -> None:
         "or a target is beyond its reach (each such target named on stderr)",
     )
     add_plan_arguments(p)
+    accuracy = p.add_argument_group(
+        'accuracy (flags only, not --config keys; README, "What accuracy to expect")'
+    )
+    accuracy.add_argument(
+        "--accuracy-m",
+        type=float,
+        default=None,
+        metavar="A",
+        help="choose --anchor-radius, --altitude and --hover-s (those not given "
+        "on the command line or in --config) so that every target's predicted "
+        "1-sigma error (the CRLB of its own three hovers, each at its "
+        "vehicle's cruise layer, --radio realistic) is <= A metres, at the "
+        "least max energy; e_p scales with the hover. The altitude stays "
+        "between --min-altitude-m and the ceiling's limit. If no geometry "
+        "meets A, the targets that cannot are named with the best error each "
+        "can reach and the geometry that gives it, exit 1, nothing written",
+    )
+    accuracy.add_argument(
+        "--min-altitude-m",
+        type=float,
+        default=None,
+        metavar="M",
+        help="lowest altitude above home --accuracy-m may choose (default "
+        f"{DEFAULT_MIN_ALTITUDE_M:g}: clear of trees and most buildings; the "
+        "planner knows no obstacles, so raise it where they are taller)",
+    )
     add_export_arguments(p)
     add_world_arguments(p)
     p.set_defaults(func=run)
@@ -96,6 +124,25 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     check_folder(args.out, flag="--out")
     params, seed, home = params_from_args(args)
     scenario = read_targets(args.csv, home=home)
+    choice = None
+    if getattr(args, "accuracy_m", None) is not None:
+        from gcs.accuracy import choose_params, given_geometry
+
+        params, choice = choose_params(
+            scenario,
+            params,
+            accuracy_m=args.accuracy_m,
+            seed=seed,
+            safety=safety_from_args(args),
+            fixed=given_geometry(
+                anchor_radius=args.anchor_radius,
+                altitude=args.altitude,
+                hover_s=args.hover_s,
+                config=args.config,
+            ),
+            min_altitude_m=args.min_altitude_m,
+            max_range_m=args.max_anchor_range,
+        )
     result = plan_scenario(
         scenario,
         params,
@@ -114,7 +161,11 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
         warn=_warn,
     )
     print(plan_table(result, timing=record.timing))
-    print(accuracy_summary(result))
+    print(accuracy_summary(result, heights_m=record.hover_heights_m))
+    if choice is not None:
+        from gcs.accuracy import accuracy_lines
+
+        print(accuracy_lines(record, choice))
     print(safety_summary(record))
     check_feasible(result, allow=args.allow_infeasible)
     check_safe_energy(record, allow=args.allow_infeasible)

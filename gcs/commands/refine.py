@@ -370,7 +370,7 @@ def _fly_and_locate(
         world=out2 / "world.json",
         extra=tuple(args.sitl_arg),
     )
-    vehicles = Simulator(argv, out2 / "sitl.log")
+    vehicles = Simulator(argv, out2 / "sitl.log", speedup=args.speedup)
     flown = fly_on_console(fp, out2, vehicles, options, console, phases)
     second = samples_from_journal(out2 / JOURNAL)
     console.say(second.note)

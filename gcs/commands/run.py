@@ -255,7 +255,9 @@ def _run_locked(
             signing_key=key,
             extra=tuple(args.sitl_arg),
         )
-        vehicles = Simulator(argv, out / "sitl.log", signing_key=key)
+        vehicles = Simulator(
+            argv, out / "sitl.log", speedup=args.speedup, signing_key=key
+        )
 
     flown = fly_on_console(fp, out, vehicles, options, console, phases)
     located, note = _locate(out, record)

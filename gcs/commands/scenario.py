@@ -60,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
         disk_m=args.disk,
         home=home,
         with_anchors=not args.no_anchors,
+        # Every written scenario plans: a thin triangle is drawn again.
+        locatable=True,
     )
     text = write_scenario(
         scenario,

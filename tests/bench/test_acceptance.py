@@ -116,7 +116,7 @@ def test_acceptance_sweeps_end_to_end_and_resume(
                  "--fair-time-limit", "0.2", "--journal", str(tmp_path / "l.jsonl"),
                  "--docs", str(docs)]) == 0  # fmt: skip
     md = (docs / "benchmarks.md").read_text(encoding="utf-8")
-    assert "## Acceptance (issue 7)" in md
+    assert "## Acceptance" in md
     assert "OR-Tools ref (0.2 s)" in md
     assert "### Sweep `large`" in md
     measured = {c.what: c.measured for c in acceptance(docs / "bench")}
@@ -211,14 +211,14 @@ def test_acceptance_table_from_synthetic_csvs(tmp_path: Path) -> None:
 
     out = write_markdown(bench_dir, tmp_path / "benchmarks.md")
     md = out.read_text(encoding="utf-8")
-    table = md[md.index("## Acceptance (issue 7)") : md.index("### Sweep `ortools30`")]
+    table = md[md.index("## Acceptance") : md.index("### Sweep `ortools30`")]
     assert "6 of 9 criteria hold, 3 fail" in table
     assert table.count("**FAILS**") == 3
     assert table.count("**holds**") == 6
     assert "| 28.6 % | >= 25 % | **holds** |" in table
     assert "`gcs bench acceptance ortools30 --test`" in table
     assert "`gcs bench paper --test`" in table
-    assert md.index("## Acceptance (issue 7)") < md.index("## 1. The paper")
+    assert md.index("## Acceptance") < md.index("## 1. The paper")
 
 
 def test_progress_is_a_bar_on_a_terminal_and_plain_lines_elsewhere() -> None:

@@ -1,4 +1,4 @@
-"""``gcs bench safety``: the price of safety table (issue 13), on a tiny grid."""
+"""``gcs bench safety``: the price of safety table, on a tiny grid."""
 
 from __future__ import annotations
 

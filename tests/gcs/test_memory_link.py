@@ -418,7 +418,11 @@ def memory_sim(
 
 
 def fly_in_memory(
-    fp: FlightPlan, sim: MemorySim, *, link_timeout_s: float = 10.0
+    fp: FlightPlan,
+    sim: MemorySim,
+    *,
+    link_timeout_s: float = 10.0,
+    settle_s: float = 2.0,
 ) -> tuple[FlightResult, list[Sample]]:
     """What ``gcs run`` does once the simulator runs, in memory: the library's
     upload, verify and fly drivers over a Fleet on the virtual clock; what
@@ -438,7 +442,7 @@ def fly_in_memory(
         check_vehicles(fleet, fp, ())
         upload_missions(fleet, fp)
         assert verify_missions(fleet, fp) == {s: [] for s in fp.sysids}
-        options = FlightOptions(settle_s=2.0, link_timeout_s=link_timeout_s)
+        options = FlightOptions(settle_s=settle_s, link_timeout_s=link_timeout_s)
         result = fly(fp, fleet, collector, options, feed=feed, say=say)
     return result, samples
 
@@ -463,10 +467,11 @@ def test_fly_through_loss_and_duplication_replays_what_was_lost(
 ) -> None:
     """10 % loss and 10 % duplication each way: every mission verified, every
     vehicle landed, and the sink holds exactly what the vehicles sent, the
-    lost samples fetched again by replay."""
+    lost samples fetched again by replay (within the default 10 s settle: a
+    replay lost both ways twice in a row takes more than 2 s to come)."""
     bad = FaultSpec(loss_pct=10, duplicate_pct=10)
     sim = memory_sim(small_plan, faults=Faults(inbound=bad, outbound=bad), seed=2)
-    result, samples = fly_in_memory(small_plan, sim)
+    result, samples = fly_in_memory(small_plan, sim, settle_s=FlightOptions().settle_s)
     capsys.readouterr()
     assert all(f.ok for f in result.flights.values())
     assert result.duplicates > 0

@@ -155,6 +155,22 @@ def test_config_file_and_flag_precedence(tmp_path: Path) -> None:
     assert params["hover_s"] == 3.0
 
 
+def test_a_written_scenario_plans_where_the_papers_draw_would_not(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Seed 0 of 60 targets draws two anchors 0.6 m apart; gcs scenario draws
+    that target again, so gcs plan takes the file."""
+    csv = tmp_path / "s.csv"
+    assert main(["scenario", "--targets", "60", "--seed", "0", "-o", str(csv)]) == 0
+    out = tmp_path / "o"
+    assert (
+        main(["plan", str(csv), "--uavs", "12", "--method", "tdca", "--out", str(out)])
+        == 0
+    )
+    capsys.readouterr()
+    assert (out / "plan.json").is_file()
+
+
 def test_scenario_command_is_seeded(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

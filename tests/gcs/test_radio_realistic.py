@@ -73,7 +73,9 @@ def test_plan_cli_writes_a_realistic_world_and_predicts_accuracy(
     )
     assert code == 0
     text = capsys.readouterr().out
-    assert "predicted 1-sigma error (CRLB, --radio realistic" in text
+    assert (
+        "predicted 1-sigma error (CRLB at the cruise layers, --radio realistic" in text
+    )
     doc = json.loads((out / "world.json").read_text())
     assert doc["shadowing_corr_m"] == radio_preset("realistic").shadowing_corr_m
     report = (out / "report.md").read_text()
@@ -81,10 +83,16 @@ def test_plan_cli_writes_a_realistic_world_and_predicts_accuracy(
 
 
 def test_accuracy_rows_one_per_target(record: PlanRecord) -> None:
-    rows = accuracy_rows(record.plan)
+    rows = accuracy_rows(record.plan, heights_m=record.hover_heights_m)
     assert [r[0] for r in rows] == [t.name for t in record.plan.scenario.targets]
     assert all(0 < float(r[1]) < 200 for r in rows)
-    assert "median" in accuracy_summary(record.plan)
+    assert "median" in accuracy_summary(record.plan, heights_m=None)
+    # at the cruise layers (above --altitude for all but the lowest), the
+    # slant ranges are longer: never a smaller predicted error
+    flat = accuracy_rows(record.plan, heights_m=None)
+    assert all(
+        float(a[1]) >= float(b[1]) - 0.05 for a, b in zip(rows, flat, strict=True)
+    )
 
 
 def test_realistic_world_is_located_with_its_own_model(record: PlanRecord) -> None:

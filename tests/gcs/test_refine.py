@@ -300,7 +300,9 @@ def test_refine_params_follow_the_first_plan() -> None:
         refine_params(p1, targets=3, n_uavs=4)
 
 
-def test_sortie_world_keeps_everything_but_the_launch_points(world: World) -> None:
+def test_sortie_world_keeps_everything_but_the_launch_points_and_the_sortie(
+    world: World,
+) -> None:
     doc = json.loads(dump_world(world))
     doc["fading_sigma_db"] = 2.0  # a key this gcs need not know is kept
     launch = {1: GeoPoint(lat_deg=47.3978, lon_deg=8.5456, alt_m=0.0)}
@@ -309,7 +311,15 @@ def test_sortie_world_keeps_everything_but_the_launch_points(world: World) -> No
         {"sysid": 1, "lat_deg": 47.3978, "lon_deg": 8.5456, "alt_m": 0.0}
     ]
     doc.pop("launch", None)
+    # the next sortie: the same place, fresh per-sample noise
+    assert out.pop("sortie") == 1
     assert out == doc
+    doc["sortie"] = 1
+    again = json.loads(sortie_world_text(json.dumps(doc), launch, source="w.json"))
+    assert again["sortie"] == 2
+    doc["sortie"] = -1
+    with pytest.raises(UsageError, match=r"w\.json: sortie must be"):
+        sortie_world_text(json.dumps(doc), launch, source="w.json")
     with pytest.raises(UsageError, match=r"w\.json: not valid JSON"):
         sortie_world_text("{", launch, source="w.json")
 

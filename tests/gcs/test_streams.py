@@ -92,6 +92,31 @@ def test_a_reboot_asks_for_everything_again() -> None:
     assert k.rerequests == 1
 
 
+def test_a_payload_count_of_an_old_instant_is_no_reboot() -> None:
+    """RSSI_N (NAMED_VALUE_INT) and RSSI samples carry the time of the instant
+    they count, long past while the vehicle flies a leg: asking every stream
+    again for that, once a second per vehicle, flooded the links."""
+    k = keeper()
+    k.request_all(0.0)
+    k.handle(ack(), 0.1)
+    k.handle(ack(), 0.2)
+    assert k.handle(position(50_000), 1.0) == []
+    count = from_vehicle(
+        mavlink2.MAVLink_named_value_int_message(
+            time_boot_ms=0, name=b"RSSI_N", value=0
+        )
+    )
+    sample = from_vehicle(
+        mavlink2.MAVLink_named_value_float_message(
+            time_boot_ms=1_000, name=b"RSSI3", value=-70.0
+        )
+    )
+    assert k.handle(count, 1.1) == []
+    assert k.handle(sample, 1.2) == []
+    assert k.handle(position(50_200), 1.3) == []
+    assert k.rerequests == 0
+
+
 def test_a_stream_that_stops_is_asked_again_and_not_before() -> None:
     k = keeper(stale_after_s=5.0)
     k.request_all(0.0)
@@ -161,3 +186,28 @@ def test_a_refused_message_is_not_asked_for_again_until_a_reboot() -> None:
         assert k.poll(float(t)) == []
     k.handle(position(50_000), 30.0)
     assert asked(k.handle(position(100), 31.0)) == [("interval", 33, 200_000.0)]
+
+
+def test_at_a_speedup_a_silent_stream_is_asked_again_on_the_gcs_clock() -> None:
+    """A request lost on the way but 'answered' by a duplicated ack of the
+    one before (an ack names only the command): at 100 x a 10 s stream of
+    vehicle time is 0.1 s of wall time, so 5 s of silence is long enough to
+    ask again (5 of its intervals in vehicle seconds would be 50 s)."""
+    intervals = {"GLOBAL_POSITION_INT": 2.0, "SYS_STATUS": 10.0}
+    k = StreamKeeper(SYSID, intervals, speedup=100.0, stale_after_s=5.0)
+    k.request_all(0.0)
+    k.handle(ack(), 0.01)  # GLOBAL_POSITION_INT accepted
+    k.handle(ack(), 0.02)  # a duplicate: SYS_STATUS's request was lost
+    assert k.settled
+    for i in range(1, 60):  # positions keep coming, SYS_STATUS never
+        t = 0.1 * i
+        k.handle(position(2000 * i), t)
+        out = k.poll(t)
+        if out:
+            assert asked(out) == [("interval", 1, 10_000_000.0)]
+            assert 5.0 < t < 5.2
+            break
+    else:
+        raise AssertionError("SYS_STATUS was never asked again")
+    with pytest.raises(ValueError, match="speedup"):
+        StreamKeeper(SYSID, intervals, speedup=0.0)

@@ -333,8 +333,9 @@ def test_error_estimate_is_calibrated_under_3_db_shadowing(tmp_path: Path) -> No
         "--iterations",
         "10",
         "--speedup",
-        # 50 x, as `make run`: at 100 x on a loaded 2-core machine a target
-        # sometimes lost one hover's samples and was not located.
+        # 50 x, as `make run` (at 100 x on a loaded machine a hover once went
+        # without a position report and its target was not located: the
+        # simulator now streams on its own clock however long a tick).
         "50",
         "--shadowing-db",
         "3",

@@ -75,10 +75,11 @@ def test_refine_small_end_to_end(
     assert len(fixes) == 1 + len(record1.plan.scenario.targets)
     assert "worst fifth" in printed
     assert "planned kJ" in printed
-    # the same world: every key but the launch points
+    # the same world: every key but the launch points and the sortie number
     w1 = json.loads((first / "world.json").read_text())
     w2 = json.loads((second / "world.json").read_text())
     assert [p["sysid"] for p in w2.pop("launch")] == list(record2.sysids)
+    assert w2.pop("sortie") == 1
     w1.pop("launch", None)
     assert w2 == w1
     # a threshold above every fix flies nothing and leaves OUT2 alone

@@ -127,8 +127,9 @@ def test_upload_download_fly_and_streams() -> None:
             span_s = (boot_ms[-1] - boot_ms[0]) / 1000.0  # vehicle seconds
             assert span_s > 2.0 * 40 * 0.5  # the vehicle's clock runs ~40x
             # 5 Hz of vehicle time is more than one per tick (>= 0.8 s
-            # simulated each at speedup 40): exactly one per tick
-            assert ticks - 3 <= seen["GLOBAL_POSITION_INT"] <= ticks + 1
+            # simulated each at speedup 40): several per tick, still 5 Hz
+            assert ticks > 0
+            assert abs(seen["GLOBAL_POSITION_INT"] - 5.0 * span_s) <= 3
             # Slower streams at their rate of vehicle time: never more, and no
             # less unless a late tick (a catch-up of up to 10 ticks, 8
             # simulated seconds here) covered several due times.

@@ -39,8 +39,19 @@ class MavProxy:
     """mavproxy.py as a child: write commands, wait for output, end by PID."""
 
     def __init__(self, master: str, cwd: Path) -> None:
+        # The vehicles run at 100 x and stream on their own clock, as
+        # ArduPilot SITL does: MAVProxy's default --streamrate 4 (every data
+        # stream at 4 Hz of vehicle time) would be 400 Hz of wall time per
+        # stream, more than it reads, and it dropped the STATUSTEXT it waits
+        # for. An operator lowers it at a speedup; 1 Hz is 100 Hz wall here.
         self.proc = subprocess.Popen(
-            [sys.executable, mavproxy_script(), f"--master={master}", "--no-state"],
+            [
+                sys.executable,
+                mavproxy_script(),
+                f"--master={master}",
+                "--no-state",
+                "--streamrate=1",
+            ],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,

@@ -11,15 +11,25 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.crlb import (
+    PAYLOAD_RSSI_HZ,
     RadioModel,
+    circle_radii_m,
+    circle_radius_m,
     crlb,
+    crlb_many,
     hover_covariance_db2,
     information_matrix,
     mean_rssi_dbm,
     plan_crlb,
 )
 from planner.errors import InvalidScenarioError
-from planner.localize import COVERAGE_1SIGMA, Hover, LocalizeParams, locate
+from planner.localize import (
+    COVERAGE_1SIGMA,
+    Hover,
+    LocalizeParams,
+    error_radius_m,
+    locate,
+)
 from planner.solve import plan as solve
 from planner.types import PathLossModel, Plan, PlanParams, Scenario
 from planner.world import preset_model
@@ -253,3 +263,95 @@ def test_plan_crlb_with_range_counts_the_other_hovers(small_plan: Plan) -> None:
         strict=True,
     )
     assert all(a.rms_m == b.rms_m for a, b in same)
+
+
+def _brute_force_bound(
+    plan: Plan, model: RadioModel, i: int, range_m: float, cap: int
+) -> float:
+    """Target ``i``'s bound from its own hovers and the ``cap`` nearest usable
+    other hovers within ``range_m``, found by looking at every hover."""
+    anchors = np.array(plan.anchors_enu)
+    x = plan.targets_enu[i]
+    others = [a for t, row in enumerate(anchors) if t != i for a in row]
+    others.sort(key=lambda a: float(np.linalg.norm(a - x)))
+    near = [a for a in others if np.linalg.norm(a - x) <= range_m]
+    usable = [
+        a
+        for a in near
+        if model.usable_mean(float(mean_rssi_dbm(x, a[None, :], model.path_loss)[0]))
+    ][:cap]
+    recv = np.vstack([anchors[i], *usable]) if usable else anchors[i]
+    n = max(1, math.floor(plan.params.hover_s * PAYLOAD_RSSI_HZ + 1e-9))
+    return crlb(x, recv, np.full(len(recv), float(n)), model).error_m
+
+
+def test_plan_crlb_takes_the_nearest_usable_hovers_up_to_the_cap(
+    small_plan: Plan, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The chunked nearest search equals looking at every hover; the cap keeps
+    the nearest ones (a cap of 2 here, 48 in use)."""
+    import planner.crlb as mod
+
+    model = preset_model("realistic")
+    full = plan_crlb(small_plan, model, range_m=1000.0)
+    for i in range(len(full)):
+        assert full[i].error_m == pytest.approx(
+            _brute_force_bound(small_plan, model, i, 1000.0, 10_000), rel=1e-9
+        )
+    monkeypatch.setattr(mod, "MAX_FOREIGN_HOVERS", 2)
+    capped = plan_crlb(small_plan, model, range_m=1000.0)
+    for i in range(len(capped)):
+        assert capped[i].error_m == pytest.approx(
+            _brute_force_bound(small_plan, model, i, 1000.0, 2), rel=1e-9
+        )
+    assert any(c.error_m > f.error_m * 1.001 for c, f in zip(capped, full, strict=True))
+
+
+def test_plan_crlb_puts_each_hover_at_its_vehicles_height(small_plan: Plan) -> None:
+    model = preset_model("realistic")
+    flat = plan_crlb(small_plan, model)
+    alt = small_plan.params.altitude_m
+    at_alt = plan_crlb(small_plan, model, heights_m=dict.fromkeys(range(1, 7), alt))
+    assert [b.error_m for b in at_alt] == [b.error_m for b in flat]
+    higher = plan_crlb(small_plan, model, heights_m=dict.fromkeys(range(1, 7), 3 * alt))
+    assert all(h.error_m > f.error_m for h, f in zip(higher, flat, strict=True))
+    # the heights are taken per vehicle: slot 0 of group 0 alone moves
+    one = {s: alt for s in range(1, 7)} | {1: 2 * alt}
+    moved = plan_crlb(small_plan, model, heights_m=one)
+    group0 = {t for r in small_plan.routes if r.sysid == 1 for t, _ in r.visits}
+    for i, (m, f) in enumerate(zip(moved, flat, strict=True)):
+        assert (m.error_m != f.error_m) == (i in group0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    a=st.floats(1e-6, 1e6),
+    ratio=st.floats(1e-12, 1.0),
+    angle=st.floats(0.0, math.pi),
+)
+def test_circle_radius_matches_the_localizer_and_the_batch(
+    a: float, ratio: float, angle: float
+) -> None:
+    c, s = math.cos(angle), math.sin(angle)
+    rot = np.array([[c, -s], [s, c]])
+    cov = rot @ np.diag([a, a * ratio]) @ rot.T
+    r = circle_radius_m(cov)
+    assert r == pytest.approx(error_radius_m(cov), rel=1e-9)
+    assert circle_radii_m(np.stack([cov, 4 * cov]))[0] == r
+    assert circle_radii_m(np.stack([cov, 4 * cov]))[1] == pytest.approx(2 * r, rel=1e-9)
+    assert circle_radii_m(np.zeros((1, 2, 2)))[0] == 0.0
+
+
+def test_crlb_many_equals_crlb_target_by_target() -> None:
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(30, 3)) * 60
+    a = x[:, None, :] + rng.normal(size=(30, 3, 3)) * 90
+    a[:, :, 2] = rng.uniform(20, 120, (30, 3))
+    a[0] = [[0, 0, 50], [10, 0, 50], [20, 0, 50]]  # on one line: unresolved
+    n = np.array([10.0, 4.0, 7.0])
+    models = (preset_model("realistic"), RadioModel(shadowing_db=3.0),
+              RadioModel(shadowing_db=2.0, shadowing_corr_m=50.0, fading_db=1.0))  # fmt: skip
+    for model in models:
+        want = [crlb(x[i], a[i], n, model).error_m for i in range(30)]
+        assert crlb_many(x, a, n, model) == pytest.approx(want, rel=1e-12)
+    assert np.all(crlb_many(x, a, n, preset_model("exact")) == 0.0)

@@ -134,7 +134,8 @@ def test_a_stop_during_the_allocation_keeps_a_valid_plan() -> None:
     assert cut.search.stopped_by == "stop"
     assert full.search.stopped_by == "iterations"
     assert not cut.search.allocation_optimal
-    assert [t.target_order for t in cut.tours] == [t.target_order for t in full.tours]
+    # the same three rounds (the full plan's finishing phase may move targets)
+    assert cut.search.rounds == full.search.rounds == 3
     assert full.max_energy_j <= cut.max_energy_j + 1e-6
     assert cut.max_energy_j <= cut.search.start_max_energy_j + 1e-6
     assert cut.lower_bounds == full.lower_bounds

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner.errors import InvalidScenarioError
 from planner.types import Beacon, GeoPoint, PathLossModel, World
 from planner.world import dump_world, load_world, radio_preset, with_radio
 from sitl.errors import WorldFileError
@@ -212,3 +213,42 @@ def test_bad_radio_keys_are_refused(key: str, value: object) -> None:
     doc[key] = value
     with pytest.raises(WorldFileError):
         parse_world(doc)
+
+
+def test_a_later_sortie_keeps_the_place_and_draws_fresh_noise() -> None:
+    """Same field and beacon deviations (the place), other fading draws."""
+    from dataclasses import replace
+
+    second = replace(REALISTIC, sortie=1)
+    assert beacon_radio(second, 1).model == beacon_radio(REALISTIC, 1).model
+    off = (30.0, 40.0, 0.0)
+    first_field = beacon_radio(REALISTIC, 1).field
+    second_field = beacon_radio(second, 1).field
+    assert first_field is not None
+    assert second_field is not None
+    assert second_field.value_db(off) == first_field.value_db(off)
+    a = RadioChannel.from_world(REALISTIC, sysid=3)
+    b = RadioChannel.from_world(second, sysid=3)
+    draws_a = [a.measure_dbm(1, off) for _ in range(20)]
+    draws_b = [b.measure_dbm(1, off) for _ in range(20)]
+    assert draws_a != draws_b
+    # the first sortie's stream is the original (seed, sysid) one
+    again = RadioChannel.from_world(REALISTIC, sysid=3)
+    assert [again.measure_dbm(1, off) for _ in range(20)] == draws_a
+
+
+def test_sortie_round_trips_through_both_readers() -> None:
+    from dataclasses import replace
+
+    second = replace(REALISTIC, sortie=2)
+    text = dump_world(second)
+    assert json.loads(text)["sortie"] == 2
+    assert "sortie" not in json.loads(dump_world(REALISTIC))
+    assert load_world(text) == second
+    assert parse_world(json.loads(text)) == second
+    bad = json.loads(text)
+    bad["sortie"] = 1.5
+    with pytest.raises(WorldFileError, match="sortie"):
+        parse_world(bad)
+    with pytest.raises(InvalidScenarioError, match="sortie"):
+        load_world(json.dumps(bad))

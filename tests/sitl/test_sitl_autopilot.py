@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from typing import Any
@@ -203,19 +204,53 @@ def test_request_message_and_intervals() -> None:
     assert {m.get_type() for m in run(v, 2.0, now=20.0)} == {"HEARTBEAT"}
 
 
-def test_streams_run_on_the_vehicle_clock_at_most_once_per_tick() -> None:
+def test_streams_keep_their_rate_on_the_vehicle_clock_however_long_the_tick() -> None:
     """As a real SITL: intervals are the vehicle's seconds (at speedup 10 a
-    1 Hz stream arrives at 10 Hz wall), and a message goes out at most once
-    per tick, however short its interval."""
+    1 Hz stream arrives at 10 Hz wall), and a tick longer than an interval is
+    run as scheduler steps, so a 5 Hz stream stays 5 Hz of vehicle time."""
     v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     assert ack_of(v.handle(cmd(511, 33.0, 200_000.0), now_s=0), 511) == 0
     out = run(v, 40 * 0.25, dt=0.25)  # 40 ticks of 25 ms wall = 10 s simulated
     by = [m.get_type() for m in out]
     assert by.count("HEARTBEAT") in (10, 11)  # 1 Hz of vehicle time, 10 Hz wall
-    assert by.count("GLOBAL_POSITION_INT") == 40  # 5 Hz > tick rate: one per tick
     times = [m.time_boot_ms for m in out if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert len(times) in (50, 51)  # 5 Hz of vehicle time, 2 per 250 ms tick
     assert times == sorted(times)
-    assert times[-1] - times[0] == 39 * 250
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert all(abs(g - 200) <= 2 for g in gaps), gaps  # whole ms of boot time
+
+
+def test_no_stream_runs_faster_than_the_scheduler_loop() -> None:
+    """A 1 kHz request is sent at most once per 400 Hz loop."""
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
+    assert ack_of(v.handle(cmd(511, 33.0, 1000.0), now_s=0), 511) == 0
+    out = run(v, 1.0, dt=0.25)  # 1 s simulated
+    n = sum(1 for m in out if m.get_type() == "GLOBAL_POSITION_INT")
+    assert 395 <= n <= 401
+
+
+def test_a_late_tick_still_reports_a_position_inside_a_short_hover() -> None:
+    """A 20 s tick (a loaded machine at 100 x) spans the 2 s hover and its
+    legs; reports still come every 0.5 s of vehicle time, so one falls in the
+    hover, where the gcs's geotagger needs it. With one report per tick the
+    hover had none, and its samples were kept as not measured."""
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
+    upload(v, mission())
+    assert ack_of(v.handle(cmd(511, 33.0, 500_000.0), now_s=0), 511) == 0
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert ack_of(v.handle(cmd(176, 129.0, 3.0), now_s=0), 176) == 0
+    assert ack_of(v.handle(cmd(300, 0.0, 0.0), now_s=0), 300) == 0
+    out = run(v, 200.0, dt=20.0)
+    # the hover at item 2 (2 s at 0 m east, 120 m north, 50 m up)
+    stationary = [
+        m
+        for m in out
+        if m.get_type() == "GLOBAL_POSITION_INT"
+        and abs(m.relative_alt - 50_000) < 500
+        and math.hypot(m.vx, m.vy) < 10  # cm/s
+        and abs((m.lat / 1e7 - DEFAULT_HOME.lat_deg) * 111_195.0 - 120.0) < 2.0
+    ]
+    assert stationary, "no position report inside the hover"
 
 
 def test_fly_ardupilot_mission_with_mavsdk_style_commands() -> None:

@@ -66,17 +66,17 @@ def test_ardupilot_sends_only_heartbeat_until_asked() -> None:
     assert 9 <= types(v, 10.0, start=3.0).count("HEARTBEAT") <= 11  # 1 Hz
 
 
-def test_stream_rates_are_vehicle_time_capped_at_one_per_tick() -> None:
+def test_stream_rates_are_vehicle_time_however_fast_the_speedup() -> None:
     """ArduPilot SITL at --speedup 10 sends a 1 Hz MISSION_CURRENT at 10 Hz
     wall: its scheduler runs on the simulated clock. A stream faster than
-    the tick rate goes out once per tick."""
+    the tick rate keeps its rate in vehicle time (several per tick)."""
     v = vehicle()
     v.handle(cmd(511, 42.0, 1e6), now_s=0)  # MISSION_CURRENT 1 Hz
     v.handle(cmd(511, float(GPI), 100_000.0), now_s=0)  # 10 Hz
     got = types(v, 1.0, speedup=10.0)  # 50 ticks, 10 s simulated
     assert got.count("MISSION_CURRENT") in (10, 11)
     assert got.count("HEARTBEAT") in (10, 11)
-    assert got.count("GLOBAL_POSITION_INT") == 50  # 100 due, one per tick
+    assert got.count("GLOBAL_POSITION_INT") in (100, 101)  # 10 Hz of 10 s
 
 
 def test_payload_count_streams_unasked_like_a_lua_script() -> None:
