@@ -12,7 +12,10 @@ messages and an injected time, returns the messages to send):
   never gets an answer falls back to the legacy REQUEST_DATA_STREAM of the
   stream group ArduPilot puts it in;
 - HOME_POSITION, which ArduPilot sends only once home is set, is asked for on
-  the same interval, so it arrives as soon as there is a home;
+  the same interval, so it arrives as soon as there is a home (and asked
+  again while it does not come, like the others: a lost request that a
+  duplicated ack seemed to answer would otherwise leave the vehicle without
+  a home for the whole flight);
 - everything is asked again when the vehicle reboots (its ``time_boot_ms``
   runs backwards), when its heartbeat comes back after a silence, and for any
   wanted message not heard for a while although heartbeats arrive (a request
@@ -213,8 +216,7 @@ class StreamKeeper:
         stale = [
             name
             for name, interval in self.intervals_s.items()
-            if name != "HOME_POSITION"
-            and name not in self.refused  # asked again only after a reboot
+            if name not in self.refused  # asked again only after a reboot
             and now_s
             - max(self._last_heard_s.get(name, -math.inf), self._asked_s[name])
             > max(self.stale_after_s, 5 * interval / self.speedup)

@@ -211,3 +211,19 @@ def test_at_a_speedup_a_silent_stream_is_asked_again_on_the_gcs_clock() -> None:
         raise AssertionError("SYS_STATUS was never asked again")
     with pytest.raises(ValueError, match="speedup"):
         StreamKeeper(SYSID, intervals, speedup=0.0)
+
+
+def test_a_home_position_that_never_comes_is_asked_again() -> None:
+    """Its request lost, a duplicated ack seeming to answer it: without
+    asking again the gcs waited for a home that never came (preflight failed
+    after 60 s under 10 % loss and duplication)."""
+    k = StreamKeeper(SYSID, {"GLOBAL_POSITION_INT": 0.2, "HOME_POSITION": 2.0})
+    k.request_all(0.0)
+    k.handle(ack(), 0.01)
+    k.handle(ack(), 0.02)  # the duplicate
+    asked_again = []
+    for i in range(1, 120):
+        t = 0.1 * i
+        k.handle(position(100 * i), t)
+        asked_again += asked(k.poll(t))
+    assert ("interval", 242, 2_000_000.0) in asked_again
