@@ -180,19 +180,22 @@ def hover_covariance_db2(
     ``samples`` ``(K,)`` each (module docstring): correlated shadowing
     ``sigma_sh² exp(-d_kl / d_corr)`` plus ``diag(fading² / n_k + q² / 12 +
     floor²)``; with i.i.d. shadowing ``diag((sigma_sh² + fading²) / n_k + q² /
-    12 + floor²)``."""
-    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
-    n = np.asarray(samples, dtype=np.float64).reshape(a.shape[0])
+    12 + floor²)``. Receivers ``(N, K, 3)`` give ``N`` of them at once.
+    """
+    a = np.asarray(receivers_enu, dtype=np.float64)
+    a = a.reshape(-1, 3) if a.ndim < 2 else a
+    k = a.shape[-2]
+    n = np.asarray(samples, dtype=np.float64).reshape(k)
     if np.any(n < 1):
         raise InvalidScenarioError("every hover needs at least one sample")
     quant2 = 0.0 if model.quantization_db is None else model.quantization_db**2 / 12
     per_sample = model.fading_db**2
-    cov = np.zeros((a.shape[0], a.shape[0]))
+    cov = np.zeros((*a.shape[:-2], k, k))
     if model.shadowing_corr_m is not None:
         if model.shadowing_db > 0:
-            dist = np.linalg.norm(a[:, None, :] - a[None, :, :], axis=2)
+            dist = np.linalg.norm(a[..., :, None, :] - a[..., None, :, :], axis=-1)
             cov += model.shadowing_db**2 * np.exp(-dist / model.shadowing_corr_m)
-            cov += _JITTER_DB2 * np.eye(a.shape[0])
+            cov += _JITTER_DB2 * np.eye(k)
     else:
         per_sample += model.shadowing_db**2
     cov += np.diag(per_sample / n + quant2 + floor_db**2)
@@ -220,21 +223,24 @@ def sensitivity(
     free: int,
 ) -> FloatArray:
     """``H = ∂μ/∂θ`` (K, free + nuisance): the position's ``free`` coordinates,
-    then ``b`` (1) and ``δλ`` (``-10 log10(d_k / d0)``) when estimated."""
-    x = np.asarray(target_enu, dtype=np.float64).reshape(3)
-    a = np.asarray(receivers_enu, dtype=np.float64).reshape(-1, 3)
+    then ``b`` (1) and ``δλ`` (``-10 log10(d_k / d0)``) when estimated.
+    Targets ``(N, 3)`` with receivers ``(N, K, 3)`` give ``(N, K, ...)``."""
+    x = np.asarray(target_enu, dtype=np.float64)
+    a = np.asarray(receivers_enu, dtype=np.float64)
+    x = x.reshape(3) if x.ndim < 2 else x
+    a = a.reshape(-1, 3) if a.ndim < 2 else a
     radio = model.path_loss
-    diff = x - a
-    dist2 = np.maximum(np.sum(diff * diff, axis=1), 1e-18)
+    diff = x[..., None, :] - a
+    dist2 = np.maximum(np.sum(diff * diff, axis=-1), 1e-18)
     gain = 10.0 * radio.exponent / math.log(10.0)
-    cols = [-(gain / dist2)[:, None] * diff[:, :free]]
+    cols = [-(gain / dist2)[..., None] * diff[..., :free]]
     for name in model.nuisance:
         if name == "p0":
-            cols.append(np.ones((a.shape[0], 1)))
+            cols.append(np.ones((*a.shape[:-1], 1)))
         else:
             d = np.maximum(np.sqrt(dist2), radio.d0_m)
-            cols.append((-10.0 * np.log10(d / radio.d0_m))[:, None])
-    return np.asarray(np.hstack(cols), dtype=np.float64)
+            cols.append((-10.0 * np.log10(d / radio.d0_m))[..., None])
+    return np.asarray(np.concatenate(cols, axis=-1), dtype=np.float64)
 
 
 def prior_information(model: RadioModel, free: int) -> FloatArray:
@@ -339,42 +345,19 @@ def crlb_many(
     """:attr:`Crlb.error_m` of :func:`crlb` (height known) for ``N`` targets
     ``(N, 3)``, target ``i`` measured from ``receivers_enu[i]`` ``(N, K, 3)``
     with ``samples`` ``(K,)`` each, at once (the accuracy search prices
-    thousands of geometries): the same arithmetic, batched."""
+    thousands of geometries): :func:`hover_covariance_db2` and
+    :func:`sensitivity` on the batch, then the same steps as :func:`crlb`."""
     x = np.asarray(targets_enu, dtype=np.float64).reshape(-1, 3)
     a = np.asarray(receivers_enu, dtype=np.float64).reshape(x.shape[0], -1, 3)
     n_t, k = a.shape[0], a.shape[1]
     if n_t == 0:
         return np.zeros(0)
-    n = np.asarray(samples, dtype=np.float64).reshape(k)
-    if np.any(n < 1):
-        raise InvalidScenarioError("every hover needs at least one sample")
-    quant2 = 0.0 if model.quantization_db is None else model.quantization_db**2 / 12
-    per_sample = model.fading_db**2
-    cov = np.zeros((n_t, k, k))
-    if model.shadowing_corr_m is not None:
-        if model.shadowing_db > 0:
-            dist = np.linalg.norm(a[:, :, None, :] - a[:, None, :, :], axis=3)
-            cov += model.shadowing_db**2 * np.exp(-dist / model.shadowing_corr_m)
-            cov += _JITTER_DB2 * np.eye(k)
-    else:
-        per_sample += model.shadowing_db**2
-    cov += np.diag(per_sample / n + quant2)
+    cov = hover_covariance_db2(a, samples, model)
     if not np.any(np.diag(cov[0]) > 0):
         return np.zeros(n_t)
     if k < 3:
         return np.full(n_t, math.inf)
-    radio = model.path_loss
-    diff = x[:, None, :] - a
-    dist2 = np.maximum(np.sum(diff * diff, axis=2), 1e-18)
-    gain = 10.0 * radio.exponent / math.log(10.0)
-    cols = [-(gain / dist2)[:, :, None] * diff[:, :, :2]]
-    for name in model.nuisance:
-        if name == "p0":
-            cols.append(np.ones((n_t, k, 1)))
-        else:
-            d = np.maximum(np.sqrt(dist2), radio.d0_m)
-            cols.append((-10.0 * np.log10(d / radio.d0_m))[:, :, None])
-    h = np.concatenate(cols, axis=2)
+    h = sensitivity(x, a, model, free=2)
     info = h.transpose(0, 2, 1) @ np.linalg.solve(cov, h) + prior_information(model, 2)
     bad = np.linalg.cond(info) > 1e12
     out = np.full(n_t, math.inf)

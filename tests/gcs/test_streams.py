@@ -227,3 +227,20 @@ def test_a_home_position_that_never_comes_is_asked_again() -> None:
         k.handle(position(100 * i), t)
         asked_again += asked(k.poll(t))
     assert ("interval", 242, 2_000_000.0) in asked_again
+
+
+def test_at_a_speedup_streams_are_asked_slower_and_a_real_vehicle_gets_the_defaults() -> (
+    None
+):
+    """At most MAX_WALL_HZ wall messages a second per stream: at 100 x a
+    1 Hz stream of vehicle time is asked every 10 s; speedup 1 is unchanged."""
+    from gcs.streams import DEFAULT_INTERVALS_S, MAX_WALL_HZ
+
+    assert wanted_intervals() == dict(DEFAULT_INTERVALS_S)
+    fast = wanted_intervals(speedup=100.0)
+    assert all(s >= 100.0 / MAX_WALL_HZ for s in fast.values())
+    assert fast["SYS_STATUS"] == pytest.approx(10.0)
+    # the caller's position rate is its need: not capped
+    assert wanted_intervals(0.5, speedup=100.0)["GLOBAL_POSITION_INT"] == 2.0
+    with pytest.raises(ValueError, match="speedup"):
+        wanted_intervals(speedup=0.0)
