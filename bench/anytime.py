@@ -251,7 +251,7 @@ def section(bench_dir: Path) -> list[str]:
         f"Command: `{meta['command']}` ({meta['cells']} cells, "
         f"{meta['wall_s']:.0f} s wall, {meta['scheduler']}, {meta['date']}). "
         "Each cell is one `gcs plan`-equivalent call (`planner.solve.plan` with "
-        "`--time-limit`, TDCA start and bounds included) on the paper-style "
+        "`--time-limit`, start and bounds included) on the paper-style "
         "scenario of its seed; means over the seeds; the gap is the mean of "
         "max / best lower bound - 1 per seed."
         + (

@@ -16,7 +16,7 @@ wall-time limit (``fair_time_limit_s``), like ``gcs plan``.
 The result row holds the energies (max, mean, min over all N vehicles), the
 lower bounds, whether the battery e_eta is exceeded, and the wall time of the
 method, measured in the worker (for ``fair`` the whole
-:func:`planner.solve.plan` call, TDCA start and bounds included; its search
+:func:`planner.solve.plan` call, start and bounds included; its search
 rounds and why the search stopped are in the row too), and the worker's peak
 memory so far (``peak_rss_mib``). Everything except the ``time_s`` and
 ``peak_rss_mib`` columns (and the time-limited methods' results) is a pure

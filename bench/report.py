@@ -307,10 +307,13 @@ def _reduction(
 
 
 def _fair_time(
-    idx: dict[tuple[int, int, str], dict[int, Row]], m: int, g: int
+    idx: dict[tuple[int, int, str], dict[int, Row]],
+    m: int,
+    g: int,
+    method: str = "fair",
 ) -> tuple[float, str]:
-    """The longest ``fair`` plan at a point (wall seconds of the whole plan)."""
-    times = [float(r["time_s"]) for r in idx.get((m, g, "fair"), {}).values()]
+    """The longest plan of ``method`` at a point (wall seconds of the whole plan)."""
+    times = [float(r["time_s"]) for r in idx.get((m, g, method), {}).values()]
     if not times:
         return math.nan, "no rows"
     return max(times), (
@@ -450,7 +453,7 @@ def _acceptance_section(bench_dir: Path) -> list[str]:
         + ". Computed by `bench/report.py` from the CSVs named in the last column; "
         "reductions are 1 - fair / baseline of the seed-mean max energy over the seeds "
         "both methods ran, times are wall seconds of the whole `planner.solve.plan` "
-        "call in a sweep worker (TDCA start, search, allocation, bounds).",
+        "call in a sweep worker (start, search, allocation, bounds).",
         "",
         *_table(
             ["", "criterion", "measured", "threshold", "result", "detail", "from"],
@@ -860,6 +863,7 @@ SCALE_TARGETS: dict[str, float] = {
     "m1000_gap_pct": 25.0,  # and its mean gap to the best lower bound: at most
     "m10000_vs_tdca_pct": 40.0,  # 10 000 / 80, --time-limit 60: at least
     "m10000_rss_mib": 500.0,  # and the worker's peak memory: at most
+    "m10000_tdca_s": 10.0,  # and --method tdca's whole plan, wall s: at most
     "m60_vs_ortools_pct": 1.0,  # 60 targets, 4 groups vs OR-Tools 30 s: at least
     "m60_time_s": 1.0,  # and fair's whole plan: at most
 }
@@ -957,6 +961,13 @@ def scale_criteria(bench_dir: Path) -> list[Criterion]:
             "m10000_vs_tdca_pct",
             "xlarge",
             True,
+        ),
+        (
+            "M=10000, N'=80: `--method tdca`'s whole plan, wall time",
+            _fair_time(idx["xlarge"], 10000, 80, "tdca"),
+            "m10000_tdca_s",
+            "xlarge",
+            False,
         ),
         (
             "M=10000, N'=80: peak memory of a plan",
@@ -1059,19 +1070,15 @@ def _scale_search_section(bench_dir: Path) -> list[str]:
         "far-tours (Held-Karp on the far targets' tours, `planner.bounds`) "
         "gives the gap at 1 000 targets a meaning.",
         "",
-        "Why the old search lost to a plain local search from 120 targets up, "
-        "as measured while choosing (numbers in the `planner.fair` docstring): "
-        "at 120 targets it is bound by its 100 rounds (about 0.6 s of the 1 s "
-        "limit), and 1 000 rounds reach about 3 kJ lower; at 1 000 targets its "
-        "first descent moved only the costliest route and scanned every "
-        "position of every route per step, so it used most of the limit, and "
-        "the lower bounds took another 3 s (now about 1 s). The moves are numpy "
-        "kernels over all candidates at once; numba was not tried. The time "
-        "limits below count wall seconds of the whole plan, so on a machine "
-        "shared with other work they measure that work too (the TDCA start "
-        "and the bounds are not cut by the limit: compare a sweep's "
-        "TDCA-MinMax times with about 1 s at 1 000 targets and 5 s at "
-        "10 000 on an idle machine to see the load); the anytime sweep counts CPU seconds "
+        "From 300 targets the search starts from the better of two starts on "
+        "its own objective (`planner.solve._SWEEP_FROM`): TDCA's tours, or the "
+        "sweep (targets by bearing from home cut into equal runs, one petal "
+        "each). At 1 000 targets / 10 groups the sweep's start is 25-43 % "
+        "lower than TDCA's unbalanced tours and the plans end 2.3 % lower "
+        "(`scripts/compare_starts.py`). The time limits below count wall "
+        "seconds of the whole plan (start, bounds, search, allocation, "
+        "finishing phase all watch it), so on a machine shared with other work "
+        "they measure that work too; the anytime sweep counts CPU seconds "
         "instead (`--clock cpu`), which a shared machine does not stretch.",
         "",
         f"{held} of {len(criteria)} hold, {failed} fail"

@@ -305,23 +305,35 @@ def write_outputs(results: Sequence[ScaleResult], out_dir: Path) -> list[Path]:
 
 
 def plan_once(
-    n_targets: int, n_groups: int, method: Method = "tdca", seed: int = 0
+    n_targets: int,
+    n_groups: int,
+    method: Method = "tdca",
+    seed: int = 0,
+    time_limit_s: float | None = None,
 ) -> dict[str, float]:
     """One ``plan()`` of ``method`` on a paper-style scenario, in this process.
 
-    Returns wall and CPU seconds of the plan (CPU time is what a loaded
-    machine does not inflate), its max energy (kJ) and the process's peak
-    resident set (MiB, scenario generation included).
+    With ``time_limit_s`` the plan gets a wall-clock limit as ``gcs plan
+    --time-limit`` gives it; without, it runs its full budget. Returns wall
+    and CPU seconds of the plan (CPU time is what a loaded machine does not
+    inflate), its max energy (kJ) and the process's peak resident set (MiB,
+    scenario generation included).
     """
     from planner.scenario_gen import paper_scenario
     from planner.solve import plan
+    from planner.stop import time_limit_stop
     from planner.types import PlanParams
 
     scenario = paper_scenario(n_targets, seed=seed, side_m=5000.0)
     params = PlanParams(n_uavs=3 * n_groups, method=method)
+    if time_limit_s is not None:
+        params = PlanParams(
+            n_uavs=3 * n_groups, method=method, time_limit_s=time_limit_s
+        )
     before = resource.getrusage(resource.RUSAGE_SELF)
     start = time.perf_counter()
-    p = plan(scenario, params, seed=seed)
+    stop = None if time_limit_s is None else time_limit_stop(params, time.monotonic)
+    p = plan(scenario, params, seed=seed, stop=stop)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_SELF)
     cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
@@ -347,8 +359,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("groups", type=int)
     parser.add_argument("--method", default="tdca", choices=METHODS)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="wall seconds for the plan, as gcs plan --time-limit (default: none)",
+    )
     args = parser.parse_args(argv)
-    r = plan_once(args.targets, args.groups, args.method, args.seed)
+    if args.time_limit is not None and not args.time_limit > 0:
+        parser.error(f"--time-limit must be > 0, got {args.time_limit}")
+    r = plan_once(args.targets, args.groups, args.method, args.seed, args.time_limit)
     print(
         f"{args.targets} targets, {args.groups} groups, {args.method}: plan "
         f"{r['plan_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, max "

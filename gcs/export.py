@@ -15,7 +15,7 @@ Formats and the rules followed: ``docs/formats.md``.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -23,7 +23,7 @@ from gcs.atomic import atomic_write_files
 from gcs.errors import UsageError
 from gcs.fence import Fence, fleet_fences
 from gcs.map_png import plan_scene, render_png, route_colour
-from gcs.report import accuracy_rows, accuracy_summary, plan_table
+from gcs.report import accuracy_rows, accuracy_summary, plan_table, predicted_bounds
 from planner.mission import deg_to_e7, route_geodetic
 from planner.missionfile import mission_to_plan, mission_to_wpl
 from planner.planfile import PlanRecord
@@ -31,6 +31,7 @@ from planner.timing import Timing, plan_timing, synchronise
 from planner.types import Firmware, Plan
 
 if TYPE_CHECKING:
+    from planner.crlb import Crlb
     from planner.separation import Approach
 
 __all__ = [
@@ -360,9 +361,14 @@ def render_report(
     firmware: Firmware = "ardupilot",
     timing: Timing | None = None,
     heights_m: Mapping[int, float] | None = None,
+    bounds: Sequence[Crlb] | None = None,
 ) -> str:
-    """``report.md``: ``gcs plan``'s table, timing, δ_t, bound, gap, parameters."""
+    """``report.md``: ``gcs plan``'s table, timing, δ_t, bound, gap, parameters;
+    ``bounds``: :func:`gcs.report.predicted_bounds` for ``heights_m``, if
+    already computed."""
     timing = plan_timing(plan) if timing is None else timing
+    if bounds is None:
+        bounds = predicted_bounds(plan, heights_m)
     p = plan.params
     sc = plan.scenario
     budget = p.energy.budget_j
@@ -381,14 +387,14 @@ def render_report(
         "",
         "## Predicted localization accuracy",
         "",
-        accuracy_summary(plan, heights_m=heights_m)
+        accuracy_summary(plan, heights_m=heights_m, bounds=bounds)
         + ": the Cramér-Rao bound of each target's planned "
         "measurement positions (each at its vehicle's cruise layer) at its coarse "
         'position (docs/sitl.md, README "What accuracy to expect").',
         "",
         *_md_table(
             ["target", "predicted 1-sigma m", "RMS bound m"],
-            accuracy_rows(plan, heights_m=heights_m),
+            accuracy_rows(plan, heights_m=heights_m, bounds=bounds),
         ),
         "",
         "## Vehicles: timing and energy with hover padding",
@@ -516,13 +522,18 @@ def render_report(
 
 
 def render_record(
-    record: PlanRecord, *, kinds: Iterable[OutputKind] = ALL_KINDS
+    record: PlanRecord,
+    *,
+    kinds: Iterable[OutputKind] = ALL_KINDS,
+    bounds: Sequence[Crlb] | None = None,
 ) -> dict[str, bytes]:
     """Every output file of ``record``, rendered in memory: ``{file name: bytes}``.
 
     The missions, firmware (seq 0, ``firmwareType``) and timing (ETAs, holds,
     ``--sync`` hover energy) are the record's. ``kinds`` picks the outputs:
-    ``plan``, ``waypoints``, ``geojson``, ``map``, ``report``.
+    ``plan``, ``waypoints``, ``geojson``, ``map``, ``report``. ``bounds``: the
+    record's :func:`gcs.report.predicted_bounds` at its hover heights, if the
+    caller has them (the report's accuracy section needs them).
     """
     wanted = tuple(kinds)
     unknown = set(wanted) - set(ALL_KINDS)
@@ -540,6 +551,7 @@ def render_record(
             firmware=record.firmware,
             timing=timing,
             heights_m=record.hover_heights_m,
+            bounds=bounds,
         )
         out["report.md"] = (report + "\n" + "\n".join(_safety_section(record))).encode()
     return out

@@ -12,7 +12,7 @@ it loads networkx, which ``--help`` should not wait for.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,9 +23,10 @@ from gcs.params import time_limit_stop
 from planner.errors import InfeasiblePlanError
 from planner.io import read_scenario
 from planner.planfile import PlanRecord, dump_record
-from planner.types import RADIO_RANGE_M
+from planner.types import RADIO_RANGE_M, TIME_LIMITED_METHODS
 
 if TYPE_CHECKING:
+    from planner.crlb import Crlb
     from planner.separation import SafetyParams
     from planner.solve import GroupSearch
     from planner.timing import Timing
@@ -134,9 +135,11 @@ def plan_scenario(
 
     started = time.monotonic()
     result = plan(scenario, params, seed=seed, stop=time_limit_stop(params))
-    # fair uses its whole limit by design, and the search's plans are cut to
-    # their shares; any other method is not cut, so its time predicts theirs.
-    plan_s = 0.0 if params.method == "fair" else time.monotonic() - started
+    # fair, AGA and ACO may use their whole limit, and the search's plans are
+    # cut to their shares; TDCA's are not cut, so its time predicts theirs.
+    plan_s = (
+        0.0 if params.method in TIME_LIMITED_METHODS else time.monotonic() - started
+    )
     check_feasible(result, allow=allow_infeasible, plan_s=plan_s)
     return result
 
@@ -221,7 +224,12 @@ def _fits_hint(found: GroupSearch, limit_s: float) -> str:
             f"fits); try --uavs "
             f"{3 * (below + 1)} or more, or a longer --time-limit"
         )
-    return f"no group count up to {found.limit} ({3 * found.limit} UAVs) fits"
+    plural = "" if len(found.tried) == 1 else "s"
+    return (
+        f"no plan of up to {found.limit} groups ({3 * found.limit} UAVs) fits "
+        f"({len(found.tried)} plan{plural}, each within a share of --time-limit "
+        f"{limit_s:g} s); a longer --time-limit may find one"
+    )
 
 
 def safe_record(
@@ -341,9 +349,15 @@ def safety_summary(record: PlanRecord) -> str:
     return "\n".join(lines)
 
 
-def plan_outputs(record: PlanRecord) -> dict[str, bytes]:
-    """``plan.json`` and every export of ``record``, in memory (nothing written)."""
-    return {"plan.json": dump_record(record).encode(), **render_record(record)}
+def plan_outputs(
+    record: PlanRecord, *, bounds: Sequence[Crlb] | None = None
+) -> dict[str, bytes]:
+    """``plan.json`` and every export of ``record``, in memory (nothing written);
+    ``bounds`` as for :func:`gcs.export.render_record`."""
+    return {
+        "plan.json": dump_record(record).encode(),
+        **render_record(record, bounds=bounds),
+    }
 
 
 def refuse_flight_data(out: Path) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import statistics
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from planner.crlb import PAYLOAD_RSSI_HZ, Crlb, plan_crlb
 from planner.timing import Timing, plan_timing
@@ -13,6 +13,9 @@ from planner.types import RADIO_RANGE_M, Plan
 from planner.world import preset_model
 
 __all__ = ["accuracy_rows", "accuracy_summary", "plan_table"]
+
+_START_NAMES = {"tdca": "TDCA", "sweep": "sweep"}
+"""How the report names ``fair``'s start (:data:`planner.types.SEARCH_STARTS`)."""
 
 ACCURACY_RADIO = "realistic"
 """The radio preset ``gcs plan`` predicts accuracy for (the exact one's is 0)."""
@@ -71,29 +74,40 @@ def plan_table(plan: Plan, *, timing: Timing | None = None) -> str:
     if plan.search is not None:
         s = plan.search
         rows.append(
-            f"search: {s.rounds} rounds, stopped by {s.stopped_by}; TDCA start "
-            f"{s.start_max_energy_j / 1000:.1f} kJ; allocation "
+            f"search: {s.rounds} rounds, stopped by {s.stopped_by}; "
+            f"{_START_NAMES[s.start]} start {s.start_max_energy_j / 1000:.1f} kJ; "
+            "allocation "
             + ("optimal" if s.allocation_optimal else "best found (not proven optimal)")
         )
     return "\n".join(rows)
 
 
-def _bounds(plan: Plan, heights_m: Mapping[int, float] | None) -> tuple[Crlb, ...]:
-    # Every hover in hearing range counts, as `gcs locate` uses them.
+def predicted_bounds(
+    plan: Plan, heights_m: Mapping[int, float] | None
+) -> tuple[Crlb, ...]:
+    """Each target's Cramér-Rao bound of the planned positions and hover time
+    (``--radio realistic``), every hover in hearing range counted, as ``gcs
+    locate`` uses them. ``heights_m``: each vehicle's hover height above home
+    (:attr:`planner.planfile.PlanRecord.hover_heights_m`: its cruise layer
+    over its launch point); None: every hover at the plan's altitude.
+
+    About 25 s of CPU at 10 000 targets: compute it once and pass it to
+    :func:`accuracy_summary`, :func:`accuracy_rows` and the report."""
     return plan_crlb(
         plan, preset_model(ACCURACY_RADIO), range_m=RADIO_RANGE_M, heights_m=heights_m
     )
 
 
-def accuracy_summary(plan: Plan, *, heights_m: Mapping[int, float] | None) -> str:
-    """One line: the predicted 1-sigma error (Cramér-Rao bound of the planned
-    positions and hover time, ``--radio realistic``), median and worst.
-
-    ``heights_m``: each vehicle's hover height above home
-    (:attr:`planner.planfile.PlanRecord.hover_heights_m`: its cruise layer
-    over its launch point); None: every hover at the plan's altitude.
-    """
-    bounds = _bounds(plan, heights_m)
+def accuracy_summary(
+    plan: Plan,
+    *,
+    heights_m: Mapping[int, float] | None,
+    bounds: Sequence[Crlb] | None = None,
+) -> str:
+    """One line: the predicted 1-sigma error (:func:`predicted_bounds`, or
+    ``bounds`` already computed for ``heights_m``), median and worst."""
+    if bounds is None:
+        bounds = predicted_bounds(plan, heights_m)
     names = [t.name for t in plan.scenario.targets]
     if not bounds:
         return "predicted 1-sigma: no targets"
@@ -109,11 +123,16 @@ def accuracy_summary(plan: Plan, *, heights_m: Mapping[int, float] | None) -> st
 
 
 def accuracy_rows(
-    plan: Plan, *, heights_m: Mapping[int, float] | None
+    plan: Plan,
+    *,
+    heights_m: Mapping[int, float] | None,
+    bounds: Sequence[Crlb] | None = None,
 ) -> list[list[str]]:
     """Per target: name, predicted 1-sigma radius m, RMS bound m (report.md);
-    ``heights_m`` as for :func:`accuracy_summary`."""
+    ``heights_m`` and ``bounds`` as for :func:`accuracy_summary`."""
+    if bounds is None:
+        bounds = predicted_bounds(plan, heights_m)
     return [
         [t.name, f"{b.error_m:.1f}", f"{b.rms_m:.1f}"]
-        for t, b in zip(plan.scenario.targets, _bounds(plan, heights_m), strict=True)
+        for t, b in zip(plan.scenario.targets, bounds, strict=True)
     ]

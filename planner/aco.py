@@ -60,6 +60,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.errors import InvalidScenarioError
+from planner.stop import StopCriterion
 from planner.types import EnergyModel, FloatArray, GroupTour
 
 __all__ = [
@@ -123,11 +124,13 @@ class ACOParams:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class ACOResult:
-    """The best solution found: one city sequence per group, and its fitness."""
+    """The best solution found: one city sequence per group, its fitness, the
+    iterations run and whether the caller's stop criterion cut them short."""
 
     routes: tuple[tuple[int, ...], ...]
     fitness_j: float
     iterations: int
+    stopped: bool = False
 
 
 def _construct(
@@ -420,6 +423,7 @@ def aco(
     energy: EnergyModel,
     rng: np.random.Generator,
     params: ACOParams | None = None,
+    stop: StopCriterion | None = None,
 ) -> ACOResult:
     """Run the ant colony on ``(M, 2)`` cities around home (the origin).
 
@@ -435,6 +439,10 @@ def aco(
         The only source of randomness: same generator state, same result.
     params
         Colony parameters; the defaults when None.
+    stop
+        Polled before each iteration after the first with the iterations
+        run; True ends the colony with the best solution so far. Without it
+        the colony runs ``params.n_iterations``, reproducibly.
     """
     prm = params if params is not None else ACOParams()
     if n_groups < 1:
@@ -452,7 +460,12 @@ def aco(
     # colony's best fitness sets it, as MMAS does with a greedy tour.
     best: tuple[tuple[int, ...], ...] = ((),) * n_groups
     best_fit = np.inf
+    done, stopped = 0, False
     for it in range(max(prm.n_iterations, 1)):
+        if it > 0 and stop is not None and stop(it):
+            stopped = True
+            break
+        done = it + 1
         cities, groups, costs = colony.construct(
             prm.alpha, prm.n_ants, n_groups, energy, rng
         )
@@ -472,7 +485,10 @@ def aco(
         tau_max = 1.0 / (prm.evaporation * best_fit)
         colony.clip(tau_max * prm.tau_ratio, tau_max)
     return ACOResult(
-        routes=best, fitness_j=best_fit, iterations=max(prm.n_iterations, 0)
+        routes=best,
+        fitness_j=best_fit,
+        iterations=done if prm.n_iterations else 0,
+        stopped=stopped,
     )
 
 
@@ -481,12 +497,14 @@ def aco_routing(
     n_groups: int,
     energy: EnergyModel,
     rng: np.random.Generator,
+    stop: StopCriterion | None = None,
 ) -> tuple[GroupTour, ...]:
     """:data:`planner.routing.RoutingSolver` for ``--method aco`` / ``aco-rand``.
 
-    The ant colony with its default :class:`ACOParams`; non-empty routes first.
+    The ant colony with its default :class:`ACOParams`, cut by ``stop``;
+    non-empty routes first.
     """
-    found = aco(centroids_xy, n_groups, energy, rng)
+    found = aco(centroids_xy, n_groups, energy, rng, stop=stop)
     routes = [r for r in found.routes if r]
     routes += [()] * (n_groups - len(routes))
     return tuple(GroupTour(group=g, target_order=t) for g, t in enumerate(routes))

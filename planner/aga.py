@@ -46,6 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.errors import InvalidScenarioError
+from planner.stop import StopCriterion
 from planner.types import EnergyModel, FloatArray, GroupTour
 
 __all__ = [
@@ -109,7 +110,8 @@ class AGAResult:
 
     ``route`` is ``(M,)`` city indices, ``breaks`` ``(N' - 1,)`` sorted cut
     positions in ``0..M`` (group ``g`` owns ``route[breaks[g-1]:breaks[g]]``),
-    ``stopped_by`` is ``"spread"`` or ``"generations"``.
+    ``stopped_by`` is ``"spread"``, ``"generations"`` or ``"stop"`` (the
+    caller's stop criterion, e.g. ``gcs plan --time-limit``).
     """
 
     route: IntArray
@@ -305,6 +307,7 @@ def aga(
     energy: EnergyModel,
     rng: np.random.Generator,
     params: AGAParams | None = None,
+    stop: StopCriterion | None = None,
 ) -> AGAResult:
     """Run the adjusted GA on ``(M, 2)`` cities around home (the origin).
 
@@ -320,6 +323,10 @@ def aga(
         The only source of randomness: same generator state, same result.
     params
         GA parameters; the defaults when None.
+    stop
+        Polled before each generation with the generations bred; True ends
+        the search with the best chromosome so far. Without it the search is
+        Fig. 6's, reproducibly.
 
     Returns
     -------
@@ -377,6 +384,9 @@ def aga(
         if generation >= prm.min_generations and best_spread <= prm.spread_threshold_m:
             stopped_by = "spread"
             break
+        if stop is not None and stop(generation):
+            stopped_by = "stop"
+            break
         generation += 1
         order = rng.permutation(n).reshape(n_tour, _TOURNAMENT)
         winners = order[np.arange(n_tour), np.argmin(fit[order], axis=1)]
@@ -406,10 +416,11 @@ def aga_routing(
     n_groups: int,
     energy: EnergyModel,
     rng: np.random.Generator,
+    stop: StopCriterion | None = None,
 ) -> tuple[GroupTour, ...]:
     """:data:`planner.routing.RoutingSolver` for ``--method aga`` / ``aga-rand``.
 
-    The adjusted GA with its default :class:`AGAParams`.
+    The adjusted GA with its default :class:`AGAParams`, cut by ``stop``.
     """
-    found = aga(centroids_xy, n_groups, energy, rng)
+    found = aga(centroids_xy, n_groups, energy, rng, stop=stop)
     return tours_from_chromosome(found.route, found.breaks, n_groups)

@@ -405,7 +405,10 @@ def crlb(
 
 
 _CHUNK_TARGETS = 256
-"""Targets whose distances to every hover are computed at once."""
+"""Targets whose distances to every hover are computed at once (at most)."""
+_CHUNK_DISTANCES = 1 << 20
+"""Target-hover distances computed at once (at least one target's): their
+(n, 3) differences are the largest temporaries, 24 MB at this size."""
 
 
 def _nearest_hovers(
@@ -417,8 +420,10 @@ def _nearest_hovers(
     targets, so a plan of tens of thousands of hovers needs no M x M array."""
     out: list[npt.NDArray[np.int64]] = []
     k = min(k, len(hovers))
-    for lo in range(0, len(targets), _CHUNK_TARGETS):
-        block = targets[lo : lo + _CHUNK_TARGETS]
+    # at most _CHUNK_TARGETS targets and about _CHUNK_DISTANCES distances at once
+    rows = max(1, min(_CHUNK_TARGETS, _CHUNK_DISTANCES // max(1, len(hovers))))
+    for lo in range(0, len(targets), rows):
+        block = targets[lo : lo + rows]
         d = np.linalg.norm(block[:, None, :] - hovers[None, :, :], axis=2)
         for row, i in enumerate(range(lo, lo + len(block))):
             d[row, i * per : (i + 1) * per] = np.inf

@@ -17,7 +17,9 @@ Search (deterministic for a seed; the caller's ``stop`` may cut it short):
 
 1. Start from the TDCA tours (paper Alg. 1 + 2; big subtrees get
    :func:`planner.tours.quick_tour`) or from a route-first/cluster-second
-   split of them, whichever is better.
+   split of them, whichever is better. From 300 targets the caller
+   (:func:`planner.solve.plan`) passes the better of those tours and the
+   sweep's petals on :func:`route_objective` (``planner.solve._SWEEP_FROM``).
 2. Local search to a local optimum of ``(max group cost, sum of costs)``
    (lexicographic; a group's cost is Lemma 1's ``e_mo · length + e_p · |tour|``
    on this distance), with these moves: 2-opt inside a route; relocate a
@@ -108,6 +110,38 @@ At scale (module constants, chosen by measurement):
   4 groups it gave lower maxima per round (207.6 vs 211.5 kJ over seeds 0-2,
   100 rounds) but took 3-4 times as long per round, more than the default
   1 s allows, so small scenarios keep the search above, unchanged.
+- What a round costs there decides the result: under a 10 s limit the
+  rounds stop short of the budget (100, one annealing schedule), and the
+  last, coldest rounds count (from the TDCA start, seeds 0-4: 74-84 rounds
+  gave 264.2 kJ, all 100 rounds 256.6 kJ). So the same moves are computed
+  faster, to the same routes (the kernels are tested against the old ones;
+  ``fair_routes`` on three 1 000-target starts, 30 rounds: identical
+  routes): the five granular moves are scored in one ``(5, n, k)`` array;
+  a route that did not change is re-scored only at its targets with a near
+  target in a route that did, or in the costliest
+  (:meth:`_Granular._looking`); Or-opt scores every string length, end and
+  side in one array, reads the route's distances in place and, under a
+  focus, builds only the neighbour lists it reads; the triple matrix is
+  built per coordinate (0.31 -> 0.09 s at 1 000 targets). 100 rounds of
+  the search alone (seed 0's TDCA start): 9.3 -> 6.7 s of CPU, the same
+  routes (10 000 random targets / 80 routes on demand, the first descent
+  and 5 rounds: 37.7 -> 30.1 s). Whole plans at 10 s of CPU, seeds 0-4, the old and the new search
+  interleaved seed by seed (``scripts/acceptance_cpu.py large fair OUT``
+  measures the same cells): from the TDCA start 264.5 -> 256.6 kJ
+  (79 -> 100 rounds, the new plans in 8.6-9.4 s, so a busier machine
+  still cuts a few rounds); from the start :func:`planner.solve.plan` picks
+  at this size (the sweep, better on its objective) 251.3 -> 251.2 kJ
+  (100 rounds both, 8.7 -> 6.9 s; a run under more load cut the old
+  search at 92 rounds on one seed: 252.4 against 251.2 kJ). The TDCA
+  start is forced in these runs by setting ``planner.solve._SWEEP_FROM``
+  above the target count. Tried and not kept: 2-opt + Or-opt only once
+  the moves between routes have converged (257.1 against 256.4 kJ, surrogate
+  maximum of the search alone, 100 rounds, and slower: 8.5 against 7.0 s);
+  don't-look bits per target (route neighbours changed, or a move lowering
+  the sum still over the maximum): only 18 % fewer rows scored, no faster;
+  one gather for all the distances a ``best_move`` reads (slower); keeping
+  each accepted solution's polished routes for the next ruin (20 % smaller
+  Or-opt focus, the same time and maximum).
 - Above :data:`DENSE_LIMIT` (2 000) targets the distances are a
   :class:`planner.triples.TripleDistances` (computed on demand, about 0.3 us
   a pair, O(M) memory) and the neighbours come from a KD-tree on the triple
@@ -130,6 +164,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.allocate import PERMUTATIONS
+from planner.stop import StopCriterion
 from planner.tours import improve_cycle
 from planner.triples import TripleDistances, home_bottleneck, home_transport
 from planner.types import EnergyModel, FloatArray
@@ -140,17 +175,15 @@ __all__ = [
     "PENALISED_FROM",
     "Distances",
     "FairResult",
-    "StopCriterion",
     "fair_routes",
     "neighbour_lists",
+    "route_objective",
     "triple_matrix",
 ]
 
 IntArray = npt.NDArray[np.int64]
 Distances = FloatArray | TripleDistances
 """The triple distances, home last: a dense matrix, or computed on demand."""
-StopCriterion = Callable[[int], bool]
-"""Called with the number of ruin-and-recreate rounds done; True to stop."""
 
 _EPS = 1e-7
 DENSE_LIMIT = 2000
@@ -166,6 +199,10 @@ _T_START, _T_END = 0.01, 0.0005  # annealing temperatures, share of the best max
 _RUIN_MAX = 25  # targets removed per round at most
 _CAP_BELOW = 0.005  # the penalised search's cap: this share below the best max
 _OVER_WEIGHT = 10.0  # penalty per joule a route costs above the cap
+# The granular moves' channels in :meth:`_Granular.best_move`: kind and variant
+_KIND_NAME = ("2opt*", "2opt*", "relocate", "relocate", "swap")
+_KIND = np.array([0, 0, 1, 1, 2])
+_VARIANT = np.array([0, 1, 0, 1, 0])
 
 
 def triple_matrix(
@@ -192,13 +229,15 @@ def triple_matrix(
         return TripleDistances(trip, home_extra_m, metric=metric)
     d = np.zeros((m + 1, m + 1))
     rows = max(1, _BLOCK_LEGS // (9 * max(m, 1)))
+    x, y = trip[:, :, 0].T[None, :, None, :], trip[:, :, 1].T[None, :, None, :]
     for lo in range(0, m, rows):
         a = trip[lo : lo + rows]  # (r, 3, 2)
-        diff = a[:, :, None, None, :] - trip[None, None, :, :, :]
-        legs = np.sqrt((diff * diff).sum(axis=-1))  # (r, 3, m, 3): |a_k - b_l|
+        dx = a[:, :, 0].T[:, None, :, None] - x
+        dy = a[:, :, 1].T[:, None, :, None] - y
+        legs = np.sqrt(dx * dx + dy * dy)  # (3, 3, r, m): |a_k - b_l|, contiguous
         best = np.full((len(a), m), np.inf)
         for p in PERMUTATIONS:  # slot k flies leg |a_k - b_p(k)|
-            l0, l1, l2 = legs[:, 0, :, p[0]], legs[:, 1, :, p[1]], legs[:, 2, :, p[2]]
+            l0, l1, l2 = legs[0, p[0]], legs[1, p[1]], legs[2, p[2]]
             if metric == "transport":
                 np.minimum(best, l0 + l1 + l2, out=best)
             else:
@@ -305,9 +344,14 @@ class _Search:
         if n < 4:
             return False
         nodes = np.array([*r, self.home])
-        sub = self.d[nodes[:, None], nodes[None, :]]
         cycle = np.concatenate([[n], np.arange(n)])
-        t = improve_cycle(sub, cycle, focus=focus)
+        if isinstance(self.d, np.ndarray):  # read in place
+            t = improve_cycle(self.d, cycle, focus=focus, nodes=nodes)
+        else:
+            sub = self.d[nodes[:, None], nodes[None, :]]
+            t = improve_cycle(sub, cycle, focus=focus)
+        if np.array_equal(t, cycle):
+            return False
         at = int(np.flatnonzero(t == n)[0])
         new = [int(nodes[v]) for v in np.roll(t, -at)[1:]]
         cost = self.cost(new)
@@ -582,6 +626,12 @@ class _Granular(_Search):
         self.total = np.zeros(len(self.routes))
         self.changed: set[int] = set()  # routes changed since the last search
         self.polished: dict[int, tuple[int, ...]] = {}  # route at its last intra
+        # don't-look bits by route (:meth:`_looking`): a version per route,
+        # raised when it changes, the routes as of those versions, and the
+        # versions and the maximum at each route's last best_move
+        self.version = np.zeros(len(self.routes), dtype=np.int64)
+        self.versioned = [list(r) for r in self.routes]
+        self.seen: dict[int, tuple[IntArray, float]] = {}
 
     def index(self, groups: Sequence[int] | None = None) -> None:
         """Refresh the per-target route, position, neighbours and prefix lengths."""
@@ -610,29 +660,41 @@ class _Granular(_Search):
         old = self.polished.get(g)
         focus = None if old is None else _changed(old, r, self.home)
         better = False if focus == [] else self.or_opt(g, focus)
+        if better:
+            self._bump(g)
         self.polished[g] = tuple(self.routes[g])
         return better
 
     def _rest_max(self, a: int, b: IntArray) -> FloatArray:
         """Per entry of ``b``, the largest cost of the routes other than a and b."""
-        costs = np.array(self.costs)
-        top = np.argsort(-costs, kind="stable")[:3]
-        top_c = np.append(costs[top], [0.0, 0.0, 0.0])[:3]
-        top = np.append(top, [-1, -1, -1])[:3]
+        c = self.costs
+        top = sorted(range(len(c)), key=lambda g: -c[g])[:3]  # stable, as argsort
+        top_c = [c[g] for g in top] + [0.0, 0.0, 0.0]
+        top += [-1, -1, -1]
         out = np.full(b.shape, top_c[2])
         for t in (1, 0):
-            ok = (top[t] != a) & (top[t] != b)
-            out = np.where(ok, top_c[t], out)
+            if top[t] != a:
+                out = np.where(top[t] != b, top_c[t], out)
         return out
 
     def best_move(self, a: int) -> tuple[float, str, int, int, int] | None:
-        """The best granular move from route ``a``: (score, kind, x, y, variant)."""
+        """The best granular move from route ``a``: (score, kind, x, y, variant).
+
+        All five moves (2-opt* both ways, relocate before and after, swap)
+        are scored in one ``(5, n, k)`` array; ties go to the first in the
+        order (kind, x, y, variant).
+        """
         ra = self.routes[a]
         if not ra:
             return None
         d, e_mo, e_p = self.d, self.e_mo, self.e_p
         xs = np.array(ra, dtype=np.int64)
         na = len(xs)
+        rows = self._looking(a, xs)
+        if rows is not None:
+            if len(rows) == 0:
+                return None
+            xs = xs[rows]
         px, qx = self.prev[xs], self.next[xs]
         ys = self.near[xs]  # (na, k)
         b = self.route_of[ys]
@@ -645,38 +707,12 @@ class _Granular(_Search):
         X = xs[:, None]
         py, qy = self.prev[ys], self.next[ys]
         d_xy = d[X, ys]
-        candidates: list[tuple[float, str, int, int, int]] = []
-
-        def consider(kind: str, new_a: FloatArray, new_b: FloatArray, v: int) -> None:
-            new_max = np.maximum(np.maximum(new_a, new_b), rest)
-            new_sum = total_cost - costs[a] - costs[b] + new_a + new_b
-            score = np.where(valid, self._score(new_max, new_sum), np.inf)
-            k = int(np.argmin(score))
-            if score.flat[k] < 0:
-                i, j = divmod(k, ys.shape[1])
-                candidates.append((float(score.flat[k]), kind, i, j, v))
-
-        # relocate x next to y (before it, or after it)
-        removal = d[px, xs] + d[xs, qx] - d[px, qx]
-        new_a = np.where(na > 1, costs[a] - e_mo * removal - e_p, 0.0)[:, None]
-        before = d[py, X] + d_xy - d[py, ys]
-        after = d_xy + d[X, qy] - d[ys, qy]
-        consider("relocate", new_a, costs[b] + e_mo * before + e_p, 0)
-        consider("relocate", new_a, costs[b] + e_mo * after + e_p, 1)
-        # swap x and y
-        out_x = (d[px, xs] + d[xs, qx])[:, None]
-        out_y = d[py, ys] + d[ys, qy]
-        in_y = d[px[:, None], ys] + d[ys, qx[:, None]]
-        in_x = d[py, X] + d[X, qy]
-        consider(
-            "swap",
-            costs[a] + e_mo * (in_y - out_x),
-            costs[b] + e_mo * (in_x - out_y),
-            0,
-        )
+        cost_a, cost_b = costs[a], costs[b]
+        new_a = np.empty((5, *ys.shape))
+        new_b = np.empty((5, *ys.shape))
         # 2-opt*: a[..x] + b[y..] and b[..prev y] + a[next x..] (variant 0), or
         # b[..y] + a[x..] and a[..prev x] + b[next y..] (variant 1)
-        nb = np.array([len(r) for r in self.routes])[b]
+        nb = self._sizes()[b]
         pos_x, pos_y = self.pos[xs][:, None], self.pos[ys]
         tot_a, tot_b = self.total[a], self.total[b]
         pref_x, pref_y = self.pref[xs][:, None], self.pref[ys]
@@ -685,26 +721,79 @@ class _Granular(_Search):
         tail_qx = np.where(qx == home, 0.0, tot_a - self.pref[qx])[:, None]
         pref_px = np.where(px == home, 0.0, self.pref[px])[:, None]
         tail_qy = np.where(qy == home, 0.0, tot_b - self.pref[qy])
-        for v in (0, 1):
-            if v == 0:
-                len_a = pref_x + d_xy + (tot_b - pref_y)
-                len_b = pref_py + d[py, qx[:, None]] + tail_qx
-                cnt_a = pos_x + 1 + nb - pos_y
-                cnt_b = pos_y + na - pos_x - 1
-            else:
-                len_a = pref_y + d_xy + (tot_a - pref_x)
-                len_b = pref_px + d[px[:, None], qy] + tail_qy
-                cnt_a = pos_y + 1 + na - pos_x
-                cnt_b = pos_x + nb - pos_y - 1
-            consider(
-                "2opt*",
-                np.where(cnt_a > 0, e_mo * len_a + e_p * cnt_a, 0.0),
-                np.where(cnt_b > 0, e_mo * len_b + e_p * cnt_b, 0.0),
-                v,
-            )
-        if not candidates:
+        len_a = pref_x + d_xy + (tot_b - pref_y)
+        len_b = pref_py + d[py, qx[:, None]] + tail_qx
+        cnt_a = pos_x + 1 + nb - pos_y
+        cnt_b = pos_y + na - pos_x - 1
+        new_a[0] = np.where(cnt_a > 0, e_mo * len_a + e_p * cnt_a, 0.0)
+        new_b[0] = np.where(cnt_b > 0, e_mo * len_b + e_p * cnt_b, 0.0)
+        len_a = pref_y + d_xy + (tot_a - pref_x)
+        len_b = pref_px + d[px[:, None], qy] + tail_qy
+        cnt_a = pos_y + 1 + na - pos_x
+        cnt_b = pos_x + nb - pos_y - 1
+        new_a[1] = np.where(cnt_a > 0, e_mo * len_a + e_p * cnt_a, 0.0)
+        new_b[1] = np.where(cnt_b > 0, e_mo * len_b + e_p * cnt_b, 0.0)
+        # relocate x next to y (before it, or after it)
+        d_px_x, d_x_qx = d[px, xs], d[xs, qx]
+        removal = d_px_x + d_x_qx - d[px, qx]
+        new_a[2:4] = np.where(na > 1, cost_a - e_mo * removal - e_p, 0.0)[:, None]
+        new_b[2] = cost_b + e_mo * (d[py, X] + d_xy - d[py, ys]) + e_p
+        new_b[3] = cost_b + e_mo * (d_xy + d[X, qy] - d[ys, qy]) + e_p
+        # swap x and y
+        out_x = (d_px_x + d_x_qx)[:, None]
+        out_y = d[py, ys] + d[ys, qy]
+        in_y = d[px[:, None], ys] + d[ys, qx[:, None]]
+        in_x = d[py, X] + d[X, qy]
+        new_a[4] = cost_a + e_mo * (in_y - out_x)
+        new_b[4] = cost_b + e_mo * (in_x - out_y)
+        new_max = np.maximum(np.maximum(new_a, new_b), rest)
+        new_sum = total_cost - cost_a - cost_b + new_a + new_b
+        score = np.where(valid, self._score(new_max, new_sum), np.inf)
+        k = int(np.argmin(score))
+        best = float(score.flat[k])
+        if not best < 0:
             return None
-        return min(candidates)
+        c, i, j = np.nonzero(score == best)
+        if len(c) > 1:  # a tie: the first in (kind, x, y, variant)
+            o = np.lexsort((_VARIANT[c], j, i, _KIND[c]))[0]
+            c, i, j = c[o : o + 1], i[o : o + 1], j[o : o + 1]
+        ch, at = int(c[0]), int(i[0]) if rows is None else int(rows[i[0]])
+        return (best, _KIND_NAME[ch], at, int(j[0]), int(_VARIANT[ch]))
+
+    def _looking(self, a: int, xs: IntArray) -> IntArray | None:
+        """The positions of route ``a`` whose moves may have changed since its
+        last :meth:`best_move` (None: all of them): don't-look bits by route.
+
+        All of them if ``a`` changed since, is the costliest or the maximum
+        rose (a move into another route may then fit under it); else only
+        the targets with a near target in a changed route or in the
+        costliest (whose moves depend on the other routes' maximum). The
+        others' moves lowered neither the maximum nor, under it, the sum then,
+        and still do not (unless two routes tie at the maximum).
+        """
+        seen = self.seen.get(a)
+        self.seen[a] = (self.version.copy(), max(self.costs))
+        top = int(np.argmax(self.costs))
+        if seen is None or seen[0][a] != self.version[a] or a == top:
+            return None
+        if self.costs[top] > seen[1] + _EPS:
+            return None
+        changed = self.version != seen[0]
+        if not changed.any():
+            return np.zeros(0, dtype=np.int64)
+        changed[top] = True
+        out: IntArray = np.flatnonzero(
+            changed[self.route_of[self.near[xs]]].any(axis=1)
+        )
+        return out
+
+    def _bump(self, g: int) -> None:
+        """Route ``g`` changed."""
+        self.version[g] += 1
+        self.versioned[g] = list(self.routes[g])
+
+    def _sizes(self) -> IntArray:
+        return np.array([len(r) for r in self.routes], dtype=np.int64)
 
     def apply(self, a: int, move: tuple[float, str, int, int, int]) -> int:
         """Apply a move of :meth:`best_move`; returns the other route."""
@@ -727,6 +816,8 @@ class _Granular(_Search):
         for g in (a, b):
             self.costs[g] = self.cost(self.routes[g])
         self.index((a, b))
+        self._bump(a)
+        self._bump(b)
         return b
 
     def ruin_recreate(self, rng: np.random.Generator, size: int) -> None:
@@ -747,6 +838,9 @@ class _Granular(_Search):
         """Sweeps of the granular moves; each sweep scores only the routes near
         a route that changed (all of them at first), costliest first."""
         self.index()
+        for g, r in enumerate(self.routes):  # ruined, or set from outside
+            if r != self.versioned[g]:
+                self._bump(g)
         dirty = self.changed if self.changed else set(range(len(self.routes)))
         self.changed = set()
         while True:
@@ -773,19 +867,24 @@ class _Granular(_Search):
 
 def _changed(old: Sequence[int], new: Sequence[int], home: int) -> list[int]:
     """Positions in ``new`` (``len(new)`` for home) whose route neighbours differ."""
-
-    def adjacent(r: Sequence[int]) -> dict[int, frozenset[int]]:
-        path = [home, *r, home]
-        out = {v: frozenset((path[i - 1], path[i + 1])) for i, v in enumerate(r, 1)}
-        if r:
-            out[home] = frozenset((r[0], r[-1]))
-        return out
-
-    before, after = adjacent(old), adjacent(new)
-    moved = [i for i, v in enumerate(new) if before.get(v) != after[v]]
-    if before.get(home) != after.get(home):
-        moved.append(len(new))
-    return moved
+    if not new:
+        return [] if not old else [0]
+    size = home + 1
+    p_new = np.array([home, *new, home], dtype=np.int64)
+    lo = np.full(size, -1, dtype=np.int64)
+    hi = np.full(size, -1, dtype=np.int64)
+    if old:
+        p_old = np.array([home, *old, home], dtype=np.int64)
+        a, b = p_old[:-2], p_old[2:]
+        lo[p_old[1:-1]], hi[p_old[1:-1]] = np.minimum(a, b), np.maximum(a, b)
+        lo[home], hi[home] = min(old[0], old[-1]), max(old[0], old[-1])
+    a, b = p_new[:-2], p_new[2:]
+    x = p_new[1:-1]
+    moved = (lo[x] != np.minimum(a, b)) | (hi[x] != np.maximum(a, b))
+    out = [int(i) for i in np.flatnonzero(moved)]
+    if lo[home] != min(new[0], new[-1]) or hi[home] != max(new[0], new[-1]):
+        out.append(len(new))
+    return out
 
 
 def split_giant_tour(
@@ -990,3 +1089,18 @@ def fair_routes(
         rounds=rounds,
         stopped_by=stopped_by,
     )
+
+
+def route_objective(
+    d: Distances, energy: EnergyModel, routes: Sequence[Sequence[int]]
+) -> tuple[float, float]:
+    """``(max, sum)`` of Lemma 1's route costs on ``d`` (home last): the
+    objective the search lowers, for choosing between starts."""
+    home = len(d) - 1
+    costs = [0.0]
+    for r in routes:
+        if r:
+            path = np.array([home, *r, home], dtype=np.int64)
+            length = float(np.sum(d[path[:-1], path[1:]]))
+            costs.append(energy.move_j_per_m * length + energy.measure_j * len(r))
+    return max(costs), sum(costs)

@@ -19,8 +19,10 @@ Schema (``"format": "uav-trilat-plan", "version": 1``), top-level keys:
   alt relative to home, and ENU),
 - ``summary``: max/mean/min energy, lower bounds, the best one, the gap, and
   feasibility against the battery,
-- ``search``: for ``fair``, the rounds run, why it stopped, the TDCA start's
-  max energy and whether every group's allocation is proven optimal,
+- ``search``: for ``fair``, the rounds run, why it stopped, the start
+  (``start``: ``tdca``, or ``sweep`` when TDCA did not fit the time limit or,
+  from 300 targets, was the worse start; absent before the sweep existed)
+  and its max energy, and whether every group's allocation is proven optimal,
 - ``timing``: speeds, whether ``--sync`` padded the holds, δ_t per target and
   the worst; per visit ``eta_s`` (arrival, s after takeoff) and ``hold_s``,
 - ``missions``: the firmware and the waypoint map ``(sysid, seq) -> (target,
@@ -46,6 +48,7 @@ them. :func:`dump_record` writes it back byte for byte.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from collections.abc import Mapping
@@ -67,6 +70,7 @@ from planner.mission import (
 from planner.separation import CEILING_HEADROOM_M, Approach, Safety, SafetyParams
 from planner.timing import Timing, VehicleTiming, VisitTime, plan_timing
 from planner.types import (
+    SEARCH_STARTS,
     EnergyModel,
     Firmware,
     GeoPoint,
@@ -467,6 +471,7 @@ def record_to_dict(record: PlanRecord) -> dict[str, Any]:
             "stopped_by": plan.search.stopped_by,
             "start_max_energy_j": _r(plan.search.start_max_energy_j),
             "allocation_optimal": plan.search.allocation_optimal,
+            "start": plan.search.start,
         },
         "timing": {
             "speed_m_s": _r(timing.speed_m_s),
@@ -565,7 +570,13 @@ def dump_plan(
 def dump_record(record: PlanRecord) -> str:
     """``plan.json`` text of ``record``; :func:`read_plan_record` reads it back."""
     doc = record_to_dict(record)
-    return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    # json.dump hands the encoder's pieces to the buffer one by one; json.dumps
+    # would first list them all (with an indent there is no C encoder), some
+    # millions of small strings for a plan of 10 000 targets.
+    out = io.StringIO()
+    json.dump(doc, out, indent=2, ensure_ascii=False, allow_nan=False)
+    out.write("\n")
+    return out.getvalue()
 
 
 class _Reader:
@@ -773,6 +784,7 @@ def _read_plan(rd: _Reader, doc: Any) -> Plan:
             stopped_by=rd.get(sd, "stopped_by", "$.search", str),
             start_max_energy_j=rd.num(sd, "start_max_energy_j", "$.search"),
             allocation_optimal=rd.get(sd, "allocation_optimal", "$.search", bool),
+            start=_search_start(rd, sd),
         )
     )
     return Plan(
@@ -1049,3 +1061,14 @@ def read_plan_record(text: str, *, source: str = "plan.json") -> PlanRecord:
 def load_plan(text: str, *, source: str = "plan.json") -> Plan:
     """Rebuild the :class:`Plan` of ``plan.json`` text (:func:`read_plan_record`'s)."""
     return read_plan_record(text, source=source).plan
+
+
+def _search_start(rd: _Reader, sd: Any) -> str:
+    """``$.search.start``; absent in files written before the sweep start
+    existed, whose searches all started from TDCA."""
+    if isinstance(sd, dict) and "start" not in sd:
+        return "tdca"
+    start = str(rd.get(sd, "start", "$.search", str))
+    if start not in SEARCH_STARTS:
+        raise rd.fail("$.search.start", f"{start!r} is not one of {SEARCH_STARTS}")
+    return start

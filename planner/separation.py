@@ -49,7 +49,8 @@ The model (pure, over a :class:`~planner.types.Plan` and its
   (:func:`_stagger`, :func:`fleet_closest`: the reference the tests compare
   against), but only segments that come near are checked: every trajectory
   is cut into pieces no longer than the minimum separation, pieces are paired
-  on a grid of cells (place, and for the closing check also time), pairs
+  on a grid of cells (place, and for the closing check also time) a block
+  of candidates at a time (no array spans every pair of the fleet), pairs
   whose segments never come within the minimum (plus the plan margin) are
   dropped, and the rest are evaluated exactly, vectorised, at the shifts
   where they share time. 240 UAVs (10 000 targets) took 11-14 s of CPU, more
@@ -67,7 +68,7 @@ the landing), for the plan with and without the safety measures alike.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -606,27 +607,26 @@ class _Pieces:
         return cls(mid, owner, seg, t0, t1, half)
 
 
-def _near_pairs(
+def _near_pair_blocks(
     pcs: _Pieces, reach_m: float, piece_s: float | None = None
-) -> tuple[IntArray, IntArray]:
-    """Pieces ``(i, j)`` of different trajectories, ``owner[i] > owner[j]``,
-    whose midpoints are at most ``reach_m`` apart and, with ``piece_s`` (the
-    pieces' longest duration), whose time windows meet: a grid of ``reach_m``
-    cells (east, north, up; or east, north and ``piece_s`` of time), each
-    cell joined with itself and half of its neighbours."""
+) -> Iterator[tuple[IntArray, IntArray]]:
+    """:func:`_near_pairs` in blocks, in its order: each block's candidate
+    pairs number at most about :data:`_BLOCK_PAIRS` (one piece's candidates
+    are never split), so no temporary spans every pair of the fleet."""
     n = len(pcs.mid)
-    none = np.zeros(0, dtype=np.int64)
     if n < 2:
-        return none, none
+        return
     if piece_s is None:
         coords = pcs.mid / reach_m
     else:
         t_mid = (pcs.t0 + pcs.t1) / 2
         coords = np.column_stack([pcs.mid[:, :2] / reach_m, t_mid / piece_s])
     cell = np.floor(coords).astype(np.int64)
+    del coords
     cell -= cell.min(axis=0) - 1  # >= 1: neighbours stay >= 0
     dims = cell.max(axis=0) + 2
     code = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    del cell
     order = np.argsort(code, kind="stable")
     sorted_code = code[order]
     offsets = [
@@ -636,36 +636,63 @@ def _near_pairs(
         for dz in (-1, 0, 1)
         if (dx, dy, dz) > (0, 0, 0)
     ]
-    out_i: list[IntArray] = []
-    out_j: list[IntArray] = []
+    reach2 = reach_m * reach_m
     for dx, dy, dz in [(0, 0, 0), *offsets]:
         q = code + (dx * dims[1] + dy) * dims[2] + dz
-        lo = np.searchsorted(sorted_code, q, side="left")
-        cnt = np.searchsorted(sorted_code, q, side="right") - lo
-        total = int(cnt.sum())
-        if total == 0:
+        lo_all = np.searchsorted(sorted_code, q, side="left")
+        cnt_all = np.searchsorted(sorted_code, q, side="right") - lo_all
+        del q
+        ends = np.cumsum(cnt_all)
+        if int(ends[-1]) == 0:
             continue
-        i = np.repeat(np.arange(n, dtype=np.int64), cnt)
-        j = order[
-            np.repeat(lo, cnt) + np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        ]
-        keep = pcs.owner[i] != pcs.owner[j]
-        if (dx, dy, dz) == (0, 0, 0):
-            keep &= i < j
-        if piece_s is not None:
-            keep &= (pcs.t0[i] <= pcs.t1[j] + _EPS_T) & (
-                pcs.t0[j] <= pcs.t1[i] + _EPS_T
-            )
-        i, j = i[keep], j[keep]
-        d = pcs.mid[i] - pcs.mid[j]
-        near = np.einsum("ij,ij->i", d, d) <= reach_m * reach_m
-        out_i.append(i[near])
-        out_j.append(j[near])
-    if not out_i:
+        # piece ranges [first, last) holding about _BLOCK_PAIRS candidates each
+        cuts = np.searchsorted(
+            ends, np.arange(_BLOCK_PAIRS, int(ends[-1]), _BLOCK_PAIRS), side="left"
+        )
+        bounds = np.unique(np.concatenate([[0], cuts + 1, [n]]).clip(0, n))
+        for first, last in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+            lo, cnt = lo_all[first:last], cnt_all[first:last]
+            total = int(cnt.sum())
+            if total == 0:
+                continue
+            i = np.repeat(np.arange(first, last, dtype=np.int64), cnt)
+            j = order[
+                np.repeat(lo, cnt)
+                + np.arange(total)
+                - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            ]
+            keep = pcs.owner[i] != pcs.owner[j]
+            if (dx, dy, dz) == (0, 0, 0):
+                keep &= i < j
+            if piece_s is not None:
+                keep &= (pcs.t0[i] <= pcs.t1[j] + _EPS_T) & (
+                    pcs.t0[j] <= pcs.t1[i] + _EPS_T
+                )
+            i, j = i[keep], j[keep]
+            d = pcs.mid[i] - pcs.mid[j]
+            near = np.einsum("ij,ij->i", d, d) <= reach2
+            i, j = i[near], j[near]
+            if len(i) == 0:
+                continue
+            later = pcs.owner[i] > pcs.owner[j]
+            yield np.where(later, i, j), np.where(later, j, i)
+
+
+def _near_pairs(
+    pcs: _Pieces, reach_m: float, piece_s: float | None = None
+) -> tuple[IntArray, IntArray]:
+    """Pieces ``(i, j)`` of different trajectories, ``owner[i] > owner[j]``,
+    whose midpoints are at most ``reach_m`` apart and, with ``piece_s`` (the
+    pieces' longest duration), whose time windows meet: a grid of ``reach_m``
+    cells (east, north, up; or east, north and ``piece_s`` of time), each
+    cell joined with itself and half of its neighbours (computed in blocks,
+    :func:`_near_pair_blocks`)."""
+    blocks = list(_near_pair_blocks(pcs, reach_m, piece_s))
+    if not blocks:
+        none = np.zeros(0, dtype=np.int64)
         return none, none
-    i, j = np.concatenate(out_i), np.concatenate(out_j)
-    later = pcs.owner[i] > pcs.owner[j]
-    return np.where(later, i, j), np.where(later, j, i)
+    i, j = zip(*blocks, strict=True)
+    return np.concatenate(i), np.concatenate(j)
 
 
 @dataclass(frozen=True, slots=True)
@@ -816,6 +843,19 @@ def _piece_distances(pcs: _Pieces, i: IntArray, j: IntArray) -> FloatArray:
     return out
 
 
+def _window_extremes(
+    key: IntArray, lo: FloatArray, hi: FloatArray
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """The distinct ``key`` values, sorted, each with the least of its ``lo``
+    and the greatest of its ``hi``."""
+    uniq, inv = np.unique(key, return_inverse=True)
+    least = np.full(len(uniq), math.inf)
+    most = np.full(len(uniq), -math.inf)
+    np.minimum.at(least, inv, lo)
+    np.maximum.at(most, inv, hi)
+    return uniq, least, most
+
+
 @dataclass(frozen=True, slots=True)
 class _NearSegments:
     """Segment pairs of two trajectories that come within reach somewhere:
@@ -835,25 +875,39 @@ class _NearSegments:
     def find(
         cls, pcs: _Pieces, kn: _Knots, reach_m: float, within_m: float
     ) -> _NearSegments:
-        later, earlier = _near_pairs(pcs, reach_m)
-        # of those, only pieces that really come within_m of each other
-        # (in blocks: each needs a dozen (n, 3) temporaries)
-        keep = np.zeros(len(later), dtype=bool)
-        for first in range(0, len(later), _BLOCK_PAIRS):
-            part = slice(first, first + _BLOCK_PAIRS)
-            gap = _piece_distances(pcs, later[part], earlier[part])
-            keep[part] = gap <= within_m + _EPS_M
-        later, earlier = later[keep], earlier[keep]
-        oa, ob = pcs.owner[later], pcs.owner[earlier]
-        ka = kn.start[oa] + pcs.seg[later]
-        kb = kn.start[ob] + pcs.seg[earlier]
-        key = ka * len(kn.times) + kb
-        uniq, inv = np.unique(key, return_inverse=True)
-        lo = np.full(len(uniq), math.inf)
-        hi = np.full(len(uniq), -math.inf)
-        np.minimum.at(lo, inv, pcs.t0[earlier] - pcs.t1[later])
-        np.maximum.at(hi, inv, pcs.t1[earlier] - pcs.t0[later])
-        ka, kb = uniq // len(kn.times), uniq % len(kn.times)
+        # Of the near pairs, only pieces that really come within_m of each
+        # other, a block at a time (each needs a dozen (n, 3) temporaries);
+        # each block's segment pairs reduced to their windows' extremes at
+        # once, so what is kept is the segment pairs, not the piece pairs.
+        n_knots = len(kn.times)
+        keys: list[IntArray] = []
+        los: list[FloatArray] = []
+        his: list[FloatArray] = []
+        for block_later, block_earlier in _near_pair_blocks(pcs, reach_m):
+            for first in range(0, len(block_later), _BLOCK_PAIRS):
+                later = block_later[first : first + _BLOCK_PAIRS]
+                earlier = block_earlier[first : first + _BLOCK_PAIRS]
+                keep = _piece_distances(pcs, later, earlier) <= within_m + _EPS_M
+                later, earlier = later[keep], earlier[keep]
+                if len(later) == 0:
+                    continue
+                ka = kn.start[pcs.owner[later]] + pcs.seg[later]
+                kb = kn.start[pcs.owner[earlier]] + pcs.seg[earlier]
+                key, lo, hi = _window_extremes(
+                    ka * n_knots + kb,
+                    pcs.t0[earlier] - pcs.t1[later],
+                    pcs.t1[earlier] - pcs.t0[later],
+                )
+                keys.append(key)
+                los.append(lo)
+                his.append(hi)
+        if keys:
+            uniq, lo, hi = _window_extremes(
+                np.concatenate(keys), np.concatenate(los), np.concatenate(his)
+            )
+        else:
+            uniq, lo, hi = np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+        ka, kb = uniq // n_knots, uniq % n_knots
         owner = np.repeat(
             np.arange(len(kn.start), dtype=np.int64),
             np.diff([*kn.start, len(kn.times)]),

@@ -37,12 +37,19 @@ from planner.errors import (
     Unreachable,
 )
 from planner.exact_allocation import exact_allocation
-from planner.fair import FairResult, StopCriterion, fair_routes, triple_matrix
+from planner.fair import (
+    GRANULAR_FROM,
+    Distances,
+    FairResult,
+    fair_routes,
+    route_objective,
+    triple_matrix,
+)
 from planner.geo import LocalFrame
 from planner.localize import geometry_problem
 from planner.rebalance import rebalance
 from planner.routing import ROUTING, split_method
-from planner.stop import Deadline, TimeLimit
+from planner.stop import Deadline, StopCriterion, TimeLimit
 from planner.tdca import tdca_within
 from planner.types import (
     RADIO_RANGE_M,
@@ -80,6 +87,16 @@ _CHRISTOFIDES_LIMIT = 40
 paper-sized scenarios the start is exactly TDCA-MinMax; larger ones get
 :func:`planner.tours.quick_tour` (Christofides' matching is cubic: seconds at
 a few hundred targets, while the quick tour is shorter on average)."""
+_SWEEP_FROM = GRANULAR_FROM
+"""From this many targets ``fair`` starts from the better of TDCA and the
+sweep (:func:`_sweep_tours`) on the search's own objective (route costs on
+the triple distances, (max, sum)); below it from TDCA, as the paper's
+comparison asks. Measured with ``scripts/compare_starts.py`` (each start
+forced, the whole plan given CPU seconds): 1 000 targets / 10 groups, 10 s,
+seeds 0-4: 257.0 kJ from TDCA against 251.2 from the sweep (its start 25-43 %
+lower; both run their 100 rounds, from the sweep in 5.5-7.2 s); 10 000 / 40 and
+/ 85, 8 s, seed 0: 412.5 against 351.0 and 252.0 against 245.9; 120 / 4,
+1 s, seeds 0-9: 209.2 kJ from either."""
 _START_SHARE = 0.5
 """Under a :class:`planner.stop.TimeLimit`, ``fair``'s start may use this
 share of the time left: Alg. 1 is cut (the sweep start, :func:`_sweep_tours`,
@@ -362,8 +379,12 @@ def plan(
         when its set-up would not fit, Alg. 4 is skipped for groups reached
         after the limit itself, and the costlier lower bounds are computed
         only when their estimate fits (:func:`planner.bounds.lower_bounds`).
-        The other methods (the paper's ``tdca`` and ``tdca-rand``, ``aga``,
-        ``aco``) are never cut: the limit bounds only their lower bounds.
+        ``aga`` and ``aco`` (and their ``-rand``) poll it between generations
+        and iterations and end with their best solution so far, before the
+        time the allocation and the bounds need; the paper's ``tdca`` and
+        ``tdca-rand`` are never cut: the limit bounds only their lower bounds.
+        Without a criterion every method runs its full budget, as in the
+        paper's benchmarks.
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
@@ -385,8 +406,22 @@ def plan(
         # the exact allocation and the finishing phase after it
         # (planner.fair, planner.rebalance).
         start_stop = None if limit is None else limit.share(_START_SHARE)
-        start_tours = _fair_start(centroids, params, start_stop)
-        start = ctx.build(  # = TDCA-MinMax when nothing was cut
+        start_kind, start_tours = _fair_start(centroids, params, start_stop)
+        # Circle targets count as their centre (their group shares one
+        # orientation, so inner legs equal the centre distance) plus half the
+        # radius on the home legs (planner.fair).
+        triples = np.where(placed[:, None, None], anchors_xy, centers[:, None, :])
+        extra = np.where(placed, 0.0, r / 2.0)
+        d: Distances | None = None
+        if start_kind == "tdca" and len(centroids) >= _SWEEP_FROM:
+            # from this size the sweep is often the better start (_SWEEP_FROM)
+            d = triple_matrix(triples, extra)
+            sweep = _sweep_tours(centroids, params.n_groups)
+            if route_objective(d, params.energy, _orders(sweep)) < route_objective(
+                d, params.energy, _orders(start_tours)
+            ):
+                start_kind, start_tours = "sweep", sweep
+        start = ctx.build(  # = TDCA-MinMax when nothing was cut or swept
             start_tours, "greedy", rng_alloc, adjust_stop=start_stop
         )
         if placed.all():  # the bounds do not depend on the routes: do them now
@@ -405,19 +440,11 @@ def plan(
             limit is None
             or limit.remaining_s() >= _SEARCH_SETUP_S_PER_TARGET * len(centroids)
         )
-        # Circle targets count as their centre (their group shares one
-        # orientation, so inner legs equal the centre distance) plus half the
-        # radius on the home legs (planner.fair).
-        triples = np.where(placed[:, None, None], anchors_xy, centers[:, None, :])
-        extra = np.where(placed, 0.0, r / 2.0)
         found = (
             fair_routes(
-                triple_matrix(triples, extra),
+                triple_matrix(triples, extra) if d is None else d,
                 params.energy,
-                sorted(
-                    (t.target_order for t in start_tours),
-                    key=lambda order: _bearing(centroids, order),
-                ),
+                sorted(_orders(start_tours), key=lambda o: _bearing(centroids, o)),
                 rng_routing,
                 max_rounds=params.iterations,
                 stop=stop,
@@ -444,15 +471,25 @@ def plan(
             if finished.max_energy_j <= built.max_energy_j:
                 tours, built = finished.tours, finished
         if built.max_energy_j > start.max_energy_j:
-            tours, built = start_tours, start  # never worse than the TDCA start
+            tours, built = start_tours, start  # never worse than the start
         search = SearchInfo(
             rounds=found.rounds,
             stopped_by=stopped_by,
             start_max_energy_j=start.max_energy_j,
             allocation_optimal=built.optimal,
+            start=start_kind,
         )
     else:
-        tours = ROUTING[routing](centroids, params.n_groups, params.energy, rng_routing)
+        # AGA and ACO stop at the limit with their best so far, keeping time
+        # for the allocation and the bounds; TDCA runs to its end.
+        routing_stop = (
+            None
+            if limit is None
+            else limit.minus(_reserve_s(len(centroids), params.time_limit_s, True))
+        )
+        tours = ROUTING[routing](
+            centroids, params.n_groups, params.energy, rng_routing, stop=routing_stop
+        )
         built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
     return _assemble(
         scenario,
@@ -469,8 +506,9 @@ def plan(
 
 def _fair_start(
     centroids: FloatArray, params: PlanParams, stop: TimeLimit | None
-) -> tuple[GroupTour, ...]:
-    """``fair``'s start: TDCA (:data:`_CHRISTOFIDES_LIMIT`), cut by ``stop``
+) -> tuple[str, tuple[GroupTour, ...]]:
+    """``fair``'s start and its kind (:data:`planner.types.SEARCH_STARTS`):
+    TDCA (:data:`_CHRISTOFIDES_LIMIT`), cut by ``stop``
     (:func:`planner.tdca.tdca_within`), or the sweep when Alg. 1 was cut."""
     found = tdca_within(
         centroids,
@@ -480,7 +518,9 @@ def _fair_start(
         stop=stop,
         time_left=None if stop is None else stop.remaining_s,
     )
-    return found[0] if found is not None else _sweep_tours(centroids, params.n_groups)
+    if found is None:
+        return "sweep", _sweep_tours(centroids, params.n_groups)
+    return "tdca", found[0]
 
 
 def _sweep_tours(centroids: FloatArray, n_groups: int) -> tuple[GroupTour, ...]:
@@ -596,6 +636,10 @@ def _assemble(
         lower_bounds=bounds,
         search=search,
     )
+
+
+def _orders(tours: Sequence[GroupTour]) -> list[tuple[int, ...]]:
+    return [t.target_order for t in tours]
 
 
 def _bearing(centroids: FloatArray, order: Sequence[int]) -> float:

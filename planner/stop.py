@@ -21,7 +21,18 @@ from dataclasses import dataclass
 
 from planner.types import PlanParams
 
-__all__ = ["TIME_LIMIT_MARGIN", "Deadline", "TimeLimit", "time_limit_stop"]
+__all__ = [
+    "TIME_LIMIT_MARGIN",
+    "Deadline",
+    "StopCriterion",
+    "TimeLimit",
+    "time_limit_stop",
+]
+
+StopCriterion = Callable[[int], bool]
+"""``stop(rounds) -> bool``: polled between a search's rounds (``fair``'s
+rounds, AGA's generations, ACO's iterations) with the rounds done; True ends
+the search with the best solution so far."""
 
 TIME_LIMIT_MARGIN = 0.05
 """Share of the limit left for the work after the search's last poll."""

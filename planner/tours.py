@@ -19,7 +19,7 @@ routes on its own distance. ``--method tdca`` keeps Christofides (Alg. 2).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -58,6 +58,7 @@ def improve_cycle(
     *,
     neighbours: int = _NEIGHBOURS,
     focus: Sequence[int] | None = None,
+    nodes: IntArray | None = None,
 ) -> IntArray:
     """``cycle`` (a permutation of ``0 .. len(d) - 1``) after 2-opt + Or-opt.
 
@@ -65,28 +66,89 @@ def improve_cycle(
     :func:`quick_tour` (neighbour lists of ``neighbours`` nodes), applied to a
     local optimum. With ``focus`` (nodes) the descent starts from those nodes
     only, with don't-look bits (for a cycle that was a local optimum before
-    they changed). The result never is longer.
+    they changed). The result never is longer. With ``nodes`` the cities are
+    ``nodes`` of a larger matrix ``d`` (city ``i`` is its node ``nodes[i]``):
+    the same as on the block ``d[nodes][:, nodes]``, without building it.
     """
+    if nodes is not None:
+        lab = np.asarray(nodes, dtype=np.int64)
+        if focus is None or len(lab) <= 3:
+            block = np.asarray(d, dtype=np.float64)[lab][:, lab]
+            return improve_cycle(block, cycle, neighbours=neighbours, focus=focus)
+        return _improve_nodes(
+            np.asarray(d, dtype=np.float64), lab, cycle, focus, neighbours
+        )
     n = len(d)
     t = np.array(cycle, dtype=np.int64, copy=True)
     if n <= 3:
         return t
     k = min(neighbours, n - 1)
-    off = d + np.diag(np.full(n, np.inf))
-    if k < n - 1:  # the k nearest, then sorted: O(n^2), not O(n^2 log n)
-        part = np.argpartition(off, k, axis=1)[:, :k]
-        near = np.take_along_axis(
-            part,
-            np.argsort(np.take_along_axis(off, part, axis=1), axis=1, kind="stable"),
-            axis=1,
-        )
-    else:
-        near = np.argsort(off, axis=1, kind="stable")[:, :k]
-    active = None
-    if focus is not None:
-        active = np.zeros(n, dtype=bool)
-        active[np.asarray(list(focus), dtype=np.int64)] = True
-    return _improve(np.asarray(d, dtype=np.float64), t, near, active)
+    dd = np.asarray(d, dtype=np.float64)
+    if focus is None:
+        return _improve(dd, t, _near_rows(dd, np.arange(n), k))
+    # with a focus the descent reads few cities' lists: build them on demand
+    active = np.zeros(n, dtype=bool)
+    active[np.asarray(list(focus), dtype=np.int64)] = True
+    near = np.zeros((n, k), dtype=np.int64)
+    have = np.zeros(n, dtype=bool)
+
+    def fill(cities: IntArray) -> None:
+        missing = np.unique(cities[~have[cities]])
+        if len(missing):
+            near[missing] = _near_rows(dd, missing, k)
+            have[missing] = True
+
+    return _improve(dd, t, near, active, fill)
+
+
+def _improve_nodes(
+    d: FloatArray,
+    lab: IntArray,
+    cycle: IntArray,
+    focus: Sequence[int],
+    neighbours: int,
+) -> IntArray:
+    """:func:`improve_cycle` with ``nodes`` and a focus, on ``d``'s labels."""
+    n = len(lab)
+    k = min(neighbours, n - 1)
+    local = np.full(len(d), -1, dtype=np.int64)
+    local[lab] = np.arange(n)
+    active = np.zeros(len(d), dtype=bool)
+    active[lab[np.asarray(list(focus), dtype=np.int64)]] = True
+    near = np.zeros((len(d), k), dtype=np.int64)
+    have = np.zeros(len(d), dtype=bool)
+
+    def fill(cities: IntArray) -> None:
+        missing = np.unique(cities[~have[cities]])
+        if len(missing):
+            rows = d[missing][:, lab]  # the block's rows, in the block's order
+            near[missing] = lab[_near_rows(rows, local[missing], k, square=False)]
+            have[missing] = True
+
+    t = _improve(d, lab[np.asarray(cycle, dtype=np.int64)], near, active, fill)
+    out: IntArray = local[t]
+    return out
+
+
+def _near_rows(
+    d: FloatArray, nodes: IntArray, k: int, *, square: bool = True
+) -> IntArray:
+    """The ``k`` nearest other cities of each of ``nodes``, nearest first.
+
+    Row by row the same as over all cities: O(n) per row (a partition, then
+    a sort of the ``k``), not O(n log n). Not ``square``: ``d`` holds just
+    those rows (a copy, changed here).
+    """
+    n = d.shape[1]
+    off = d[nodes] if square else d  # a copy: fancy indexing
+    off[np.arange(len(nodes)), nodes] += np.inf
+    if k >= n - 1:
+        out: IntArray = np.argsort(off, axis=1, kind="stable")[:, :k]
+        return out
+    part = np.argpartition(off, k, axis=1)[:, :k]
+    order = np.argsort(np.take_along_axis(off, part, axis=1), axis=1, kind="stable")
+    near: IntArray = np.take_along_axis(part, order, axis=1)
+    return near
 
 
 def _nearest_neighbour(d: FloatArray) -> IntArray:
@@ -108,6 +170,7 @@ def _improve(
     t: IntArray,
     near: IntArray,
     active: npt.NDArray[np.bool_] | None = None,
+    fill: Callable[[IntArray], None] | None = None,
 ) -> IntArray:
     """2-opt + Or-opt with neighbour lists to a local optimum (best move first).
 
@@ -115,15 +178,19 @@ def _improve(
     scored; a city whose moves gain nothing goes inactive, and the cities a
     move touches become active (don't-look bits, Bentley): the descent then
     costs what the changed part of the tour needs, not the whole tour.
+    ``fill`` (with ``active``), if given, is called with the cities whose
+    rows of ``near`` a step reads, before it reads them.
     """
     n = len(t)
     cap = 50 * n  # a guard only: every applied move shortens the tour
     for _ in range(cap):
-        pos = np.empty(n, dtype=np.int64)
+        pos = np.empty(len(d), dtype=np.int64)  # d may hold more cities than t
         pos[t] = np.arange(n)
         rows = None if active is None else np.flatnonzero(active[t])
         if rows is not None and len(rows) == 0:
             break
+        if fill is not None and rows is not None:  # every string's cities
+            fill(t[(rows[:, None] + np.arange(_MAX_STRING)) % n].ravel())
         gain2, move2, row2 = _best_two_opt(d, t, pos, near, rows)
         gain3, move3, row3 = _best_or_opt(d, t, pos, near, rows)
         if active is not None and rows is not None:
@@ -189,50 +256,43 @@ def _best_or_opt(
     """
     n = len(t)
     idx = np.arange(n) if rows is None else rows
-    configs: list[tuple[int, bool, bool]] = []
-    removal, ends, others, cs, jcs, jos = [], [], [], [], [], []
-    for length in range(1, min(_MAX_STRING, n - 3) + 1):
-        s0, s1 = t[idx], t[(idx + length - 1) % n]  # the string's two ends
-        p, q = t[(idx - 1) % n], t[(idx + length) % n]
-        rem = d[p, s0] + d[s1, q] - d[p, q]  # (n,)
-        for starts_with_s0 in (True, False):
-            end, other = (s0, s1) if starts_with_s0 else (s1, s0)
-            c = near[end]  # (n, k): c's neighbour `end` goes next to c
-            jc = pos[c]
-            for after in (True, False):
-                # insert between (c, succ c) if after, else (pred c, c); the
-                # string is laid so that `end` touches c
-                configs.append((length, starts_with_s0, after))
-                removal.append(rem)
-                ends.append(end)
-                others.append(other)
-                cs.append(c)
-                jcs.append(jc)
-                jos.append((jc + 1) % n if after else (jc - 1) % n)
-    if not configs:
+    longest = min(_MAX_STRING, n - 3)
+    if longest < 1:
         return 0.0, (0, 1, 0, False), np.zeros(len(idx))
-    lengths = np.array([cfg[0] for cfg in configs])[:, None, None]
-    end_a, other_a = np.array(ends)[:, :, None], np.array(others)[:, :, None]
-    c_a, jc_a, jo_a = np.array(cs), np.array(jcs), np.array(jos)
-    o_a = t[jo_a]
-    add = d[c_a, end_a] + d[other_a, o_a] - d[c_a, o_a]
+    # axes: (string length, which end touches c, after or before c, row, k);
+    # in this order the first best wins (length, then s0 first, then after)
+    lengths = np.arange(1, longest + 1)[:, None]
+    s0 = t[idx][None, :]  # the string's two ends, (lengths, rows)
+    s1 = t[(idx[None, :] + lengths - 1) % n]
+    p, q = t[(idx - 1) % n][None, :], t[(idx[None, :] + lengths) % n]
+    rem = d[p, s0] + d[s1, q] - d[p, q]
+    s0 = np.broadcast_to(s0, s1.shape)
+    end = np.stack([s0, s1], axis=1)  # (lengths, 2, rows)
+    other = np.stack([s1, s0], axis=1)
+    c = near[end][:, :, None]  # (lengths, 2, 1, rows, k): `end` goes next to c
+    jc = pos[c]
+    # insert between (c, succ c) if after, else (pred c, c); the string is
+    # laid so that `end` touches c
+    jo = (jc + np.array([1, -1])[:, None, None]) % n  # (lengths, 2, 2, rows, k)
+    o = t[jo]
+    end5, other5 = end[:, :, None, :, None], other[:, :, None, :, None]
+    add = d[c, end5] + d[other5, o] - d[c, o]
     # both ends of the insertion edge must lie outside the string
-    ok = ((jc_a - idx[None, :, None]) % n >= lengths) & (
-        (jo_a - idx[None, :, None]) % n >= lengths
-    )
-    gain = np.where(ok, np.array(removal)[:, :, None] - add, -np.inf)
-    per_row: FloatArray = gain.max(axis=(0, 2))
+    at = idx[:, None]
+    size = lengths[:, :, None, None, None]
+    ok = ((jc - at) % n >= size) & ((jo - at) % n >= size)
+    gain = np.where(ok, rem[:, None, None, :, None] - add, -np.inf)
+    per_row: FloatArray = gain.max(axis=(0, 1, 2, 4))
     flat = int(np.argmax(gain))
     g = float(gain.flat[flat])
     if not g > 0.0:
         return 0.0, (0, 1, 0, False), per_row
-    cfg, rest = divmod(flat, len(idx) * gain.shape[2])
-    row, col = divmod(rest, gain.shape[2])
-    length, starts_with_s0, after = configs[cfg]
+    li, si, ai, row, col = np.unravel_index(flat, gain.shape)
+    length, starts_with_s0, after = int(li) + 1, si == 0, ai == 0
     # In tour order the string runs s0 .. s1. After c it must start with
     # `end`; before c it must end with `end`.
-    rev = starts_with_s0 != after
-    anchor = int(c_a[cfg, row, col]) if after else int(o_a[cfg, row, col])
+    rev = bool(starts_with_s0 != after)
+    anchor = int(c[li, si, 0, row, col]) if after else int(o[li, si, ai, row, col])
     return g, (int(idx[row]), length, anchor, rev), per_row
 
 

@@ -68,6 +68,9 @@ def home_transport(b: FloatArray) -> FloatArray:
 
 
 _FLAT = tuple(tuple(3 * k + int(p[k]) for k in range(3)) for p in PERMUTATIONS)
+PAIR_BLOCK = 1 << 16
+"""Pairs :meth:`TripleDistances.pairs` computes at once (about 5 MB per
+temporary)."""
 """Per bijection, the flat indices ``3 k + p(k)`` of its three legs."""
 
 
@@ -124,7 +127,21 @@ class TripleDistances:
         return result
 
     def pairs(self, a: npt.NDArray[np.int64], b: npt.NDArray[np.int64]) -> FloatArray:
-        """Distances of the target pairs ``(a[n], b[n])`` (no home index)."""
+        """Distances of the target pairs ``(a[n], b[n])`` (no home index), in
+        blocks of :data:`PAIR_BLOCK` pairs: the nine legs of a pair take 72
+        bytes per temporary, so a long route's whole sub-matrix (a million
+        pairs) would otherwise hold several hundred MB at once."""
+        a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+        if len(a) <= PAIR_BLOCK:
+            return self._pairs(a, b)
+        out = np.empty(len(a))
+        for lo in range(0, len(a), PAIR_BLOCK):
+            out[lo : lo + PAIR_BLOCK] = self._pairs(
+                a[lo : lo + PAIR_BLOCK], b[lo : lo + PAIR_BLOCK]
+            )
+        return out
+
+    def _pairs(self, a: npt.NDArray[np.int64], b: npt.NDArray[np.int64]) -> FloatArray:
         dx = self._x[a][:, :, None] - self._x[b][:, None, :]
         dy = self._y[a][:, :, None] - self._y[b][:, None, :]
         leg = np.sqrt(dx * dx + dy * dy).reshape(-1, 9)  # leg[:, 3k + l] = |a_k - b_l|

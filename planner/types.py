@@ -65,7 +65,14 @@ METHODS: tuple[Method, ...] = (
     "aco",
     "aco-rand",
 )
+TIME_LIMITED_METHODS: frozenset[Method] = frozenset(
+    ("fair", "aga", "aga-rand", "aco", "aco-rand")
+)
+"""The methods a time limit cuts (they end with their best so far); TDCA's
+are never cut (:func:`planner.solve.plan`)."""
 ANCHOR_MODES: tuple[AnchorMode, ...] = ("circle", "random")
+SEARCH_STARTS = ("tdca", "sweep")
+"""Where ``fair``'s search starts (:attr:`SearchInfo.start`)."""
 
 RADIO_RANGE_M = 1_000.0
 """The simulator payload's hearing range, metres, 3-D (``world.json``
@@ -408,13 +415,23 @@ class SearchInfo:
 
     ``stopped_by`` is ``"iterations"`` (the round budget: reproducible on any
     machine), ``"converged"`` (nothing left to search) or ``"stop"`` (the
-    caller's time limit: may differ between machines).
+    caller's time limit: may differ between machines). ``start`` names the
+    search's start: ``"tdca"`` (TDCA-MinMax, paper Alg. 1-4) or ``"sweep"``
+    (targets by bearing: when TDCA did not fit the time limit, or from 300
+    targets when it is the better start, :data:`planner.solve._SWEEP_FROM`).
     """
 
     rounds: int
     stopped_by: str
     start_max_energy_j: float
     allocation_optimal: bool
+    start: str = "tdca"
+
+    def __post_init__(self) -> None:
+        if self.start not in SEARCH_STARTS:
+            raise InvalidScenarioError(
+                f"search start {self.start!r} is not one of {', '.join(SEARCH_STARTS)}"
+            )
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -28,7 +28,7 @@ from gcs.planning import (
     safety_summary,
     write_plan_outputs,
 )
-from gcs.report import accuracy_summary, plan_table
+from gcs.report import accuracy_summary, plan_table, predicted_bounds
 from planner.accuracy import DEFAULT_MIN_ALTITUDE_M
 from planner.planfile import PlanRecord
 
@@ -161,7 +161,8 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
         warn=_warn,
     )
     print(plan_table(result, timing=record.timing))
-    print(accuracy_summary(result, heights_m=record.hover_heights_m))
+    bounds = predicted_bounds(result, record.hover_heights_m)  # computed once
+    print(accuracy_summary(result, heights_m=record.hover_heights_m, bounds=bounds))
     if choice is not None:
         from gcs.accuracy import accuracy_lines
 
@@ -169,7 +170,7 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     print(safety_summary(record))
     check_feasible(result, allow=args.allow_infeasible)
     check_safe_energy(record, allow=args.allow_infeasible)
-    return record, plan_outputs(record)
+    return record, plan_outputs(record, bounds=bounds)
 
 
 def _say(text: str) -> None:

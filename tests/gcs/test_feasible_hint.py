@@ -47,3 +47,19 @@ def test_a_plan_slower_than_the_limit_skips_the_search() -> None:
     with pytest.raises(InfeasiblePlanError) as info:
         check_feasible(_infeasible(), clock=lambda: 0.0, plan_s=5.0)
     assert "(0 plans, up to 1 group: none fits)" in str(info.value)
+
+
+def test_a_search_that_finds_no_count_says_what_it_planned() -> None:
+    """Every count up to 85 groups planned, none fits, though the farthest
+    anchor is within reach: the refusal says it planned within shares of the
+    limit, and that a longer one may find a count, not that none exists."""
+    budget_j = 184_000.0  # between the farthest-anchor bound and 85 groups' plan
+    params = PlanParams(n_uavs=3, method="tdca", energy=EnergyModel(budget_j=budget_j))
+    result = plan(paper_scenario(200, seed=3), params, seed=0)
+    with pytest.raises(InfeasiblePlanError) as info:
+        check_feasible(result, clock=lambda: 0.0)
+    text = str(info.value)
+    assert info.value.groups_that_fit is None
+    assert "no plan of up to 85 groups (255 UAVs) fits" in text
+    assert "each within a share of --time-limit 1 s" in text
+    assert "a longer --time-limit may find one" in text

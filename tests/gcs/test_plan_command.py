@@ -334,3 +334,30 @@ def test_a_timeline_the_vehicles_cannot_fly_is_refused_by_its_flag(
     assert _plan(out, "--uavs", "6", flag, value) == 2
     assert says in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_plan_computes_the_predicted_accuracy_once(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The summary line and report.md's section and table share one bound
+    (25 s of CPU and 750 MiB at 10 000 targets before it was shared)."""
+    import gcs.report
+
+    calls: list[int] = []
+    real = gcs.report.plan_crlb
+
+    def counted(*args: object, **kw: object) -> object:
+        calls.append(1)
+        return real(*args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(gcs.report, "plan_crlb", counted)
+    out = tmp_path / "out"
+    argv = ["plan", str(MISSIONS / "area.csv"), "--uavs", "12", "--out", str(out)]
+    assert main(argv) == 0
+    assert calls == [1]
+    summary = next(
+        line for line in capsys.readouterr().out.splitlines() if "1-sigma" in line
+    )
+    assert summary in (out / "report.md").read_text()

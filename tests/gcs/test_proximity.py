@@ -124,9 +124,10 @@ def test_closest_approach_is_the_brute_force_minimum(
     # the pair can close between two samples.
     assert got <= best + 1e-6
     assert got >= best - slack - 1e-6
-    assert monitor.closest == min(
-        monitor.pair_closest.values(), key=lambda a: a.distance_m
-    )
+    # the flight's closest is a pair's closest, and no pair came closer (two
+    # pairs may tie: the monitor keeps the one that got there first)
+    assert monitor.closest == monitor.pair_closest[monitor.closest.sysids]
+    assert got == min(a.distance_m for a in monitor.pair_closest.values())
     # A warning for every pair that came within 1.5 x the minimum.
     warned = {w.sysids for w in warnings}
     near = {k for k, a in monitor.pair_closest.items() if a.distance_m < 15.0}

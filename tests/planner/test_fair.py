@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import planner.triples as triples_module
 from planner.fair import (
     Distances,
     _changed,
@@ -172,6 +173,27 @@ def test_distances_on_demand_equal_the_dense_matrix(m: int, seed: int) -> None:
         assert np.allclose(lazy[k], dense[k], rtol=0, atol=1e-9)
         assert np.allclose(lazy[:, k], dense[:, k], rtol=0, atol=1e-9)
         assert np.allclose(lazy[k, :m], dense[k, :m], rtol=0, atol=1e-9)
+
+
+@given(st.integers(2, 30), st.integers(1, 50), st.integers(0, 10_000))
+def test_distances_on_demand_in_blocks_equal_one_block(
+    m: int, block: int, seed: int
+) -> None:
+    """A long route's sub-matrix is computed a block of pairs at a time (so
+    its temporaries stay small): the same floats, bit for bit."""
+    rng = np.random.default_rng(seed)
+    lazy = TripleDistances(
+        rng.random((m, 3, 2)) * 5000, np.zeros(m), metric="transport"
+    )
+    a = rng.integers(0, m, size=200)
+    b = rng.integers(0, m, size=200)
+    whole = lazy.pairs(a, b)
+    saved = triples_module.PAIR_BLOCK
+    try:
+        triples_module.PAIR_BLOCK = block
+        assert np.array_equal(lazy.pairs(a, b), whole)
+    finally:
+        triples_module.PAIR_BLOCK = saved
 
 
 def test_distances_on_demand_refuse_an_unknown_metric() -> None:

@@ -60,6 +60,7 @@ def test_schema_header_and_summary(small: Scenario) -> None:
             "$.vehicles[0].visits[0]",
         ),
         (lambda d: d["parameters"].update(n_uavs=7), "multiple of 3"),
+        (lambda d: d["search"].update(start="random"), "$.search.start: 'random'"),
     ],
 )
 def test_corrupt_fields_are_named(small: Scenario, mutate, fragment: str) -> None:  # type: ignore[no-untyped-def]
@@ -69,6 +70,17 @@ def test_corrupt_fields_are_named(small: Scenario, mutate, fragment: str) -> Non
         load_plan(json.dumps(doc), source="out/plan.json")
     assert str(info.value).startswith("out/plan.json")
     assert fragment in str(info.value)
+
+
+def test_a_search_written_before_the_sweep_start_reads_as_tdca(
+    small: Scenario,
+) -> None:
+    p = plan(small, PlanParams(n_uavs=6), seed=0)
+    assert p.search is not None
+    assert p.search.start == "tdca"
+    doc = json.loads(dump_plan(p))
+    assert doc["search"].pop("start") == "tdca"
+    assert load_plan(json.dumps(doc)).search == p.search
 
 
 def test_a_hand_edited_name_breaking_the_name_rule_is_refused(small: Scenario) -> None:

@@ -5,16 +5,21 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import pytest
 
 import planner.bounds as bounds
 import planner.solve as solve
 import planner.tdca as tdca
+from gcs.report import plan_table
+from planner.aco import ACOParams, aco
+from planner.aga import AGAParams, aga
+from planner.planfile import dump_plan, load_plan
 from planner.scenario_gen import paper_scenario
 from planner.solve import plan
 from planner.stop import TimeLimit, time_limit_stop
 from planner.tours import quick_tour as real_quick
-from planner.types import PlanParams
+from planner.types import TIME_LIMITED_METHODS, PlanParams
 from tests.planner.invariants import check_plan
 
 
@@ -63,6 +68,9 @@ def test_slow_rounds_of_alg1_cut_the_start_to_the_sweep(
     assert swept == [1]
     assert p.search is not None
     assert (p.search.rounds, p.search.stopped_by) == (0, "stop")
+    assert p.search.start == "sweep"
+    assert "; sweep start " in plan_table(p)
+    assert load_plan(dump_plan(p)).search == p.search
     _visits_each_target_once(p)
     check_plan(p)
 
@@ -144,3 +152,51 @@ def test_the_clock_is_read_in_the_start_phase() -> None:
     assert timed.tours == plain.tours
     assert timed.max_energy_j == plain.max_energy_j
     assert clock.reads > 4 + params.n_groups  # shares, rounds, subtrees, groups
+
+
+def test_aga_and_aco_cut_by_their_criterion_equal_a_shorter_budget() -> None:
+    """A stop after k generations (iterations) gives exactly the search of a
+    k-generation (k-iteration) budget, and says it was stopped."""
+    sc = paper_scenario(40, seed=3)
+    placed = plan(sc, PlanParams(n_uavs=12, method="tdca"), seed=0)
+    cities = placed.anchors_enu[:, :, :2].mean(axis=1)
+    energy = PlanParams(n_uavs=12).energy
+    cut = aga(cities, 4, energy, np.random.default_rng(7), stop=lambda g: g >= 5)
+    short = aga(
+        cities,
+        4,
+        energy,
+        np.random.default_rng(7),
+        AGAParams(max_generations=5),
+    )
+    assert (cut.generations, cut.stopped_by) == (5, "stop")
+    assert short.stopped_by == "generations"
+    assert np.array_equal(cut.route, short.route)
+    assert cut.fitness_j == short.fitness_j
+    colony = aco(cities, 4, energy, np.random.default_rng(7), stop=lambda i: i >= 5)
+    brief = aco(cities, 4, energy, np.random.default_rng(7), ACOParams(n_iterations=5))
+    assert (colony.iterations, colony.stopped) == (5, True)
+    assert (brief.iterations, brief.stopped) == (5, False)
+    assert colony.routes == brief.routes
+    assert colony.fitness_j == brief.fitness_j
+
+
+@pytest.mark.parametrize("method", ["aga", "aco-rand", "tdca-rand"])
+def test_a_past_limit_cuts_exactly_the_time_limited_methods(method: str) -> None:
+    """A limit already past: the GA breeds no generation (the colony runs its
+    first iteration only), and the plan is still complete and valid; TDCA
+    runs to its end."""
+    clock = FakeClock()
+    sc = paper_scenario(60, seed=1)
+    params = PlanParams(n_uavs=12, method=method, time_limit_s=1.0)  # type: ignore[arg-type]
+    limit = time_limit_stop(params, clock)
+    clock.now_s = 5.0
+    cut = plan(sc, params, seed=0, stop=limit)
+    full = plan(sc, params, seed=0)
+    _visits_each_target_once(cut)
+    check_plan(cut)
+    if method in TIME_LIMITED_METHODS:
+        assert cut.tours != full.tours
+        assert cut.max_energy_j > full.max_energy_j
+    else:
+        assert cut.tours == full.tours
