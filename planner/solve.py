@@ -97,6 +97,12 @@ seeds 0-4: 257.0 kJ from TDCA against 251.2 from the sweep (its start 25-43 %
 lower; both run their 100 rounds, from the sweep in 5.5-7.2 s); 10 000 / 40 and
 / 85, 8 s, seed 0: 412.5 against 351.0 and 252.0 against 245.9; 120 / 4,
 1 s, seeds 0-9: 209.2 kJ from either."""
+_TDCA_START_S_PER_TARGET = 5e-3
+"""From :data:`_SWEEP_FROM` targets, TDCA is tried as a start only when the
+time left covers this per target (5 s at 1 000 targets, 50 s at 10 000);
+short of it the sweep starts alone, and the time TDCA's start would take
+(a third to half a second at 1 000 targets) goes to the search's first
+descent."""
 _START_SHARE = 0.5
 """Under a :class:`planner.stop.TimeLimit`, ``fair``'s start may use this
 share of the time left: Alg. 1 is cut (the sweep start, :func:`_sweep_tours`,
@@ -406,7 +412,14 @@ def plan(
         # the exact allocation and the finishing phase after it
         # (planner.fair, planner.rebalance).
         start_stop = None if limit is None else limit.share(_START_SHARE)
-        start_kind, start_tours = _fair_start(centroids, params, start_stop)
+        if (
+            limit is not None
+            and len(centroids) >= _SWEEP_FROM
+            and limit.remaining_s() < _TDCA_START_S_PER_TARGET * len(centroids)
+        ):  # short of time at scale: the sweep, which is usually better anyway
+            start_kind, start_tours = "sweep", _sweep_tours(centroids, params.n_groups)
+        else:
+            start_kind, start_tours = _fair_start(centroids, params, start_stop)
         # Circle targets count as their centre (their group shares one
         # orientation, so inner legs equal the centre distance) plus half the
         # radius on the home legs (planner.fair).

@@ -15,6 +15,7 @@ import planner.solve as solve
 from planner.fair import route_objective, triple_matrix
 from planner.scenario_gen import paper_scenario
 from planner.solve import plan
+from planner.stop import time_limit_stop
 from planner.types import EnergyModel, PlanParams
 from tests.planner.invariants import check_plan
 
@@ -98,4 +99,34 @@ def test_at_scale_the_sweep_start_is_taken_where_it_is_better() -> None:
     p = plan(paper_scenario(1000, seed=0), PlanParams(n_uavs=30, iterations=0), seed=0)
     assert p.search is not None
     assert p.search.start == "sweep"
+    check_plan(p)
+
+
+@pytest.mark.parametrize(("limit_s", "tdca_tried"), [(0.2, False), (10.0, True)])
+def test_short_of_time_at_scale_the_sweep_starts_alone(
+    monkeypatch: pytest.MonkeyPatch, limit_s: float, tdca_tried: bool
+) -> None:
+    """From the threshold, TDCA is tried only when the time left covers
+    ``_TDCA_START_S_PER_TARGET`` per target (0.3 s for 60 targets here)."""
+    monkeypatch.setattr(solve, "_SWEEP_FROM", 10)
+    tried: list[int] = []
+    real_start = solve._fair_start
+
+    def start(*args: Any) -> Any:
+        tried.append(1)
+        return real_start(*args)
+
+    monkeypatch.setattr(solve, "_fair_start", start)
+    params = PlanParams(n_uavs=12, time_limit_s=limit_s, iterations=5)
+    frozen = 0.0  # a clock that never moves: the time left stays the limit's
+    p = plan(
+        paper_scenario(60, seed=1),
+        params,
+        seed=1,
+        stop=time_limit_stop(params, lambda: frozen),
+    )
+    assert bool(tried) is tdca_tried
+    assert p.search is not None
+    if not tdca_tried:
+        assert p.search.start == "sweep"
     check_plan(p)
