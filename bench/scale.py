@@ -30,6 +30,7 @@ MAVLink system ids 1..255 allow (three vehicles per group), so 10 000 and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import resource
@@ -327,9 +328,7 @@ def plan_once(
     scenario = paper_scenario(n_targets, seed=seed, side_m=5000.0)
     params = PlanParams(n_uavs=3 * n_groups, method=method)
     if time_limit_s is not None:
-        params = PlanParams(
-            n_uavs=3 * n_groups, method=method, time_limit_s=time_limit_s
-        )
+        params = dataclasses.replace(params, time_limit_s=time_limit_s)
     before = resource.getrusage(resource.RUSAGE_SELF)
     start = time.perf_counter()
     stop = None if time_limit_s is None else time_limit_stop(params, time.monotonic)

@@ -24,6 +24,7 @@ The steps (the search itself is :func:`planner.accuracy.choose_geometry`):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,7 +45,7 @@ from planner.accuracy import (
     Layers,
     choose_geometry,
 )
-from planner.crlb import PAYLOAD_RSSI_HZ, plan_crlb
+from planner.crlb import Crlb, hover_samples
 from planner.geo import LocalFrame
 from planner.types import RADIO_RANGE_M, PlanParams, Scenario
 from planner.world import preset_model
@@ -205,9 +206,13 @@ def choose_params(
     return chosen, result
 
 
-def accuracy_lines(record: PlanRecord, choice: AccuracyChoice) -> str:
+def accuracy_lines(
+    record: PlanRecord, choice: AccuracyChoice, bounds: Sequence[Crlb]
+) -> str:
     """What ``gcs plan --accuracy-m`` chose and the final plan's predicted
-    1-sigma error (every hover in hearing range, each at its vehicle's height).
+    1-sigma error: ``bounds``, the record's
+    :func:`gcs.report.predicted_bounds` (every hover in hearing range, each
+    at its vehicle's height).
 
     Raises
     ------
@@ -216,14 +221,10 @@ def accuracy_lines(record: PlanRecord, choice: AccuracyChoice) -> str:
         it for each target's own hovers, so this is a safety net).
     """
     plan = record.plan
-    model = preset_model(ACCURACY_RADIO)
-    bounds = plan_crlb(
-        plan, model, range_m=RADIO_RANGE_M, heights_m=record.hover_heights_m
-    )
     names = [t.name for t in plan.scenario.targets]
     worst, name = max((b.error_m, n) for b, n in zip(bounds, names, strict=True))
     p = plan.params
-    samples = max(1, math.floor(p.hover_s * PAYLOAD_RSSI_HZ + 1e-9))
+    samples = hover_samples(p.hover_s)
     a = choice.accuracy_m
     text = (
         f"accuracy: --accuracy-m {a:g} chose {choice.geometry.flags} --e-p "

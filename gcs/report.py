@@ -3,11 +3,10 @@ and each target's predicted localization accuracy."""
 
 from __future__ import annotations
 
-import math
 import statistics
 from collections.abc import Mapping, Sequence
 
-from planner.crlb import PAYLOAD_RSSI_HZ, Crlb, plan_crlb
+from planner.crlb import Crlb, hover_samples, plan_crlb
 from planner.timing import Timing, plan_timing
 from planner.types import RADIO_RANGE_M, Plan
 from planner.world import preset_model
@@ -113,7 +112,7 @@ def accuracy_summary(
         return "predicted 1-sigma: no targets"
     finite = [(b.error_m, n) for b, n in zip(bounds, names, strict=True)]
     worst = max(finite)
-    samples = max(1, math.floor(plan.params.hover_s * PAYLOAD_RSSI_HZ + 1e-9))
+    samples = hover_samples(plan.params.hover_s)
     where = "" if heights_m is None else " at the cruise layers"
     return (
         f"predicted 1-sigma error (CRLB{where}, --radio {ACCURACY_RADIO}, {samples} "

@@ -61,7 +61,14 @@ from types import MappingProxyType
 import numpy as np
 
 from planner.anchors import circle_anchors
-from planner.crlb import PAYLOAD_RSSI_HZ, RadioModel, crlb, crlb_many, mean_rssi_dbm
+from planner.crlb import (
+    PAYLOAD_RSSI_HZ,
+    RadioModel,
+    crlb,
+    crlb_many,
+    hover_samples,
+    mean_rssi_dbm,
+)
 from planner.energy import closed_tour_length_m
 from planner.errors import InvalidScenarioError
 from planner.separation import CEILING_HEADROOM_M
@@ -276,12 +283,6 @@ class AccuracyTarget:
         object.__setattr__(self, "position_enu", readonly(self.position_enu, (3,)))
         if self.anchors_xy is not None:
             object.__setattr__(self, "anchors_xy", readonly(self.anchors_xy, (3, 2)))
-
-
-def hover_samples(hover_s: float, rssi_hz: float = PAYLOAD_RSSI_HZ) -> int:
-    """Samples of one beacon in a hover of ``hover_s``: ``floor(hover_s ·
-    rssi_hz)``, at least 1 (as :func:`planner.crlb.plan_crlb` counts them)."""
-    return max(1, math.floor(hover_s * rssi_hz + 1e-9))
 
 
 def target_error_m(

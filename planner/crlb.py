@@ -49,6 +49,7 @@ __all__ = [
     "crlb",
     "crlb_many",
     "hover_covariance_db2",
+    "hover_samples",
     "information_matrix",
     "mean_rssi_dbm",
     "plan_crlb",
@@ -64,6 +65,13 @@ PAYLOAD_RSSI_HZ = 5.0
 """Samples per second of one beacon during a hover: the simulated payload's
 rate (``sitl``'s ``rssi_hz``), what a prediction assumes; a real payload's
 rate may differ."""
+
+
+def hover_samples(hover_s: float, rssi_hz: float = PAYLOAD_RSSI_HZ) -> int:
+    """Samples of one beacon in a hover of ``hover_s``: ``floor(hover_s ·
+    rssi_hz)``, at least 1 (how :func:`plan_crlb` counts them)."""
+    return max(1, math.floor(hover_s * rssi_hz + 1e-9))
+
 
 # Added to the diagonal of C when the shadowing is correlated, so two hovers
 # at one point (an exactly singular C) stay invertible: 1e-6 dB².
@@ -463,7 +471,7 @@ def plan_crlb(
     launch point plus its cruise layer, as the separation measures fly them)
     puts each hover at its vehicle's height; None: all at the plan's altitude.
     """
-    n = max(1, math.floor(plan.params.hover_s * rssi_hz + 1e-9))
+    n = hover_samples(plan.params.hover_s, rssi_hz)
     anchors = np.array(plan.anchors_enu, dtype=np.float64)
     if heights_m is not None:
         for route in plan.routes:

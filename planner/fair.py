@@ -1096,11 +1096,4 @@ def route_objective(
 ) -> tuple[float, float]:
     """``(max, sum)`` of Lemma 1's route costs on ``d`` (home last): the
     objective the search lowers, for choosing between starts."""
-    home = len(d) - 1
-    costs = [0.0]
-    for r in routes:
-        if r:
-            path = np.array([home, *r, home], dtype=np.int64)
-            length = float(np.sum(d[path[:-1], path[1:]]))
-            costs.append(energy.move_j_per_m * length + energy.measure_j * len(r))
-    return max(costs), sum(costs)
+    return _Search(d, energy, routes).objective()

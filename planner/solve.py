@@ -94,9 +94,10 @@ the triple distances, (max, sum)); below it from TDCA, as the paper's
 comparison asks. Measured with ``scripts/compare_starts.py`` (each start
 forced, the whole plan given CPU seconds): 1 000 targets / 10 groups, 10 s,
 seeds 0-4: 257.0 kJ from TDCA against 251.2 from the sweep (its start 25-43 %
-lower; both run their 100 rounds, from the sweep in 5.5-7.2 s); 10 000 / 40 and
-/ 85, 8 s, seed 0: 412.5 against 351.0 and 252.0 against 245.9; 120 / 4,
-1 s, seeds 0-9: 209.2 kJ from either."""
+lower; both run their 100 rounds, from the sweep in 5.5-7.2 s); 120 / 4,
+1 s, seeds 0-9: 209.2 against 209.3 kJ. At 10 000 / 40 and / 85 (8 s, seed
+0 of ``paper_scenario(10000, locatable=True)``, before the faster granular
+search): 412.5 against 351.0 and 252.0 against 245.9 kJ."""
 _TDCA_START_S_PER_TARGET = 5e-3
 """From :data:`_SWEEP_FROM` targets, TDCA is tried as a start only when the
 time left covers this per target (5 s at 1 000 targets, 50 s at 10 000);

@@ -166,7 +166,7 @@ def plan_files(args: argparse.Namespace) -> tuple[PlanRecord, dict[str, bytes]]:
     if choice is not None:
         from gcs.accuracy import accuracy_lines
 
-        print(accuracy_lines(record, choice))
+        print(accuracy_lines(record, choice, bounds))
     print(safety_summary(record))
     check_feasible(result, allow=args.allow_infeasible)
     check_safe_energy(record, allow=args.allow_infeasible)

@@ -336,13 +336,16 @@ def test_a_timeline_the_vehicles_cannot_fly_is_refused_by_its_flag(
     assert not out.exists()
 
 
+@pytest.mark.parametrize("extra", [[], ["--accuracy-m", "30"]])
 def test_plan_computes_the_predicted_accuracy_once(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
+    extra: list[str],
 ) -> None:
-    """The summary line and report.md's section and table share one bound
-    (25 s of CPU and 750 MiB at 10 000 targets before it was shared)."""
+    """The summary line, report.md's section and table and the
+    ``--accuracy-m`` check share one bound (25 s of CPU and 750 MiB at
+    10 000 targets before it was shared)."""
     import gcs.report
 
     calls: list[int] = []
@@ -355,9 +358,12 @@ def test_plan_computes_the_predicted_accuracy_once(
     monkeypatch.setattr(gcs.report, "plan_crlb", counted)
     out = tmp_path / "out"
     argv = ["plan", str(MISSIONS / "area.csv"), "--uavs", "12", "--out", str(out)]
-    assert main(argv) == 0
+    assert main([*argv, *extra]) == 0
     assert calls == [1]
-    summary = next(
-        line for line in capsys.readouterr().out.splitlines() if "1-sigma" in line
-    )
+    lines = capsys.readouterr().out.splitlines()
+    summary = next(line for line in lines if line.startswith("predicted 1-sigma"))
     assert summary in (out / "report.md").read_text()
+    if extra:  # the accuracy check's worst is the summary's
+        worst = summary.split("worst ")[1].split(" m")[0]
+        check = next(line for line in lines if "at the cruise layers (CRLB" in line)
+        assert f"worst {worst} m" in check
