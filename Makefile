@@ -51,13 +51,16 @@ coverage: $(STAMP)
 startup: $(STAMP)
 	$(BIN)/python scripts/measure_startup.py
 
-# The paper's evaluation, issue 7's acceptance sweeps (fair vs OR-Tools given 30 s at
+# The paper's evaluation, the acceptance sweeps (fair vs OR-Tools given 30 s at
 # 60/120 targets; fair at 1 000 targets) + the scale run -> docs/benchmarks.md,
 # docs/bench/*.csv|png. About 17 minutes on 2 cores (paper ~7.5, ortools30 ~5.5,
 # large ~1, scale ~3); `make test` never runs it. Journals in out/bench/.
 # The PyVRP reference (pyvrp30: PyVRP given 30 s per plan at 60/120 targets,
 # 10 seeds, compared with ortools30's fair and OR-Tools) adds about 5.5 minutes
 # (20 plans x 30 s on 2 workers; 6.8 minutes on 2 cores under load).
+# The best known plans (bestknown: PyVRP on fair's own distances given 120 s per
+# plan at the same points and seeds) add about 21 minutes (20 plans x 120 s on
+# 2 workers).
 # fair at scale adds about 6 minutes: xlarge (10 000 targets, fair 60 s and
 # TDCA, 2 seeds) ~1.5, anytime (fair at 0.5..30 s of CPU, so that a shared
 # machine still gives the curve of an unloaded one; 120 and 1 000 targets,
@@ -67,6 +70,7 @@ bench: $(STAMP)
 	$(BIN)/python -m gcs bench paper --fresh
 	$(BIN)/python -m gcs bench acceptance ortools30 --fresh
 	$(BIN)/python -m gcs bench acceptance pyvrp30 --fresh
+	$(BIN)/python -m gcs bench acceptance bestknown --fresh
 	$(BIN)/python -m gcs bench acceptance large --fresh
 	$(BIN)/python -m gcs bench acceptance xlarge --fresh
 	$(BIN)/python -m gcs bench anytime --fresh --clock cpu --seeds 3

@@ -1,4 +1,4 @@
-"""Issue 7's acceptance sweeps and the reference sweeps: small grids beside the paper's.
+"""The acceptance sweeps and the reference sweeps: small grids beside the paper's.
 
 - ``ortools30``: N' = 4 groups, 60 and 120 targets, 10 seeds; ``fair`` (its
   1 s limit), TDCA-MinMax, and the OR-Tools reference given exactly 30 s per
@@ -12,7 +12,12 @@
   plan at the points and seeds of ``ortools30``: a second min-max yardstick
   beside OR-Tools (not one of the acceptance criteria). ``fair`` is compared from
   ``ortools30``: beside two 30 s searches on a loaded 2-core machine, its 1 s
-  of wall time buys too little CPU to say what it finds.
+  of wall time buys too little CPU to say what it finds;
+- ``bestknown``: ``pyvrp-triples``, PyVRP on ``fair``'s own distances with
+  ``fair``'s allocation, given 120 s per plan at the points and seeds of
+  ``ortools30``: the best plans known for these scenarios, an upper
+  reference beside the lower bounds (how far ``fair``'s 1 s plans are from
+  what a long search finds).
 
 All run on the paper sweeps' machinery (:func:`bench.sweep.run_sweep`: Dask
 or serial, a resumable journal, cells of :mod:`bench.cells`).
@@ -32,7 +37,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from bench.cells import PYVRP, REFERENCE, Cell, CellOptions, Row
+from bench.cells import PYVRPS, REFERENCE, Cell, CellOptions, Row
 from bench.files import replace_text
 from bench.paper import ROW_FIELDS, write_rows
 
@@ -101,7 +106,7 @@ def _expected_s(cell: Cell) -> float:
     routing = 0.005 * cell.n_targets  # a TDCA plan: ~5 s at 1 000 targets
     if cell.method == REFERENCE:
         return cell.options.ortools_limit_for(cell.n_targets) + routing
-    if cell.method == PYVRP:
+    if cell.method in PYVRPS:
         return cell.options.pyvrp_time_limit_s + routing
     if cell.method == "fair":
         return cell.options.fair_time_limit_s
@@ -150,6 +155,16 @@ CHECKS: dict[str, CheckGrid] = {
             pyvrp_time_limit_s=30.0, fair_time_limit_s=1.0, ortools_scaled=False
         ),
     ),
+    "bestknown": CheckGrid(
+        name="bestknown",
+        targets=(60, 120),
+        groups=(4,),
+        seeds=10,
+        methods=("pyvrp-triples",),
+        options=CellOptions(
+            pyvrp_time_limit_s=120.0, fair_time_limit_s=1.0, ortools_scaled=False
+        ),
+    ),
     "xlarge": CheckGrid(
         name="xlarge",
         targets=(10000,),
@@ -163,7 +178,8 @@ CHECKS: dict[str, CheckGrid] = {
 }
 """The acceptance grids, by name (``gcs bench acceptance NAME``); ``xlarge``
 is ``fair`` at 10 000 targets (on-demand distances, granular search);
-``pyvrp30`` the PyVRP reference at the points of ``ortools30``."""
+``pyvrp30`` the PyVRP reference at the points of ``ortools30``, ``bestknown``
+PyVRP on ``fair``'s distances there, given 120 s."""
 
 
 def write_outputs(

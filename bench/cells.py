@@ -9,8 +9,9 @@ method sees the same scenarios and anchors.
 
 Methods are the planner's (:data:`planner.types.METHODS`, e.g. ``tdca``,
 ``tdca-rand``, ``aga``, ``aga-rand``, ``aco``, ``aco-rand``, ``fair`` once it
-exists) plus the references ``ortools`` (:mod:`bench.ortools_ref`) and
-``pyvrp`` (:mod:`bench.pyvrp_ref`). ``fair`` runs under its
+exists) plus the references ``ortools`` (:mod:`bench.ortools_ref`), ``pyvrp`` and
+``pyvrp-triples`` (:mod:`bench.pyvrp_ref`: on the centroids, and on
+``fair``'s own distances with ``fair``'s allocation). ``fair`` runs under its
 wall-time limit (``fair_time_limit_s``), like ``gcs plan``.
 
 The result row holds the energies (max, mean, min over all N vehicles), the
@@ -48,7 +49,10 @@ __all__ = [
 
 REFERENCE = "ortools"
 PYVRP = "pyvrp"
-NONDETERMINISTIC = frozenset({"ortools", "pyvrp", "fair"})
+PYVRP_TRIPLES = "pyvrp-triples"
+PYVRPS = {PYVRP: "centroids", PYVRP_TRIPLES: "triples"}
+"""The PyVRP references and what each routes on (:func:`bench.pyvrp_ref.pyvrp_plan`)."""
+NONDETERMINISTIC = frozenset({"ortools", "fair", *PYVRPS})
 """Methods whose result depends on a wall-time limit."""
 
 Row = dict[str, Any]
@@ -56,7 +60,7 @@ Row = dict[str, Any]
 
 def known_methods() -> tuple[str, ...]:
     """The planner's methods plus the OR-Tools and PyVRP references."""
-    return (*METHODS, REFERENCE, PYVRP)
+    return (*METHODS, REFERENCE, *PYVRPS)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -72,7 +76,7 @@ class CellOptions:
     ``fair_clock="cpu"`` it counts the worker process's CPU seconds instead
     (``time.process_time``): what the limit would buy on an unloaded machine,
     so a machine shared with other work still gives comparable curves.
-    ``pyvrp_time_limit_s`` is the PyVRP reference's wall seconds per plan, at
+    ``pyvrp_time_limit_s`` is the PyVRP references' wall seconds per plan, at
     every target count.
     """
 
@@ -122,7 +126,7 @@ class Cell:
         fixed = "" if o.ortools_scaled else "|ort-fixed"
         fixed += "|cpu" if o.fair_clock == "cpu" else ""
         # only a PyVRP cell names its limit: the other methods' keys stay as they were
-        fixed += f"|pyv={o.pyvrp_time_limit_s:g}" if self.method == PYVRP else ""
+        fixed += f"|pyv={o.pyvrp_time_limit_s:g}" if self.method in PYVRPS else ""
         return (
             f"m={self.n_targets}|g={self.n_groups}|s={self.seed}|"
             f"{self.method}|ort={o.ortools_time_limit_s:g}|fair={o.fair_time_limit_s:g}"
@@ -142,14 +146,15 @@ def _solve(cell: Cell) -> tuple[Plan, float]:
             seed=cell.seed,
             time_limit_s=cell.options.ortools_limit_for(cell.n_targets),
         )
-    if cell.method == PYVRP:
+    if cell.method in PYVRPS:
         from bench.pyvrp_ref import pyvrp_plan
 
         return pyvrp_plan(
             scenario,
-            PlanParams(n_uavs=n_uavs, method="tdca"),
+            PlanParams(n_uavs=n_uavs),
             seed=cell.seed,
             time_limit_s=cell.options.pyvrp_time_limit_s,
+            on=PYVRPS[cell.method],
         )
     params = PlanParams(n_uavs=n_uavs, method=cell.method)  # type: ignore[arg-type]
     started = time.perf_counter()
@@ -207,7 +212,7 @@ def run_cell(cell: Cell) -> Row:
 def family(cell: Cell) -> tuple[Any, ...]:
     """Cells with equal families share their routes: ``<r>`` and ``<r>-rand``.
 
-    ``fair``, ``ortools`` and ``pyvrp`` are families of their own.
+    ``fair`` and the references are families of their own.
     """
     if cell.method in NONDETERMINISTIC:
         return (cell.key,)

@@ -2,10 +2,11 @@
 
 - ``paper``: the Sec. VII sweeps (Figs. 10, 11, 13, Table 3) on Dask, then
   ``docs/bench/paper*.csv``, the PNG plots and ``docs/benchmarks.md``.
-- ``acceptance ortools30|large|xlarge|pyvrp30``: the acceptance sweeps
-  (``fair`` against OR-Tools given 30 s at 60 and 120 targets; ``fair`` at
-  1 000 and 10 000 targets) and PyVRP given 30 s at the points of
-  ``ortools30``, then ``docs/bench/<name>.csv`` + ``-meta.json`` and
+- ``acceptance ortools30|large|xlarge|pyvrp30|bestknown``: the acceptance
+  sweeps (``fair`` against OR-Tools given 30 s at 60 and 120 targets;
+  ``fair`` at 1 000 and 10 000 targets), PyVRP given 30 s at the points of
+  ``ortools30``, and PyVRP on ``fair``'s own distances given 120 s there
+  (the best plans known), then ``docs/bench/<name>.csv`` + ``-meta.json`` and
   ``docs/benchmarks.md`` with its acceptance table.
 - ``scale``: 500 .. 10 000 targets, time and peak memory per phase, then
   ``docs/bench/scale.*`` and ``docs/benchmarks.md``.
@@ -85,6 +86,8 @@ _CHECKS: dict[str, str] = {
     "--fair-time-limit 60",
     "pyvrp30": "--targets 60,120 --groups 4 --seeds 10 --methods pyvrp "
     "--pyvrp-time-limit 30 --fair-time-limit 1",
+    "bestknown": "--targets 60,120 --groups 4 --seeds 10 --methods pyvrp-triples "
+    "--pyvrp-time-limit 120 --fair-time-limit 1",
 }
 
 
@@ -94,7 +97,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--methods",
         help="comma-separated methods (default: every planner method and ortools; "
-        "pyvrp only when named)",
+        "the PyVRP references only when named)",
     )
     p.add_argument(
         "--ortools-time-limit",
@@ -254,8 +257,8 @@ def _add_commands(bench: argparse.ArgumentParser) -> None:
 
     acc = what.add_parser(
         "acceptance",
-        help="the acceptance sweeps (ortools30, large, xlarge) and pyvrp30 "
-        "-> docs/benchmarks.md",
+        help="the acceptance sweeps (ortools30, large, xlarge) and the PyVRP "
+        "references (pyvrp30, bestknown) -> docs/benchmarks.md",
         description="Run one of the acceptance sweeps on the paper sweeps'\n"
         "machinery (Dask or serial, resumable journal out/bench/NAME.jsonl), write\n"
         "docs/bench/NAME.csv and NAME-meta.json, and regenerate docs/benchmarks.md\n"
@@ -465,7 +468,7 @@ def _paper_command(args: argparse.Namespace, grid: Any) -> str:
         f"--ortools-time-limit {o.ortools_time_limit_s:g}",
         f"--fair-time-limit {o.fair_time_limit_s:g}",
     ]
-    if "pyvrp" in grid.method_list():
+    if any(m.startswith("pyvrp") for m in grid.method_list()):
         parts.append(f"--pyvrp-time-limit {o.pyvrp_time_limit_s:g}")
     if args.scheduler:
         parts.append(f"--scheduler {args.scheduler}")
@@ -586,7 +589,11 @@ def run_acceptance(args: argparse.Namespace) -> int:
                 if "ortools" in grid.methods
                 else []
             ),
-            *([f"--pyvrp-time-limit {pyvrp_s:g}"] if "pyvrp" in grid.methods else []),
+            *(
+                [f"--pyvrp-time-limit {pyvrp_s:g}"]
+                if any(m.startswith("pyvrp") for m in grid.methods)
+                else []
+            ),
             f"--fair-time-limit {fair_s:g}",
             f"--scheduler {args.scheduler}"
             if args.scheduler

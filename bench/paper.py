@@ -61,6 +61,7 @@ LABELS: dict[str, str] = {
     "fair": "fair",
     "ortools": "OR-Tools ref",
     "pyvrp": "PyVRP ref",
+    "pyvrp-triples": "PyVRP on fair's distances",
 }
 
 

@@ -1,21 +1,31 @@
-"""The PyVRP reference: min-max routing on the target centroids by a bisected cap.
+"""The PyVRP reference: min-max routing by a bisected cap on the route cost.
 
 A second yardstick that is not ours, beside :mod:`bench.ortools_ref`. PyVRP
 (0.14: an iterated local search with late-acceptance hill climbing; its
 earlier releases were a hybrid genetic search) minimises the total route
 cost, not the largest, so the min-max group cost is found by bisection on a
-cap: node 0 is home, nodes 1..M the targets' anchor centroids, one vehicle
-per group, and the arc ``i -> j`` costs ``e_mo * d(i, j) + e_p`` for a city
-``j`` (deci-joules, integers: PyVRP takes integer matrices), so a route's
-distance is its group's cost ``W_g``. Each round solves min total cost with
-every vehicle's ``max_distance`` set to the cap and keeps the solution if it
-is feasible (every route within the cap); the cap is bisected between a lower
-bound and the best maximum found so far, a feasible round lowering the upper
-end to its own maximum and an infeasible one raising the lower end. The
-first round has no cap. Each later round starts from the best routes found,
-which the tighter cap makes infeasible, so PyVRP's penalties pull them in.
-Subproblem 2 is the paper's two-step greedy (Algs. 3-4, through
-:func:`planner.solve.plan_from_tours`), as for OR-Tools.
+cap: node 0 is home, nodes 1..M the targets, one vehicle per group, and the
+arc ``i -> j`` costs ``e_mo * d(i, j) + e_p`` for a city ``j`` (deci-joules,
+integers: PyVRP takes integer matrices), so a route's distance is its group's
+cost ``W_g``. Each round solves min total cost with every vehicle's
+``max_distance`` set to the cap and keeps the solution if it is feasible
+(every route within the cap); the cap is bisected between a lower bound and
+the best maximum found so far, a feasible round lowering the upper end to its
+own maximum and an infeasible one raising the lower end. The first round has
+no cap. Each later round starts from the best routes found, which the tighter
+cap makes infeasible, so PyVRP's penalties pull them in.
+
+Two problems, two references (:func:`pyvrp_plan`'s ``on``):
+
+- ``"centroids"`` (method ``pyvrp``): ``d`` between the anchor centroids, the
+  paper's Subproblem 1 as OR-Tools gets it, then the paper's two-step greedy
+  (Algs. 3-4, through :func:`planner.solve.plan_from_tours`).
+- ``"triples"`` (method ``pyvrp-triples``): ``d`` is the distance between
+  anchor triples that ``fair`` routes on
+  (:func:`planner.solve.fair_distances`), then ``fair``'s exact allocation and
+  finishing phase. This is ``fair``'s own problem solved by another search,
+  so given a long budget it tells how far ``fair``'s plans are from the best
+  known ones.
 
 The bisection ends when the interval is within 0.2 % of the best maximum,
 after :data:`ROUNDS` rounds, or when the time is up. Budget: ``iterations``
@@ -23,7 +33,7 @@ per solve, ``time_limit_s`` for the whole search (each round gets an even
 share of the time left over the rounds left; time left after the bisection
 ends goes to one last round capped just below the best maximum), or both (a
 round stops at whichever comes first). With iterations alone the result is a
-function of the cities and ``seed``; a time limit makes it depend on the
+function of the costs and ``seed``; a time limit makes it depend on the
 machine, like the OR-Tools reference. The time limit covers the solves, not
 building PyVRP's data.
 """
@@ -40,16 +50,20 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from planner.solve import plan, plan_from_tours
+from planner.fair import DENSE_LIMIT
+from planner.solve import fair_distances, plan, plan_from_tours
 from planner.types import EnergyModel, FloatArray, GroupTour, Plan, PlanParams, Scenario
 
 __all__ = [
+    "PYVRP_ON",
     "ROUNDS",
     "CapRound",
     "CapSearch",
+    "cap_search",
     "pyvrp_plan",
     "pyvrp_search",
     "pyvrp_tours",
+    "triple_costs",
 ]
 
 SCALE = 10.0  # integer units of the route cost per joule (deci-joules)
@@ -93,17 +107,32 @@ class CapSearch:
             raise ValueError("the search keeps the best feasible round's routes")
 
 
-def _transit(xy: FloatArray, energy: EnergyModel) -> npt.NDArray[np.int64]:
-    """Integer arc costs: ``SCALE * (e_mo * d(i, j) + e_p [j is a city])``."""
-    nodes = np.vstack([np.zeros((1, 2)), xy])
-    d = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=-1)
-    visit = np.full(len(nodes), energy.measure_j)
+def _arc_costs(d: FloatArray, energy: EnergyModel) -> npt.NDArray[np.int64]:
+    """Integer arc costs ``SCALE * (e_mo * d(i, j) + e_p [j is a city])`` for
+    distances ``d`` with home first."""
+    visit = np.full(len(d), energy.measure_j)
     visit[0] = 0.0
     cost: npt.NDArray[np.int64] = np.rint(
         SCALE * (energy.move_j_per_m * d + visit[None, :])
     ).astype(np.int64)
     np.fill_diagonal(cost, 0)  # PyVRP wants zero self loops
     return cost
+
+
+def _transit(xy: FloatArray, energy: EnergyModel) -> npt.NDArray[np.int64]:
+    """Integer arc costs between home and the centroids ``xy``."""
+    nodes = np.vstack([np.zeros((1, 2)), xy])
+    return _arc_costs(
+        np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=-1), energy
+    )
+
+
+def triple_costs(d: FloatArray, energy: EnergyModel) -> npt.NDArray[np.int64]:
+    """Integer arc costs on ``fair``'s distances ``d`` ((M+1, M+1), home last,
+    :func:`planner.solve.fair_distances`), home first as :func:`cap_search` wants."""
+    m = len(d) - 1
+    order = np.r_[m, np.arange(m)]
+    return _arc_costs(d[np.ix_(order, order)], energy)
 
 
 def pyvrp_search(
@@ -115,7 +144,7 @@ def pyvrp_search(
     time_limit_s: float | None = None,
     iterations: int | None = None,
 ) -> CapSearch:
-    """Min-max group tours by a bisected cap on PyVRP (see the module docstring).
+    """Min-max group tours on the centroids by a bisected cap (module docstring).
 
     Parameters
     ----------
@@ -125,6 +154,36 @@ def pyvrp_search(
         N', one vehicle per group.
     energy
         e_mo and e_p for the group cost.
+    seed, time_limit_s, iterations
+        As :func:`cap_search`.
+    """
+    xy = np.asarray(centroids_xy, dtype=np.float64).reshape(-1, 2)
+    return cap_search(
+        _transit(xy, energy),
+        n_groups,
+        seed=seed,
+        time_limit_s=time_limit_s,
+        iterations=iterations,
+    )
+
+
+def cap_search(
+    cost: npt.NDArray[np.int64],
+    n_groups: int,
+    *,
+    seed: int,
+    time_limit_s: float | None = None,
+    iterations: int | None = None,
+) -> CapSearch:
+    """Min-max group tours for integer arc costs by a bisected cap.
+
+    Parameters
+    ----------
+    cost
+        ``(M+1, M+1)`` integer arc costs, home first, zero diagonal
+        (:func:`triple_costs`, or the centroids' through :func:`pyvrp_search`).
+    n_groups
+        N', one vehicle per group.
     seed
         PyVRP's seed (round ``k`` uses ``seed + k``).
     time_limit_s
@@ -144,8 +203,9 @@ def pyvrp_search(
         raise ValueError(f"budgets must be > 0: {time_limit_s=}, {iterations=}")
     if n_groups < 1 or seed < 0:
         raise ValueError(f"need n_groups >= 1 and seed >= 0: {n_groups=}, {seed=}")
-    xy = np.asarray(centroids_xy, dtype=np.float64).reshape(-1, 2)
-    m = len(xy)
+    m = len(cost) - 1
+    if cost.shape != (m + 1, m + 1) or m < 0:
+        raise ValueError(f"cost must be a square matrix with home, got {cost.shape}")
     if m == 0:
         empty = tuple(GroupTour(group=g, target_order=()) for g in range(n_groups))
         return CapSearch(
@@ -154,7 +214,6 @@ def pyvrp_search(
             lower_bound=0,
             rounds=(CapRound(cap=None, worst=0, iterations=0),),
         )
-    cost = _transit(xy, energy)
     # Valid lower bounds on the max group cost: the farthest city's round trip,
     # and the cheapest arrival at every city shared by N' groups.
     inbound = np.where(np.eye(m + 1, dtype=bool), np.iinfo(np.int64).max, cost)
@@ -168,10 +227,8 @@ def pyvrp_search(
     distances: list[Any] = [cost]
     durations: list[Any] = [np.zeros_like(cost)]
     base = pyvrp.ProblemData(
-        locations=[
-            pyvrp.Location(x=float(x), y=float(y))
-            for x, y in np.vstack([[0.0, 0.0], xy])
-        ],
+        # PyVRP searches on the matrices; coordinates only label the locations
+        locations=[pyvrp.Location(x=0, y=0) for _ in range(m + 1)],
         clients=[pyvrp.Client(location=i) for i in range(1, m + 1)],
         depots=[pyvrp.Depot(location=0)],
         vehicle_types=[pyvrp.VehicleType(num_available=n_groups)],
@@ -261,6 +318,10 @@ def pyvrp_tours(
     ).tours
 
 
+PYVRP_ON = ("centroids", "triples")
+"""What :func:`pyvrp_plan` routes on (the module docstring)."""
+
+
 def pyvrp_plan(
     scenario: Scenario,
     params: PlanParams,
@@ -268,15 +329,39 @@ def pyvrp_plan(
     seed: int,
     time_limit_s: float | None = None,
     iterations: int | None = None,
+    on: str = "centroids",
 ) -> tuple[Plan, float]:
     """The PyVRP reference plan and its solve time (seconds).
 
-    As :func:`bench.ortools_ref.ortools_plan`: the cities are the anchor
-    centroids :func:`planner.solve.plan` would route for this scenario and
-    seed (read off a TDCA plan), the routes become a plan through
+    ``on="centroids"``, as :func:`bench.ortools_ref.ortools_plan`: the cities
+    are the anchor centroids :func:`planner.solve.plan` would route for this
+    scenario and seed (read off a TDCA plan), the routes become a plan through
     :func:`planner.solve.plan_from_tours` with the two-step greedy, and the
     time returned covers the search and building the plan, not the TDCA plan.
+    ``on="triples"``: ``fair``'s distances and ``fair``'s allocation and
+    finishing phase (the module docstring); the time covers the distances,
+    the search and building the plan.
     """
+    if on not in PYVRP_ON:
+        raise ValueError(f"on={on!r}: one of {', '.join(PYVRP_ON)}")
+    if on == "triples":
+        fair = dataclasses.replace(params, method="fair")
+        started = time.perf_counter()
+        d = fair_distances(scenario, fair, seed=seed)
+        if not isinstance(d, np.ndarray):
+            raise ValueError(
+                f"{len(scenario.targets)} targets: PyVRP needs a dense matrix "
+                f"(at most {DENSE_LIMIT} targets)"
+            )
+        found = cap_search(
+            triple_costs(d, params.energy),
+            params.n_groups,
+            seed=seed,
+            time_limit_s=time_limit_s,
+            iterations=iterations,
+        )
+        result = plan_from_tours(scenario, fair, found.tours, seed=seed)
+        return result, time.perf_counter() - started
     minmax = dataclasses.replace(params, method="tdca")
     base = plan(scenario, minmax, seed=seed)
     started = time.perf_counter()

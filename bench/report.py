@@ -329,12 +329,18 @@ def _pyvrp_label(options: CellOptions) -> str:
     return f"PyVRP ref ({options.pyvrp_time_limit_s:g} s)"
 
 
+def _triples_label(options: CellOptions) -> str:
+    return f"{LABELS['pyvrp-triples']} ({options.pyvrp_time_limit_s:g} s)"
+
+
 def _method_label(method: str, options: CellOptions, m: int) -> str:
     """A method's name in a sweep's tables, with a reference's time limit."""
     if method == "ortools":
         return _ortools_label(options, m)
     if method == "pyvrp":
         return _pyvrp_label(options)
+    if method == "pyvrp-triples":
+        return _triples_label(options)
     return LABELS.get(method, method)
 
 
@@ -591,6 +597,95 @@ def _pyvrp_section(bench_dir: Path) -> list[str]:
     ]
 
 
+BEST_KNOWN_FROM = ("ortools30", "pyvrp30", "bestknown")
+"""The sweeps whose plans a seed's best known plan is the best of."""
+
+
+def _best_known(bench_dir: Path) -> dict[tuple[int, int], dict[int, float]]:
+    """Per point of the ``bestknown`` sweep and seed: the lowest max energy (J)
+    of any plan the sweeps :data:`BEST_KNOWN_FROM` have for it."""
+    check = _load_check(bench_dir, "bestknown")
+    if check is None:
+        return {}
+    points = {(m, g) for m in check.grid.targets for g in check.grid.groups}
+    best: dict[tuple[int, int], dict[int, float]] = {}
+    for name in BEST_KNOWN_FROM:
+        c = _load_check(bench_dir, name)
+        for r in c.rows if c is not None else ():
+            point = (int(r["n_targets"]), int(r["n_groups"]))
+            if point in points:
+                seeds = best.setdefault(point, {})
+                seed, e = int(r["seed"]), float(r["max_energy_j"])
+                seeds[seed] = min(seeds.get(seed, math.inf), e)
+    return best
+
+
+def _best_known_section(bench_dir: Path) -> list[str]:
+    """fair's 1 s plans against the best plan any sweep found for each seed."""
+    check = _load_check(bench_dir, "bestknown")
+    title = "## How far from the best known plans"
+    if check is None:
+        return [title, "", "Not run yet (`gcs bench acceptance bestknown`).", ""]
+    ortools = _load_check(bench_dir, "ortools30")
+    fair_idx = _index(ortools.rows) if ortools is not None else _index(check.rows)
+    idx = _index(check.rows)
+    known = _best_known(bench_dir)
+    rows: list[list[str]] = []
+    verdicts: list[str] = []
+    for m in check.grid.targets:
+        for g in check.grid.groups:
+            fair = fair_idx.get((m, g, "fair"), {})
+            tri = idx.get((m, g, "pyvrp-triples"), {})
+            seeds = sorted(set(fair) & set(tri))
+            if not seeds:
+                continue
+            best = known[m, g]
+            f, t = _seed_mean_kj(fair, seeds), _seed_mean_kj(tri, seeds)
+            b = statistics.fmean(best[s] for s in seeds) / 1e3
+            fair_best = sum(float(fair[s]["max_energy_j"]) <= best[s] for s in seeds)
+            rows.append([
+                str(m), str(g), str(len(seeds)), _fmt(f), _fmt(t), _fmt(b),
+                _fmt(_seed_mean_kj(tri, seeds, "best_lower_bound_j")),
+                _fmt(100.0 * (f / b - 1.0)), str(fair_best),
+            ])  # fmt: skip
+            if (m, g) == (120, 4):
+                target = SCALE_TARGETS["m120_max_kj"]
+                verdicts.append(
+                    f"At 120 targets / 4 groups the best known plans average "
+                    f"{b:.1f} kJ, {b - target:+.1f} kJ from the {target:g} kJ the "
+                    "`fair`-at-scale table asks of fair's 1 s plans"
+                    + (": no plan any of these methods found, PyVRP given "
+                       f"{check.grid.options.pyvrp_time_limit_s:g} s included, "
+                       "reaches it on average." if b > target else ".")
+                )  # fmt: skip
+    o = check.grid.options
+    header = ["targets", "groups N'", "seeds", "fair kJ (1 s)",
+              f"{_triples_label(o)} kJ", "best known kJ", "best lower bound kJ",
+              "fair above best known %", "seeds fair is best"]  # fmt: skip
+    return [
+        title,
+        "",
+        "An upper reference beside the lower bounds. `pyvrp-triples` "
+        "(`bench/pyvrp_ref.py`) solves fair's own routing problem with another "
+        "search: PyVRP with the bisected cap, on the distances between anchor "
+        "triples that fair routes on (`planner.solve.fair_distances`), then "
+        f"fair's exact allocation and finishing phase, given "
+        f"{o.pyvrp_time_limit_s:g} wall seconds per plan. A seed's best known plan "
+        "is the lowest max energy any plan of the sweeps "
+        f"{', '.join(f'`{n}`' for n in BEST_KNOWN_FROM)} has for it (fair, "
+        "TDCA-MinMax, OR-Tools, both PyVRP references); the means are over the "
+        "seeds both fair (`ortools30.csv`) and this sweep ran.",
+        "",
+        *_table(header, rows),
+        "",
+        *([" ".join(verdicts), ""] if verdicts else []),
+        f"- `bestknown.csv`: `{check.meta['command']}` ({check.meta['cells']} cells, "
+        f"{check.meta['wall_s']:.0f} s wall, {check.meta['date']})",
+        "",
+        *_check_summary(check),
+    ]
+
+
 def write_markdown(bench_dir: Path, out: Path) -> Path:
     """Regenerate ``out`` (docs/benchmarks.md) from the files in ``bench_dir``."""
     md: list[str] = [
@@ -603,6 +698,7 @@ def write_markdown(bench_dir: Path, out: Path) -> Path:
         *_acceptance_section(bench_dir),
         *_pyvrp_section(bench_dir),
         *_scale_search_section(bench_dir),
+        *_best_known_section(bench_dir),
     ]
     paper_csv, paper_meta = bench_dir / "paper.csv", bench_dir / "paper-meta.json"
     if paper_csv.exists() and paper_meta.exists():
@@ -991,6 +1087,20 @@ def scale_criteria(bench_dir: Path) -> list[Criterion]:
             False,
         ),
     ]
+    # how close anyone gets: the best plans known for the same seeds
+    known = _best_known(bench_dir)
+    for i, (what, (value, detail), key, name, at_least) in enumerate(lines):
+        at = {"m120_max_kj": (120, 4), "m60_vs_ortools_pct": (60, 4)}.get(key)
+        fair = idx["ortools30"].get((*at, "fair"), {}) if at else {}
+        ran = [s for s in fair if at and s in known.get(at, {})]
+        if at and ran:
+            b = statistics.fmean(known[at][s] for s in ran) / 1e3
+            f = _seed_mean_kj(fair, ran)
+            detail += (
+                f"; best known plans {b:.1f} kJ, fair {100.0 * (f / b - 1.0):.1f} % "
+                "above them (`bestknown.csv`)"
+            )
+            lines[i] = (what, (value, detail), key, name, at_least)
     point = _anytime_point(bench_dir, 1000, 10, 10.0)
     if point is not None:
         label, (mx, gap), seeds = point

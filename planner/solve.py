@@ -68,6 +68,7 @@ __all__ = [
     "GroupSearch",
     "check_geometry",
     "check_reachable",
+    "fair_distances",
     "over_budget",
     "plan",
     "plan_from_tours",
@@ -396,8 +397,7 @@ def plan(
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
     ctx, targets_enu = _prepare(scenario, params, seed)
-    centroids, r = ctx.centroids, params.anchor_radius_m
-    anchors_xy, placed, centers = ctx.anchors_xy, ctx.placed, ctx.centers
+    centroids, anchors_xy, placed = ctx.centroids, ctx.anchors_xy, ctx.placed
     rng_alloc = np.random.default_rng([seed, _ALLOCATION_STREAM])
     routing, random_slots = split_method(params.method)
     rng_routing = np.random.default_rng([seed, _ROUTING_STREAM])
@@ -421,15 +421,10 @@ def plan(
             start_kind, start_tours = "sweep", _sweep_tours(centroids, params.n_groups)
         else:
             start_kind, start_tours = _fair_start(centroids, params, start_stop)
-        # Circle targets count as their centre (their group shares one
-        # orientation, so inner legs equal the centre distance) plus half the
-        # radius on the home legs (planner.fair).
-        triples = np.where(placed[:, None, None], anchors_xy, centers[:, None, :])
-        extra = np.where(placed, 0.0, r / 2.0)
         d: Distances | None = None
         if start_kind == "tdca" and len(centroids) >= _SWEEP_FROM:
             # from this size the sweep is often the better start (_SWEEP_FROM)
-            d = triple_matrix(triples, extra)
+            d = ctx.distances()
             sweep = _sweep_tours(centroids, params.n_groups)
             if route_objective(d, params.energy, _orders(sweep)) < route_objective(
                 d, params.energy, _orders(start_tours)
@@ -456,7 +451,7 @@ def plan(
         )
         found = (
             fair_routes(
-                triple_matrix(triples, extra) if d is None else d,
+                ctx.distances() if d is None else d,
                 params.energy,
                 sorted(_orders(start_tours), key=lambda o: _bearing(centroids, o)),
                 rng_routing,
@@ -477,13 +472,9 @@ def plan(
         def cut() -> bool:
             return stop is not None and stop(found.rounds)
 
-        built = ctx.build(tours, "exact", rng_alloc, stop=cut)
+        built = ctx.finish(tours, rng_alloc, stop=cut)
+        tours = built.tours
         stopped_by = "stop" if built.cut else found.stopped_by
-        if not built.cut:  # the finishing phase, on the allocated energies
-            finished = ctx.rebalance(built, stop=cut)
-            stopped_by = "stop" if finished.cut else stopped_by
-            if finished.max_energy_j <= built.max_energy_j:
-                tours, built = finished.tours, finished
         if built.max_energy_j > start.max_energy_j:
             tours, built = start_tours, start  # never worse than the start
         search = SearchInfo(
@@ -581,15 +572,36 @@ def plan_from_tours(
     """A complete plan for group tours found elsewhere (baselines, references).
 
     The anchors come from ``seed`` exactly as in :func:`plan`; slots are
-    allocated by Alg. 3 + 4, or at random for a ``-rand`` method.
+    allocated by Alg. 3 + 4, or at random for a ``-rand`` method; for
+    ``fair`` as after its search (the exact allocation and the finishing
+    phase, :meth:`_Context.finish`), so the plan's tours may differ from
+    ``tours`` by the targets that phase moved.
     """
     if seed < 0:
         raise InvalidScenarioError(f"seed {seed} must be >= 0")
     ctx, targets_enu = _prepare(scenario, params, seed)
-    _, random_slots = split_method(params.method)
+    routing, random_slots = split_method(params.method)
     rng_alloc = np.random.default_rng([seed, _ALLOCATION_STREAM])
-    built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
-    return _assemble(scenario, params, seed, targets_enu, tours, built, None)
+    if routing == "fair":
+        built = ctx.finish(tours, rng_alloc)
+    else:
+        built = ctx.build(tours, "random" if random_slots else "greedy", rng_alloc)
+    return _assemble(scenario, params, seed, targets_enu, built.tours, built, None)
+
+
+def fair_distances(
+    scenario: Scenario, params: PlanParams, *, seed: int = 0
+) -> Distances:
+    """The distances ``fair`` routes on for this scenario and seed.
+
+    :func:`planner.fair.triple_matrix` of the anchor triples :func:`plan`
+    places (home last; dense up to :data:`planner.fair.DENSE_LIMIT` targets,
+    computed on demand above): a yardstick that routes on them solves
+    ``fair``'s own routing problem.
+    """
+    if seed < 0:
+        raise InvalidScenarioError(f"seed {seed} must be >= 0")
+    return _prepare(scenario, params, seed)[0].distances()
 
 
 def _prepare(
@@ -765,6 +777,37 @@ class _Context:
             self.memo.clear()
             self.memo[tours] = built
         return built
+
+    def distances(self) -> Distances:
+        """The triple distances ``fair`` routes on (:func:`fair_distances`).
+
+        Circle targets count as their centre (their group shares one
+        orientation, so inner legs equal the centre distance) plus half the
+        radius on the home legs (:mod:`planner.fair`).
+        """
+        triples = np.where(
+            self.placed[:, None, None], self.anchors_xy, self.centers[:, None, :]
+        )
+        extra = np.where(self.placed, 0.0, self.params.anchor_radius_m / 2.0)
+        return triple_matrix(triples, extra)
+
+    def finish(
+        self,
+        tours: tuple[GroupTour, ...],
+        rng: np.random.Generator,
+        *,
+        stop: Callable[[], bool] | None = None,
+    ) -> _Built:
+        """``fair``'s routes for searched tours: the exact allocation, then the
+        finishing phase on the allocated energies when it is lower (never
+        higher); ``cut`` when ``stop`` cut either."""
+        built = self.build(tours, "exact", rng, stop=stop)
+        if built.cut:
+            return built
+        finished = self.rebalance(built, stop=stop)
+        if finished.max_energy_j <= built.max_energy_j:
+            return finished
+        return dataclasses.replace(built, cut=finished.cut)
 
     def rebalance(
         self, built: _Built, *, stop: Callable[[], bool] | None = None

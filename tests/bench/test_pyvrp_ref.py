@@ -25,9 +25,13 @@ from bench.pyvrp_ref import (
     SCALE,
     CapRound,
     CapSearch,
+    cap_search,
     pyvrp_plan,
     pyvrp_search,
+    triple_costs,
 )
+from planner.fair import route_objective
+from planner.solve import fair_distances, plan_from_tours
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -186,3 +190,70 @@ def test_the_pyvrp30_preset_runs_and_renders(tmp_path: Path) -> None:
     # no ortools30 here: fair comes from this sweep, OR-Tools is left blank
     section = md.split("## The PyVRP reference", 1)[1]
     assert any(line.startswith("| 8 | 2 | 1 | ") for line in section.splitlines())
+
+
+def test_on_fairs_distances_the_routes_cost_what_fair_scores() -> None:
+    scenario, params = paper_scenario(20, seed=2), PlanParams(n_uavs=9)
+    d = fair_distances(scenario, params, seed=2)
+    assert isinstance(d, np.ndarray)
+    cost = triple_costs(d, params.energy)
+    assert cost.shape == (21, 21)
+    assert cost[0, 0] == 0
+    found = cap_search(cost, 3, seed=0, iterations=150)
+    orders = [t.target_order for t in found.tours]
+    assert sorted(i for o in orders for i in o) == list(range(20))
+    # the integer max is fair's own (max, sum) objective, to the rounding
+    worst, _ = route_objective(d, params.energy, orders)
+    assert found.worst / SCALE == pytest.approx(worst, abs=0.5 * 22 / SCALE)
+    with pytest.raises(ValueError, match="square"):
+        cap_search(np.zeros((3, 4), dtype=np.int64), 2, seed=0, iterations=1)
+
+
+def test_the_triples_plan_is_fairs_allocation_of_its_tours() -> None:
+    scenario, params = paper_scenario(15, seed=1), PlanParams(n_uavs=6)
+    p, elapsed = pyvrp_plan(scenario, params, seed=1, iterations=100, on="triples")
+    assert elapsed > 0.0
+    assert p.params.method == "fair"
+    assert sorted(i for t in p.tours for i in t.target_order) == list(range(15))
+    # the same tours through fair's exact allocation and finishing phase
+    again = plan_from_tours(scenario, p.params, p.tours, seed=1)
+    assert again.max_energy_j <= p.max_energy_j + 1e-6
+    greedy, _ = pyvrp_plan(scenario, params, seed=1, iterations=100)
+    assert greedy.params.method == "tdca"
+    with pytest.raises(ValueError, match="on='grid'"):
+        pyvrp_plan(scenario, params, seed=1, iterations=1, on="grid")
+
+
+def test_a_triples_cell_names_its_limit_and_bestknown_renders(tmp_path: Path) -> None:
+    options = CellOptions(pyvrp_time_limit_s=0.3)
+    cell = Cell(
+        n_targets=8, n_groups=2, seed=0, method="pyvrp-triples", options=options
+    )
+    assert cell.key == "m=8|g=2|s=0|pyvrp-triples|ort=2|fair=1|pyv=0.3"
+    grid = CHECKS["bestknown"]
+    assert (grid.targets, grid.groups, grid.seeds) == ((60, 120), (4,), 10)
+    assert grid.methods == ("pyvrp-triples",)
+    assert grid.options.pyvrp_time_limit_s == 120.0
+    assert "gcs bench acceptance bestknown --fresh" in (ROOT / "Makefile").read_text(
+        "utf-8"
+    )
+    docs = tmp_path / "docs"
+    assert main(["bench", "acceptance", "bestknown", "--scheduler", "serial",
+                 "--no-progress", "--targets", "8", "--groups", "2", "--seeds", "2",
+                 "--methods", "fair,pyvrp-triples", "--pyvrp-time-limit", "0.2",
+                 "--fair-time-limit", "0.2",
+                 "--journal", str(tmp_path / "b.jsonl"), "--docs", str(docs)]) == 0  # fmt: skip
+    rows = load_paper_rows(docs / "bench" / "bestknown.csv")
+    by = {(r["method"], int(r["seed"])): float(r["max_energy_j"]) for r in rows}
+    meta = json.loads((docs / "bench" / "bestknown-meta.json").read_text("utf-8"))
+    assert "--pyvrp-time-limit 0.2" in meta["command"]
+    md = (docs / "benchmarks.md").read_text(encoding="utf-8")
+    section = md.split("## How far from the best known plans", 1)[1]
+    row = next(
+        line for line in section.splitlines() if line.startswith("| 8 | 2 | 2 | ")
+    )
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    best = [min(by["fair", s], by["pyvrp-triples", s]) for s in (0, 1)]
+    assert float(cells[5]) == pytest.approx(sum(best) / 2 / 1e3, abs=0.05)
+    fair_best = sum(by["fair", s] <= best[s] for s in (0, 1))
+    assert cells[8] == str(fair_best)

@@ -292,3 +292,65 @@ def test_plan_from_tours_reproduces_plan_for_the_same_tours(small: Scenario) -> 
         p = plan(small, params, seed=4)
         q = plan_from_tours(small, params, p.tours, seed=4)
         assert dump_plan(q) == dump_plan(p)
+
+
+def test_fair_distances_are_the_triples_fair_routes_on(
+    small: Scenario, with_anchors: Scenario
+) -> None:
+    from planner.solve import fair_distances
+    from planner.triples import home_transport, transport
+
+    # given anchors: the transport distance between the triples, home last
+    p = plan(with_anchors, PlanParams(n_uavs=12, method="tdca"), seed=0)
+    triples = np.asarray(p.anchors_enu[:, :, :2])
+    d = fair_distances(with_anchors, PlanParams(n_uavs=12), seed=0)
+    assert isinstance(d, np.ndarray)
+    m = len(triples)
+    assert d.shape == (m + 1, m + 1)
+    for i in (0, 7, m - 1):
+        assert np.allclose(d[i, :m], transport(triples[i], triples), atol=1e-9)
+    assert np.allclose(d[m, :m], home_transport(triples))
+    # circle targets: their centres, plus half the radius on the home legs
+    params = PlanParams(n_uavs=6, anchor_radius_m=80.0)
+    q = plan(small, params, seed=0)
+    centres = np.asarray(q.targets_enu[:, :2])
+    dc = fair_distances(small, params, seed=0)
+    assert isinstance(dc, np.ndarray)
+    n = len(centres)
+    gaps = np.linalg.norm(centres[:, None, :] - centres[None, :, :], axis=-1)
+    assert np.allclose(dc[:n, :n], gaps)
+    assert np.allclose(dc[n, :n], np.linalg.norm(centres, axis=1) + 40.0)
+    with pytest.raises(InvalidScenarioError, match="seed"):
+        fair_distances(small, params, seed=-1)
+
+
+def test_plan_from_tours_finishes_fair_tours_as_plan_does(
+    with_anchors: Scenario, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import planner.solve as solve
+    from planner.fair import FairResult
+
+    searched: list[tuple[tuple[int, ...], ...]] = []
+
+    def no_search(d: object, energy: object, orders: list[tuple[int, ...]],
+                  *args: object, **kwargs: object) -> FairResult:  # fmt: skip
+        searched.append(tuple(orders))  # the search returns its start
+        return FairResult(routes=tuple(orders), rounds=0, stopped_by="converged")
+
+    params = PlanParams(n_uavs=12, method="fair")
+    monkeypatch.setattr(solve, "fair_routes", no_search)
+    p = plan(with_anchors, params, seed=3)
+    monkeypatch.undo()
+    tours = tuple(
+        solve.GroupTour(group=g, target_order=o) for g, o in enumerate(searched[0])
+    )
+    q = solve.plan_from_tours(with_anchors, params, tours, seed=3)
+    assert [r.visits for r in q.routes] == [r.visits for r in p.routes]
+    assert [r.energy_j for r in q.routes] == [r.energy_j for r in p.routes]
+    assert q.tours == p.tours
+    # fair's allocation on the same tours is never above the two-step greedy's
+    greedy = solve.plan_from_tours(
+        with_anchors, dataclasses.replace(params, method="tdca"), tours, seed=3
+    )
+    assert q.max_energy_j <= greedy.max_energy_j + 1e-9
+    check_plan(q)
