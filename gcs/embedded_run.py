@@ -48,7 +48,7 @@ from gcs.session import (
     verify_missions,
 )
 from planner.types import Firmware, Plan
-from planner.world import load_world
+from planner.worldfile import load_world
 
 __all__ = [
     "AUTOPILOT_GCS_PORT",

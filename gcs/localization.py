@@ -56,7 +56,7 @@ from planner.geo import LocalFrame
 from planner.localize import Fix, Hover, LocalizeParams, locate, pooled_sigma_db
 from planner.planfile import PlanRecord
 from planner.types import GeoPoint, PathLossModel, Scenario, World
-from planner.world import load_world
+from planner.worldfile import load_world
 
 __all__ = [
     "FIXES_COLUMNS",
@@ -201,7 +201,7 @@ def find_world(out: Path, given: Path | None = None) -> Path | None:
 
 
 def read_world_file(path: Path) -> World:
-    """Parse a ``world.json`` (:func:`planner.world.load_world`).
+    """Parse a ``world.json`` (:func:`planner.worldfile.load_world`).
 
     Raises
     ------

@@ -22,7 +22,7 @@ plans and flies with the same library calls as ``gcs run``):
    (:class:`planner.types.Target`); planned by the planner as any scenario,
    with the first plan's parameters and hovers :data:`HOVER_FACTOR` times
    as long (:func:`refine_params`).
-5. **The world** (:func:`sortie_world_text`): the first sortie's
+5. **The world** (:func:`sortie_world`): the first sortie's
    ``world.json`` as it is (the same true beacons, radio and seed: a
    realistic world's shadowing field belongs to the place) with the second
    plan's launch points and the next ``sortie`` number (fresh per-sample
@@ -65,6 +65,7 @@ from planner.planfile import PlanRecord
 from planner.types import (
     FloatArray,
     GeoPoint,
+    LaunchPoint,
     PathLossModel,
     PlanParams,
     Scenario,
@@ -93,7 +94,7 @@ __all__ = [
     "render_refine_json",
     "render_refine_report",
     "select_targets",
-    "sortie_world_text",
+    "sortie_world",
     "worst_fifth",
 ]
 
@@ -241,7 +242,14 @@ def default_accuracy_m(fixes: Sequence[FirstFix]) -> float | None:
     errors = sorted(f.error_m for f in fixes if f.located and math.isfinite(f.error_m))
     if not errors:
         return None
-    return float(np.quantile(errors, DEFAULT_QUANTILE))
+    q = float(np.quantile(errors, DEFAULT_QUANTILE))
+    pos = DEFAULT_QUANTILE * (len(errors) - 1)
+    above = errors[min(math.floor(pos) + 1, len(errors) - 1)]
+    if pos != math.floor(pos) and q >= above > errors[math.floor(pos)]:
+        # between two radii a subnormal step apart the interpolation rounds
+        # up onto the upper one, which would then not count as above it
+        q = math.nextafter(above, -math.inf)
+    return q
 
 
 def select_targets(fixes: Sequence[FirstFix], accuracy_m: float) -> tuple[str, ...]:
@@ -393,36 +401,20 @@ def refine_params(
 # -- the world ---------------------------------------------------------------------
 
 
-def sortie_world_text(
-    text: str, launch_points: Mapping[int, GeoPoint], *, source: str
-) -> str:
-    """The second sortie's ``world.json`` from the first's ``text``: every
-    field kept as it is (beacons, radio, noise model and its ``seed``, which
-    also seeds a realistic world's shadowing field and beacon deviations)
-    except ``launch``, the second plan's points (alt above home), and
-    ``sortie``, one more than the first's: the place is the same, the
-    per-sample noise is drawn afresh (:func:`sitl.radio.noise_stream`).
-
-    Raises
-    ------
-    UsageError
-        Not a JSON object (names ``source``).
-    """
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise UsageError(f"{source}: not valid JSON ({err.msg})") from None
-    if not isinstance(doc, dict):
-        raise UsageError(f"{source}: not a world.json (not a JSON object)")
-    doc["launch"] = [
-        {"sysid": s, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg, "alt_m": p.alt_m}
-        for s, p in sorted(launch_points.items())
-    ]
-    sortie = doc.get("sortie", 0)
-    if isinstance(sortie, bool) or not isinstance(sortie, int) or sortie < 0:
-        raise UsageError(f"{source}: sortie must be an integer >= 0, got {sortie!r}")
-    doc["sortie"] = sortie + 1
-    return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+def sortie_world(world: World, launch_points: Mapping[int, GeoPoint]) -> World:
+    """The second sortie's world from the first's: everything kept (beacons,
+    radio, noise model and its ``seed``, which also seeds a realistic world's
+    shadowing field and beacon deviations) except ``launch``, the second
+    plan's points (alt above home), and ``sortie``, one more than the
+    first's: the place is the same, the per-sample noise is drawn afresh
+    (``sitl.radio.noise_stream``)."""
+    return replace(
+        world,
+        launch=tuple(
+            LaunchPoint(sysid=s, position=p) for s, p in sorted(launch_points.items())
+        ),
+        sortie=world.sortie + 1,
+    )
 
 
 # -- merging -----------------------------------------------------------------------

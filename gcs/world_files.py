@@ -1,7 +1,7 @@
 """``gcs plan --world``: the simulator's ground truth (``world.json``).
 
 The schema is the one ``sitl --world`` reads (docs/sitl.md), produced by
-:func:`planner.world.dump_world`; the flags are in
+:func:`planner.worldfile.dump_world`; the flags are in
 :mod:`gcs.commands.options`.
 """
 
@@ -13,7 +13,8 @@ from collections.abc import Mapping
 from gcs.errors import UsageError
 from planner.errors import InvalidScenarioError
 from planner.types import GeoPoint, Plan
-from planner.world import dump_world, with_radio, world_from_scenario
+from planner.world import with_radio, world_from_scenario
+from planner.worldfile import dump_world
 
 __all__ = ["world_files"]
 

@@ -4,7 +4,8 @@ The tree, so callers can choose how broadly to catch::
 
     PlannerError
     ├── InvalidScenarioError (also ValueError)   bad input data: CSV, parameters, files
-    │     carries ``source``, ``line``, ``col`` when it comes from a file
+    │     carries ``source``, ``line``, ``col`` when it comes from a file,
+    │     ``field`` (a key's path) when from a JSON document
     ├── InfeasiblePlanError                      the best plan exceeds the battery e_eta,
     │     or a target is beyond the battery's reach (``unreachable``)
     └── DegenerateGeometryError (also ValueError) geometry the method cannot use
@@ -30,7 +31,8 @@ class InvalidScenarioError(PlannerError, ValueError):
     """Input that cannot be planned, with the place it came from.
 
     ``str(err)`` is the one-line ``FILE:LINE:COL: what is wrong; what to do``
-    message when a location is known, else just the message.
+    message when a location is known, else just the message; a ``field``
+    (``beacons[2].lat_deg``) comes after the location: ``FILE: FIELD: ...``.
     """
 
     def __init__(
@@ -40,22 +42,27 @@ class InvalidScenarioError(PlannerError, ValueError):
         source: str | None = None,
         line: int | None = None,
         col: int | None = None,
+        field: str | None = None,
     ) -> None:
         self.message = message
         self.source = source
         self.line = line
         self.col = col
+        self.field = field
         super().__init__(self._format())
 
     def _format(self) -> str:
+        message = (
+            self.message if self.field is None else f"{self.field}: {self.message}"
+        )
         if self.source is None:
-            return self.message
+            return message
         where = self.source
         if self.line is not None:
             where += f":{self.line}"
             if self.col is not None:
                 where += f":{self.col}"
-        return f"{where}: {self.message}"
+        return f"{where}: {message}"
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,19 +4,16 @@
 optionally moved horizontally by a seeded displacement (the paper's targets
 are only coarsely known: "the precise positions of these sensors are unknown",
 Sec. III-A), and records the transmit parameters (eq. 1) and the noise the
-simulator's payload adds. :func:`dump_world` writes the version-1 schema that
-``sitl/world.py`` parses (documented in ``docs/sitl.md``); the planner does
-not import the simulator, and a test round-trips the text through its parser.
+simulator's payload adds. The file itself is written and read by
+:mod:`planner.worldfile`, the one reader the gcs and the simulator share.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from types import MappingProxyType
-from typing import Any
 
 import numpy as np
 
@@ -24,7 +21,6 @@ from planner.crlb import RadioModel
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.types import (
-    NAME_RULE,
     RADIO_RANGE_M,
     Beacon,
     GeoPoint,
@@ -32,25 +28,17 @@ from planner.types import (
     PathLossModel,
     Scenario,
     World,
-    name_problem,
 )
 
 __all__ = [
     "RADIO_PRESETS",
-    "WORLD_FORMAT",
-    "WORLD_VERSION",
     "RadioPreset",
-    "dump_world",
-    "load_world",
     "preset_model",
     "radio_preset",
     "with_radio",
     "world_from_scenario",
-    "world_to_dict",
 ]
 
-WORLD_FORMAT = "uav-trilat-world"
-WORLD_VERSION = 1
 # Separates the displacement stream from the simulator's noise streams, which
 # are seeded (seed, sysid) with sysid in 1..255.
 _DISPLACEMENT_STREAM = 1_000_003
@@ -90,18 +78,6 @@ RADIO_PRESETS: Mapping[str, RadioPreset] = MappingProxyType(
     }
 )
 """``--radio NAME``: ``exact`` is eq. 1 as is, ``realistic`` every effect."""
-
-# The optional radio keys of world.json and their defaults: a key at its
-# default is not written, so a world without them keeps its bytes.
-_RADIO_OPTIONAL: Mapping[str, float | None] = MappingProxyType(
-    {
-        "shadowing_corr_m": None,
-        "fading_sigma_db": 0.0,
-        "sensitivity_dbm": None,
-        "p0_sigma_db": 0.0,
-        "exponent_sigma": 0.0,
-    }
-)
 
 
 def radio_preset(name: str) -> RadioPreset:
@@ -253,163 +229,3 @@ def world_from_scenario(
         p0_sigma_db=p0_sigma_db,
         exponent_sigma=exponent_sigma,
     )
-
-
-def _point(p: GeoPoint) -> dict[str, float]:
-    return {"lat_deg": p.lat_deg, "lon_deg": p.lon_deg, "alt_m": p.alt_m}
-
-
-def world_to_dict(world: World) -> dict[str, Any]:
-    """The JSON-ready structure of ``world.json`` (schema in ``docs/sitl.md``)."""
-    return {
-        "format": WORLD_FORMAT,
-        "version": WORLD_VERSION,
-        "home": _point(world.home),
-        "beacons": [
-            {"number": b.number, "name": b.name, **_point(b.position)}
-            for b in world.beacons
-        ],
-        "radio": {
-            "p0_dbm": world.radio.p0_dbm,
-            "d0_m": world.radio.d0_m,
-            "exponent": world.radio.exponent,
-        },
-        "shadowing_sigma_db": world.shadowing_sigma_db,
-        "quantization_db": world.quantization_db,
-        "range_m": world.range_m,
-        "seed": world.seed,
-        # Written only when there are launch points, so older worlds keep
-        # their bytes; alt_m above home, like a beacon's.
-        **(
-            {"launch": [{"sysid": p.sysid, **_point(p.position)} for p in world.launch]}
-            if world.launch
-            else {}
-        ),
-        # A later sortie's noise streams (written only then: first-flight
-        # worlds keep their bytes).
-        **({"sortie": world.sortie} if world.sortie else {}),
-        # The realistic radio's keys, each only when not at its default.
-        **{
-            key: getattr(world, key)
-            for key, default in _RADIO_OPTIONAL.items()
-            if getattr(world, key) != default
-        },
-    }
-
-
-def _sortie(doc: Mapping[str, Any]) -> int:
-    """``sortie`` of a world document (0 when absent)."""
-    raw = doc.get("sortie", 0)
-    if isinstance(raw, bool) or not isinstance(raw, int):
-        raise InvalidScenarioError(f"sortie: must be an integer, got {raw!r}")
-    return raw
-
-
-def dump_world(world: World) -> str:
-    """``world.json`` text: version 1, full float precision, 2-space indent, LF."""
-    return (
-        json.dumps(world_to_dict(world), indent=2, ensure_ascii=False, allow_nan=False)
-        + "\n"
-    )
-
-
-def load_world(text: str, *, source: str = "world.json") -> World:
-    """Read ``world.json`` text (for ``gcs locate``'s truth table).
-
-    The simulator has its own, stricter reader (``sitl.world``); this one
-    checks what the truth comparison needs and names the file and field.
-
-    Raises
-    ------
-    InvalidScenarioError
-        Not JSON, another format or version, or a missing or bad field.
-    """
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InvalidScenarioError(
-            f"not valid JSON ({err.msg})", source=source, line=err.lineno, col=err.colno
-        ) from None
-
-    def fail(where: str, what: str) -> InvalidScenarioError:
-        return InvalidScenarioError(f"{where}: {what}", source=source)
-
-    def num(obj: Any, key: str, where: str) -> float:
-        if not isinstance(obj, dict) or key not in obj:
-            raise fail(f"{where}.{key}", "missing")
-        v = obj[key]
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise fail(f"{where}.{key}", f"must be a number, got {v!r}")
-        return float(v)
-
-    def point(obj: Any, where: str) -> GeoPoint:
-        try:
-            return GeoPoint(
-                lat_deg=num(obj, "lat_deg", where),
-                lon_deg=num(obj, "lon_deg", where),
-                alt_m=num(obj, "alt_m", where),
-            )
-        except InvalidScenarioError as err:
-            if err.source is not None:
-                raise
-            raise fail(where, str(err)) from None
-
-    if not isinstance(doc, dict) or doc.get("format") != WORLD_FORMAT:
-        raise fail("format", f"not a {WORLD_FORMAT!r} file")
-    if doc.get("version") != WORLD_VERSION:
-        raise fail("version", f"{doc.get('version')!r}; this gcs reads 1")
-    raw_beacons = doc.get("beacons")
-    if not isinstance(raw_beacons, list):
-        raise fail("beacons", "must be a list")
-    beacons = []
-    for i, b in enumerate(raw_beacons):
-        where = f"beacons[{i}]"
-        number = num(b, "number", where)
-        name = b.get("name")
-        if not isinstance(name, str) or not name or number != int(number):
-            raise fail(where, "needs an integer number and a non-empty name")
-        problem = name_problem(name)
-        if problem is not None:
-            raise fail(f"{where}.name", f"{name!r} holds {problem[1]}; {NAME_RULE}")
-        beacons.append(Beacon(number=int(number), name=name, position=point(b, where)))
-    raw_launch = doc.get("launch", [])
-    if not isinstance(raw_launch, list):
-        raise fail("launch", "must be a list")
-    launch = []
-    for i, lp in enumerate(raw_launch):
-        where = f"launch[{i}]"
-        sysid = num(lp, "sysid", where)
-        if sysid != int(sysid):
-            raise fail(f"{where}.sysid", "must be an integer")
-        launch.append(LaunchPoint(sysid=int(sysid), position=point(lp, where)))
-    radio_doc = doc.get("radio")
-    q = doc.get("quantization_db")
-
-    def opt(key: str) -> float | None:
-        return None if doc.get(key) is None else num(doc, key, "$")
-
-    try:
-        return World(
-            home=point(doc.get("home"), "home"),
-            beacons=tuple(beacons),
-            radio=PathLossModel(
-                p0_dbm=num(radio_doc, "p0_dbm", "radio"),
-                d0_m=num(radio_doc, "d0_m", "radio"),
-                exponent=num(radio_doc, "exponent", "radio"),
-            ),
-            shadowing_sigma_db=num(doc, "shadowing_sigma_db", "$"),
-            quantization_db=None if q is None else num(doc, "quantization_db", "$"),
-            range_m=num(doc, "range_m", "$"),
-            seed=int(num(doc, "seed", "$")),
-            launch=tuple(launch),
-            shadowing_corr_m=opt("shadowing_corr_m"),
-            fading_sigma_db=opt("fading_sigma_db") or 0.0,
-            sensitivity_dbm=opt("sensitivity_dbm"),
-            p0_sigma_db=opt("p0_sigma_db") or 0.0,
-            exponent_sigma=opt("exponent_sigma") or 0.0,
-            sortie=_sortie(doc),
-        )
-    except InvalidScenarioError as err:
-        if err.source is not None:
-            raise
-        raise fail("$", str(err)) from None

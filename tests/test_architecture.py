@@ -14,7 +14,9 @@ import planner
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 
-SITL_MAY_IMPORT = frozenset({"planner.types", "planner.geo", "planner.errors"})
+SITL_MAY_IMPORT = frozenset(
+    {"planner.types", "planner.geo", "planner.errors", "planner.worldfile"}
+)
 """The planner modules the simulator may import; every other one is forbidden
 by the sitl contract in pyproject.toml (planner.localize above all)."""
 

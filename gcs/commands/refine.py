@@ -36,7 +36,6 @@ from gcs.export import export_timing
 from gcs.fleet_flight import JOURNAL, FlightOptions, energy_note, report
 from gcs.flight import FlightPlan
 from gcs.folder_lock import LOCK_FILE, hold_folder
-from gcs.inputs import read_input_text
 from gcs.journal import Sample
 from gcs.live_view import Console
 from gcs.localization import (
@@ -69,12 +68,13 @@ from gcs.refine import (
     render_refine_json,
     render_refine_report,
     select_targets,
-    sortie_world_text,
+    sortie_world,
 )
 from gcs.report import plan_table
 from planner.planfile import PlanRecord
 from planner.separation import SafetyParams
 from planner.types import RADIO_RANGE_M, PlanParams, Scenario, World
+from planner.worldfile import dump_world
 
 __all__ = ["register", "run"]
 
@@ -216,7 +216,6 @@ class _FirstSortie:
     record: PlanRecord
     fixes: tuple[FirstFix, ...]
     world_path: Path
-    world_text: str
     world: World
     samples: tuple[Sample, ...]
 
@@ -241,7 +240,6 @@ def _read_first(first: Path, world: Path | None) -> _FirstSortie:
         record=record,
         fixes=fixes,
         world_path=world_path,
-        world_text=read_input_text(world_path),
         world=read_world_file(world_path),
         samples=samples_from_journal(first / JOURNAL).samples,
     )
@@ -336,9 +334,7 @@ def _plan(
     print(safety_summary(record))
     check_feasible(plan, allow=args.allow_infeasible)
     check_safe_energy(record, allow=args.allow_infeasible)
-    world = sortie_world_text(
-        first.world_text, record.launch_points, source=str(first.world_path)
-    )
+    world = dump_world(sortie_world(first.world, record.launch_points))
     files = {**plan_outputs(record), "world.json": world.encode("utf-8")}
     # An earlier refine's report must not outlive its flight (--overwrite).
     for name in REFINE_FILES:

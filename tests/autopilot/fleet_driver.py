@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.ardupilot_sitl import ArduPilotSitl, SitlConfig
-from planner.world import load_world
+from planner.worldfile import load_world
 
 ROOT = Path(__file__).resolve().parents[2]
 CSV = ROOT / "missions" / "ardupilot-sitl.csv"

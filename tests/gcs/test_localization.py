@@ -39,7 +39,8 @@ from planner.planfile import PlanRecord
 from planner.solve import plan as solve
 from planner.timing import plan_timing, synchronise
 from planner.types import PathLossModel, PlanParams, World
-from planner.world import dump_world, load_world, world_from_scenario
+from planner.world import world_from_scenario
+from planner.worldfile import dump_world, load_world
 from tests.conftest import MISSIONS
 
 SAMPLES_PER_HOVER = 5

@@ -20,7 +20,8 @@ from planner.io import read_scenario
 from planner.planfile import PlanRecord
 from planner.solve import plan as solve
 from planner.types import PlanParams, World
-from planner.world import load_world, radio_preset, with_radio, world_from_scenario
+from planner.world import radio_preset, with_radio, world_from_scenario
+from planner.worldfile import load_world
 from tests.conftest import MISSIONS
 from tests.gcs.test_localization import flight_samples
 

@@ -40,15 +40,23 @@ from gcs.refine import (
     render_refine_json,
     render_refine_report,
     select_targets,
-    sortie_world_text,
+    sortie_world,
     worst_fifth,
 )
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.planfile import PlanRecord
 from planner.separation import SafetyParams
-from planner.types import GeoPoint, PathLossModel, PlanParams, Scenario, World
-from planner.world import dump_world, world_from_scenario
+from planner.types import (
+    GeoPoint,
+    LaunchPoint,
+    PathLossModel,
+    PlanParams,
+    Scenario,
+    World,
+)
+from planner.world import world_from_scenario
+from planner.worldfile import dump_world, load_world
 
 SAMPLES_PER_HOVER = 10
 
@@ -303,25 +311,18 @@ def test_refine_params_follow_the_first_plan() -> None:
 def test_sortie_world_keeps_everything_but_the_launch_points_and_the_sortie(
     world: World,
 ) -> None:
-    doc = json.loads(dump_world(world))
-    doc["fading_sigma_db"] = 2.0  # a key this gcs need not know is kept
+    realistic = replace(world, fading_sigma_db=2.0, shadowing_corr_m=30.0)
     launch = {1: GeoPoint(lat_deg=47.3978, lon_deg=8.5456, alt_m=0.0)}
-    out = json.loads(sortie_world_text(json.dumps(doc), launch, source="w.json"))
-    assert out.pop("launch") == [
-        {"sysid": 1, "lat_deg": 47.3978, "lon_deg": 8.5456, "alt_m": 0.0}
-    ]
-    doc.pop("launch", None)
+    second = sortie_world(realistic, launch)
+    assert second.launch == (LaunchPoint(sysid=1, position=launch[1]),)
     # the next sortie: the same place, fresh per-sample noise
-    assert out.pop("sortie") == 1
-    assert out == doc
-    doc["sortie"] = 1
-    again = json.loads(sortie_world_text(json.dumps(doc), launch, source="w.json"))
-    assert again["sortie"] == 2
-    doc["sortie"] = -1
-    with pytest.raises(UsageError, match=r"w\.json: sortie must be"):
-        sortie_world_text(json.dumps(doc), launch, source="w.json")
-    with pytest.raises(UsageError, match=r"w\.json: not valid JSON"):
-        sortie_world_text("{", launch, source="w.json")
+    assert second.sortie == 1
+    assert replace(second, launch=realistic.launch, sortie=0) == realistic
+    assert sortie_world(second, launch).sortie == 2
+    # what the second sortie's simulator reads back is that world
+    text = dump_world(second)
+    assert load_world(text) == second
+    assert json.loads(text)["sortie"] == 1
 
 
 # -- merge ----------------------------------------------------------------------------

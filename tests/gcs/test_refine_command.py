@@ -15,7 +15,7 @@ import pytest
 from gcs.cli import main
 from gcs.journal import sample_to_line
 from gcs.plan_files import read_plan_file
-from planner.world import load_world
+from planner.worldfile import load_world
 from tests.conftest import MISSIONS
 from tests.gcs.test_refine import synthesise
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from gcs.cli import main
-from planner.world import load_world
+from planner.worldfile import load_world
 from tests.conftest import MISSIONS
 
 

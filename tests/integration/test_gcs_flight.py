@@ -22,7 +22,7 @@ import pytest
 from gcs.cli import main
 from gcs.flight import load_flight_plan
 from planner.geo import LocalFrame
-from planner.world import load_world
+from planner.worldfile import load_world
 from tests.sitl_harness import MavClient, SimProcess
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from planner.geo import LocalFrame
 from planner.types import Beacon, GeoPoint, MissionItem, PathLossModel, World
-from planner.world import dump_world as world_to_json  # the writer gcs uses
+from planner.worldfile import dump_world as world_to_json  # the writer gcs uses
 from sitl.autopilot import DEFAULT_BOOT_S, DEFAULT_HOME, VehicleConfig
 from sitl.radio import path_loss_dbm
 from sitl.server import ServerConfig

@@ -1,4 +1,5 @@
-"""planner.world: ground truth from a scenario, and world.json in sitl's schema."""
+"""planner.world: ground truth from a scenario; planner.worldfile: world.json,
+read by the gcs and (through sitl.world) the simulator alike."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import pytest
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.types import GeoPoint, PathLossModel, Scenario
-from planner.world import dump_world, load_world, world_from_scenario
+from planner.world import world_from_scenario
+from planner.worldfile import dump_world, load_world
 from sitl.world import parse_world
 
 
@@ -89,14 +91,29 @@ def test_bad_inputs_are_refused(small: Scenario) -> None:
         )
 
 
-def test_both_world_readers_refuse_a_name_breaking_the_name_rule(
+def test_the_gcs_and_the_simulator_refuse_the_same_world_naming_the_field(
     small: Scenario,
 ) -> None:
     from sitl.errors import WorldFileError
 
-    text = dump_world(world_from_scenario(small)).replace('"S1"', '"S\\u202e1"', 1)
-    assert "\\u202e" in text
-    with pytest.raises(InvalidScenarioError, match=r"w\.json: beacons\[0\]\.name: "):
-        load_world(text, source="w.json")
-    with pytest.raises(WorldFileError, match=r"beacons\[0\]\.name.*U\+202E"):
-        parse_world(json.loads(text), source="w.json")
+    good = dump_world(world_from_scenario(small))
+    typo = json.loads(good)
+    typo["beacons"][1]["lat_dge"] = typo["beacons"][1].pop("lat_deg")
+    bad_name = good.replace('"S1"', '"S\\u202e1"', 1)
+    assert "\\u202e" in bad_name
+    for text, field, what in (
+        (bad_name, "beacons[0].name", "U+202E"),
+        (json.dumps(typo), "beacons[1]", "lat_deg"),
+        (good.replace('"seed": 0', '"seed": 0.5'), "seed", "must be an integer"),
+    ):
+        with pytest.raises(InvalidScenarioError) as gcs_err:
+            load_world(text, source="w.json")
+        assert gcs_err.value.field == field
+        assert what in gcs_err.value.message
+        assert str(gcs_err.value).startswith(f"w.json: {field}: ")
+        with pytest.raises(WorldFileError) as sim_err:
+            parse_world(json.loads(text), source="w.json")
+        assert (sim_err.value.field, sim_err.value.message) == (
+            field,
+            gcs_err.value.message,
+        )

@@ -11,7 +11,8 @@ import pytest
 
 from planner.errors import InvalidScenarioError
 from planner.types import Beacon, GeoPoint, PathLossModel, World
-from planner.world import dump_world, load_world, radio_preset, with_radio
+from planner.world import radio_preset, with_radio
+from planner.worldfile import dump_world, load_world
 from sitl.errors import WorldFileError
 from sitl.radio import RadioChannel, ShadowingField, beacon_radio, path_loss_dbm
 from sitl.world import load_world as sitl_load_world

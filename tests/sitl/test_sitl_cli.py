@@ -150,7 +150,8 @@ def test_world_launch_points_are_each_vehicles_home(tmp_path: Path) -> None:
     so its HOME_POSITION differs; a vehicle not listed boots at the home;
     --home puts every vehicle on one point."""
     from planner.types import GeoPoint, Scenario, Target
-    from planner.world import dump_world, world_from_scenario
+    from planner.world import world_from_scenario
+    from planner.worldfile import dump_world
 
     home = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
     sc = Scenario(home=home, targets=(Target(name="T", beacon=1, position=home),))

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from planner.types import Beacon, GeoPoint, PathLossModel, World
-from planner.world import dump_world as world_to_json  # the writer gcs uses
+from planner.worldfile import dump_world as world_to_json  # the writer gcs uses
 from sitl.errors import WorldFileError
 from sitl.radio import RadioChannel, path_loss_dbm
 from sitl.world import load_world, parse_world
