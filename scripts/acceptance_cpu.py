@@ -1,7 +1,7 @@
 """An acceptance grid of ``gcs bench acceptance`` with ``fair`` on a CPU-time limit.
 
-    .venv/bin/python scripts/acceptance_cpu.py ortools30 fair docs/bench
-    .venv/bin/python scripts/acceptance_cpu.py large fair,tdca docs/bench
+    .venv/bin/python scripts/acceptance_cpu.py ortools30 fair out/bench-cpu
+    .venv/bin/python scripts/acceptance_cpu.py large fair,tdca out/bench-cpu
 
 Runs the cells of ``bench.acceptance.CHECKS[NAME]`` for the given methods
 serially in this process, with ``CellOptions(fair_clock="cpu")``: ``fair``'s
@@ -9,7 +9,8 @@ limit counts this process's CPU seconds (``time.process_time``), what the
 limit buys on an unloaded machine, so a machine shared with other work still
 gives comparable numbers. Writes ``NAME-cpu.csv`` and ``NAME-cpu-meta.json``
 (the acceptance CSV's columns; ``time_s`` stays the plan's wall time) into
-the given folder; ``docs/benchmarks.md`` is not touched.
+the given folder; ``docs/benchmarks.md`` does not render them (the
+acceptance sweeps and ``gcs bench anytime --clock cpu`` are what it shows).
 """
 
 from __future__ import annotations
