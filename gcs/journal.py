@@ -47,6 +47,7 @@ from types import TracebackType
 from typing import Any, BinaryIO
 
 from gcs.errors import MissionFailedError, UsageError
+from planner.jsontext import decode_json
 
 __all__ = [
     "JOURNAL_VERSION",
@@ -227,7 +228,7 @@ def _parse_line(raw: bytes) -> Sample:
     except UnicodeDecodeError as err:
         raise ValueError("not UTF-8") from err
     try:
-        doc = json.loads(text)
+        doc = decode_json(text)
     except json.JSONDecodeError as err:
         raise ValueError(f"not JSON ({err.msg} at column {err.colno})") from err
     return sample_from_dict(doc)

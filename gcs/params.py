@@ -158,6 +158,10 @@ def _load_config(path: Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as err:
         # tomllib puts "(at line L, column C)" in its message.
         raise InvalidScenarioError(f"not valid TOML: {err}", source=source) from None
+    except RecursionError:  # arrays nested deeper than the parser's stack
+        raise InvalidScenarioError(
+            "not valid TOML: nested too deeply", source=source
+        ) from None
     text = raw.decode("utf-8").splitlines()
     out: dict[str, Any] = {}
     for key, value in doc.items():

@@ -60,6 +60,7 @@ import numpy as np
 
 from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
+from planner.jsontext import decode_json
 from planner.mission import (
     FIRMWARES,
     build_missions,
@@ -1022,7 +1023,7 @@ def read_plan_record(text: str, *, source: str = "plan.json") -> PlanRecord:
         column when the text is not JSON).
     """
     try:
-        doc = json.loads(text)
+        doc = decode_json(text)
     except json.JSONDecodeError as err:
         raise InvalidScenarioError(
             f"not valid JSON ({err.msg}); regenerate it with 'gcs plan'",

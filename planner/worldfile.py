@@ -49,6 +49,7 @@ from types import MappingProxyType
 from typing import Any, TypeVar
 
 from planner.errors import InvalidScenarioError
+from planner.jsontext import decode_json
 from planner.types import (
     NAME_RULE,
     Beacon,
@@ -172,7 +173,7 @@ def load_world(text: str, *, source: str = "world.json") -> World:
         Not JSON (names the line and column), or :func:`parse_world`'s.
     """
     try:
-        data = json.loads(text)
+        data = decode_json(text)
     except json.JSONDecodeError as err:
         raise InvalidScenarioError(
             f"not valid JSON ({err.msg})", source=source, line=err.lineno, col=err.colno

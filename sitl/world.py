@@ -14,6 +14,7 @@ from typing import Any
 
 from planner import worldfile
 from planner.errors import InvalidScenarioError
+from planner.jsontext import decode_json
 from planner.types import World
 from sitl.errors import WorldFileError
 
@@ -37,7 +38,7 @@ def load_world(path: str | Path) -> World:
     except UnicodeDecodeError as err:
         raise WorldFileError(source, "(file)", "not UTF-8 text") from err
     try:
-        data = json.loads(text)
+        data = decode_json(text)
     except json.JSONDecodeError as err:
         raise WorldFileError(
             source, "(json)", f"not JSON at line {err.lineno} column {err.colno}"

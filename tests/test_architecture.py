@@ -15,7 +15,13 @@ import planner
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 
 SITL_MAY_IMPORT = frozenset(
-    {"planner.types", "planner.geo", "planner.errors", "planner.worldfile"}
+    {
+        "planner.types",
+        "planner.geo",
+        "planner.errors",
+        "planner.jsontext",
+        "planner.worldfile",
+    }
 )
 """The planner modules the simulator may import; every other one is forbidden
 by the sitl contract in pyproject.toml (planner.localize above all)."""

@@ -94,6 +94,22 @@ def test_unknown_config_key_names_file_and_line(
     assert not out.exists()
 
 
+def test_a_config_nested_too_deeply_exits_2_naming_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "mission.toml"
+    cfg.write_text("uavs = " + "[" * 100_000 + "\n")
+    out = tmp_path / "out"
+    code = main(
+        ["plan", str(MISSIONS / "small.csv"), "--config", str(cfg), "--out", str(out)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{cfg}: not valid TOML: nested too deeply" in err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
 def test_missing_file_exits_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -1,4 +1,4 @@
-"""The hostile-input corpus (issue 16): every file in ``tests/data/hostile/``
+"""The hostile-input corpus: every file in ``tests/data/hostile/``
 through the command line, in process.
 
 A targets CSV goes through ``gcs plan``, a mission file through ``gcs
@@ -86,3 +86,39 @@ def test_hostile_file_exits_2_naming_the_file_and_writes_nothing(
     assert "Traceback" not in captured.err
     assert not out.exists()
     assert sorted(tmp_path.iterdir()) == []
+
+
+DEEP = "[" * 100_000  # deeper than json's decoder stack: RecursionError inside
+
+
+def test_json_nested_too_deeply_is_bad_input_in_every_json_reader(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gcs.journal import JournalError, read_journal
+    from planner.errors import InvalidScenarioError
+    from planner.planfile import read_plan_record
+    from planner.worldfile import load_world
+    from sitl.errors import WorldFileError
+    from sitl.world import load_world as sitl_load_world
+
+    with pytest.raises(InvalidScenarioError, match=r"^p\.json:1:1: not valid JSON"):
+        read_plan_record(DEEP, source="p.json")
+    with pytest.raises(InvalidScenarioError, match=r"^w\.json:1:1: not valid JSON"):
+        load_world(DEEP, source="w.json")
+    world = tmp_path / "world.json"
+    world.write_text(DEEP, encoding="utf-8")
+    with pytest.raises(WorldFileError, match=r"\(json\): not JSON at line 1 column 1"):
+        sitl_load_world(world)
+    journal = tmp_path / "measurements.jsonl"
+    journal.write_text(DEEP + "\n", encoding="utf-8")
+    with pytest.raises(JournalError, match=r"measurements\.jsonl:1: not JSON"):
+        read_journal(journal)
+    # and through the command line: one line, exit 2, nothing written
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "plan.json").write_text(DEEP, encoding="utf-8")
+    assert main(["export", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"gcs: error: {out / 'plan.json'}:1:1: not valid JSON")
+    assert sorted(p.name for p in out.iterdir()) == ["plan.json"]
