@@ -630,6 +630,7 @@ def _best_known_section(bench_dir: Path) -> list[str]:
     fair_idx = _index(ortools.rows) if ortools is not None else _index(check.rows)
     idx = _index(check.rows)
     known = _best_known(bench_dir)
+    fair_s = (ortools or check).grid.options.fair_time_limit_s
     rows: list[list[str]] = []
     verdicts: list[str] = []
     for m in check.grid.targets:
@@ -653,13 +654,13 @@ def _best_known_section(bench_dir: Path) -> list[str]:
                 verdicts.append(
                     f"At 120 targets / 4 groups the best known plans average "
                     f"{b:.1f} kJ, {b - target:+.1f} kJ from the {target:g} kJ the "
-                    "`fair`-at-scale table asks of fair's 1 s plans"
+                    f"`fair`-at-scale table asks of fair's {fair_s:g} s plans"
                     + (": no plan any of these methods found, PyVRP given "
                        f"{check.grid.options.pyvrp_time_limit_s:g} s included, "
                        "reaches it on average." if b > target else ".")
                 )  # fmt: skip
     o = check.grid.options
-    header = ["targets", "groups N'", "seeds", "fair kJ (1 s)",
+    header = ["targets", "groups N'", "seeds", f"fair kJ ({fair_s:g} s)",
               f"{_triples_label(o)} kJ", "best known kJ", "best lower bound kJ",
               "fair above best known %", "seeds fair is best"]  # fmt: skip
     return [
