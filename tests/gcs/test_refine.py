@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from gcs.errors import UsageError
@@ -156,6 +156,7 @@ def test_a_noise_free_first_sortie_selects_nothing_by_default() -> None:
 
 
 @given(st.lists(st.floats(0.0, 500.0), min_size=1, max_size=40, unique=True))
+@example([0.0, 1.0, 5e-324])  # the quartile between two radii a subnormal apart
 def test_the_default_selects_the_worse_three_quarters(errors: list[float]) -> None:
     fixes = [fix(f"T{i}", i + 1, e) for i, e in enumerate(errors)]
     accuracy = default_accuracy_m(fixes)
