@@ -59,6 +59,30 @@ GCS_MISSION_MESSAGES = frozenset(
     }
 )
 FORCE_MAGIC = 21196  # ARM_DISARM param2: skip the checks
+
+_AP_SAYS_REACHED = frozenset({16, 19})  # NAV_WAYPOINT, NAV_LOITER_TIME
+# AP_Mission::Mission_Command::type(): the name in "Mission: N NAME", which
+# AP_Mission::start_command sends as each item starts.
+_AP_COMMAND_NAMES = {
+    16: "WP",
+    17: "LoitUnlim",
+    18: "LoitTurns",
+    19: "LoitTime",
+    20: "RTL",
+    21: "Land",
+    22: "Takeoff",
+    93: "Delay",
+    112: "CondDelay",
+    114: "CondDist",
+    115: "CondYaw",
+    177: "Jump",
+    178: "ChangeSpeed",
+    179: "SetHome",
+    183: "SetServo",
+    201: "SetROI",
+    203: "DigiCamCtrl",
+    206: "SetCamTrigDst",
+}
 UINT16_MAX = 0xFFFF
 
 RESULT_ACCEPTED: int = mavlink2.MAV_RESULT_ACCEPTED
@@ -568,16 +592,24 @@ class SimVehicle:
                 # Sent on every channel whatever the stream rates
                 # (GCS::send_mission_item_reached_message), with ArduPilot's text.
                 out.append(mavlink2.MAVLink_mission_item_reached_message(seq=ev.seq))
-                if self.ardupilot:
+                if self.ardupilot and self._says_reached(ev.seq):
                     out.append(self._text(f"Reached command #{ev.seq}"))
             elif isinstance(ev, fm.CurrentChanged):
                 self.missions = self.missions.with_current(ev.seq)
                 if not self.ardupilot:  # PX4's mission manager sends it on change
                     out.append(self._mission_current())
+                elif ev.command is not None:
+                    name = _AP_COMMAND_NAMES.get(ev.command, "?")
+                    out.append(self._text(f"Mission: {ev.seq} {name}"))
             elif isinstance(ev, fm.HoverSample):
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
                 self._record_energy()
+                # ArduCopter disarms on touchdown (AP_Arming_Copter::disarm)
+                out.append(self._text(self._disarmed_text("Landed, disarmed")))
+            elif isinstance(ev, fm.MissionComplete):
+                if not self.ardupilot:  # ArduCopter says nothing here
+                    out.append(self._text("Mission complete"))
             elif isinstance(ev, fm.FenceBreach):
                 what = (
                     "report only"
@@ -797,7 +829,8 @@ class SimVehicle:
                 return RESULT_DENIED, [self._text("Disarm: vehicle is airborne")]
             was = self.state.armed
             self.state = fm.disarm(self.state)
-            return RESULT_ACCEPTED, [self._text("Disarmed")] if was else []
+            text = self._text(self._disarmed_text("Disarmed"))
+            return RESULT_ACCEPTED, [text] if was else []
         if self.state.armed:
             return RESULT_ACCEPTED, []
         if not force:
@@ -805,7 +838,7 @@ class SimVehicle:
             if reason is not None:
                 return RESULT_FAILED, [self._text(reason, fm.SEVERITY_CRITICAL)]
         self.state = fm.arm(self.state)
-        out = [self._text("Armed")]
+        out = [self._text("Arming motors" if self.ardupilot else "Armed")]
         if self.state.mode is Mode.AUTO:
             self.state, events = fm.begin_mission(
                 self.state, plan=self.plan, first=None, params=self.flight
@@ -882,7 +915,7 @@ class SimVehicle:
             lift_off=not self.ardupilot,
         )
         out = self._events(events)
-        if changed:
+        if changed and not self.ardupilot:  # ArduCopter's HEARTBEAT alone says it
             out.append(self._text(f"Mode {mode_name(mode, self.config.autopilot)}"))
         return RESULT_ACCEPTED, out
 
@@ -903,7 +936,9 @@ class SimVehicle:
             first=start if start > 0 else None,
             params=self.flight,
         )
-        return RESULT_ACCEPTED, [*self._events(events), self._text("Mission started")]
+        # ArduCopter's answer is the ACK and the first item's "Mission: N NAME"
+        started = [] if self.ardupilot else [self._text("Mission started")]
+        return RESULT_ACCEPTED, [*self._events(events), *started]
 
     def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
         if not self.state.armed:
@@ -1079,6 +1114,18 @@ class SimVehicle:
         return float(wire)
 
     # -- outgoing ------------------------------------------------------------
+
+    def _says_reached(self, seq: int) -> bool:
+        """ArduCopter's text comes from ``verify_nav_wp`` and
+        ``verify_loiter_time`` only: a takeoff, an RTL or a landing is
+        reported by MISSION_ITEM_REACHED alone."""
+        items = self.plan.items
+        return 0 <= seq < len(items) and items[seq].command in _AP_SAYS_REACHED
+
+    def _disarmed_text(self, px4: str) -> str:
+        """What the vehicle says when it disarms: ArduCopter's
+        ``AP_Arming_Copter::disarm`` text, or this PX4 flavour's ``px4``."""
+        return "Disarming motors" if self.ardupilot else px4
 
     def _text(self, text: str, severity: int = fm.SEVERITY_INFO) -> Any:
         self.notes.append(f"sysid {self.config.sysid}: {text}")

@@ -59,6 +59,7 @@ __all__ = [
     "ItemReached",
     "Land",
     "Landed",
+    "MissionComplete",
     "PlanItem",
     "Spool",
     "Text",
@@ -357,8 +358,12 @@ class ItemReached:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class CurrentChanged:
+    """The current item is now ``seq``; ``command`` (its MAV_CMD) when the
+    item was started, None when it was only made current (not running)."""
+
     seq: int
     time_s: float
+    command: int | None = None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -372,6 +377,15 @@ class HoverSample:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Landed:
+    """Touched down and disarmed (each autopilot says so in its own words)."""
+
+    time_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MissionComplete:
+    """The mission ran past its last item."""
+
     time_s: float
 
 
@@ -395,7 +409,13 @@ class Text:
 
 
 Event: TypeAlias = (
-    ItemReached | CurrentChanged | HoverSample | Landed | FenceBreach | Text
+    ItemReached
+    | CurrentChanged
+    | HoverSample
+    | Landed
+    | MissionComplete
+    | FenceBreach
+    | Text
 )
 
 SEVERITY_CRITICAL = 2
@@ -603,9 +623,9 @@ def _begin_item(
             mission_running=False,
             mission_complete=True,
         )
-        return state, [Text(severity=SEVERITY_INFO, text="Mission complete")]
+        return state, [MissionComplete(time_s=t)]
     item = plan.items[seq]
-    events: list[Event] = [CurrentChanged(seq=seq, time_s=t)]
+    events: list[Event] = [CurrentChanged(seq=seq, time_s=t, command=item.command)]
     state = replace(state, current_seq=seq)
     cmd = item.command
     queue: tuple[Activity, ...] = ()
@@ -917,10 +937,7 @@ def _advance(
             armed=False,
             mission_running=False,
         )
-        evs = [
-            Landed(time_s=done.time_s),
-            Text(severity=SEVERITY_INFO, text="Landed, disarmed"),
-        ]
+        evs = [Landed(time_s=done.time_s)]
         if head.reach_seq is not None:
             evs.insert(0, ItemReached(seq=head.reach_seq, time_s=done.time_s))
             done = replace(done, mission_complete=True)

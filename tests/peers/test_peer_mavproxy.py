@@ -135,14 +135,15 @@ def test_mavproxy_wp_load_list_save_and_fly(fleet: Fleet, tmp_path: Path) -> Non
             assert float(b[10]) == pytest.approx(float(r[10]))
         # and fly it from MAVProxy: every item reached, then landed and disarmed
         mp.send("arm throttle")
-        mp.expect("Armed")
+        mp.expect("AP: Arming motors")
         mp.send("mode auto")
         mp.expect("Mode AUTO")
         # On the ground ArduCopter's AUTO takes off on MISSION_START (or a
-        # raised throttle: auto_armed), as from any GCS.
+        # raised throttle: auto_armed), as from any GCS; it says so with the
+        # first item's "Mission: 1 Takeoff", and "Disarming motors" on touchdown.
         mp.send("long MISSION_START")
-        mp.expect("Mission started")
-        out = mp.expect("AP: Landed, disarmed", timeout_s=40)
+        mp.expect("AP: Mission: 1 Takeoff")
+        out = mp.expect("AP: Disarming motors", timeout_s=40)
         assert "Skipping" not in out  # every command in our export is simulated
     finally:
         mp.close()

@@ -256,19 +256,28 @@ def test_a_late_tick_still_reports_a_position_inside_a_short_hover() -> None:
 def test_fly_ardupilot_mission_with_mavsdk_style_commands() -> None:
     v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
     upload(v, mission())
-    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
-    assert ack_of(v.handle(cmd(176, 129.0, 3.0), now_s=0), 176) == 0
-    assert ack_of(v.handle(cmd(300, 0.0, 0.0), now_s=0), 300) == 0
+    said: list[str] = []
+    for command in (cmd(400, 1.0), cmd(176, 129.0, 3.0), cmd(300, 0.0, 0.0)):
+        out = v.handle(command, now_s=0)
+        assert ack_of(out, int(command.command)) == 0
+        said += texts(out)
     hb = v._build(0, 0.0)
     assert hb.custom_mode == 3
     assert hb.base_mode & 128
     out = run(v, 200.0)
     reached = [m.seq for m in out if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == [1, 2, 3]
-    assert [t for t in texts(out) if t.startswith("Reached")] == [
-        "Reached command #1",
+    # What the real ArduCopter SITL says over the same flight (its tlog): no
+    # text for a mode change or MISSION_START, "Mission: N NAME" as each item
+    # starts, "Reached command #N" for waypoints only, and its arm and
+    # disarm texts (on touchdown too).
+    assert [*said, *texts(out)] == [
+        "Arming motors",
+        "Mission: 1 Takeoff",
+        "Mission: 2 WP",
         "Reached command #2",
-        "Reached command #3",
+        "Mission: 3 RTL",
+        "Disarming motors",
     ]
     assert v.state.landed
     assert not v.state.armed

@@ -17,6 +17,7 @@ from sitl.vehicle import (
     HoverSample,
     ItemReached,
     Landed,
+    MissionComplete,
     PlanItem,
     Text,
     VehicleState,
@@ -265,7 +266,7 @@ def test_mission_complete_hover_then_restart() -> None:
     state, events = fly(start(p), p, 30.0, 1.0)
     assert state.mission_complete
     assert not state.mission_running
-    assert any(isinstance(e, Text) and e.text == "Mission complete" for e in events)
+    assert any(isinstance(e, MissionComplete) for e in events)
     state, _ = begin_mission(state, plan=p, first=None, params=PARAMS)
     assert state.current_seq == 0
     assert state.mission_running
