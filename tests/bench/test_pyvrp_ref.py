@@ -53,6 +53,21 @@ def _tour_cost(order: tuple[int, ...], xy: np.ndarray, energy: EnergyModel) -> i
     )
 
 
+def _small_sweep(
+    name: str, methods: str, tmp_path: Path, *, seeds: int, at: str = "8x2"
+) -> int:
+    """``gcs bench acceptance NAME`` on a small grid, serially, 0.2 s limits,
+    into ``tmp_path / "docs"``."""
+    m, g = at.split("x")
+    return main(["bench", "acceptance", name, "--scheduler", "serial",
+                 "--no-progress", "--targets", m, "--groups", g,
+                 "--seeds", str(seeds), "--methods", methods,
+                 "--pyvrp-time-limit", "0.2", "--ortools-time-limit", "0.2",
+                 "--fair-time-limit", "0.2",
+                 "--journal", str(tmp_path / f"{name}.jsonl"),
+                 "--docs", str(tmp_path / "docs")])  # fmt: skip
+
+
 def test_the_plan_visits_every_target_once_with_the_planners_energies() -> None:
     scenario = paper_scenario(12, seed=0)
     params = PlanParams(n_uavs=6)
@@ -173,11 +188,7 @@ def test_the_pyvrp30_preset_runs_and_renders(tmp_path: Path) -> None:
     ]
     assert main(bad) == 2  # refused before anything runs
     assert not docs.exists()
-    assert main(["bench", "acceptance", "pyvrp30", "--scheduler", "serial",
-                 "--no-progress", "--targets", "8", "--groups", "2", "--seeds", "1",
-                 "--methods", "fair,pyvrp", "--pyvrp-time-limit", "0.2",
-                 "--fair-time-limit", "0.2",
-                 "--journal", str(tmp_path / "p.jsonl"), "--docs", str(docs)]) == 0  # fmt: skip
+    assert _small_sweep("pyvrp30", "fair,pyvrp", tmp_path, seeds=1) == 0
     rows = load_paper_rows(docs / "bench" / "pyvrp30.csv")
     assert [r["method"] for r in rows] == ["fair", "pyvrp"]
     meta = json.loads((docs / "bench" / "pyvrp30-meta.json").read_text("utf-8"))
@@ -238,11 +249,7 @@ def test_a_triples_cell_names_its_limit_and_bestknown_renders(tmp_path: Path) ->
         "utf-8"
     )
     docs = tmp_path / "docs"
-    assert main(["bench", "acceptance", "bestknown", "--scheduler", "serial",
-                 "--no-progress", "--targets", "8", "--groups", "2", "--seeds", "2",
-                 "--methods", "fair,pyvrp-triples", "--pyvrp-time-limit", "0.2",
-                 "--fair-time-limit", "0.2",
-                 "--journal", str(tmp_path / "b.jsonl"), "--docs", str(docs)]) == 0  # fmt: skip
+    assert _small_sweep("bestknown", "fair,pyvrp-triples", tmp_path, seeds=2) == 0
     rows = load_paper_rows(docs / "bench" / "bestknown.csv")
     by = {(r["method"], int(r["seed"])): float(r["max_energy_j"]) for r in rows}
     meta = json.loads((docs / "bench" / "bestknown-meta.json").read_text("utf-8"))
@@ -257,3 +264,20 @@ def test_a_triples_cell_names_its_limit_and_bestknown_renders(tmp_path: Path) ->
     assert float(cells[5]) == pytest.approx(sum(best) / 2 / 1e3, abs=0.05)
     fair_best = sum(by["fair", s] <= best[s] for s in (0, 1))
     assert cells[8] == str(fair_best)
+
+
+def test_the_60_target_criterion_names_the_best_known_plans(tmp_path: Path) -> None:
+    from bench.report import scale_criteria
+
+    assert _small_sweep("ortools30", "fair", tmp_path, seeds=1, at="60x4") == 0
+    assert _small_sweep("bestknown", "pyvrp-triples", tmp_path, seeds=1, at="60x4") == 0
+    bench = tmp_path / "docs" / "bench"
+    fair = load_paper_rows(bench / "ortools30.csv")[0]["max_energy_j"]
+    tri = load_paper_rows(bench / "bestknown.csv")[0]["max_energy_j"]
+    best = min(float(fair), float(tri)) / 1e3
+    (line,) = [
+        c for c in scale_criteria(bench) if c.what.startswith("M=60, N'=4: fair below")
+    ]
+    assert f"best known plans {best:.1f} kJ" in line.detail
+    above = 100.0 * (float(fair) / 1e3 / best - 1.0)
+    assert f"fair {above:.1f} % above them" in line.detail

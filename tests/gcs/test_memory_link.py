@@ -462,6 +462,10 @@ def test_upload_verify_and_fly_six_vehicles_in_virtual_time(
     assert all(s.hover and s.target is not None for s in samples)
 
 
+# The heaviest flight here: about 17 s of CPU alone, and past the module's
+# 60 s guard once when three test workers shared two cores; the guard is
+# for a hang, not a time limit.
+@pytest.mark.timeout(120)
 def test_fly_through_loss_and_duplication_replays_what_was_lost(
     small_plan: FlightPlan, capsys: pytest.CaptureFixture[str]
 ) -> None:
