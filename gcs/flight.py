@@ -21,8 +21,15 @@ messages and an injected time, returns the messages to send)::
                vehicle may clear (checks still settling) until arm_timeout_s;
                the vehicle's "PreArm: ..." texts name why
     STARTING   ArduPilot: DO_SET_MODE AUTO (3) then MISSION_START (300);
-               PX4: DO_SET_MODE AUTO.MISSION (main 4, sub 4)
-    FLYING     progress = the highest item the vehicle reached
+               PX4: DO_SET_MODE AUTO.MISSION (main 4, sub 4). A vehicle
+               that disarms on the ground before it is seen airborne (an
+               autopilot disarms one left idle: ArduPilot DISARM_DELAY, PX4
+               COM_DISARM_PRFLT; a real ArduCopter still accepts a
+               MISSION_START then, and stays on the ground) goes back to
+               ARMING, at most MAX_REARMS times
+    FLYING     progress (counted from the first send of the command that
+               takes off: its ACK may be lost, and at 100 x the retried
+               command can arrive after the landing) = the highest item reached
                (MISSION_ITEM_REACHED, "Reached command #N", MISSION_CURRENT
                while in the air; ArduPilot resets MISSION_CURRENT to 0 after
                it disarms), energy from BATTERY_STATUS; failures: early RTL
@@ -88,6 +95,9 @@ CAPACITY_PARAM = {"ardupilot": "BATT_CAPACITY", "px4": "BAT1_CAPACITY"}
 _PARAM_RETRY_S = 1.0
 _ARMING_TEXT_FRESH_S = 5.0
 _PARAM_WAIT_S = 5.0
+MAX_REARMS = 3
+"""How often a vehicle that disarmed on the ground before its takeoff is
+armed again before its flight fails."""
 CAPACITY_WARN_FRACTION = 0.15
 """Warn when the vehicle's battery and the plan's differ by more than this:
 the estimate at the nominal 3.7 V per cell is good to about that (a pack
@@ -360,6 +370,11 @@ class VehicleFlight:
     param_values: dict[str, float] = field(default_factory=dict)
     """What the vehicle answered for :attr:`expected_params`."""
     lost_since_s: float | None = None
+    rearms: int = 0
+    """Times it disarmed on the ground before its takeoff and was armed again."""
+    _armed_acked: bool = False  # its arm was accepted (and no re-arm since)
+    _disarmed_beats: int = 0  # HEARTBEATs in a row that said disarmed since
+    _takeoff_sent: bool = False  # the command that takes off went out
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
@@ -453,11 +468,18 @@ class VehicleFlight:
             # The position stream's clock only: a payload's RSSI reports carry
             # their samples' times, replays of old ones among them.
             self._clock.observe(int(msg.time_boot_ms), now_s)
+            if self.go_s is not None and self._go_boot_ms is None:
+                # The fleet went before this vehicle's clock was heard: its
+                # slot counts from its first report after the go (a little
+                # late), not in the gcs's seconds, which a simulator at 100 x
+                # would stretch a hundredfold.
+                self._go_boot_ms = self._clock.boot_ms_now(now_s)
         if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
             self.heartbeat_seen = True
             self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             self.custom_mode = int(msg.custom_mode)
-            if self.phase is Phase.FLYING:
+            self._disarmed_beats = 0 if self.armed else self._disarmed_beats + 1
+            if self._flying:
                 if self.armed:
                     self.armed_in_flight = True
                 if self._in_auto():
@@ -494,10 +516,10 @@ class VehicleFlight:
                 self.param_values[name] = value
         elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             self.current_seq = int(msg.seq)
-            if self.phase is Phase.FLYING and self.auto_seen and self.armed:
+            if self._flying and self.auto_seen and self.armed:
                 self.flown_seq = max(self.flown_seq, self.current_seq)
         elif isinstance(msg, mavlink2.MAVLink_mission_item_reached_message):
-            if self.phase is Phase.FLYING:
+            if self._flying:
                 self.reached_seq = max(self.reached_seq, int(msg.seq))
         elif isinstance(msg, mavlink2.MAVLink_extended_sys_state_message):
             self.landed_state = int(msg.landed_state)
@@ -512,7 +534,7 @@ class VehicleFlight:
         elif isinstance(msg, mavlink2.MAVLink_statustext_message):
             text = statustext(msg)
             reached = _REACHED_TEXT.match(text)
-            if reached and self.phase is Phase.FLYING:
+            if reached and self._flying:
                 self.reached_seq = max(self.reached_seq, int(reached[1]))
             # ArduPilot's arming checks: "PreArm: ..." (reported while
             # disarmed) and "Arm: ..." (the answer to an arm attempt).
@@ -523,7 +545,7 @@ class VehicleFlight:
                 self.prearm_texts.append(text)
                 if self.phase in (Phase.PREFLIGHT, Phase.ARMING):
                     self.events.append(f"sysid {self.sysid}: {text}")
-            if _is_fence_breach(text) and self.phase is Phase.FLYING:
+            if _is_fence_breach(text) and self._flying:
                 if self.fence_breach is None:
                     self.events.append(
                         f"sysid {self.sysid}: {text}: its fence sends it home"
@@ -535,6 +557,13 @@ class VehicleFlight:
                     self.events.append(f"sysid {self.sysid}: {self.cause}")
             if int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING:
                 self.last_text = text
+
+    @property
+    def _flying(self) -> bool:
+        """Its flight is under way: FLYING, or the command that takes off sent."""
+        return self.phase is Phase.FLYING or (
+            self.phase is Phase.STARTING and self._takeoff_sent
+        )
 
     @property
     def remaining_j(self) -> float | None:
@@ -630,12 +659,44 @@ class VehicleFlight:
         if takes_off and not self._in_slot(now_s, lead_s=self.arm_lead_s):
             return []
         if self.firmware == "px4":
+            self._takeoff_sent = True
             auto_mission = mavlink.do_set_mode(self.sysid, _PX4_AUTO, _PX4_MISSION)
             return [self._command(auto_mission, now_s)]
         if self._start_step == 0:
             auto = mavlink.do_set_mode(self.sysid, _ARDUPILOT_AUTO)
             return [self._command(auto, now_s)]
+        self._takeoff_sent = True
         return [self._command(mavlink.mission_start(self.sysid), now_s)]
+
+    def _disarmed_before_takeoff(self) -> bool:
+        """Armed (its ACK), then disarmed again on the ground, never seen
+        airborne: two HEARTBEATs in a row since the ACK say so (one could be
+        an older one, reordered; an autopilot may disarm before its next
+        HEARTBEAT says it was armed)."""
+        return (
+            self.phase in (Phase.STARTING, Phase.FLYING)
+            and self._armed_acked
+            and self._disarmed_beats >= 2
+            and not self.airborne_seen
+        )
+
+    def _rearm(self, now_s: float) -> list[Message]:
+        """Back to ARMING after a disarm before the takeoff (its slot has
+        passed by then: it starts as soon as it is armed and in AUTO)."""
+        if self.rearms >= MAX_REARMS:
+            return self._fail(
+                f"disarmed on the ground before its takeoff {self.rearms + 1} times"
+            )
+        self.rearms += 1
+        self.events.append(
+            f"sysid {self.sysid}: disarmed on the ground before its takeoff (an "
+            "autopilot disarms a vehicle left idle: ArduPilot DISARM_DELAY, PX4 "
+            "COM_DISARM_PRFLT); arming it again"
+        )
+        self._armed_acked = self._takeoff_sent = self._position_mode_ok = False
+        self._start_step = 0
+        self._goto(Phase.ARMING, now_s)
+        return self.poll(now_s)
 
     def handle(self, msg: Message, now_s: float) -> list[Message]:
         if int(msg.get_srcSystem()) != self.sysid:
@@ -672,6 +733,7 @@ class VehicleFlight:
                 self._position_mode_ok = True
                 return self.poll(now_s)
             if accepted:
+                self._armed_acked, self._disarmed_beats = True, 0
                 self._goto(Phase.STARTING, now_s)
                 return self._start_msgs(now_s)
             if result in _RETRY_RESULTS:
@@ -863,6 +925,8 @@ class VehicleFlight:
             return []
         if self.phase is Phase.PREFLIGHT:
             return self._preflight(now_s, elapsed)
+        if self._disarmed_before_takeoff():
+            return self._rearm(now_s)
         if self.phase is Phase.ARMING:
             if self._pending is None and now_s >= self._next_try_s:
                 if elapsed > self.arm_timeout_s:

@@ -11,12 +11,15 @@ clocks from every pair seen and maps either way.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 __all__ = ["BootClock"]
 
 _FIT_MIN_SPAN_S = 1.0
 """Vehicle seconds a clock must span before its fitted line is used."""
+_ANCHOR_WINDOW_S = 1.0
+"""gcs seconds of recent pairs :meth:`BootClock.boot_ms_now` anchors on."""
 
 
 @dataclass(slots=True)
@@ -39,6 +42,11 @@ class BootClock:
     _sbr: float = 0.0
     _last_boot_s: float = -math.inf
     _last_received_s: float = 0.0
+    _recent: deque[tuple[float, float]] = field(default_factory=deque)
+    """``(boot_s, received_s)`` of the pairs of the last :data:`_ANCHOR_WINDOW_S`."""
+    _fed: int = 0  # pairs observed, ever (a cache key that never repeats)
+    _offset_fed: int = -1  # ... when _offset_s was computed
+    _offset_s: float = 0.0  # max of boot - received * rate over _recent
 
     def observe(self, boot_ms: int, received_s: float) -> None:
         boot_s = boot_ms / 1000.0
@@ -46,6 +54,11 @@ class BootClock:
             self._origin = (boot_s, received_s)
             self._n = 0
             self._sb = self._sr = self._sbb = self._sbr = 0.0
+            self._recent.clear()
+        self._fed += 1
+        self._recent.append((boot_s, received_s))
+        while received_s - self._recent[0][1] > _ANCHOR_WINDOW_S:
+            self._recent.popleft()
         self._last_boot_s = boot_s
         self._last_received_s = received_s
         b, r = boot_s - self._origin[0], received_s - self._origin[1]
@@ -80,14 +93,25 @@ class BootClock:
 
     def boot_ms_now(self, gcs_s: float) -> float | None:
         """The vehicle's ``time_boot_ms`` now (``gcs_s`` on the gcs's clock):
-        the latest one heard plus the gcs time since, at the fitted rate (a
-        simulator's achieved speedup drifts under load, so the latest pair is
-        a better anchor than the whole line); None before any pair, the latest
-        one heard until the line is fitted."""
+        from the recent pairs (a simulator's achieved speedup drifts under
+        load, so they are a better anchor than the whole line), each plus the
+        gcs time since at the fitted rate, the latest of them: a report can
+        only arrive late, and a gcs that reads a backlog of reports in one go
+        (a loaded machine; at 100 x, 100 ms behind is 10 s of flight) would
+        otherwise see the vehicle's clock lag by the backlog. None before any
+        pair; the latest one heard until the line is fitted."""
         if self._origin is None:
             return None
         line = self._line()
-        ahead_s = 0.0
-        if line is not None:
-            ahead_s = max(gcs_s - self._last_received_s, 0.0) / line[3]
-        return 1000.0 * (self._last_boot_s + ahead_s)
+        if line is None:
+            return 1000.0 * self._last_boot_s
+        rate = 1.0 / line[3]
+        if gcs_s >= self._last_received_s:  # after every pair: one offset
+            if self._offset_fed != self._fed:  # polled far more often than fed
+                self._offset_fed = self._fed
+                self._offset_s = max(b - r * rate for b, r in self._recent)
+            return 1000.0 * (self._offset_s + gcs_s * rate)
+        return 1000.0 * max(
+            boot_s + max(gcs_s - received_s, 0.0) * rate
+            for boot_s, received_s in self._recent
+        )

@@ -313,9 +313,17 @@ _AP_FLIGHT_PARAMS: dict[str, tuple[str, float]] = {
     "LAND_ALT_LOW": ("land_alt_low_m", 100.0),
     "RTL_ALT": ("rtl_alt_m", 100.0),
     "RTL_LOIT_TIME": ("rtl_loiter_s", 1000.0),
+    "DISARM_DELAY": ("disarm_delay_s", 1.0),
 }
-"""ArduCopter's flight parameters (cm/s, cm, ms) -> the FlightParams field
+"""ArduCopter's flight parameters (cm/s, cm, ms, s) -> the FlightParams field
 and the factor from its unit: the simulated copter flies what they say."""
+AP_ARMING_DELAY_S = 2.0
+"""ArduCopter's ARM_DELAY_MS (Copter's config.h): its motors stay still for
+2 s after arming, so a takeoff (AUTO or GUIDED) starts no earlier."""
+_PX4_FLIGHT_PARAMS: dict[str, tuple[str, float]] = {
+    "COM_DISARM_PRFLT": ("disarm_delay_s", 1.0),
+}
+"""PX4's, as :data:`_AP_FLIGHT_PARAMS` (COM_DISARM_PRFLT < 0 turns it off)."""
 
 
 class SimVehicle:
@@ -607,6 +615,8 @@ class SimVehicle:
                 self._record_energy()
                 # ArduCopter disarms on touchdown (AP_Arming_Copter::disarm)
                 out.append(self._text(self._disarmed_text("Landed, disarmed")))
+            elif isinstance(ev, fm.AutoDisarmed):
+                out.append(self._text(self._disarmed_text("Disarmed")))
             elif isinstance(ev, fm.MissionComplete):
                 if not self.ardupilot:  # ArduCopter says nothing here
                     out.append(self._text("Mission complete"))
@@ -738,7 +748,7 @@ class SimVehicle:
             self.params[name] = self._decode_param(name, msg.param_value)
             if name.startswith(("FENCE_", "GF_")):
                 self._rebuild_fence()
-            if name in _AP_FLIGHT_PARAMS:
+            if name in self._flight_param_names:
                 self.flight = self._flight_params()
             return [self._param_value(index)]
         if kind == "PING" and msg.target_system == 0:
@@ -826,6 +836,8 @@ class SimVehicle:
         force = _int_or(p2, 0) == FORCE_MAGIC
         if _int_or(p1, 0) != 1:
             if self.state.armed and not self.state.landed and not force:
+                if self.ardupilot:  # AP_Arming_Copter::disarm: no text
+                    return RESULT_FAILED, []
                 return RESULT_DENIED, [self._text("Disarm: vehicle is airborne")]
             was = self.state.armed
             self.state = fm.disarm(self.state)
@@ -853,7 +865,10 @@ class SimVehicle:
         if not self.has_fix(now_s):
             return "PreArm: Need Position Estimate"
         if self.ardupilot:
-            if mode and self.state.mode is Mode.AUTO:
+            auto = self.state.mode is Mode.AUTO
+            if auto and not self.plan.has_items:  # Mode::requires_mission
+                return f"{'Arm' if mode else 'PreArm'}: Mode requires mission"
+            if mode and auto:
                 return "Arm: Mode not armable"  # ModeAuto::allows_arming
             # AP_BattMonitor_Backend::arming_checks
             if self.params["BATT_ARM_VOLT"] > battery.voltage_v(self.state.consumed_j):
@@ -905,7 +920,9 @@ class SimVehicle:
         if refusal is not None:
             return RESULT_FAILED, refusal
         if mode is Mode.AUTO and not self.plan.has_items:
-            return RESULT_FAILED, [self._text("Mode AUTO refused: no mission")]
+            refused = self._auto_refused()
+            if refused is not None:
+                return RESULT_FAILED, refused
         changed = mode is not self.state.mode
         self.state, events = fm.set_mode(
             self.state,
@@ -919,9 +936,28 @@ class SimVehicle:
             out.append(self._text(f"Mode {mode_name(mode, self.config.autopilot)}"))
         return RESULT_ACCEPTED, out
 
+    def _auto_refused(self) -> list[Any] | None:
+        """The refusal of AUTO without a mission (None: accepted). ArduCopter's
+        ``ModeAuto::init`` needs one only while armed (``Copter::set_mode``
+        ignores the mode's checks when disarmed) and says so in
+        ``mode_change_failed``'s words."""
+        if not self.ardupilot:
+            return [self._text("Mode AUTO refused: no mission")]
+        if not self.state.armed:
+            return None
+        text = "Mode change to AUTO failed: init failed"
+        return [self._text(text, fm.SEVERITY_WARNING)]
+
     def _mission_start(self, first: float, now_s: float) -> tuple[int, list[Any]]:
+        """MISSION_START. ArduCopter's handler only needs AUTO to be set, which
+        a disarmed vehicle always allows: it switches, starts the mission
+        (its first item's "Mission: N NAME") and stays on the ground."""
         if not self.plan.has_items:
-            return RESULT_FAILED, [self._text("Mission start refused: no mission")]
+            refused = self._auto_refused()
+            if refused is not None:
+                return RESULT_FAILED, refused
+        if not self.state.armed and self.ardupilot:
+            return RESULT_ACCEPTED, self._start_disarmed()
         if not self.state.armed:
             return RESULT_DENIED, [self._text("Mission start refused: not armed")]
         refusal = self._position_refusal(Mode.AUTO, now_s)  # it switches to AUTO
@@ -940,8 +976,23 @@ class SimVehicle:
         started = [] if self.ardupilot else [self._text("Mission started")]
         return RESULT_ACCEPTED, [*self._events(events), *started]
 
+    def _start_disarmed(self) -> list[Any]:
+        """An ArduCopter's MISSION_START while disarmed: AUTO, at its first item."""
+        self.state = replace(
+            self.state, mode=Mode.AUTO, mission_running=False, mission_complete=False
+        )
+        if not self.plan.has_items:
+            return []
+        first = self.plan.first_seq
+        self.state = replace(self.state, current_seq=first)
+        command = self.plan.items[first].command
+        event = fm.CurrentChanged(seq=first, time_s=self.state.time_s, command=command)
+        return self._events([event])
+
     def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
         if not self.state.armed:
+            if self.ardupilot:  # ModeGuided::do_user_takeoff: no text
+                return RESULT_FAILED, []
             return RESULT_DENIED, [self._text("Takeoff refused: not armed")]
         refusal = self._position_refusal(Mode.GUIDED, now_s)
         if refusal is not None:
@@ -950,10 +1001,12 @@ class SimVehicle:
         self.state = replace(self.state, mode=mode)
         alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else None
         self.state = fm.takeoff(self.state, alt_m=alt, params=self.flight)
-        return RESULT_ACCEPTED, [self._text("Taking off")]
+        return RESULT_ACCEPTED, [] if self.ardupilot else [self._text("Taking off")]
 
     def _set_current(self, seq: int) -> tuple[int, list[Any]]:
         if not self.first_seq <= seq < len(self.plan.items):
+            if self.ardupilot:  # AP_Mission::set_current_cmd refused: no text
+                return RESULT_DENIED, []
             return RESULT_DENIED, [self._text(f"Set current refused: no item {seq}")]
         self.state, events = fm.set_current(
             self.state, seq, plan=self.plan, params=self.flight
@@ -1015,15 +1068,23 @@ class SimVehicle:
 
     # -- parameters ----------------------------------------------------------
 
+    @property
+    def _flight_param_names(self) -> dict[str, tuple[str, float]]:
+        return _AP_FLIGHT_PARAMS if self.ardupilot else _PX4_FLIGHT_PARAMS
+
     def _flight_params(self) -> fm.FlightParams:
         """The flight model as its parameters say (ArduPilot: the speeds,
-        landing and RTL loiter ArduCopter reads from WPNAV_*, LAND_*, RTL_*)."""
-        if not self.ardupilot:
-            return self.config.flight
+        landing, RTL loiter and auto-disarm ArduCopter reads from WPNAV_*,
+        LAND_*, RTL_*, DISARM_DELAY; PX4: its auto-disarm, COM_DISARM_PRFLT)."""
         values: dict[str, Any] = {
             field_name: self.params[name] / scale
-            for name, (field_name, scale) in _AP_FLIGHT_PARAMS.items()
+            for name, (field_name, scale) in self._flight_param_names.items()
         }
+        # ArduCopter constrains DISARM_DELAY to 0..127 s; both take < 0 as off
+        top = 127.0 if self.ardupilot else math.inf
+        values["disarm_delay_s"] = min(max(values["disarm_delay_s"], 0.0), top)
+        if self.ardupilot:
+            values["arming_delay_s"] = AP_ARMING_DELAY_S
         try:
             return replace(self.config.flight, **values)
         except ValueError:
@@ -1051,6 +1112,10 @@ class SimVehicle:
                 "FENCE_MARGIN": 2.0,
             }
         return {
+            **{
+                name: round(getattr(self.config.flight, field_name) * scale, 6)
+                for name, (field_name, scale) in _PX4_FLIGHT_PARAMS.items()
+            },
             "MAV_SYS_ID": float(self.config.sysid),
             "BAT1_CAPACITY": float(round(battery.capacity_mah)),
             "BAT1_N_CELLS": 4.0,
@@ -1074,6 +1139,7 @@ class SimVehicle:
             "LAND_ALT_LOW",
             "RTL_ALT",
             "RTL_LOIT_TIME",
+            "DISARM_DELAY",
         }
     )
 

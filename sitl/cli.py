@@ -102,6 +102,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "ArduCopter LAND_ALT_LOW)",
     )
     f.add_argument(
+        "--disarm-delay",
+        type=int,
+        default=0,
+        help="armed and idle on the ground this long, a vehicle disarms, whole "
+        "s (ArduCopter DISARM_DELAY, PX4 COM_DISARM_PRFLT; both 10 by default). "
+        "0 = never, the default here: at --speedup 100, 10 s of flight is "
+        "100 ms of wall time, less than a loaded machine's command round trips",
+    )
+    f.add_argument(
         "--home",
         metavar="LAT,LON[,ALT]",
         help="home of every vehicle (default: each vehicle at its world.json "
@@ -252,6 +261,7 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
             land_speed_m_s=args.land_speed,
             land_alt_low_m=args.land_alt_low,
             rssi_hz=args.rssi_hz,
+            disarm_delay_s=args.disarm_delay,
             battery=battery,
         )
     except ValueError as err:

@@ -18,6 +18,17 @@ descents: a rotorcraft going straight up or down still carries its weight).
 Before a climb from the ground the motors spool up for ``spool_up_s`` (the
 vehicle is still on the ground, as ArduCopter reports it after arming).
 
+After arming the motors stay still for ``arming_delay_s`` (ArduCopter's
+ARM_DELAY_MS, 2 s): a takeoff's spool-up waits for it.
+
+Auto-disarm: a vehicle left armed on the ground with nothing to do (no
+takeoff under way: armed in GUIDED, in AUTO waiting for MISSION_START, or
+a takeoff still in the arming delay) disarms after ``disarm_delay_s``
+(ArduCopter's ``Copter::auto_disarm_check`` with DISARM_DELAY, 10 s by
+default; PX4's COM_DISARM_PRFLT) with an :class:`AutoDisarmed` event; 0
+turns it off. So an ArduCopter with DISARM_DELAY 2 s or less never gets off
+the ground (the real one neither).
+
 Geofence (:class:`FenceModel`, ArduCopter's ``AC_Fence`` as far as a mission
 needs it): while armed and airborne, :func:`step` checks the fence every
 :data:`FENCE_CHECK_S` of simulated time (the step is cut there, so a fast
@@ -136,6 +147,12 @@ class FlightParams:
     """ArduCopter's LAND_ALT_LOW."""
     rssi_hz: float = 5.0
     spool_up_s: float = 1.0
+    disarm_delay_s: float = 10.0
+    """ArduCopter's DISARM_DELAY (PX4's COM_DISARM_PRFLT): armed and idle on
+    the ground this long, the vehicle disarms (0: never)."""
+    arming_delay_s: float = 0.0
+    """Motors still after arming: a takeoff's spool-up starts no earlier
+    (ArduCopter: ARM_DELAY_MS, 2 s, which its flavour sets)."""
     battery: BatteryModel = field(default_factory=BatteryModel)
 
     def __post_init__(self) -> None:
@@ -156,6 +173,8 @@ class FlightParams:
             "rtl_loiter_s",
             "land_alt_low_m",
             "spool_up_s",
+            "disarm_delay_s",
+            "arming_delay_s",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
@@ -383,6 +402,13 @@ class Landed:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class AutoDisarmed:
+    """Disarmed on the ground after :attr:`FlightParams.disarm_delay_s` idle."""
+
+    time_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class MissionComplete:
     """The mission ran past its last item."""
 
@@ -413,6 +439,7 @@ Event: TypeAlias = (
     | CurrentChanged
     | HoverSample
     | Landed
+    | AutoDisarmed
     | MissionComplete
     | FenceBreach
     | Text
@@ -446,6 +473,11 @@ class VehicleState:
     """The FENCE_TYPE bits breached at the last check."""
     rtl_ceiling_m: float | None = None
     """RTL returns no higher than this (the altitude fence's, when on)."""
+    idle_since_s: float | None = None
+    """Since when it sits armed on the ground with nothing to do (None: it
+    does not): the auto-disarm's timer."""
+    armed_s: float | None = None
+    """When it armed (None: disarmed): the arming delay counts from here."""
 
 
 def prepare_plan(
@@ -496,12 +528,18 @@ def prepare_plan(
 
 def arm(state: VehicleState) -> VehicleState:
     """Arm (the caller checks the preconditions). Arming in AUTO starts the mission."""
-    return replace(state, armed=True)
+    return replace(state, armed=True, armed_s=state.time_s, idle_since_s=None)
 
 
 def disarm(state: VehicleState) -> VehicleState:
     return replace(
-        state, armed=False, queue=(), mission_running=False, vel_enu_m_s=(0.0, 0.0, 0.0)
+        state,
+        armed=False,
+        queue=(),
+        mission_running=False,
+        vel_enu_m_s=(0.0, 0.0, 0.0),
+        idle_since_s=None,
+        armed_s=None,
     )
 
 
@@ -520,9 +558,29 @@ def _lift_off(
     state: VehicleState, queue: tuple[Activity, ...], params: FlightParams
 ) -> tuple[Activity, ...]:
     """``queue`` preceded by a spool-up when it climbs away from the ground."""
-    if state.landed and queue and isinstance(queue[0], Climb) and params.spool_up_s:
+    delayed = params.spool_up_s > 0 or params.arming_delay_s > 0
+    if state.landed and queue and isinstance(queue[0], Climb) and delayed:
         return (Spool(duration_s=params.spool_up_s), *queue)
     return queue
+
+
+def _motors_live_s(state: VehicleState, params: FlightParams) -> float:
+    """When the arming delay ends (its motors may spin from then on)."""
+    if state.armed_s is None:
+        return state.time_s
+    return state.armed_s + params.arming_delay_s
+
+
+def _idle(state: VehicleState, params: FlightParams) -> bool:
+    """Armed on the ground with nothing to do, or a spool-up still waiting
+    for the arming delay: what the auto-disarm counts."""
+    if not (state.armed and state.landed):
+        return False
+    if not state.queue:
+        return True
+    head = state.queue[0]
+    waiting = state.time_s < _motors_live_s(state, params) - _EPS
+    return isinstance(head, Spool) and head.end_s is None and waiting
 
 
 def set_mode(
@@ -725,6 +783,8 @@ def step(
         if watch and state.armed and not state.landed:
             until = min(t_end, state.time_s + FENCE_CHECK_S)
         state, evs = _advance(state, plan, until, params)
+        if state.idle_since_s is not None and not _idle(state, params):
+            state = replace(state, idle_since_s=None)  # a takeoff began
         events.extend(evs)
         state, events = _battery_failsafe(state, plan, params, events)
         if watch and fence is not None and state.time_s >= until - _EPS:
@@ -870,14 +930,22 @@ def _advance(
         if state.mission_running and state.armed:
             return _begin_item(state, plan, state.current_seq + 1, params)
         if state.landed:
-            return replace(state, time_s=t_end, vel_enu_m_s=(0.0, 0.0, 0.0)), []
+            return _idle_on_ground(state, t_end, params)
         avail = _hover_cut(state, params, avail)
         still = replace(state, time_s=state.time_s + avail, vel_enu_m_s=(0.0, 0.0, 0.0))
         return _charge(still, params, horizontal_m=0.0, hover_s=avail), []
     head, rest = state.queue[0], state.queue[1:]
     e, n, u = state.pos_enu
     if isinstance(head, Spool):
+        live = _motors_live_s(state, params)
+        if head.end_s is None and state.time_s < live - _EPS:
+            return _idle_on_ground(state, min(t_end, live), params)
         if head.end_s is None:
+            # The arming delay is over; an auto-disarm due now comes first
+            # (ArduCopter with DISARM_DELAY 2 s disarms as the delay ends).
+            disarmed, disarm_events = _idle_on_ground(state, state.time_s, params)
+            if disarm_events:
+                return disarmed, disarm_events
             head = replace(head, end_s=state.time_s + head.duration_s)
         assert head.end_s is not None
         if head.end_s <= t_end:
@@ -950,6 +1018,24 @@ def _advance(
         vel_enu_m_s=(0.0, 0.0, vz),
     )
     return _charge(down, params, horizontal_m=0.0, hover_s=used), []
+
+
+def _idle_on_ground(
+    state: VehicleState, t_end: float, params: FlightParams
+) -> tuple[VehicleState, list[Event]]:
+    """On the ground, idle (:func:`_idle`) until ``t_end``; armed, it
+    disarms once it has been so for ``disarm_delay_s``."""
+    still = (0.0, 0.0, 0.0)
+    if not state.armed or params.disarm_delay_s <= 0:
+        idle = replace(state, time_s=t_end, vel_enu_m_s=still, idle_since_s=None)
+        return idle, []
+    since = state.time_s if state.idle_since_s is None else state.idle_since_s
+    due = since + params.disarm_delay_s
+    if due > t_end + _EPS:
+        idle = replace(state, time_s=t_end, vel_enu_m_s=still, idle_since_s=since)
+        return idle, []
+    at = max(due, state.time_s)
+    return disarm(replace(state, time_s=at)), [AutoDisarmed(time_s=at)]
 
 
 def _air_cut(state: VehicleState, params: FlightParams, seconds: float) -> float:

@@ -41,6 +41,11 @@ _FLAGS: tuple[tuple[str, type[Any], str], ...] = (
     ("--rtl-loiter-s", float, "hover over home before an RTL lands, s (5)"),
     ("--land-speed", float, "landing speed below --land-alt-low, m/s (0.5)"),
     ("--land-alt-low", float, "m (10)"),
+    (
+        "--disarm-delay",
+        int,
+        "armed and idle on the ground, it disarms after whole s (0: never)",
+    ),
     ("--home", str, "LAT,LON[,ALT] (default: world home)"),
     ("--move-j-per-m", float, "e_mo J per horizontal metre (13.19)"),
     ("--hover-j-per-s", float, "J per hover second (154.355)"),

@@ -13,7 +13,10 @@ what a user runs. Scenarios (``--scenario``):
   vehicles pushing to a ``udpin`` port
   (QGroundControl style) and fly and locate that one.
 - ``prearm``: three vehicles pushing to ``udpin``, sysid 3 with
-  ``BATT_ARM_VOLT`` above its battery voltage, so its pre-arm check fails.
+  ``BATT_ARM_VOLT`` above its battery voltage, so its pre-arm check fails;
+  sysids 1 and 2 with ``DISARM_DELAY`` 5 s under a 9 s arm lead
+  (``--arm-lead-s``), so each disarms on the ground before its takeoff and
+  is armed again.
 """
 
 from __future__ import annotations
@@ -138,7 +141,9 @@ def scenario_prearm(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
     out = work / "prearm"
     steps.append(plan(out, "--anchor-radius", "40"))
     # Only vehicle 3 gets the failing check: a pack voltage it cannot reach.
-    with vehicles(out, work / "sitl-ok", binary, speedup, vehicles=2):
+    with vehicles(
+        out, work / "sitl-ok", binary, speedup, vehicles=2, params={"DISARM_DELAY": 5}
+    ):
         bad_config = SitlConfig(
             binary=binary,
             parent_dir=work / "sitl-bad",
@@ -153,7 +158,8 @@ def scenario_prearm(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
         with ArduPilotSitl(bad_config):
             spec = f"udpin:127.0.0.1:{UDP_PORT}"
             steps.append(gcs("upload", str(out), "--vehicles", spec))
-            steps.append(gcs("fly", str(out), "--vehicles", spec, "--arm-timeout", "8"))
+            fly = ("fly", str(out), "--vehicles", spec, "--arm-timeout", "8")
+            steps.append(gcs(*fly, "--arm-lead-s", "9"))
     return {"steps": steps, "fixes": {"prearm": fixes(out)}}
 
 

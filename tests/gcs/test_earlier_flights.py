@@ -376,8 +376,10 @@ def test_through_loss_the_second_flight_replays_only_its_own_samples(
     keys = {s.key for s in journal}
     assert all(t > ended[s] for s, t, _ in keys)  # nothing of the first flight
     # At 100x a start command whose ACK is lost can be retried after the
-    # vehicle landed, and fail it (refused: not armed); such a vehicle's
-    # lost samples are not asked for. The others hold exactly their own.
+    # vehicle landed: ArduCopter accepts it disarmed and the flight counts
+    # what it saw from the first send, so such a vehicle lands ok (seed 7:
+    # all six). One whose every retry is lost fails, and its lost samples
+    # are not asked for. The others hold exactly their own.
     ok = {s for s, f in second.flights.items() if f.ok}
     assert len(ok) >= 4
     assert {k for k in keys if k[0] in ok} == {

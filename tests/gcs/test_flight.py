@@ -10,7 +10,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import mavlink
 from gcs.collect import Collector
-from gcs.flight import Phase, VehicleFlight, WaypointInfo
+from gcs.flight import MAX_REARMS, Phase, VehicleFlight, WaypointInfo
 from gcs.journal import Sample, sample_to_line
 from planner.types import GeoPoint
 
@@ -137,6 +137,63 @@ def test_ardupilot_guided_arm_retry_auto_mission_start_then_landed() -> None:
     assert f.phase is Phase.LANDED
     assert f.ok
     assert f.used_j == 90_500
+
+
+def test_a_vehicle_disarmed_on_the_ground_before_its_takeoff_is_armed_again() -> None:
+    """Two disarmed HEARTBEATs since the arm's ACK, never airborne (an
+    ArduCopter's DISARM_DELAY; it accepts a MISSION_START disarmed): back to
+    GUIDED, arm, AUTO, MISSION_START; MAX_REARMS times, then it fails."""
+    f = flight()
+    armed_and_started(f)
+    t = 1.0
+    for n in range(1, MAX_REARMS + 2):
+        f.handle(landed(1), t)
+        assert f.handle(heartbeat(armed=False, mode=3), t) == []  # one could be stale
+        out = f.handle(heartbeat(armed=False, mode=3), t + 1.0)
+        if n > MAX_REARMS:
+            break
+        assert commands(out) == [GUIDED]
+        assert f.phase is Phase.ARMING
+        assert f.rearms == n
+        assert f.events[-1].startswith(f"sysid {SYSID}: disarmed on the ground before")
+        assert commands(f.handle(ack(176), t + 1.1)) == [ARM]
+        assert commands(f.handle(ack(400), t + 1.2)) == [(176, 1.0, 3.0, 0.0)]
+        # a disarmed HEARTBEAT sent before the arm, arriving after its ACK
+        assert f.handle(heartbeat(armed=False, mode=4), t + 1.25) == []
+        assert f.handle(heartbeat(armed=True, mode=4), t + 1.26) == []
+        assert commands(f.handle(ack(176), t + 1.3)) == [(300, 0.0, 0.0, 0.0)]
+        f.handle(ack(300), t + 1.4)
+        assert f.phase is Phase.FLYING
+        t += 10.0
+    assert f.phase is Phase.FAILED
+    assert f.state_text == (
+        f"failed: disarmed on the ground before its takeoff {MAX_REARMS + 1} times"
+    )
+
+
+def test_a_flight_flown_while_its_start_ack_was_lost_lands_ok() -> None:
+    """At 100 x a MISSION_START whose ACK is lost is retried after the
+    vehicle flew and landed (a real ArduCopter accepts it disarmed): what it
+    reported from the first send counts, and it is not armed again."""
+    f = flight()
+    assert commands(ready(f)) == [GUIDED]
+    assert commands(f.handle(ack(176), 0.15)) == [ARM]
+    assert commands(f.handle(ack(400), 0.2)) == [(176, 1.0, 3.0, 0.0)]
+    assert commands(f.handle(ack(176), 0.3)) == [(300, 0.0, 0.0, 0.0)]
+    for m in (heartbeat(armed=True, mode=3), landed(2)):
+        f.handle(m, 0.5)
+    for seq in range(1, 8):
+        f.handle(reached(seq), 0.5 + 0.1 * seq)
+    for m in (heartbeat(armed=False, mode=3), landed(1), heartbeat(armed=False)):
+        f.handle(m, 1.4)
+    assert f.phase is Phase.STARTING
+    assert commands(f.poll(10.0)) == [(300, 0.0, 0.0, 0.0)]  # the retry
+    f.handle(ack(300), 10.1)
+    f.poll(10.2)
+    assert f.phase is Phase.LANDED
+    assert f.ok, f.cause
+    assert f.rearms == 0
+    assert f.progress_text() == "7/7"
 
 
 def test_completion_survives_mission_current_reset_after_disarm() -> None:

@@ -29,7 +29,7 @@ from gcs.errors import (
     VehicleMismatchError,
 )
 from gcs.fleet_flight import FlightOptions, FlightResult, fly, open_flight, report
-from gcs.flight import FlightPlan, load_flight_plan
+from gcs.flight import MAX_REARMS, FlightPlan, load_flight_plan
 from gcs.journal import JournalWriteError, Sample, read_journal
 from gcs.link import LINK_LOSS_S, Fleet, MemoryLink, Received, UdpLink, VirtualClock
 from gcs.mission_client import (
@@ -483,6 +483,28 @@ def test_fly_through_loss_and_duplication_replays_what_was_lost(
     assert result.missing == {}
     keys = {(s.sysid, s.time_boot_ms, s.beacon) for s in samples}
     assert len(keys) == len(samples) == sum(result.sent.values())
+
+
+@pytest.mark.parametrize("fixture", ["small_plan", "small_px4_plan"])
+def test_a_vehicle_that_disarms_before_its_takeoff_is_armed_again_and_flies(
+    fixture: str, request: pytest.FixtureRequest, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Each vehicle auto-disarms 3 s after it arms (ArduCopter DISARM_DELAY,
+    PX4 COM_DISARM_PRFLT), before the 5 s arm lead ends: the gcs sees it
+    disarmed on the ground, arms it again and starts it at once; every
+    vehicle lands, and the event names why. (An ArduCopter's takeoff waits
+    2 s after arming, and the disarm timer runs meanwhile: the restart's four
+    round trips have 1 s of its time, at 100 x not always enough.)"""
+    fp: FlightPlan = request.getfixturevalue(fixture)
+    sim = memory_sim(fp, flight=replace(FAST, disarm_delay_s=3.0))
+    result, samples = fly_in_memory(fp, sim)
+    err = capsys.readouterr().err
+    assert all(f.ok for f in result.flights.values()), err[-3000:]
+    assert all(1 <= f.rearms <= MAX_REARMS for f in result.flights.values())
+    for s in fp.sysids:
+        assert f"sysid {s}: disarmed on the ground before its takeoff" in err
+    assert result.missing == {}
+    assert len(samples) == sum(result.sent.values()) > 0
 
 
 def test_a_vehicle_killed_mid_flight_is_reported_by_sysid(

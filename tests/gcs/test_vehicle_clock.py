@@ -41,13 +41,16 @@ def test_the_line_removes_arrival_jitter(speedup: float, seed: int) -> None:
     # The line passes through the mean delay (5 ms); what is left is its spread.
     err = mapped - true_s - 0.005
     assert np.max(np.abs(err)) < 0.002
-    # The vehicle's time now, predicted from its latest report.
+    # The vehicle's time now, predicted from its recent reports.
     later = float(arrived[-1]) + 0.5 / speedup
     got = c.boot_ms_now(later)
     assert got is not None
-    expected = boots[-1] + 500.0
-    # Late by at most the latest report's delay (10 ms of wall time).
-    assert expected - 10.0 * speedup - 1.0 <= got <= expected + 1.0
+    true_ms = (later - t0) * speedup * 1000.0
+    # Late by about the least delay of the recent reports (of 0-10 ms of wall
+    # time: the newest report alone could be 10 ms late), give or take the
+    # fitted rate's error over the extrapolation (0.5 ms of wall time).
+    least_ms = float(np.min((arrived - true_s)[true_s > later - 1.0])) * 1000.0
+    assert true_ms - (least_ms + 0.5) * speedup <= got <= true_ms + 0.5 * speedup
 
 
 def test_a_clock_that_goes_back_starts_over() -> None:
@@ -60,3 +63,21 @@ def test_a_clock_that_goes_back_starts_over() -> None:
     for k in range(1, 10):
         c.observe(500 + 1000 * k, 200.0 + 2.0 * k)  # now at half speed
     assert c.at(2500, 0.0) == pytest.approx(204.0)
+
+
+def test_a_backlog_read_in_one_go_does_not_set_the_clock_back() -> None:
+    """At 100 x the position stream comes at 25 Hz of wall time (a report per
+    4 s of flight). The gcs stalls 100 ms and reads the reports queued
+    meanwhile at once: the vehicle's time now stays within a report of the
+    truth, where the latest report read alone says 10 s (100 ms) less."""
+    c = BootClock()
+    period_ms, wall_s = 4000, 0.04
+    for k in range(400):  # 16 s of gcs time
+        c.observe(period_ms * k, 10.0 + wall_s * k)
+    late = 10.0 + wall_s * 399 + 0.1  # stalled: reports 400 and 401 queued
+    true_ms = period_ms * 399 + 0.1 * 100 * 1000.0
+    for k in (400, 401):
+        c.observe(period_ms * k, late)
+        got = c.boot_ms_now(late)
+        assert got is not None
+        assert true_ms - period_ms <= got <= true_ms + 50.0

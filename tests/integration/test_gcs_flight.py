@@ -183,6 +183,34 @@ def sim6() -> Iterator[SimProcess]:
         yield sim
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_vehicles_that_disarm_before_their_takeoff_are_armed_again_over_udp(
+    small_plan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The simulator as a process, DISARM_DELAY 5 s (``--disarm-delay``),
+    under a 9 s arm lead (``--arm-lead-s``): every vehicle disarms on the
+    ground before its takeoff, ``gcs fly`` arms it again and starts it at
+    once, and every one lands ok. At 20 x a restart's last two round trips
+    (AUTO, MISSION_START after the arm) have 250 ms of wall time before the
+    next disarm, and a vehicle escapes the first one only if it arms 4 s
+    (200 ms) late."""
+    out = plan_copy(small_plan, tmp_path)
+    args = ["--vehicles", "6", "--base-port", "0", "--speedup", "20", "--boot-s", "1"]
+    with SimProcess(
+        [*args, "--disarm-delay", "5", "--world", str(out / "world.json")]
+    ) as sim:
+        spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
+        assert gcs_here(capsys, "upload", str(out), "--vehicles", spec)[0] == 0
+        code, _, err = gcs_here(
+            capsys, "fly", str(out), "--vehicles", spec, "--arm-lead-s", "9"
+        )
+    assert code == 0, err[-3000:]
+    for sysid in range(1, 7):
+        assert f"sysid {sysid}: disarmed on the ground before its takeoff" in err
+    assert "fly: 6 of 6 vehicles completed" in err, err[-3000:]
+
+
 @pytest.mark.timeout(60)
 def test_mismatched_sysid_refused_before_upload(
     small_plan: Path, sim6: SimProcess, capsys: pytest.CaptureFixture[str]

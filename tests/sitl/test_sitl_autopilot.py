@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from planner.geo import LocalFrame
 from planner.types import Beacon, GeoPoint, MissionItem, PathLossModel, World
 from sitl.autopilot import DEFAULT_HOME, SimVehicle, VehicleConfig
+from sitl.modes import Mode
 from sitl.radio import path_loss_dbm
 
 NAN = math.nan
@@ -139,12 +140,28 @@ def test_ignores_messages_for_other_vehicles() -> None:
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_arming_needs_no_mission_but_auto_does(autopilot: str) -> None:
-    """Neither autopilot checks for a mission before arming; AUTO needs one."""
+    """Neither autopilot checks for a mission before arming; AUTO needs one
+    (ArduCopter only while armed: disarmed, as the real SITL, it accepts
+    MISSION_START with no mission, switches to AUTO and stays put)."""
     v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot=autopilot))  # type: ignore[arg-type]
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
-    assert ack_of(v.handle(cmd(400, 0.0), now_s=0), 400) == 0
     out = v.handle(cmd(300, 0.0, 0.0), now_s=0)
     assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
+    if autopilot == "ardupilot":
+        assert texts(out) == ["Mode change to AUTO failed: init failed"]
+    assert ack_of(v.handle(cmd(400, 0.0), now_s=0), 400) == 0
+    out = v.handle(cmd(300, 0.0, 0.0), now_s=0)
+    if autopilot == "ardupilot":
+        assert ack_of(out, 300) == 0
+        assert texts(out) == []
+        assert v.state.mode is Mode.AUTO
+        assert not v.state.armed
+        out = v.handle(cmd(400, 1.0), now_s=0)  # no arming in AUTO without one
+        assert ack_of(out, 400) == mavlink2.MAV_RESULT_FAILED
+        assert texts(out) == ["Arm: Mode requires mission"]
+        assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0  # GUIDED
+    else:
+        assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
     items = mission() if autopilot == "ardupilot" else mission()[1:]
     if autopilot == "px4":
         items = [MissionItem(**{**_fields(it), "seq": i}) for i, it in enumerate(items)]
@@ -182,7 +199,8 @@ def test_nan_params_and_unknown_command() -> None:
     assert (
         ack_of(v.handle(cmd(31337), now_s=0), 31337) == mavlink2.MAV_RESULT_UNSUPPORTED
     )
-    assert ack_of(v.handle(cmd(300), now_s=0), 300) == mavlink2.MAV_RESULT_FAILED
+    # disarmed, ArduCopter accepts MISSION_START even with no mission (as the real SITL)
+    assert ack_of(v.handle(cmd(300), now_s=0), 300) == mavlink2.MAV_RESULT_ACCEPTED
 
 
 def test_request_message_and_intervals() -> None:

@@ -251,13 +251,13 @@ def test_auto_on_the_ground_takes_off_on_mission_start_for_ardupilot(
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
     auto = cmd(176, 1.0, 3.0) if autopilot == "ardupilot" else cmd(176, 1.0, 4.0, 4.0)
     assert ack_of(v.handle(auto, now_s=0), 176) == 0
-    for k in range(100):
+    for k in range(80):
         v.tick(now_s=0.02 * (k + 1), dt_sim_s=0.1)
     waited = v._build(GPI, 2.0).relative_alt
     if autopilot == "px4":
         assert waited > 1000
         return
-    assert waited == 0  # 10 s armed in AUTO, still on the ground
+    assert waited == 0  # 8 s armed in AUTO, still on the ground (10 s: disarmed)
     assert v.state.armed
     assert ack_of(v.handle(cmd(300), now_s=2.0), 300) == 0
     for k in range(50):
@@ -464,7 +464,8 @@ def test_the_flight_parameters_are_arducopters_and_the_copter_flies_them() -> No
     assert ack_of(v.handle(cmd(176, 1.0, 3.0), now_s=0), 176) == 0
     assert ack_of(v.handle(cmd(300), now_s=0), 300) == 0
     now = 0.0
-    for _ in range(55):  # 1 s spool-up + 10 s of the climb, 0.2 s steps
+    # ArduCopter's 2 s arming delay, 1 s spool-up + 10 s of the climb, 0.2 s steps
+    for _ in range(65):
         now += 0.02
         v.tick(now_s=now, dt_sim_s=0.2)
     assert v.state.pos_enu[2] == pytest.approx(25.0, abs=0.6)  # 5 m/s: 50 m
@@ -488,3 +489,129 @@ def test_sys_status_says_whether_the_pre_arm_checks_pass_as_ardupilot_does() -> 
     assert ready.onboard_control_sensors_health & bit
     px4 = vehicle(autopilot="px4")._build(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 10.0)
     assert not px4.onboard_control_sensors_present & bit
+
+
+# -- auto-disarm and what the real ArduCopter SITL answers ---------------------
+
+
+def param_set(name: str, value: float, ptype: int) -> Any:
+    return msg_from(
+        mavlink2.MAVLink_param_set_message(1, 1, name.encode(), value, ptype)
+    )
+
+
+def run_texts(v: SimVehicle, seconds: float, *, start: float = 0.0) -> list[str]:
+    """STATUSTEXTs over ``seconds`` of 0.1 s vehicle-time ticks."""
+    out: list[Any] = []
+    for k in range(round(seconds * 10)):
+        out.extend(v.tick(now_s=start + 0.1 * (k + 1), dt_sim_s=0.1))
+    return texts(out)
+
+
+def test_armed_and_idle_on_the_ground_ardupilot_disarms_after_disarm_delay() -> None:
+    """As the real ArduCopter SITL: armed in GUIDED, or armed in AUTO with no
+    MISSION_START, it says "Disarming motors" DISARM_DELAY (10 s) later and
+    reports itself disarmed; DISARM_DELAY 0 turns it off, 3 makes it 3 s."""
+    v = vehicle()
+    upload(v, mission())
+    (delay,) = v.handle(param_read("DISARM_DELAY"), now_s=0)
+    assert (delay.param_value, delay.param_type) == (10.0, 6)  # INT32
+    for auto in (False, True):
+        assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0  # GUIDED
+        assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+        if auto:
+            assert ack_of(v.handle(cmd(176, 1.0, 3.0), now_s=0), 176) == 0
+        assert run_texts(v, 9.8) == []
+        assert v._build(0, 0.0).base_mode & 128
+        assert run_texts(v, 0.4) == ["Disarming motors"]
+        assert not v._build(0, 0.0).base_mode & 128
+    int32 = mavlink2.MAV_PARAM_TYPE_INT32
+    v.handle(param_set("DISARM_DELAY", 0.0, int32), now_s=0)
+    v.handle(cmd(176, 1.0, 4.0), now_s=0)
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert run_texts(v, 60.0) == []
+    assert v.state.armed
+    assert ack_of(v.handle(cmd(400, 0.0), now_s=0), 400) == 0
+    v.handle(param_set("DISARM_DELAY", 3.0, int32), now_s=0)
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert run_texts(v, 2.9) == []
+    assert run_texts(v, 0.2) == ["Disarming motors"]
+
+
+def test_px4_disarms_by_com_disarm_prflt() -> None:
+    v = vehicle(autopilot="px4")
+    (delay,) = v.handle(param_read("COM_DISARM_PRFLT"), now_s=0)
+    assert delay.param_value == 10.0
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert run_texts(v, 10.2)[-1:] == ["Disarmed"]
+    v.handle(param_set("COM_DISARM_PRFLT", -1.0, 9), now_s=0)  # REAL32; < 0: off
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    run_texts(v, 60.0)
+    assert v.state.armed
+
+
+def test_mission_start_while_disarmed_is_accepted_and_it_stays_on_the_ground() -> None:
+    """The real ArduCopter SITL accepts MISSION_START disarmed: it switches to
+    AUTO, says its first item ("Mission: 1 Takeoff") and does not fly."""
+    v = vehicle()
+    upload(v, mission())
+    out = v.handle(cmd(300), now_s=0)
+    assert ack_of(out, 300) == mavlink2.MAV_RESULT_ACCEPTED
+    assert texts(out) == ["Mission: 1 Takeoff"]
+    assert v._build(0, 0.0).custom_mode == 3
+    run_texts(v, 20.0)
+    assert v.state.landed
+    assert not v.state.armed
+    assert v._build(GPI, 0.0).relative_alt == 0
+
+
+def test_ardupilot_refusals_are_the_real_sitls_results_and_texts() -> None:
+    """Measured on ArduCopter 4.7 SITL: a takeoff while disarmed FAILED and a
+    set-current past the mission DENIED, both silent; an accepted takeoff
+    says nothing; a disarm in the air FAILED, silent; AUTO armed with no
+    mission FAILED with "Mode change to AUTO failed: init failed" (disarmed
+    it is accepted), as MISSION_START then."""
+    v = vehicle()
+    assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0
+    out = v.handle(cmd(22, 0, 0, 0, 0, 0, 0, 10.0), now_s=0)
+    assert (ack_of(out, 22), texts(out)) == (mavlink2.MAV_RESULT_FAILED, [])
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    out = v.handle(cmd(176, 1.0, 3.0), now_s=0)
+    assert ack_of(out, 176) == mavlink2.MAV_RESULT_FAILED
+    assert texts(out) == ["Mode change to AUTO failed: init failed"]
+    out = v.handle(cmd(300), now_s=0)
+    assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
+    assert texts(out) == ["Mode change to AUTO failed: init failed"]
+    out = v.handle(cmd(22, 0, 0, 0, 0, 0, 0, 10.0), now_s=0)
+    assert (ack_of(out, 22), texts(out)) == (mavlink2.MAV_RESULT_ACCEPTED, [])
+    run_texts(v, 5.0)
+    assert not v.state.landed
+    out = v.handle(cmd(400, 0.0), now_s=0)
+    assert (ack_of(out, 400), texts(out)) == (mavlink2.MAV_RESULT_FAILED, [])
+    assert v.state.armed
+    upload(v, mission())
+    out = v.handle(cmd(224, 99.0), now_s=0)
+    assert (ack_of(out, 224), texts(out)) == (mavlink2.MAV_RESULT_DENIED, [])
+
+
+def test_with_disarm_delay_2_s_an_ardupilot_never_takes_off_as_the_real_one() -> None:
+    """The real ArduCopter SITL with DISARM_DELAY 2: armed, AUTO, MISSION_START
+    accepted 1.4 s later, "Disarming motors" at 2 s (its motors wait 2 s after
+    arming, ARM_DELAY_MS, and the disarm timer runs meanwhile); at 4 s it
+    spools up at 2 s and climbs."""
+    for delay, flies in ((2.0, False), (4.0, True)):
+        v = vehicle()
+        v.handle(
+            param_set("DISARM_DELAY", delay, mavlink2.MAV_PARAM_TYPE_INT32), now_s=0
+        )
+        upload(v, mission())
+        assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0
+        assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+        assert ack_of(v.handle(cmd(176, 1.0, 3.0), now_s=0), 176) == 0
+        said = run_texts(v, 1.4)
+        assert ack_of(v.handle(cmd(300), now_s=1.4), 300) == 0
+        said += run_texts(v, 1.5, start=1.4)
+        assert v.state.pos_enu[2] == 0.0  # 2.9 s: spooling up, or disarmed
+        said += run_texts(v, 3.0, start=2.9)
+        assert ("Disarming motors" in said) is not flies
+        assert (v.state.pos_enu[2] > 5.0) is flies

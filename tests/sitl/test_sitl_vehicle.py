@@ -12,6 +12,7 @@ from planner.types import EnergyModel, GeoPoint, MissionItem
 from sitl.battery import BatteryModel
 from sitl.modes import Mode
 from sitl.vehicle import (
+    AutoDisarmed,
     FlightParams,
     FlightPlan,
     HoverSample,
@@ -27,6 +28,7 @@ from sitl.vehicle import (
     prepare_plan,
     set_mode,
     step,
+    takeoff,
 )
 
 E_MO = 13.19
@@ -325,3 +327,75 @@ def test_reserve_covers_the_descent_too() -> None:
     assert state.pos_enu == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
     # lands with exactly the reserve left: the descent was budgeted
     assert state.consumed_j == pytest.approx(battery.capacity_j - 500.0, abs=1e-3)
+
+
+# -- auto-disarm ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.7, 3.0, 100.0])
+def test_armed_and_idle_on_the_ground_it_disarms_after_the_delay(dt: float) -> None:
+    """ArduCopter's auto_disarm_check: armed on the ground with nothing to do
+    (GUIDED, or AUTO before MISSION_START), it disarms DISARM_DELAY later, at
+    that moment whatever the step size."""
+    params = replace(PARAMS, disarm_delay_s=10.0)
+    state = arm(replace(VehicleState(), time_s=5.0))
+    state, events = fly(state, plan(), 30.0, dt, params)
+    assert events == [AutoDisarmed(time_s=pytest.approx(15.0))]
+    assert not state.armed
+    assert state.landed
+    assert state.idle_since_s is None
+    # re-armed, the delay counts again from the arm
+    state, events = fly(arm(state), plan(), 9.9, dt, params)
+    assert events == []
+    assert state.armed
+
+
+def test_no_auto_disarm_when_off_in_a_takeoff_or_in_the_air() -> None:
+    p = plan(TAKEOFF, wp(1, 0.0, 0.0, hold=300.0))
+    off = replace(PARAMS, disarm_delay_s=0.0)
+    state, events = fly(arm(VehicleState()), p, 60.0, 1.0, off)
+    assert events == []
+    assert state.armed
+    # a slow spool-up and climb are not idle; a 300 s hover in the air neither
+    slow = replace(PARAMS, disarm_delay_s=2.0, spool_up_s=1.5, climb_speed_m_s=1.0)
+    state, events = fly(start(p, slow), p, 250.0, 0.5, slow)
+    assert state.armed
+    assert not state.landed
+    assert not any(isinstance(e, AutoDisarmed) for e in events)
+    # a GUIDED takeoff started 1 s after the arm resets the timer
+    state = arm(VehicleState())
+    state, _ = fly(state, plan(), 1.5, 0.5, slow)
+    state = takeoff(state, alt_m=20.0, params=slow)
+    state, events = fly(state, plan(), 30.0, 0.5, slow)
+    assert events == []
+    assert state.armed
+    assert state.pos_enu[2] == pytest.approx(20.0)
+
+
+def test_a_takeoff_waits_for_the_arming_delay_and_the_disarm_timer_runs_meanwhile() -> (
+    None
+):
+    """ArduCopter's ARM_DELAY_MS: motors still for 2 s after arming, so a
+    takeoff started at once spools up at 2 s and climbs at 3 s; until the
+    spool-up the vehicle counts as idle, so with DISARM_DELAY 2 s it disarms
+    instead (the real SITL did: MISSION_START 1.4 s after arming, disarmed
+    at 2 s, never airborne)."""
+    p = plan(TAKEOFF)
+    params = replace(PARAMS, arming_delay_s=2.0, spool_up_s=1.0, disarm_delay_s=4.0)
+    state, _ = begin_mission(arm(VehicleState()), plan=p, first=None, params=params)
+    state, events = fly(state, p, 2.9, 0.1, params)
+    assert state.landed
+    assert state.pos_enu[2] == 0.0
+    assert events == []
+    state, events = fly(state, p, 1.1, 0.1, params)
+    assert not state.landed
+    assert state.pos_enu[2] == pytest.approx(5.0 * 1.0, abs=1e-6)  # climbing since 3 s
+    short = replace(params, disarm_delay_s=2.0)
+    state = arm(VehicleState())
+    state, _ = fly(state, p, 1.4, 0.2, short)
+    state, _ = begin_mission(state, plan=p, first=None, params=short)
+    state, events = fly(state, p, 10.0, 0.2, short)
+    assert events[-1:] == [AutoDisarmed(time_s=pytest.approx(2.0))]
+    assert state.landed
+    assert not state.armed
+    assert state.queue == ()
