@@ -1077,11 +1077,15 @@ def _advance_goto(
             head = replace(head, reached_sent=True)
     vel = (de / need, dn / need, du / need) if need > 0 else (0.0, 0.0, 0.0)
     if frac >= 1.0:
+        # Arrived: a vehicle that holds there has stopped (a report at this
+        # very moment said 10 m/s at the waypoint, and placed a sample taken
+        # there outside its hold).
+        stops = bool(rest) and isinstance(rest[0], Hold)
         moved = replace(
             state,
             time_s=state.time_s + used,
             pos_enu=head.target_enu,
-            vel_enu_m_s=vel,
+            vel_enu_m_s=(0.0, 0.0, 0.0) if stops else vel,
             queue=rest,
         )
     else:

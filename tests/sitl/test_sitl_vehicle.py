@@ -399,3 +399,18 @@ def test_a_takeoff_waits_for_the_arming_delay_and_the_disarm_timer_runs_meanwhil
     assert state.landed
     assert not state.armed
     assert state.queue == ()
+
+
+def test_arrived_at_a_hold_it_reports_standing_still() -> None:
+    """The step that ends exactly on arrival at a waypoint with a hold leaves
+    the vehicle stopped: a position report at that moment says 0 m/s (it
+    said the cruise speed, and a gcs then placed the sample taken there
+    outside the hold)."""
+    p = plan(TAKEOFF, wp(1, 100.0, 0.0, hold=2.0), wp(2, 200.0, 0.0))
+    state = start(p)
+    state, _ = fly(state, p, 100.0 / 5.0, 0.5)  # the climb to 100 m
+    state, _ = fly(state, p, 10.0, 10.0)  # one step: exactly the 100 m leg
+    assert state.pos_enu == pytest.approx((100.0, 0.0, 100.0))
+    assert state.vel_enu_m_s == (0.0, 0.0, 0.0)
+    state, _ = fly(state, p, 2.0 + 5.0, 7.0)  # the hold, then half the next leg
+    assert state.vel_enu_m_s == pytest.approx((10.0, 0.0, 0.0))
