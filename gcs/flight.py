@@ -372,8 +372,7 @@ class VehicleFlight:
     lost_since_s: float | None = None
     rearms: int = 0
     """Times it disarmed on the ground before its takeoff and was armed again."""
-    _armed_acked: bool = False  # its arm was accepted (and no re-arm since)
-    _disarmed_beats: int = 0  # HEARTBEATs in a row that said disarmed since
+    _disarmed_beats: int = 0  # HEARTBEATs in a row that said disarmed (since the arm)
     _takeoff_sent: bool = False  # the command that takes off went out
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -669,13 +668,13 @@ class VehicleFlight:
         return [self._command(mavlink.mission_start(self.sysid), now_s)]
 
     def _disarmed_before_takeoff(self) -> bool:
-        """Armed (its ACK), then disarmed again on the ground, never seen
+        """Armed (STARTING comes only from its ACK; a resumed FLYING vehicle
+        is airborne_seen), then disarmed again on the ground, never seen
         airborne: two HEARTBEATs in a row since the ACK say so (one could be
         an older one, reordered; an autopilot may disarm before its next
         HEARTBEAT says it was armed)."""
         return (
             self.phase in (Phase.STARTING, Phase.FLYING)
-            and self._armed_acked
             and self._disarmed_beats >= 2
             and not self.airborne_seen
         )
@@ -693,7 +692,7 @@ class VehicleFlight:
             "autopilot disarms a vehicle left idle: ArduPilot DISARM_DELAY, PX4 "
             "COM_DISARM_PRFLT); arming it again"
         )
-        self._armed_acked = self._takeoff_sent = self._position_mode_ok = False
+        self._takeoff_sent = self._position_mode_ok = False
         self._start_step = 0
         self._goto(Phase.ARMING, now_s)
         return self.poll(now_s)
@@ -733,7 +732,7 @@ class VehicleFlight:
                 self._position_mode_ok = True
                 return self.poll(now_s)
             if accepted:
-                self._armed_acked, self._disarmed_beats = True, 0
+                self._disarmed_beats = 0  # counted from the arm on
                 self._goto(Phase.STARTING, now_s)
                 return self._start_msgs(now_s)
             if result in _RETRY_RESULTS:

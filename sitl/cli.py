@@ -12,6 +12,7 @@ import argparse
 import json
 import logging
 import math
+import re
 import signal
 import sys
 import time
@@ -234,6 +235,38 @@ def _key(text: str | None) -> bytes | None:
     return key
 
 
+_FLIGHT_FLAGS = {
+    "cruise_speed_m_s": "speed",
+    "climb_speed_m_s": "climb_speed",
+    "descent_speed_m_s": "descent_speed",
+    "acceptance_radius_m": "acceptance_radius",
+    "takeoff_alt_m": "takeoff_alt",
+    "rtl_alt_m": "rtl_alt",
+    "rtl_loiter_s": "rtl_loiter_s",
+    "land_speed_m_s": "land_speed",
+    "land_alt_low_m": "land_alt_low",
+    "rssi_hz": "rssi_hz",
+    "disarm_delay_s": "disarm_delay",
+}
+""":class:`FlightParams` field -> the flag (argparse dest) that sets it."""
+_BATTERY_FLAGS = {
+    "move_j_per_m": "move_j_per_m",
+    "hover_j_per_s": "hover_j_per_s",
+    "capacity_j": "battery_j",
+    "reserve_j": "reserve_j",
+}
+""":class:`BatteryModel` field -> its flag, as :data:`_FLIGHT_FLAGS`."""
+
+
+def _flag_named(message: str) -> str:
+    """A model's refusal ("rtl_loiter_s must be ...") with the field named by
+    its flag ("--rtl-loiter-s must be ..."), as the user typed it."""
+    for name, dest in (*_FLIGHT_FLAGS.items(), *_BATTERY_FLAGS.items()):
+        flag = "--" + dest.replace("_", "-")
+        message = re.sub(rf"\b(battery )?{name}\b", flag, message)
+    return message
+
+
 def config_from_args(args: argparse.Namespace) -> ServerConfig:
     """Validate parsed flags into a :class:`ServerConfig`."""
     if not 1 <= args.vehicles <= 254:
@@ -245,27 +278,14 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
     world = load_world(args.world) if args.world else None
     try:
         battery = BatteryModel(
-            move_j_per_m=args.move_j_per_m,
-            hover_j_per_s=args.hover_j_per_s,
-            capacity_j=args.battery_j,
-            reserve_j=args.reserve_j,
+            **{name: getattr(args, dest) for name, dest in _BATTERY_FLAGS.items()}
         )
         flight = FlightParams(
-            cruise_speed_m_s=args.speed,
-            climb_speed_m_s=args.climb_speed,
-            descent_speed_m_s=args.descent_speed,
-            acceptance_radius_m=args.acceptance_radius,
-            takeoff_alt_m=args.takeoff_alt,
-            rtl_alt_m=args.rtl_alt,
-            rtl_loiter_s=args.rtl_loiter_s,
-            land_speed_m_s=args.land_speed,
-            land_alt_low_m=args.land_alt_low,
-            rssi_hz=args.rssi_hz,
-            disarm_delay_s=args.disarm_delay,
+            **{name: getattr(args, dest) for name, dest in _FLIGHT_FLAGS.items()},
             battery=battery,
         )
     except ValueError as err:
-        raise SitlUsageError(str(err)) from err
+        raise SitlUsageError(_flag_named(str(err))) from err
     home = _home(args.home, world)
     splits = {
         name: parse_split(getattr(args, name), flag=f"--{name.replace('_', '-')}")

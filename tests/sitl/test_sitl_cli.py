@@ -89,6 +89,30 @@ def test_bad_flags(argv: tuple[str, ...]) -> None:
         config_from_args(parse(*argv))
 
 
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (("--speed", "0"), "--speed must be a finite number > 0"),
+        (("--rtl-loiter-s", "-1"), "--rtl-loiter-s must be a finite number >= 0"),
+        (("--disarm-delay", "-1"), "--disarm-delay must be a finite number >= 0"),
+        (("--battery-j", "0"), "--battery-j must be > 0"),
+        (("--hover-j-per-s", "-3"), "--hover-j-per-s must be a finite number >= 0"),
+    ],
+)
+def test_a_refused_flight_or_battery_value_names_its_flag(
+    argv: tuple[str, ...], says: str
+) -> None:
+    with pytest.raises(SitlUsageError) as refused:
+        config_from_args(parse(*argv))
+    assert str(refused.value) == says
+
+
+def test_disarm_delay_is_off_by_default_and_set_by_its_flag() -> None:
+    assert config_from_args(parse()).vehicles[0].flight.disarm_delay_s == 0
+    cfg = config_from_args(parse("--disarm-delay", "10"))
+    assert cfg.vehicles[0].flight.disarm_delay_s == 10
+
+
 def test_bad_world(tmp_path: Path) -> None:
     with pytest.raises(WorldFileError):
         config_from_args(parse("--world", str(tmp_path / "nope.json")))
