@@ -24,6 +24,7 @@ from typing import Any
 
 from bench.cells import Cell, CellOptions, Row
 from bench.files import replace_text
+from planner.types import PlanParams
 
 __all__ = [
     "CSV_FIELDS",
@@ -276,8 +277,8 @@ def section(bench_dir: Path) -> list[str]:
         md += [
             "",
             "Points stopped by `iterations` ran the whole round budget "
-            "(`--iterations`, default 100) within the limit: a longer limit "
-            "buys nothing there without more rounds.",
+            f"(`--iterations`, default {PlanParams().iterations}) within the "
+            "limit: a longer limit buys nothing there without more rounds.",
         ]
     md += ["", "![anytime curve](img/anytime.png)", ""]
     return md

@@ -22,7 +22,14 @@ from typing import Any
 from planner.errors import InvalidScenarioError
 from planner.stop import TimeLimit
 from planner.stop import time_limit_stop as planner_time_limit_stop
-from planner.types import ANCHOR_MODES, METHODS, EnergyModel, GeoPoint, PlanParams
+from planner.types import (
+    ANCHOR_MODES,
+    CYCLE_ROUNDS,
+    METHODS,
+    EnergyModel,
+    GeoPoint,
+    PlanParams,
+)
 
 __all__ = [
     "SETTINGS",
@@ -115,7 +122,8 @@ SETTINGS: Mapping[str, tuple[type, str]] = {
     ),
     "iterations": (
         int,
-        f"fair: ruin-and-recreate rounds, the reproducible budget (default {_DEFAULT.iterations})",
+        "fair: ruin-and-recreate rounds, the reproducible budget, in annealing cycles "
+        f"of {CYCLE_ROUNDS} (default {_DEFAULT.iterations})",
     ),
 }
 """Mission parameter name (a flag without its dashes, a mission.toml key) ->

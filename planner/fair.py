@@ -29,7 +29,9 @@ Search (deterministic for a seed; the caller's ``stop`` may cut it short):
 3. Ruin and recreate: remove a cluster of nearby targets (seeded choice) and
    reinsert each where it raises the objective least, then local search.
    The result is accepted by simulated annealing on the maximum (temperature
-   falling over the round budget), and the best solution seen is kept.
+   falling over a cycle of about :data:`planner.types.CYCLE_ROUNDS` rounds; a longer
+   budget, like the default 300, runs several cycles, each from the best
+   solution found), and the best solution seen is kept.
 4. From :data:`PENALISED_FROM` (100) targets, the rounds (3.) work on a
    penalised total instead: the sum of the route costs plus
    ``_OVER_WEIGHT`` (10) times each route's excess over a cap 0.5 %
@@ -80,12 +82,23 @@ cheapest place, or with a penalty above the maximum, while the rounds keep
 against 265.6 kJ (seeds 0-4), within the spread of the seeds (the same
 search gives 260.1 kJ on seeds 5-9), so it was not taken.
 
-Time limit: with ``until_stop`` (and a stop criterion) the rounds go on
-until ``stop`` fires, in cycles of ``max_rounds`` rounds (one annealing
-schedule each) that each restart from the best routes: 120 targets, 5 s of
-search, 209.0 -> 208.2 kJ, but whole plans at the 1 s default gave 209.8
-without and 210.1 kJ with it (the 100 rounds end at 0.7-0.95 s).
-:func:`planner.solve.plan` does not ask for it: it would make every
+Cycles: one annealing schedule cut short by a time limit never cools, and
+its last, coldest rounds are the ones that count (60 targets / 4 groups,
+whole plans under the 1 s default, seeds 0-9: one schedule of 100 rounds
+183.97 kJ, of 300 rounds 183.96, of 1 000 rounds cut by the limit
+184.23). Cycles of :data:`planner.types.CYCLE_ROUNDS` rounds, each from the best routes,
+make a longer budget safe to cut: the first cycle is the 100-round search,
+and every later one can only keep or lower its maximum. Three cycles (the
+default 300 rounds) gave 183.88 kJ in 0.77 s a plan (0.86 s at most, idle
+machine); cycles of 50 rounds 183.98-184.10 kJ. At 120 targets the 1 s
+limit cuts the second cycle (150-190 rounds): 209.22 -> 209.09 kJ; at
+1 000 targets / 10 groups under 10 s, 251.2 -> 249.6 kJ (seeds 0-4,
+170-220 rounds). These plans were made with the finishing phase's time
+kept (:func:`planner.solve.plan`); without it a search cut by the limit
+also cut the exact allocation (120 targets: 209.6 kJ).
+
+With ``until_stop`` (and a stop criterion) the cycles go on until ``stop``
+fires. :func:`planner.solve.plan` does not ask for it: it would make every
 ``gcs plan`` (which always passes its ``--time-limit``) run to the limit and
 depend on the machine, while ``--iterations`` gives a reproducible plan
 whenever its rounds fit in the limit.
@@ -167,7 +180,7 @@ from planner.allocate import PERMUTATIONS
 from planner.stop import StopCriterion
 from planner.tours import improve_cycle
 from planner.triples import TripleDistances, home_bottleneck, home_transport
-from planner.types import EnergyModel, FloatArray
+from planner.types import CYCLE_ROUNDS, EnergyModel, FloatArray
 
 __all__ = [
     "DENSE_LIMIT",
@@ -1039,11 +1052,12 @@ def fair_routes(
     # Ruin about a third of the targets (up to 25): on paper-style scenarios
     # (60 targets, 4 groups) this beat a quarter and an eighth.
     size = max(2, min(_RUIN_MAX, round(0.35 * m)))
-    # `until_stop` (with a stop criterion): rounds go on until it fires, in
-    # cycles of `max_rounds` rounds (one annealing schedule each), each
-    # cycle from the best routes found.
+    # The rounds run in cycles of about CYCLE_ROUNDS (the budget split
+    # evenly), one annealing schedule each, each from the best routes found;
+    # with `until_stop` (and a stop criterion) the cycles go on until it fires.
     anytime = until_stop and stop is not None and max_rounds > 0
-    cycle = max(max_rounds, 1)
+    cycles = max(1, -(-max_rounds // CYCLE_ROUNDS))
+    cycle = max(1, -(-max_rounds // cycles))
     while stopped_by == "iterations" and (anytime or rounds < max_rounds):
         if cut():
             stopped_by = "stop"

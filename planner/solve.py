@@ -116,8 +116,14 @@ set-up before the first poll (neighbour lists, route-first split, the first
 scores) took 0.5-0.6 s of CPU at 10 000 targets on the development machine,
 twice that for load."""
 _FINISH_S_PER_TARGET = 1.2e-4
-"""What follows the search, estimated per target: Alg. 3 + 4 of every group
-and the routes took about 1.2 s of CPU at 10 000 targets."""
+"""What follows a search, estimated per target: Alg. 3 + 4 of every group
+and the routes took about 1.2 s of CPU at 10 000 targets (``fair`` adds
+:data:`_FINISHING_S_PER_TARGET`)."""
+_FINISHING_S_PER_TARGET = 8e-4
+"""``fair``'s exact allocation and finishing phase after its search, estimated
+per target: 25 ms at 60 targets, 60-120 ms at 120, 0.65 s at 1 000 and 3.6 s
+at 10 000 (seed 0) on the development machine; the search leaves this much
+more of the limit (:func:`_reserve_s`)."""
 _RESERVE_SHARE = 0.25
 """The search stops early by the estimated cost of what follows it (the
 allocation, and with circle anchors the bounds, which need the chosen
@@ -441,9 +447,18 @@ def plan(
                 altitude_m=params.altitude_m,
                 time_left=None if limit is None else limit.remaining_s,
             )
+        finish_stop: TimeLimit | None = None
         if limit is not None:  # keep time for what follows the search
-            stop = limit.minus(
+            finish_stop = limit.minus(
                 _reserve_s(len(centroids), params.time_limit_s, bounds is None)
+            )
+            stop = limit.minus(
+                _reserve_s(
+                    len(centroids),
+                    params.time_limit_s,
+                    bounds is None,
+                    finishing=True,
+                )
             )
         search_fits = (
             limit is None
@@ -469,7 +484,9 @@ def plan(
             GroupTour(group=g, target_order=t) for g, t in enumerate(found.routes)
         )
 
-        def cut() -> bool:
+        def cut() -> bool:  # the finishing phase has the time the search left it
+            if finish_stop is not None:
+                return finish_stop(found.rounds)
             return stop is not None and stop(found.rounds)
 
         built = ctx.finish(tours, rng_alloc, stop=cut)
@@ -549,17 +566,24 @@ def _sweep_tours(centroids: FloatArray, n_groups: int) -> tuple[GroupTour, ...]:
     return tuple(tours)
 
 
-def _reserve_s(n_targets: int, limit_s: float, bounds_after: bool) -> float:
+def _reserve_s(
+    n_targets: int, limit_s: float, bounds_after: bool, *, finishing: bool = False
+) -> float:
     """Seconds the search leaves for what follows it, at most
     :data:`_RESERVE_SHARE` of the limit: the allocation and routes
     (:data:`_FINISH_S_PER_TARGET`) and, when ``bounds_after``, the bounds
     (:func:`planner.bounds.bound_costs_s`); estimates below
     :data:`planner.bounds.FREE_BOUND_S` count as nothing (the margin holds
-    them), so small plans search as long as before."""
+    them). With ``finishing``, also ``fair``'s exact allocation and
+    finishing phase (:data:`_FINISHING_S_PER_TARGET`), which poll the limit
+    less the reserve without it."""
     costs = [_FINISH_S_PER_TARGET * n_targets]
     if bounds_after:
         costs += bound_costs_s(n_targets).values()
-    return min(sum(c for c in costs if c >= FREE_BOUND_S), _RESERVE_SHARE * limit_s)
+    reserve = sum(c for c in costs if c >= FREE_BOUND_S)
+    if finishing:
+        reserve += _FINISHING_S_PER_TARGET * n_targets
+    return min(reserve, _RESERVE_SHARE * limit_s)
 
 
 def plan_from_tours(

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from planner.geo import LocalFrame
 
 __all__ = [
+    "CYCLE_ROUNDS",
     "NAME_RULE",
     "RADIO_RANGE_M",
     "AnchorMode",
@@ -281,6 +282,12 @@ class EnergyModel:
             )
 
 
+CYCLE_ROUNDS = 100
+"""``fair``'s rounds per annealing schedule: a longer budget
+(:attr:`PlanParams.iterations`) is split into cycles of about this many,
+each from the best routes found (:func:`planner.fair.fair_routes`)."""
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class PlanParams:
     """Mission parameters (CLI flags or ``--config mission.toml``, same names)."""
@@ -307,8 +314,10 @@ class PlanParams:
     rtl_loiter_s: float = 5.0
     """The hover over home before the landing (ArduCopter's RTL_LOIT_TIME)."""
     hover_s: float = 2.0
-    iterations: int = 100
-    """``fair``: ruin-and-recreate rounds after the first local optimum."""
+    iterations: int = 300
+    """``fair``: ruin-and-recreate rounds after the first local optimum, in
+    annealing cycles of about :data:`CYCLE_ROUNDS` (each from the best
+    routes found)."""
     time_limit_s: float = 1.0
     """``fair``: wall-time cap, enforced by the caller's stop criterion (the
     planner reads no clock); recorded so a plan says how it was made."""

@@ -1,4 +1,4 @@
-"""``fair``'s penalised search (a cap below the best maximum) and its until-stop cycles."""
+"""``fair``'s penalised search (a cap below the best maximum) and its annealing cycles."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner import fair
 from planner.fair import (
     _OVER_WEIGHT,
     FairResult,
@@ -112,6 +113,39 @@ def test_until_stop_runs_past_the_round_budget_in_cycles_and_reproduces() -> Non
         max(_true_costs(d, [list(r) for r in longer.routes]))
         <= max(_true_costs(d, [list(r) for r in budget.routes])) + 1e-6
     )
+
+
+def test_a_budget_longer_than_a_cycle_runs_cycles_from_the_best(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """With cycles of 10 rounds, a 30-round budget starts as the 10-round
+    search (the same local optima), then each cycle anneals again from the
+    best: never worse than one cycle, and not one 30-round schedule."""
+    d, start = _problem(40, 4, seed=3)
+
+    def run(rounds: int) -> tuple[FairResult, list[list[list[int]]]]:
+        seen: list[list[list[int]]] = []
+        found = fair_routes(
+            d,
+            E,
+            start,
+            np.random.default_rng(2),
+            max_rounds=rounds,
+            on_local_optimum=lambda routes: seen.append([list(r) for r in routes]),
+        )
+        return found, seen
+
+    monkeypatch.setattr(fair, "CYCLE_ROUNDS", 1000)
+    _, one_seen = run(30)
+    monkeypatch.setattr(fair, "CYCLE_ROUNDS", 10)
+    first, first_seen = run(10)
+    cycles, cycles_seen = run(30)
+    assert (cycles.rounds, cycles.stopped_by) == (30, "iterations")
+    assert cycles_seen[: len(first_seen)] == first_seen
+    assert cycles_seen != one_seen  # the schedule restarts
+    assert cycles == run(30)[0]
+    best = max(_true_costs(d, [list(r) for r in cycles.routes]))
+    assert best <= max(_true_costs(d, [list(r) for r in first.routes])) + 1e-6
 
 
 def test_until_stop_without_a_stop_criterion_keeps_the_round_budget() -> None:

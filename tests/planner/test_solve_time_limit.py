@@ -140,6 +140,39 @@ def test_alg4_after_the_search_is_skipped_only_past_the_limit_itself() -> None:
     assert overdue.max_energy_j >= in_margin.max_energy_j - 1e-6
 
 
+def test_a_search_cut_by_the_limit_leaves_the_finishing_phase_its_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The search stops early by the estimate of the exact allocation and the
+    finishing phase; when it ran to that point (the fake clock jumps there),
+    they still run: the plan is the one without a limit."""
+    sc = paper_scenario(60, seed=1)
+    params = PlanParams(n_uavs=12, iterations=3)
+    clock = FakeClock()
+    limit = time_limit_stop(params, clock)
+    search_until = limit.until_s - solve._reserve_s(60, 1.0, False, finishing=True)
+    finish_until = limit.until_s - solve._reserve_s(60, 1.0, False)
+    assert search_until < finish_until
+    real_fair = solve.fair_routes
+
+    def search_to_its_stop(*args: Any, **kw: Any) -> Any:
+        found = real_fair(*args, **kw)
+        if kw["stop"] is not None:  # the timed plan
+            clock.now_s = (search_until + finish_until) / 2
+            assert kw["stop"](found.rounds)  # the search's own stop has come
+        return found
+
+    monkeypatch.setattr(solve, "fair_routes", search_to_its_stop)
+    timed = plan(sc, params, seed=0, stop=limit)
+    plain = plan(sc, params, seed=0)
+    assert timed.search is not None
+    assert plain.search is not None
+    assert timed.search.stopped_by == "iterations"
+    assert timed.search.allocation_optimal == plain.search.allocation_optimal
+    assert timed.tours == plain.tours
+    assert timed.max_energy_j == plain.max_energy_j
+
+
 def test_the_clock_is_read_in_the_start_phase() -> None:
     """A TimeLimit that is never reached: the plan equals the one without a
     stop for the same rounds, and its clock was polled before the search
