@@ -33,6 +33,7 @@ from gcs.collect import Collector
 from gcs.errors import FlightFailedError, UsageError
 from gcs.flight import (
     CAPACITY_PARAM,
+    DISARM_PARAM,
     FlightPlan,
     Phase,
     VehicleFlight,
@@ -266,6 +267,7 @@ def fly(
             preflight_timeout_s=options.ready_timeout_s,
             arm_timeout_s=options.arm_timeout_s,
             capacity_param=CAPACITY_PARAM.get(fp.firmware),
+            disarm_param=DISARM_PARAM.get(fp.firmware),
             expected_params=expected,
             arm_lead_s=options.arm_lead_s,
             launch=fp.launch_points.get(s),

@@ -68,6 +68,9 @@ from planner.timing import Timing
 from planner.types import Firmware, GeoPoint, MeasurementWaypoint, Mission, Plan
 
 __all__ = [
+    "CAPACITY_PARAM",
+    "DISARM_PARAM",
+    "MAX_REARMS",
     "ExpectedParam",
     "FlightPlan",
     "Phase",
@@ -92,6 +95,10 @@ _REACHED_TEXT = re.compile(r"^Reached command #(\d+)")
 _PREARM = "pre-arm checks passing"
 CAPACITY_PARAM = {"ardupilot": "BATT_CAPACITY", "px4": "BAT1_CAPACITY"}
 """The battery-capacity parameter (mAh) of each firmware."""
+DISARM_PARAM = {"ardupilot": "DISARM_DELAY", "px4": "COM_DISARM_PRFLT"}
+"""Each firmware's auto-disarm delay (s) for a vehicle armed and idle on the
+ground (0, and PX4's negative values, turn it off)."""
+_DISARM_MARGIN_S = 1.0
 _PARAM_RETRY_S = 1.0
 _ARMING_TEXT_FRESH_S = 5.0
 _PARAM_WAIT_S = 5.0
@@ -290,6 +297,10 @@ class VehicleFlight:
     need_home: bool = True
     capacity_param: str | None = None
     """Ask the vehicle for this battery-capacity parameter (mAh) in preflight."""
+    disarm_param: str | None = None
+    """Ask the vehicle for this auto-disarm delay (s) in preflight
+    (:data:`DISARM_PARAM`), and warn when it would end within
+    :attr:`arm_lead_s`: the vehicle then disarms before its takeoff."""
     expected_params: tuple[ExpectedParam, ...] = ()
     """Parameters read in preflight that must hold the plan's values (the
     vehicle fails preflight naming the one that does not; one it does not
@@ -369,6 +380,8 @@ class VehicleFlight:
     _params_checked: bool = False
     param_values: dict[str, float] = field(default_factory=dict)
     """What the vehicle answered for :attr:`expected_params`."""
+    disarm_delay_s: float | None = None
+    """What the vehicle answered for :attr:`disarm_param`."""
     lost_since_s: float | None = None
     rearms: int = 0
     """Times it disarmed on the ground before its takeoff and was armed again."""
@@ -509,6 +522,9 @@ class VehicleFlight:
             if name == self.capacity_param:
                 if math.isfinite(value) and value > 0:
                     self.capacity_mah = value
+            elif name == self.disarm_param:
+                if math.isfinite(value):
+                    self.disarm_delay_s = value
             elif math.isfinite(value) and any(
                 p.name == name for p in self.expected_params
             ):
@@ -775,6 +791,24 @@ class VehicleFlight:
             return []
         return self._missing(self.remaining_j)
 
+    def _check_disarm_delay(self) -> None:
+        """Warn when the vehicle would disarm itself within the arm lead:
+        it would then be armed again (:meth:`_rearm`), off its slot."""
+        delay = self.disarm_delay_s
+        if delay is None or delay <= 0 or self.arm_lead_s <= 0:
+            return
+        if delay >= self.arm_lead_s + _DISARM_MARGIN_S:
+            return
+        self.warnings.append(
+            f"sysid {self.sysid}: {self.disarm_param} is {delay:g} s, within "
+            f"{_DISARM_MARGIN_S:g} s of its {self.arm_lead_s:g} s arm lead: it "
+            "will disarm on the ground before its takeoff and be armed again, "
+            f"off its slot; fly with --arm-lead-s below {delay - _DISARM_MARGIN_S:g}, "
+            f"or set {self.disarm_param} 0 (off) or at least "
+            f"{self.arm_lead_s + _DISARM_MARGIN_S:g}"
+        )
+        self.events.append(self.warnings[-1])
+
     def _check_capacity(self) -> None:
         """Warn once when the vehicle's battery is not the plan's."""
         capacity = self.capacity_j
@@ -809,6 +843,8 @@ class VehicleFlight:
         ]
         if self.capacity_param is not None and self.capacity_mah is None:
             names.insert(0, self.capacity_param)
+        if self.disarm_param is not None and self.disarm_delay_s is None:
+            names.append(self.disarm_param)
         return names
 
     def _param_problem(self) -> str | None:
@@ -844,6 +880,7 @@ class VehicleFlight:
                 problem = self._param_problem()
                 if problem is not None:
                     return self._fail(problem)
+                self._check_disarm_delay()
             self._check_capacity()
             need = self.planned_j + self.reserve_j
             if remaining < need:

@@ -30,7 +30,7 @@ Search (deterministic for a seed; the caller's ``stop`` may cut it short):
    reinsert each where it raises the objective least, then local search.
    The result is accepted by simulated annealing on the maximum (temperature
    falling over a cycle of about :data:`planner.types.CYCLE_ROUNDS` rounds; a longer
-   budget, like the default 300, runs several cycles, each from the best
+   budget, like the default 200, runs several cycles, each from the best
    solution found), and the best solution seen is kept.
 4. From :data:`PENALISED_FROM` (100) targets, the rounds (3.) work on a
    penalised total instead: the sum of the route costs plus
@@ -86,16 +86,17 @@ Cycles: one annealing schedule cut short by a time limit never cools, and
 its last, coldest rounds are the ones that count (60 targets / 4 groups,
 whole plans under the 1 s default, seeds 0-9: one schedule of 100 rounds
 183.97 kJ, of 300 rounds 183.96, of 1 000 rounds cut by the limit
-184.23). Cycles of :data:`planner.types.CYCLE_ROUNDS` rounds, each from the best routes,
-make a longer budget safe to cut: the first cycle is the 100-round search,
-and every later one can only keep or lower its maximum. Three cycles (the
-default 300 rounds) gave 183.88 kJ in 0.77 s a plan (0.86 s at most, idle
-machine); cycles of 50 rounds 183.98-184.10 kJ. At 120 targets the 1 s
-limit cuts the second cycle (150-190 rounds): 209.22 -> 209.09 kJ; at
-1 000 targets / 10 groups under 10 s, 251.2 -> 249.6 kJ (seeds 0-4,
-170-220 rounds). These plans were made with the finishing phase's time
-kept (:func:`planner.solve.plan`); without it a search cut by the limit
-also cut the exact allocation (120 targets: 209.6 kJ).
+184.23). Cycles of :data:`planner.types.CYCLE_ROUNDS` rounds, each from the
+best routes, make a longer budget safe to cut: the first cycle is the
+100-round search, and every later one can only keep or lower its maximum.
+Two cycles (the default 200 rounds) gave 183.91 kJ in 0.55-0.73 s a plan
+(idle machine); three 183.88 kJ in 0.77 s, which a loaded machine cuts at
+160-300 rounds; cycles of 50 rounds 183.98-184.10 kJ. At 120 targets the
+1 s limit cuts the second cycle (110-160 rounds): 209.22 -> 209.16 kJ; at
+1 000 targets / 10 groups under 10 s, 251.2 -> 249.7 kJ (seeds 0-4,
+150-200 rounds). These plans keep the finishing phase's time
+(:func:`planner.solve.plan`); without it a search cut by the limit also
+cut the exact allocation (120 targets: 209.6 kJ).
 
 With ``until_stop`` (and a stop criterion) the cycles go on until ``stop``
 fires. :func:`planner.solve.plan` does not ask for it: it would make every

@@ -122,8 +122,9 @@ and the routes took about 1.2 s of CPU at 10 000 targets (``fair`` adds
 _FINISHING_S_PER_TARGET = 8e-4
 """``fair``'s exact allocation and finishing phase after its search, estimated
 per target: 25 ms at 60 targets, 60-120 ms at 120, 0.65 s at 1 000 and 3.6 s
-at 10 000 (seed 0) on the development machine; the search leaves this much
-more of the limit (:func:`_reserve_s`)."""
+at 10 000 (seed 0) on the development machine; the search's rounds after
+its first leave this much more of the limit (:func:`_reserve_s`,
+:func:`_rounds_leave_finishing`)."""
 _RESERVE_SHARE = 0.25
 """The search stops early by the estimated cost of what follows it (the
 allocation, and with circle anchors the bounds, which need the chosen
@@ -452,13 +453,16 @@ def plan(
             finish_stop = limit.minus(
                 _reserve_s(len(centroids), params.time_limit_s, bounds is None)
             )
-            stop = limit.minus(
-                _reserve_s(
-                    len(centroids),
-                    params.time_limit_s,
-                    bounds is None,
-                    finishing=True,
-                )
+            stop = _rounds_leave_finishing(
+                descent=finish_stop,
+                rounds=limit.minus(
+                    _reserve_s(
+                        len(centroids),
+                        params.time_limit_s,
+                        bounds is None,
+                        finishing=True,
+                    )
+                ),
             )
         search_fits = (
             limit is None
@@ -564,6 +568,20 @@ def _sweep_tours(centroids: FloatArray, n_groups: int) -> tuple[GroupTour, ...]:
         )
         tours.append(GroupTour(group=len(tours), target_order=tuple(petal.tolist())))
     return tuple(tours)
+
+
+def _rounds_leave_finishing(*, descent: TimeLimit, rounds: TimeLimit) -> StopCriterion:
+    """``fair``'s stop: its first descent (and first round) may run to
+    ``descent``; the later rounds stop at ``rounds``, which leaves the exact
+    allocation and the finishing phase their time (:data:`_FINISHING_S_PER_TARGET`).
+    A descent cut short is worth more than that phase: 1 000 targets / 10
+    groups under 2 s of CPU gave 294.5 kJ with the descent cut for it, 260.1
+    kJ with the phase skipped instead (``gcs bench anytime``, seeds 0-2)."""
+
+    def stop(done: int) -> bool:
+        return rounds(done) if done > 0 else descent(done)
+
+    return stop
 
 
 def _reserve_s(

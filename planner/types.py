@@ -314,7 +314,7 @@ class PlanParams:
     rtl_loiter_s: float = 5.0
     """The hover over home before the landing (ArduCopter's RTL_LOIT_TIME)."""
     hover_s: float = 2.0
-    iterations: int = 300
+    iterations: int = 200
     """``fair``: ruin-and-recreate rounds after the first local optimum, in
     annealing cycles of about :data:`CYCLE_ROUNDS` (each from the best
     routes found)."""

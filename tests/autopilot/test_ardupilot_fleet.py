@@ -122,14 +122,16 @@ def test_a_vehicle_failing_its_prearm_check_is_named_and_the_others_fly(
     ardupilot_binary: Path, tmp_path: Path
 ) -> None:
     """Sysid 3 fails its pre-arm check; sysids 1 and 2 (DISARM_DELAY 5 s,
-    under a 9 s arm lead) disarm on the ground before their takeoff, are
-    armed again, and fly."""
+    under a 9 s arm lead: preflight reads it and warns) disarm on the ground
+    before their takeoff, are armed again, and fly."""
     result = drive("prearm", tmp_path, ardupilot_binary, timeout_s=300)
     upload, fly = step(result, "upload"), step(result, "fly")
     assert upload["rc"] == 0, explain(upload)
     assert fly["rc"] == 1, explain(fly)
     assert "2 of 3 vehicles completed" in fly["stderr"], explain(fly)
     for sysid in (1, 2):
+        warned = f"sysid {sysid}: DISARM_DELAY is 5 s, within 1 s of its 9 s arm lead"
+        assert warned in fly["stderr"], explain(fly)
         rearmed = f"sysid {sysid}: disarmed on the ground before its takeoff"
         assert rearmed in fly["stderr"], explain(fly)
     assert re.search(

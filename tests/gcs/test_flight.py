@@ -10,7 +10,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import mavlink
 from gcs.collect import Collector
-from gcs.flight import MAX_REARMS, Phase, VehicleFlight, WaypointInfo
+from gcs.flight import DISARM_PARAM, MAX_REARMS, Phase, VehicleFlight, WaypointInfo
 from gcs.journal import Sample, sample_to_line
 from planner.types import GeoPoint
 
@@ -907,3 +907,49 @@ def test_a_vehicle_whose_pre_arm_checks_keep_failing_fails_with_its_reasons() ->
     assert f.cause == (
         "pre-arm checks failing for 30 s: PreArm: Battery 1 below minimum arming voltage"
     )
+
+
+@pytest.mark.parametrize(
+    ("firmware", "delay_s", "warned"),
+    [
+        ("ardupilot", 5.0, True),  # 5 s <= 5 s lead + 1 s
+        ("ardupilot", 6.0, False),
+        ("ardupilot", 0.0, False),  # off
+        ("px4", 3.0, True),
+        ("px4", -1.0, False),  # off
+    ],
+)
+def test_a_disarm_delay_within_the_arm_lead_is_read_and_warned(
+    firmware: str, delay_s: float, warned: bool
+) -> None:
+    """Preflight asks for the auto-disarm delay; one that would end within
+    1 s of the arm lead is warned about, naming both fixes; the vehicle
+    still goes on to arm (the re-arm takes over if it does disarm)."""
+    name = DISARM_PARAM[firmware]
+    f = VehicleFlight(
+        sysid=SYSID,
+        firmware=firmware,
+        planned_j=10_000,
+        budget_j=300_000,
+        n_items=8,
+        disarm_param=name,
+        arm_lead_s=5.0,
+    )
+    f.start(0.0)
+    out = f.handle(heartbeat(), 0.1)
+    for m in (gps(), home(), battery(0)):
+        out += f.handle(m, 0.1)
+    assert [m.param_id for m in out if m.get_type() == "PARAM_REQUEST_READ"] == [name]
+    assert f.phase is Phase.PREFLIGHT  # waits for the answer
+    f.handle(param(name, delay_s), 0.3)
+    assert f.disarm_delay_s == delay_s
+    assert f.phase is Phase.ARMING
+    if warned:
+        assert f.warnings == [
+            f"sysid {SYSID}: {name} is {delay_s:g} s, within 1 s of its 5 s arm "
+            "lead: it will disarm on the ground before its takeoff and be armed "
+            f"again, off its slot; fly with --arm-lead-s below {delay_s - 1:g}, or "
+            f"set {name} 0 (off) or at least 6"
+        ]
+    else:
+        assert f.warnings == []

@@ -492,7 +492,7 @@ def test_a_vehicle_that_disarms_before_its_takeoff_is_armed_again_and_flies(
     """Each vehicle auto-disarms 3 s after it arms (ArduCopter DISARM_DELAY,
     PX4 COM_DISARM_PRFLT), before the 5 s arm lead ends: the gcs sees it
     disarmed on the ground, arms it again and starts it at once; every
-    vehicle lands, and the event names why. (An ArduCopter's takeoff waits
+    vehicle lands, and the events name why (preflight's warning first). (An ArduCopter's takeoff waits
     2 s after arming, and the disarm timer runs meanwhile: the restart's four
     round trips have 1 s of its time, at 100 x not always enough.)"""
     fp: FlightPlan = request.getfixturevalue(fixture)
@@ -501,7 +501,9 @@ def test_a_vehicle_that_disarms_before_its_takeoff_is_armed_again_and_flies(
     err = capsys.readouterr().err
     assert all(f.ok for f in result.flights.values()), err[-3000:]
     assert all(1 <= f.rearms <= MAX_REARMS for f in result.flights.values())
+    name = "DISARM_DELAY" if fp.firmware == "ardupilot" else "COM_DISARM_PRFLT"
     for s in fp.sysids:
+        assert f"sysid {s}: {name} is 3 s, within 1 s of its 5 s arm lead" in err
         assert f"sysid {s}: disarmed on the ground before its takeoff" in err
     assert result.missing == {}
     assert len(samples) == sum(result.sent.values()) > 0

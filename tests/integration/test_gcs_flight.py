@@ -189,9 +189,9 @@ def test_vehicles_that_disarm_before_their_takeoff_are_armed_again_over_udp(
     small_plan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The simulator as a process, DISARM_DELAY 5 s (``--disarm-delay``),
-    under a 9 s arm lead (``--arm-lead-s``): every vehicle disarms on the
-    ground before its takeoff, ``gcs fly`` arms it again and starts it at
-    once, and every one lands ok. At 20 x a restart's last two round trips
+    under a 9 s arm lead (``--arm-lead-s``): preflight reads the delay and
+    warns; every vehicle disarms on the ground before its takeoff, ``gcs fly``
+    arms it again and starts it at once, and every one lands ok. At 20 x a restart's last two round trips
     (AUTO, MISSION_START after the arm) have 250 ms of wall time before the
     next disarm, and a vehicle escapes the first one only if it arms 4 s
     (200 ms) late."""
@@ -207,6 +207,8 @@ def test_vehicles_that_disarm_before_their_takeoff_are_armed_again_over_udp(
         )
     assert code == 0, err[-3000:]
     for sysid in range(1, 7):
+        # preflight read DISARM_DELAY and said what would happen
+        assert f"sysid {sysid}: DISARM_DELAY is 5 s, within 1 s of its 9 s" in err
         assert f"sysid {sysid}: disarmed on the ground before its takeoff" in err
     assert "fly: 6 of 6 vehicles completed" in err, err[-3000:]
 

@@ -54,19 +54,23 @@ def test_triple_matrix_in_blocks_equals_one_block(
     triples = np.random.default_rng(0).random((23, 3, 2)) * 5000
     whole = triple_matrix(triples, np.zeros(23))
     monkeypatch.setattr("planner.fair._BLOCK_LEGS", 9 * 23 * 4)  # 4 rows a block
-    assert np.array_equal(triple_matrix(triples, np.zeros(23)), whole)
+    blocks = triple_matrix(triples, np.zeros(23))
+    assert isinstance(whole, np.ndarray)
+    assert isinstance(blocks, np.ndarray)
+    assert np.array_equal(blocks, whole)
 
 
 def _problem(m: int, groups: int, seed: int) -> tuple[np.ndarray, list[list[int]]]:
     rng = np.random.default_rng(seed)
     triples = rng.random((m, 3, 2)) * 5000
     d = triple_matrix(triples, np.zeros(m))
+    assert isinstance(d, np.ndarray)  # dense at this size
     order = rng.permutation(m).tolist()
     return d, [order[g::groups] for g in range(groups)]
 
 
 def _max_cost(
-    d: np.ndarray, routes: list[list[int]] | tuple[tuple[int, ...], ...]
+    d: Distances, routes: list[list[int]] | tuple[tuple[int, ...], ...]
 ) -> float:
     home = len(d) - 1
     costs = [
@@ -162,6 +166,7 @@ def test_distances_on_demand_equal_the_dense_matrix(m: int, seed: int) -> None:
     for metric in ("transport", "bottleneck"):
         dense = triple_matrix(triples, extra, metric=metric)
         lazy = triple_matrix(triples, extra, metric=metric, dense_limit=0)
+        assert isinstance(dense, np.ndarray)
         assert isinstance(lazy, TripleDistances)
         assert len(lazy) == m + 1
         assert np.allclose(lazy[:, :], dense, rtol=0, atol=1e-9)

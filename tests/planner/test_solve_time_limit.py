@@ -143,9 +143,10 @@ def test_alg4_after_the_search_is_skipped_only_past_the_limit_itself() -> None:
 def test_a_search_cut_by_the_limit_leaves_the_finishing_phase_its_time(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """The search stops early by the estimate of the exact allocation and the
-    finishing phase; when it ran to that point (the fake clock jumps there),
-    they still run: the plan is the one without a limit."""
+    """The search's rounds stop early by the estimate of the exact allocation
+    and the finishing phase (its first descent may go on); when the rounds ran
+    to that point (the fake clock jumps there), they still run: the plan is
+    the one without a limit."""
     sc = paper_scenario(60, seed=1)
     params = PlanParams(n_uavs=12, iterations=3)
     clock = FakeClock()
@@ -160,6 +161,7 @@ def test_a_search_cut_by_the_limit_leaves_the_finishing_phase_its_time(
         if kw["stop"] is not None:  # the timed plan
             clock.now_s = (search_until + finish_until) / 2
             assert kw["stop"](found.rounds)  # the search's own stop has come
+            assert not kw["stop"](0)  # a first descent would still go on
         return found
 
     monkeypatch.setattr(solve, "fair_routes", search_to_its_stop)
