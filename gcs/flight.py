@@ -299,8 +299,8 @@ class VehicleFlight:
     """Ask the vehicle for this battery-capacity parameter (mAh) in preflight."""
     disarm_param: str | None = None
     """Ask the vehicle for this auto-disarm delay (s) in preflight
-    (:data:`DISARM_PARAM`), and warn when it would end within
-    :attr:`arm_lead_s`: the vehicle then disarms before its takeoff."""
+    (:data:`DISARM_PARAM`), and warn when it would end before
+    :attr:`arm_lead_s` plus 1 s: the vehicle then disarms before its takeoff."""
     expected_params: tuple[ExpectedParam, ...] = ()
     """Parameters read in preflight that must hold the plan's values (the
     vehicle fails preflight naming the one that does not; one it does not
@@ -799,13 +799,14 @@ class VehicleFlight:
             return
         if delay >= self.arm_lead_s + _DISARM_MARGIN_S:
             return
+        needed_s = self.arm_lead_s + _DISARM_MARGIN_S
         self.warnings.append(
-            f"sysid {self.sysid}: {self.disarm_param} is {delay:g} s, within "
-            f"{_DISARM_MARGIN_S:g} s of its {self.arm_lead_s:g} s arm lead: it "
-            "will disarm on the ground before its takeoff and be armed again, "
-            f"off its slot; fly with --arm-lead-s below {delay - _DISARM_MARGIN_S:g}, "
-            f"or set {self.disarm_param} 0 (off) or at least "
-            f"{self.arm_lead_s + _DISARM_MARGIN_S:g}"
+            f"sysid {self.sysid}: {self.disarm_param} is {delay:g} s, too short "
+            f"for its {self.arm_lead_s:g} s arm lead (it needs {needed_s:g} s or "
+            "more): it will disarm on the ground before its takeoff and be armed "
+            "again, off its slot; fly with --arm-lead-s "
+            f"{max(delay - _DISARM_MARGIN_S, 0.0):g} or less, or set "
+            f"{self.disarm_param} 0 (off) or at least {needed_s:g}"
         )
         self.events.append(self.warnings[-1])
 

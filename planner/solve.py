@@ -575,8 +575,9 @@ def _rounds_leave_finishing(*, descent: TimeLimit, rounds: TimeLimit) -> StopCri
     ``descent``; the later rounds stop at ``rounds``, which leaves the exact
     allocation and the finishing phase their time (:data:`_FINISHING_S_PER_TARGET`).
     A descent cut short is worth more than that phase: 1 000 targets / 10
-    groups under 2 s of CPU gave 294.5 kJ with the descent cut for it, 260.1
-    kJ with the phase skipped instead (``gcs bench anytime``, seeds 0-2)."""
+    groups under 2 s of CPU gave 294.5 kJ with the descent cut for it, 260.4
+    kJ with the descent given that time (``gcs bench anytime --clock cpu``,
+    seeds 0-2)."""
 
     def stop(done: int) -> bool:
         return rounds(done) if done > 0 else descent(done)

@@ -130,7 +130,7 @@ def test_a_vehicle_failing_its_prearm_check_is_named_and_the_others_fly(
     assert fly["rc"] == 1, explain(fly)
     assert "2 of 3 vehicles completed" in fly["stderr"], explain(fly)
     for sysid in (1, 2):
-        warned = f"sysid {sysid}: DISARM_DELAY is 5 s, within 1 s of its 9 s arm lead"
+        warned = f"sysid {sysid}: DISARM_DELAY is 5 s, too short for its 9 s arm lead"
         assert warned in fly["stderr"], explain(fly)
         rearmed = f"sysid {sysid}: disarmed on the ground before its takeoff"
         assert rearmed in fly["stderr"], explain(fly)

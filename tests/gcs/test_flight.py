@@ -912,7 +912,7 @@ def test_a_vehicle_whose_pre_arm_checks_keep_failing_fails_with_its_reasons() ->
 @pytest.mark.parametrize(
     ("firmware", "delay_s", "warned"),
     [
-        ("ardupilot", 5.0, True),  # 5 s <= 5 s lead + 1 s
+        ("ardupilot", 5.0, True),  # 5 s < 5 s lead + 1 s
         ("ardupilot", 6.0, False),
         ("ardupilot", 0.0, False),  # off
         ("px4", 3.0, True),
@@ -922,8 +922,8 @@ def test_a_vehicle_whose_pre_arm_checks_keep_failing_fails_with_its_reasons() ->
 def test_a_disarm_delay_within_the_arm_lead_is_read_and_warned(
     firmware: str, delay_s: float, warned: bool
 ) -> None:
-    """Preflight asks for the auto-disarm delay; one that would end within
-    1 s of the arm lead is warned about, naming both fixes; the vehicle
+    """Preflight asks for the auto-disarm delay; one that would end before
+    the arm lead plus 1 s is warned about, naming both fixes; the vehicle
     still goes on to arm (the re-arm takes over if it does disarm)."""
     name = DISARM_PARAM[firmware]
     f = VehicleFlight(
@@ -946,10 +946,10 @@ def test_a_disarm_delay_within_the_arm_lead_is_read_and_warned(
     assert f.phase is Phase.ARMING
     if warned:
         assert f.warnings == [
-            f"sysid {SYSID}: {name} is {delay_s:g} s, within 1 s of its 5 s arm "
-            "lead: it will disarm on the ground before its takeoff and be armed "
-            f"again, off its slot; fly with --arm-lead-s below {delay_s - 1:g}, or "
-            f"set {name} 0 (off) or at least 6"
+            f"sysid {SYSID}: {name} is {delay_s:g} s, too short for its 5 s arm "
+            "lead (it needs 6 s or more): it will disarm on the ground before its "
+            "takeoff and be armed again, off its slot; fly with --arm-lead-s "
+            f"{delay_s - 1:g} or less, or set {name} 0 (off) or at least 6"
         ]
     else:
         assert f.warnings == []

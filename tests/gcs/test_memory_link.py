@@ -503,7 +503,7 @@ def test_a_vehicle_that_disarms_before_its_takeoff_is_armed_again_and_flies(
     assert all(1 <= f.rearms <= MAX_REARMS for f in result.flights.values())
     name = "DISARM_DELAY" if fp.firmware == "ardupilot" else "COM_DISARM_PRFLT"
     for s in fp.sysids:
-        assert f"sysid {s}: {name} is 3 s, within 1 s of its 5 s arm lead" in err
+        assert f"sysid {s}: {name} is 3 s, too short for its 5 s arm lead" in err
         assert f"sysid {s}: disarmed on the ground before its takeoff" in err
     assert result.missing == {}
     assert len(samples) == sum(result.sent.values()) > 0

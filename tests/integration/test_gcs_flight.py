@@ -208,7 +208,9 @@ def test_vehicles_that_disarm_before_their_takeoff_are_armed_again_over_udp(
     assert code == 0, err[-3000:]
     for sysid in range(1, 7):
         # preflight read DISARM_DELAY and said what would happen
-        assert f"sysid {sysid}: DISARM_DELAY is 5 s, within 1 s of its 9 s" in err
+        assert (
+            f"sysid {sysid}: DISARM_DELAY is 5 s, too short for its 9 s arm lead" in err
+        )
         assert f"sysid {sysid}: disarmed on the ground before its takeoff" in err
     assert "fly: 6 of 6 vehicles completed" in err, err[-3000:]
 
