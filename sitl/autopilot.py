@@ -371,6 +371,9 @@ class SimVehicle:
             AP_BOOT_INTERVALS_S if self.ardupilot else PX4_BOOT_INTERVALS_S
         )
         self.intervals_s = dict(self.boot_intervals_s)
+        # The item an ArduCopter announced when AUTO started its mission on the
+        # ground; the takeoff that begins it later (MISSION_START) says nothing.
+        self._announced_seq: int | None = None
         # When each stream is next due, on the vehicle's clock (state.time_s).
         self.next_due_s = dict.fromkeys(self.intervals_s, self.state.time_s)
         self.count_due_s = now_s
@@ -556,6 +559,11 @@ class SimVehicle:
             out.extend(self._events(events))
             if was_armed and not self.state.armed:
                 self._after_disarm()
+                auto_disarmed = any(isinstance(ev, fm.AutoDisarmed) for ev in events)
+                if auto_disarmed and self.state.mode is Mode.AUTO:
+                    # the real ArduCopter SITL: "Disarming motors", then its
+                    # mission starts again ("Mission: 1 Takeoff")
+                    out.extend(self._announce_start())
             if self.state.time_s < end_s - _STEP_EPS_S:
                 out.extend(self._due_streams(now_s))
         out.extend(self.payload.drain())
@@ -607,8 +615,10 @@ class SimVehicle:
                 if not self.ardupilot:  # PX4's mission manager sends it on change
                     out.append(self._mission_current())
                 elif ev.command is not None:
-                    name = _AP_COMMAND_NAMES.get(ev.command, "?")
-                    out.append(self._text(f"Mission: {ev.seq} {name}"))
+                    announced, self._announced_seq = self._announced_seq, None
+                    if ev.seq != announced:
+                        name = _AP_COMMAND_NAMES.get(ev.command, "?")
+                        out.append(self._text(f"Mission: {ev.seq} {name}"))
             elif isinstance(ev, fm.HoverSample):
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
@@ -644,6 +654,21 @@ class SimVehicle:
             self.state, current_seq=0, mission_running=False, mission_complete=False
         )
         self.missions = self.missions.with_current(0)
+
+    def _announce_start(self) -> list[Any]:
+        """An ArduCopter on the ground whose AUTO starts its mission
+        (``ModeAuto::init``): the item it starts at is current and announced
+        ("Mission: 1 Takeoff"); the takeoff waits for MISSION_START."""
+        if not self.ardupilot or not self.plan.has_items:
+            return []
+        seq = fm.resume_seq(self.state, self.plan)
+        if seq >= len(self.plan.items):
+            return []
+        self.state = replace(self.state, current_seq=seq)
+        self.missions = self.missions.with_current(seq)
+        self._announced_seq = seq
+        name = _AP_COMMAND_NAMES.get(self.plan.items[seq].command, "?")
+        return [self._text(f"Mission: {seq} {name}")]
 
     def _record_energy(self) -> None:
         rec = self.energy()
@@ -932,6 +957,10 @@ class SimVehicle:
             lift_off=not self.ardupilot,
         )
         out = self._events(events)
+        if mode is not Mode.AUTO:
+            self._announced_seq = None
+        elif changed and self.state.landed and not self.state.mission_running:
+            out.extend(self._announce_start())  # measured on the real SITL
         if changed and not self.ardupilot:  # ArduCopter's HEARTBEAT alone says it
             out.append(self._text(f"Mode {mode_name(mode, self.config.autopilot)}"))
         return RESULT_ACCEPTED, out
@@ -977,17 +1006,18 @@ class SimVehicle:
         return RESULT_ACCEPTED, [*self._events(events), *started]
 
     def _start_disarmed(self) -> list[Any]:
-        """An ArduCopter's MISSION_START while disarmed: AUTO, at its first item."""
+        """An ArduCopter's MISSION_START while disarmed: AUTO, at its first
+        item. The real SITL announces that item twice when the command
+        switched it to AUTO (the mode's start, then the command's), and not
+        at all when it was in AUTO already."""
+        was_auto = self.state.mode is Mode.AUTO
         self.state = replace(
             self.state, mode=Mode.AUTO, mission_running=False, mission_complete=False
         )
-        if not self.plan.has_items:
+        if was_auto:
             return []
-        first = self.plan.first_seq
-        self.state = replace(self.state, current_seq=first)
-        command = self.plan.items[first].command
-        event = fm.CurrentChanged(seq=first, time_s=self.state.time_s, command=command)
-        return self._events([event])
+        self.state = replace(self.state, current_seq=self.first_seq)
+        return [*self._announce_start(), *self._announce_start()]
 
     def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
         if not self.state.armed:

@@ -85,6 +85,7 @@ __all__ = [
     "landing_s",
     "power_w",
     "prepare_plan",
+    "resume_seq",
     "set_current",
     "set_mode",
     "step",
@@ -613,6 +614,18 @@ def set_mode(
     return replace(state, queue=()), events  # GUIDED, HOLD, MANUAL: hover here
 
 
+def resume_seq(state: VehicleState, plan: FlightPlan) -> int:
+    """The item a mission starts at: the current one, or the first when the
+    mission is complete or was never started."""
+    if (
+        state.mission_complete
+        or state.current_seq < plan.first_seq
+        or state.current_seq >= len(plan.items)
+    ):
+        return plan.first_seq
+    return state.current_seq
+
+
 def begin_mission(
     state: VehicleState,
     *,
@@ -620,17 +633,9 @@ def begin_mission(
     first: int | None,
     params: FlightParams,
 ) -> tuple[VehicleState, list[Event]]:
-    """Start the mission at ``first`` (None = resume the current item, or restart
-    from the beginning when the mission is complete or never started)."""
+    """Start the mission at ``first`` (None = :func:`resume_seq`)."""
     if first is None or first < plan.first_seq:
-        if (
-            state.mission_complete
-            or state.current_seq < plan.first_seq
-            or state.current_seq >= len(plan.items)
-        ):
-            first = plan.first_seq
-        else:
-            first = state.current_seq
+        first = resume_seq(state, plan)
     state = replace(state, mode=Mode.AUTO, mission_running=True, mission_complete=False)
     return _begin_item(state, plan, first, params)
 

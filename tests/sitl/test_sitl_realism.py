@@ -511,7 +511,8 @@ def run_texts(v: SimVehicle, seconds: float, *, start: float = 0.0) -> list[str]
 def test_armed_and_idle_on_the_ground_ardupilot_disarms_after_disarm_delay() -> None:
     """As the real ArduCopter SITL: armed in GUIDED, or armed in AUTO with no
     MISSION_START, it says "Disarming motors" DISARM_DELAY (10 s) later and
-    reports itself disarmed; DISARM_DELAY 0 turns it off, 3 makes it 3 s."""
+    reports itself disarmed (in AUTO then "Mission: 1 Takeoff": its mission
+    starts again); DISARM_DELAY 0 turns it off, 3 makes it 3 s."""
     v = vehicle()
     upload(v, mission())
     (delay,) = v.handle(param_read("DISARM_DELAY"), now_s=0)
@@ -519,11 +520,15 @@ def test_armed_and_idle_on_the_ground_ardupilot_disarms_after_disarm_delay() -> 
     for auto in (False, True):
         assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0  # GUIDED
         assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
-        if auto:
-            assert ack_of(v.handle(cmd(176, 1.0, 3.0), now_s=0), 176) == 0
+        if auto:  # AUTO starts the mission: its first item is announced
+            out = v.handle(cmd(176, 1.0, 3.0), now_s=0)
+            assert ack_of(out, 176) == 0
+            assert texts(out) == ["Mission: 1 Takeoff"]
         assert run_texts(v, 9.8) == []
         assert v._build(0, 0.0).base_mode & 128
-        assert run_texts(v, 0.4) == ["Disarming motors"]
+        # in AUTO the real one starts its mission again after the disarm
+        again = ["Mission: 1 Takeoff"] if auto else []
+        assert run_texts(v, 0.4) == ["Disarming motors", *again]
         assert not v._build(0, 0.0).base_mode & 128
     int32 = mavlink2.MAV_PARAM_TYPE_INT32
     v.handle(param_set("DISARM_DELAY", 0.0, int32), now_s=0)
@@ -552,12 +557,16 @@ def test_px4_disarms_by_com_disarm_prflt() -> None:
 
 def test_mission_start_while_disarmed_is_accepted_and_it_stays_on_the_ground() -> None:
     """The real ArduCopter SITL accepts MISSION_START disarmed: it switches to
-    AUTO, says its first item ("Mission: 1 Takeoff") and does not fly."""
+    AUTO, says its first item twice ("Mission: 1 Takeoff": the mode's start,
+    then the command's) and does not fly; already in AUTO, it says nothing."""
     v = vehicle()
     upload(v, mission())
     out = v.handle(cmd(300), now_s=0)
     assert ack_of(out, 300) == mavlink2.MAV_RESULT_ACCEPTED
-    assert texts(out) == ["Mission: 1 Takeoff"]
+    assert texts(out) == ["Mission: 1 Takeoff", "Mission: 1 Takeoff"]
+    again = v.handle(cmd(300), now_s=0)
+    assert ack_of(again, 300) == mavlink2.MAV_RESULT_ACCEPTED
+    assert texts(again) == []
     assert v._build(0, 0.0).custom_mode == 3
     run_texts(v, 20.0)
     assert v.state.landed
@@ -615,3 +624,34 @@ def test_with_disarm_delay_2_s_an_ardupilot_never_takes_off_as_the_real_one() ->
         said += run_texts(v, 3.0, start=2.9)
         assert ("Disarming motors" in said) is not flies
         assert (v.state.pos_enu[2] > 5.0) is flies
+
+
+def test_a_rearm_after_an_auto_disarm_says_what_the_real_sitl_says() -> None:
+    """The gcs's start sequence, an auto-disarm and its re-arm, as the real
+    ArduCopter 4.7 SITL's tlog has them: AUTO (armed, on the ground) says
+    "Mission: 1 Takeoff", the auto-disarm "Disarming motors" and
+    "Mission: 1 Takeoff" again, a MISSION_START disarmed in AUTO nothing;
+    armed again, AUTO says it once more and the MISSION_START that takes off
+    nothing, and the flight goes on to "Mission: 2 WP"."""
+    v = vehicle()
+    upload(v, mission())
+
+    def said(*commands: Any) -> list[str]:
+        out: list[str] = []
+        for c in commands:
+            got = v.handle(c, now_s=0)
+            assert ack_of(got, int(c.command)) == mavlink2.MAV_RESULT_ACCEPTED
+            out += texts(got)
+        return out
+
+    guided, arm, auto = cmd(176, 1.0, 4.0), cmd(400, 1.0), cmd(176, 1.0, 3.0)
+    assert said(guided, arm, auto) == ["Arming motors", "Mission: 1 Takeoff"]
+    assert run_texts(v, 10.2) == ["Disarming motors", "Mission: 1 Takeoff"]
+    assert said(cmd(300)) == []
+    assert v.state.landed
+    assert said(cmd(176, 1.0, 4.0), cmd(400, 1.0), cmd(176, 1.0, 3.0)) == [
+        "Arming motors",
+        "Mission: 1 Takeoff",
+    ]
+    assert said(cmd(300)) == []
+    assert "Mission: 2 WP" in run_texts(v, 60.0)  # it took off
