@@ -18,6 +18,10 @@ __all__ = ["BootClock"]
 
 _FIT_MIN_SPAN_S = 1.0
 """Vehicle seconds a clock must span before its fitted line is used."""
+_FIT_MIN_GCS_SPAN_S = 0.1
+"""... and gcs seconds: a backlog read in one go (many reports, one arrival
+time) alone gives a slope near 0, a rate hundreds of times the vehicle's, and
+a prediction minutes ahead (a takeoff anchored there waited that long)."""
 _ANCHOR_WINDOW_S = 1.0
 """gcs seconds of recent pairs :meth:`BootClock.boot_ms_now` anchors on."""
 
@@ -40,6 +44,7 @@ class BootClock:
     _sr: float = 0.0
     _sbb: float = 0.0
     _sbr: float = 0.0
+    _srr: float = 0.0
     _last_boot_s: float = -math.inf
     _last_received_s: float = 0.0
     _recent: deque[tuple[float, float]] = field(default_factory=deque)
@@ -53,7 +58,7 @@ class BootClock:
         if self._origin is None or boot_s < self._last_boot_s:
             self._origin = (boot_s, received_s)
             self._n = 0
-            self._sb = self._sr = self._sbb = self._sbr = 0.0
+            self._sb = self._sr = self._sbb = self._sbr = self._srr = 0.0
             self._recent.clear()
         self._fed += 1
         self._recent.append((boot_s, received_s))
@@ -67,6 +72,7 @@ class BootClock:
         self._sr += r
         self._sbb += b * b
         self._sbr += b * r
+        self._srr += r * r
 
     def _line(self) -> tuple[float, float, float, float] | None:
         """``(boot origin, received at the mean boot, mean boot, slope)``, or
@@ -76,6 +82,8 @@ class BootClock:
         n, sb, sr = self._n, self._sb, self._sr
         var = self._sbb - sb * sb / n
         if var <= 0 or var / n < (_FIT_MIN_SPAN_S / 4) ** 2:
+            return None
+        if (self._srr - sr * sr / n) / n < (_FIT_MIN_GCS_SPAN_S / 4) ** 2:
             return None
         slope = (self._sbr - sb * sr / n) / var
         if not slope > 0:

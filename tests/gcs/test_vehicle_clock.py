@@ -81,3 +81,26 @@ def test_a_backlog_read_in_one_go_does_not_set_the_clock_back() -> None:
         got = c.boot_ms_now(late)
         assert got is not None
         assert true_ms - period_ms <= got <= true_ms + 50.0
+
+
+def test_a_backlog_heard_first_does_not_run_the_clock_ahead() -> None:
+    """A loaded gcs reads its first 40 reports of a vehicle at 100 x (8 s of
+    flight) in one go: they span 8 vehicle seconds but no gcs time, so their
+    line would say the vehicle runs thousands of times faster than the gcs.
+    The vehicle's time 10 ms later stays near the latest report (the gcs
+    that anchored a takeoff on it waited half an hour of vehicle time)."""
+    c = BootClock()
+    for k in range(40):
+        c.observe(1_000_000 + 200 * k, 8.112 + 1e-5 * k)
+    got = c.boot_ms_now(8.122)
+    assert got is not None
+    latest_ms = 1_000_000 + 200 * 39
+    assert latest_ms <= got <= latest_ms + 2 * 0.010 * 100 * 1000.0
+    # once the reports span gcs time too (4 s of them here), the line is
+    # used again, within a report of the truth
+    for k in range(40, 2040):
+        c.observe(1_000_000 + 200 * k, 8.112 + 0.002 * (k - 39))
+    t = 8.112 + 0.002 * 2000 + 0.01
+    now = c.boot_ms_now(t)
+    assert now is not None
+    assert now == pytest.approx(1_000_000 + 200 * 2039 + 0.01 * 100_000, abs=200)
