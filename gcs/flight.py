@@ -795,11 +795,9 @@ class VehicleFlight:
         """Warn when the vehicle would disarm itself within the arm lead:
         it would then be armed again (:meth:`_rearm`), off its slot."""
         delay = self.disarm_delay_s
-        if delay is None or delay <= 0 or self.arm_lead_s <= 0:
-            return
-        if delay >= self.arm_lead_s + _DISARM_MARGIN_S:
-            return
         needed_s = self.arm_lead_s + _DISARM_MARGIN_S
+        if delay is None or delay <= 0 or self.arm_lead_s <= 0 or delay >= needed_s:
+            return
         self.warnings.append(
             f"sysid {self.sysid}: {self.disarm_param} is {delay:g} s, too short "
             f"for its {self.arm_lead_s:g} s arm lead (it needs {needed_s:g} s or "

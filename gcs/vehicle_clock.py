@@ -34,8 +34,10 @@ class BootClock:
     (running sums, centred on the first pair so they stay exact): ``b`` is the
     gcs seconds per vehicle second (1 for a real vehicle, 1 / speedup for a
     simulator) and the line averages the arrival jitter out. Until the pairs
-    span :data:`_FIT_MIN_SPAN_S` of vehicle time :meth:`at` is the arrival
-    time itself. A clock that goes back (the vehicle rebooted) starts over.
+    span :data:`_FIT_MIN_SPAN_S` of vehicle time and
+    :data:`_FIT_MIN_GCS_SPAN_S` of gcs time, :meth:`at` is the arrival time
+    itself and :meth:`boot_ms_now` the latest report. A clock that goes back
+    (the vehicle rebooted) starts over.
     """
 
     _origin: tuple[float, float] | None = None

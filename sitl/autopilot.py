@@ -617,8 +617,7 @@ class SimVehicle:
                 elif ev.command is not None:
                     announced, self._announced_seq = self._announced_seq, None
                     if ev.seq != announced:
-                        name = _AP_COMMAND_NAMES.get(ev.command, "?")
-                        out.append(self._text(f"Mission: {ev.seq} {name}"))
+                        out.append(self._mission_text(ev.seq, ev.command))
             elif isinstance(ev, fm.HoverSample):
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
@@ -667,8 +666,11 @@ class SimVehicle:
         self.state = replace(self.state, current_seq=seq)
         self.missions = self.missions.with_current(seq)
         self._announced_seq = seq
-        name = _AP_COMMAND_NAMES.get(self.plan.items[seq].command, "?")
-        return [self._text(f"Mission: {seq} {name}")]
+        return [self._mission_text(seq, self.plan.items[seq].command)]
+
+    def _mission_text(self, seq: int, command: int) -> Any:
+        """ArduCopter's "Mission: N NAME" as item ``seq`` starts."""
+        return self._text(f"Mission: {seq} {_AP_COMMAND_NAMES.get(command, '?')}")
 
     def _record_energy(self) -> None:
         rec = self.energy()
@@ -1017,7 +1019,11 @@ class SimVehicle:
         if was_auto:
             return []
         self.state = replace(self.state, current_seq=self.first_seq)
-        return [*self._announce_start(), *self._announce_start()]
+        said = self._announce_start()
+        seq = self._announced_seq
+        if not said or seq is None:  # no mission: nothing to announce
+            return said
+        return [*said, self._mission_text(seq, self.plan.items[seq].command)]
 
     def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
         if not self.state.armed:
