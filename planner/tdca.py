@@ -49,6 +49,7 @@ import inside :func:`planner.solve.plan` would eat into ``--time-limit``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -169,7 +170,7 @@ def _dense_mst(points_xy: FloatArray) -> list[tuple[int, int, float]] | None:
     extent2 = float(np.max(np.sum(pts * pts, axis=1))) + 1.0
     if float((d2 + np.diag(np.full(n, np.inf))).min()) <= _DISTINCT_REL * extent2:
         return None  # points this close may be merged by Qhull
-    dist = np.sqrt(d2)  # |p - q| as np.linalg.norm computes it for one pair
+    dist = np.sqrt(d2)  # |p - q| as _edge_length computes it
     inside = np.zeros(n, dtype=bool)
     inside[0] = True
     best_w = dist[0].copy()  # lightest edge from the tree to each vertex ...
@@ -211,7 +212,7 @@ def _dense_mst(points_xy: FloatArray) -> list[tuple[int, int, float]] | None:
         return None
     out_edges = []
     for p, q in sorted(edges):
-        w = float(np.linalg.norm(pts[p] - pts[q]))  # the reference's weight
+        w = _edge_length(pts, p, q)  # the reference's weight
         if w != float(dist[p, q]):
             return None  # this numpy's norm rounds differently: no shortcut
         out_edges.append((p, q, w))
@@ -222,8 +223,8 @@ def _delaunay_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
     """Kruskal on the Delaunay candidate edges, exactly as :func:`_networkx_mst`.
 
     The same order ``(weight, a, b)`` and the same weights: numpy's row-wise
-    norm, checked bit for bit against the 1-D :func:`numpy.linalg.norm` the
-    reference uses on every tree edge (any mismatch: the reference runs).
+    norm, checked bit for bit against :func:`_edge_length`, the reference's,
+    on every tree edge (any mismatch: the reference runs).
     With all weights distinct the MST is unique and scipy's compiled Kruskal
     finds it; with ties, union-find in that order here.
     """
@@ -270,11 +271,21 @@ def _delaunay_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
     out: list[tuple[int, int, float]] = []
     tw = np.linalg.norm(pts[ta] - pts[tb], axis=1)
     for p, q, wv in zip(ta.tolist(), tb.tolist(), tw.tolist(), strict=True):
-        ref = float(np.linalg.norm(points_xy[p] - points_xy[q]))
+        ref = _edge_length(points_xy, p, q)
         if ref != wv:
             return _networkx_mst(points_xy)  # this numpy rounds differently
         out.append((p, q, ref))
     return out
+
+
+def _edge_length(points_xy: FloatArray, a: int, b: int) -> float:
+    """``|p_a - p_b|`` as the row-wise :func:`numpy.linalg.norm` computes it:
+    ``sqrt(dx * dx + dy * dy)``, each step rounded. The 1-D norm is BLAS's dot
+    product, whose rounding (a fused multiply-add or not) depends on the
+    machine, so it would make the reference's weights machine-dependent."""
+    dx = float(points_xy[a][0]) - float(points_xy[b][0])
+    dy = float(points_xy[a][1]) - float(points_xy[b][1])
+    return math.sqrt(dx * dx + dy * dy)
 
 
 def _networkx_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
@@ -282,7 +293,7 @@ def _networkx_mst(points_xy: FloatArray) -> list[tuple[int, int, float]]:
     g = nx.Graph()
     g.add_nodes_from(range(len(points_xy)))
     for a, b in candidate_edges(points_xy):
-        g.add_edge(a, b, weight=float(np.linalg.norm(points_xy[a] - points_xy[b])))
+        g.add_edge(a, b, weight=_edge_length(points_xy, a, b))
     tree = nx.minimum_spanning_tree(g, weight="weight", algorithm="kruskal")
     return sorted(
         (min(a, b), max(a, b), float(w)) for a, b, w in tree.edges(data="weight")
