@@ -33,7 +33,7 @@ before it is an earlier flight's: never journaled, and never asked for
 vehicle sends while it is on the ground before its flight. A vehicle first
 seen armed (``--resume``, a log that starts in the air) flies the flight
 given in :attr:`Collector.starts` (``gcs fly --resume`` reads it from the
-start of the flight's own tlog: :func:`gcs.tlog_samples.read_flight_starts`),
+start of the flight's own tlog: :func:`gcs.tlog_samples.read_earlier_flight`),
 else one that began at boot; so does a vehicle never heard in a heartbeat.
 
 Geotagging. A sample is held until a position at or after its time has

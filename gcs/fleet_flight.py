@@ -60,7 +60,7 @@ from gcs.session import (
     verify_missions,
 )
 from gcs.tlog import TlogWriter
-from gcs.tlog_samples import read_flight_starts
+from gcs.tlog_samples import read_earlier_flight
 
 __all__ = [
     "DEFAULT_MIN_SEPARATION_M",
@@ -230,13 +230,17 @@ def fly(
     options: FlightOptions = DEFAULT_OPTIONS,
     *,
     resume: bool = False,
+    flown: frozenset[int] | None = None,
     feed: Callable[[Received], None] | None = None,
     show: Callable[[str], None] | None = None,
     say: Say = quiet,
 ) -> FlightResult:
     """Drive one :class:`VehicleFlight` per planned vehicle to the end.
 
-    ``resume``: the vehicles are flying already (no arming, no start).
+    ``resume``: the vehicles are flying already (no arming, no start);
+    ``flown`` the ones the flight's log shows in the air (None: no log), so
+    one found on the ground has landed or never took off
+    (:attr:`VehicleFlight.flew_before`).
     ``feed`` gets every message received (the collector's input), ``show``
     the live table once a second, ``say`` each vehicle's events, and a
     warning when two airborne vehicles come within 1.5 times the minimum
@@ -278,6 +282,8 @@ def fly(
     for s, f in flights.items():
         f.slot_s = float(fp.takeoff_s.get(s, 0.0))
         f.go_s = None  # until every vehicle is ready
+        if resume and flown is not None:
+            f.flew_before = s in flown
         f.start(t0, resume=resume)
     went = False
     separation_m = min_separation_of(fp, options)
@@ -450,6 +456,10 @@ class FlightFiles:
     feed: Callable[[Received], None]
     lock: FolderLock | None = None
     """The plan folder's lock (:mod:`gcs.folder_lock`), released last."""
+    flown: frozenset[int] | None = None
+    """Resumed: the vehicles the flight's log shows in the air
+    (:attr:`gcs.tlog_samples.EarlierFlight.flown`); None: a new flight, or
+    no log."""
 
     def close(self) -> None:
         """Journal what the collector still holds, close the journal, close
@@ -527,8 +537,10 @@ def _open_flight(
             path.unlink(missing_ok=True)
     seen, last_s = read_journal_keys(journal_path)
     # Resumed, the vehicles are heard in the air: where their flight began
-    # (so which samples are its) is in the start of its tlog.
-    starts = read_flight_starts(tlog_path, fp.sysids) if resume else {}
+    # (so which samples are its) is in the start of its tlog, and whether one
+    # on the ground has flown in the rest of it.
+    earlier = read_earlier_flight(tlog_path, fp.sysids) if resume else None
+    starts = earlier.starts if earlier is not None else {}
     with contextlib.ExitStack() as opened:
         journal = open_journal(journal_path)
         opened.callback(journal.close)
@@ -543,7 +555,12 @@ def _open_flight(
         collector.on_message(rec.sysid, rec.msg, time.monotonic() - start, rec.time_s)
 
     return FlightFiles(
-        collector=collector, journal=journal, tlog=tlog, feed=feed, lock=lock
+        collector=collector,
+        journal=journal,
+        tlog=tlog,
+        feed=feed,
+        lock=lock,
+        flown=earlier.flown if earlier is not None else None,
     )
 
 
@@ -591,6 +608,7 @@ def fly_mission(
                 files.collector,
                 options,
                 resume=resume,
+                flown=files.flown,
                 feed=files.feed,
                 show=show,
                 say=say,
@@ -629,7 +647,9 @@ def summary_rows(fp: FlightPlan, result: FlightResult) -> str:
 
 def energy_note(fp: FlightPlan, result: FlightResult, out: Path) -> str:
     """The model the plan's energies came from, and what to do when the
-    vehicles did not follow it."""
+    vehicles did not follow it (judged on the vehicles that flew their whole
+    mission: one that never took off, or came home early, used less for
+    its own reason)."""
     e = fp.plan.params.energy
     lines = [
         f"planned with e-mo {e.move_j_per_m:g} J/m, e-p {e.measure_j:g} J, "
@@ -639,7 +659,7 @@ def energy_note(fp: FlightPlan, result: FlightResult, out: Path) -> str:
     off = [
         (used - fp.planned_energy_j[s]) / fp.planned_energy_j[s]
         for s, f in result.flights.items()
-        if (used := f.used_j) is not None and fp.planned_energy_j[s] > 0
+        if f.ok and (used := f.used_j) is not None and fp.planned_energy_j[s] > 0
     ]
     worst = max(off, key=abs, default=0.0)
     if abs(worst) > CALIBRATE_HINT_FRACTION:

@@ -41,6 +41,16 @@ messages and an injected time, returns the messages to send)::
     LANDED     ON_GROUND and disarmed after having been airborne
     FAILED
 
+``--resume`` starts in RESUMING instead: a vehicle in the air flies on
+(FLYING); one on the ground that the flight's log shows in the air earlier
+has landed (LANDED; still armed: FLYING until it disarms). One the log never
+shows in the air, or one armed on the ground still at its takeoff item with
+no log to tell, never took off: the gcs that armed it stopped before its
+start. A resumed gcs starts no vehicle (its slot has passed, and a late
+takeoff would fly beside vehicles timed for another moment), so it waits
+:data:`RESUME_TAKEOFF_WAIT_S` of the vehicle's time for a takeoff already
+commanded, disarms it if it is armed, and fails it with that cause.
+
 A vehicle that lands after an early RTL (battery failsafe) ends LANDED with a
 ``cause``: the flight failed for it, and the command exits 1 naming it.
 """
@@ -71,12 +81,14 @@ __all__ = [
     "CAPACITY_PARAM",
     "DISARM_PARAM",
     "MAX_REARMS",
+    "RESUME_TAKEOFF_WAIT_S",
     "ExpectedParam",
     "FlightPlan",
     "Phase",
     "VehicleFlight",
     "WaypointInfo",
     "autopilot_id",
+    "is_airborne_report",
     "load_flight_plan",
     "timeline_params",
 ]
@@ -105,6 +117,10 @@ _PARAM_WAIT_S = 5.0
 MAX_REARMS = 3
 """How often a vehicle that disarmed on the ground before its takeoff is
 armed again before its flight fails."""
+RESUME_TAKEOFF_WAIT_S = 5.0
+"""A resumed gcs waits this long (vehicle time) for a vehicle armed on the
+ground to take off (its start may have gone out just before the earlier gcs
+stopped) before it counts the vehicle as never started."""
 CAPACITY_WARN_FRACTION = 0.15
 """Warn when the vehicle's battery and the plan's differ by more than this:
 the estimate at the nominal 3.7 V per cell is good to about that (a pack
@@ -187,6 +203,23 @@ def load_flight_plan(out_dir: Path) -> FlightPlan:
         No plan.json, or one that is not valid (the message names the field).
     """
     return FlightPlan(path=plan_path(out_dir), record=read_plan_file(out_dir))
+
+
+_AIRBORNE_STATES = frozenset(
+    {mavlink2.MAV_LANDED_STATE_IN_AIR, mavlink2.MAV_LANDED_STATE_LANDING}
+)
+_AIRBORNE_MM = 2000  # GLOBAL_POSITION_INT.relative_alt above home
+
+
+def is_airborne_report(msg: Message) -> bool:
+    """Whether a vehicle's report says it is in the air: EXTENDED_SYS_STATE
+    in the air or landing, or GLOBAL_POSITION_INT more than 2 m above home
+    (a vehicle that streams no landed state)."""
+    if isinstance(msg, mavlink2.MAVLink_extended_sys_state_message):
+        return int(msg.landed_state) in _AIRBORNE_STATES
+    if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
+        return int(msg.relative_alt) > _AIRBORNE_MM
+    return False
 
 
 class Phase(Enum):
@@ -331,6 +364,10 @@ class VehicleFlight:
     each vehicle starts where it was planned to."""
     ready: bool = False
     """Preflight passed: it waits for its slot (:attr:`slot_s` after go)."""
+    flew_before: bool | None = None
+    """``--resume``: whether the flight's log shows this vehicle in the air
+    (:func:`is_airborne_report`) before the earlier gcs stopped; None: no log
+    tells."""
     phase: Phase = Phase.PREFLIGHT
     cause: str | None = None
     takeoff_late_s: float | None = None
@@ -386,6 +423,8 @@ class VehicleFlight:
     rearms: int = 0
     """Times it disarmed on the ground before its takeoff and was armed again."""
     _disarmed_beats: int = 0  # HEARTBEATs in a row that said disarmed (since the arm)
+    _resume_wait: tuple[float, float | None] | None = None  # (gcs s, boot ms)
+    _not_started: str | None = None  # the cause, while its disarm is pending
     _takeoff_sent: bool = False  # the command that takes off went out
     events: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -538,14 +577,9 @@ class VehicleFlight:
                 self.reached_seq = max(self.reached_seq, int(msg.seq))
         elif isinstance(msg, mavlink2.MAVLink_extended_sys_state_message):
             self.landed_state = int(msg.landed_state)
-            if self.landed_state in (
-                mavlink2.MAV_LANDED_STATE_IN_AIR,
-                mavlink2.MAV_LANDED_STATE_LANDING,
-            ):
-                self.airborne_seen = True
+            self.airborne_seen = self.airborne_seen or is_airborne_report(msg)
         elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
-            if int(msg.relative_alt) > 2000:
-                self.airborne_seen = True
+            self.airborne_seen = self.airborne_seen or is_airborne_report(msg)
         elif isinstance(msg, mavlink2.MAVLink_statustext_message):
             text = statustext(msg)
             reached = _REACHED_TEXT.match(text)
@@ -756,6 +790,12 @@ class VehicleFlight:
                 return []
             what = "GUIDED refused" if setting_mode else "arming refused"
             return self._fail(f"{what}: {rname}{why}")
+        if self.phase is Phase.RESUMING and self._not_started is not None:
+            if accepted:
+                return self._fail(f"{self._not_started}; disarmed it on the ground")
+            return self._fail(
+                f"{self._not_started}; its disarm was refused ({rname}{why}): disarm it"
+            )
         if self.phase is Phase.STARTING:
             if not accepted:
                 return self._fail(
@@ -935,6 +975,10 @@ class VehicleFlight:
         if self._pending is not None and now_s - self._pending.sent_s >= (
             self.command_timeout_s
         ):
+            if self._pending.tries > self.command_retries and self._not_started:
+                return self._fail(
+                    f"{self._not_started}; it did not answer its disarm: disarm it"
+                )
             if self._pending.tries > self.command_retries:
                 return self._fail(
                     f"no COMMAND_ACK for command {self._pending.command} after "
@@ -944,18 +988,11 @@ class VehicleFlight:
             self._pending.sent_s = now_s
             return [self._pending.msg]
         if self.phase is Phase.RESUMING:
+            if self._not_started is not None:
+                return []  # its disarm is pending
             if self.heartbeat_seen and self.landed_state:
-                if (
-                    self.armed
-                    or self.landed_state != mavlink2.MAV_LANDED_STATE_ON_GROUND
-                ):
-                    self.airborne_seen = True
-                    self.armed_in_flight = self.armed
-                    self.auto_seen = self._in_auto()
-                    self._goto(Phase.FLYING, now_s)
-                else:
-                    self._goto(Phase.LANDED, now_s)
-            elif elapsed > self.preflight_timeout_s:
+                return self._resume(now_s)
+            if elapsed > self.preflight_timeout_s:
                 return self._fail("no heartbeat and landed state after reconnecting")
             return []
         if self.phase is Phase.PREFLIGHT:
@@ -1005,6 +1042,56 @@ class VehicleFlight:
                     self.cause = f"landed early at item {self.progress_seq}{why}"
                 self._goto(Phase.LANDED, now_s)
         return []
+
+    def _resume(self, now_s: float) -> list[Message]:
+        """Where a vehicle heard again after ``--resume`` is in its flight
+        (the module's docstring, RESUMING)."""
+        on_ground = self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
+        flew = self.flew_before or (
+            self.flew_before is None and self.current_seq > self._takeoff_seq
+        )
+        if not on_ground or (self.armed and flew):
+            # In the air, or landed and not yet disarmed: it flies on.
+            self.airborne_seen = True
+            self.armed_in_flight = self.armed
+            self.auto_seen = self._in_auto()
+            self._goto(Phase.FLYING, now_s)
+            return []
+        if flew or (self.flew_before is None and not self.armed):
+            if not flew:
+                self.events.append(
+                    f"sysid {self.sysid}: disarmed on the ground, and no flight "
+                    "log tells whether it flew: counted as landed"
+                )
+            self._goto(Phase.LANDED, now_s)
+            return []
+        if self.armed and not self._waited_for_takeoff(now_s):
+            return []
+        cause = (
+            "never took off: the earlier gcs stopped before its start, and "
+            "--resume starts no vehicle"
+        )
+        if not self.armed:
+            return self._fail(cause)
+        self._not_started = cause
+        return [self._command(mavlink.disarm(self.sysid), now_s)]
+
+    @property
+    def _takeoff_seq(self) -> int:
+        """Its takeoff item: ArduPilot's 1 (item 0 is its home), PX4's 0."""
+        return 0 if self.firmware == "px4" else 1
+
+    def _waited_for_takeoff(self, now_s: float) -> bool:
+        """:data:`RESUME_TAKEOFF_WAIT_S` of the vehicle's time (the gcs's
+        without its clock) have passed since it was first heard on the ground
+        after ``--resume``, and it is still there."""
+        boot_ms = self._clock.boot_ms_now(now_s)
+        if self._resume_wait is None:
+            self._resume_wait = (now_s, boot_ms)
+        since_s, since_ms = self._resume_wait
+        if since_ms is not None and boot_ms is not None:
+            return boot_ms - since_ms >= 1000.0 * RESUME_TAKEOFF_WAIT_S
+        return now_s - since_s >= RESUME_TAKEOFF_WAIT_S
 
     def _fence_cause(self) -> str:
         return (

@@ -35,6 +35,7 @@ __all__ = [
     "arm",
     "command_int",
     "command_long",
+    "disarm",
     "do_set_mode",
     "enum_name",
     "heartbeat",
@@ -228,6 +229,11 @@ def do_set_mode(
 def arm(target_system: int) -> CommandLong:
     """MAV_CMD_COMPONENT_ARM_DISARM (400): arm, with the vehicle's checks."""
     return command_long(target_system, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+
+
+def disarm(target_system: int) -> CommandLong:
+    """MAV_CMD_COMPONENT_ARM_DISARM (400) 0: disarm (refused in the air)."""
+    return command_long(target_system, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
 
 
 def mission_start(

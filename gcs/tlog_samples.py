@@ -25,8 +25,9 @@ over at ``--resume`` while a log replays the whole flight in one pass.
 
 A flight's log also says where each vehicle's flight began (it starts on
 the ground, before arming: :mod:`gcs.collect`, "Samples belong to this
-flight"): :func:`read_flight_starts` replays its beginning for ``gcs fly
---resume``, whose collector hears the vehicles only in the air.
+flight"), for ``gcs fly --resume``, whose collector hears the vehicles only
+in the air, and which vehicles were in the air at all (one on the ground
+after a resume has landed, or never took off): :func:`read_earlier_flight`.
 """
 
 from __future__ import annotations
@@ -39,16 +40,18 @@ from pathlib import Path
 from gcs.collect import Collector
 from gcs.delivery import FROM_BOOT, FlightStart
 from gcs.errors import UsageError
-from gcs.flight import WaypointInfo
+from gcs.flight import WaypointInfo, is_airborne_report
 from gcs.journal import Sample
 from gcs.mavlink import GCS_SYSID
 from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
 
 __all__ = [
     "POLL_S",
+    "EarlierFlight",
     "TlogRead",
     "flight_starts_from_bytes",
-    "read_flight_starts",
+    "flown_from_bytes",
+    "read_earlier_flight",
     "read_tlog_samples",
     "tlog_samples_from_bytes",
 ]
@@ -176,11 +179,49 @@ def flight_starts_from_bytes(
     return {s: starts.get(s, FROM_BOOT) for s in sorted(wanted)}
 
 
-def read_flight_starts(path: Path, sysids: Collection[int]) -> dict[int, FlightStart]:
-    """:func:`flight_starts_from_bytes` of the log at ``path``; from boot
-    for every vehicle when there is no log to read."""
+def flown_from_bytes(
+    data: bytes, sysids: Collection[int], *, source: str = "<tlog>"
+) -> frozenset[int]:
+    """Which of ``sysids`` the log shows in the air
+    (:func:`gcs.flight.is_airborne_report`). A log cut short or corrupted
+    says what it says up to there."""
+    wanted = set(sysids)
+    flown: set[int] = set()
+    try:
+        for _stamp_us, msg in iter_tlog_messages(data, TlogScan(), source=source):
+            sysid = int(msg.get_srcSystem())
+            if sysid in wanted and sysid not in flown and is_airborne_report(msg):
+                flown.add(sysid)
+                if flown == wanted:
+                    break
+    except UsageError:
+        pass  # a corrupted record: what came before it still holds
+    return frozenset(flown)
+
+
+@dataclass(frozen=True, slots=True)
+class EarlierFlight:
+    """What a flight's log says about it so far (``gcs fly --resume``).
+
+    ``starts``: where each vehicle's flight began
+    (:func:`flight_starts_from_bytes`); ``flown``: the vehicles it shows in
+    the air (:func:`flown_from_bytes`), None without a log to read (every
+    vehicle's flight then began at boot, and none is known to have flown).
+    """
+
+    starts: Mapping[int, FlightStart]
+    flown: frozenset[int] | None
+
+
+def read_earlier_flight(path: Path, sysids: Collection[int]) -> EarlierFlight:
+    """The :class:`EarlierFlight` in the log at ``path``."""
     try:
         data = read_tlog_bytes(path)
     except UsageError:
-        return dict.fromkeys(sorted(sysids), FROM_BOOT)
-    return flight_starts_from_bytes(data, sysids, source=str(path))
+        return EarlierFlight(
+            starts=dict.fromkeys(sorted(sysids), FROM_BOOT), flown=None
+        )
+    return EarlierFlight(
+        starts=flight_starts_from_bytes(data, sysids, source=str(path)),
+        flown=flown_from_bytes(data, sysids, source=str(path)),
+    )

@@ -133,8 +133,11 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--resume",
         action="store_true",
-        help="reconnect to a flight in progress: no upload, no arming; append to "
-        "the journal without duplicating samples",
+        help="reconnect to a flight in progress: no upload, no arming, no start; "
+        "append to the journal without duplicating samples. A vehicle on the "
+        "ground that the flight's log never shows in the air never took off: "
+        "it is disarmed if armed (after 5 s of its time for a takeoff already "
+        "commanded) and named as failed",
     )
     p.add_argument(
         "--rtl-on-interrupt",

@@ -17,6 +17,12 @@ what a user runs. Scenarios (``--scenario``):
   sysids 1 and 2 with ``DISARM_DELAY`` 5 s under a 9 s arm lead
   (``--arm-lead-s``), so each disarms on the ground before its takeoff and
   is armed again.
+- ``resume``: three vehicles pushing to ``udpin`` with ``DISARM_DELAY`` 0 (an
+  armed vehicle stays armed); a ``gcs fly`` killed (SIGKILL) in preflight,
+  then the vehicles left as a start cut short leaves them (this script sends
+  what the gcs would have): sysid 1 armed in AUTO and started, sysid 2 armed
+  in AUTO waiting for its MISSION_START, sysid 3 disarmed; then ``gcs fly
+  --resume``, and each vehicle's armed state after it.
 """
 
 from __future__ import annotations
@@ -24,11 +30,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.ardupilot_sitl import ArduPilotSitl, SitlConfig
 from planner.worldfile import load_world
@@ -163,15 +174,111 @@ def scenario_prearm(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
     return {"steps": steps, "fixes": {"prearm": fixes(out)}}
 
 
+def command(link: Any, sysid: int, cmd: int, *params: float, wait_s: float) -> int:
+    """COMMAND_LONG to ``sysid`` until ACCEPTED or ``wait_s`` pass (pre-arm
+    checks settle for a while after boot); the last result (-1: no ACK)."""
+    p = [*params, *([0.0] * (7 - len(params)))]
+    result = -1
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        link.mav.command_long_send(sysid, 1, cmd, 0, *p)
+        ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        while ack is not None and (
+            ack.get_srcSystem() != sysid or int(ack.command) != cmd
+        ):
+            ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        if ack is not None:
+            result = int(ack.result)
+            if result == mavlink2.MAV_RESULT_ACCEPTED:
+                return result
+        time.sleep(0.5)
+    return result
+
+
+def armed_states(link: Any, sysids: list[int], wait_s: float = 20.0) -> dict[int, bool]:
+    """Each vehicle's armed flag from its next HEARTBEAT."""
+    states: dict[int, bool] = {}
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and len(states) < len(sysids):
+        beat = link.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+        if beat is not None and beat.get_srcSystem() in sysids:
+            armed = int(beat.base_mode) & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+            states[beat.get_srcSystem()] = bool(armed)
+    return states
+
+
+def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
+    steps: list[dict[str, Any]] = []
+    out = work / "resume"
+    steps.append(plan(out, "--anchor-radius", "40"))
+    spec = f"udpin:127.0.0.1:{UDP_PORT}"
+    with vehicles(out, work / "sitl", binary, speedup, params={"DISARM_DELAY": 0}):
+        steps.append(gcs("upload", str(out), "--vehicles", spec))
+        first = subprocess.Popen(
+            [sys.executable, "-m", "gcs", "fly", str(out), "--vehicles", spec],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            deadline = time.monotonic() + 60
+            tlog = out / "flight.tlog"
+            while time.monotonic() < deadline:
+                if tlog.exists() and tlog.stat().st_size > 2_000:
+                    break
+                time.sleep(0.05)
+        finally:
+            os.kill(first.pid, signal.SIGKILL)
+            first.wait(timeout=10)
+        link = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{UDP_PORT}", source_system=255, dialect="common"
+        )
+        try:
+            before = armed_states(link, [1, 2, 3])
+            arm, mode = (
+                mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+                mavlink2.MAV_CMD_DO_SET_MODE,
+            )
+            results: dict[str, int] = {}
+            for sysid in (1, 2):
+                results[f"{sysid} guided"] = command(link, sysid, mode, 1, 4, wait_s=90)
+                results[f"{sysid} arm"] = command(link, sysid, arm, 1, wait_s=90)
+                results[f"{sysid} auto"] = command(link, sysid, mode, 1, 3, wait_s=10)
+            start = mavlink2.MAV_CMD_MISSION_START
+            results["1 start"] = command(link, 1, start, wait_s=10)
+        finally:
+            link.close()
+        steps.append(gcs("fly", str(out), "--resume", "--vehicles", spec))
+        link = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{UDP_PORT}", source_system=255, dialect="common"
+        )
+        try:
+            after = armed_states(link, [1, 2, 3])
+        finally:
+            link.close()
+    return {
+        "steps": steps,
+        "armed_before": before,
+        "commands": results,
+        "armed_after": after,
+    }
+
+
+SCENARIOS = {
+    "calibrate": scenario_calibrate,
+    "prearm": scenario_prearm,
+    "resume": scenario_resume,
+}
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
-    p.add_argument("--scenario", choices=("calibrate", "prearm"), required=True)
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), required=True)
     p.add_argument("--work", type=Path, required=True)
     p.add_argument("--binary", type=Path, required=True)
     p.add_argument("--speedup", type=float, default=10.0)
     args = p.parse_args()
-    run = scenario_calibrate if args.scenario == "calibrate" else scenario_prearm
-    result = run(args.work, args.binary, args.speedup)
+    result = SCENARIOS[args.scenario](args.work, args.binary, args.speedup)
     print(json.dumps(result))
     return 0
 

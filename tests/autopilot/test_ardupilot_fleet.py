@@ -140,3 +140,27 @@ def test_a_vehicle_failing_its_prearm_check_is_named_and_the_others_fly(
         r"minimum arming voltage",
         fly["stderr"],
     ), explain(fly)
+
+
+def test_resume_follows_the_flying_and_disarms_the_vehicle_never_started(
+    ardupilot_binary: Path, tmp_path: Path
+) -> None:
+    """A ``gcs fly`` killed before its start, its vehicles left as a start
+    cut short leaves them (sysid 1 flying, sysid 2 armed in AUTO waiting for
+    its MISSION_START, sysid 3 disarmed): ``gcs fly --resume`` follows sysid
+    1 to its landing, disarms sysid 2 (ArduCopter accepts a disarm on the
+    ground) and names both that never took off."""
+    result = drive("resume", tmp_path, ardupilot_binary, timeout_s=300)
+    disarmed = {"1": False, "2": False, "3": False}  # JSON keys
+    assert result["armed_before"] == disarmed, result
+    assert set(result["commands"].values()) == {0}, result["commands"]
+    fly = step(result, "fly")
+    assert fly["rc"] == 1, explain(fly)
+    never = (
+        "never took off: the earlier gcs stopped before its start, and --resume "
+        "starts no vehicle"
+    )
+    assert f"sysid 2: {never}; disarmed it on the ground" in fly["stderr"], explain(fly)
+    assert f"sysid 3: {never}\n" in fly["stderr"], explain(fly)
+    assert "1 of 3 vehicles completed" in fly["stderr"], explain(fly)
+    assert result["armed_after"] == disarmed, result

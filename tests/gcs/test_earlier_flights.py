@@ -28,7 +28,12 @@ from gcs.localization import locate_samples
 from gcs.mavlink import GCS_SYSID
 from gcs.session import join, upload_missions, verify_missions
 from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
-from gcs.tlog_samples import flight_starts_from_bytes, read_flight_starts
+from gcs.tlog_samples import (
+    EarlierFlight,
+    flight_starts_from_bytes,
+    flown_from_bytes,
+    read_earlier_flight,
+)
 from planner.geo import LocalFrame
 from sitl.faults import Faults, FaultSpec
 from sitl.payload import PayloadLog
@@ -240,9 +245,42 @@ def test_flight_starts_from_a_log_that_begins_on_the_ground() -> None:
         SYSID: FlightStart(after_ms=20_000, sent_before=40),
         7: FROM_BOOT,
     }
-    assert read_flight_starts(Path("/nonexistent/flight.tlog"), [SYSID]) == {
-        SYSID: FROM_BOOT
-    }
+    assert read_earlier_flight(
+        Path("/nonexistent/flight.tlog"), [SYSID]
+    ) == EarlierFlight(starts={SYSID: FROM_BOOT}, flown=None)
+
+
+def test_the_vehicles_a_log_shows_in_the_air(tmp_path: Path) -> None:
+    """Whether a vehicle on the ground after ``gcs fly --resume`` has landed
+    or never took off: its landed state, or its height when it streams none;
+    the gcs's own frames and a torn last record change nothing."""
+    log = bytearray()
+
+    def record(m: Any, sysid: int) -> None:
+        log.extend((1_700_000_000_000_000 + len(log)).to_bytes(8, "big"))
+        log.extend(m.pack(mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)))
+
+    in_air = mavlink2.MAV_LANDED_STATE_IN_AIR
+    ground = mavlink2.MAV_LANDED_STATE_ON_GROUND
+    for sysid in (1, 2, 3, 4):
+        record(mavlink2.MAVLink_extended_sys_state_message(0, ground), sysid)
+    record(mavlink2.MAVLink_extended_sys_state_message(0, in_air), 1)
+    record(
+        mavlink2.MAVLink_global_position_int_message(9, 0, 0, 0, 30_000, 0, 0, 0, 0), 2
+    )
+    record(
+        mavlink2.MAVLink_global_position_int_message(9, 0, 0, 0, 1_500, 0, 0, 0, 0), 3
+    )
+    record(mavlink2.MAVLink_extended_sys_state_message(0, in_air), GCS_SYSID)
+    whole = bytes(log)
+    assert flown_from_bytes(whole, [1, 2, 3, 4]) == {1, 2}
+    assert flown_from_bytes(whole[:-3], [1, 2, 3, 4]) == {1, 2}
+    assert flown_from_bytes(whole, [3, 4]) == frozenset()
+    path = tmp_path / "flight.tlog"
+    path.write_bytes(whole)
+    earlier = read_earlier_flight(path, [1, 4])
+    assert earlier.flown == {1}
+    assert set(earlier.starts) == {1, 4}
 
 
 # -- whole flights on one simulator ---------------------------------------------------

@@ -340,3 +340,34 @@ def test_gcs_run_starts_the_simulator_with_the_plans_speeds_and_landing() -> Non
     assert flags["--land-speed"] == "0.4"
     assert flags["--land-alt-low"] == "8.0"
     assert flags["--rtl-loiter-s"] == "3.0"
+
+
+def test_the_calibrate_hint_judges_the_vehicles_that_flew_their_mission(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    """A vehicle that never took off (0 J) or failed is no evidence against
+    the energy model; one that completed 20 % over its plan is."""
+    from gcs.fleet_flight import FlightResult, energy_note
+    from gcs.flight import Phase, VehicleFlight
+
+    def vehicle(sysid: int, used_of_plan: float, phase: Phase) -> VehicleFlight:
+        f = VehicleFlight(
+            sysid=sysid,
+            firmware=plan.firmware,
+            planned_j=plan.planned_energy_j[sysid],
+            budget_j=plan.budget_j,
+            n_items=len(plan.missions[sysid].items),
+        )
+        f.consumed_j = used_of_plan * plan.planned_energy_j[sysid]
+        f.phase = phase
+        if phase is Phase.FAILED:
+            f.cause = "never took off"
+        return f
+
+    flights = {s: vehicle(s, 1.02, Phase.LANDED) for s in plan.sysids}
+    flights[2] = vehicle(2, 0.0, Phase.FAILED)
+    result = FlightResult(flights=flights, samples=0, duplicates=0, counts={}, wall_s=1)
+    assert "gcs calibrate" not in energy_note(plan, result, tmp_path)
+    flights[3] = vehicle(3, 1.2, Phase.LANDED)
+    note = energy_note(plan, result, tmp_path)
+    assert "the vehicles used up to +20 % of the plan's energy" in note

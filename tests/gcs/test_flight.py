@@ -10,7 +10,14 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import mavlink
 from gcs.collect import Collector
-from gcs.flight import DISARM_PARAM, MAX_REARMS, Phase, VehicleFlight, WaypointInfo
+from gcs.flight import (
+    DISARM_PARAM,
+    MAX_REARMS,
+    RESUME_TAKEOFF_WAIT_S,
+    Phase,
+    VehicleFlight,
+    WaypointInfo,
+)
 from gcs.journal import Sample, sample_to_line
 from planner.types import GeoPoint
 
@@ -455,21 +462,159 @@ def test_link_loss_reported_then_restored_or_failed() -> None:
     assert f.cause == "link lost (no heartbeat for 10.0 s)"
 
 
-def test_resume_picks_up_a_vehicle_in_the_air() -> None:
+def resumed(flew_before: bool | None, firmware: str = "ardupilot") -> VehicleFlight:
     f = VehicleFlight(
-        sysid=SYSID, firmware="ardupilot", planned_j=1, budget_j=2, n_items=8
+        sysid=SYSID, firmware=firmware, planned_j=1, budget_j=2, n_items=8
     )
+    f.flew_before = flew_before
     f.start(0.0, resume=True)
+    return f
+
+
+def report(boot_ms: int, rel_alt_mm: int = 0) -> Any:
+    return from_vehicle(
+        mavlink2.MAVLink_global_position_int_message(
+            boot_ms, 0, 0, 0, rel_alt_mm, 0, 0, 0, 0
+        )
+    )
+
+
+DISARM = (400, 0.0, 0.0, 0.0)
+NEVER = (
+    "never took off: the earlier gcs stopped before its start, and --resume "
+    "starts no vehicle"
+)
+
+
+@pytest.mark.parametrize("flew_before", [True, False, None])
+def test_resume_picks_up_a_vehicle_in_the_air(flew_before: bool | None) -> None:
+    f = resumed(flew_before)
     f.handle(heartbeat(armed=True, mode=3), 0.1)
     f.handle(landed(2), 0.2)
     assert f.phase is Phase.FLYING
-    done = VehicleFlight(
-        sysid=SYSID, firmware="ardupilot", planned_j=1, budget_j=2, n_items=8
-    )
-    done.start(0.0, resume=True)
+    assert f.airborne_seen
+    assert f.armed_in_flight
+    assert f.auto_seen
+
+
+def test_resume_counts_a_vehicle_on_the_ground_that_flew_as_landed() -> None:
+    done = resumed(True)
     done.handle(heartbeat(), 0.1)
-    done.handle(landed(1), 0.2)
+    assert done.handle(landed(1), 0.2) == []
     assert done.phase is Phase.LANDED
+    assert done.ok
+    assert done.events == []
+    # Still armed at its touchdown: it lands (disarms) before it is done.
+    touchdown = resumed(True)
+    touchdown.handle(heartbeat(armed=True, mode=3), 0.1)
+    touchdown.handle(landed(1), 0.2)
+    assert touchdown.phase is Phase.FLYING
+    touchdown.handle(current(7), 0.3)
+    touchdown.handle(heartbeat(armed=False, mode=3), 0.5)
+    touchdown.handle(landed(1), 0.5)
+    assert touchdown.phase is Phase.LANDED
+    assert touchdown.ok
+
+
+def test_resume_fails_a_disarmed_vehicle_that_never_flew_and_sends_nothing() -> None:
+    f = resumed(False)
+    assert f.handle(heartbeat(), 0.1) == []
+    assert f.handle(landed(1), 0.2) == []
+    assert f.phase is Phase.FAILED
+    assert f.cause == NEVER
+    assert f.events == [f"sysid {SYSID}: {NEVER}"]
+
+
+def test_resume_waits_for_a_takeoff_then_disarms_a_vehicle_that_never_flew() -> None:
+    """Armed on the ground at its takeoff item: its start may have gone out
+    just before the earlier gcs stopped, so it has RESUME_TAKEOFF_WAIT_S of
+    its own time to lift off; then the resumed gcs disarms it."""
+    f = resumed(False)
+    f.handle(heartbeat(armed=True, mode=3), 0.1)
+    f.handle(current(1), 0.1)
+    out = f.handle(report(100_000), 0.1)
+    out += f.handle(landed(1), 0.1)
+    # 100 x: 4.9 s of its time pass in 49 ms of the gcs's.
+    for i in range(1, 50):
+        out += f.handle(report(100_000 + 100 * i), 0.1 + 0.001 * i)
+    assert out == []
+    assert f.phase is Phase.RESUMING
+    out = f.handle(report(100_000 + 1000 * RESUME_TAKEOFF_WAIT_S), 0.15)
+    assert commands(out) == [DISARM]
+    assert f.poll(0.2) == []  # one disarm at a time
+    f.handle(heartbeat(armed=False, mode=3), 0.25)
+    f.handle(ack(400), 0.3)
+    assert f.phase is Phase.FAILED
+    assert f.cause == f"{NEVER}; disarmed it on the ground"
+
+
+def test_resume_follows_a_vehicle_whose_takeoff_comes_within_the_wait() -> None:
+    f = resumed(False)
+    f.handle(heartbeat(armed=True, mode=3), 0.1)
+    f.handle(report(100_000), 0.1)
+    f.handle(landed(1), 0.1)
+    f.handle(report(102_000, 1500), 0.12)
+    f.handle(landed(3), 0.12)  # TAKEOFF
+    assert f.phase is Phase.FLYING
+    assert f.poll(1.0) == []
+    f.handle(report(110_000, 30_000), 0.2)
+    assert f.airborne_seen
+
+
+@pytest.mark.parametrize(
+    ("result", "cause"),
+    [
+        (
+            mavlink2.MAV_RESULT_DENIED,
+            f"{NEVER}; its disarm was refused (MAV_RESULT_DENIED): disarm it",
+        ),
+        (None, f"{NEVER}; it did not answer its disarm: disarm it"),
+    ],
+)
+def test_resume_names_a_disarm_that_fails(result: int | None, cause: str) -> None:
+    f = resumed(False)
+    f.handle(heartbeat(armed=True, mode=3), 0.0)
+    f.handle(landed(1), 0.0)
+    assert commands(f.poll(RESUME_TAKEOFF_WAIT_S)) == [DISARM]  # no clock: gcs time
+    if result is not None:
+        f.handle(ack(400, result), 5.5)
+    t = RESUME_TAKEOFF_WAIT_S
+    sent = 1
+    while not f.done and t < 30:
+        t += 0.1
+        sent += len(f.poll(t))
+    assert f.cause == cause
+    assert sent == (1 if result is not None else 6)
+
+
+def test_resume_without_a_log_judges_by_the_armed_state_and_item() -> None:
+    # Armed at its takeoff item: as one that never flew.
+    waiting = resumed(None)
+    waiting.handle(heartbeat(armed=True, mode=3), 0.0)
+    waiting.handle(current(1), 0.0)
+    waiting.handle(landed(1), 0.0)
+    assert commands(waiting.poll(RESUME_TAKEOFF_WAIT_S)) == [DISARM]
+    # Armed past its takeoff item: landing at the end of its mission.
+    landing = resumed(None)
+    landing.handle(heartbeat(armed=True, mode=3), 0.0)
+    landing.handle(current(7), 0.0)
+    landing.handle(landed(1), 0.0)
+    assert landing.phase is Phase.FLYING
+    # PX4 numbers its takeoff item 0: item 1 is past it.
+    px4 = resumed(None, "px4")
+    px4.handle(heartbeat(armed=True, mode=4 << 16, autopilot=12), 0.0)
+    px4.handle(current(1), 0.0)
+    px4.handle(landed(1), 0.0)
+    assert px4.phase is Phase.FLYING
+    # Disarmed: counted as landed, and said so.
+    idle = resumed(None)
+    idle.handle(heartbeat(), 0.0)
+    idle.handle(landed(1), 0.0)
+    assert idle.phase is Phase.LANDED
+    assert idle.events == [
+        f"sysid {SYSID}: disarmed on the ground, and no flight log tells "
+        "whether it flew: counted as landed"
+    ]
 
 
 # -- collector --------------------------------------------------------------------

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.cli import main
 from gcs.flight import load_flight_plan
@@ -141,7 +142,8 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     recs = journal(out)
     keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
     assert len(keys) == len(recs) == expected_samples(out)
-    assert all(r["hover"] and r["target"] is not None for r in recs)
+    off_hover = [r for r in recs if not (r["hover"] and r["target"] is not None)]
+    assert off_hover == [], (len(off_hover), off_hover[:5])
     # Every target located within 1 cm (noise-free default), and every range
     # agrees with its geotag (a residual of decimetres is a geometry mismatch
     # between where the simulator samples and where the vehicle says it is).
@@ -431,6 +433,85 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(
     m = re.search(r"; (\d+) of the (\d+) the vehicles sent", resumed.stderr)
     assert m is not None
     assert m[1] == m[2] == str(len(after))
+
+
+def _heard_armed(client: MavClient, sysid: int) -> bool:
+    beat = client.wait_for("HEARTBEAT", sysid=sysid, timeout_s=5.0)
+    assert beat is not None, f"sysid {sysid} is silent"
+    return bool(beat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_resume_follows_the_flying_and_ends_those_that_never_took_off(
+    small_plan: Path, tmp_path: Path
+) -> None:
+    """The earlier gcs stopped (SIGKILL) in preflight, and its vehicles were
+    then left as a start cut short leaves them: sysid 1 flying its mission,
+    sysid 2 armed in AUTO waiting for its MISSION_START, the rest disarmed.
+    ``gcs fly --resume`` follows sysid 1 to its landing, disarms sysid 2 and
+    names every vehicle that never took off, at once (it used to wait for
+    sysid 2's landing until --max-flight-s, and count the others as landed)."""
+    out = plan_copy(small_plan, tmp_path)
+    args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100", "--boot-s", "1"]
+    # No fix for 10 s of wall time: the first gcs stays in preflight.
+    args += ["--gps-fix-delay", "10", "--world", str(out / "world.json")]
+    with SimProcess(args) as sim:
+        spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
+        assert gcs("upload", str(out), "--vehicles", spec).returncode == 0
+        first = subprocess.Popen(
+            [sys.executable, "-m", "gcs", "fly", str(out), "--vehicles", spec],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            deadline = time.monotonic() + 30
+            tlog = out / "flight.tlog"
+            while time.monotonic() < deadline:
+                if tlog.exists() and tlog.stat().st_size > 2_000:
+                    break
+                time.sleep(0.05)
+        finally:
+            os.kill(first.pid, signal.SIGKILL)
+            first.wait(timeout=10)
+        guided, auto = (1.0, 4.0), (1.0, 3.0)
+        for sysid, steps in (
+            (1, [guided, "arm", auto, "start"]),
+            (2, [guided, "arm", auto]),
+        ):
+            with MavClient(remote=("127.0.0.1", sim.ports[sysid])) as client:
+                assert client.wait_ready(sysid), f"sysid {sysid}: no fix"
+                for step in steps:
+                    if step == "arm":
+                        cmd, params = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,)
+                    elif step == "start":
+                        cmd, params = mavlink2.MAV_CMD_MISSION_START, ()
+                    else:
+                        cmd, params = mavlink2.MAV_CMD_DO_SET_MODE, step
+                    assert client.command(sysid, cmd, *params) == 0, (sysid, step)
+        for sysid in range(3, 7):  # the first gcs armed nothing
+            with MavClient(remote=("127.0.0.1", sim.ports[sysid])) as client:
+                client.heartbeat()
+                assert not _heard_armed(client, sysid)
+        resumed = gcs("fly", str(out), "--resume", "--vehicles", spec, timeout_s=90)
+        with MavClient(remote=("127.0.0.1", sim.ports[2])) as client:
+            client.heartbeat()
+            assert not _heard_armed(client, 2)
+    assert resumed.returncode == 1, resumed.stderr[-3000:]
+    never = (
+        "never took off: the earlier gcs stopped before its start, and --resume "
+        "starts no vehicle"
+    )
+    err = resumed.stderr
+    assert f"fly: sysid 2: {never}; disarmed it on the ground" in err, err[-3000:]
+    for sysid in range(3, 7):
+        assert f"fly: sysid {sysid}: {never}\n" in err, err[-3000:]
+    assert "fly: 1 of 6 vehicles completed" in err, err[-3000:]
+    row = r"^\s*1\s+[\d.]+\s+[\d.]+\s+\S+\s+[1-9]\d*\s+ok$"
+    assert re.search(row, resumed.stdout, re.M), resumed.stdout  # with samples
+    # The calibrate hint judges the vehicle that flew, not the five at 0 J.
+    assert "gcs calibrate" not in err
 
 
 @pytest.mark.slow
