@@ -5,7 +5,7 @@ what it receives with its own clock. Arrival jitters by milliseconds, which a
 simulator running faster than real time turns into much more vehicle time
 (at 100 x, 5 ms is half a second of flight), so comparing two vehicles by
 arrival time misplaces them. :class:`BootClock` fits the line between the two
-clocks from every pair seen and maps either way.
+clocks from the pairs seen and maps either way.
 """
 
 from __future__ import annotations
@@ -22,6 +22,11 @@ _FIT_MIN_GCS_SPAN_S = 0.1
 """... and gcs seconds: a backlog read in one go (many reports, one arrival
 time) alone gives a slope near 0, a rate hundreds of times the vehicle's, and
 a prediction minutes ahead (a takeoff anchored there waited that long)."""
+_BATCH_S = 0.001
+"""Pairs that arrive within this many gcs seconds of the one before came in
+one read (a backlog): the fit keeps only the latest of them, the least
+delayed, so a backlog weighs as one report, not as many reports all late by
+up to its length."""
 _ANCHOR_WINDOW_S = 1.0
 """gcs seconds of recent pairs :meth:`BootClock.boot_ms_now` anchors on."""
 
@@ -30,8 +35,9 @@ _ANCHOR_WINDOW_S = 1.0
 class BootClock:
     """One vehicle's ``time_boot_ms`` on the gcs's clock.
 
-    A least-squares line ``received = a + b x boot`` through every pair seen
-    (running sums, centred on the first pair so they stay exact): ``b`` is the
+    A least-squares line ``received = a + b x boot`` through the pairs seen,
+    the latest of each read (:data:`_BATCH_S`; running sums, centred on the
+    first pair so they stay exact): ``b`` is the
     gcs seconds per vehicle second (1 for a real vehicle, 1 / speedup for a
     simulator) and the line averages the arrival jitter out. Until the pairs
     span :data:`_FIT_MIN_SPAN_S` of vehicle time and
@@ -49,6 +55,7 @@ class BootClock:
     _srr: float = 0.0
     _last_boot_s: float = -math.inf
     _last_received_s: float = 0.0
+    _last_pair: tuple[float, float] = (0.0, 0.0)  # in the sums, centred
     _recent: deque[tuple[float, float]] = field(default_factory=deque)
     """``(boot_s, received_s)`` of the pairs of the last :data:`_ANCHOR_WINDOW_S`."""
     _fed: int = 0  # pairs observed, ever (a cache key that never repeats)
@@ -62,19 +69,25 @@ class BootClock:
             self._n = 0
             self._sb = self._sr = self._sbb = self._sbr = self._srr = 0.0
             self._recent.clear()
+        elif 0.0 <= received_s - self._last_received_s < _BATCH_S:
+            self._add(*self._last_pair, sign=-1.0)  # the same read: a later one
         self._fed += 1
         self._recent.append((boot_s, received_s))
         while received_s - self._recent[0][1] > _ANCHOR_WINDOW_S:
             self._recent.popleft()
         self._last_boot_s = boot_s
         self._last_received_s = received_s
-        b, r = boot_s - self._origin[0], received_s - self._origin[1]
-        self._n += 1
-        self._sb += b
-        self._sr += r
-        self._sbb += b * b
-        self._sbr += b * r
-        self._srr += r * r
+        self._last_pair = (boot_s - self._origin[0], received_s - self._origin[1])
+        self._add(*self._last_pair, sign=1.0)
+
+    def _add(self, b: float, r: float, *, sign: float) -> None:
+        """Add (``sign`` 1) or take back (-1) one centred pair in the sums."""
+        self._n += round(sign)
+        self._sb += sign * b
+        self._sr += sign * r
+        self._sbb += sign * b * b
+        self._sbr += sign * b * r
+        self._srr += sign * r * r
 
     def _line(self) -> tuple[float, float, float, float] | None:
         """``(boot origin, received at the mean boot, mean boot, slope)``, or

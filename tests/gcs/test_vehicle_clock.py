@@ -104,3 +104,21 @@ def test_a_backlog_heard_first_does_not_run_the_clock_ahead() -> None:
     now = c.boot_ms_now(t)
     assert now is not None
     assert now == pytest.approx(1_000_000 + 200 * 2039 + 0.01 * 100_000, abs=200)
+
+
+@pytest.mark.parametrize("regular", [100, 300])
+def test_a_backlog_weighs_as_one_report_in_the_fit(regular: int) -> None:
+    """The 40 reports of a backlog read in one go at 100 x were each late by
+    up to its 8 s of flight: in the line they would pull the rate up for a
+    long while (1.9 s of vehicle time ahead after 100 regular reports, 0.35 s
+    after 300). Only the latest of them, the least late, is fitted."""
+    c = BootClock()
+    for k in range(40):
+        c.observe(1_000_000 + 200 * k, 8.112 + 1e-5 * k)
+    base_ms, t0 = 1_000_000 + 200 * 39, 8.112 + 1e-5 * 39
+    for k in range(1, regular + 1):
+        c.observe(base_ms + 2000 * k, t0 + 0.02 * k)  # 50 Hz of gcs time
+    t = t0 + 0.02 * regular + 0.01
+    got = c.boot_ms_now(t)
+    assert got is not None
+    assert got == pytest.approx(base_ms + 2000 * regular + 0.01 * 100_000, abs=10.0)
