@@ -417,17 +417,59 @@ _CHUNK_TARGETS = 256
 _CHUNK_DISTANCES = 1 << 20
 """Target-hover distances computed at once (at least one target's): their
 (n, 3) differences are the largest temporaries, 24 MB at this size."""
+_TREE_FROM_PAIRS = 1 << 24
+"""From this many target-hover pairs (about 2 400 targets with 3 hovers
+each) the nearest are found with a k-d tree: every pair took 11 s at 10 000
+targets."""
+_TREE_SLACK = 8
+"""Neighbours the tree returns beyond those needed, so a near tie at the
+last place is decided on the exact distances."""
+_TREE_TIE_REL = 1e-9
+"""How much the tree's distances may differ from the exact ones (relative)."""
+
+
+def _first_k(
+    idx: npt.NDArray[np.int64], dist: FloatArray, k: int, range_m: float
+) -> tuple[npt.NDArray[np.int64], float]:
+    """Of the candidate hovers ``idx`` at exact distances ``dist``, the ``k``
+    first by (distance, index) that are within ``range_m``, and the distance
+    of the last of them (inf: none)."""
+    order = np.lexsort((idx, dist))[:k]
+    idx, dist = idx[order], dist[order]
+    keep = dist <= range_m
+    last_m = float(dist[keep][-1]) if bool(keep.any()) else math.inf
+    return idx[keep].astype(np.int64), last_m
+
+
+def _distances(target: FloatArray, hovers: FloatArray) -> FloatArray:
+    """Exact 3-D distances from one target: the row-wise norm, as every path
+    here computes them."""
+    out: FloatArray = np.linalg.norm(hovers - target[None, :], axis=1)
+    return out
 
 
 def _nearest_hovers(
-    targets: FloatArray, hovers: FloatArray, per: int, range_m: float, k: int
+    targets: FloatArray,
+    hovers: FloatArray,
+    per: int,
+    range_m: float,
+    k: int,
+    *,
+    tree_from_pairs: int = _TREE_FROM_PAIRS,
 ) -> list[npt.NDArray[np.int64]]:
     """Per target, the indices of the ``k`` hovers nearest to it within
-    ``range_m`` (3-D), nearest first, its own ``per`` hovers (target ``i``'s
-    are ``i·per .. i·per + per - 1``) left out: distances in chunks of
-    targets, so a plan of tens of thousands of hovers needs no M x M array."""
-    out: list[npt.NDArray[np.int64]] = []
+    ``range_m`` (3-D), nearest first (ties: the lower index), its own ``per``
+    hovers (target ``i``'s are ``i·per .. i·per + per - 1``) left out.
+
+    Distances in chunks of targets, so a plan of tens of thousands of hovers
+    needs no M x M array; from ``tree_from_pairs`` target-hover pairs the
+    candidates come from a k-d tree instead, and the same exact distances
+    decide (a target whose answer the tree's cannot be proven to hold, a
+    near tie at its last place, is computed against every hover)."""
     k = min(k, len(hovers))
+    if len(targets) * len(hovers) >= tree_from_pairs and k > 0:
+        return _nearest_by_tree(targets, hovers, per, range_m, k)
+    out: list[npt.NDArray[np.int64]] = []
     # at most _CHUNK_TARGETS targets and about _CHUNK_DISTANCES distances at once
     rows = max(1, min(_CHUNK_TARGETS, _CHUNK_DISTANCES // max(1, len(hovers))))
     for lo in range(0, len(targets), rows):
@@ -435,17 +477,47 @@ def _nearest_hovers(
         d = np.linalg.norm(block[:, None, :] - hovers[None, :, :], axis=2)
         for row, i in enumerate(range(lo, lo + len(block))):
             d[row, i * per : (i + 1) * per] = np.inf
-        part = (
-            np.argpartition(d, k - 1, axis=1)[:, :k]
-            if k < d.shape[1]
-            else (np.tile(np.arange(d.shape[1]), (len(block), 1)))
+        kth = (
+            np.partition(d, k - 1, axis=1)[:, k - 1]
+            if 0 < k < d.shape[1]
+            else np.full(len(block), np.inf)
         )
         for row in range(len(block)):
-            idx = part[row]
-            dist = d[row, idx]
-            order = np.lexsort((idx, dist))
-            idx, dist = idx[order], dist[order]
-            out.append(idx[dist <= range_m].astype(np.int64))
+            near = np.flatnonzero(d[row] <= min(kth[row], range_m))
+            out.append(_first_k(near, d[row, near], k, range_m)[0])
+    return out
+
+
+def _nearest_by_tree(
+    targets: FloatArray, hovers: FloatArray, per: int, range_m: float, k: int
+) -> list[npt.NDArray[np.int64]]:
+    """:func:`_nearest_hovers` with the candidates from a k-d tree."""
+    from scipy.spatial import cKDTree  # loaded by the planner at this size
+
+    n = len(hovers)
+    want = min(n, k + per + _TREE_SLACK)
+    bound_m = range_m * (1.0 + 1e-6) + 1e-6
+    tree_d, tree_i = cKDTree(hovers).query(
+        targets, k=want, distance_upper_bound=bound_m
+    )
+    tree_d = np.asarray(tree_d, dtype=np.float64).reshape(len(targets), want)
+    tree_i = np.asarray(tree_i, dtype=np.int64).reshape(len(targets), want)
+    out: list[npt.NDArray[np.int64]] = []
+    for i in range(len(targets)):
+        found = tree_i[i][tree_i[i] < n]
+        found = found[(found < i * per) | (found >= (i + 1) * per)]
+        got, last_m = _first_k(found, _distances(targets[i], hovers[found]), k, range_m)
+        # Full: the hovers the tree left out are at least as far as its last
+        # one by its distances; then an answer short of k, or whose last place
+        # comes near that, is decided against every hover.
+        if want < n and bool(np.isfinite(tree_d[i, -1])):
+            floor_m = float(tree_d[i, -1]) * (1.0 - _TREE_TIE_REL)
+            if len(got) < k or last_m >= floor_m:
+                every = np.arange(n, dtype=np.int64)
+                every = every[(every < i * per) | (every >= (i + 1) * per)]
+                dist = _distances(targets[i], hovers[every])
+                got = _first_k(every, dist, k, range_m)[0]
+        out.append(got)
     return out
 
 

@@ -307,6 +307,61 @@ def test_plan_crlb_takes_the_nearest_usable_hovers_up_to_the_cap(
     assert any(c.error_m > f.error_m * 1.001 for c, f in zip(capped, full, strict=True))
 
 
+def _nearest_reference(
+    targets: np.ndarray, hovers: np.ndarray, per: int, range_m: float, k: int
+) -> list[list[int]]:
+    """Every hover's distance, sorted by (distance, index) in Python."""
+    out = []
+    for i, t in enumerate(targets):
+        d = np.linalg.norm(hovers - t[None, :], axis=1)
+        ranked = sorted(
+            (float(d[j]), j)
+            for j in range(len(hovers))
+            if not i * per <= j < (i + 1) * per
+        )
+        out.append([j for dj, j in ranked[:k] if dj <= range_m])
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    m=st.integers(1, 40),
+    k=st.integers(1, 30),
+    range_m=st.sampled_from([5.0, 20.0, 60.0, 1e9]),
+    grid=st.booleans(),
+    seed=st.integers(0, 2**16),
+)
+def test_the_tree_and_the_chunks_find_the_same_nearest_hovers(
+    m: int, k: int, range_m: float, grid: bool, seed: int
+) -> None:
+    """Both ways of finding a target's nearest hovers give the reference's
+    answer, near ties included: on a grid many hovers are equally far and
+    the lower index comes first (10 000 targets take the tree; without its
+    slack, ties at its last place are decided against every hover)."""
+    import planner.crlb as mod
+
+    rng = np.random.default_rng(seed)
+    per = 3
+    if grid:  # integer points: exact ties everywhere
+        targets = rng.integers(0, 6, (m, 3)).astype(float) * 10.0
+        hovers = rng.integers(0, 6, (m * per, 3)).astype(float) * 10.0
+    else:
+        targets = rng.random((m, 3)) * 100.0
+        hovers = np.repeat(targets, per, axis=0) + rng.normal(0, 5, (m * per, 3))
+    want = _nearest_reference(targets, hovers, per, range_m, k)
+    chunks = mod._nearest_hovers(targets, hovers, per, range_m, k)
+    tree = mod._nearest_hovers(targets, hovers, per, range_m, k, tree_from_pairs=0)
+    assert [c.tolist() for c in chunks] == want
+    assert [t.tolist() for t in tree] == want
+    # No slack: a tie at the last place is common, and decided exactly.
+    slack, mod._TREE_SLACK = mod._TREE_SLACK, 0
+    try:
+        tight = mod._nearest_hovers(targets, hovers, per, range_m, k, tree_from_pairs=0)
+    finally:
+        mod._TREE_SLACK = slack
+    assert [t.tolist() for t in tight] == want
+
+
 def test_plan_crlb_puts_each_hover_at_its_vehicles_height(small_plan: Plan) -> None:
     model = preset_model("realistic")
     flat = plan_crlb(small_plan, model)
