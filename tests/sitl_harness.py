@@ -59,6 +59,7 @@ __all__ = [
     "MavClient",
     "SimProcess",
     "free_port_block",
+    "gcs_killed_when",
     "read_back",
     "running_simulator",
     "same_items",
@@ -526,6 +527,34 @@ class MavClient:
             ),
             to=to,
         )
+
+
+def gcs_killed_when(
+    argv: Sequence[str],
+    path: Path,
+    min_bytes: int,
+    *,
+    cwd: Path,
+    timeout_s: float = 30.0,
+) -> None:
+    """A gcs that dies mid-flight: ``python -m gcs ARGV``, ended by its PID
+    with SIGKILL once ``path`` holds more than ``min_bytes`` (or after
+    ``timeout_s``), and reaped."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs", *argv],
+        cwd=cwd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if path.exists() and path.stat().st_size > min_bytes:
+                break
+            time.sleep(0.05)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
 
 
 def read_back(

@@ -30,8 +30,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -43,6 +41,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.ardupilot_sitl import ArduPilotSitl, SitlConfig
 from planner.worldfile import load_world
+from tests.sitl_harness import gcs_killed_when
 
 ROOT = Path(__file__).resolve().parents[2]
 CSV = ROOT / "missions" / "ardupilot-sitl.csv"
@@ -214,22 +213,8 @@ def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
     spec = f"udpin:127.0.0.1:{UDP_PORT}"
     with vehicles(out, work / "sitl", binary, speedup, params={"DISARM_DELAY": 0}):
         steps.append(gcs("upload", str(out), "--vehicles", spec))
-        first = subprocess.Popen(
-            [sys.executable, "-m", "gcs", "fly", str(out), "--vehicles", spec],
-            cwd=ROOT,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        try:
-            deadline = time.monotonic() + 60
-            tlog = out / "flight.tlog"
-            while time.monotonic() < deadline:
-                if tlog.exists() and tlog.stat().st_size > 2_000:
-                    break
-                time.sleep(0.05)
-        finally:
-            os.kill(first.pid, signal.SIGKILL)
-            first.wait(timeout=10)
+        fly = ["fly", str(out), "--vehicles", spec]
+        gcs_killed_when(fly, out / "flight.tlog", 2_000, cwd=ROOT, timeout_s=60)
         link = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{UDP_PORT}", source_system=255, dialect="common"
         )

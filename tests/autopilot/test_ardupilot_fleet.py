@@ -24,7 +24,7 @@ import pytest
 
 from gcs.netns import preexec_private_netns
 
-DRIVER = Path(__file__).with_name("fleet_driver.py")
+DRIVER = "tests.autopilot.fleet_driver"  # run from the repository: tests imports
 ROOT = Path(__file__).resolve().parents[2]
 
 pytestmark = [pytest.mark.autopilot, pytest.mark.slow, pytest.mark.integration]
@@ -34,7 +34,8 @@ def drive(scenario: str, work: Path, binary: Path, timeout_s: float) -> dict[str
     proc = subprocess.Popen(
         [
             sys.executable,
-            str(DRIVER),
+            "-m",
+            DRIVER,
             "--scenario",
             scenario,
             "--work",

@@ -24,7 +24,7 @@ from gcs.cli import main
 from gcs.flight import load_flight_plan
 from planner.geo import LocalFrame
 from planner.worldfile import load_world
-from tests.sitl_harness import MavClient, SimProcess
+from tests.sitl_harness import MavClient, SimProcess, gcs_killed_when
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ROOT / "missions" / "small.csv"
@@ -401,22 +401,8 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(
     with SimProcess([*args, "--world", str(out / "world.json")]) as sim:
         spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
         assert gcs("upload", str(out), "--vehicles", spec).returncode == 0
-        first = subprocess.Popen(
-            [sys.executable, "-m", "gcs", "fly", str(out), "--vehicles", spec],
-            cwd=ROOT,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        try:
-            deadline = time.monotonic() + 30
-            path = out / "measurements.jsonl"
-            while time.monotonic() < deadline:
-                if path.exists() and path.stat().st_size > 10_000:
-                    break
-                time.sleep(0.05)
-        finally:
-            os.kill(first.pid, signal.SIGKILL)
-            first.wait(timeout=10)
+        fly = ["fly", str(out), "--vehicles", spec]
+        gcs_killed_when(fly, out / "measurements.jsonl", 10_000, cwd=ROOT)
         before = journal(out)
         assert before, "the first gcs never journaled a sample"
         resumed = gcs("fly", str(out), "--resume", "--vehicles", spec)
@@ -459,22 +445,8 @@ def test_resume_follows_the_flying_and_ends_those_that_never_took_off(
     with SimProcess(args) as sim:
         spec = ",".join(f"{s}=udp:127.0.0.1:{p}" for s, p in sorted(sim.ports.items()))
         assert gcs("upload", str(out), "--vehicles", spec).returncode == 0
-        first = subprocess.Popen(
-            [sys.executable, "-m", "gcs", "fly", str(out), "--vehicles", spec],
-            cwd=ROOT,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        try:
-            deadline = time.monotonic() + 30
-            tlog = out / "flight.tlog"
-            while time.monotonic() < deadline:
-                if tlog.exists() and tlog.stat().st_size > 2_000:
-                    break
-                time.sleep(0.05)
-        finally:
-            os.kill(first.pid, signal.SIGKILL)
-            first.wait(timeout=10)
+        fly = ["fly", str(out), "--vehicles", spec]
+        gcs_killed_when(fly, out / "flight.tlog", 2_000, cwd=ROOT)
         guided, auto = (1.0, 4.0), (1.0, 3.0)
         for sysid, steps in (
             (1, [guided, "arm", auto, "start"]),
