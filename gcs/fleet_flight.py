@@ -74,6 +74,7 @@ __all__ = [
     "energy_note",
     "fly",
     "fly_mission",
+    "keep_earlier_flight",
     "min_separation_of",
     "open_flight",
     "report",
@@ -502,14 +503,37 @@ class FlightFiles:
                 err.add_note(f"and closing the flight's files: {also}")
 
 
+def keep_earlier_flight(paths: list[Path]) -> list[Path]:
+    """Move an earlier flight's files aside before a new one starts:
+    ``measurements.jsonl`` to ``measurements.N.jsonl`` and so on, with the
+    first ``N`` free for all of them (a flight's files keep one number).
+    Empty ones are removed. The new names, in order."""
+    full = [p for p in paths if p.exists() and p.stat().st_size]
+    for p in paths:
+        if p not in full:
+            p.unlink(missing_ok=True)
+    if not full:
+        return []
+    n = 1
+    while any(_numbered(p, n).exists() for p in paths):
+        n += 1
+    for p in full:
+        p.rename(_numbered(p, n))
+    return [_numbered(p, n) for p in full]
+
+
+def _numbered(path: Path, n: int) -> Path:
+    return path.with_name(f"{path.stem}.{n}{path.suffix}")
+
+
 def open_flight(
     fp: FlightPlan, out: Path, *, resume: bool, say: Say = quiet
 ) -> FlightFiles:
     """The journal, tlog and collector of a flight in ``out``.
 
-    A new flight (not ``resume``) replaces the journal and tlog of an earlier
-    one; a resumed one appends to them and skips the samples the journal
-    already holds. The folder is locked first, so a second gcs flying from
+    A new flight (not ``resume``) starts a new journal and tlog, the earlier
+    flight's kept beside them (:func:`keep_earlier_flight`); a resumed one
+    appends to them and skips the samples the journal already holds. The folder is locked first, so a second gcs flying from
     it is refused before it touches them.
 
     Raises
@@ -531,10 +555,12 @@ def _open_flight(
     journal_path = out / JOURNAL
     tlog_path = out / TLOG
     if not resume:
-        for path in (journal_path, tlog_path):
-            if path.exists() and path.stat().st_size:
-                say(f"fly: starting a new flight; replacing {path}")
-            path.unlink(missing_ok=True)
+        kept = keep_earlier_flight([journal_path, tlog_path])
+        if kept:
+            say(
+                "fly: starting a new flight; the last one's files are kept as "
+                + ", ".join(str(p) for p in kept)
+            )
     seen, last_s = read_journal_keys(journal_path)
     # Resumed, the vehicles are heard in the air: where their flight began
     # (so which samples are its) is in the start of its tlog, and whether one

@@ -63,6 +63,8 @@ _VEHICLE_FILE = re.compile(r"vehicle-[0-9]+\.(plan|waypoints)")
 _PLAN_EXTRAS = ("routes.geojson", "map.png", "report.md", "world.json")
 # A flight's data (gcs.fleet_flight's JOURNAL and TLOG): removed only when asked.
 _FLIGHT_DATA = ("measurements.jsonl", "flight.tlog")
+# ... and the earlier flights' that gcs fly kept (measurements.1.jsonl, ...).
+_KEPT_FLIGHT_DATA = re.compile(r"measurements\.[0-9]+\.jsonl|flight\.[0-9]+\.tlog")
 # Derived from the flight (gcs locate, gcs calibrate, the simulator's log).
 _FLIGHT_EXTRAS = ("fixes.csv", "fixes.geojson", "fixes.png", "calibration.md",
                   "sitl.log")  # fmt: skip
@@ -363,6 +365,12 @@ def plan_outputs(
 def refuse_flight_data(out: Path) -> None:
     """:class:`UsageError` (exit 2) if ``out`` holds an earlier flight's data."""
     flown = [name for name in _FLIGHT_DATA if (out / name).is_file()]
+    if out.is_dir():
+        flown += sorted(
+            p.name
+            for p in out.iterdir()
+            if _KEPT_FLIGHT_DATA.fullmatch(p.name) and p.is_file()
+        )
     if flown:
         raise UsageError(
             f"--out {out} holds an earlier flight's {' and '.join(flown)}; "
@@ -385,7 +393,11 @@ def _stale_outputs(
         path
         for path in out.iterdir()
         if path.name not in names
-        and (path.name in known or _VEHICLE_FILE.fullmatch(path.name))
+        and (
+            path.name in known
+            or _VEHICLE_FILE.fullmatch(path.name)
+            or _KEPT_FLIGHT_DATA.fullmatch(path.name)
+        )
         and (path.is_file() or path.is_symlink())
     )
 

@@ -198,15 +198,32 @@ def test_a_clean_close_writes_what_the_collector_held(
     assert files.tlog._f.closed
 
 
-def test_a_new_flight_says_it_replaces_the_last_ones_files(
+def test_a_new_flight_keeps_the_last_ones_files(
     plan: FlightPlan, tmp_path: Path
 ) -> None:
+    """Nothing a flight recorded is lost to the next: its journal and tlog
+    move aside under the first number free for both."""
     (tmp_path / "flight.tlog").write_bytes(b"old")
+    (tmp_path / "flight.1.tlog").write_bytes(b"older")  # number 1 is taken
+    (tmp_path / "measurements.jsonl").write_bytes(b"")  # empty: removed
     said: list[str] = []
     with open_flight(plan, tmp_path, resume=False, say=said.append):
         pass
-    assert said == [f"fly: starting a new flight; replacing {tmp_path / 'flight.tlog'}"]
+    kept = tmp_path / "flight.2.tlog"
+    assert said == [
+        f"fly: starting a new flight; the last one's files are kept as {kept}"
+    ]
+    assert kept.read_bytes() == b"old"
+    assert (tmp_path / "flight.1.tlog").read_bytes() == b"older"
+    assert not (tmp_path / "measurements.2.jsonl").exists()
     assert (tmp_path / "flight.tlog").read_bytes() == b""
+    # both files of a flight keep one number
+    (tmp_path / "measurements.jsonl").write_text('{"x": 1}\n')
+    (tmp_path / "flight.tlog").write_bytes(b"new")
+    with open_flight(plan, tmp_path, resume=False, say=said.append):
+        pass
+    assert (tmp_path / "measurements.3.jsonl").read_text() == '{"x": 1}\n'
+    assert (tmp_path / "flight.3.tlog").read_bytes() == b"new"
 
 
 # -- the console -----------------------------------------------------------------

@@ -367,3 +367,26 @@ def test_plan_computes_the_predicted_accuracy_once(
         worst = summary.split("worst ")[1].split(" m")[0]
         check = next(line for line in lines if "at the cruise layers (CRLB" in line)
         assert f"worst {worst} m" in check
+
+
+def test_the_flights_gcs_fly_kept_are_flight_data_too(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An earlier flight that a later one moved aside (measurements.1.jsonl,
+    flight.1.tlog) is refused like the latest, and removed with --overwrite."""
+    out = tmp_path / "out"
+    assert _plan(out, "--uavs", "6") == 0
+    (out / "measurements.1.jsonl").write_text('{"flight": 1}\n')
+    (out / "flight.1.tlog").write_bytes(b"\x00tlog")
+    capsys.readouterr()
+    assert _plan(out, "--uavs", "3") == 2
+    err = capsys.readouterr().err
+    assert (
+        f"--out {out} holds an earlier flight's flight.1.tlog and "
+        "measurements.1.jsonl; " in err
+    )
+    assert _plan(out, "--uavs", "3", "--overwrite") == 0
+    err = capsys.readouterr().err
+    for name in ("measurements.1.jsonl", "flight.1.tlog"):
+        assert not (out / name).exists()
+        assert f"removed stale {out / name}" in err
