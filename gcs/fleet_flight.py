@@ -539,7 +539,8 @@ def open_flight(
     Raises
     ------
     UsageError
-        Another process flies from ``out`` (named).
+        Another process flies from ``out`` (named); ``resume`` in a folder
+        with no flight's journal or tlog.
     """
     lock = hold_folder(out, flag=None)  # OUT is gcs fly's argument, not a flag
     try:
@@ -554,6 +555,11 @@ def _open_flight(
 ) -> FlightFiles:
     journal_path = out / JOURNAL
     tlog_path = out / TLOG
+    if resume and not journal_path.exists() and not tlog_path.exists():
+        raise UsageError(
+            f"--resume: {out} holds no flight to resume (no {JOURNAL} or {TLOG}); "
+            f"start one with 'gcs fly {out}'"
+        )
     if not resume:
         kept = keep_earlier_flight([journal_path, tlog_path])
         if kept:

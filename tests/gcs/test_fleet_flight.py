@@ -388,3 +388,17 @@ def test_the_calibrate_hint_judges_the_vehicles_that_flew_their_mission(
     flights[3] = vehicle(3, 1.2, Phase.LANDED)
     note = energy_note(plan, result, tmp_path)
     assert "the vehicles used up to +20 % of the plan's energy" in note
+
+
+def test_resume_in_a_folder_with_no_flight_is_refused(
+    plan: FlightPlan, tmp_path: Path
+) -> None:
+    """A mistyped folder, or one never flown from: nothing to resume, said at
+    once (it used to wait for the vehicles, then count them as landed)."""
+    with pytest.raises(UsageError, match=r"holds no flight to resume") as info:
+        open_flight(plan, tmp_path, resume=True)
+    assert f"start one with 'gcs fly {tmp_path}'" in str(info.value)
+    assert not (tmp_path / "measurements.jsonl").exists()  # nothing written
+    assert not (tmp_path / "flight.tlog").exists()
+    with open_flight(plan, tmp_path, resume=False):  # and the folder is free
+        pass
