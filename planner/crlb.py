@@ -483,7 +483,10 @@ def _nearest_hovers(
             else np.full(len(block), np.inf)
         )
         for row in range(len(block)):
-            near = np.flatnonzero(d[row] <= min(kth[row], range_m))
+            # (its own hovers are at inf: out even when the range is)
+            near = np.flatnonzero(
+                (d[row] <= min(kth[row], range_m)) & (d[row] < np.inf)
+            )
             out.append(_first_k(near, d[row, near], k, range_m)[0])
     return out
 

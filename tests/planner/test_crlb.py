@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planner.crlb import (
@@ -324,10 +324,11 @@ def _nearest_reference(
 
 
 @settings(max_examples=60, deadline=None)
+@example(m=2, k=5, range_m=math.inf, grid=False, seed=0)  # more asked than there are
 @given(
     m=st.integers(1, 40),
     k=st.integers(1, 30),
-    range_m=st.sampled_from([5.0, 20.0, 60.0, 1e9]),
+    range_m=st.sampled_from([5.0, 20.0, 60.0, 1e9, math.inf]),
     grid=st.booleans(),
     seed=st.integers(0, 2**16),
 )
