@@ -533,8 +533,9 @@ def open_flight(
 
     A new flight (not ``resume``) starts a new journal and tlog, the earlier
     flight's kept beside them (:func:`keep_earlier_flight`); a resumed one
-    appends to them and skips the samples the journal already holds. The folder is locked first, so a second gcs flying from
-    it is refused before it touches them.
+    appends to them and skips the samples the journal already holds. The
+    folder is locked first, so a second gcs flying from it is refused before
+    it touches them.
 
     Raises
     ------
