@@ -355,25 +355,38 @@ def crlb_many(
     with ``samples`` ``(K,)`` each, at once (the accuracy search prices
     thousands of geometries): :func:`hover_covariance_db2` and
     :func:`sensitivity` on the batch, then the same steps as :func:`crlb`."""
+    return _crlb_stack(targets_enu, receivers_enu, samples, model)[1]
+
+
+def _crlb_stack(
+    targets_enu: npt.ArrayLike,
+    receivers_enu: npt.ArrayLike,
+    samples: npt.ArrayLike,
+    model: RadioModel,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`crlb_many`'s horizontal covariances ``(N, 2, 2)`` and radii
+    ``(N,)``, as :func:`crlb` gives them one by one (zeros without noise,
+    inf for a geometry that leaves a direction unresolved)."""
     x = np.asarray(targets_enu, dtype=np.float64).reshape(-1, 3)
     a = np.asarray(receivers_enu, dtype=np.float64).reshape(x.shape[0], -1, 3)
     n_t, k = a.shape[0], a.shape[1]
     if n_t == 0:
-        return np.zeros(0)
+        return np.zeros((0, 2, 2)), np.zeros(0)
     cov = hover_covariance_db2(a, samples, model)
     if not np.any(np.diag(cov[0]) > 0):
-        return np.zeros(n_t)
+        return np.zeros((n_t, 2, 2)), np.zeros(n_t)
+    cov_xy = np.full((n_t, 2, 2), math.inf)
+    out = np.full(n_t, math.inf)
     if k < 3:
-        return np.full(n_t, math.inf)
+        return cov_xy, out
     h = sensitivity(x, a, model, free=2)
     info = h.transpose(0, 2, 1) @ np.linalg.solve(cov, h) + prior_information(model, 2)
-    bad = np.linalg.cond(info) > 1e12
-    out = np.full(n_t, math.inf)
-    good = ~bad
+    good = ~(np.linalg.cond(info) > 1e12)
     if np.any(good):
         c = np.linalg.inv(info[good])[:, :2, :2]
-        out[good] = circle_radii_m(0.5 * (c + c.transpose(0, 2, 1)))
-    return out
+        cov_xy[good] = 0.5 * (c + c.transpose(0, 2, 1))
+        out[good] = circle_radii_m(cov_xy[good])
+    return cov_xy, out
 
 
 def crlb(
@@ -560,7 +573,7 @@ def plan_crlb(
         if range_m is not None
         else None
     )
-    out = []
+    receivers = []
     for i in range(len(targets)):
         x = targets[i]
         own = anchors[i]
@@ -573,5 +586,21 @@ def plan_crlb(
             keep = model.usable_means(mean)
             usable = near[keep][:MAX_FOREIGN_HOVERS] if keep.size else near[:0]
             recv = np.vstack([own, usable]) if len(usable) else own
-        out.append(crlb(x, recv, np.full(recv.shape[0], float(n)), model))
-    return tuple(out)
+        receivers.append(recv)
+    # The targets with as many receivers at once (:func:`crlb`'s steps).
+    by_count: dict[int, list[int]] = {}
+    for i, recv in enumerate(receivers):
+        by_count.setdefault(len(recv), []).append(i)
+    bounds: list[Crlb | None] = [None] * len(targets)
+    for count, same in sorted(by_count.items()):
+        for lo in range(0, len(same), _CHUNK_TARGETS):  # (n, K, K, 3) temporaries
+            idx = same[lo : lo + _CHUNK_TARGETS]
+            cov_xy, err = _crlb_stack(
+                targets[idx],
+                np.stack([receivers[i] for i in idx]),
+                np.full(count, float(n)),
+                model,
+            )
+            for row, i in enumerate(idx):
+                bounds[i] = Crlb(covariance_xy_m2=cov_xy[row], error_m=float(err[row]))
+    return tuple(b for b in bounds if b is not None)

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from planner.crlb import (
     PAYLOAD_RSSI_HZ,
+    Crlb,
     RadioModel,
     circle_radii_m,
     circle_radius_m,
@@ -265,9 +266,9 @@ def test_plan_crlb_with_range_counts_the_other_hovers(small_plan: Plan) -> None:
     assert all(a.rms_m == b.rms_m for a, b in same)
 
 
-def _brute_force_bound(
+def _brute_force_crlb(
     plan: Plan, model: RadioModel, i: int, range_m: float, cap: int
-) -> float:
+) -> Crlb:
     """Target ``i``'s bound from its own hovers and the ``cap`` nearest usable
     other hovers within ``range_m``, found by looking at every hover."""
     anchors = np.array(plan.anchors_enu)
@@ -282,7 +283,13 @@ def _brute_force_bound(
     ][:cap]
     recv = np.vstack([anchors[i], *usable]) if usable else anchors[i]
     n = max(1, math.floor(plan.params.hover_s * PAYLOAD_RSSI_HZ + 1e-9))
-    return crlb(x, recv, np.full(len(recv), float(n)), model).error_m
+    return crlb(x, recv, np.full(len(recv), float(n)), model)
+
+
+def _brute_force_bound(
+    plan: Plan, model: RadioModel, i: int, range_m: float, cap: int
+) -> float:
+    return _brute_force_crlb(plan, model, i, range_m, cap).error_m
 
 
 def test_plan_crlb_takes_the_nearest_usable_hovers_up_to_the_cap(
@@ -295,9 +302,10 @@ def test_plan_crlb_takes_the_nearest_usable_hovers_up_to_the_cap(
     model = preset_model("realistic")
     full = plan_crlb(small_plan, model, range_m=1000.0)
     for i in range(len(full)):
-        assert full[i].error_m == pytest.approx(
-            _brute_force_bound(small_plan, model, i, 1000.0, 10_000), rel=1e-9
-        )
+        one = _brute_force_crlb(small_plan, model, i, 1000.0, 10_000)
+        # the targets with as many receivers are bounded together, as crlb does
+        assert full[i].error_m == pytest.approx(one.error_m, rel=1e-9)
+        assert np.allclose(full[i].covariance_xy_m2, one.covariance_xy_m2, rtol=1e-9)
     monkeypatch.setattr(mod, "MAX_FOREIGN_HOVERS", 2)
     capped = plan_crlb(small_plan, model, range_m=1000.0)
     for i in range(len(capped)):
