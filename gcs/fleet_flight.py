@@ -368,9 +368,15 @@ def fly(
         s: n for s, n in collector.ledger.missing().items() if n and s in flights
     }
     for s, n in sorted(missing.items()):
+        # A vehicle that counts but refused a replay cannot send them again.
+        why = (
+            "lost, and not replayed in time"
+            if collector.ledger.supports(s)
+            else "lost: its payload does not replay samples"
+        )
         say(
             f"fly: sysid {s}: {n} of the {sent[s]} RSSI samples it sent are not "
-            "in the journal (lost, and not replayed in time)"
+            f"in the journal ({why})"
         )
     if collector.not_finite:
         say(

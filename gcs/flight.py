@@ -423,6 +423,7 @@ class VehicleFlight:
     rearms: int = 0
     """Times it disarmed on the ground before its takeoff and was armed again."""
     _disarmed_beats: int = 0  # HEARTBEATs in a row that said disarmed (since the arm)
+    _resumed: bool = False  # started by --resume
     _resume_wait: tuple[float, float | None] | None = None  # (gcs s, boot ms)
     _not_started: str | None = None  # the cause, while its disarm is pending
     _takeoff_sent: bool = False  # the command that takes off went out
@@ -510,6 +511,7 @@ class VehicleFlight:
 
     def start(self, now_s: float, *, resume: bool = False) -> list[Message]:
         self.phase = Phase.RESUMING if resume else Phase.PREFLIGHT
+        self._resumed = resume
         self._phase_start_s = now_s
         return []
 
@@ -570,7 +572,9 @@ class VehicleFlight:
                 self.param_values[name] = value
         elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             self.current_seq = int(msg.seq)
-            if self._flying and self.auto_seen and self.armed:
+            # Resumed, its AUTO part may be over (sent home by 'gcs rtl'):
+            # the item it left the mission at still says how far it got.
+            if self._flying and self.armed and (self.auto_seen or self._resumed):
                 self.flown_seq = max(self.flown_seq, self.current_seq)
         elif isinstance(msg, mavlink2.MAVLink_mission_item_reached_message):
             if self._flying:

@@ -23,6 +23,9 @@ what a user runs. Scenarios (``--scenario``):
   what the gcs would have): sysid 1 armed in AUTO and started, sysid 2 armed
   in AUTO waiting for its MISSION_START, sysid 3 disarmed; then ``gcs fly
   --resume``, and each vehicle's armed state after it.
+- ``rtl``: three vehicles pushing to ``udpin``; a ``gcs fly`` killed
+  (SIGKILL) once it journaled samples, the vehicles mid-mission; ``gcs rtl``
+  brings them home, and ``gcs fly --resume`` follows them to their landing.
 """
 
 from __future__ import annotations
@@ -249,10 +252,26 @@ def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
     }
 
 
+def scenario_rtl(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
+    steps: list[dict[str, Any]] = []
+    out = work / "rtl"
+    steps.append(plan(out, "--anchor-radius", "40"))
+    spec = f"udpin:127.0.0.1:{UDP_PORT}"
+    with vehicles(out, work / "sitl", binary, speedup):
+        steps.append(gcs("upload", str(out), "--vehicles", spec))
+        fly = ["fly", str(out), "--vehicles", spec]
+        gcs_killed_when(fly, out / "measurements.jsonl", 2_000, cwd=ROOT, timeout_s=120)
+        journaled = (out / "measurements.jsonl").read_text(encoding="utf-8")
+        steps.append(gcs("rtl", str(out), "--vehicles", spec))
+        steps.append(gcs("fly", str(out), "--resume", "--vehicles", spec))
+    return {"steps": steps, "journaled_before": len(journaled.splitlines())}
+
+
 SCENARIOS = {
     "calibrate": scenario_calibrate,
     "prearm": scenario_prearm,
     "resume": scenario_resume,
+    "rtl": scenario_rtl,
 }
 
 

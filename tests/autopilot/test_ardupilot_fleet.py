@@ -165,3 +165,32 @@ def test_resume_follows_the_flying_and_disarms_the_vehicle_never_started(
     assert f"sysid 3: {never}\n" in fly["stderr"], explain(fly)
     assert "1 of 3 vehicles completed" in fly["stderr"], explain(fly)
     assert result["armed_after"] == disarmed, result
+
+
+def test_rtl_brings_a_fleet_home_after_the_gcs_died_and_resume_sees_them_land(
+    ardupilot_binary: Path, tmp_path: Path
+) -> None:
+    """``gcs fly`` killed mid-mission: ``gcs rtl`` confirms every vehicle in
+    RTL (ArduCopter custom mode 6, by its HEARTBEAT), and ``gcs fly
+    --resume`` follows them to their landing, each named as landed early at
+    the item it left the mission at (it used to say item 0); the Lua payload
+    cannot replay what was sent meanwhile, and the summary says so."""
+    result = drive("rtl", tmp_path, ardupilot_binary, timeout_s=300)
+    assert result["journaled_before"] > 0
+    rtl, fly = step(result, "rtl"), step(result, "fly")
+    assert rtl["rc"] == 0, explain(rtl)
+    assert "rtl: 3 of 3 vehicle(s) confirmed RTL" in rtl["stderr"], explain(rtl)
+    assert fly["rc"] == 1, explain(fly)
+    assert "0 of 3 vehicles completed" in fly["stderr"], explain(fly)
+    items = []
+    for sysid in (1, 2, 3):
+        m = re.search(rf"sysid {sysid}: landed early at item (\d+)", fly["stderr"])
+        assert m is not None, explain(fly)
+        items.append(int(m[1]))
+    # Each at least at its takeoff (item 1; the takeoffs are staggered), and
+    # the one that journaled samples past it.
+    assert min(items) >= 1, explain(fly)
+    assert max(items) >= 2, explain(fly)
+    assert "still" not in fly["stderr"], explain(fly)  # none left flying
+    if "RSSI samples it sent are not in the journal" in fly["stderr"]:
+        assert "its payload does not replay samples" in fly["stderr"], explain(fly)

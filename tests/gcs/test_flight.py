@@ -497,6 +497,22 @@ def test_resume_picks_up_a_vehicle_in_the_air(flew_before: bool | None) -> None:
     assert f.auto_seen
 
 
+def test_a_resumed_vehicle_sent_home_says_the_item_it_left_the_mission_at() -> None:
+    """'gcs rtl' after the gcs died: the resumed gcs hears it only in RTL,
+    where ArduCopter's MISSION_CURRENT is still the item it left the mission
+    at (measured on its SITL); it lands early there, not at item 0."""
+    f = resumed(True)
+    f.handle(heartbeat(armed=True, mode=6), 0.1)
+    f.handle(landed(2), 0.1)
+    assert f.phase is Phase.FLYING
+    f.handle(current(3), 0.2)
+    f.handle(landed(4), 1.0)
+    f.handle(heartbeat(armed=False, mode=6), 2.0)
+    f.handle(landed(1), 2.0)
+    assert f.phase is Phase.LANDED
+    assert f.cause == "landed early at item 3"
+
+
 def test_resume_counts_a_vehicle_on_the_ground_that_flew_as_landed() -> None:
     done = resumed(True)
     done.handle(heartbeat(), 0.1)
