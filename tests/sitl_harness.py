@@ -510,8 +510,15 @@ class MavClient:
                 float(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT),
                 timeout_s=1.0,
             )
-            gps = self.wait_for("GPS_RAW_INT", sysid=sysid, timeout_s=0.5)
-            if gps is not None and gps.fix_type >= 3:
+            # Any report with a fix: a streaming vehicle queues many older
+            # ones without, which one at a time would outlast the timeout.
+            gps = self.wait_for(
+                "GPS_RAW_INT",
+                sysid=sysid,
+                timeout_s=0.5,
+                where=lambda m: int(m.fix_type) >= 3,
+            )
+            if gps is not None:
                 return True
         return False
 
