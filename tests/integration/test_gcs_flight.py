@@ -143,7 +143,7 @@ def test_run_small_end_to_end(tmp_path: Path) -> None:
     keys = {(r["sysid"], r["time_boot_ms"], r["beacon"]) for r in recs}
     assert len(keys) == len(recs) == expected_samples(out)
     off_hover = [r for r in recs if not (r["hover"] and r["target"] is not None)]
-    assert off_hover == [], (len(off_hover), off_hover[:5])
+    assert off_hover == [], f"{len(off_hover)} off a hover: {json.dumps(off_hover[:3])}"
     # Every target located within 1 cm (noise-free default), and every range
     # agrees with its geotag (a residual of decimetres is a geometry mismatch
     # between where the simulator samples and where the vehicle says it is).

@@ -36,6 +36,11 @@ def _brute_delays(trs: list[Trajectory], params: SafetyParams) -> list[float]:
     return delays
 
 
+def _at(tr: Trajectory, t_s: float) -> np.ndarray:
+    """Where ``tr`` is at ``t_s`` (linear between its knots)."""
+    return np.array([np.interp(t_s, tr.times_s, tr.points_enu[:, i]) for i in range(3)])
+
+
 def _fleet(seed: int, n: int, spread_m: float) -> list[Trajectory]:
     """Random vehicles climbing from launch points 5 m apart near home, a few
     legs and hovers out to ``spread_m``, and back down: many near pairs."""
@@ -125,7 +130,14 @@ def test_the_pruned_closing_check_gives_the_brute_force_pairs(
     ]
     for got, ref in zip(under, brute, strict=True):
         assert math.isclose(got.distance_m, ref.distance_m, abs_tol=1e-9)
-        assert math.isclose(got.time_s, ref.time_s, abs_tol=1e-6)
+        # The same moment, or another as close (a pair can come equally near
+        # twice, on the way out and back): the pair is that far apart then.
+        if not math.isclose(got.time_s, ref.time_s, abs_tol=1e-6):
+            a, b = (
+                next(t for t in trs if t.sysid == s) for s in (got.sysid_a, got.sysid_b)
+            )
+            apart = np.linalg.norm(_at(a, got.time_s) - _at(b, got.time_s), axis=0)
+            assert math.isclose(float(apart), ref.distance_m, abs_tol=1e-6)
     baseline, _ = _closest_and_under(trs, None)
     assert baseline is not None
     assert math.isclose(baseline.distance_m, every[0].distance_m, abs_tol=1e-9)
