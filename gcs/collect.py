@@ -37,7 +37,10 @@ start of the flight's own tlog: :func:`gcs.tlog_samples.read_earlier_flight`),
 else one that began at boot; so does a vehicle never heard in a heartbeat.
 
 Geotagging. A sample is held until a position at or after its time has
-arrived (or :attr:`Collector.max_wait_s` passed), then placed by linear
+arrived (or the vehicle went on sending for :attr:`Collector.max_wait_s`
+without one, or fell silent for :data:`SILENT_WAIT_FACTOR` times that: a
+simulator held up between a sample and its next position, on a loaded
+machine, is waited for), then placed by linear
 interpolation between the two positions that bracket it. While a vehicle
 holds at a waypoint it is stationary, so a position report *inside* the hold
 (at most :data:`STATIONARY_M_S` fast, within :data:`HOLD_RADIUS_M` of the
@@ -76,6 +79,7 @@ from gcs.rssi_names import COUNT_NAME, beacon_of, item_of
 __all__ = [
     "HOLD_RADIUS_M",
     "MAX_SPEED_M_S",
+    "SILENT_WAIT_FACTOR",
     "STATIONARY_M_S",
     "Collector",
     "Position",
@@ -100,6 +104,9 @@ COUNT_WAIT_S = 1.5
 """How long an unknown vehicle gets to show it counts (its count streams at 1 Hz)."""
 MAX_SPEED_M_S = 40.0
 """Faster than any multirotor we plan for: a path that needs more is not the one flown."""
+SILENT_WAIT_FACTOR = 5.0
+"""A sample whose vehicle fell silent after it is placed after this many
+times :attr:`Collector.max_wait_s` (its item wait) without a position."""
 AIRBORNE_M = 2.0
 """A vehicle reported higher than this above home is in the air (as
 :class:`gcs.flight.VehicleFlight` judges it): its flight has begun, even if
@@ -162,6 +169,7 @@ class _Vehicle:
     stage: _Stage = _Stage.UNKNOWN
     heard_ms: int = -1  # the latest time heard while before its flight
     ground_s: float = math.inf  # when it was first heard on the ground
+    last_arrival_s: float = -math.inf  # when anything from it last arrived
     after_ms: int = -1  # FLYING: its samples are those after this time
 
     def earlier(self, t_ms: int) -> bool:
@@ -292,6 +300,9 @@ class Collector:
         (the clock :meth:`flush` is called with; default ``received_s``) times
         the wait for a position."""
         arrival = received_s if arrival_s is None else arrival_s
+        known = self.vehicles.get(sysid)
+        if known is not None:
+            known.last_arrival_s = max(known.last_arrival_s, arrival)
         if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
             self._heartbeat(sysid, msg, arrival)
         elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
@@ -461,8 +472,12 @@ class Collector:
                 ready = latest is not None and latest >= sample.time_boot_ms
                 # A sample without its item waits for the replay that says it.
                 wait = self.item_wait_s if id(sample) in asking else self.max_wait_s
+                # How long the vehicle went on sending since: a position it
+                # has not sent yet is not late (its sender may be held up).
+                talked = max(v.last_arrival_s, sample.arrival_s) - sample.arrival_s
                 waited = now_s - sample.arrival_s
-                if force or (ready and id(sample) not in asking) or waited >= wait:
+                timed_out = talked >= wait or waited >= SILENT_WAIT_FACTOR * wait
+                if force or (ready and id(sample) not in asking) or timed_out:
                     self._emit(sysid, v, sample)
                     n += 1
                 else:
