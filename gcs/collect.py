@@ -71,7 +71,7 @@ from gcs.delivery import (
     ReplayRequest,
     replay_request,
 )
-from gcs.flight import WaypointInfo
+from gcs.flight import AIRBORNE_M, WaypointInfo
 from gcs.journal import Sample, SampleKey, sample_key
 from gcs.mavlink import Message, text_of
 from gcs.rssi_names import COUNT_NAME, beacon_of, item_of
@@ -107,10 +107,9 @@ MAX_SPEED_M_S = 40.0
 SILENT_WAIT_FACTOR = 5.0
 """A sample whose vehicle fell silent after it is placed after this many
 times :attr:`Collector.max_wait_s` (its item wait) without a position."""
-AIRBORNE_M = 2.0
-"""A vehicle reported higher than this above home is in the air (as
-:class:`gcs.flight.VehicleFlight` judges it): its flight has begun, even if
-the armed heartbeat is late or lost."""
+# A vehicle reported higher than gcs.flight.AIRBORNE_M above home is in the
+# air (as VehicleFlight judges it): its flight has begun, even if the armed
+# heartbeat is late or lost.
 REBOOT_BACK_MS = 60_000
 """A position this far before the vehicle's last one (or before its flight's
 start) says it rebooted: its clock and its count started again."""

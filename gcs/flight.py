@@ -78,6 +78,7 @@ from planner.timing import Timing
 from planner.types import Firmware, GeoPoint, MeasurementWaypoint, Mission, Plan
 
 __all__ = [
+    "AIRBORNE_M",
     "CAPACITY_PARAM",
     "DISARM_PARAM",
     "MAX_REARMS",
@@ -208,7 +209,9 @@ def load_flight_plan(out_dir: Path) -> FlightPlan:
 _AIRBORNE_STATES = frozenset(
     {mavlink2.MAV_LANDED_STATE_IN_AIR, mavlink2.MAV_LANDED_STATE_LANDING}
 )
-_AIRBORNE_MM = 2000  # GLOBAL_POSITION_INT.relative_alt above home
+AIRBORNE_M = 2.0
+"""Above its home by more than this (GLOBAL_POSITION_INT.relative_alt), a
+vehicle is in the air."""
 
 
 def is_airborne_report(msg: Message) -> bool:
@@ -218,7 +221,7 @@ def is_airborne_report(msg: Message) -> bool:
     if isinstance(msg, mavlink2.MAVLink_extended_sys_state_message):
         return int(msg.landed_state) in _AIRBORNE_STATES
     if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
-        return int(msg.relative_alt) > _AIRBORNE_MM
+        return int(msg.relative_alt) > 1000.0 * AIRBORNE_M
     return False
 
 
