@@ -24,7 +24,7 @@ from typing import Any
 
 from bench.cells import Cell, CellOptions, Row
 from bench.files import replace_text
-from planner.types import PlanParams
+from planner.types import CYCLE_ROUNDS, CYCLES_PER_S
 
 __all__ = [
     "CSV_FIELDS",
@@ -276,9 +276,10 @@ def section(bench_dir: Path) -> list[str]:
     if any("iterations" in p.stopped for p in points):
         md += [
             "",
-            "Points stopped by `iterations` ran the whole round budget "
-            f"(`--iterations`, default {PlanParams().iterations}) within the "
-            "limit: a longer limit buys nothing there without more rounds.",
+            "Points stopped by `iterations` ran their whole round budget "
+            f"(`--iterations`; by default {CYCLES_PER_S} cycles of {CYCLE_ROUNDS} "
+            "rounds per second of the limit, at least two) within the limit, "
+            "reproducibly.",
         ]
     md += ["", "![anytime curve](img/anytime.png)", ""]
     return md

@@ -25,10 +25,12 @@ from planner.stop import time_limit_stop as planner_time_limit_stop
 from planner.types import (
     ANCHOR_MODES,
     CYCLE_ROUNDS,
+    CYCLES_PER_S,
     METHODS,
     EnergyModel,
     GeoPoint,
     PlanParams,
+    default_rounds,
 )
 
 __all__ = [
@@ -123,7 +125,9 @@ SETTINGS: Mapping[str, tuple[type, str]] = {
     "iterations": (
         int,
         "fair: ruin-and-recreate rounds, the reproducible budget, in annealing cycles "
-        f"of {CYCLE_ROUNDS} (default {_DEFAULT.iterations})",
+        f"of {CYCLE_ROUNDS} (default {CYCLES_PER_S} cycles per second of --time-limit, "
+        f"at least 2: {default_rounds(_DEFAULT.time_limit_s)} at the default "
+        f"{_DEFAULT.time_limit_s:g} s, so a longer limit searches longer)",
     ),
 }
 """Mission parameter name (a flag without its dashes, a mission.toml key) ->
@@ -268,6 +272,7 @@ def resolve_params(
         raise InvalidScenarioError(f"--seed {seed} must be >= 0")
     method = pick("method", _DEFAULT.method)
     anchors = pick("anchors", _DEFAULT.anchor_mode)
+    iterations = pick("iterations", None)
     params = PlanParams(
         n_uavs=int(pick("uavs", _DEFAULT.n_uavs)),
         altitude_m=float(pick("altitude", _DEFAULT.altitude_m)),
@@ -289,7 +294,7 @@ def resolve_params(
         land_alt_low_m=float(pick("land-alt-low", _DEFAULT.land_alt_low_m)),
         rtl_loiter_s=float(pick("rtl-loiter-s", _DEFAULT.rtl_loiter_s)),
         hover_s=float(pick("hover-s", _DEFAULT.hover_s)),
-        iterations=int(pick("iterations", _DEFAULT.iterations)),
+        iterations=None if iterations is None else int(iterations),
         time_limit_s=float(pick("time-limit", _DEFAULT.time_limit_s)),
     )
     return params, seed, home

@@ -101,8 +101,10 @@ cut the exact allocation (120 targets: 209.6 kJ).
 With ``until_stop`` (and a stop criterion) the cycles go on until ``stop``
 fires. :func:`planner.solve.plan` does not ask for it: it would make every
 ``gcs plan`` (which always passes its ``--time-limit``) run to the limit and
-depend on the machine, while ``--iterations`` gives a reproducible plan
-whenever its rounds fit in the limit.
+depend on the machine, while a round budget gives a reproducible plan
+whenever its rounds fit in the limit. The default budget grows with the
+limit instead (:func:`planner.types.default_rounds`: two cycles per second),
+so a longer limit still buys a better plan.
 
 At scale (module constants, chosen by measurement):
 

@@ -385,7 +385,7 @@ def plan(
         returning True ends the search (the CLI's ``--time-limit``), and it is
         polled again before each group's exact allocation and before each
         neighbourhood of the finishing phase (:mod:`planner.rebalance`).
-        Without it the search runs ``params.iterations`` rounds and the phase
+        Without it the search runs ``params.round_budget`` rounds and the phase
         at most ``_REBALANCE_EVALUATIONS`` neighbourhoods, reproducibly.
         A :class:`planner.stop.TimeLimit` (the CLI's) also bounds what comes
         before and after the search, so a limit counted from before this call
@@ -474,7 +474,7 @@ def plan(
                 params.energy,
                 sorted(_orders(start_tours), key=lambda o: _bearing(centroids, o)),
                 rng_routing,
-                max_rounds=params.iterations,
+                max_rounds=params.round_budget,
                 stop=stop,
             )
             if search_fits

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from planner.geo import LocalFrame
 
 __all__ = [
+    "CYCLES_PER_S",
     "CYCLE_ROUNDS",
     "NAME_RULE",
     "RADIO_RANGE_M",
@@ -48,6 +49,7 @@ __all__ = [
     "VehicleRoute",
     "Visit",
     "World",
+    "default_rounds",
     "name_problem",
     "readonly",
 ]
@@ -287,6 +289,19 @@ CYCLE_ROUNDS = 100
 (:attr:`PlanParams.iterations`) is split into cycles of about this many,
 each from the best routes found (:func:`planner.fair.fair_routes`)."""
 
+CYCLES_PER_S = 2
+"""``fair``'s default round budget: this many annealing cycles per second of
+the time limit, at least two (200 rounds at the default 1 s). A longer limit
+buys more rounds, so the plan keeps improving with the time it is given,
+while the budget stays a round count: a plan whose rounds fit in the limit
+is reproducible on any machine (:attr:`PlanParams.round_budget`)."""
+
+
+def default_rounds(time_limit_s: float) -> int:
+    """``fair``'s round budget for a time limit (:data:`CYCLES_PER_S`)."""
+    cycles = max(2, math.ceil(CYCLES_PER_S * time_limit_s - 1e-9))
+    return CYCLE_ROUNDS * cycles
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class PlanParams:
@@ -314,16 +329,17 @@ class PlanParams:
     rtl_loiter_s: float = 5.0
     """The hover over home before the landing (ArduCopter's RTL_LOIT_TIME)."""
     hover_s: float = 2.0
-    iterations: int = 200
+    iterations: int | None = None
     """``fair``: ruin-and-recreate rounds after the first local optimum, in
     annealing cycles of about :data:`CYCLE_ROUNDS` (each from the best
-    routes found)."""
+    routes found); ``None`` (the default) takes :func:`default_rounds` of
+    ``time_limit_s`` (:attr:`round_budget`)."""
     time_limit_s: float = 1.0
     """``fair``: wall-time cap, enforced by the caller's stop criterion (the
     planner reads no clock); recorded so a plan says how it was made."""
 
     def __post_init__(self) -> None:
-        if self.iterations < 0:
+        if self.iterations is not None and self.iterations < 0:
             raise InvalidScenarioError(
                 f"iterations must be >= 0, got {self.iterations}"
             )
@@ -367,6 +383,13 @@ class PlanParams:
     def n_groups(self) -> int:
         """N' = N / 3."""
         return self.n_uavs // 3
+
+    @property
+    def round_budget(self) -> int:
+        """``fair``'s rounds: ``iterations``, or :func:`default_rounds` of the limit."""
+        if self.iterations is not None:
+            return self.iterations
+        return default_rounds(self.time_limit_s)
 
 
 Visit = tuple[int, int]

@@ -1,7 +1,7 @@
 """Quality and time of ``--method fair`` against TDCA-MinMax on paper-style scenarios.
 
     .venv/bin/python scripts/measure_fair.py [--cases 60x4 120x4 1000x10]
-        [--seeds 10] [--time-limit 1] [--iterations 100] [--repeat 1]
+        [--seeds 10] [--time-limit 1] [--iterations N] [--repeat 1]
 
 Each case ``MxG`` plans ``planner.scenario_gen.paper_scenario(M, seed)`` for
 seeds ``0 .. --seeds - 1`` with 3·G UAVs, the way ``bench/cells.py`` times a
@@ -45,16 +45,22 @@ def main() -> None:
     ap.add_argument("--cases", nargs="+", type=_case, default=[(60, 4), (120, 4)])
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--time-limit", type=float, default=1.0)
-    ap.add_argument("--iterations", type=int, default=100)
+    ap.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        help="fair's rounds (default: gcs plan's, which grows with --time-limit)",
+    )
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--no-tdca", action="store_true", help="skip the TDCA column")
     args = ap.parse_args()
-    if args.seeds < 1 or args.repeat < 1 or args.iterations < 0:
+    if args.seeds < 1 or args.repeat < 1 or (args.iterations or 0) < 0:
         ap.error("--seeds and --repeat must be >= 1, --iterations >= 0")
     if not args.time_limit > 0 or any(m < 1 or g < 1 for m, g in args.cases):
         ap.error("--time-limit must be > 0 and every case MxG positive (e.g. 60x4)")
     print(
-        f"fair: --time-limit {args.time_limit:g} s, --iterations {args.iterations}; "
+        f"fair: --time-limit {args.time_limit:g} s, --iterations "
+        f"{PlanParams(time_limit_s=args.time_limit, iterations=args.iterations).round_budget}; "
         f"seeds 0..{args.seeds - 1}; energies are seed means in kJ"
     )
     print(

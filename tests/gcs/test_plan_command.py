@@ -390,3 +390,16 @@ def test_the_flights_gcs_fly_kept_are_flight_data_too(
     for name in ("measurements.1.jsonl", "flight.1.tlog"):
         assert not (out / name).exists()
         assert f"removed stale {out / name}" in err
+
+
+def test_the_round_budget_follows_the_time_limit_unless_given(tmp_path: Path) -> None:
+    from gcs.params import resolve_params
+
+    params, _, _ = resolve_params({"time-limit": 3.0})
+    assert (params.iterations, params.round_budget) == (None, 600)
+    params, _, _ = resolve_params({"time-limit": 3.0, "iterations": 5})
+    assert params.round_budget == 5
+    config = tmp_path / "mission.toml"
+    config.write_text("iterations = 40\n")
+    params, _, _ = resolve_params({"time-limit": 3.0}, config=config)
+    assert params.round_budget == 40

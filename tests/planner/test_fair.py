@@ -299,3 +299,23 @@ def test_changed_names_the_targets_whose_route_neighbours_moved() -> None:
     assert _changed([1, 2, 3], [1, 5, 2, 3], home) == [0, 1, 2]
     # reversal keeps every neighbour set
     assert _changed([1, 2, 3], [3, 2, 1], home) == []
+
+
+@pytest.mark.parametrize(
+    ("limit_s", "iterations", "budget"),
+    [(1.0, None, 200), (0.5, None, 200), (1.2, None, 300), (30.0, None, 6000),
+     (30.0, 7, 7), (0.5, 0, 0)],
+)  # fmt: skip
+def test_the_default_round_budget_grows_with_the_time_limit(
+    limit_s: float, iterations: int | None, budget: int
+) -> None:
+    params = PlanParams(time_limit_s=limit_s, iterations=iterations)
+    assert params.round_budget == budget
+
+
+def test_a_plan_given_a_longer_limit_runs_its_longer_budget() -> None:
+    sc = paper_scenario(15, seed=0)
+    p = plan(sc, PlanParams(n_uavs=6, time_limit_s=1.5), seed=0)
+    assert p.search is not None
+    assert (p.search.rounds, p.search.stopped_by) == (300, "iterations")
+    check_plan(p)

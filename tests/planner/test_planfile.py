@@ -61,6 +61,10 @@ def test_schema_header_and_summary(small: Scenario) -> None:
         ),
         (lambda d: d["parameters"].update(n_uavs=7), "multiple of 3"),
         (lambda d: d["search"].update(start="random"), "$.search.start: 'random'"),
+        (
+            lambda d: d["parameters"].update(iterations="many"),
+            "$.parameters.iterations",
+        ),
     ],
 )
 def test_corrupt_fields_are_named(small: Scenario, mutate, fragment: str) -> None:  # type: ignore[no-untyped-def]
