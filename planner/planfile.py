@@ -665,8 +665,9 @@ def _read_params(rd: _Reader, doc: Any) -> PlanParams:
         if "rtl_loiter_s" in pr
         else 0.0,
         hover_s=rd.num(pr, "hover_s", path),
+        # null: the default budget of the time limit (PlanParams.round_budget)
         iterations=None
-        if pr.get("iterations") is None
+        if isinstance(pr, dict) and "iterations" in pr and pr["iterations"] is None
         else rd.integer(pr, "iterations", path),
         time_limit_s=rd.num(pr, "time_limit_s", path),
     )

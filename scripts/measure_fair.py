@@ -1,7 +1,7 @@
 """Quality and time of ``--method fair`` against TDCA-MinMax on paper-style scenarios.
 
     .venv/bin/python scripts/measure_fair.py [--cases 60x4 120x4 1000x10]
-        [--seeds 10] [--time-limit 1] [--iterations N] [--repeat 1]
+        [--seeds 10] [--time-limit 1] [--iterations N] [--repeat 1] [--per-seed]
 
 Each case ``MxG`` plans ``planner.scenario_gen.paper_scenario(M, seed)`` for
 seeds ``0 .. --seeds - 1`` with 3·G UAVs, the way ``bench/cells.py`` times a
@@ -53,6 +53,9 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--no-tdca", action="store_true", help="skip the TDCA column")
+    ap.add_argument(
+        "--per-seed", action="store_true", help="also print each seed's fair max, kJ"
+    )
     args = ap.parse_args()
     if args.seeds < 1 or args.repeat < 1 or (args.iterations or 0) < 0:
         ap.error("--seeds and --repeat must be >= 1, --iterations >= 0")
@@ -103,6 +106,11 @@ def main() -> None:
             f"{np.mean(cpus):>6.2f} {np.max(cpus):>6.2f}",
             flush=True,
         )
+        if args.per_seed:
+            print(
+                "      per seed: " + " ".join(f"{e / 1e3:.2f}" for e in fair_e),
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

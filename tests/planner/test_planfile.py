@@ -65,6 +65,10 @@ def test_schema_header_and_summary(small: Scenario) -> None:
             lambda d: d["parameters"].update(iterations="many"),
             "$.parameters.iterations",
         ),
+        (
+            lambda d: d["parameters"].pop("iterations"),
+            "$.parameters.iterations: missing",
+        ),
     ],
 )
 def test_corrupt_fields_are_named(small: Scenario, mutate, fragment: str) -> None:  # type: ignore[no-untyped-def]
