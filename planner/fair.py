@@ -211,6 +211,7 @@ PENALISED_FROM = 100
 penalised total under a cap instead of (max, sum)."""
 _NEAR = 10
 _BLOCK_LEGS = 2_000_000
+_MIN_BLOCKS = 8
 _T_START, _T_END = 0.01, 0.0005  # annealing temperatures, share of the best max
 _RUIN_MAX = 25  # targets removed per round at most
 _CAP_BELOW = 0.005  # the penalised search's cap: this share below the best max
@@ -237,29 +238,42 @@ def triple_matrix(
     ``metric`` is ``"transport"`` or ``"bottleneck"``; ``home_extra_m`` (M,) is
     added to each target's distance from home. Built in blocks of rows from
     the nine anchor-to-anchor legs of every pair (the six bijections reuse
-    them), about 2·10^6 legs at a time: O(M^2) time, O(M) extra memory per row.
+    them), each pair once, about 2·10^6 legs at a time: O(M^2) time, O(M)
+    extra memory per row.
     """
     trip = np.asarray(triples, dtype=np.float64)
     m = len(trip)
     if m > (DENSE_LIMIT if dense_limit is None else dense_limit):
         return TripleDistances(trip, home_extra_m, metric=metric)
     d = np.zeros((m + 1, m + 1))
-    rows = max(1, _BLOCK_LEGS // (9 * max(m, 1)))
-    x, y = trip[:, :, 0].T[None, :, None, :], trip[:, :, 1].T[None, :, None, :]
+    # at least _MIN_BLOCKS blocks, so most of the lower triangle is skipped
+    rows = max(1, min(_BLOCK_LEGS // (9 * max(m, 1)), -(-m // _MIN_BLOCKS)))
+    # Only the pairs (i, j >= lo) of each block of rows: the legs of (j, i) are
+    # the same floats, so the block fills both triangles. Under bijection p
+    # the transport sum of (i, j) adds the legs in i's slot order, that of
+    # (j, i) (bijection p^-1) in j's; both orders are taken, so each entry is
+    # the smaller of the two directions' sums, bit for bit symmetric.
+    inverse = [np.argsort(p) for p in PERMUTATIONS]
     for lo in range(0, m, rows):
         a = trip[lo : lo + rows]  # (r, 3, 2)
+        b = trip[lo:]
+        x, y = b[:, :, 0].T[None, :, None, :], b[:, :, 1].T[None, :, None, :]
         dx = a[:, :, 0].T[:, None, :, None] - x
         dy = a[:, :, 1].T[:, None, :, None] - y
-        legs = np.sqrt(dx * dx + dy * dy)  # (3, 3, r, m): |a_k - b_l|, contiguous
-        best = np.full((len(a), m), np.inf)
-        for p in PERMUTATIONS:  # slot k flies leg |a_k - b_p(k)|
+        legs = np.sqrt(dx * dx + dy * dy)  # (3, 3, r, m - lo): |a_k - b_l|
+        best = np.full((len(a), len(b)), np.inf)
+        for p, q in zip(PERMUTATIONS, inverse, strict=True):
+            # slot k of a flies leg |a_k - b_p(k)|; slot l of b, |b_l - a_q(l)|
             l0, l1, l2 = legs[0, p[0]], legs[1, p[1]], legs[2, p[2]]
             if metric == "transport":
                 np.minimum(best, l0 + l1 + l2, out=best)
+                k0, k1, k2 = legs[q[0], 0], legs[q[1], 1], legs[q[2], 2]
+                np.minimum(best, k0 + k1 + k2, out=best)
             else:
                 np.minimum(best, np.maximum(np.maximum(l0, l1), l2), out=best)
-        d[lo : lo + len(a), :m] = best / 3.0 if metric == "transport" else best
-    d[:m, :m] = np.minimum(d[:m, :m], d[:m, :m].T)  # exact symmetry
+        block = best / 3.0 if metric == "transport" else best
+        d[lo : lo + len(a), lo:m] = block
+        d[lo:m, lo : lo + len(a)] = block.T
     from_home = home_transport if metric == "transport" else home_bottleneck
     h = from_home(trip) + home_extra_m
     d[m, :m] = h

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import planner.fair as fair_module
 import planner.triples as triples_module
 from planner.fair import (
     Distances,
@@ -319,3 +322,51 @@ def test_a_plan_given_a_longer_limit_runs_its_longer_budget() -> None:
     assert p.search is not None
     assert (p.search.rounds, p.search.stopped_by) == (300, "iterations")
     check_plan(p)
+
+
+def _both_directions_reference(triples: np.ndarray, metric: str) -> np.ndarray:
+    """Every ordered pair on its own in plain floats, the smaller direction kept."""
+    from planner.allocate import PERMUTATIONS
+
+    m = len(triples)
+    d = np.zeros((m, m))
+    for i in range(m):
+        for j in range(m):
+            a, b = triples[i], triples[j]
+            best = math.inf
+            for p in PERMUTATIONS:
+                dx = [float(a[k, 0] - b[p[k], 0]) for k in range(3)]
+                dy = [float(a[k, 1] - b[p[k], 1]) for k in range(3)]
+                ls = [math.sqrt(dx[k] * dx[k] + dy[k] * dy[k]) for k in range(3)]
+                value = ls[0] + ls[1] + ls[2] if metric == "transport" else max(ls)
+                best = min(best, value)
+            d[i, j] = best / 3.0 if metric == "transport" else best
+    return np.minimum(d, d.T)
+
+
+@given(
+    st.integers(1, 12),
+    st.integers(0, 10_000),
+    st.sampled_from([1.0, 7.0, 5000.0]),
+    st.integers(1, 5),
+)
+def test_triple_matrix_is_the_smaller_direction_bit_for_bit(
+    m: int, seed: int, scale: float, rows: int
+) -> None:
+    """Each pair is computed once, in both summation orders: the same floats
+    as computing (i, j) and (j, i) apart and keeping the smaller, whatever
+    the block of rows (small integer grids make exact ties)."""
+    rng = np.random.default_rng(seed)
+    triples = np.round(rng.random((m, 3, 2)) * scale)
+    if scale == 5000.0:
+        triples = rng.random((m, 3, 2)) * scale
+    for metric in ("transport", "bottleneck"):
+        ref = _both_directions_reference(triples, metric)
+        saved = fair_module._BLOCK_LEGS
+        try:
+            fair_module._BLOCK_LEGS = 9 * m * rows
+            d = triple_matrix(triples, np.zeros(m), metric=metric)
+        finally:
+            fair_module._BLOCK_LEGS = saved
+        assert isinstance(d, np.ndarray)
+        assert np.array_equal(d[:m, :m], ref)
