@@ -238,6 +238,9 @@ class Phase(Enum):
 # The MAVLink boundary (gcs.mavlink); these belong in the import block at the
 # top of the module.
 
+_ARMING_TEXTS = ("PreArm", "Arm: ", "Arming denied", "Preflight Fail")
+"""How the autopilots' arming checks begin their STATUSTEXTs."""
+
 _RETRY_RESULTS = {
     int(mavlink2.MAV_RESULT_TEMPORARILY_REJECTED),
     int(mavlink2.MAV_RESULT_FAILED),
@@ -593,8 +596,9 @@ class VehicleFlight:
             if reached and self._flying:
                 self.reached_seq = max(self.reached_seq, int(reached[1]))
             # ArduPilot's arming checks: "PreArm: ..." (reported while
-            # disarmed) and "Arm: ..." (the answer to an arm attempt).
-            arming = text.startswith(("PreArm", "Arm: "))
+            # disarmed) and "Arm: ..." (the answer to an arm attempt); PX4's
+            # "Arming denied..." and "Preflight Fail: ...".
+            arming = text.startswith(_ARMING_TEXTS)
             if arming:
                 self._arming_heard_s[text] = now_s
             if arming and text not in self.prearm_texts:

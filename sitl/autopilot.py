@@ -31,7 +31,17 @@ from planner.geo import LocalFrame
 from planner.types import GeoPoint, MissionItem, World
 from sitl import vehicle as fm
 from sitl.mission_server import DEFAULT_CAPACITY, MissionServer
-from sitl.modes import Autopilot, Mode, custom_mode_of, mode_from_set_mode, mode_name
+from sitl.modes import (
+    AP_COPTER_MODE_NUMBERS,
+    PX4_MAIN_AUTO,
+    PX4_MAIN_MODES,
+    Autopilot,
+    Mode,
+    custom_mode_of,
+    mode_from_set_mode,
+    mode_name,
+    mode_numbers,
+)
 from sitl.payload import REPLAY_COMMAND, PayloadLog
 from sitl.radio import RadioChannel
 from sitl.storage import ardupilot_stored, px4_stored
@@ -251,6 +261,11 @@ _AP_POSITION_MODES = frozenset(
     {Mode.GUIDED, Mode.TAKEOFF, Mode.HOLD, Mode.AUTO, Mode.RTL}
 )
 _AP_ALT_HOLD = 2
+_PX4_BY_COMMAND = "%s by external command"
+"""PX4's commander on an arm or disarm by MAVLink command (arm_disarm_reason_str)."""
+_PX4_GCS_COMPONENT = mavlink2.MAV_COMP_ID_MISSIONPLANNER
+"""PX4 explains a refused mode change only to this component (printRejectMode):
+QGroundControl's, and this project's gcs's."""
 _PX4_GF_RETURN = 3
 _FENCE_INCLUSION = 5001
 _FENCE_EXCLUSION = 5002
@@ -374,6 +389,7 @@ class SimVehicle:
         # The item an ArduCopter announced when AUTO started its mission on the
         # ground; the takeoff that begins it later (MISSION_START) says nothing.
         self._announced_seq: int | None = None
+        self._takeoff_alt_m: float | None = None  # PX4: NAV_TAKEOFF's, disarmed
         # When each stream is next due, on the vehicle's clock (state.time_s).
         self.next_due_s = dict.fromkeys(self.intervals_s, self.state.time_s)
         self.count_due_s = now_s
@@ -622,13 +638,20 @@ class SimVehicle:
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
                 self._record_energy()
-                # ArduCopter disarms on touchdown (AP_Arming_Copter::disarm)
-                out.append(self._text(self._disarmed_text("Landed, disarmed")))
+                # ArduCopter disarms on touchdown (AP_Arming_Copter::disarm);
+                # PX4's commander says both (landDetectorUpdate, then
+                # handleAutoDisarm; it waits COM_DISARM_LAND, this one does not)
+                if not self.ardupilot:
+                    out.append(self._text("Landing detected"))
+                out.append(self._text(self._disarmed_text("Disarmed by landing")))
             elif isinstance(ev, fm.AutoDisarmed):
-                out.append(self._text(self._disarmed_text("Disarmed")))
+                px4 = "Disarmed by auto preflight disarming"
+                out.append(self._text(self._disarmed_text(px4)))
             elif isinstance(ev, fm.MissionComplete):
                 if not self.ardupilot:  # ArduCopter says nothing here
-                    out.append(self._text("Mission complete"))
+                    # PX4's navigator (MissionBase::advance_mission)
+                    where = "landed" if self.state.landed else "loitering"
+                    out.append(self._text(f"Mission finished, {where}"))
             elif isinstance(ev, fm.FenceBreach):
                 what = (
                     "report only"
@@ -750,14 +773,23 @@ class SimVehicle:
             )
             return self._command(int(msg.command), params, src, now_s)
         if kind == "SET_MODE":
-            result, out = self._set_mode(float(msg.custom_mode), math.nan, now_s)
-            return [_ack(mavlink2.MAVLINK_MSG_ID_SET_MODE, result, src), *out]
+            result, out = self._set_mode(float(msg.custom_mode), math.nan, now_s, src)
+            # PX4's receiver turns SET_MODE into DO_SET_MODE, and acks that
+            acked = (
+                mavlink2.MAVLINK_MSG_ID_SET_MODE
+                if self.ardupilot
+                else mavlink2.MAV_CMD_DO_SET_MODE
+            )
+            return [_ack(acked, result, src), *out]
         if kind == "MISSION_SET_CURRENT":
-            out = self._set_current(int(msg.seq))[1]
+            result, out = self._set_current(int(msg.seq))
             if (
                 self.ardupilot
             ):  # the reply GCS_MAVLINK::handle_mission_set_current sends
                 out.append(self._mission_current())
+            elif result != RESULT_ACCEPTED:  # PX4's MavlinkMissionManager
+                text = "WPM: WP CURR CMD: Not in list"
+                out.append(self._text(text, fm.SEVERITY_CRITICAL))
             return out
         if kind == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg)
@@ -804,18 +836,22 @@ class SimVehicle:
             self.notes.append(
                 f"sysid {self.config.sysid}: DO_SET_MODE {p[0]:g} {p[1]:g} {p[2]:g}"
             )
-            result, extra = self._set_mode(p[1], p[2], now_s)
+            result, extra = self._set_mode(p[1], p[2], now_s, src)
         elif command == mavlink2.MAV_CMD_MISSION_START:
             if self.ardupilot and (_int_or(p[0], 0) != 0 or _int_or(p[1], 0) != 0):
                 result = RESULT_DENIED  # ArduCopter: first/last item not supported
             else:
-                result, extra = self._mission_start(p[0], now_s)
+                result, extra = self._mission_start(p[0], now_s, src)
         elif command == mavlink2.MAV_CMD_NAV_TAKEOFF:
             result, extra = self._takeoff(p[6], now_s)
         elif command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            result, extra = self._change_mode(Mode.RTL, now_s)
+            result, extra = self._change_mode(Mode.RTL, now_s, src=src)
+            if result == RESULT_ACCEPTED and not self.ardupilot:
+                extra.append(self._text("Returning to launch"))
         elif command == mavlink2.MAV_CMD_NAV_LAND:
-            result, extra = self._change_mode(Mode.LAND, now_s)
+            result, extra = self._change_mode(Mode.LAND, now_s, src=src)
+            if result == RESULT_ACCEPTED and not self.ardupilot:
+                extra.append(self._text("Landing at current position"))
         elif command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = _int_or(p[0], -1)
             result, extra = self._set_current(
@@ -865,25 +901,49 @@ class SimVehicle:
             if self.state.armed and not self.state.landed and not force:
                 if self.ardupilot:  # AP_Arming_Copter::disarm: no text
                     return RESULT_FAILED, []
-                return RESULT_DENIED, [self._text("Disarm: vehicle is airborne")]
+                # PX4's Commander::disarm, and its ARM_DISARM answer
+                text = "Disarming denied: not landed"
+                return RESULT_TEMPORARILY_REJECTED, [
+                    self._text(text, fm.SEVERITY_CRITICAL)
+                ]
             was = self.state.armed
             self.state = fm.disarm(self.state)
-            text = self._text(self._disarmed_text("Disarmed"))
+            text = self._text(self._disarmed_text(_PX4_BY_COMMAND % "Disarmed"))
             return RESULT_ACCEPTED, [text] if was else []
         if self.state.armed:
             return RESULT_ACCEPTED, []
         if not force:
-            reason = self._prearm_failure(now_s)
-            if reason is not None:
-                return RESULT_FAILED, [self._text(reason, fm.SEVERITY_CRITICAL)]
+            refused = self._arm_refusal(now_s)
+            if refused is not None:
+                return refused
+        return RESULT_ACCEPTED, self._arm(_PX4_BY_COMMAND % "Armed")
+
+    def _arm_refusal(self, now_s: float) -> tuple[int, list[Any]] | None:
+        """The answer to an arm the checks refuse (None: they pass).
+        ArduCopter names the check; PX4's commander answers
+        TEMPORARILY_REJECTED and sends the check itself as an event only."""
+        reason = self._prearm_failure(now_s)
+        if reason is None:
+            return None
+        if self.ardupilot:
+            return RESULT_FAILED, [self._text(reason, fm.SEVERITY_CRITICAL)]
+        text = "Arming denied: Resolve system health failures first"
+        return RESULT_TEMPORARILY_REJECTED, [self._text(text, fm.SEVERITY_CRITICAL)]
+
+    def _arm(self, px4_text: str) -> list[Any]:
+        """Arm (the checks passed), with what the vehicle says; in AUTO the
+        mission starts."""
         self.state = fm.arm(self.state)
-        out = [self._text("Arming motors" if self.ardupilot else "Armed")]
+        out = [self._text("Arming motors" if self.ardupilot else px4_text)]
+        if not self.ardupilot and self.state.mode is Mode.TAKEOFF:  # it takes off
+            alt, self._takeoff_alt_m = self._takeoff_alt_m, None
+            self.state = fm.takeoff(self.state, alt_m=alt, params=self.flight)
         if self.state.mode is Mode.AUTO:
             self.state, events = fm.begin_mission(
                 self.state, plan=self.plan, first=None, params=self.flight
             )
             out.extend(self._events(events))
-        return RESULT_ACCEPTED, out
+        return out
 
     def _prearm_failure(self, now_s: float, *, mode: bool = True) -> str | None:
         """Why arming is refused (ArduPilot's wording), or None; ``mode`` False
@@ -905,21 +965,42 @@ class SimVehicle:
             )
             if self.params["BATT_ARM_MAH"] > left_mah:
                 return "PreArm: Battery 1 below minimum arming capacity"
+        elif self.state.mode is Mode.AUTO and not self.plan.has_items:
+            return "No valid mission available"  # PX4's modeCheck, an event
         if battery.remaining_j(self.state.consumed_j) <= 0:
             return "PreArm: Battery 1 below minimum arming capacity"
         return None
 
     def _set_mode(
-        self, custom: float, sub: float, now_s: float
+        self, custom: float, sub: float, now_s: float, src: tuple[int, int]
     ) -> tuple[int, list[Any]]:
         mode = mode_from_set_mode(self.config.autopilot, custom, sub)
         if mode is None:
-            return RESULT_FAILED, [self._text("Mode change refused: unknown mode")]
+            return self._unflown_mode(mode_numbers(self.config.autopilot, custom, sub))
         if mode is Mode.TAKEOFF:
             return self._takeoff(math.nan, now_s)
         # ALT_HOLD (2) holds here without a position; LOITER, POSHOLD, BRAKE need one.
         needs = not (self.ardupilot and _int_or(custom, -1) == _AP_ALT_HOLD)
-        return self._change_mode(mode, now_s, needs_position=needs)
+        return self._change_mode(mode, now_s, needs_position=needs, src=src)
+
+    def _unflown_mode(self, numbers: tuple[int, int] | None) -> tuple[int, list[Any]]:
+        """A mode this simulator does not fly. One the autopilot has not either
+        is answered as the autopilot answers it: ArduCopter FAILED with "No
+        such mode N" (AP_Vehicle::notify_no_such_mode); PX4 ACCEPTED with no
+        change for an unknown main mode (its DO_SET_MODE handler matches
+        none), TEMPORARILY_REJECTED with "Unsupported auto mode" for an
+        unknown AUTO sub mode. A real mode it does not fly (ACRO, PX4's
+        OFFBOARD...) is refused, FAILED, in the simulator's own words."""
+        main = numbers[0] if numbers is not None else -1
+        if self.ardupilot and main not in AP_COPTER_MODE_NUMBERS:
+            text = f"No such mode {main & 0xFF}"
+            return RESULT_FAILED, [self._text(text, fm.SEVERITY_WARNING)]
+        if not self.ardupilot and main not in PX4_MAIN_MODES:
+            return RESULT_ACCEPTED, []
+        if not self.ardupilot and main == PX4_MAIN_AUTO:
+            text = "Unsupported auto mode"
+            return RESULT_TEMPORARILY_REJECTED, [self._text(text, fm.SEVERITY_CRITICAL)]
+        return RESULT_FAILED, [self._text("Mode change refused: unknown mode")]
 
     def _position_refusal(self, mode: Mode, now_s: float) -> list[Any] | None:
         """ArduCopter's ``Copter::set_mode``: an armed vehicle without a position
@@ -941,15 +1022,20 @@ class SimVehicle:
         ]
 
     def _change_mode(
-        self, mode: Mode, now_s: float, *, needs_position: bool = True
+        self,
+        mode: Mode,
+        now_s: float,
+        *,
+        needs_position: bool = True,
+        src: tuple[int, int] = (0, _PX4_GCS_COMPONENT),
     ) -> tuple[int, list[Any]]:
         refusal = self._position_refusal(mode, now_s) if needs_position else None
         if refusal is not None:
             return RESULT_FAILED, refusal
         if mode is Mode.AUTO and not self.plan.has_items:
-            refused = self._auto_refused()
+            refused = self._auto_refused(src)
             if refused is not None:
-                return RESULT_FAILED, refused
+                return refused
         changed = mode is not self.state.mode
         self.state, events = fm.set_mode(
             self.state,
@@ -963,34 +1049,74 @@ class SimVehicle:
             self._announced_seq = None
         elif changed and self.state.landed and not self.state.mission_running:
             out.extend(self._announce_start())  # measured on the real SITL
-        if changed and not self.ardupilot:  # ArduCopter's HEARTBEAT alone says it
-            out.append(self._text(f"Mode {mode_name(mode, self.config.autopilot)}"))
+        # neither autopilot says a mode change (their HEARTBEAT does)
         return RESULT_ACCEPTED, out
 
-    def _auto_refused(self) -> list[Any] | None:
-        """The refusal of AUTO without a mission (None: accepted). ArduCopter's
-        ``ModeAuto::init`` needs one only while armed (``Copter::set_mode``
-        ignores the mode's checks when disarmed) and says so in
-        ``mode_change_failed``'s words."""
-        if not self.ardupilot:
-            return [self._text("Mode AUTO refused: no mission")]
+    def _auto_refused(self, src: tuple[int, int]) -> tuple[int, list[Any]] | None:
+        """The refusal of AUTO without a mission (None: accepted). Both accept
+        it while disarmed (ArduCopter's ``Copter::set_mode`` ignores the mode's
+        checks, PX4's ``UserModeIntention::change`` allows any mode), so the
+        arming checks refuse it later. Armed, ArduCopter's ``ModeAuto::init``
+        fails (FAILED, ``mode_change_failed``'s words) and PX4 answers
+        TEMPORARILY_REJECTED, explained only to a ground station of component
+        190 (``printRejectMode``)."""
         if not self.state.armed:
             return None
-        text = "Mode change to AUTO failed: init failed"
-        return [self._text(text, fm.SEVERITY_WARNING)]
+        if self.ardupilot:
+            text = "Mode change to AUTO failed: init failed"
+            return RESULT_FAILED, [self._text(text, fm.SEVERITY_WARNING)]
+        return RESULT_TEMPORARILY_REJECTED, self._px4_reject_mode(src)
 
-    def _mission_start(self, first: float, now_s: float) -> tuple[int, list[Any]]:
+    def _px4_reject_mode(self, src: tuple[int, int]) -> list[Any]:
+        """PX4's ``printRejectMode`` for the mission mode."""
+        if src[1] != _PX4_GCS_COMPONENT:
+            return []
+        text = "Switching to Mission is currently not available"
+        return [self._text(text, fm.SEVERITY_CRITICAL)]
+
+    def _mission_start(
+        self, first: float, now_s: float, src: tuple[int, int]
+    ) -> tuple[int, list[Any]]:
         """MISSION_START. ArduCopter's handler only needs AUTO to be set, which
         a disarmed vehicle always allows: it switches, starts the mission
-        (its first item's "Mission: N NAME") and stays on the ground."""
+        (its first item's "Mission: N NAME") and stays on the ground. PX4's
+        commander needs a mission and a first item in it, then switches to
+        the mission mode and arms (:meth:`_px4_mission_start`)."""
+        if not self.ardupilot:
+            return self._px4_mission_start(first, now_s, src)
         if not self.plan.has_items:
-            refused = self._auto_refused()
+            refused = self._auto_refused(src)
             if refused is not None:
-                return RESULT_FAILED, refused
-        if not self.state.armed and self.ardupilot:
-            return RESULT_ACCEPTED, self._start_disarmed()
+                return refused
         if not self.state.armed:
-            return RESULT_DENIED, [self._text("Mission start refused: not armed")]
+            return RESULT_ACCEPTED, self._start_disarmed()
+        return self._start_armed(first, now_s)
+
+    def _px4_mission_start(
+        self, first: float, now_s: float, src: tuple[int, int]
+    ) -> tuple[int, list[Any]]:
+        """PX4's VEHICLE_CMD_MISSION_START: DENIED without a mission (with its
+        text) or for a first item outside it (without); a disarmed vehicle
+        is armed, as by an arm command with its checks (TEMPORARILY_REJECTED
+        when they fail), and starts."""
+        if not self.plan.has_items:
+            text = "Mission start denied! No valid mission"
+            return RESULT_DENIED, [self._text(text, fm.SEVERITY_CRITICAL)]
+        if not (math.isfinite(first) and -1 <= first < len(self.plan.items)):
+            return RESULT_DENIED, []
+        if self.state.armed:
+            return self._start_armed(first, now_s)
+        refused = self._arm_refusal(now_s)
+        if refused is not None:
+            return RESULT_TEMPORARILY_REJECTED, [
+                *refused[1],
+                *self._px4_reject_mode(src),
+            ]
+        self.state = replace(self.state, mode=Mode.AUTO)
+        return RESULT_ACCEPTED, self._arm("Armed by mission start")
+
+    def _start_armed(self, first: float, now_s: float) -> tuple[int, list[Any]]:
+        """MISSION_START on an armed vehicle: the mission from ``first``."""
         refusal = self._position_refusal(Mode.AUTO, now_s)  # it switches to AUTO
         if refusal is not None:
             return RESULT_FAILED, refusal
@@ -1004,8 +1130,7 @@ class SimVehicle:
             params=self.flight,
         )
         # ArduCopter's answer is the ACK and the first item's "Mission: N NAME"
-        started = [] if self.ardupilot else [self._text("Mission started")]
-        return RESULT_ACCEPTED, [*self._events(events), *started]
+        return RESULT_ACCEPTED, self._events(events)
 
     def _start_disarmed(self) -> list[Any]:
         """An ArduCopter's MISSION_START while disarmed: AUTO, at its first
@@ -1026,24 +1151,27 @@ class SimVehicle:
         return [*said, self._mission_text(seq, self.plan.items[seq].command)]
 
     def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
+        alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else None
         if not self.state.armed:
             if self.ardupilot:  # ModeGuided::do_user_takeoff: no text
                 return RESULT_FAILED, []
-            return RESULT_DENIED, [self._text("Takeoff refused: not armed")]
+            # PX4: the takeoff mode, accepted while disarmed; arming takes off
+            self.state = replace(self.state, mode=Mode.TAKEOFF)
+            self._takeoff_alt_m = alt
+            return RESULT_ACCEPTED, []
         refusal = self._position_refusal(Mode.GUIDED, now_s)
         if refusal is not None:
             return RESULT_FAILED, refusal
         mode = Mode.GUIDED if self.config.autopilot == "ardupilot" else Mode.TAKEOFF
         self.state = replace(self.state, mode=mode)
-        alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else None
         self.state = fm.takeoff(self.state, alt_m=alt, params=self.flight)
-        return RESULT_ACCEPTED, [] if self.ardupilot else [self._text("Taking off")]
+        return RESULT_ACCEPTED, []
 
     def _set_current(self, seq: int) -> tuple[int, list[Any]]:
         if not self.first_seq <= seq < len(self.plan.items):
             if self.ardupilot:  # AP_Mission::set_current_cmd refused: no text
                 return RESULT_DENIED, []
-            return RESULT_DENIED, [self._text(f"Set current refused: no item {seq}")]
+            return RESULT_FAILED, []  # PX4's navigator, without a text
         self.state, events = fm.set_current(
             self.state, seq, plan=self.plan, params=self.flight
         )
@@ -1056,8 +1184,9 @@ class SimVehicle:
             if msg_id not in AP_MESSAGE_IDS:
                 text = self._text(f"No ap_message for mavlink id ({msg_id})")
                 return RESULT_DENIED, [text]
-        elif msg_id not in BUILDABLE_IDS:
-            return RESULT_FAILED, []  # PX4: no stream of that name
+        elif msg_id not in BUILDABLE_IDS or msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
+            # PX4: no stream of that name, and never the HEARTBEAT's rate
+            return RESULT_FAILED, []
         us = _int_or(interval_us, 0)
         if us == 0:  # the default: for ArduPilot on this link, mostly off
             self._stream(msg_id, self.boot_intervals_s.get(msg_id, 0.0))

@@ -13,11 +13,15 @@ import enum
 from typing import Literal
 
 __all__ = [
+    "AP_COPTER_MODE_NUMBERS",
+    "PX4_MAIN_AUTO",
+    "PX4_MAIN_MODES",
     "Autopilot",
     "Mode",
     "custom_mode_of",
     "mode_from_set_mode",
     "mode_name",
+    "mode_numbers",
 ]
 
 Autopilot = Literal["ardupilot", "px4"]
@@ -57,9 +61,15 @@ _AP_FROM_NUMBER: dict[int, Mode] = {
     17: Mode.HOLD,  # BRAKE
 }
 
+AP_COPTER_MODE_NUMBERS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 9, *range(11, 29)})
+"""ArduCopter's mode numbers (Mode::Number); any other is "No such mode"."""
+
 # PX4 (px4_custom_mode.h): main modes and AUTO sub modes.
+PX4_MAIN_MODES = frozenset(range(1, 9))
+"""MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED, RATTITUDE."""
 _PX4_MAIN_POSCTL = 3
 _PX4_MAIN_AUTO = 4
+PX4_MAIN_AUTO = _PX4_MAIN_AUTO
 _PX4_SUB: dict[Mode, int] = {
     Mode.TAKEOFF: 2,
     Mode.HOLD: 3,  # LOITER
@@ -101,23 +111,39 @@ def custom_mode_of(mode: Mode, autopilot: Autopilot) -> int:
     return (_PX4_MAIN_AUTO << 16) | (sub << 24)
 
 
-def mode_from_set_mode(
+def mode_numbers(
     autopilot: Autopilot, custom_mode: float, custom_sub_mode: float
-) -> Mode | None:
-    """Decode DO_SET_MODE param2/param3 (or SET_MODE custom_mode); None = unknown."""
+) -> tuple[int, int] | None:
+    """DO_SET_MODE param2/param3 (or SET_MODE custom_mode) as ``(main, sub)``
+    (ArduPilot: sub 0); None when they are not numbers."""
     try:
         main = int(custom_mode)
         sub = int(custom_sub_mode) if custom_sub_mode == custom_sub_mode else 0
     except (ValueError, OverflowError):
         return None
     if autopilot == "ardupilot":
-        return _AP_FROM_NUMBER.get(main)
+        return main, 0
     if main > 0xFFFF:  # SET_MODE style: the packed custom_mode word
         main, sub = (main >> 16) & 0xFF, (main >> 24) & 0xFF
+    return main, sub
+
+
+def mode_from_set_mode(
+    autopilot: Autopilot, custom_mode: float, custom_sub_mode: float
+) -> Mode | None:
+    """Decode DO_SET_MODE param2/param3 (or SET_MODE custom_mode); None = a
+    mode this simulator does not fly (or none at all: :func:`mode_numbers`)."""
+    numbers = mode_numbers(autopilot, custom_mode, custom_sub_mode)
+    if numbers is None:
+        return None
+    main, sub = numbers
+    if autopilot == "ardupilot":
+        return _AP_FROM_NUMBER.get(main)
     if main == _PX4_MAIN_POSCTL:
         return Mode.HOLD
     if main == _PX4_MAIN_AUTO:
-        return _PX4_FROM_SUB.get(sub)
+        # PX4's commander: AUTO without a sub mode is the mission
+        return Mode.AUTO if sub == 0 else _PX4_FROM_SUB.get(sub)
     return None
 
 

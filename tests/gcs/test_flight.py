@@ -261,6 +261,26 @@ def test_px4_sets_auto_mission_in_one_command() -> None:
     assert f.phase is Phase.FLYING
 
 
+def test_px4_arming_refusals_are_named_after_the_timeout() -> None:
+    """PX4 refuses an arm with TEMPORARILY_REJECTED and says "Arming denied:
+    ..." (its commander; the 51-byte text arrives cut at 50 here): retried,
+    then named."""
+    f = flight("px4")
+    assert commands(ready(f)) == [ARM]
+    t = 0.2
+    while not f.done and t < 40:
+        f.handle(text("Arming denied: Resolve system health failures firs"), t)
+        f.handle(ack(400, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED), t)
+        t += 0.5
+        f.poll(t)
+    assert f.phase is Phase.FAILED
+    assert f.cause == (
+        "arming refused for 30 s: Arming denied: Resolve system health failures firs"
+    )
+    said = f"sysid {SYSID}: Arming denied: Resolve system health failures firs"
+    assert f.events.count(said) == 1  # said once, while it arms
+
+
 def test_battery_below_plan_fails_preflight() -> None:
     f = flight(planned_j=290_000)
     out = []

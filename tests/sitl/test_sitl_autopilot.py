@@ -146,9 +146,12 @@ def test_arming_needs_no_mission_but_auto_does(autopilot: str) -> None:
     v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot=autopilot))  # type: ignore[arg-type]
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
     out = v.handle(cmd(300, 0.0, 0.0), now_s=0)
-    assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
     if autopilot == "ardupilot":
+        assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
         assert texts(out) == ["Mode change to AUTO failed: init failed"]
+    else:  # PX4's commander
+        assert ack_of(out, 300) == mavlink2.MAV_RESULT_DENIED
+        assert texts(out) == ["Mission start denied! No valid mission"]
     assert ack_of(v.handle(cmd(400, 0.0), now_s=0), 400) == 0
     out = v.handle(cmd(300, 0.0, 0.0), now_s=0)
     if autopilot == "ardupilot":
@@ -161,7 +164,8 @@ def test_arming_needs_no_mission_but_auto_does(autopilot: str) -> None:
         assert texts(out) == ["Arm: Mode requires mission"]
         assert ack_of(v.handle(cmd(176, 1.0, 4.0), now_s=0), 176) == 0  # GUIDED
     else:
-        assert ack_of(out, 300) == mavlink2.MAV_RESULT_FAILED
+        assert ack_of(out, 300) == mavlink2.MAV_RESULT_DENIED
+        assert texts(out) == ["Mission start denied! No valid mission"]
     items = mission() if autopilot == "ardupilot" else mission()[1:]
     if autopilot == "px4":
         items = [MissionItem(**{**_fields(it), "seq": i}) for i, it in enumerate(items)]
@@ -537,3 +541,92 @@ def test_command_int_is_handled_like_command_long() -> None:
     run(v, 10.0)
     assert v.state.pos_enu[2] == pytest.approx(25.0)
     assert v._build(0, 0.0).custom_mode == 4  # ArduPilot GUIDED
+
+
+def _px4_with_mission() -> SimVehicle:
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot="px4"))
+    items = [
+        MissionItem(**{**_fields(it), "seq": i}) for i, it in enumerate(mission()[1:])
+    ]
+    upload(v, items)
+    return v
+
+
+def test_px4_answers_as_its_commander() -> None:
+    """PX4's COMMAND_ACK results and texts (Commander.cpp): an arm or disarm
+    it refuses is TEMPORARILY_REJECTED, and it says who armed it."""
+    v = SimVehicle(
+        VehicleConfig(boot_s=0.0, sysid=1, autopilot="px4", gps_fix_delay_s=30.0)
+    )
+    out = v.handle(cmd(400, 1.0), now_s=0)  # no position estimate yet
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    # 51 bytes: PX4 sends a second chunk, the simulator cuts it at 50
+    assert texts(out) == ["Arming denied: Resolve system health failures firs"]
+    v = _px4_with_mission()
+    out = v.handle(cmd(400, 1.0), now_s=0)
+    assert (ack_of(out, 400), texts(out)) == (0, ["Armed by external command"])
+    out = v.handle(cmd(400, 0.0), now_s=0)
+    assert (ack_of(out, 400), texts(out)) == (0, ["Disarmed by external command"])
+    out = v.handle(cmd(176, 1.0, 4.0, 99.0), now_s=0)  # AUTO, no such sub mode
+    assert ack_of(out, 176) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    assert texts(out) == ["Unsupported auto mode"]
+    before = v.state.mode
+    out = v.handle(cmd(176, 1.0, 42.0), now_s=0)  # no such main mode: nothing matches
+    assert (ack_of(out, 176), texts(out), v.state.mode) == (0, [], before)
+    out = v.handle(cmd(224, 99.0), now_s=0)  # DO_SET_MISSION_CURRENT outside it
+    assert (ack_of(out, 224), texts(out)) == (mavlink2.MAV_RESULT_FAILED, [])
+    out = v.handle(cmd(300, 99.0), now_s=0)  # MISSION_START from outside it
+    assert (ack_of(out, 300), texts(out)) == (mavlink2.MAV_RESULT_DENIED, [])
+
+
+def test_px4_mission_start_arms_and_flies() -> None:
+    """PX4's MISSION_START on a disarmed vehicle switches to the mission and
+    arms it (arm_disarm_reason mission_start); NAV_TAKEOFF while disarmed is
+    accepted, selects the takeoff mode and arming then takes off."""
+    v = _px4_with_mission()
+    out = v.handle(cmd(300, 0.0), now_s=0)
+    assert ack_of(out, 300) == 0
+    assert texts(out)[:1] == ["Armed by mission start"]
+    assert v.state.armed
+    assert v.state.mode is Mode.AUTO
+    run(v, 10.0)
+    assert not v.state.landed
+    out = v.handle(cmd(400, 0.0), now_s=0)  # in the air
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    assert texts(out) == ["Disarming denied: not landed"]
+    assert v.state.armed
+    v = _px4_with_mission()
+    out = v.handle(cmd(22, *([math.nan] * 6), 20.0), now_s=0)
+    assert (ack_of(out, 22), texts(out), v.state.armed) == (0, [], False)
+    assert v.state.mode is Mode.TAKEOFF
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    run(v, 30.0)
+    assert v.state.pos_enu[2] == pytest.approx(20.0)  # NAV_TAKEOFF's altitude
+
+
+def test_px4_explains_a_refused_mission_mode_only_to_component_190() -> None:
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot="px4"))
+    out = v.handle(cmd(176, 1.0, 4.0, 4.0), now_s=0)  # disarmed: any mode goes
+    assert (ack_of(out, 176), texts(out)) == (0, [])
+    out = v.handle(cmd(400, 1.0), now_s=0)  # but not arming in it
+    assert ack_of(out, 400) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    v.handle(cmd(176, 1.0, 4.0, 3.0), now_s=0)  # back to hold, then arm
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    out = v.handle(cmd(176, 1.0, 4.0, 4.0), now_s=0)
+    assert ack_of(out, 176) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    assert texts(out) == ["Switching to Mission is currently not available"]
+    other = msg_from(cmd(176, 1.0, 4.0, 4.0), compid=1)
+    out = v.handle(other, now_s=0)
+    assert (ack_of(out, 176), texts(out)) == (
+        mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
+        [],
+    )
+
+
+def test_ardupilot_names_a_mode_it_does_not_have() -> None:
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
+    out = v.handle(cmd(176, 1.0, 8.0), now_s=0)  # no ArduCopter mode 8
+    assert (ack_of(out, 176), texts(out)) == (
+        mavlink2.MAV_RESULT_FAILED,
+        ["No such mode 8"],
+    )

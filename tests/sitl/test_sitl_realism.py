@@ -548,7 +548,7 @@ def test_px4_disarms_by_com_disarm_prflt() -> None:
     (delay,) = v.handle(param_read("COM_DISARM_PRFLT"), now_s=0)
     assert delay.param_value == 10.0
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
-    assert run_texts(v, 10.2)[-1:] == ["Disarmed"]
+    assert run_texts(v, 10.2)[-1:] == ["Disarmed by auto preflight disarming"]
     v.handle(param_set("COM_DISARM_PRFLT", -1.0, 9), now_s=0)  # REAL32; < 0: off
     assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
     run_texts(v, 60.0)
