@@ -114,6 +114,7 @@ class VehicleAbort:
     refused: list[str] = field(default_factory=list)
     """The COMMAND_ACK results that refused a command, in order."""
     last_text: str | None = None
+    _texts: mavlink.StatusTexts = field(default_factory=mavlink.StatusTexts)
     events: list[str] = field(default_factory=list)
     _start_s: float = 0.0
     _sent_s: float | None = None
@@ -206,8 +207,9 @@ class VehicleAbort:
                 )
             return []
         if isinstance(msg, mavlink2.MAVLink_statustext_message):
-            if int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING:
-                self.last_text = mavlink.statustext(msg)
+            for text in self._texts.feed(msg):
+                if int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING:
+                    self.last_text = text
             return []
         if (
             isinstance(msg, mavlink2.MAVLink_command_ack_message)

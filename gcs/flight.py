@@ -69,7 +69,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import mavlink
 from gcs.mavlink import Message
-from gcs.mission_client import statustext
 from gcs.plan_files import plan_path, read_plan_file
 from gcs.proximity import FlatFrame
 from gcs.vehicle_clock import BootClock
@@ -409,6 +408,7 @@ class VehicleFlight:
     prearm_texts: list[str] = field(default_factory=list)
     """Every distinct arming-check text, in the order first heard."""
     _arming_heard_s: dict[str, float] = field(default_factory=dict)
+    _texts: mavlink.StatusTexts = field(default_factory=mavlink.StatusTexts)
     last_rssi: str | None = None
     _phase_start_s: float = 0.0
     _clock: BootClock = field(default_factory=BootClock)  # its time_boot_ms
@@ -591,32 +591,36 @@ class VehicleFlight:
         elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             self.airborne_seen = self.airborne_seen or is_airborne_report(msg)
         elif isinstance(msg, mavlink2.MAVLink_statustext_message):
-            text = statustext(msg)
-            reached = _REACHED_TEXT.match(text)
-            if reached and self._flying:
-                self.reached_seq = max(self.reached_seq, int(reached[1]))
-            # ArduPilot's arming checks: "PreArm: ..." (reported while
-            # disarmed) and "Arm: ..." (the answer to an arm attempt); PX4's
-            # "Arming denied..." and "Preflight Fail: ...".
-            arming = text.startswith(_ARMING_TEXTS)
-            if arming:
-                self._arming_heard_s[text] = now_s
-            if arming and text not in self.prearm_texts:
-                self.prearm_texts.append(text)
-                if self.phase in (Phase.PREFLIGHT, Phase.ARMING):
-                    self.events.append(f"sysid {self.sysid}: {text}")
-            if _is_fence_breach(text) and self._flying:
-                if self.fence_breach is None:
-                    self.events.append(
-                        f"sysid {self.sysid}: {text}: its fence sends it home"
-                    )
-                self.fence_breach = text
-                if self.cause is not None and self.cause.startswith("early RTL"):
-                    # ArduCopter's HEARTBEAT in RTL may arrive before its text.
-                    self.cause = self._fence_cause()
-                    self.events.append(f"sysid {self.sysid}: {self.cause}")
-            if int(msg.severity) <= mavlink2.MAV_SEVERITY_WARNING:
-                self.last_text = text
+            for text in self._texts.feed(msg):
+                self._on_text(text, int(msg.severity), now_s)
+
+    def _on_text(self, text: str, severity: int, now_s: float) -> None:
+        """A whole STATUSTEXT (its chunks joined: :class:`gcs.mavlink.StatusTexts`)."""
+        reached = _REACHED_TEXT.match(text)
+        if reached and self._flying:
+            self.reached_seq = max(self.reached_seq, int(reached[1]))
+        # ArduPilot's arming checks: "PreArm: ..." (reported while
+        # disarmed) and "Arm: ..." (the answer to an arm attempt); PX4's
+        # "Arming denied..." and "Preflight Fail: ...".
+        arming = text.startswith(_ARMING_TEXTS)
+        if arming:
+            self._arming_heard_s[text] = now_s
+        if arming and text not in self.prearm_texts:
+            self.prearm_texts.append(text)
+            if self.phase in (Phase.PREFLIGHT, Phase.ARMING):
+                self.events.append(f"sysid {self.sysid}: {text}")
+        if _is_fence_breach(text) and self._flying:
+            if self.fence_breach is None:
+                self.events.append(
+                    f"sysid {self.sysid}: {text}: its fence sends it home"
+                )
+            self.fence_breach = text
+            if self.cause is not None and self.cause.startswith("early RTL"):
+                # ArduCopter's HEARTBEAT in RTL may arrive before its text.
+                self.cause = self._fence_cause()
+                self.events.append(f"sysid {self.sysid}: {self.cause}")
+        if severity <= mavlink2.MAV_SEVERITY_WARNING:
+            self.last_text = text
 
     @property
     def _flying(self) -> bool:

@@ -30,8 +30,10 @@ __all__ = [
     "GCS_COMPID",
     "GCS_SYSID",
     "MAVLINK_VERSION",
+    "MAX_TEXT_CHUNKS",
     "CommandLong",
     "Message",
+    "StatusTexts",
     "arm",
     "command_int",
     "command_long",
@@ -91,6 +93,46 @@ def text_of(value: str | bytes) -> str:
 def statustext(msg: mavlink2.MAVLink_statustext_message) -> str:
     """A STATUSTEXT's text, without the padding and surrounding blanks."""
     return text_of(msg.text).strip()
+
+
+_TEXT_BYTES = 50  # STATUSTEXT.text
+MAX_TEXT_CHUNKS = 32
+"""Chunks joined into one text at most (1 600 bytes; ArduPilot queues fewer):
+a stream of chunks that never ends is cut there, not held."""
+
+
+class StatusTexts:
+    """STATUSTEXTs as their sender meant them: chunks joined.
+
+    A text longer than 50 bytes arrives in chunks of one nonzero ``id``
+    (``chunk_seq`` 0, 1, ...), the last one shorter than 50 bytes (its NUL;
+    an empty chunk when the text fills the one before): ArduPilot's
+    ``GCS::send_textv``, PX4's long texts. ``id`` 0 (and MAVLink 1, which
+    has no id) is a whole text. Chunks are joined in arrival order; a
+    component's open text is given as it is when another chunked text of
+    that component begins (its end was lost), or at :data:`MAX_TEXT_CHUNKS`.
+    """
+
+    def __init__(self) -> None:
+        self._open: dict[tuple[int, int], list[str]] = {}
+
+    def feed(self, msg: mavlink2.MAVLink_statustext_message) -> list[str]:
+        """The texts this message completes (none while a text is open)."""
+        chunk_id = int(getattr(msg, "id", 0) or 0)
+        if chunk_id == 0:
+            return [statustext(msg)]
+        piece = text_of(msg.text)
+        component = int(msg.get_srcComponent())
+        key = (component, chunk_id)
+        done = [
+            "".join(self._open.pop(k)).strip()
+            for k in [k for k in self._open if k[0] == component and k != key]
+        ]
+        pieces = self._open.setdefault(key, [])
+        pieces.append(piece)
+        if len(piece.encode()) < _TEXT_BYTES or len(pieces) >= MAX_TEXT_CHUNKS:
+            done.append("".join(self._open.pop(key)).strip())
+        return [t for t in done if t]
 
 
 def enum_name(enum: str, value: int) -> str:

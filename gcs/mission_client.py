@@ -56,6 +56,7 @@ from gcs.mavlink import (
     BROADCAST_SYSID,
     GCS_SYSID,
     Message,
+    StatusTexts,
     statustext,
 )
 from planner.types import MissionItem
@@ -239,6 +240,7 @@ class Transfer:
     retries_used: int = 0
     vehicle_text: str | None = None
     """The vehicle's last STATUSTEXT during this transfer (for messages)."""
+    _texts: StatusTexts = field(default_factory=StatusTexts)
     _deadline_s: float = math.inf
     _misses: int = 0
 
@@ -277,7 +279,8 @@ class Transfer:
             isinstance(msg, mavlink2.MAVLink_statustext_message)
             and int(msg.get_srcSystem()) == self.sysid
         ):
-            self.vehicle_text = statustext(msg)
+            for text in self._texts.feed(msg):
+                self.vehicle_text = text
 
     def _said(self) -> str:
         return f' (the vehicle says "{self.vehicle_text}")' if self.vehicle_text else ""

@@ -267,6 +267,7 @@ _PX4_GCS_COMPONENT = mavlink2.MAV_COMP_ID_MISSIONPLANNER
 """PX4 explains a refused mode change only to this component (printRejectMode):
 QGroundControl's, and this project's gcs's."""
 _PX4_GF_RETURN = 3
+_TEXT_BYTES = 50  # STATUSTEXT.text
 _FENCE_INCLUSION = 5001
 _FENCE_EXCLUSION = 5002
 _FENCE_CIRCLE_INCLUSION = 5003
@@ -390,6 +391,7 @@ class SimVehicle:
         # ground; the takeoff that begins it later (MISSION_START) says nothing.
         self._announced_seq: int | None = None
         self._takeoff_alt_m: float | None = None  # PX4: NAV_TAKEOFF's, disarmed
+        self._text_id = 0  # the last chunked STATUSTEXT's id
         # When each stream is next due, on the vehicle's clock (state.time_s).
         self.next_due_s = dict.fromkeys(self.intervals_s, self.state.time_s)
         self.count_due_s = now_s
@@ -625,7 +627,7 @@ class SimVehicle:
                 # (GCS::send_mission_item_reached_message), with ArduPilot's text.
                 out.append(mavlink2.MAVLink_mission_item_reached_message(seq=ev.seq))
                 if self.ardupilot and self._says_reached(ev.seq):
-                    out.append(self._text(f"Reached command #{ev.seq}"))
+                    out.extend(self._text(f"Reached command #{ev.seq}"))
             elif isinstance(ev, fm.CurrentChanged):
                 self.missions = self.missions.with_current(ev.seq)
                 if not self.ardupilot:  # PX4's mission manager sends it on change
@@ -633,7 +635,7 @@ class SimVehicle:
                 elif ev.command is not None:
                     announced, self._announced_seq = self._announced_seq, None
                     if ev.seq != announced:
-                        out.append(self._mission_text(ev.seq, ev.command))
+                        out.extend(self._mission_text(ev.seq, ev.command))
             elif isinstance(ev, fm.HoverSample):
                 out.extend(self._rssi(ev))
             elif isinstance(ev, fm.Landed):
@@ -642,16 +644,16 @@ class SimVehicle:
                 # PX4's commander says both (landDetectorUpdate, then
                 # handleAutoDisarm; it waits COM_DISARM_LAND, this one does not)
                 if not self.ardupilot:
-                    out.append(self._text("Landing detected"))
-                out.append(self._text(self._disarmed_text("Disarmed by landing")))
+                    out.extend(self._text("Landing detected"))
+                out.extend(self._text(self._disarmed_text("Disarmed by landing")))
             elif isinstance(ev, fm.AutoDisarmed):
                 px4 = "Disarmed by auto preflight disarming"
-                out.append(self._text(self._disarmed_text(px4)))
+                out.extend(self._text(self._disarmed_text(px4)))
             elif isinstance(ev, fm.MissionComplete):
                 if not self.ardupilot:  # ArduCopter says nothing here
                     # PX4's navigator (MissionBase::advance_mission)
                     where = "landed" if self.state.landed else "loitering"
-                    out.append(self._text(f"Mission finished, {where}"))
+                    out.extend(self._text(f"Mission finished, {where}"))
             elif isinstance(ev, fm.FenceBreach):
                 what = (
                     "report only"
@@ -665,7 +667,7 @@ class SimVehicle:
             elif isinstance(ev, fm.Text):
                 if ev.severity <= fm.SEVERITY_CRITICAL:
                     self.critical = True
-                out.append(self._text(ev.text, ev.severity))
+                out.extend(self._text(ev.text, ev.severity))
         return out
 
     def _after_disarm(self) -> None:
@@ -689,9 +691,9 @@ class SimVehicle:
         self.state = replace(self.state, current_seq=seq)
         self.missions = self.missions.with_current(seq)
         self._announced_seq = seq
-        return [self._mission_text(seq, self.plan.items[seq].command)]
+        return self._mission_text(seq, self.plan.items[seq].command)
 
-    def _mission_text(self, seq: int, command: int) -> Any:
+    def _mission_text(self, seq: int, command: int) -> list[Any]:
         """ArduCopter's "Mission: N NAME" as item ``seq`` starts."""
         return self._text(f"Mission: {seq} {_AP_COMMAND_NAMES.get(command, '?')}")
 
@@ -789,7 +791,7 @@ class SimVehicle:
                 out.append(self._mission_current())
             elif result != RESULT_ACCEPTED:  # PX4's MavlinkMissionManager
                 text = "WPM: WP CURR CMD: Not in list"
-                out.append(self._text(text, fm.SEVERITY_CRITICAL))
+                out.extend(self._text(text, fm.SEVERITY_CRITICAL))
             return out
         if kind == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg)
@@ -847,11 +849,11 @@ class SimVehicle:
         elif command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             result, extra = self._change_mode(Mode.RTL, now_s, src=src)
             if result == RESULT_ACCEPTED and not self.ardupilot:
-                extra.append(self._text("Returning to launch"))
+                extra.extend(self._text("Returning to launch"))
         elif command == mavlink2.MAV_CMD_NAV_LAND:
             result, extra = self._change_mode(Mode.LAND, now_s, src=src)
             if result == RESULT_ACCEPTED and not self.ardupilot:
-                extra.append(self._text("Landing at current position"))
+                extra.extend(self._text("Landing at current position"))
         elif command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = _int_or(p[0], -1)
             result, extra = self._set_current(
@@ -903,13 +905,13 @@ class SimVehicle:
                     return RESULT_FAILED, []
                 # PX4's Commander::disarm, and its ARM_DISARM answer
                 text = "Disarming denied: not landed"
-                return RESULT_TEMPORARILY_REJECTED, [
-                    self._text(text, fm.SEVERITY_CRITICAL)
-                ]
+                return RESULT_TEMPORARILY_REJECTED, self._text(
+                    text, fm.SEVERITY_CRITICAL
+                )
             was = self.state.armed
             self.state = fm.disarm(self.state)
-            text = self._text(self._disarmed_text(_PX4_BY_COMMAND % "Disarmed"))
-            return RESULT_ACCEPTED, [text] if was else []
+            said = self._text(self._disarmed_text(_PX4_BY_COMMAND % "Disarmed"))
+            return RESULT_ACCEPTED, said if was else []
         if self.state.armed:
             return RESULT_ACCEPTED, []
         if not force:
@@ -926,15 +928,15 @@ class SimVehicle:
         if reason is None:
             return None
         if self.ardupilot:
-            return RESULT_FAILED, [self._text(reason, fm.SEVERITY_CRITICAL)]
+            return RESULT_FAILED, self._text(reason, fm.SEVERITY_CRITICAL)
         text = "Arming denied: Resolve system health failures first"
-        return RESULT_TEMPORARILY_REJECTED, [self._text(text, fm.SEVERITY_CRITICAL)]
+        return RESULT_TEMPORARILY_REJECTED, self._text(text, fm.SEVERITY_CRITICAL)
 
     def _arm(self, px4_text: str) -> list[Any]:
         """Arm (the checks passed), with what the vehicle says; in AUTO the
         mission starts."""
         self.state = fm.arm(self.state)
-        out = [self._text("Arming motors" if self.ardupilot else px4_text)]
+        out = self._text("Arming motors" if self.ardupilot else px4_text)
         if not self.ardupilot and self.state.mode is Mode.TAKEOFF:  # it takes off
             alt, self._takeoff_alt_m = self._takeoff_alt_m, None
             self.state = fm.takeoff(self.state, alt_m=alt, params=self.flight)
@@ -994,13 +996,13 @@ class SimVehicle:
         main = numbers[0] if numbers is not None else -1
         if self.ardupilot and main not in AP_COPTER_MODE_NUMBERS:
             text = f"No such mode {main & 0xFF}"
-            return RESULT_FAILED, [self._text(text, fm.SEVERITY_WARNING)]
+            return RESULT_FAILED, self._text(text, fm.SEVERITY_WARNING)
         if not self.ardupilot and main not in PX4_MAIN_MODES:
             return RESULT_ACCEPTED, []
         if not self.ardupilot and main == PX4_MAIN_AUTO:
             text = "Unsupported auto mode"
-            return RESULT_TEMPORARILY_REJECTED, [self._text(text, fm.SEVERITY_CRITICAL)]
-        return RESULT_FAILED, [self._text("Mode change refused: unknown mode")]
+            return RESULT_TEMPORARILY_REJECTED, self._text(text, fm.SEVERITY_CRITICAL)
+        return RESULT_FAILED, self._text("Mode change refused: unknown mode")
 
     def _position_refusal(self, mode: Mode, now_s: float) -> list[Any] | None:
         """ArduCopter's ``Copter::set_mode``: an armed vehicle without a position
@@ -1014,12 +1016,9 @@ class SimVehicle:
         ):
             return None
         name = mode_name(mode, self.config.autopilot)
-        return [
-            self._text(
-                f"Mode change to {name} failed: requires position",
-                fm.SEVERITY_WARNING,
-            )
-        ]
+        return self._text(
+            f"Mode change to {name} failed: requires position", fm.SEVERITY_WARNING
+        )
 
     def _change_mode(
         self,
@@ -1064,7 +1063,7 @@ class SimVehicle:
             return None
         if self.ardupilot:
             text = "Mode change to AUTO failed: init failed"
-            return RESULT_FAILED, [self._text(text, fm.SEVERITY_WARNING)]
+            return RESULT_FAILED, self._text(text, fm.SEVERITY_WARNING)
         return RESULT_TEMPORARILY_REJECTED, self._px4_reject_mode(src)
 
     def _px4_reject_mode(self, src: tuple[int, int]) -> list[Any]:
@@ -1072,7 +1071,7 @@ class SimVehicle:
         if src[1] != _PX4_GCS_COMPONENT:
             return []
         text = "Switching to Mission is currently not available"
-        return [self._text(text, fm.SEVERITY_CRITICAL)]
+        return self._text(text, fm.SEVERITY_CRITICAL)
 
     def _mission_start(
         self, first: float, now_s: float, src: tuple[int, int]
@@ -1101,7 +1100,7 @@ class SimVehicle:
         when they fail), and starts."""
         if not self.plan.has_items:
             text = "Mission start denied! No valid mission"
-            return RESULT_DENIED, [self._text(text, fm.SEVERITY_CRITICAL)]
+            return RESULT_DENIED, self._text(text, fm.SEVERITY_CRITICAL)
         if not (math.isfinite(first) and -1 <= first < len(self.plan.items)):
             return RESULT_DENIED, []
         if self.state.armed:
@@ -1148,7 +1147,7 @@ class SimVehicle:
         seq = self._announced_seq
         if not said or seq is None:  # no mission: nothing to announce
             return said
-        return [*said, self._mission_text(seq, self.plan.items[seq].command)]
+        return [*said, *self._mission_text(seq, self.plan.items[seq].command)]
 
     def _takeoff(self, alt_m: float, now_s: float) -> tuple[int, list[Any]]:
         alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else None
@@ -1183,7 +1182,7 @@ class SimVehicle:
         if self.ardupilot:
             if msg_id not in AP_MESSAGE_IDS:
                 text = self._text(f"No ap_message for mavlink id ({msg_id})")
-                return RESULT_DENIED, [text]
+                return RESULT_DENIED, text
         elif msg_id not in BUILDABLE_IDS or msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
             # PX4: no stream of that name, and never the HEARTBEAT's rate
             return RESULT_FAILED, []
@@ -1358,11 +1357,29 @@ class SimVehicle:
         ``AP_Arming_Copter::disarm`` text, or this PX4 flavour's ``px4``."""
         return "Disarming motors" if self.ardupilot else px4
 
-    def _text(self, text: str, severity: int = fm.SEVERITY_INFO) -> Any:
+    def _text(self, text: str, severity: int = fm.SEVERITY_INFO) -> list[Any]:
+        """STATUSTEXT: one message (id 0) up to 50 bytes; a longer text in
+        chunks of 50 with one id and their ``chunk_seq``, the last one ended
+        by a NUL (an empty chunk when the text fills the one before), as
+        ArduPilot's ``GCS::send_textv`` (and PX4) send it."""
         self.notes.append(f"sysid {self.config.sysid}: {text}")
-        return mavlink2.MAVLink_statustext_message(
-            severity=severity, text=text.encode()[:50], id=0, chunk_seq=0
-        )
+        data = text.encode()
+        if len(data) <= _TEXT_BYTES:
+            return [
+                mavlink2.MAVLink_statustext_message(
+                    severity=severity, text=data, id=0, chunk_seq=0
+                )
+            ]
+        self._text_id = self._text_id % 0xFFFF + 1  # 1..65535: 0 means one chunk
+        pieces = [data[k : k + _TEXT_BYTES] for k in range(0, len(data), _TEXT_BYTES)]
+        if len(pieces[-1]) == _TEXT_BYTES:
+            pieces.append(b"")
+        return [
+            mavlink2.MAVLink_statustext_message(
+                severity=severity, text=piece, id=self._text_id, chunk_seq=seq
+            )
+            for seq, piece in enumerate(pieces)
+        ]
 
     def _build(self, msg_id: int, now_s: float) -> Any:
         s = self.state

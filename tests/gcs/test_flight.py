@@ -263,22 +263,24 @@ def test_px4_sets_auto_mission_in_one_command() -> None:
 
 def test_px4_arming_refusals_are_named_after_the_timeout() -> None:
     """PX4 refuses an arm with TEMPORARILY_REJECTED and says "Arming denied:
-    ..." (its commander; the 51-byte text arrives cut at 50 here): retried,
-    then named."""
+    ..." (its commander), a 51-byte text in two chunks: joined, retried, then
+    named."""
     f = flight("px4")
     assert commands(ready(f)) == [ARM]
     t = 0.2
     while not f.done and t < 40:
-        f.handle(text("Arming denied: Resolve system health failures firs"), t)
+        for seq, piece in enumerate(
+            (b"Arming denied: Resolve system health failures firs", b"t")
+        ):
+            chunk = mavlink2.MAVLink_statustext_message(2, piece, id=5, chunk_seq=seq)
+            f.handle(from_vehicle(chunk), t)
         f.handle(ack(400, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED), t)
         t += 0.5
         f.poll(t)
     assert f.phase is Phase.FAILED
-    assert f.cause == (
-        "arming refused for 30 s: Arming denied: Resolve system health failures firs"
-    )
-    said = f"sysid {SYSID}: Arming denied: Resolve system health failures firs"
-    assert f.events.count(said) == 1  # said once, while it arms
+    reason = "Arming denied: Resolve system health failures first"
+    assert f.cause == f"arming refused for 30 s: {reason}"
+    assert f.events.count(f"sysid {SYSID}: {reason}") == 1  # said once, as it arms
 
 
 def test_battery_below_plan_fails_preflight() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -90,3 +92,43 @@ def test_text_and_enum_names() -> None:
     assert mavlink.statustext(text) == "PreArm: Need 3D Fix"
     assert mavlink.enum_name("MAV_RESULT", 4) == "MAV_RESULT_FAILED"
     assert mavlink.enum_name("MAV_RESULT", 99) == "MAV_RESULT 99"
+
+
+def _chunk(text: bytes, chunk_id: int, seq: int, compid: int = 1) -> Any:
+    """A STATUSTEXT as decoded from the wire (chunk fields, source component)."""
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=compid)
+    msg = mavlink2.MAVLink_statustext_message(4, text, id=chunk_id, chunk_seq=seq)
+    return mav.decode(bytearray(msg.pack(mav)))
+
+
+def test_status_texts_join_the_chunks_of_a_long_text() -> None:
+    """ArduPilot's GCS::send_textv (and PX4) send a text over 50 bytes in
+    chunks of one id, the last shorter (an empty one after a full chunk)."""
+    texts = mavlink.StatusTexts()
+    assert texts.feed(_chunk(b" PreArm: Need 3D Fix", 0, 0)) == ["PreArm: Need 3D Fix"]
+    first = b"Arming denied: Resolve system health failures firs"
+    assert texts.feed(_chunk(first, 7, 0)) == []
+    assert texts.feed(_chunk(b"t", 7, 1)) == [first.decode() + "t"]
+    hundred = bytes(range(65, 65 + 50)) + b"x" * 50
+    assert texts.feed(_chunk(hundred[:50], 8, 0)) == []
+    assert texts.feed(_chunk(hundred[50:], 8, 1)) == []
+    assert texts.feed(_chunk(b"", 8, 2)) == [hundred.decode()]
+
+
+def test_status_texts_keep_components_apart_and_give_a_cut_text() -> None:
+    texts = mavlink.StatusTexts()
+    a, b = b"a" * 50, b"b" * 50
+    assert texts.feed(_chunk(a, 1, 0, compid=1)) == []
+    assert texts.feed(_chunk(b, 1, 0, compid=100)) == []  # a camera's own text
+    assert texts.feed(_chunk(b"!", 1, 1, compid=100)) == ["b" * 50 + "!"]
+    # the autopilot's next chunked text begins: the first lost its end
+    assert texts.feed(_chunk(b, 2, 0, compid=1)) == ["a" * 50]
+    assert texts.feed(_chunk(b"", 2, 1, compid=1)) == ["b" * 50]
+
+
+def test_status_texts_cut_a_text_that_never_ends() -> None:
+    texts = mavlink.StatusTexts()
+    out: list[str] = []
+    for seq in range(3 * mavlink.MAX_TEXT_CHUNKS):
+        out += texts.feed(_chunk(b"z" * 50, 9, seq % 256))
+    assert out == ["z" * 50 * mavlink.MAX_TEXT_CHUNKS] * 3

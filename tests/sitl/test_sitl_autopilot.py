@@ -560,8 +560,11 @@ def test_px4_answers_as_its_commander() -> None:
     )
     out = v.handle(cmd(400, 1.0), now_s=0)  # no position estimate yet
     assert ack_of(out, 400) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-    # 51 bytes: PX4 sends a second chunk, the simulator cuts it at 50
-    assert texts(out) == ["Arming denied: Resolve system health failures firs"]
+    # 51 bytes: two chunks of one id, the last ended by its NUL
+    assert texts(out) == ["Arming denied: Resolve system health failures firs", "t"]
+    chunks = [m for m in out if m.get_type() == "STATUSTEXT"]
+    assert [m.chunk_seq for m in chunks] == [0, 1]
+    assert chunks[0].id == chunks[1].id != 0
     v = _px4_with_mission()
     out = v.handle(cmd(400, 1.0), now_s=0)
     assert (ack_of(out, 400), texts(out)) == (0, ["Armed by external command"])
@@ -630,3 +633,17 @@ def test_ardupilot_names_a_mode_it_does_not_have() -> None:
         mavlink2.MAV_RESULT_FAILED,
         ["No such mode 8"],
     )
+
+
+def test_a_text_that_fills_its_last_chunk_is_ended_by_an_empty_one() -> None:
+    """As ArduPilot's GCS::send_textv: 100 bytes are two full chunks and an
+    empty one (the NUL a receiver waits for); ids count up from 1."""
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
+    chunks = v._text("x" * 100)
+    assert [(m.id, m.chunk_seq, len(m.text)) for m in chunks] == [
+        (1, 0, 50),
+        (1, 1, 50),
+        (1, 2, 0),
+    ]
+    assert [m.id for m in v._text("y" * 51)] == [2, 2]
+    assert [(m.id, len(m.text)) for m in v._text("z" * 50)] == [(0, 50)]
