@@ -197,6 +197,28 @@ def command(link: Any, sysid: int, cmd: int, *params: float, wait_s: float) -> i
     return result
 
 
+def answer(
+    link: Any, sysid: int, cmd: int, *params: float, wait_s: float
+) -> dict[str, Any]:
+    """COMMAND_LONG to ``sysid`` once: its COMMAND_ACK result (-1: none) and
+    the texts it sent within ``wait_s``."""
+    p = [*params, *([0.0] * (7 - len(params)))]
+    link.mav.command_long_send(sysid, 1, cmd, 0, *p)
+    result, texts = -1, []
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        msg = link.recv_match(
+            type=["COMMAND_ACK", "STATUSTEXT"], blocking=True, timeout=0.5
+        )
+        if msg is None or msg.get_srcSystem() != sysid:
+            continue
+        if msg.get_type() == "STATUSTEXT":
+            texts.append(str(msg.text).rstrip("\x00").strip())
+        elif int(msg.command) == cmd:
+            result = int(msg.result)
+    return {"result": result, "texts": texts}
+
+
 def armed_states(link: Any, sysids: list[int], wait_s: float = 20.0) -> dict[int, bool]:
     """Each vehicle's armed flag from its next HEARTBEAT."""
     states: dict[int, bool] = {}
@@ -234,6 +256,8 @@ def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
                 results[f"{sysid} auto"] = command(link, sysid, mode, 1, 3, wait_s=10)
             start = mavlink2.MAV_CMD_MISSION_START
             results["1 start"] = command(link, 1, start, wait_s=10)
+            # a mode number ArduCopter does not have, to the vehicle left alone
+            unknown = answer(link, 3, mode, 1, 8, wait_s=5)
         finally:
             link.close()
         steps.append(gcs("fly", str(out), "--resume", "--vehicles", spec))
@@ -248,6 +272,7 @@ def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
         "steps": steps,
         "armed_before": before,
         "commands": results,
+        "no_such_mode": unknown,
         "armed_after": after,
     }
 

@@ -150,11 +150,17 @@ def test_resume_follows_the_flying_and_disarms_the_vehicle_never_started(
     cut short leaves them (sysid 1 flying, sysid 2 armed in AUTO waiting for
     its MISSION_START, sysid 3 disarmed): ``gcs fly --resume`` follows sysid
     1 to its landing, disarms sysid 2 (ArduCopter accepts a disarm on the
-    ground) and names both that never took off."""
+    ground) and names both that never took off. Sysid 3, left alone, is
+    asked for a mode ArduCopter does not have (8): FAILED, "No such mode 8",
+    as the simulator answers."""
     result = drive("resume", tmp_path, ardupilot_binary, timeout_s=300)
     disarmed = {"1": False, "2": False, "3": False}  # JSON keys
     assert result["armed_before"] == disarmed, result
     assert set(result["commands"].values()) == {0}, result["commands"]
+    # what the simulator answers too (tests/sitl: No such mode)
+    unknown = result["no_such_mode"]
+    assert unknown["result"] == 4, unknown  # MAV_RESULT_FAILED
+    assert "No such mode 8" in unknown["texts"], unknown
     fly = step(result, "fly")
     assert fly["rc"] == 1, explain(fly)
     never = (
