@@ -57,7 +57,6 @@ from gcs.mavlink import (
     GCS_SYSID,
     Message,
     StatusTexts,
-    statustext,
 )
 from planner.types import MissionItem
 
@@ -76,7 +75,6 @@ __all__ = [
     "item_to_msg",
     "result_name",
     "run_transfers",
-    "statustext",
 ]
 
 _ACCEPTED: int = mavlink2.MAV_MISSION_ACCEPTED

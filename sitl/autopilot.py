@@ -1026,7 +1026,7 @@ class SimVehicle:
         now_s: float,
         *,
         needs_position: bool = True,
-        src: tuple[int, int] = (0, _PX4_GCS_COMPONENT),
+        src: tuple[int, int],
     ) -> tuple[int, list[Any]]:
         refusal = self._position_refusal(mode, now_s) if needs_position else None
         if refusal is not None:

@@ -633,6 +633,11 @@ def test_ardupilot_names_a_mode_it_does_not_have() -> None:
         mavlink2.MAV_RESULT_FAILED,
         ["No such mode 8"],
     )
+    out = v.handle(cmd(176, 1.0, 1.0), now_s=0)  # ACRO: real, not flown here
+    assert (ack_of(out, 176), texts(out)) == (
+        mavlink2.MAV_RESULT_FAILED,
+        ["Mode change refused: unknown mode"],
+    )
 
 
 def test_a_text_that_fills_its_last_chunk_is_ended_by_an_empty_one() -> None:
@@ -647,3 +652,38 @@ def test_a_text_that_fills_its_last_chunk_is_ended_by_an_empty_one() -> None:
     ]
     assert [m.id for m in v._text("y" * 51)] == [2, 2]
     assert [(m.id, len(m.text)) for m in v._text("z" * 50)] == [(0, 50)]
+
+
+def test_px4_flies_a_mission_with_its_own_texts_and_acks() -> None:
+    """What PX4's commander, navigator and receiver send along a flight:
+    SET_MODE acked as DO_SET_MODE, no HEARTBEAT rate, "Returning to launch",
+    "Landing at current position", "Landing detected" and "Disarmed by
+    landing", "Mission finished, loitering", and MISSION_SET_CURRENT outside
+    the mission named by its mission manager."""
+    v = _px4_with_mission()
+    hold = mavlink2.MAVLink_set_mode_message(1, 1, (4 << 16) | (3 << 24))
+    out = v.handle(msg_from(hold), now_s=0)
+    acks = [m.command for m in out if m.get_type() == "COMMAND_ACK"]
+    assert acks == [mavlink2.MAV_CMD_DO_SET_MODE]  # not SET_MODE's id, 11
+    assert ack_of(out, mavlink2.MAV_CMD_DO_SET_MODE) == 0
+    out = v.handle(cmd(511, 0.0, 1e6), now_s=0)  # HEARTBEAT's interval
+    assert ack_of(out, 511) == mavlink2.MAV_RESULT_FAILED
+    outside = mavlink2.MAVLink_mission_set_current_message(1, 1, 99)
+    assert texts(v.handle(msg_from(outside), now_s=0)) == [
+        "WPM: WP CURR CMD: Not in list"
+    ]
+    assert ack_of(v.handle(cmd(300, 0.0), now_s=0), 300) == 0
+    said = texts(run(v, 900.0))  # its RTL item lands it
+    assert said[-2:] == ["Landing detected", "Disarmed by landing"], said
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot="px4"))
+    items = mission()[1:3]  # takeoff and a waypoint: it ends in the air
+    upload(v, [MissionItem(**{**_fields(it), "seq": i}) for i, it in enumerate(items)])
+    assert ack_of(v.handle(cmd(300, 0.0), now_s=0), 300) == 0
+    assert texts(run(v, 120.0))[-1:] == ["Mission finished, loitering"]
+    v = _px4_with_mission()
+    assert ack_of(v.handle(cmd(300, 0.0), now_s=0), 300) == 0
+    run(v, 20.0)
+    out = v.handle(cmd(20), now_s=0)
+    assert (ack_of(out, 20), texts(out)) == (0, ["Returning to launch"])
+    out = v.handle(cmd(21), now_s=0)
+    assert (ack_of(out, 21), texts(out)) == (0, ["Landing at current position"])
