@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from gcs.abort import AbortFailedError as AbortFailedError
     from gcs.abort import AbortResult as AbortResult
+    from gcs.abort import HeldReturn as HeldReturn
     from gcs.abort import VehicleAbort as VehicleAbort
     from gcs.abort import abort_fleet as abort_fleet
     from gcs.abort import return_home as return_home
@@ -99,6 +100,7 @@ if TYPE_CHECKING:
 _EXPORTS: dict[str, str] = {
     "AbortFailedError": "gcs.abort",
     "AbortResult": "gcs.abort",
+    "HeldReturn": "gcs.abort",
     "ArduPilotSitl": "gcs.ardupilot_sitl",
     "Clear": "gcs.mission_client",
     "Download": "gcs.mission_client",
@@ -182,6 +184,7 @@ __all__ = [
     "FlightPlan",
     "FlightResult",
     "GcsError",
+    "HeldReturn",
     "LinkError",
     "LinkOptions",
     "LinkTimeoutError",

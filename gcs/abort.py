@@ -1,4 +1,4 @@
-"""Abort: every vehicle (or the ones named) home now, or down where it is.
+"""Abort: every vehicle (or the ones named) home, or down where it is.
 
 :class:`VehicleAbort` is one vehicle's abort as a pure state machine (fed
 messages and an injected time, returns the messages to send)::
@@ -16,8 +16,16 @@ messages and an injected time, returns the messages to send)::
                 alone is not enough: the mode is what the vehicle flies)
     FAILED      with a ``cause`` naming what was missing or refused
 
-:func:`abort_fleet` drives one per vehicle over an open :class:`gcs.link.Fleet`
-(sockets, or memory links on a virtual clock); :func:`return_home` is
+:class:`HeldReturn` is the abort of a plan with separation measures, pure
+as well: every vehicle first holds where it is (a :class:`VehicleAbort` with
+``hold``), and once all are still, :func:`planner.returns.schedule_returns`
+times their RTLs (or LANDs) from the reported positions so the ways home
+keep the plan's minimum separation; each is then sent at its time on its own
+clock.
+
+:func:`abort_fleet` drives one :class:`VehicleAbort` per vehicle, or a
+:class:`HeldReturn`, over an open :class:`gcs.link.Fleet` (sockets, or memory
+links on a virtual clock); :func:`return_home` is
 ``gcs rtl``: it opens the links of a :class:`gcs.session.LinkOptions` the way
 :func:`gcs.session.connect` does, but does not wait for every planned vehicle
 before it starts: each vehicle is commanded as soon as it is heard, and one
@@ -27,6 +35,7 @@ that never answers is named with the others still brought home.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 
@@ -38,11 +47,17 @@ from gcs.flight import FlightPlan
 from gcs.link import Fleet, Received, open_links, parse_endpoints
 from gcs.mavlink import Message
 from gcs.session import LinkOptions, Say, default_endpoints, quiet
+from gcs.streams import StreamService
+from gcs.vehicle_clock import BootClock
+from planner.returns import Returns, schedule_returns
 
 __all__ = [
+    "SETTLE_S",
+    "STILL_M_S",
     "AbortFailedError",
     "AbortResult",
     "AbortState",
+    "HeldReturn",
     "InterruptAborted",
     "VehicleAbort",
     "abort_fleet",
@@ -52,7 +67,9 @@ __all__ = [
 
 _ARDUPILOT_RTL = 6
 _ARDUPILOT_LAND = 9
+_ARDUPILOT_BRAKE = 17
 _PX4_AUTO = 4
+_PX4_LOITER = 3
 _PX4_RTL = 5
 _PX4_LAND = 6
 COMMAND_TIMEOUT_S = 1.5
@@ -94,11 +111,14 @@ def _mode_name(land: bool) -> str:
 
 @dataclass(slots=True, kw_only=True)
 class VehicleAbort:
-    """One vehicle commanded to RTL (or LAND with ``land``) and confirmed by
-    its HEARTBEAT (pure: see the module docstring)."""
+    """One vehicle commanded to RTL (or LAND with ``land``, or with ``hold``
+    to hold where it is: ArduPilot BRAKE (17), PX4 AUTO.LOITER, which have no
+    dedicated command to fall back on) and confirmed by its HEARTBEAT (pure:
+    see the module docstring)."""
 
     sysid: int
     land: bool = False
+    hold: bool = False
     heartbeat_timeout_s: float = 10.0
     command_timeout_s: float = COMMAND_TIMEOUT_S
     confirm_s: float = CONFIRM_S
@@ -125,8 +145,8 @@ class VehicleAbort:
 
     @property
     def mode(self) -> str:
-        """RTL or LAND: what this abort asks for."""
-        return _mode_name(self.land)
+        """RTL, LAND or HOLD: what this abort asks for."""
+        return "HOLD" if self.hold else _mode_name(self.land)
 
     @property
     def done(self) -> bool:
@@ -142,11 +162,18 @@ class VehicleAbort:
 
     def in_mode(self, custom_mode: int) -> bool:
         """Whether a HEARTBEAT's ``custom_mode`` is the mode asked for."""
+        px4_sub, ardupilot = (
+            (_PX4_LOITER, _ARDUPILOT_BRAKE)
+            if self.hold
+            else (_PX4_LAND, _ARDUPILOT_LAND)
+            if self.land
+            else (_PX4_RTL, _ARDUPILOT_RTL)
+        )
         if self.px4:
             main = (custom_mode >> 16) & 0xFF
             sub = (custom_mode >> 24) & 0xFF
-            return main == _PX4_AUTO and sub == (_PX4_LAND if self.land else _PX4_RTL)
-        return custom_mode == (_ARDUPILOT_LAND if self.land else _ARDUPILOT_RTL)
+            return main == _PX4_AUTO and sub == px4_sub
+        return custom_mode == ardupilot
 
     def start(self, now_s: float) -> list[Message]:
         self._start_s = now_s
@@ -161,12 +188,17 @@ class VehicleAbort:
             )
             return mavlink.command_long(self.sysid, command, confirmation=self.tries)
         if self.px4:
-            sub = _PX4_LAND if self.land else _PX4_RTL
+            sub = _PX4_LOITER if self.hold else _PX4_LAND if self.land else _PX4_RTL
             msg = mavlink.do_set_mode(self.sysid, _PX4_AUTO, sub)
         else:
-            msg = mavlink.do_set_mode(
-                self.sysid, _ARDUPILOT_LAND if self.land else _ARDUPILOT_RTL
+            number = (
+                _ARDUPILOT_BRAKE
+                if self.hold
+                else _ARDUPILOT_LAND
+                if self.land
+                else _ARDUPILOT_RTL
             )
+            msg = mavlink.do_set_mode(self.sysid, number)
         msg.confirmation = min(self.tries, 255)
         return msg
 
@@ -232,7 +264,7 @@ class VehicleAbort:
             else ("NAV_LAND" if self.land else "NAV_RETURN_TO_LAUNCH")
         )
         self.refused.append(f"{name} {mavlink.enum_name('MAV_RESULT', result)}")
-        if not self._dedicated:
+        if not self._dedicated and not self.hold:
             self._dedicated = True
             return self._send(now_s)
         why = f" ({self.last_text})" if self.last_text else ""
@@ -285,11 +317,285 @@ class AbortResult:
         }
 
 
+SETTLE_S = 10.0
+"""After a vehicle confirms its hold, wait at most this long for a position
+report at which it is still (:data:`STILL_M_S`); then its latest is used."""
+STILL_M_S = 0.5
+"""A held vehicle slower than this (m/s, GLOBAL_POSITION_INT) has stopped."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Fix:
+    """A vehicle's latest GLOBAL_POSITION_INT: where, how fast, when heard."""
+
+    lat_deg: float
+    lon_deg: float
+    relative_alt_m: float
+    speed_m_s: float
+    received_s: float
+
+
+def _fix_of(msg: mavlink2.MAVLink_global_position_int_message, now_s: float) -> _Fix:
+    return _Fix(
+        lat_deg=msg.lat / 1e7,
+        lon_deg=msg.lon / 1e7,
+        relative_alt_m=msg.relative_alt / 1000.0,
+        speed_m_s=math.sqrt(msg.vx**2 + msg.vy**2 + msg.vz**2) / 100.0,
+        received_s=now_s,
+    )
+
+
+@dataclass(slots=True, kw_only=True)
+class HeldReturn:
+    """The abort of a plan with separation measures (pure: messages and an
+    injected time in, messages to send out):
+
+    1. every vehicle is held where it is (:class:`VehicleAbort` with
+       ``hold``: BRAKE / AUTO.LOITER, confirmed by its HEARTBEAT);
+    2. once each has stopped (:data:`STILL_M_S`, at most :data:`SETTLE_S`
+       after its hold), :func:`planner.returns.schedule_returns` times the
+       ways home from the held positions, so they keep the plan's minimum
+       separation;
+    3. each vehicle is sent to RTL (LAND with ``land``) when its delay has
+       passed on its own clock (:class:`gcs.vehicle_clock.BootClock`),
+       confirmed as :func:`abort_fleet` confirms it.
+
+    A vehicle that refuses the hold or never confirms it is sent at once,
+    outside the schedule (named in the events); one never heard fails as
+    :class:`VehicleAbort` does.
+    """
+
+    fp: FlightPlan
+    sysids: tuple[int, ...]
+    land: bool = False
+    heartbeat_timeout_s: float = 10.0
+    retries: int = RETRIES
+    settle_s: float = SETTLE_S
+    holds: dict[int, VehicleAbort] = field(default_factory=dict)
+    finals: dict[int, VehicleAbort] = field(default_factory=dict)
+    """Each vehicle's RTL/LAND (or its failed hold, never heard)."""
+    returns: Returns | None = None
+    events: list[str] = field(default_factory=list)
+    _fix: dict[int, _Fix] = field(default_factory=dict)
+    _home: dict[int, tuple[float, float, float]] = field(default_factory=dict)
+    """sysid -> its HOME_POSITION (ENU of the plan's home): where its RTL
+    goes and what its relative altitude is above; the plan's launch point
+    until heard."""
+    _beat: dict[int, Message] = field(default_factory=dict)
+    _clock: dict[int, BootClock] = field(default_factory=dict)
+    _held_s: dict[int, float] = field(default_factory=dict)
+    _due: dict[int, tuple[float | None, float]] = field(default_factory=dict)
+    """sysid -> when it is sent home: (its time_boot_ms, else the gcs's s)."""
+
+    def __post_init__(self) -> None:
+        if self.fp.record.safety is None:
+            raise ValueError("a held return needs a plan with separation measures")
+        self.holds = {
+            s: VehicleAbort(
+                sysid=s,
+                hold=True,
+                heartbeat_timeout_s=self.heartbeat_timeout_s,
+                retries=self.retries,
+            )
+            for s in self.sysids
+        }
+        self._clock = {s: BootClock() for s in self.sysids}
+
+    @property
+    def mode(self) -> str:
+        return _mode_name(self.land)
+
+    @property
+    def done(self) -> bool:
+        return len(self.finals) == len(self.sysids) and all(
+            a.done for a in self.finals.values()
+        )
+
+    @property
+    def holding(self) -> list[int]:
+        """The vehicles held and not yet sent home."""
+        return [s for s in self.sysids if s not in self.finals and s in self._held_s]
+
+    def result(self) -> AbortResult:
+        return AbortResult(aborts=dict(self.finals), land=self.land)
+
+    def start(self, now_s: float) -> list[tuple[int, Message]]:
+        for hold in self.holds.values():
+            hold.start(now_s)
+        return []
+
+    def handle(
+        self, sysid: int, msg: Message, now_s: float
+    ) -> list[tuple[int, Message]]:
+        if sysid not in self.holds or int(msg.get_srcSystem()) != sysid:
+            return []
+        if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
+            self._beat[sysid] = msg
+        elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
+            self._fix[sysid] = _fix_of(msg, now_s)
+            self._clock[sysid].observe(int(msg.time_boot_ms), now_s)
+        elif isinstance(msg, mavlink2.MAVLink_home_position_message):
+            home = self.fp.home
+            e, n, _ = self.fp.plan.frame.to_enu(
+                [msg.latitude / 1e7, msg.longitude / 1e7, home.alt_m]
+            )
+            up = msg.altitude / 1000.0 - home.alt_m
+            if all(math.isfinite(v) for v in (e, n, up)):
+                self._home[sysid] = (float(e), float(n), up)
+        final = self.finals.get(sysid)
+        if final is not None:
+            return [(sysid, m) for m in final.handle(msg, now_s)]
+        hold = self.holds[sysid]
+        out = [(sysid, m) for m in hold.handle(msg, now_s)]
+        return out + self._after_hold(sysid, now_s)
+
+    def poll(self, now_s: float) -> list[tuple[int, Message]]:
+        out: list[tuple[int, Message]] = []
+        for s, hold in self.holds.items():
+            if s not in self.finals and not hold.done:
+                out += [(s, m) for m in hold.poll(now_s)]
+                out += self._after_hold(s, now_s)
+        if self.returns is None and self._settled(now_s):
+            out += self._schedule(now_s)
+        for s, due in list(self._due.items()):
+            if self._reached(s, due, now_s):
+                del self._due[s]
+                out += self._send_home(s, now_s)
+        for s, final in self.finals.items():
+            out += [(s, m) for m in final.poll(now_s)]
+        return out
+
+    def _after_hold(self, sysid: int, now_s: float) -> list[tuple[int, Message]]:
+        hold = self.holds[sysid]
+        if hold.confirmed and sysid not in self._held_s:
+            self._held_s[sysid] = now_s
+        if hold.state is not AbortState.FAILED or sysid in self.finals:
+            return []
+        if hold.tries == 0:  # never heard: its abort failed as the hold did
+            self.finals[sysid] = VehicleAbort(
+                sysid=sysid, land=self.land, state=AbortState.FAILED, cause=hold.cause
+            )
+            return []
+        return self._send_home(
+            sysid, now_s, why=f"not held ({hold.cause}): sent now, outside the schedule"
+        )
+
+    def _settled(self, now_s: float) -> bool:
+        """Every hold ended, and each held vehicle has stopped (or waited
+        :attr:`settle_s` for it)."""
+        if not all(h.done or s in self.finals for s, h in self.holds.items()):
+            return False
+        for s, since in self._held_s.items():
+            fix = self._fix.get(s)
+            still = (
+                fix is not None
+                and fix.received_s > since
+                and (fix.speed_m_s < STILL_M_S)
+            )
+            if not still and now_s - since < self.settle_s:
+                return False
+        return True
+
+    def _schedule(self, now_s: float) -> list[tuple[int, Message]]:
+        safety = self.fp.record.safety
+        assert safety is not None
+        frame, home = self.fp.plan.frame, self.fp.home
+        starts: dict[int, tuple[float, float, float]] = {}
+        launch = {s: self._home.get(s, p) for s, p in safety.launch_enu.items()}
+        out: list[tuple[int, Message]] = []
+        for s in self.holding:
+            fix = self._fix.get(s)
+            if fix is None:
+                out += self._send_home(
+                    s, now_s, why="no position report: sent now, outside the schedule"
+                )
+                continue
+            e, n, _ = frame.to_enu([fix.lat_deg, fix.lon_deg, home.alt_m])
+            start = (float(e), float(n), launch[s][2] + fix.relative_alt_m)
+            if not all(math.isfinite(v) for v in start):
+                out += self._send_home(
+                    s,
+                    now_s,
+                    why=f"position {fix.lat_deg:.7f}, {fix.lon_deg:.7f} is not on "
+                    "the map: sent now, outside the schedule",
+                )
+                continue
+            starts[s] = start
+        self.returns = schedule_returns(
+            starts, launch, safety.timing, safety.params, land=self.land
+        )
+        for s, delay_s in self.returns.delays_s.items():
+            boot = self._clock[s].boot_ms_now(now_s)
+            due_ms = None if boot is None else boot + 1000.0 * delay_s
+            self._due[s] = (due_ms, now_s + delay_s)
+        self.events.append(_schedule_text(self.returns, self.mode))
+        sep = safety.params.min_separation_m
+        delays = self.returns.delays_s
+        for c in self.returns.conflicts:
+            pair = f"warning: sysid {c.sysid_a} and {c.sysid_b}"
+            if c.time_s <= min(delays[c.sysid_a], delays[c.sysid_b]):
+                self.events.append(
+                    f"{pair} hold only {c.distance_m:.1f} m apart ({sep:g} m "
+                    "minimum): they were that close when stopped"
+                )
+                continue
+            self.events.append(
+                f"{pair} come within {c.distance_m:.1f} m ({sep:g} m minimum) "
+                f"{c.time_s:+.0f} s into the return: no order of returns keeps "
+                "them apart"
+            )
+        return out
+
+    def _reached(
+        self, sysid: int, due: tuple[float | None, float], now_s: float
+    ) -> bool:
+        due_ms, due_s = due
+        if due_ms is not None:
+            boot = self._clock[sysid].boot_ms_now(now_s)
+            if boot is not None:
+                return boot >= due_ms - 1e-6
+        return now_s >= due_s
+
+    def _send_home(
+        self, sysid: int, now_s: float, *, why: str | None = None
+    ) -> list[tuple[int, Message]]:
+        if why is not None:
+            self.events.append(f"sysid {sysid}: {why}")
+        a = VehicleAbort(
+            sysid=sysid,
+            land=self.land,
+            heartbeat_timeout_s=self.heartbeat_timeout_s,
+            retries=self.retries,
+        )
+        self.finals[sysid] = a
+        a.start(now_s)
+        beat = self._beat.get(sysid)
+        return [] if beat is None else [(sysid, m) for m in a.handle(beat, now_s)]
+
+
+def _schedule_text(returns: Returns, mode: str) -> str:
+    """``schedule of the RTLs, kept apart: sysid 3 now, sysid 1 in 21 s; all
+    down about 162 s after the hold``."""
+    parts = [
+        f"sysid {s} " + ("now" if d <= 0 else f"in {d:.0f} s")
+        for s, d in sorted(returns.delays_s.items(), key=lambda x: (x[1], x[0]))
+    ]
+    if not parts:
+        return f"schedule: no vehicle to send to {mode}"
+    kept = "kept apart" if not returns.conflicts else "kept apart where it can be"
+    return (
+        f"schedule of the {mode}s, {kept}: "
+        + ", ".join(parts)
+        + f"; all down about {returns.end_s:.0f} s after the hold"
+    )
+
+
 def abort_fleet(
     fleet: Fleet,
     sysids: Collection[int],
     *,
     land: bool = False,
+    plan: FlightPlan | None = None,
     heartbeat_timeout_s: float = 10.0,
     retries: int = RETRIES,
     on_message: Callable[[Received], None] | None = None,
@@ -297,8 +603,29 @@ def abort_fleet(
 ) -> AbortResult:
     """Command every vehicle in ``sysids`` to RTL (LAND with ``land``) over
     ``fleet`` and wait until each has confirmed or failed; what happens goes
-    to ``say`` as it happens. A vehicle ``fleet`` has heard already is
-    commanded at once."""
+    to ``say`` as it happens. With ``plan`` (one with separation measures)
+    and more than one vehicle, the vehicles are held first and sent one by
+    one (:class:`HeldReturn`); otherwise all at once, each commanded as soon
+    as it is heard.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Ctrl-C, after saying which vehicles are left holding.
+    """
+    if plan is not None and plan.record.safety is not None and len(set(sysids)) > 1:
+        return _held_return(
+            fleet,
+            HeldReturn(
+                fp=plan,
+                sysids=tuple(sorted(set(sysids))),
+                land=land,
+                heartbeat_timeout_s=heartbeat_timeout_s,
+                retries=retries,
+            ),
+            on_message=on_message,
+            say=say,
+        )
     now = fleet.clock()
     aborts = {
         s: VehicleAbort(
@@ -346,30 +673,97 @@ def abort_fleet(
     return AbortResult(aborts=aborts, land=land)
 
 
+def _held_return(
+    fleet: Fleet,
+    held: HeldReturn,
+    *,
+    on_message: Callable[[Received], None] | None,
+    say: Say,
+) -> AbortResult:
+    """Drive ``held`` over ``fleet`` to its end."""
+    said: dict[int, int] = {}  # id of an event list -> how many were said
+
+    def tell() -> None:
+        lists = [held.events, *(a.events for a in held.holds.values())]
+        lists += [a.events for a in held.finals.values()]
+        for events in {id(e): e for e in lists}.values():
+            for event in events[said.get(id(events), 0) :]:
+                say(f"rtl: {event}")
+            said[id(events)] = len(events)
+
+    now = fleet.clock()
+    held.start(now)
+    for s in held.sysids:
+        beat = fleet.heartbeat_of(s)
+        if beat is not None:
+            for sysid, out in held.handle(s, beat, now):
+                fleet.send(out, sysid)
+    say(
+        f"rtl: holding {len(held.sysids)} vehicle(s) where they are, then sending "
+        f"each to {held.mode} at its time, kept apart: sysid "
+        + ", ".join(map(str, held.sysids))
+    )
+    try:
+        while not held.done:
+            for rec in fleet.poll(0.02):
+                if on_message is not None:
+                    on_message(rec)
+                if rec.routable:
+                    for sysid, out in held.handle(rec.sysid, rec.msg, rec.time_s):
+                        fleet.send(out, sysid)
+            for sysid, out in held.poll(fleet.clock()):
+                fleet.send(out, sysid)
+            tell()
+    except KeyboardInterrupt:
+        tell()
+        left = held.holding
+        if left:
+            say(
+                "rtl: interrupted: sysid "
+                + ", ".join(map(str, left))
+                + " still hold where they are; send them home with 'gcs rtl --now'"
+            )
+        raise
+    for s, a in held.finals.items():
+        if a.cause is not None and a.state is AbortState.FAILED and a.tries == 0:
+            hint = fleet.signing_hint(s)
+            if hint is not None:
+                a.cause += f" ({hint})"
+    tell()
+    return held.result()
+
+
 def return_home(
     fp: FlightPlan,
     link: LinkOptions,
     *,
     sysids: Collection[int] | None = None,
     land: bool = False,
+    now: bool = False,
     say: Say = quiet,
 ) -> AbortResult:
     """``gcs rtl``: open the links to the plan's vehicles (``link``: the
     endpoints, signing key, and how long to wait for a vehicle's heartbeat)
-    and :func:`abort_fleet` the plan's vehicles, or ``sysids``.
+    and :func:`abort_fleet` the plan's vehicles, or ``sysids``: held and
+    sent home one by one, or with ``now`` all at once. The fleet asks each
+    vehicle for its position reports (:mod:`gcs.streams`), as ``gcs fly``
+    does.
 
     Raises
     ------
     LinkError
         A link could not be opened.
     """
+    chosen = fp.sysids if sysids is None else tuple(sysids)
     endpoints = parse_endpoints(link.vehicles or default_endpoints(fp))
     links = open_links(endpoints, signing_key=link.signing_key)
-    with Fleet(links) as fleet:
+    streams = StreamService(only=frozenset(chosen))
+    with Fleet(links, streams=streams) as fleet:
         return abort_fleet(
             fleet,
-            fp.sysids if sysids is None else sysids,
+            chosen,
             land=land,
+            plan=None if now else fp,
             heartbeat_timeout_s=link.connect_timeout_s,
             say=say,
         )

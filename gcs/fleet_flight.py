@@ -658,7 +658,9 @@ def fly_mission(
             say(
                 "fly: interrupted: commanding every vehicle to RTL (--rtl-on-interrupt)"
             )
-            aborted = abort_fleet(fleet, fp.sysids, on_message=files.feed, say=say)
+            aborted = abort_fleet(
+                fleet, fp.sysids, plan=fp, on_message=files.feed, say=say
+            )
             report_abort(aborted, say=say)
             raise InterruptAborted from None
 

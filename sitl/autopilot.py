@@ -392,6 +392,11 @@ class SimVehicle:
         self._announced_seq: int | None = None
         self._takeoff_alt_m: float | None = None  # PX4: NAV_TAKEOFF's, disarmed
         self._text_id = 0  # the last chunked STATUSTEXT's id
+        # The custom mode a HEARTBEAT shows while the vehicle flies the mode
+        # asked for: several real modes fly as one here (BRAKE, POSHOLD and
+        # ALT_HOLD as LOITER, PX4's POSCTL as AUTO.LOITER), and the autopilot
+        # reports the one it was set to.
+        self._shown_mode: tuple[Mode, int] | None = None
         # When each stream is next due, on the vehicle's clock (state.time_s).
         self.next_due_s = dict.fromkeys(self.intervals_s, self.state.time_s)
         self.count_due_s = now_s
@@ -983,7 +988,17 @@ class SimVehicle:
             return self._takeoff(math.nan, now_s)
         # ALT_HOLD (2) holds here without a position; LOITER, POSHOLD, BRAKE need one.
         needs = not (self.ardupilot and _int_or(custom, -1) == _AP_ALT_HOLD)
-        return self._change_mode(mode, now_s, needs_position=needs, src=src)
+        result, out = self._change_mode(mode, now_s, needs_position=needs, src=src)
+        if result == RESULT_ACCEPTED and self.state.mode is mode:
+            numbers = mode_numbers(self.config.autopilot, custom, sub)
+            assert numbers is not None  # mode_from_set_mode decoded them
+            main, sub_mode = numbers
+            # PX4's AUTO sub modes are one each here; its POSCTL is not
+            if self.ardupilot:
+                self._shown_mode = (mode, main)
+            elif main != PX4_MAIN_AUTO:
+                self._shown_mode = (mode, (main << 16) | (sub_mode << 24))
+        return result, out
 
     def _unflown_mode(self, numbers: tuple[int, int] | None) -> tuple[int, list[Any]]:
         """A mode this simulator does not fly. One the autopilot has not either
@@ -1036,6 +1051,7 @@ class SimVehicle:
             if refused is not None:
                 return refused
         changed = mode is not self.state.mode
+        self._shown_mode = None
         self.state, events = fm.set_mode(
             self.state,
             mode,
@@ -1512,10 +1528,19 @@ class SimVehicle:
             type=mavlink2.MAV_TYPE_QUADROTOR,
             autopilot=autopilot,
             base_mode=base,
-            custom_mode=custom_mode_of(s.mode, self.config.autopilot),
+            custom_mode=self._custom_mode(),
             system_status=status,
             mavlink_version=3,
         )
+
+    def _custom_mode(self) -> int:
+        """HEARTBEAT ``custom_mode``: the number the mode was set by while the
+        vehicle still flies that mode (:attr:`_shown_mode`), else its own."""
+        shown = self._shown_mode
+        if shown is not None and shown[0] is self.state.mode:
+            return shown[1]
+        self._shown_mode = None
+        return custom_mode_of(self.state.mode, self.config.autopilot)
 
     def _extended_sys_state(self) -> Any:
         s = self.state

@@ -1,13 +1,16 @@
-"""``gcs rtl [OUT] [--sysids 1,2] [--land]``: every vehicle home now.
+"""``gcs rtl [OUT] [--sysids 1,2] [--land] [--now]``: every vehicle home.
 
 Commands each of the plan's vehicles (or the ``--sysids`` listed) to return
 to launch, or with ``--land`` to land where it is, and confirms each by the
 mode in its HEARTBEAT (:func:`gcs.abort.return_home`): ArduPilot RTL (6) /
 LAND (9), PX4 AUTO.RTL / AUTO.LAND, by DO_SET_MODE, or the
 NAV_RETURN_TO_LAUNCH / NAV_LAND command where that is refused; retried on
-silence. Each vehicle is commanded as soon as it is heard; one that never
-answers does not hold up the others. It takes no folder lock, so it works
-while a ``gcs fly`` still runs from OUT.
+silence. For a plan with separation measures the vehicles first hold where
+they are (ArduPilot BRAKE, PX4 AUTO.LOITER) and are then sent one by one at
+the times :func:`planner.returns.schedule_returns` gives, so their ways home
+keep the plan's minimum separation; ``--now`` sends them all at once. A
+vehicle that never answers does not hold up the others. It takes no folder
+lock, so it works while a ``gcs fly`` still runs from OUT.
 
 Exit 0 when every vehicle confirmed, 1 naming each vehicle that did not and
 why, 2 on bad input.
@@ -59,13 +62,17 @@ def parse_sysids(text: str | None, planned: tuple[int, ...]) -> tuple[int, ...]:
 def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "rtl",
-        help="abort: command every vehicle home now (or --land in place)",
+        help="abort: bring every vehicle home, kept apart (or --land in place)",
         description=(
             "Abort the flight: command every vehicle of OUT/plan.json (or the "
-            "--sysids listed) to return to launch now, or with --land to land "
+            "--sysids listed) to return to launch, or with --land to land "
             "where it is, and confirm each by the mode in its HEARTBEAT "
-            "(retried on silence; each vehicle commanded as soon as it is "
-            "heard). Reach the vehicles with the same --vehicles and "
+            "(retried on silence). With a plan's separation measures the "
+            "vehicles first hold where they are (BRAKE / AUTO.LOITER), then "
+            "each is sent at its own time so the returns keep the plan's "
+            "minimum separation (the schedule is printed; a few minutes for a "
+            "dozen vehicles landing near each other); --now sends them all at "
+            "once. Reach the vehicles with the same --vehicles and "
             "--signing-key as 'gcs fly'; --connect-timeout is how long to wait "
             "for a vehicle's heartbeat. Works while 'gcs fly' runs. Exit 0 all "
             "confirmed, 1 a vehicle did not confirm (named, with why), 2 bad "
@@ -87,6 +94,12 @@ def register(sub: Any) -> None:
         action="store_true",
         help="land where each vehicle is (LAND) instead of returning to launch",
     )
+    p.add_argument(
+        "--now",
+        action="store_true",
+        help="send every vehicle at once, without holding them first (the ways "
+        "home are not kept apart)",
+    )
     add_link_arguments(p)
     p.set_defaults(func=run)
 
@@ -96,7 +109,12 @@ def run(args: argparse.Namespace) -> int:
     sysids = parse_sysids(args.sysids, fp.sysids)
     console = Console()
     result = return_home(
-        fp, link_options(args), sysids=sysids, land=args.land, say=console.say
+        fp,
+        link_options(args),
+        sysids=sysids,
+        land=args.land,
+        now=args.now,
+        say=console.say,
     )
     for s, a in sorted(result.aborts.items()):
         state = "confirmed" if a.confirmed else f"NOT confirmed: {a.cause}"

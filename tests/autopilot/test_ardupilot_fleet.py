@@ -176,15 +176,22 @@ def test_resume_follows_the_flying_and_disarms_the_vehicle_never_started(
 def test_rtl_brings_a_fleet_home_after_the_gcs_died_and_resume_sees_them_land(
     ardupilot_binary: Path, tmp_path: Path
 ) -> None:
-    """``gcs fly`` killed mid-mission: ``gcs rtl`` confirms every vehicle in
-    RTL (ArduCopter custom mode 6, by its HEARTBEAT), and ``gcs fly
-    --resume`` follows them to their landing, each named as landed early at
-    the item it left the mission at (it used to say item 0); the Lua payload
-    cannot replay what was sent meanwhile, and the summary says so."""
+    """``gcs fly`` killed mid-mission: ``gcs rtl`` holds every vehicle (BRAKE,
+    custom mode 17, confirmed by its HEARTBEAT), times their returns from the
+    positions they report, and confirms each in RTL (custom mode 6); ``gcs
+    fly --resume`` follows them to their landing, each named as landed early
+    at the item it left the mission at (it used to say item 0); the Lua
+    payload cannot replay what was sent meanwhile, and the summary says so."""
     result = drive("rtl", tmp_path, ardupilot_binary, timeout_s=300)
     assert result["journaled_before"] > 0
     rtl, fly = step(result, "rtl"), step(result, "fly")
     assert rtl["rc"] == 0, explain(rtl)
+    for sysid in (1, 2, 3):
+        held = f"rtl: sysid {sysid}: in HOLD (in the air), confirmed by its HEARTBEAT"
+        assert held in rtl["stderr"], explain(rtl)
+    schedule = "rtl: schedule of the RTLs, kept apart: sysid "
+    assert schedule in rtl["stderr"], explain(rtl)
+    assert "outside the schedule" not in rtl["stderr"], explain(rtl)
     assert "rtl: 3 of 3 vehicle(s) confirmed RTL" in rtl["stderr"], explain(rtl)
     assert fly["rc"] == 1, explain(fly)
     assert "0 of 3 vehicles completed" in fly["stderr"], explain(fly)

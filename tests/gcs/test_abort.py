@@ -14,7 +14,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.abort import (
     AbortFailedError,
+    AbortResult,
     AbortState,
+    HeldReturn,
     VehicleAbort,
     abort_fleet,
     report_abort,
@@ -29,6 +31,7 @@ from gcs.session import check_vehicles, upload_missions
 from gcs.streams import StreamService
 from planner.geo import LocalFrame
 from planner.types import GeoPoint
+from sitl.proximity import TruthSeparation
 from sitl.vehicle import FlightParams
 from tests.gcs.test_memory_link import _plan, memory_sim
 from tests.memory_sim import MemorySim
@@ -322,3 +325,241 @@ def test_rtl_cli_names_a_sysid_not_in_the_plan(
     out = Path(plan6.path).parent
     assert main(["rtl", str(out), "--sysids", "1,9"]) == 2
     assert "--sysids: sysid 9 is not in the plan" in capsys.readouterr().err
+
+
+# -- a separated plan: held, then sent home one by one ---------------------------
+
+
+@pytest.fixture(scope="module")
+def plan6_px4(tmp_path_factory: pytest.TempPathFactory) -> FlightPlan:
+    return _plan(tmp_path_factory.mktemp("plan") / "out", "--firmware", "px4")
+
+
+def _closest_during_abort(
+    fp: FlightPlan, *, held: bool
+) -> tuple[float, AbortResult, MemorySim]:
+    """Fly 3 s, abort (held or all at once), run until every vehicle is down:
+    the simulator's own closest approach over the abort, in metres."""
+    sim = memory_sim(fp, flight=CRUISE)
+    streams = StreamService(only=frozenset(fp.sysids))
+    with sim.fleet(streams=streams) as fleet:
+        fly_for(fp, sim, fleet, 3.0)
+        sim.separation = TruthSeparation({v.sysid: v.home for v in sim.config.vehicles})
+        result = abort_fleet(fleet, fp.sysids, plan=fp if held else None, say=say)
+        run_until_landed(sim, fleet, list(fp.sysids), 600)
+    closest = sim.separation.closest
+    assert closest is not None
+    return closest.distance_m, result, sim
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_a_held_return_keeps_the_minimum_that_all_at_once_breaks(
+    firmware: str,
+    plan6: FlightPlan,
+    plan6_px4: FlightPlan,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Six vehicles out on their tours: sent home at once, two come within
+    a few metres over the launch grid (the simulator's truth); held (BRAKE /
+    AUTO.LOITER, confirmed by the HEARTBEAT) and sent at their times, every
+    pair keeps the plan's 10 m, and all land on their launch points."""
+    fp = plan6 if firmware == "ardupilot" else plan6_px4
+    at_once, _, _ = _closest_during_abort(fp, held=False)
+    assert at_once < 10.0
+    capsys.readouterr()
+    apart, result, sim = _closest_during_abort(fp, held=True)
+    assert report_abort(result, say=say) == 0
+    assert apart >= 10.0 - 0.5  # the stagger's margin is 0.5 m; the schedule's too
+    err = capsys.readouterr().err
+    assert "rtl: holding 6 vehicle(s) where they are" in err
+    assert "rtl: schedule of the RTLs, kept apart: sysid " in err
+    assert "outside the schedule" not in err
+    for s in fp.sysids:
+        assert f"rtl: sysid {s}: in HOLD (in the air), confirmed" in err
+        assert f"rtl: sysid {s}: in RTL (in the air), confirmed" in err
+        v = sim.vehicle(s)
+        assert v.state.landed, s
+        assert not v.state.armed, s
+        assert horizontal_from_home(sim, s) < 1.0, s
+    assert "rtl: 6 of 6 vehicle(s) confirmed RTL" in err
+
+
+GPI = mavlink2.MAVLink_global_position_int_message
+
+
+def _position(sysid: int, boot_ms: int, enu: tuple[float, float, float]) -> Message:
+    fp_home = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    lat, lon, _ = LocalFrame(fp_home).to_geodetic([enu[0], enu[1], 0.0])
+    return _from(
+        GPI(
+            time_boot_ms=boot_ms,
+            lat=round(float(lat) * 1e7),
+            lon=round(float(lon) * 1e7),
+            alt=0,
+            relative_alt=round(enu[2] * 1000),
+            vx=0,
+            vy=0,
+            vz=0,
+            hdg=0,
+        ),
+        sysid,
+    )
+
+
+def test_a_refused_hold_is_sent_at_once_and_a_silent_vehicle_fails(
+    plan6: FlightPlan,
+) -> None:
+    """Pure: sysid 2 refuses BRAKE, so it is sent to RTL at once, outside the
+    schedule; sysids 3-6 are never heard and fail; sysid 1 holds, stops, and
+    is sent at its time on its own clock."""
+    assert plan6.home == GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    held = HeldReturn(fp=plan6, sysids=plan6.sysids, heartbeat_timeout_s=5.0)
+    held.start(0.0)
+    sent = held.handle(1, heartbeat(3), 0.1)
+    assert [(s, params(m)) for s, m in sent] == [(1, (SET_MODE, CUSTOM, 17.0, 0.0))]
+    sent = held.handle(2, _from(heartbeat(3), 2), 0.1)
+    assert [params(m)[2] for _, m in sent] == [17.0]
+    sent = held.handle(2, _from(ack(SET_MODE, DENIED), 2), 0.2)
+    assert [(s, params(m)) for s, m in sent] == [(2, (SET_MODE, CUSTOM, 6.0, 0.0))]
+    assert "sysid 2: not held (refused: DO_SET_MODE MAV_RESULT_DENIED)" in (
+        " ".join(held.events)
+    )
+    held.handle(1, ack(SET_MODE, ACCEPTED), 0.2)
+    held.handle(1, heartbeat(17), 0.5)
+    assert held.holds[1].confirmed
+    for k in range(20):  # 5 Hz, 4 s: still, 300 m out on the first layer
+        at = 0.6 + 0.2 * k
+        held.handle(1, _position(1, 1000 + 200 * k, (300.0, 0.0, 100.0)), at)
+        held.poll(at)
+    assert held.returns is None  # sysids 3-6 still within their heartbeat timeout
+    sent = held.poll(5.0)
+    assert held.returns is not None
+    assert sorted(held.finals) == [1, 2, 3, 4, 5, 6]
+    for s in (3, 4, 5, 6):
+        why = "no heartbeat in 5 s; is it on and --vehicles right?"
+        assert held.finals[s].cause == why
+    assert held.returns.delays_s == {1: 0.0}  # alone in the air: at once
+    # sysid 1 at its time; sysid 2's RTL again, unanswered for 1.5 s
+    assert sorted((s, params(m)) for s, m in sent) == [
+        (1, (SET_MODE, CUSTOM, 6.0, 0.0)),
+        (2, (SET_MODE, CUSTOM, 6.0, 0.0)),
+    ]
+    assert not held.done
+    held.handle(1, heartbeat(6), 5.5)
+    held.handle(2, _from(heartbeat(6), 2), 5.5)
+    assert held.done
+    assert sorted(held.result().failures) == [3, 4, 5, 6]
+
+
+def _home_position(sysid: int, enu: tuple[float, float, float]) -> Message:
+    home = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    lat, lon, _ = LocalFrame(home).to_geodetic([enu[0], enu[1], 0.0])
+    return _from(
+        mavlink2.MAVLink_home_position_message(
+            latitude=round(float(lat) * 1e7),
+            longitude=round(float(lon) * 1e7),
+            altitude=round((home.alt_m + enu[2]) * 1000),
+            x=0,
+            y=0,
+            z=0,
+            q=[1, 0, 0, 0],
+            approach_x=0,
+            approach_y=0,
+            approach_z=0,
+        ),
+        sysid,
+    )
+
+
+def _held_and_still(
+    fp: FlightPlan,
+    positions: dict[int, Message | tuple[float, float, float]],
+    first: tuple[Message, ...] = (),
+) -> HeldReturn:
+    """Every vehicle of ``fp`` held (BRAKE confirmed) and reporting
+    ``positions`` (ENU, or a message as it came) for 2 s, after ``first``:
+    the schedule made."""
+    held = HeldReturn(fp=fp, sysids=tuple(positions), heartbeat_timeout_s=5.0)
+    held.start(0.0)
+    for msg in first:
+        held.handle(int(msg.get_srcSystem()), msg, 0.0)
+    for s in positions:
+        held.handle(s, _from(heartbeat(3), s), 0.1)
+        held.handle(s, _from(ack(SET_MODE, ACCEPTED), s), 0.2)
+        held.handle(s, _from(heartbeat(17), s), 0.3)
+    for k in range(10):
+        at = 0.4 + 0.2 * k
+        for s, p in positions.items():
+            msg = p if not isinstance(p, tuple) else _position(s, 1000 + 200 * k, p)
+            held.handle(s, msg, at)
+        held.poll(at)
+    assert held.returns is not None
+    return held
+
+
+def test_each_vehicle_returns_to_the_home_it_reports(plan6: FlightPlan) -> None:
+    """A vehicle's RTL goes to its own home (HOME_POSITION), which need not be
+    its planned launch point, and its height is above that home; one whose
+    home is not heard returns to its planned launch point."""
+    held = _held_and_still(
+        plan6,
+        {1: (300.0, 0.0, 100.0), 2: (-300.0, 0.0, 110.0)},
+        first=(_home_position(1, (50.0, -20.0, 3.0)),),
+    )
+    assert held.returns is not None
+    way = held.returns.trajectories[1]
+    assert way.points_enu[-1].tolist() == pytest.approx([50.0, -20.0, 5.0], abs=0.01)
+    assert way.points_enu[0][2] == pytest.approx(103.0, abs=0.01)
+    safety = plan6.record.safety
+    assert safety is not None
+    assert safety.launch_enu[1][:2] != pytest.approx((50.0, -20.0), abs=1.0)
+    end = held.returns.trajectories[2].points_enu[-1]
+    assert end[:2].tolist() == pytest.approx(list(safety.launch_enu[2][:2]), abs=0.01)
+
+
+def test_a_position_off_the_map_is_sent_at_once_and_named(plan6: FlightPlan) -> None:
+    """Hostile traffic: a latitude of 214 degrees cannot be scheduled, and
+    does not stop the others' schedule."""
+    bad = _from(
+        GPI(
+            time_boot_ms=1000,
+            lat=2**31 - 1,
+            lon=0,
+            alt=0,
+            relative_alt=100_000,
+            vx=0,
+            vy=0,
+            vz=0,
+            hdg=0,
+        ),
+        2,
+    )
+    held = _held_and_still(plan6, {1: (300.0, 0.0, 100.0), 2: bad})
+    assert held.returns is not None
+    assert list(held.returns.delays_s) == [1]
+    assert any("sysid 2: position 214.7483647" in e for e in held.events)
+    assert "outside the schedule" in " ".join(held.events)
+
+
+def test_pairs_the_schedule_cannot_keep_apart_are_named(plan6: FlightPlan) -> None:
+    """sysids 1 and 2 each have their way home through the other (their
+    homes moved across each other): no order keeps them apart. sysids 3 and
+    4 were stopped 8 m apart: not the schedule's doing, and said so."""
+    held = _held_and_still(
+        plan6,
+        {
+            1: (0.0, 0.0, 100.0),
+            2: (200.0, 0.0, 100.0),
+            3: (0.0, 800.0, 100.0),
+            4: (0.0, 808.0, 100.0),
+        },
+        first=(_home_position(1, (300.0, 0.0, 0.0)), _home_position(2, (-100.0, 0, 0))),
+    )
+    assert held.returns is not None
+    pairs = {(c.sysid_a, c.sysid_b) for c in held.returns.conflicts}
+    assert pairs == {(1, 2), (3, 4)}
+    said = "\n".join(held.events)
+    assert "schedule of the RTLs, kept apart where it can be: sysid " in said
+    assert "warning: sysid 3 and 4 hold only 8.0 m apart (10 m minimum)" in said
+    assert "warning: sysid 1 and 2 come within " in said
+    assert "into the return: no order of returns keeps them apart" in said

@@ -334,6 +334,35 @@ def test_px4_modes_and_takeoff_rtl() -> None:
     assert v.state.landed
 
 
+@pytest.mark.parametrize(
+    ("autopilot", "custom", "sub", "shown"),
+    [
+        ("ardupilot", 17.0, 0.0, 17),  # BRAKE, as QGroundControl pauses
+        ("ardupilot", 16.0, 0.0, 16),  # POSHOLD
+        ("ardupilot", 2.0, 0.0, 2),  # ALT_HOLD
+        ("ardupilot", 5.0, 0.0, 5),  # LOITER
+        ("px4", 3.0, 0.0, 3 << 16),  # POSCTL
+        ("px4", 4.0, 3.0, (4 << 16) | (3 << 24)),  # AUTO.LOITER
+    ],
+)
+def test_heartbeat_shows_the_hold_mode_it_was_set_to(
+    autopilot: str, custom: float, sub: float, shown: int
+) -> None:
+    """Several real modes fly as one hold here; the HEARTBEAT still shows
+    the one asked for (a GCS confirms a mode by it), until the vehicle
+    changes mode."""
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1, autopilot=autopilot))  # type: ignore[arg-type]
+    run(v, 1.0)
+    assert ack_of(v.handle(cmd(176, 1.0, custom, sub), now_s=0), 176) == 0
+    assert v.state.mode is Mode.HOLD
+    assert v._build(0, 0.0).custom_mode == shown
+    rtl = (6.0, 0.0) if autopilot == "ardupilot" else (4.0, 5.0)
+    assert ack_of(v.handle(cmd(176, 1.0, *rtl), now_s=0), 176) == 0
+    assert v.state.mode is Mode.RTL
+    want = 6 if autopilot == "ardupilot" else (4 << 16) | (5 << 24)
+    assert v._build(0, 0.0).custom_mode == want
+
+
 WORLD = World(
     home=DEFAULT_HOME,
     beacons=(

@@ -1,0 +1,325 @@
+"""Separated returns: when each vehicle of a held fleet is sent home.
+
+Aborting a separated plan by sending every vehicle home at once undoes the
+separation: the ways home converge on launch points a few metres apart, on
+two or three layers, and a vehicle landing where it is can come down onto one
+under it. So an abort (``gcs rtl``) first holds every vehicle where it is,
+and this module says, from the held positions, when each one leaves (pure):
+
+- **The way home** (:func:`return_trajectory`), as ArduCopter's RTL flies it
+  and :func:`planner.separation.trajectory` plans a mission's end: a climb
+  in place to :data:`RTL_ALT_M` above the launch point when lower, straight
+  over the launch point at ``speed_m_s`` at the altitude held, the loiter,
+  the landing; with ``land`` the landing where it holds.
+- **Order.** Nearest its launch point first. A vehicle whose way home passes
+  within the minimum of one still holding waits until that one has been
+  given its time: so no way home runs through a vehicle holding for its own
+  turn. When every vehicle left is so blocked (a cycle), the one whose way
+  comes least close to a held one goes next, and the closing check reports
+  the pair.
+- **Times.** In that order each takes the smallest delay, a multiple of
+  ``delay_step_s``, at which its way home keeps the minimum plus
+  :data:`planner.separation.PLAN_MARGIN_M` from every vehicle timed before
+  it (holding, then on its way), leaving up to ``takeoff_tolerance_s`` early
+  or late: the search of the takeoff stagger. Past the last landing of those
+  the air is clear, so the search ends. Two vehicles held closer than the
+  minimum are not the schedule's to fix: only the ways home are timed.
+- **Closing check**: every pair's closest approach over the whole abort
+  (holds included); pairs under the minimum are :attr:`Returns.conflicts`.
+
+A vehicle less than :data:`planner.separation.AIRBORNE_ABOVE_M` above its
+launch point is on the ground: it is sent its command at once and is no
+obstacle. Times are seconds after the fleet is held, on the vehicles' clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from planner.errors import InvalidScenarioError
+from planner.separation import (
+    AIRBORNE_ABOVE_M,
+    PLAN_MARGIN_M,
+    SHIFT_STEP_S,
+    Approach,
+    SafetyParams,
+    Trajectory,
+    _closest_and_under,
+    _search_delay,
+)
+from planner.timing import Timing
+from planner.types import FloatArray
+
+__all__ = ["RTL_ALT_M", "Returns", "return_trajectory", "schedule_returns"]
+
+RTL_ALT_M = 15.0
+"""The least height above its launch point a vehicle returns at: ArduCopter's
+RTL_ALT default (1500 cm) and the embedded simulator's; the plan's layers are
+above it, so only a vehicle caught in its climb or its landing climbs first."""
+
+Vec3 = tuple[float, float, float]
+
+
+def _hold_lead_s(params: SafetyParams) -> float:
+    """How long before the fleet is held every hold begins: earlier than any
+    way home can leave, a tolerance early."""
+    return params.takeoff_tolerance_s + 2 * SHIFT_STEP_S
+
+
+def return_trajectory(
+    sysid: int,
+    start_enu: Vec3,
+    launch_enu: Vec3,
+    timing: Timing,
+    *,
+    land: bool = False,
+) -> Trajectory:
+    """Vehicle ``sysid``'s way from ``start_enu`` (held there, ENU of home)
+    down to :data:`~planner.separation.AIRBORNE_ABOVE_M` over its launch point
+    (or, with ``land``, under ``start_enu``), leaving at time 0; the module
+    doc says how it flies. The ground is at the launch point's height."""
+    x, y, z = start_enu
+    x0, y0, z0 = launch_enu
+    low = z0 + AIRBORNE_ABOVE_M
+    times, points = [0.0], [(x, y, z)]
+    t = 0.0
+    if land:
+        bx, by, top = x, y, z
+    else:
+        top = max(z, z0 + RTL_ALT_M)
+        if top > z:
+            t += (top - z) / timing.climb_m_s
+            times.append(t)
+            points.append((x, y, top))
+        t += math.hypot(x0 - x, y0 - y) / timing.speed_m_s
+        times.append(t)
+        points.append((x0, y0, top))
+        if timing.rtl_loiter_s > 0:
+            t += timing.rtl_loiter_s
+            times.append(t)
+            points.append((x0, y0, top))
+        bx, by = x0, y0
+    height = top - z0
+    slow = timing.land_alt_low_m
+    down = timing.landing_s(height)
+    if AIRBORNE_ABOVE_M < slow < height:
+        times.append(t + down - timing.landing_s(slow))
+        points.append((bx, by, z0 + slow))
+    if height > AIRBORNE_ABOVE_M:
+        times.append(t + down - timing.landing_s(AIRBORNE_ABOVE_M))
+        points.append((bx, by, low))
+    if len(times) == 1:  # nothing to fly: already at the ground's height
+        times.append(0.0)
+        points.append((x, y, z))
+    return Trajectory(sysid=sysid, times_s=np.array(times), points_enu=np.array(points))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Returns:
+    """When each vehicle is sent home, seconds after the fleet is held.
+
+    ``delays_s`` per sysid (0 for those ``on_ground``); ``order`` the airborne
+    vehicles in the order they were given their times; ``trajectories`` each
+    airborne vehicle's whole abort (held from before time 0, then its way
+    home); ``closest`` the closest pair over the abort (None: fewer than two
+    airborne); ``conflicts`` the pairs closer than the minimum, closest first.
+    """
+
+    delays_s: Mapping[int, float]
+    order: tuple[int, ...]
+    on_ground: frozenset[int]
+    trajectories: Mapping[int, Trajectory]
+    closest: Approach | None
+    conflicts: tuple[Approach, ...]
+    land: bool = False
+
+    @property
+    def end_s(self) -> float:
+        """When the last airborne vehicle is down (0: none airborne)."""
+        return max(
+            (float(t.times_s[-1]) for t in self.trajectories.values()), default=0.0
+        )
+
+
+def _held(tr: Trajectory, lead_s: float, depart_s: float) -> Trajectory:
+    """``tr`` (a way home leaving at 0) preceded by its hold from ``-lead_s``,
+    leaving at ``depart_s``."""
+    start = tr.points_enu[:1]
+    return Trajectory(
+        sysid=tr.sysid,
+        times_s=np.concatenate([[min(-lead_s, depart_s)], tr.times_s + depart_s]),
+        points_enu=np.concatenate([start, tr.points_enu]),
+    )
+
+
+@dataclass(slots=True)
+class _Placed:
+    """The trajectories timed so far, padded to one knot count (the last
+    knot repeated), so a way's clearance to all of them is one array
+    computation: ``times`` (n, K), ``points`` (n, K, 3)."""
+
+    times: FloatArray
+    points: FloatArray
+    n: int = 0
+
+    @classmethod
+    def empty(cls, capacity: int, knots: int) -> _Placed:
+        return cls(np.zeros((capacity, knots)), np.zeros((capacity, knots, 3)))
+
+    def add(self, tr: Trajectory) -> None:
+        k = len(tr.times_s)
+        self.times[self.n, :k] = tr.times_s
+        self.times[self.n, k:] = tr.times_s[-1]
+        self.points[self.n, :k] = tr.points_enu
+        self.points[self.n, k:] = tr.points_enu[-1]
+        self.n += 1
+
+    @property
+    def end_s(self) -> float:
+        return float(self.times[: self.n, -1].max()) if self.n else 0.0
+
+    def clearance(self, tr: Trajectory) -> float:
+        """The least distance between ``tr`` and any placed trajectory while
+        both fly (inf: never together): what
+        :func:`~planner.separation.closest_approach` gives against each, at
+        once. On each interval between the union of their knots both move
+        linearly, so the minimum is a clipped quadratic's."""
+        if self.n == 0:
+            return math.inf
+        pt, pp = self.times[: self.n], self.points[: self.n]
+        wt, wp = tr.times_s, tr.points_enu
+        lo = np.maximum(pt[:, 0], wt[0])
+        hi = np.minimum(pt[:, -1], wt[-1])
+        keep = hi >= lo
+        if not keep.any():
+            return math.inf
+        pt, pp, lo, hi = pt[keep], pp[keep], lo[keep], hi[keep]
+        every = np.concatenate([pt, np.broadcast_to(wt, (len(pt), len(wt)))], axis=1)
+        t = np.clip(np.sort(every, axis=1), lo[:, None], hi[:, None])
+        a = np.stack([np.interp(t, wt, wp[:, c]) for c in range(3)], axis=-1)
+        rel = a - _interp_rows(pt, pp, t)
+        d0, delta = rel[:, :-1], np.diff(rel, axis=1)
+        dd = np.einsum("nij,nij->ni", delta, delta)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            s = np.where(dd > 0, -np.einsum("nij,nij->ni", d0, delta) / dd, 0.0)
+        gap = d0 + np.clip(s, 0.0, 1.0)[..., None] * delta
+        return float(np.sqrt(np.einsum("nij,nij->ni", gap, gap).min()))
+
+
+def _interp_rows(times: FloatArray, points: FloatArray, t: FloatArray) -> FloatArray:
+    """Trajectory ``i`` (``times`` (n, K), ``points`` (n, K, 3)) at its times
+    ``t[i]`` (n, U), clamped to its knots."""
+    k = times.shape[1]
+    i = np.clip((times[:, None, :] <= t[:, :, None]).sum(axis=2) - 1, 0, k - 2)
+    rows = np.arange(len(times))[:, None]
+    t0, t1 = times[rows, i], times[rows, i + 1]
+    span = t1 - t0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.clip(np.where(span > 0, (t - t0) / span, 0.0), 0.0, 1.0)
+    p0, p1 = points[rows, i], points[rows, i + 1]
+    out: FloatArray = p0 + f[..., None] * (p1 - p0)
+    return out
+
+
+def _path_to_points(path: FloatArray, points: FloatArray) -> FloatArray:
+    """The least distance from each of ``points`` (P, 3) to the polyline
+    ``path`` (K, 3)."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    rel = points[:, None, :] - a[None, :, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(dd > 0, np.einsum("pij,ij->pi", rel, d) / dd, 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    gap = rel - s[..., None] * d[None, :, :]
+    out: FloatArray = np.sqrt(np.einsum("pij,pij->pi", gap, gap)).min(axis=1)
+    return out
+
+
+def schedule_returns(
+    starts_enu: Mapping[int, Vec3],
+    launch_enu: Mapping[int, Vec3],
+    timing: Timing,
+    params: SafetyParams,
+    *,
+    land: bool = False,
+) -> Returns:
+    """The delays after which each held vehicle of ``starts_enu`` is sent home
+    (or down, with ``land``): the module doc.
+
+    Raises
+    ------
+    InvalidScenarioError
+        A vehicle with no launch point, or a position that is not finite.
+    """
+    for s, p in starts_enu.items():
+        if s not in launch_enu:
+            raise InvalidScenarioError(f"sysid {s}: no launch point to return to")
+        if not all(math.isfinite(v) for v in p):
+            raise InvalidScenarioError(f"sysid {s}: position {p} is not finite")
+    sep = params.min_separation_m + PLAN_MARGIN_M
+    on_ground = frozenset(
+        s for s, p in starts_enu.items() if p[2] - launch_enu[s][2] < AIRBORNE_ABOVE_M
+    )
+    air = sorted(
+        (s for s in starts_enu if s not in on_ground),
+        key=lambda s: (
+            math.dist(starts_enu[s][:2], launch_enu[s][:2]),
+            s,
+        ),
+    )
+    ways = {
+        s: return_trajectory(s, starts_enu[s], launch_enu[s], timing, land=land)
+        for s in air
+    }
+    # blocked[u][w]: how close u's way home comes to w holding
+    held_at = np.array([starts_enu[s] for s in air], dtype=np.float64).reshape(-1, 3)
+    near = np.array(
+        [_path_to_points(ways[s].points_enu, held_at) for s in air], dtype=np.float64
+    ).reshape(len(air), len(air))
+    np.fill_diagonal(near, math.inf)
+    lead = _hold_lead_s(params)
+    h = SHIFT_STEP_S
+    pending = list(range(len(air)))
+    knots = 1 + max((len(w.times_s) for w in ways.values()), default=1)
+    placed = _Placed.empty(len(air), knots)
+    delays: dict[int, float] = dict.fromkeys(on_ground, 0.0)
+    order: list[int] = []
+    whole: dict[int, Trajectory] = {}
+    while pending:
+        rest = np.array(pending)
+        room = near[np.ix_(rest, rest)].min(axis=1)
+        free = np.flatnonzero(room >= sep - 1e-9)
+        # nearest home first among the free; in a cycle the least blocked
+        i = int(rest[free[0]]) if len(free) else int(rest[int(np.argmax(room))])
+        pending.remove(i)
+        s = air[i]
+        way = ways[s]
+
+        # Its way home against theirs and their holds; its own hold was kept
+        # clear of their ways when they were given their times.
+        def at(k: int, way: Trajectory = way) -> float:
+            return placed.clearance(way.shifted(k * h))
+
+        d = _search_delay(0.0, placed.end_s, params, at) if placed.n else 0.0
+        delays[s] = d
+        order.append(s)
+        whole[s] = _held(way, lead, d)
+        placed.add(whole[s])
+    closest, conflicts = _closest_and_under(
+        [whole[s] for s in sorted(whole)], params.min_separation_m
+    )
+    return Returns(
+        delays_s=MappingProxyType(dict(sorted(delays.items()))),
+        order=tuple(order),
+        on_ground=on_ground,
+        trajectories=MappingProxyType(dict(sorted(whole.items()))),
+        closest=closest,
+        conflicts=conflicts,
+        land=land,
+    )
