@@ -338,8 +338,12 @@ AP_ARMING_DELAY_S = 2.0
 2 s after arming, so a takeoff (AUTO or GUIDED) starts no earlier."""
 _PX4_FLIGHT_PARAMS: dict[str, tuple[str, float]] = {
     "COM_DISARM_PRFLT": ("disarm_delay_s", 1.0),
+    "COM_DISARM_LAND": ("landed_armed_s", 1.0),
 }
-"""PX4's, as :data:`_AP_FLIGHT_PARAMS` (COM_DISARM_PRFLT < 0 turns it off)."""
+"""PX4's, as :data:`_AP_FLIGHT_PARAMS` (COM_DISARM_PRFLT < 0 turns it off;
+COM_DISARM_LAND <= 0 leaves a landed vehicle armed)."""
+PX4_DISARM_LAND_S = 2.0
+"""PX4's COM_DISARM_LAND default: a vehicle disarms 2 s after touchdown."""
 
 
 class SimVehicle:
@@ -646,10 +650,13 @@ class SimVehicle:
             elif isinstance(ev, fm.Landed):
                 self._record_energy()
                 # ArduCopter disarms on touchdown (AP_Arming_Copter::disarm);
-                # PX4's commander says both (landDetectorUpdate, then
-                # handleAutoDisarm; it waits COM_DISARM_LAND, this one does not)
+                # PX4's commander says it landed (landDetectorUpdate) and
+                # disarms COM_DISARM_LAND later (handleAutoDisarm)
                 if not self.ardupilot:
                     out.extend(self._text("Landing detected"))
+                if ev.disarmed:
+                    out.extend(self._text(self._disarmed_text("Disarmed by landing")))
+            elif isinstance(ev, fm.LandDisarmed):
                 out.extend(self._text(self._disarmed_text("Disarmed by landing")))
             elif isinstance(ev, fm.AutoDisarmed):
                 px4 = "Disarmed by auto preflight disarming"
@@ -1263,6 +1270,8 @@ class SimVehicle:
         # ArduCopter constrains DISARM_DELAY to 0..127 s; both take < 0 as off
         top = 127.0 if self.ardupilot else math.inf
         values["disarm_delay_s"] = min(max(values["disarm_delay_s"], 0.0), top)
+        if not self.ardupilot and not values["landed_armed_s"] > 0:
+            values["landed_armed_s"] = math.inf  # Commander: no auto-disarm
         if self.ardupilot:
             values["arming_delay_s"] = AP_ARMING_DELAY_S
         try:
@@ -1296,6 +1305,7 @@ class SimVehicle:
                 name: round(getattr(self.config.flight, field_name) * scale, 6)
                 for name, (field_name, scale) in _PX4_FLIGHT_PARAMS.items()
             },
+            "COM_DISARM_LAND": PX4_DISARM_LAND_S,
             "MAV_SYS_ID": float(self.config.sysid),
             "BAT1_CAPACITY": float(round(battery.capacity_mah)),
             "BAT1_N_CELLS": 4.0,

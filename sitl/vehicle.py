@@ -69,6 +69,7 @@ __all__ = [
     "HoverSample",
     "ItemReached",
     "Land",
+    "LandDisarmed",
     "Landed",
     "MissionComplete",
     "PlanItem",
@@ -154,6 +155,10 @@ class FlightParams:
     arming_delay_s: float = 0.0
     """Motors still after arming: a takeoff's spool-up starts no earlier
     (ArduCopter: ARM_DELAY_MS, 2 s, which its flavour sets)."""
+    landed_armed_s: float = 0.0
+    """How long a vehicle stays armed after a touchdown: 0 disarms at
+    touchdown (ArduCopter); PX4 waits COM_DISARM_LAND (2 s), and never
+    disarms (inf) when that is 0 or less."""
     battery: BatteryModel = field(default_factory=BatteryModel)
 
     def __post_init__(self) -> None:
@@ -180,6 +185,8 @@ class FlightParams:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0")
+        if not self.landed_armed_s >= 0:
+            raise ValueError("landed_armed_s must be a number >= 0 (inf: never)")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -397,7 +404,16 @@ class HoverSample:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Landed:
-    """Touched down and disarmed (each autopilot says so in its own words)."""
+    """Touched down; ``disarmed`` at once, or :attr:`FlightParams.landed_armed_s`
+    later (:class:`LandDisarmed`). Each autopilot says so in its own words."""
+
+    time_s: float
+    disarmed: bool = True
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LandDisarmed:
+    """Disarmed :attr:`FlightParams.landed_armed_s` after a touchdown."""
 
     time_s: float
 
@@ -440,6 +456,7 @@ Event: TypeAlias = (
     | CurrentChanged
     | HoverSample
     | Landed
+    | LandDisarmed
     | AutoDisarmed
     | MissionComplete
     | FenceBreach
@@ -479,6 +496,8 @@ class VehicleState:
     does not): the auto-disarm's timer."""
     armed_s: float | None = None
     """When it armed (None: disarmed): the arming delay counts from here."""
+    landed_disarm_s: float | None = None
+    """When the disarm after its touchdown falls due (None: none pending)."""
 
 
 def prepare_plan(
@@ -541,6 +560,7 @@ def disarm(state: VehicleState) -> VehicleState:
         vel_enu_m_s=(0.0, 0.0, 0.0),
         idle_since_s=None,
         armed_s=None,
+        landed_disarm_s=None,
     )
 
 
@@ -790,6 +810,8 @@ def step(
         state, evs = _advance(state, plan, until, params)
         if state.idle_since_s is not None and not _idle(state, params):
             state = replace(state, idle_since_s=None)  # a takeoff began
+        if state.landed_disarm_s is not None and not _idle(state, params):
+            state = replace(state, landed_disarm_s=None)  # off again
         events.extend(evs)
         state, events = _battery_failsafe(state, plan, params, events)
         if watch and fence is not None and state.time_s >= until - _EPS:
@@ -1000,17 +1022,20 @@ def _advance(
         at_low = replace(state, time_s=state.time_s + need, pos_enu=(e, n, floor))
         return _charge(at_low, params, horizontal_m=0.0, hover_s=need), []
     if need <= used:
+        t = state.time_s + need
+        stays = params.landed_armed_s > 0
         done = replace(
             state,
-            time_s=state.time_s + need,
+            time_s=t,
             pos_enu=(e, n, 0.0),
             vel_enu_m_s=(0.0, 0.0, 0.0),
             queue=(),
             landed=True,
-            armed=False,
+            armed=stays and state.armed,
             mission_running=False,
+            landed_disarm_s=t + params.landed_armed_s if stays else None,
         )
-        evs = [Landed(time_s=done.time_s)]
+        evs = [Landed(time_s=t, disarmed=not done.armed)]
         if head.reach_seq is not None:
             evs.insert(0, ItemReached(seq=head.reach_seq, time_s=done.time_s))
             done = replace(done, mission_complete=True)
@@ -1031,6 +1056,13 @@ def _idle_on_ground(
     """On the ground, idle (:func:`_idle`) until ``t_end``; armed, it
     disarms once it has been so for ``disarm_delay_s``."""
     still = (0.0, 0.0, 0.0)
+    due_after_landing = state.landed_disarm_s
+    if state.armed and due_after_landing is not None:
+        # After a flight the landing's timer counts, not the preflight one.
+        if due_after_landing > t_end + _EPS:
+            return replace(state, time_s=t_end, vel_enu_m_s=still), []
+        at = max(due_after_landing, state.time_s)
+        return disarm(replace(state, time_s=at)), [LandDisarmed(time_s=at)]
     if not state.armed or params.disarm_delay_s <= 0:
         idle = replace(state, time_s=t_end, vel_enu_m_s=still, idle_since_s=None)
         return idle, []

@@ -202,8 +202,15 @@ def horizontal_from_home(sim: MemorySim, sysid: int) -> float:
 def run_until_landed(
     sim: MemorySim, fleet: Fleet, sysids: list[int], max_s: float
 ) -> None:
+    """Until every vehicle of ``sysids`` is on the ground and disarmed (PX4
+    disarms COM_DISARM_LAND after its touchdown)."""
+
+    def down(s: int) -> bool:
+        state = sim.vehicle(s).state
+        return state.landed and not state.armed
+
     end = fleet.clock() + max_s
-    while fleet.clock() < end and not all(sim.vehicle(s).state.landed for s in sysids):
+    while fleet.clock() < end and not all(down(s) for s in sysids):
         fleet.poll(0.1)
 
 

@@ -716,3 +716,51 @@ def test_px4_flies_a_mission_with_its_own_texts_and_acks() -> None:
     assert (ack_of(out, 20), texts(out)) == (0, ["Returning to launch"])
     out = v.handle(cmd(21), now_s=0)
     assert (ack_of(out, 21), texts(out)) == (0, ["Landing at current position"])
+
+
+@pytest.mark.parametrize("disarm_land_s", [2.0, 5.0, 0.0])
+def test_px4_disarms_com_disarm_land_after_its_touchdown(disarm_land_s: float) -> None:
+    """PX4's commander says "Landing detected" at touchdown and disarms
+    COM_DISARM_LAND later (2 s by default; 0 or less: never), on the ground
+    and armed meanwhile; ArduCopter disarms at touchdown."""
+    v = _px4_with_mission()
+    if disarm_land_s != 2.0:
+        set_it = mavlink2.MAVLink_param_set_message(
+            1, 1, b"COM_DISARM_LAND", disarm_land_s, mavlink2.MAV_PARAM_TYPE_REAL32
+        )
+        v.handle(msg_from(set_it), now_s=0)
+    assert ack_of(v.handle(cmd(300, 0.0), now_s=0), 300) == 0
+    said: list[str] = []
+    for _ in range(20_000):  # 0.05 s steps until the touchdown
+        said += texts(v.tick(now_s=0.0, dt_sim_s=0.05))
+        if v.state.landed and v.energy_records:
+            break
+    assert said[-1:] == ["Landing detected"], said
+    assert v.state.armed
+    landed = v._build(mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.0)
+    assert landed.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
+    wait_s = disarm_land_s if disarm_land_s > 0 else 60.0
+    after = texts(run(v, wait_s - 0.2, dt=0.05))
+    assert v.state.armed
+    assert "Disarmed by landing" not in after
+    after = texts(run(v, 0.4, dt=0.05))
+    if disarm_land_s > 0:
+        assert after == ["Disarmed by landing"]
+        assert not v.state.armed
+    else:
+        assert v.state.armed
+
+
+def test_ardupilot_disarms_at_touchdown() -> None:
+    v = SimVehicle(VehicleConfig(boot_s=0.0, sysid=1))
+    upload(v, mission())
+    v.handle(cmd(176, 1.0, 4.0), now_s=0)
+    assert ack_of(v.handle(cmd(400, 1.0), now_s=0), 400) == 0
+    assert ack_of(v.handle(cmd(176, 1.0, 3.0), now_s=0), 176) == 0
+    v.handle(cmd(300, 0.0), now_s=0)
+    for _ in range(40_000):
+        v.tick(now_s=0.0, dt_sim_s=0.05)
+        if v.state.landed and v.energy_records:
+            break
+    assert v.state.landed
+    assert not v.state.armed
