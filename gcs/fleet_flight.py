@@ -23,7 +23,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -231,6 +231,7 @@ def fly(
     options: FlightOptions = DEFAULT_OPTIONS,
     *,
     resume: bool = False,
+    start_late: bool = False,
     flown: frozenset[int] | None = None,
     feed: Callable[[Received], None] | None = None,
     show: Callable[[str], None] | None = None,
@@ -241,7 +242,8 @@ def fly(
     ``resume``: the vehicles are flying already (no arming, no start);
     ``flown`` the ones the flight's log shows in the air (None: no log), so
     one found on the ground has landed or never took off
-    (:attr:`VehicleFlight.flew_before`).
+    (:attr:`VehicleFlight.flew_before`). With ``start_late`` those that never
+    took off start once every other vehicle is down (:func:`_start_late`).
     ``feed`` gets every message received (the collector's input), ``show``
     the live table once a second, ``say`` each vehicle's events, and a
     warning when two airborne vehicles come within 1.5 times the minimum
@@ -277,6 +279,7 @@ def fly(
             arm_lead_s=options.arm_lead_s,
             launch=fp.launch_points.get(s),
             home_tolerance_m=options.home_tolerance_m,
+            start_late=resume and start_late,
         )
         for s in fp.sysids
     }
@@ -287,6 +290,7 @@ def fly(
             f.flew_before = s in flown
         f.start(t0, resume=resume)
     went = False
+    late_began = False
     separation_m = min_separation_of(fp, options)
     monitor = ProximityMonitor(min_separation_m=separation_m)
     frame = FlatFrame(fp.home)
@@ -326,6 +330,8 @@ def fly(
             lost = flights.get(sysid)
             if lost is not None:
                 lost.link_lost(fleet.silent_s(sysid, now) or 0.0, now)
+        if resume and start_late and not late_began:
+            late_began = _start_late(flights, now)
         if not went and all(f.ready or f.done for f in flights.values()):
             # Every vehicle passed preflight: the fleet goes, each in its
             # takeoff slot (the plan's stagger keeps them apart).
@@ -407,6 +413,33 @@ def fly(
         ),
         takeoff_tolerance_s=fp.takeoff_tolerance_s,
     )
+
+
+def _start_late(flights: Mapping[int, VehicleFlight], now_s: float) -> bool:
+    """``--start-late``: once every vehicle that is not :attr:`late
+    <gcs.flight.VehicleFlight.late>` is done, begin the late ones with their
+    planned takeoff offsets among themselves (the plan's stagger holds within
+    any subset of the fleet flown on its own timeline), counted from the
+    first of them; True once decided. A vehicle that failed and may still be
+    in the air (its last reports not disarmed on the ground) keeps them on
+    the ground: they fail, naming it."""
+    late = [f for f in flights.values() if f.late and not f.done]
+    rest = [f for f in flights.values() if not f.late]
+    if not late or not all(f.done for f in rest):
+        return False
+    unknown = [f.sysid for f in rest if f.phase is Phase.FAILED and not f.known_down]
+    if unknown:
+        which = ", ".join(map(str, unknown))
+        for f in late:
+            f.abort(
+                f"not started late: sysid {which} failed and may still be in the air"
+            )
+        return True
+    base = min(f.slot_s for f in late)
+    for f in late:
+        f.slot_s -= base
+        f.begin_late(now_s)
+    return True
 
 
 def _settle(
@@ -610,13 +643,15 @@ def fly_mission(
     options: FlightOptions,
     *,
     resume: bool = False,
+    start_late: bool = False,
     say: Say = quiet,
     show: Callable[[str], None] | None = None,
     progress: Progress | None = None,
     rtl_on_interrupt: bool = False,
 ) -> FlightResult:
     """``gcs fly``: open the flight's files in ``out``, connect, check that
-    every mission on board is the plan's (unless ``resume``), :func:`fly`.
+    every mission on board is the plan's (unless ``resume`` without
+    ``start_late``: a vehicle started late flies what is on board), :func:`fly`.
 
     ``rtl_on_interrupt``: on Ctrl-C (KeyboardInterrupt) during the flight,
     command every vehicle to RTL over the same links and confirm it
@@ -638,7 +673,7 @@ def fly_mission(
             position_hz=options.position_hz,
         ) as fleet,
     ):
-        if not resume:
+        if not resume or start_late:
             verify_missions(fleet, fp, on_message=files.feed, progress=progress)
         try:
             return fly(
@@ -647,6 +682,7 @@ def fly_mission(
                 files.collector,
                 options,
                 resume=resume,
+                start_late=start_late,
                 flown=files.flown,
                 feed=files.feed,
                 show=show,

@@ -49,7 +49,11 @@ no log to tell, never took off: the gcs that armed it stopped before its
 start. A resumed gcs starts no vehicle (its slot has passed, and a late
 takeoff would fly beside vehicles timed for another moment), so it waits
 :data:`RESUME_TAKEOFF_WAIT_S` of the vehicle's time for a takeoff already
-commanded, disarms it if it is armed, and fails it with that cause.
+commanded, disarms it if it is armed, and fails it with that cause. With
+``start_late`` (``--resume --start-late``) it is :attr:`VehicleFlight.late`
+instead: disarmed on the ground, it waits in RESUMING until the fleet's
+driver calls :meth:`VehicleFlight.begin_late` (every vehicle that flew is
+down), then flies from PREFLIGHT as a fresh start, in its own slot.
 
 A vehicle that lands after an early RTL (battery failsafe) ends LANDED with a
 ``cause``: the flight failed for it, and the command exits 1 naming it.
@@ -373,6 +377,13 @@ class VehicleFlight:
     """``--resume``: whether the flight's log shows this vehicle in the air
     (:func:`is_airborne_report`) before the earlier gcs stopped; None: no log
     tells."""
+    start_late: bool = False
+    """``--resume --start-late``: a vehicle that never took off starts over
+    (disarmed first when armed) instead of failing, and is :attr:`late`."""
+    late: bool = False
+    """Starting over after ``--resume``: it waits in RESUMING until the
+    fleet's driver calls :meth:`begin_late` (every vehicle that flew is
+    down), then flies from PREFLIGHT in its own slot."""
     phase: Phase = Phase.PREFLIGHT
     cause: str | None = None
     takeoff_late_s: float | None = None
@@ -457,6 +468,8 @@ class VehicleFlight:
     def state_text(self) -> str:
         if self.phase is Phase.FAILED or (self.phase is Phase.LANDED and self.cause):
             return f"{self.phase.value}: {self.cause}"
+        if self.late and self.phase is Phase.RESUMING:
+            return "waits to start late"
         return str(self.phase.value)
 
     @property
@@ -806,6 +819,8 @@ class VehicleFlight:
             what = "GUIDED refused" if setting_mode else "arming refused"
             return self._fail(f"{what}: {rname}{why}")
         if self.phase is Phase.RESUMING and self._not_started is not None:
+            if accepted and self.start_late:
+                return self._start_over(now_s)
             if accepted:
                 return self._fail(f"{self._not_started}; disarmed it on the ground")
             return self._fail(
@@ -1003,8 +1018,8 @@ class VehicleFlight:
             self._pending.sent_s = now_s
             return [self._pending.msg]
         if self.phase is Phase.RESUMING:
-            if self._not_started is not None:
-                return []  # its disarm is pending
+            if self._not_started is not None or self.late:
+                return []  # its disarm is pending, or it waits to start late
             if self.heartbeat_seen and self.landed_state:
                 return self._resume(now_s)
             if elapsed > self.preflight_timeout_s:
@@ -1082,14 +1097,44 @@ class VehicleFlight:
             return []
         if self.armed and not self._waited_for_takeoff(now_s):
             return []
-        cause = (
-            "never took off: the earlier gcs stopped before its start, and "
-            "--resume starts no vehicle"
-        )
+        cause = "never took off: the earlier gcs stopped before its start"
+        if not self.start_late:
+            cause += ", and --resume starts no vehicle"
         if not self.armed:
-            return self._fail(cause)
+            return self._start_over(now_s) if self.start_late else self._fail(cause)
         self._not_started = cause
         return [self._command(mavlink.disarm(self.sysid), now_s)]
+
+    def _start_over(self, now_s: float) -> list[Message]:
+        """``--start-late``: a vehicle that never took off, disarmed on the
+        ground, is :attr:`late`: it waits (still RESUMING) until the fleet's
+        driver calls :meth:`begin_late`."""
+        self.late = True
+        self._resumed = False
+        self._not_started = None
+        self._pending = None
+        self.events.append(
+            f"sysid {self.sysid}: never took off: it starts once every vehicle "
+            "that flew is down (--start-late)"
+        )
+        return []
+
+    def begin_late(self, now_s: float) -> None:
+        """The air is clear: a :attr:`late` vehicle's flight begins, from
+        preflight, and it takes off :attr:`slot_s` after its own go."""
+        if self.done or not self.late or self.phase is not Phase.RESUMING:
+            return
+        self.go_s = None
+        self._go_boot_ms = None
+        self.events.append(f"sysid {self.sysid}: starting late: preflight")
+        self._goto(Phase.PREFLIGHT, now_s)
+
+    @property
+    def known_down(self) -> bool:
+        """Its last reports say disarmed on the ground."""
+        return not self.armed and (
+            self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
+        )
 
     @property
     def _takeoff_seq(self) -> int:

@@ -11,7 +11,9 @@ samples go to ``OUT/measurements.jsonl`` (``gcs.collect``), every frame to
 
 ``--resume`` (after the gcs process died mid-flight) reconnects without
 uploading, arming or starting anything, keeps appending to the same journal
-and tlog, and skips samples the journal already holds.
+and tlog, and skips samples the journal already holds. ``--start-late``
+with it flies the vehicles that never took off, once every vehicle that
+flew is down, with their planned takeoff spacing among themselves.
 
 Separation is watched from the vehicles' GLOBAL_POSITION_INT
 (``gcs.proximity``): a pair of airborne vehicles within 1.5 x the minimum
@@ -137,7 +139,15 @@ def register(sub: Any) -> None:
         "append to the journal without duplicating samples. A vehicle on the "
         "ground that the flight's log never shows in the air never took off: "
         "it is disarmed if armed (after 5 s of its time for a takeoff already "
-        "commanded) and named as failed",
+        "commanded) and named as failed (see --start-late)",
+    )
+    p.add_argument(
+        "--start-late",
+        action="store_true",
+        help="with --resume: a vehicle that never took off is not failed but "
+        "flown, once every vehicle that flew is down (disarmed first if armed; "
+        "the vehicles started late keep their planned takeoff spacing among "
+        "themselves); every mission on board is checked against the plan first",
     )
     p.add_argument(
         "--rtl-on-interrupt",
@@ -167,6 +177,11 @@ def rtl_hint(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.start_late and not args.resume:
+        raise UsageError(
+            "--start-late needs --resume: it starts the vehicles a crashed "
+            "flight never launched"
+        )
     options = flight_options(args)
     fp = load_flight_plan(args.out)
     link = link_options(args)
@@ -179,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
             link,
             options,
             resume=args.resume,
+            start_late=args.start_late,
             say=console.say,
             show=console.show,
             progress=console.transfers,

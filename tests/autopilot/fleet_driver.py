@@ -23,6 +23,7 @@ what a user runs. Scenarios (``--scenario``):
   what the gcs would have): sysid 1 armed in AUTO and started, sysid 2 armed
   in AUTO waiting for its MISSION_START, sysid 3 disarmed; then ``gcs fly
   --resume``, and each vehicle's armed state after it.
+- ``late``: the same, with ``gcs fly --resume --start-late``.
 - ``rtl``: three vehicles pushing to ``udpin``; a ``gcs fly`` killed
   (SIGKILL) once it journaled samples, the vehicles mid-mission; ``gcs rtl``
   brings them home, and ``gcs fly --resume`` follows them to their landing.
@@ -231,7 +232,9 @@ def armed_states(link: Any, sysids: list[int], wait_s: float = 20.0) -> dict[int
     return states
 
 
-def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
+def scenario_resume(
+    work: Path, binary: Path, speedup: float, *flags: str
+) -> dict[str, Any]:
     steps: list[dict[str, Any]] = []
     out = work / "resume"
     steps.append(plan(out, "--anchor-radius", "40"))
@@ -260,7 +263,7 @@ def scenario_resume(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
             unknown = answer(link, 3, mode, 1, 8, wait_s=5)
         finally:
             link.close()
-        steps.append(gcs("fly", str(out), "--resume", "--vehicles", spec))
+        steps.append(gcs("fly", str(out), "--resume", *flags, "--vehicles", spec))
         link = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{UDP_PORT}", source_system=255, dialect="common"
         )
@@ -292,10 +295,15 @@ def scenario_rtl(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
     return {"steps": steps, "journaled_before": len(journaled.splitlines())}
 
 
+def scenario_late(work: Path, binary: Path, speedup: float) -> dict[str, Any]:
+    return scenario_resume(work, binary, speedup, "--start-late")
+
+
 SCENARIOS = {
     "calibrate": scenario_calibrate,
     "prearm": scenario_prearm,
     "resume": scenario_resume,
+    "late": scenario_late,
     "rtl": scenario_rtl,
 }
 

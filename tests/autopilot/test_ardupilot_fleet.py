@@ -173,6 +173,31 @@ def test_resume_follows_the_flying_and_disarms_the_vehicle_never_started(
     assert result["armed_after"] == disarmed, result
 
 
+def test_resume_start_late_flies_the_vehicles_never_started_after_the_first(
+    ardupilot_binary: Path, tmp_path: Path
+) -> None:
+    """The same start cut short, ``gcs fly --resume --start-late``: sysid 1
+    is followed to its landing; sysid 2 is disarmed (ArduCopter resets its
+    mission), then sysids 2 and 3 go through preflight, GUIDED, arm, AUTO
+    and MISSION_START again on the real autopilot and fly their missions:
+    all three complete with samples, and end disarmed."""
+    result = drive("late", tmp_path, ardupilot_binary, timeout_s=400)
+    assert set(result["commands"].values()) == {0}, result["commands"]
+    fly = step(result, "fly")
+    err = fly["stderr"]
+    assert fly["rc"] == 0, explain(fly)
+    for sysid in (2, 3):
+        assert f"sysid {sysid}: never took off: it starts once every" in err, explain(
+            fly
+        )
+        assert f"sysid {sysid}: starting late: preflight" in err, explain(fly)
+    assert "3 of 3 vehicles completed" in err, explain(fly)
+    for sysid in (1, 2, 3):
+        row = rf"^\s*{sysid}\s+[\d.]+\s+[\d.]+\s+\S+\s+[1-9]\d*\s+ok$"
+        assert re.search(row, fly["stdout"], re.M), explain(fly)
+    assert result["armed_after"] == {"1": False, "2": False, "3": False}, result
+
+
 def test_rtl_brings_a_fleet_home_after_the_gcs_died_and_resume_sees_them_land(
     ardupilot_binary: Path, tmp_path: Path
 ) -> None:

@@ -68,3 +68,10 @@ def test_rtl_without_a_plan_is_bad_input(
 ) -> None:
     assert main(["rtl", str(tmp_path)]) == 2
     assert "plan.json" in capsys.readouterr().err
+
+
+def test_start_late_without_resume_is_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["fly", str(tmp_path), "--start-late"]) == 2
+    assert "--start-late needs --resume" in capsys.readouterr().err

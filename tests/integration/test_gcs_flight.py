@@ -434,17 +434,14 @@ def _heard_armed(client: MavClient, sysid: int) -> bool:
     return bool(beat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(150)
-def test_resume_follows_the_flying_and_ends_those_that_never_took_off(
-    small_plan: Path, tmp_path: Path
-) -> None:
+def _resume_a_start_cut_short(
+    small_plan: Path, tmp_path: Path, *flags: str
+) -> tuple[subprocess.CompletedProcess[str], bool]:
     """The earlier gcs stopped (SIGKILL) in preflight, and its vehicles were
     then left as a start cut short leaves them: sysid 1 flying its mission,
-    sysid 2 armed in AUTO waiting for its MISSION_START, the rest disarmed.
-    ``gcs fly --resume`` follows sysid 1 to its landing, disarms sysid 2 and
-    names every vehicle that never took off, at once (it used to wait for
-    sysid 2's landing until --max-flight-s, and count the others as landed)."""
+    sysid 2 armed in AUTO waiting for its MISSION_START, the rest disarmed;
+    then ``gcs fly --resume FLAGS``: what it did, and whether sysid 2 was
+    heard armed after it."""
     out = plan_copy(small_plan, tmp_path)
     args = ["--vehicles", "6", "--base-port", "0", "--speedup", "100", "--boot-s", "1"]
     # No fix for 10 s of wall time: the first gcs stays in preflight.
@@ -473,10 +470,26 @@ def test_resume_follows_the_flying_and_ends_those_that_never_took_off(
             with MavClient(remote=("127.0.0.1", sim.ports[sysid])) as client:
                 client.heartbeat()
                 assert not _heard_armed(client, sysid)
-        resumed = gcs("fly", str(out), "--resume", "--vehicles", spec, timeout_s=90)
+        resumed = gcs(
+            "fly", str(out), "--resume", *flags, "--vehicles", spec, timeout_s=120
+        )
         with MavClient(remote=("127.0.0.1", sim.ports[2])) as client:
             client.heartbeat()
-            assert not _heard_armed(client, 2)
+            armed = _heard_armed(client, 2)
+    return resumed, armed
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_resume_follows_the_flying_and_ends_those_that_never_took_off(
+    small_plan: Path, tmp_path: Path
+) -> None:
+    """``gcs fly --resume`` follows sysid 1 to its landing, disarms sysid 2
+    and names every vehicle that never took off, at once (it used to wait
+    for sysid 2's landing until --max-flight-s, and count the others as
+    landed)."""
+    resumed, armed = _resume_a_start_cut_short(small_plan, tmp_path)
+    assert not armed
     assert resumed.returncode == 1, resumed.stderr[-3000:]
     never = (
         "never took off: the earlier gcs stopped before its start, and --resume "
@@ -491,6 +504,27 @@ def test_resume_follows_the_flying_and_ends_those_that_never_took_off(
     assert re.search(row, resumed.stdout, re.M), resumed.stdout  # with samples
     # The calibrate hint judges the vehicle that flew, not the five at 0 J.
     assert "gcs calibrate" not in err
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(200)
+def test_resume_start_late_flies_those_that_never_took_off(
+    small_plan: Path, tmp_path: Path
+) -> None:
+    """The same start cut short, ``gcs fly --resume --start-late``: sysid 1
+    is followed to its landing, sysid 2 disarmed, and then sysids 2-6 fly
+    their missions with their samples: all six complete (exit 0)."""
+    resumed, armed = _resume_a_start_cut_short(small_plan, tmp_path, "--start-late")
+    assert not armed  # landed and disarmed after its late flight
+    err = resumed.stderr
+    assert resumed.returncode == 0, err[-3000:]
+    for sysid in range(2, 7):
+        assert f"fly: sysid {sysid}: never took off: it starts once every" in err
+        assert f"fly: sysid {sysid}: starting late: preflight" in err
+    assert "fly: 6 of 6 vehicles completed" in err, err[-3000:]
+    for sysid in range(1, 7):
+        row = rf"^\s*{sysid}\s+[\d.]+\s+[\d.]+\s+\S+\s+[1-9]\d*\s+ok$"
+        assert re.search(row, resumed.stdout, re.M), resumed.stdout
 
 
 @pytest.mark.slow
