@@ -49,7 +49,8 @@ from gcs.mavlink import Message
 from gcs.session import LinkOptions, Say, default_endpoints, quiet
 from gcs.streams import StreamService
 from gcs.vehicle_clock import BootClock
-from planner.returns import Returns, schedule_returns
+from planner.returns import Returns, abort_energy_j, schedule_returns
+from planner.timing import default_hover_power_w
 
 __all__ = [
     "SETTLE_S",
@@ -386,6 +387,10 @@ class HeldReturn:
     _held_s: dict[int, float] = field(default_factory=dict)
     _due: dict[int, tuple[float | None, float]] = field(default_factory=dict)
     """sysid -> when it is sent home: (its time_boot_ms, else the gcs's s)."""
+    _left: set[int] = field(default_factory=set)
+    """The vehicles that left their hold by themselves (said once)."""
+    _battery_pct: dict[int, int] = field(default_factory=dict)
+    """sysid -> its last BATTERY_STATUS ``battery_remaining``."""
 
     def __post_init__(self) -> None:
         if self.fp.record.safety is None:
@@ -431,9 +436,13 @@ class HeldReturn:
             return []
         if isinstance(msg, mavlink2.MAVLink_heartbeat_message):
             self._beat[sysid] = msg
+            self._check_still_held(sysid, msg)
         elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             self._fix[sysid] = _fix_of(msg, now_s)
             self._clock[sysid].observe(int(msg.time_boot_ms), now_s)
+        elif isinstance(msg, mavlink2.MAVLink_battery_status_message):
+            if 0 <= int(msg.battery_remaining) <= 100:
+                self._battery_pct[sysid] = int(msg.battery_remaining)
         elif isinstance(msg, mavlink2.MAVLink_home_position_message):
             home = self.fp.home
             e, n, _ = self.fp.plan.frame.to_enu(
@@ -464,6 +473,30 @@ class HeldReturn:
         for s, final in self.finals.items():
             out += [(s, m) for m in final.poll(now_s)]
         return out
+
+    def _check_still_held(
+        self, sysid: int, msg: mavlink2.MAVLink_heartbeat_message
+    ) -> None:
+        """A vehicle waiting for its time that leaves its hold by itself (a
+        battery failsafe's RTL, a pilot's switch) is said once: the schedule
+        of the others assumed it holds. It is not commanded again: a pilot's
+        mode is the pilot's."""
+        hold = self.holds[sysid]
+        if (
+            sysid in self.finals
+            or sysid in self._left
+            or not hold.confirmed
+            or int(msg.type) == mavlink2.MAV_TYPE_GCS
+            or int(msg.autopilot) == mavlink2.MAV_AUTOPILOT_INVALID
+            or hold.in_mode(int(msg.custom_mode))
+        ):
+            return
+        self._left.add(sysid)
+        self.events.append(
+            f"warning: sysid {sysid} left its hold before its time (custom mode "
+            f"{int(msg.custom_mode)}): the others' returns were timed with it "
+            "holding"
+        )
 
     def _after_hold(self, sysid: int, now_s: float) -> list[tuple[int, Message]]:
         hold = self.holds[sysid]
@@ -529,6 +562,7 @@ class HeldReturn:
             due_ms = None if boot is None else boot + 1000.0 * delay_s
             self._due[s] = (due_ms, now_s + delay_s)
         self.events.append(_schedule_text(self.returns, self.mode))
+        self.events += self._short_of_energy()
         sep = safety.params.min_separation_m
         delays = self.returns.delays_s
         for c in self.returns.conflicts:
@@ -544,6 +578,39 @@ class HeldReturn:
                 f"{c.time_s:+.0f} s into the return: no order of returns keeps "
                 "them apart"
             )
+        return out
+
+    def _short_of_energy(self) -> list[str]:
+        """A warning for each vehicle whose abort (its hold, its way home)
+        needs more than its battery holds by its last BATTERY_STATUS: as a
+        share of the plan's battery, so "about"."""
+        assert self.returns is not None
+        plan = self.fp.plan
+        if plan.params.hover_s <= 0:
+            return []  # no hover power to charge the holds with
+        energy = plan.params.energy
+        hover_w = default_hover_power_w(plan)
+        out = []
+        for s, tr in self.returns.trajectories.items():
+            pct = self._battery_pct.get(s)
+            if pct is None:
+                continue
+            delay_s = self.returns.delays_s[s]
+            need_j = abort_energy_j(
+                tr,
+                delay_s,
+                move_j_per_m=energy.move_j_per_m,
+                hover_w=hover_w,
+                vertical_j_per_m=energy.vertical_j_per_m,
+            )
+            left_j = self.fp.budget_j * pct / 100.0
+            if need_j > left_j:
+                out.append(
+                    f"warning: sysid {s}: holding {delay_s:.0f} s and its way home "
+                    f"need about {need_j / 1000:.1f} kJ, and {pct} % of the "
+                    f"{self.fp.budget_j / 1000:.0f} kJ battery is "
+                    f"{left_j / 1000:.1f} kJ: its battery failsafe may come first"
+                )
         return out
 
     def _reached(

@@ -55,7 +55,13 @@ from planner.separation import (
 from planner.timing import Timing
 from planner.types import FloatArray
 
-__all__ = ["RTL_ALT_M", "Returns", "return_trajectory", "schedule_returns"]
+__all__ = [
+    "RTL_ALT_M",
+    "Returns",
+    "abort_energy_j",
+    "return_trajectory",
+    "schedule_returns",
+]
 
 RTL_ALT_M = 15.0
 """The least height above its launch point a vehicle returns at: ArduCopter's
@@ -144,6 +150,36 @@ class Returns:
         return max(
             (float(t.times_s[-1]) for t in self.trajectories.values()), default=0.0
         )
+
+
+def abort_energy_j(
+    tr: Trajectory,
+    depart_s: float,
+    *,
+    move_j_per_m: float,
+    hover_w: float,
+    vertical_j_per_m: float = 0.0,
+) -> float:
+    """What a vehicle's abort costs from the hold on: eq. 5's ``move_j_per_m``
+    per horizontal metre of its way home, ``hover_w`` for every second it
+    holds (``depart_s`` of them) or loiters, and for its climbs and landing
+    ``vertical_j_per_m`` per metre, or ``hover_w`` for their time when that is
+    0 (a multirotor carries its weight going up or down, as the simulator
+    charges it). ``tr`` is a :attr:`Returns.trajectories` entry."""
+    pts, times = tr.points_enu, tr.times_s
+    left = int(np.searchsorted(times, depart_s, side="left"))  # its way's first knot
+    energy = hover_w * max(depart_s, 0.0)
+    for k in range(left + 1, len(times)):
+        d = pts[k] - pts[k - 1]
+        dt = float(times[k] - times[k - 1])
+        flat = math.hypot(float(d[0]), float(d[1]))
+        if flat > 1e-9:
+            energy += move_j_per_m * flat
+        elif abs(float(d[2])) > 1e-9 and vertical_j_per_m > 0:
+            energy += vertical_j_per_m * abs(float(d[2]))
+        else:
+            energy += hover_w * dt
+    return energy
 
 
 def _held(tr: Trajectory, lead_s: float, depart_s: float) -> Trajectory:

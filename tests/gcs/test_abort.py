@@ -570,3 +570,59 @@ def test_pairs_the_schedule_cannot_keep_apart_are_named(plan6: FlightPlan) -> No
     assert "warning: sysid 3 and 4 hold only 8.0 m apart (10 m minimum)" in said
     assert "warning: sysid 1 and 2 come within " in said
     assert "into the return: no order of returns keeps them apart" in said
+
+
+def test_a_vehicle_leaving_its_hold_by_itself_is_warned_about_once(
+    plan6: FlightPlan,
+) -> None:
+    """Two vehicles as far out on one layer: their landings are timed one
+    after the other. The one waiting switches to RTL by itself (a battery
+    failsafe): said once, and not commanded (a pilot's switch is the
+    pilot's)."""
+    held = _held_and_still(plan6, {1: (300.0, 0.0, 100.0), 2: (0.0, 300.0, 100.0)})
+    assert held.returns is not None
+    waiting = [s for s, d in held.returns.delays_s.items() if d > 0]
+    assert len(waiting) == 1
+    s = waiting[0]
+    sent = held.handle(s, _from(heartbeat(6), s), 2.5)
+    sent += held.handle(s, _from(heartbeat(6), s), 3.5)
+    assert sent == []
+    warnings = [e for e in held.events if "left its hold" in e]
+    assert warnings == [
+        f"warning: sysid {s} left its hold before its time (custom mode 6): the "
+        "others' returns were timed with it holding"
+    ]
+
+
+def _battery(sysid: int, pct: int) -> Message:
+    return _from(
+        mavlink2.MAVLink_battery_status_message(
+            id=0,
+            battery_function=0,
+            type=0,
+            temperature=0,
+            voltages=[0] * 10,
+            current_battery=-1,
+            current_consumed=-1,
+            energy_consumed=-1,
+            battery_remaining=pct,
+        ),
+        sysid,
+    )
+
+
+def test_a_vehicle_whose_battery_may_not_last_its_wait_is_warned_about(
+    plan6: FlightPlan,
+) -> None:
+    """Its hold and way home priced as the plan prices flight (e_mo per
+    metre, the hover power per second held): 1 % of a 300 kJ battery does
+    not cover 300 m home and the landing; 90 % does."""
+    held = _held_and_still(
+        plan6,
+        {1: (300.0, 0.0, 100.0), 2: (0.0, 300.0, 100.0)},
+        first=(_battery(1, 1), _battery(2, 90)),
+    )
+    said = [e for e in held.events if "battery failsafe" in e]
+    assert len(said) == 1
+    assert said[0].startswith("warning: sysid 1: holding ")
+    assert "and 1 % of the 300 kJ battery is 3.0 kJ" in said[0]

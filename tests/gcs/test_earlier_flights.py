@@ -13,6 +13,7 @@ armed for it, also through loss and after ``gcs fly --resume``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +25,10 @@ from gcs.delivery import FROM_BOOT, REPLAY_COMMAND, DeliveryLedger, FlightStart
 from gcs.fleet_flight import FlightOptions, FlightResult, fly, open_flight
 from gcs.flight import FlightPlan
 from gcs.journal import Sample, SampleKey, read_journal
+from gcs.link import Received
 from gcs.localization import locate_samples
 from gcs.mavlink import GCS_SYSID
-from gcs.session import join, upload_missions, verify_missions
+from gcs.session import Say, join, quiet, upload_missions, verify_missions
 from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
 from gcs.tlog_samples import (
     EarlierFlight,
@@ -298,13 +300,23 @@ def fly_from(
     out: Path,
     *,
     resume: bool = False,
+    start_late: bool = False,
     max_flight_s: float = 3600.0,
     settle_s: float = 2.0,
+    watch: Callable[[Received], None] | None = None,
+    say: Say = quiet,
 ) -> FlightResult:
-    """``gcs fly OUT`` (``--resume``) on the simulator's vehicles in memory:
-    the flight's files in ``out``, the collector fed from the connection on,
-    every frame in the tlog."""
+    """``gcs fly OUT`` (``--resume``, ``--start-late``) on the simulator's
+    vehicles in memory, as :func:`gcs.fleet_flight.fly_mission` runs it: the
+    flight's files in ``out``, the collector fed from the connection on (and
+    ``watch``, with every message), every frame in the tlog."""
     options = FlightOptions(settle_s=settle_s, max_flight_s=max_flight_s)
+
+    def feed(rec: Received) -> None:
+        files.feed(rec)
+        if watch is not None:
+            watch(rec)
+
     with (
         open_flight(fp, out, resume=resume) as files,
         join(
@@ -313,13 +325,24 @@ def fly_from(
             clock=sim.clock,
             timeout_s=10.0,
             tap=files.tlog.write,
-            on_message=files.feed,
+            on_message=feed,
         ) as fleet,
     ):
         if not resume:
-            upload_missions(fleet, fp, on_message=files.feed)
-            verify_missions(fleet, fp, on_message=files.feed)
-        return fly(fp, fleet, files.collector, options, resume=resume, feed=files.feed)
+            upload_missions(fleet, fp, on_message=feed)
+        if not resume or start_late:
+            verify_missions(fleet, fp, on_message=feed)
+        return fly(
+            fp,
+            fleet,
+            files.collector,
+            options,
+            resume=resume,
+            start_late=start_late,
+            flown=files.flown,
+            feed=feed,
+            say=say,
+        )
 
 
 def sampled(sim: MemorySim, fp: FlightPlan, after: dict[int, int]) -> set[SampleKey]:

@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.fleet_flight import FlightOptions, FlightResult, fly, open_flight
+from gcs.fleet_flight import FlightResult
 from gcs.flight import FlightPlan, Phase, VehicleFlight
 from gcs.link import Received
-from gcs.session import join, upload_missions, verify_missions
+from tests.gcs import test_earlier_flights as earlier
 from tests.gcs.test_memory_link import _plan, memory_sim
 from tests.memory_sim import MemorySim
 
@@ -40,44 +40,27 @@ def fly_from(
     start_late: bool = False,
     max_flight_s: float = 3600.0,
 ) -> FlightResult:
-    """``gcs fly OUT`` (``--resume``, ``--start-late``) in memory, as
-    :func:`gcs.fleet_flight.fly_mission` runs it; each vehicle's height
-    above its home goes to ``heights`` with the fleet's time."""
-    options = FlightOptions(settle_s=1.0, max_flight_s=max_flight_s)
+    """``gcs fly OUT`` in memory (:func:`tests.gcs.test_earlier_flights.fly_from`);
+    each vehicle's height above its home goes to ``heights`` with the fleet's
+    time."""
 
-    def feed(rec: Received) -> None:
-        files.feed(rec)
+    def watch(rec: Received) -> None:
         if isinstance(rec.msg, mavlink2.MAVLink_global_position_int_message):
             heights.setdefault(rec.sysid, []).append(
                 (rec.time_s, rec.msg.relative_alt / 1000.0)
             )
 
-    with (
-        open_flight(fp, out, resume=resume) as files,
-        join(
-            fp,
-            [sim.link()],
-            clock=sim.clock,
-            timeout_s=10.0,
-            tap=files.tlog.write,
-            on_message=feed,
-        ) as fleet,
-    ):
-        if not resume:
-            upload_missions(fleet, fp, on_message=feed)
-        if not resume or start_late:
-            verify_missions(fleet, fp, on_message=feed)
-        return fly(
-            fp,
-            fleet,
-            files.collector,
-            options,
-            resume=resume,
-            start_late=start_late,
-            flown=files.flown,
-            feed=feed,
-            say=say,
-        )
+    return earlier.fly_from(
+        fp,
+        sim,
+        out,
+        resume=resume,
+        start_late=start_late,
+        max_flight_s=max_flight_s,
+        settle_s=1.0,
+        watch=watch,
+        say=say,
+    )
 
 
 def airborne(heights: Heights, sysid: int) -> tuple[float, float] | None:

@@ -205,3 +205,24 @@ def test_the_batched_clearance_is_each_pairs_closest_approach(
     pairs = [a.distance_m for t in trs if (a := closest_approach(way, t)) is not None]
     want = min(pairs, default=math.inf)
     assert placed.clearance(way) == pytest.approx(want, rel=1e-9, abs=1e-9)
+
+
+def test_the_abort_energy_is_the_hold_the_way_and_the_landing() -> None:
+    """300 m at e_mo, a 40 s hold and the 5 s loiter at the hover power, the
+    climb-free landing from 100 m at the hover power over its time (or per
+    metre with a fitted vertical constant)."""
+    starts = {1: (300.0, 0.0, 100.0), 2: (0.0, 300.0, 100.0)}
+    launch = {1: (0.0, 0.0, 0.0), 2: (0.0, 0.0, 0.0)}
+    r = schedule_returns(starts, launch, TIMING, PARAMS)
+    s = max(r.delays_s, key=lambda k: r.delays_s[k])
+    d = r.delays_s[s]
+    assert d > 0  # the same landing spot: one waits
+    from planner.returns import abort_energy_j
+
+    landing_s = 90.0 / 1.5 + 8.0 / 0.5
+    e = abort_energy_j(r.trajectories[s], d, move_j_per_m=13.19, hover_w=150.0)
+    assert e == pytest.approx(13.19 * 300 + 150.0 * (d + 5.0 + landing_s))
+    fitted = abort_energy_j(
+        r.trajectories[s], d, move_j_per_m=13.19, hover_w=150.0, vertical_j_per_m=40.0
+    )
+    assert fitted == pytest.approx(13.19 * 300 + 150.0 * (d + 5.0) + 40.0 * 98.0)
