@@ -788,7 +788,9 @@ def _held_return(
             say(
                 "rtl: interrupted: sysid "
                 + ", ".join(map(str, left))
-                + " still hold where they are; send them home with 'gcs rtl --now'"
+                + " still hold where they are: 'gcs rtl' again times their "
+                "returns from where they are now, 'gcs rtl --now' sends them at "
+                "once"
             )
         raise
     for s, a in held.finals.items():

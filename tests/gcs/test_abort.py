@@ -626,3 +626,33 @@ def test_a_vehicle_whose_battery_may_not_last_its_wait_is_warned_about(
     assert len(said) == 1
     assert said[0].startswith("warning: sysid 1: holding ")
     assert "and 1 % of the 300 kJ battery is 3.0 kJ" in said[0]
+
+
+def test_ctrl_c_while_vehicles_hold_names_them_and_what_to_run(
+    plan6: FlightPlan, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Ctrl-C once the returns are timed (here: as the schedule is said):
+    the interrupt goes on, and the vehicles not yet sent are named with the
+    commands that bring them home."""
+    sim = memory_sim(plan6, flight=CRUISE)
+    streams = StreamService(only=frozenset(plan6.sysids))
+    timed: list[str] = []
+
+    def listen(text: str) -> None:
+        say(text)
+        if "schedule of the RTLs" in text and not timed:
+            timed.append(text)
+            raise KeyboardInterrupt
+
+    with sim.fleet(streams=streams) as fleet:
+        fly_for(plan6, sim, fleet, 3.0)
+        with pytest.raises(KeyboardInterrupt):
+            abort_fleet(fleet, plan6.sysids, plan=plan6, say=listen)
+    assert timed
+    waiting = [s for s in plan6.sysids if f"sysid {s} in " in timed[0]]
+    assert waiting  # some vehicle waits its turn
+    err = capsys.readouterr().err
+    line = next(x for x in err.splitlines() if x.startswith("rtl: interrupted: "))
+    assert line.startswith("rtl: interrupted: sysid " + ", ".join(map(str, waiting)))
+    assert "'gcs rtl' again times their returns from where they are now" in line
+    assert "'gcs rtl --now' sends them at once" in line
