@@ -327,23 +327,10 @@ STILL_M_S = 0.5
 
 @dataclass(frozen=True, slots=True)
 class _Fix:
-    """A vehicle's latest GLOBAL_POSITION_INT: where, how fast, when heard."""
+    """A vehicle's latest position report with an estimate, and when it came."""
 
-    lat_deg: float
-    lon_deg: float
-    relative_alt_m: float
-    speed_m_s: float
+    at: mavlink.GlobalPosition
     received_s: float
-
-
-def _fix_of(msg: mavlink2.MAVLink_global_position_int_message, now_s: float) -> _Fix:
-    return _Fix(
-        lat_deg=msg.lat / 1e7,
-        lon_deg=msg.lon / 1e7,
-        relative_alt_m=msg.relative_alt / 1000.0,
-        speed_m_s=math.sqrt(msg.vx**2 + msg.vy**2 + msg.vz**2) / 100.0,
-        received_s=now_s,
-    )
 
 
 @dataclass(slots=True, kw_only=True)
@@ -438,8 +425,10 @@ class HeldReturn:
             self._beat[sysid] = msg
             self._check_still_held(sysid, msg)
         elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
-            self._fix[sysid] = _fix_of(msg, now_s)
-            self._clock[sysid].observe(int(msg.time_boot_ms), now_s)
+            report = mavlink.global_position(msg)
+            self._clock[sysid].observe(report.time_boot_ms, now_s)
+            if report.estimated:
+                self._fix[sysid] = _Fix(report, now_s)
         elif isinstance(msg, mavlink2.MAVLink_battery_status_message):
             if 0 <= int(msg.battery_remaining) <= 100:
                 self._battery_pct[sysid] = int(msg.battery_remaining)
@@ -523,7 +512,7 @@ class HeldReturn:
             still = (
                 fix is not None
                 and fix.received_s > since
-                and (fix.speed_m_s < STILL_M_S)
+                and fix.at.speed_m_s < STILL_M_S
             )
             if not still and now_s - since < self.settle_s:
                 return False
@@ -540,16 +529,19 @@ class HeldReturn:
             fix = self._fix.get(s)
             if fix is None:
                 out += self._send_home(
-                    s, now_s, why="no position report: sent now, outside the schedule"
+                    s,
+                    now_s,
+                    why="no position estimate reported: sent now, outside the schedule",
                 )
                 continue
-            e, n, _ = frame.to_enu([fix.lat_deg, fix.lon_deg, home.alt_m])
-            start = (float(e), float(n), launch[s][2] + fix.relative_alt_m)
+            at = fix.at
+            e, n, _ = frame.to_enu([at.lat_deg, at.lon_deg, home.alt_m])
+            start = (float(e), float(n), launch[s][2] + at.relative_alt_m)
             if not all(math.isfinite(v) for v in start):
                 out += self._send_home(
                     s,
                     now_s,
-                    why=f"position {fix.lat_deg:.7f}, {fix.lon_deg:.7f} is not on "
+                    why=f"position {at.lat_deg:.7f}, {at.lon_deg:.7f} is not on "
                     "the map: sent now, outside the schedule",
                 )
                 continue

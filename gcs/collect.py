@@ -73,7 +73,7 @@ from gcs.delivery import (
 )
 from gcs.flight import AIRBORNE_M, WaypointInfo
 from gcs.journal import Sample, SampleKey, sample_key
-from gcs.mavlink import Message, text_of
+from gcs.mavlink import Message, global_position, text_of
 from gcs.rssi_names import COUNT_NAME, beacon_of, item_of
 
 __all__ = [
@@ -306,13 +306,9 @@ class Collector:
             self._heartbeat(sysid, msg, arrival)
         elif isinstance(msg, mavlink2.MAVLink_global_position_int_message):
             v = self._vehicle(sysid)
+            g = global_position(msg)
             p = Position(
-                int(msg.time_boot_ms),
-                int(msg.lat) / 1e7,
-                int(msg.lon) / 1e7,
-                int(msg.relative_alt) / 1000.0,
-                math.sqrt(int(msg.vx) ** 2 + int(msg.vy) ** 2 + int(msg.vz) ** 2)
-                / 100.0,
+                g.time_boot_ms, g.lat_deg, g.lon_deg, g.relative_alt_m, g.speed_m_s
             )
             last_ms = v.positions[-1].time_boot_ms if v.positions else v.after_ms
             if p.time_boot_ms < last_ms - REBOOT_BACK_MS:

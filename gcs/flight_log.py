@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import UsageError
 from gcs.flight import CAPACITY_PARAM, FlightPlan, load_flight_plan
-from gcs.mavlink import text_of
+from gcs.mavlink import global_position, text_of
 from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
 from planner.calibration import FlightRecord, TelemetrySample
 from planner.errors import InvalidScenarioError
@@ -92,16 +92,11 @@ def _decode(data: bytes, sysids: set[int], source: str) -> dict[int, _Vehicle]:
             continue  # the gcs's own frames, other systems
         v.messages += 1
         if isinstance(msg, mavlink2.MAVLink_global_position_int_message):
-            if msg.lat == 0 and msg.lon == 0:
-                continue  # no position estimate yet (ArduPilot sends zeros)
+            g = global_position(msg)
+            if not g.estimated:
+                continue  # no position estimate yet
             v.fixes.append(
-                (
-                    stamp_us,
-                    int(msg.time_boot_ms),
-                    msg.lat / 1e7,
-                    msg.lon / 1e7,
-                    msg.relative_alt / 1000.0,
-                )
+                (stamp_us, g.time_boot_ms, g.lat_deg, g.lon_deg, g.relative_alt_m)
             )
         elif isinstance(msg, mavlink2.MAVLink_mission_current_message):
             v.current.append((stamp_us, int(msg.seq)))

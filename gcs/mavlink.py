@@ -18,6 +18,8 @@ dialect only (DESIGN.md: common dialect only).
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -32,6 +34,7 @@ __all__ = [
     "MAVLINK_VERSION",
     "MAX_TEXT_CHUNKS",
     "CommandLong",
+    "GlobalPosition",
     "Message",
     "StatusTexts",
     "arm",
@@ -40,6 +43,7 @@ __all__ = [
     "disarm",
     "do_set_mode",
     "enum_name",
+    "global_position",
     "heartbeat",
     "mission_ack",
     "mission_clear_all",
@@ -77,6 +81,42 @@ _COMMAND_PARAMS = 7
 
 
 # -- reading ------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class GlobalPosition:
+    """A GLOBAL_POSITION_INT in units: the vehicle's ``time_boot_ms``, WGS84
+    degrees, ``alt_m`` AMSL, ``relative_alt_m`` above its home, and its
+    speed over ground and up or down (m/s)."""
+
+    time_boot_ms: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    relative_alt_m: float
+    speed_m_s: float
+
+    @property
+    def estimated(self) -> bool:
+        """False for the zeros ArduPilot sends before it has a position
+        estimate (latitude and longitude both 0)."""
+        return not (self.lat_deg == 0 and self.lon_deg == 0)
+
+
+def global_position(
+    msg: mavlink2.MAVLink_global_position_int_message,
+) -> GlobalPosition:
+    """The one reading of a GLOBAL_POSITION_INT (1e-7 degrees, millimetres,
+    cm/s) every part of the gcs goes through."""
+    vx, vy, vz = int(msg.vx), int(msg.vy), int(msg.vz)
+    return GlobalPosition(
+        time_boot_ms=int(msg.time_boot_ms),
+        lat_deg=int(msg.lat) / 1e7,
+        lon_deg=int(msg.lon) / 1e7,
+        alt_m=int(msg.alt) / 1000.0,
+        relative_alt_m=int(msg.relative_alt) / 1000.0,
+        speed_m_s=math.sqrt(vx * vx + vy * vy + vz * vz) / 100.0,
+    )
 
 
 def text_of(value: str | bytes) -> str:

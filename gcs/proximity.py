@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs.mavlink import global_position
 from gcs.vehicle_clock import BootClock
 from planner.types import GeoPoint
 
@@ -462,10 +463,11 @@ def _feed_fix(
     msg: mavlink2.MAVLink_global_position_int_message,
     time_s: float,
 ) -> None:
-    if msg.lat == 0 and msg.lon == 0:
-        return  # no position estimate yet (ArduPilot sends zeros)
-    enu = frame.to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
-    monitor.feed(sysid, time_s, enu, msg.relative_alt / 1000.0)
+    g = global_position(msg)
+    if not g.estimated:
+        return  # no position estimate yet
+    enu = frame.to_enu(g.lat_deg, g.lon_deg, g.alt_m)
+    monitor.feed(sysid, time_s, enu, g.relative_alt_m)
 
 
 def closest_in_tlog(

@@ -313,7 +313,7 @@ def schedule_returns(
         s: return_trajectory(s, starts_enu[s], launch_enu[s], timing, land=land)
         for s in air
     }
-    # blocked[u][w]: how close u's way home comes to w holding
+    # near[u, w]: how close u's way home comes to w holding
     held_at = np.array([starts_enu[s] for s in air], dtype=np.float64).reshape(-1, 3)
     near = np.array(
         [_path_to_points(ways[s].points_enu, held_at) for s in air], dtype=np.float64

@@ -13,6 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.abort import (
+    SETTLE_S,
     AbortFailedError,
     AbortResult,
     AbortState,
@@ -482,10 +483,12 @@ def _held_and_still(
     fp: FlightPlan,
     positions: dict[int, Message | tuple[float, float, float]],
     first: tuple[Message, ...] = (),
+    *,
+    timed: bool = True,
 ) -> HeldReturn:
     """Every vehicle of ``fp`` held (BRAKE confirmed) and reporting
     ``positions`` (ENU, or a message as it came) for 2 s, after ``first``:
-    the schedule made."""
+    the schedule made (unless not ``timed``)."""
     held = HeldReturn(fp=fp, sysids=tuple(positions), heartbeat_timeout_s=5.0)
     held.start(0.0)
     for msg in first:
@@ -500,7 +503,7 @@ def _held_and_still(
             msg = p if not isinstance(p, tuple) else _position(s, 1000 + 200 * k, p)
             held.handle(s, msg, at)
         held.poll(at)
-    assert held.returns is not None
+    assert (held.returns is not None) == timed
     return held
 
 
@@ -546,6 +549,23 @@ def test_a_position_off_the_map_is_sent_at_once_and_named(plan6: FlightPlan) -> 
     assert list(held.returns.delays_s) == [1]
     assert any("sysid 2: position 214.7483647" in e for e in held.events)
     assert "outside the schedule" in " ".join(held.events)
+
+
+def test_a_vehicle_without_a_position_estimate_is_sent_at_once(
+    plan6: FlightPlan,
+) -> None:
+    """ArduPilot's zeros (no estimate) are no position to time a return from:
+    after the settle wait the vehicle is sent at once, outside the schedule."""
+    zeros = _from(GPI(1000, 0, 0, 0, 0, 0, 0, 0, 0), 2)
+    held = _held_and_still(plan6, {1: (300.0, 0.0, 100.0), 2: zeros}, timed=False)
+    sent = held.poll(0.3 + SETTLE_S)
+    assert held.returns is not None
+    assert list(held.returns.delays_s) == [1]
+    assert (
+        "sysid 2: no position estimate reported: sent now, outside the schedule"
+        in held.events
+    )
+    assert sorted(s for s, _ in sent) == [1, 2]  # both sent RTL now
 
 
 def test_pairs_the_schedule_cannot_keep_apart_are_named(plan6: FlightPlan) -> None:

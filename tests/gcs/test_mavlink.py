@@ -132,3 +132,23 @@ def test_status_texts_cut_a_text_that_never_ends() -> None:
     for seq in range(3 * mavlink.MAX_TEXT_CHUNKS):
         out += texts.feed(_chunk(b"z" * 50, 9, seq % 256))
     assert out == ["z" * 50 * mavlink.MAX_TEXT_CHUNKS] * 3
+
+
+def test_a_global_position_in_units_and_ardupilots_zeros_are_no_estimate() -> None:
+    msg = mavlink2.MAVLink_global_position_int_message(
+        time_boot_ms=1234,
+        lat=473977420,
+        lon=85455940,
+        alt=588_123,
+        relative_alt=100_250,
+        vx=300,
+        vy=-400,
+        vz=0,
+        hdg=0,
+    )
+    g = mavlink.global_position(msg)
+    assert (g.time_boot_ms, g.lat_deg, g.lon_deg) == (1234, 47.397742, 8.545594)
+    assert (g.alt_m, g.relative_alt_m, g.speed_m_s) == (588.123, 100.25, 5.0)
+    assert g.estimated
+    zeros = mavlink2.MAVLink_global_position_int_message(0, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert not mavlink.global_position(zeros).estimated
