@@ -161,15 +161,17 @@ class VehicleAbort:
     def px4(self) -> bool:
         return self.autopilot == mavlink2.MAV_AUTOPILOT_PX4
 
+    def _numbers(self) -> tuple[int, int]:
+        """The mode asked for: (ArduPilot custom mode, PX4 AUTO sub mode)."""
+        if self.hold:
+            return _ARDUPILOT_BRAKE, _PX4_LOITER
+        if self.land:
+            return _ARDUPILOT_LAND, _PX4_LAND
+        return _ARDUPILOT_RTL, _PX4_RTL
+
     def in_mode(self, custom_mode: int) -> bool:
         """Whether a HEARTBEAT's ``custom_mode`` is the mode asked for."""
-        px4_sub, ardupilot = (
-            (_PX4_LOITER, _ARDUPILOT_BRAKE)
-            if self.hold
-            else (_PX4_LAND, _ARDUPILOT_LAND)
-            if self.land
-            else (_PX4_RTL, _ARDUPILOT_RTL)
-        )
+        ardupilot, px4_sub = self._numbers()
         if self.px4:
             main = (custom_mode >> 16) & 0xFF
             sub = (custom_mode >> 24) & 0xFF
@@ -188,18 +190,11 @@ class VehicleAbort:
                 else mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
             )
             return mavlink.command_long(self.sysid, command, confirmation=self.tries)
+        ardupilot, px4_sub = self._numbers()
         if self.px4:
-            sub = _PX4_LOITER if self.hold else _PX4_LAND if self.land else _PX4_RTL
-            msg = mavlink.do_set_mode(self.sysid, _PX4_AUTO, sub)
+            msg = mavlink.do_set_mode(self.sysid, _PX4_AUTO, px4_sub)
         else:
-            number = (
-                _ARDUPILOT_BRAKE
-                if self.hold
-                else _ARDUPILOT_LAND
-                if self.land
-                else _ARDUPILOT_RTL
-            )
-            msg = mavlink.do_set_mode(self.sysid, number)
+            msg = mavlink.do_set_mode(self.sysid, ardupilot)
         msg.confirmation = min(self.tries, 255)
         return msg
 
@@ -361,7 +356,7 @@ class HeldReturn:
     settle_s: float = SETTLE_S
     holds: dict[int, VehicleAbort] = field(default_factory=dict)
     finals: dict[int, VehicleAbort] = field(default_factory=dict)
-    """Each vehicle's RTL/LAND (or its failed hold, never heard)."""
+    """Each vehicle's RTL/LAND (failed with its hold's cause when never heard)."""
     returns: Returns | None = None
     events: list[str] = field(default_factory=list)
     _fix: dict[int, _Fix] = field(default_factory=dict)
@@ -410,6 +405,22 @@ class HeldReturn:
 
     def result(self) -> AbortResult:
         return AbortResult(aborts=dict(self.finals), land=self.land)
+
+    @property
+    def intro(self) -> str:
+        return (
+            f"holding {len(self.sysids)} vehicle(s) where they are, then sending "
+            f"each to {self.mode} at its time, kept apart: sysid "
+            + ", ".join(map(str, self.sysids))
+        )
+
+    def event_lists(self) -> list[list[str]]:
+        """Its own events, then each hold's and each final abort's."""
+        return [
+            self.events,
+            *(a.events for a in self.holds.values()),
+            *(a.events for a in self.finals.values()),
+        ]
 
     def start(self, now_s: float) -> list[tuple[int, Message]]:
         for hold in self.holds.values():
@@ -649,6 +660,64 @@ def _schedule_text(returns: Returns, mode: str) -> str:
     )
 
 
+@dataclass(slots=True, kw_only=True)
+class _AtOnce:
+    """Every vehicle commanded at once, each as soon as it is heard: one
+    :class:`VehicleAbort` each, with :class:`HeldReturn`'s interface."""
+
+    sysids: tuple[int, ...]
+    land: bool = False
+    heartbeat_timeout_s: float = 10.0
+    retries: int = RETRIES
+    finals: dict[int, VehicleAbort] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.finals = {
+            s: VehicleAbort(
+                sysid=s,
+                land=self.land,
+                heartbeat_timeout_s=self.heartbeat_timeout_s,
+                retries=self.retries,
+            )
+            for s in self.sysids
+        }
+
+    @property
+    def intro(self) -> str:
+        return (
+            f"commanding {len(self.sysids)} vehicle(s) to {_mode_name(self.land)}: "
+            "sysid " + ", ".join(map(str, self.sysids))
+        )
+
+    @property
+    def done(self) -> bool:
+        return all(a.done for a in self.finals.values())
+
+    @property
+    def holding(self) -> list[int]:
+        return []
+
+    def result(self) -> AbortResult:
+        return AbortResult(aborts=dict(self.finals), land=self.land)
+
+    def event_lists(self) -> list[list[str]]:
+        return [a.events for a in self.finals.values()]
+
+    def start(self, now_s: float) -> list[tuple[int, Message]]:
+        for a in self.finals.values():
+            a.start(now_s)
+        return []
+
+    def handle(
+        self, sysid: int, msg: Message, now_s: float
+    ) -> list[tuple[int, Message]]:
+        one = self.finals.get(sysid)
+        return [] if one is None else [(sysid, m) for m in one.handle(msg, now_s)]
+
+    def poll(self, now_s: float) -> list[tuple[int, Message]]:
+        return [(s, m) for s, a in self.finals.items() for m in a.poll(now_s)]
+
+
 def abort_fleet(
     fleet: Fleet,
     sysids: Collection[int],
@@ -665,117 +734,62 @@ def abort_fleet(
     to ``say`` as it happens. With ``plan`` (one with separation measures)
     and more than one vehicle, the vehicles are held first and sent one by
     one (:class:`HeldReturn`); otherwise all at once, each commanded as soon
-    as it is heard.
+    as it is heard. A vehicle ``fleet`` has heard already is commanded at
+    once.
 
     Raises
     ------
     KeyboardInterrupt
         Ctrl-C, after saying which vehicles are left holding.
     """
-    if plan is not None and plan.record.safety is not None and len(set(sysids)) > 1:
-        return _held_return(
-            fleet,
-            HeldReturn(
-                fp=plan,
-                sysids=tuple(sorted(set(sysids))),
-                land=land,
-                heartbeat_timeout_s=heartbeat_timeout_s,
-                retries=retries,
-            ),
-            on_message=on_message,
-            say=say,
+    chosen = tuple(sorted(set(sysids)))
+    machine: HeldReturn | _AtOnce
+    if plan is not None and plan.record.safety is not None and len(chosen) > 1:
+        machine = HeldReturn(
+            fp=plan,
+            sysids=chosen,
+            land=land,
+            heartbeat_timeout_s=heartbeat_timeout_s,
+            retries=retries,
         )
-    now = fleet.clock()
-    aborts = {
-        s: VehicleAbort(
-            sysid=s, land=land, heartbeat_timeout_s=heartbeat_timeout_s, retries=retries
+    else:
+        machine = _AtOnce(
+            sysids=chosen,
+            land=land,
+            heartbeat_timeout_s=heartbeat_timeout_s,
+            retries=retries,
         )
-        for s in sorted(set(sysids))
-    }
-    said: dict[int, int] = {}
-
-    def tell() -> None:
-        for s, a in aborts.items():
-            for event in a.events[said.get(s, 0) :]:
-                say(f"rtl: {event}")
-            said[s] = len(a.events)
-
-    for s, a in aborts.items():
-        a.start(now)
-        heartbeat = fleet.heartbeat_of(s)
-        if heartbeat is not None:
-            for out in a.handle(heartbeat, now):
-                fleet.send(out, s)
-    say(
-        f"rtl: commanding {len(aborts)} vehicle(s) to {_mode_name(land)}: sysid "
-        + ", ".join(map(str, aborts))
-    )
-    while not all(a.done for a in aborts.values()):
-        for rec in fleet.poll(0.02):
-            if on_message is not None:
-                on_message(rec)
-            one = aborts.get(rec.sysid)
-            if one is not None and rec.routable:
-                for out in one.handle(rec.msg, rec.time_s):
-                    fleet.send(out, rec.sysid)
-        now = fleet.clock()
-        for s, a in aborts.items():
-            for out in a.poll(now):
-                fleet.send(out, s)
-        tell()
-    for s, a in aborts.items():
-        if a.cause is not None and a.state is AbortState.FAILED and a.tries == 0:
-            hint = fleet.signing_hint(s)
-            if hint is not None:
-                a.cause += f" ({hint})"
-    tell()
-    return AbortResult(aborts=aborts, land=land)
-
-
-def _held_return(
-    fleet: Fleet,
-    held: HeldReturn,
-    *,
-    on_message: Callable[[Received], None] | None,
-    say: Say,
-) -> AbortResult:
-    """Drive ``held`` over ``fleet`` to its end."""
     said: dict[int, int] = {}  # id of an event list -> how many were said
 
     def tell() -> None:
-        lists = [held.events, *(a.events for a in held.holds.values())]
-        lists += [a.events for a in held.finals.values()]
-        for events in {id(e): e for e in lists}.values():
+        for events in machine.event_lists():
             for event in events[said.get(id(events), 0) :]:
                 say(f"rtl: {event}")
             said[id(events)] = len(events)
 
+    def send(out: list[tuple[int, Message]]) -> None:
+        for sysid, msg in out:
+            fleet.send(msg, sysid)
+
     now = fleet.clock()
-    held.start(now)
-    for s in held.sysids:
+    send(machine.start(now))
+    for s in chosen:
         beat = fleet.heartbeat_of(s)
         if beat is not None:
-            for sysid, out in held.handle(s, beat, now):
-                fleet.send(out, sysid)
-    say(
-        f"rtl: holding {len(held.sysids)} vehicle(s) where they are, then sending "
-        f"each to {held.mode} at its time, kept apart: sysid "
-        + ", ".join(map(str, held.sysids))
-    )
+            send(machine.handle(s, beat, now))
+    say(f"rtl: {machine.intro}")
     try:
-        while not held.done:
+        while not machine.done:
             for rec in fleet.poll(0.02):
                 if on_message is not None:
                     on_message(rec)
                 if rec.routable:
-                    for sysid, out in held.handle(rec.sysid, rec.msg, rec.time_s):
-                        fleet.send(out, sysid)
-            for sysid, out in held.poll(fleet.clock()):
-                fleet.send(out, sysid)
+                    send(machine.handle(rec.sysid, rec.msg, rec.time_s))
+            send(machine.poll(fleet.clock()))
             tell()
     except KeyboardInterrupt:
         tell()
-        left = held.holding
+        left = machine.holding
         if left:
             say(
                 "rtl: interrupted: sysid "
@@ -785,13 +799,13 @@ def _held_return(
                 "once"
             )
         raise
-    for s, a in held.finals.items():
+    for s, a in machine.finals.items():
         if a.cause is not None and a.state is AbortState.FAILED and a.tries == 0:
             hint = fleet.signing_hint(s)
             if hint is not None:
                 a.cause += f" ({hint})"
     tell()
-    return held.result()
+    return machine.result()
 
 
 def return_home(

@@ -73,6 +73,7 @@ __all__ = [
     "FlightResult",
     "energy_note",
     "fly",
+    "fly_connected",
     "fly_mission",
     "keep_earlier_flight",
     "min_separation_of",
@@ -649,19 +650,11 @@ def fly_mission(
     progress: Progress | None = None,
     rtl_on_interrupt: bool = False,
 ) -> FlightResult:
-    """``gcs fly``: open the flight's files in ``out``, connect, check that
-    every mission on board is the plan's (unless ``resume`` without
-    ``start_late``: a vehicle started late flies what is on board), :func:`fly`.
+    """``gcs fly``: open the flight's files in ``out``, connect, and
+    :func:`fly_connected`.
 
-    ``rtl_on_interrupt``: on Ctrl-C (KeyboardInterrupt) during the flight,
-    command every vehicle to RTL over the same links and confirm it
-    (:func:`gcs.abort.abort_fleet`) before the interrupt goes on; without it
-    the vehicles are left flying their missions.
-
-    Raises what :func:`gcs.session.connect`, :func:`verify_missions`,
-    :func:`fly` and closing the files raise; KeyboardInterrupt after a
-    confirmed abort, :class:`gcs.abort.AbortFailedError` after one that some
-    vehicle did not confirm.
+    Raises what :func:`gcs.session.connect`, :func:`fly_connected` and
+    closing the files raise.
     """
     with (
         open_flight(fp, out, resume=resume, say=say) as files,
@@ -673,32 +666,71 @@ def fly_mission(
             position_hz=options.position_hz,
         ) as fleet,
     ):
-        if not resume or start_late:
-            verify_missions(fleet, fp, on_message=files.feed, progress=progress)
-        try:
-            return fly(
-                fp,
-                fleet,
-                files.collector,
-                options,
-                resume=resume,
-                start_late=start_late,
-                flown=files.flown,
-                feed=files.feed,
-                show=show,
-                say=say,
-            )
-        except KeyboardInterrupt:
-            if not rtl_on_interrupt:
-                raise
-            say(
-                "fly: interrupted: commanding every vehicle to RTL (--rtl-on-interrupt)"
-            )
-            aborted = abort_fleet(
-                fleet, fp.sysids, plan=fp, on_message=files.feed, say=say
-            )
-            report_abort(aborted, say=say)
-            raise InterruptAborted from None
+        return fly_connected(
+            fp,
+            fleet,
+            files,
+            options,
+            resume=resume,
+            start_late=start_late,
+            say=say,
+            show=show,
+            progress=progress,
+            rtl_on_interrupt=rtl_on_interrupt,
+        )
+
+
+def fly_connected(
+    fp: FlightPlan,
+    fleet: Fleet,
+    files: FlightFiles,
+    options: FlightOptions,
+    *,
+    resume: bool = False,
+    start_late: bool = False,
+    say: Say = quiet,
+    show: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
+    rtl_on_interrupt: bool = False,
+) -> FlightResult:
+    """A flight over a connected ``fleet`` into ``files``: check that every
+    mission on board is the plan's (a new flight, or one that starts
+    vehicles late: ``resume`` with ``start_late``; a plain resume flies what
+    is on board), then :func:`fly`.
+
+    ``rtl_on_interrupt``: on Ctrl-C (KeyboardInterrupt) during the flight,
+    command every vehicle home over the same links and confirm it
+    (:func:`gcs.abort.abort_fleet`, kept apart by the plan's separation)
+    before the interrupt goes on; without it the vehicles are left flying
+    their missions.
+
+    Raises what :func:`verify_missions` and :func:`fly` raise;
+    KeyboardInterrupt after a confirmed abort,
+    :class:`gcs.abort.AbortFailedError` after one that some vehicle did not
+    confirm.
+    """
+    if not resume or start_late:
+        verify_missions(fleet, fp, on_message=files.feed, progress=progress)
+    try:
+        return fly(
+            fp,
+            fleet,
+            files.collector,
+            options,
+            resume=resume,
+            start_late=start_late,
+            flown=files.flown,
+            feed=files.feed,
+            show=show,
+            say=say,
+        )
+    except KeyboardInterrupt:
+        if not rtl_on_interrupt:
+            raise
+        say("fly: interrupted: commanding every vehicle to RTL (--rtl-on-interrupt)")
+        aborted = abort_fleet(fleet, fp.sysids, plan=fp, on_message=files.feed, say=say)
+        report_abort(aborted, say=say)
+        raise InterruptAborted from None
 
 
 def summary_rows(fp: FlightPlan, result: FlightResult) -> str:

@@ -21,7 +21,7 @@ and this module says, from the held positions, when each one leaves (pure):
   ``delay_step_s``, at which its way home keeps the minimum plus
   :data:`planner.separation.PLAN_MARGIN_M` from every vehicle timed before
   it (holding, then on its way), leaving up to ``takeoff_tolerance_s`` early
-  or late: the search of the takeoff stagger. Past the last landing of those
+  or late: the search of the takeoff stagger, on its exact kernel. Past the last landing of those
   the air is clear, so the search ends. Two vehicles held closer than the
   minimum are not the schedule's to fix: only the ways home are timed.
 - **Closing check**: every pair's closest approach over the whole abort
@@ -35,8 +35,8 @@ obstacle. Times are seconds after the fleet is held, on the vehicles' clock.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
@@ -47,10 +47,12 @@ from planner.separation import (
     PLAN_MARGIN_M,
     SHIFT_STEP_S,
     Approach,
+    Knots,
     SafetyParams,
     Trajectory,
-    _closest_and_under,
-    _search_delay,
+    closest_and_under,
+    search_delay,
+    segment_minima,
 )
 from planner.timing import Timing
 from planner.types import FloatArray
@@ -142,7 +144,6 @@ class Returns:
     trajectories: Mapping[int, Trajectory]
     closest: Approach | None
     conflicts: tuple[Approach, ...]
-    land: bool = False
 
     @property
     def end_s(self) -> float:
@@ -195,71 +196,48 @@ def _held(tr: Trajectory, lead_s: float, depart_s: float) -> Trajectory:
 
 @dataclass(slots=True)
 class _Placed:
-    """The trajectories timed so far, padded to one knot count (the last
-    knot repeated), so a way's clearance to all of them is one array
-    computation: ``times`` (n, K), ``points`` (n, K, 3)."""
+    """The trajectories timed so far. A way's clearance to all of them is
+    one call of the stagger's exact kernel
+    (:func:`planner.separation.segment_minima`) on every pair of a way
+    segment and a timed one, the way shifted in time."""
 
-    times: FloatArray
-    points: FloatArray
-    n: int = 0
-
-    @classmethod
-    def empty(cls, capacity: int, knots: int) -> _Placed:
-        return cls(np.zeros((capacity, knots)), np.zeros((capacity, knots, 3)))
+    trs: list[Trajectory] = field(default_factory=list)
 
     def add(self, tr: Trajectory) -> None:
-        k = len(tr.times_s)
-        self.times[self.n, :k] = tr.times_s
-        self.times[self.n, k:] = tr.times_s[-1]
-        self.points[self.n, :k] = tr.points_enu
-        self.points[self.n, k:] = tr.points_enu[-1]
-        self.n += 1
+        self.trs.append(tr)
 
     @property
     def end_s(self) -> float:
-        return float(self.times[: self.n, -1].max()) if self.n else 0.0
+        return max((float(t.times_s[-1]) for t in self.trs), default=0.0)
 
-    def clearance(self, tr: Trajectory) -> float:
-        """The least distance between ``tr`` and any placed trajectory while
-        both fly (inf: never together): what
-        :func:`~planner.separation.closest_approach` gives against each, at
-        once. On each interval between the union of their knots both move
-        linearly, so the minimum is a clipped quadratic's."""
-        if self.n == 0:
-            return math.inf
-        pt, pp = self.times[: self.n], self.points[: self.n]
-        wt, wp = tr.times_s, tr.points_enu
-        lo = np.maximum(pt[:, 0], wt[0])
-        hi = np.minimum(pt[:, -1], wt[-1])
-        keep = hi >= lo
-        if not keep.any():
-            return math.inf
-        pt, pp, lo, hi = pt[keep], pp[keep], lo[keep], hi[keep]
-        every = np.concatenate([pt, np.broadcast_to(wt, (len(pt), len(wt)))], axis=1)
-        t = np.clip(np.sort(every, axis=1), lo[:, None], hi[:, None])
-        a = np.stack([np.interp(t, wt, wp[:, c]) for c in range(3)], axis=-1)
-        rel = a - _interp_rows(pt, pp, t)
-        d0, delta = rel[:, :-1], np.diff(rel, axis=1)
-        dd = np.einsum("nij,nij->ni", delta, delta)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            s = np.where(dd > 0, -np.einsum("nij,nij->ni", d0, delta) / dd, 0.0)
-        gap = d0 + np.clip(s, 0.0, 1.0)[..., None] * delta
-        return float(np.sqrt(np.einsum("nij,nij->ni", gap, gap).min()))
+    def against(self, way: Trajectory, reach_m: float) -> Callable[[float], float]:
+        """``shift_s -> `` the least distance between ``way``, ``shift_s``
+        later, and any timed trajectory while both fly, exact when under
+        ``reach_m`` (what the delay search needs); inf when none comes that
+        close. Segment pairs whose boxes lie ``reach_m`` or more apart are
+        left out: no shift in time brings them nearer."""
+        if not self.trs:
+            return lambda shift_s: math.inf
+        kn = Knots.of([*self.trs, way])
+        ends = np.append(kn.start[1:], len(kn.times))  # one past each last knot
+        firsts = [np.arange(a, b - 1) for a, b in zip(kn.start, ends, strict=True)]
+        a = np.concatenate(firsts[:-1])  # the timed trajectories' segments
+        b = firsts[-1]  # the way's
+        a, b = np.repeat(a, len(b)), np.tile(b, len(a))
+        lo = np.minimum(kn.points[:-1], kn.points[1:])
+        hi = np.maximum(kn.points[:-1], kn.points[1:])
+        gap = np.maximum(0.0, np.maximum(lo[b] - hi[a], lo[a] - hi[b]))
+        near = np.einsum("ij,ij->i", gap, gap) < reach_m * reach_m
+        a, b = a[near], b[near]
+        zero = np.zeros(len(a))
 
+        def clearance(shift_s: float) -> float:
+            if not len(a):
+                return math.inf
+            dist, _, _, _, both = segment_minima(kn, a, zero, b, zero + shift_s)
+            return float(dist[both].min()) if both.any() else math.inf
 
-def _interp_rows(times: FloatArray, points: FloatArray, t: FloatArray) -> FloatArray:
-    """Trajectory ``i`` (``times`` (n, K), ``points`` (n, K, 3)) at its times
-    ``t[i]`` (n, U), clamped to its knots."""
-    k = times.shape[1]
-    i = np.clip((times[:, None, :] <= t[:, :, None]).sum(axis=2) - 1, 0, k - 2)
-    rows = np.arange(len(times))[:, None]
-    t0, t1 = times[rows, i], times[rows, i + 1]
-    span = t1 - t0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = np.clip(np.where(span > 0, (t - t0) / span, 0.0), 0.0, 1.0)
-    p0, p1 = points[rows, i], points[rows, i + 1]
-    out: FloatArray = p0 + f[..., None] * (p1 - p0)
-    return out
+        return clearance
 
 
 def _path_to_points(path: FloatArray, points: FloatArray) -> FloatArray:
@@ -322,8 +300,7 @@ def schedule_returns(
     lead = _hold_lead_s(params)
     h = SHIFT_STEP_S
     pending = list(range(len(air)))
-    knots = 1 + max((len(w.times_s) for w in ways.values()), default=1)
-    placed = _Placed.empty(len(air), knots)
+    placed = _Placed()
     delays: dict[int, float] = dict.fromkeys(on_ground, 0.0)
     order: list[int] = []
     whole: dict[int, Trajectory] = {}
@@ -339,15 +316,17 @@ def schedule_returns(
 
         # Its way home against theirs and their holds; its own hold was kept
         # clear of their ways when they were given their times.
-        def at(k: int, way: Trajectory = way) -> float:
-            return placed.clearance(way.shifted(k * h))
+        clearance = placed.against(way, sep)
 
-        d = _search_delay(0.0, placed.end_s, params, at) if placed.n else 0.0
+        def at(k: int, clearance: Callable[[float], float] = clearance) -> float:
+            return clearance(k * h)
+
+        d = search_delay(0.0, placed.end_s, params, at) if placed.trs else 0.0
         delays[s] = d
         order.append(s)
         whole[s] = _held(way, lead, d)
         placed.add(whole[s])
-    closest, conflicts = _closest_and_under(
+    closest, conflicts = closest_and_under(
         [whole[s] for s in sorted(whole)], params.min_separation_m
     )
     return Returns(
@@ -357,5 +336,4 @@ def schedule_returns(
         trajectories=MappingProxyType(dict(sorted(whole.items()))),
         closest=closest,
         conflicts=conflicts,
-        land=land,
     )

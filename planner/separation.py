@@ -44,7 +44,7 @@ The model (pure, over a :class:`~planner.types.Plan` and its
   trajectories the relative position is linear on each interval between the
   union of their knots, so the exact minimum distance on each interval is the
   clipped minimum of a quadratic; no sampling.
-- **At scale** (:func:`_staggered`, :func:`_closest_and_under`): the same
+- **At scale** (:func:`_staggered`, :func:`closest_and_under`): the same
   delays and the same closest pairs as checking every pair at every shift
   (:func:`_stagger`, :func:`fleet_closest`: the reference the tests compare
   against), but only segments that come near are checked: every trajectory
@@ -57,6 +57,10 @@ The model (pure, over a :class:`~planner.types.Plan` and its
   than 8 minutes before. A ``stop`` criterion bounds the search
   (:func:`deconflict`): the vehicles it leaves take off one after another's
   landing, which is safe but long.
+
+:class:`Knots`, :func:`segment_minima`, :func:`search_delay` and
+:func:`closest_and_under` are shared with :mod:`planner.returns`, which
+times an abort's returns with the same search (not in ``__all__``).
 
 Energy: the climbs are charged at ``climb_j_per_m`` per metre up and down
 (:func:`climb_j_per_m`: the model's fitted ``vertical_j_per_m``, or, when it is
@@ -539,7 +543,7 @@ def _stagger(
         return nominal[k]
 
     clear_after = max((p.times_s[-1] for p in placed), default=0.0)
-    return _search_delay(float(tr.times_s[0]), float(clear_after), params, at)
+    return search_delay(float(tr.times_s[0]), float(clear_after), params, at)
 
 
 _EPS_M = 1e-6
@@ -696,7 +700,7 @@ def _near_pairs(
 
 
 @dataclass(frozen=True, slots=True)
-class _Knots:
+class Knots:
     """Every trajectory's knots in flat arrays (``start[o]``: its first)."""
 
     times: FloatArray
@@ -704,7 +708,7 @@ class _Knots:
     start: IntArray
 
     @classmethod
-    def of(cls, trs: Sequence[Trajectory]) -> _Knots:
+    def of(cls, trs: Sequence[Trajectory]) -> Knots:
         sizes = [len(tr.times_s) for tr in trs]
         start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
         return cls(
@@ -714,8 +718,8 @@ class _Knots:
         )
 
 
-def _segment_minima(
-    kn: _Knots,
+def segment_minima(
+    kn: Knots,
     a: IntArray,
     shift_a: FloatArray,
     b: IntArray,
@@ -756,7 +760,7 @@ def _segment_minima(
     return dist, when, pos_a, pos_b, both
 
 
-def _search_delay(
+def search_delay(
     start_s: float,
     clear_after_s: float,
     params: SafetyParams,
@@ -860,7 +864,7 @@ def _window_extremes(
 class _NearSegments:
     """Segment pairs of two trajectories that come within reach somewhere:
     the first knots ``knot_a`` of the later trajectory (``owner_a``) and
-    ``knot_b`` of the earlier one (into :class:`_Knots`), and the window
+    ``knot_b`` of the earlier one (into :class:`Knots`), and the window
     ``[lo_s, hi_s]`` of delays of the later relative to the earlier at which
     some pair of their near pieces shares time; sorted by ``owner_a``."""
 
@@ -873,7 +877,7 @@ class _NearSegments:
 
     @classmethod
     def find(
-        cls, pcs: _Pieces, kn: _Knots, reach_m: float, within_m: float
+        cls, pcs: _Pieces, kn: Knots, reach_m: float, within_m: float
     ) -> _NearSegments:
         # Of the near pairs, only pieces that really come within_m of each
         # other, a block at a time (each needs a dozen (n, 3) temporaries);
@@ -918,7 +922,7 @@ class _NearSegments:
 
 
 def _shift_clearances(
-    kn: _Knots, near: _NearSegments, sel: slice, delays: FloatArray
+    kn: Knots, near: _NearSegments, sel: slice, delays: FloatArray
 ) -> tuple[int, FloatArray]:
     """The later trajectory's clearance from the scheduled ones (delayed by
     ``delays``) at every shift ``k`` :data:`SHIFT_STEP_S` at which its near
@@ -934,7 +938,7 @@ def _shift_clearances(
         return 0, np.zeros(0)
     pair = np.repeat(np.arange(len(k0)), cnt)
     k = np.repeat(k0, cnt) + np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    dist, *_, both = _segment_minima(
+    dist, *_, both = segment_minima(
         kn, near.knot_a[sel][pair], k * h, near.knot_b[sel][pair], db[pair]
     )
     k_min = int(k.min())
@@ -963,7 +967,7 @@ def _staggered(
     n = len(trs)
     piece_m = params.min_separation_m
     reach_m = params.min_separation_m + PLAN_MARGIN_M + piece_m + _EPS_M
-    kn = _Knots.of(trs)
+    kn = Knots.of(trs)
     near = _NearSegments.find(
         _Pieces.cut(trs, piece_m), kn, reach_m, params.min_separation_m + PLAN_MARGIN_M
     )
@@ -986,7 +990,7 @@ def _staggered(
             i = k - k_min
             return float(clear[i]) if 0 <= i < len(clear) else math.inf
 
-        delays[a] = _search_delay(start, clear_after, params, at)
+        delays[a] = search_delay(start, clear_after, params, at)
     return [float(x) for x in delays], cut
 
 
@@ -995,7 +999,7 @@ def _near_minima(trs: Sequence[Trajectory], radius_m: float) -> list[Approach]:
     pair that comes within ``radius_m``; pairs not listed stay farther."""
     piece_m = radius_m / 2
     pcs = _Pieces.cut(trs, piece_m, _PIECE_S)
-    kn = _Knots.of(trs)
+    kn = Knots.of(trs)
     later, earlier = _near_pairs(pcs, radius_m + piece_m + _EPS_M, _PIECE_S)
     if len(later) == 0:
         return []
@@ -1005,7 +1009,7 @@ def _near_minima(trs: Sequence[Trajectory], radius_m: float) -> list[Approach]:
     _, first = np.unique(ka * len(kn.times) + kb, return_index=True)
     oa, ob, ka, kb = oa[first], ob[first], ka[first], kb[first]
     zero = np.zeros(len(ka))
-    dist, when, pos_a, pos_b, both = _segment_minima(kn, ka, zero, kb, zero)
+    dist, when, pos_a, pos_b, both = segment_minima(kn, ka, zero, kb, zero)
     oa, ob, dist, when = oa[both], ob[both], dist[both], when[both]
     pos_a, pos_b = pos_a[both], pos_b[both]
     pair = oa * len(trs) + ob
@@ -1029,7 +1033,7 @@ def _near_minima(trs: Sequence[Trajectory], radius_m: float) -> list[Approach]:
     return out
 
 
-def _closest_and_under(
+def closest_and_under(
     trs: Sequence[Trajectory], under_m: float | None
 ) -> tuple[Approach | None, tuple[Approach, ...]]:
     """What :func:`fleet_closest` gives ``deconflict``: the closest pair, and
@@ -1111,12 +1115,12 @@ def deconflict(
         trajectory(plan, final, s, launch_enu=launch_enu[s], altitude_m=alts[s])
         for s in sysids
     ]
-    closest, conflicts = _closest_and_under(trs, sep)
+    closest, conflicts = closest_and_under(trs, sep)
     climb_j = climb_j_per_m(plan)
     home_enu = dict.fromkeys(sysids, (0.0, 0.0, 0.0))
     flat = dict.fromkeys(sysids, plan.params.altitude_m)
     plain = retime(plan, timing, launch_enu=home_enu, altitudes_m=flat, takeoff_s=zero)
-    plain_closest, _ = _closest_and_under(
+    plain_closest, _ = closest_and_under(
         [
             trajectory(plan, plain, s, launch_enu=home_enu[s], altitude_m=flat[s])
             for s in sysids

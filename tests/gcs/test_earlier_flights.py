@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,13 +23,18 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.collect import Collector
 from gcs.delivery import FROM_BOOT, REPLAY_COMMAND, DeliveryLedger, FlightStart
-from gcs.fleet_flight import FlightOptions, FlightResult, fly, open_flight
+from gcs.fleet_flight import (
+    FlightOptions,
+    FlightResult,
+    fly_connected,
+    open_flight,
+)
 from gcs.flight import FlightPlan
 from gcs.journal import Sample, SampleKey, read_journal
 from gcs.link import Received
 from gcs.localization import locate_samples
 from gcs.mavlink import GCS_SYSID
-from gcs.session import Say, join, quiet, upload_missions, verify_missions
+from gcs.session import Say, join, quiet, upload_missions
 from gcs.tlog import TlogScan, iter_tlog_messages, read_tlog_bytes
 from gcs.tlog_samples import (
     EarlierFlight,
@@ -307,42 +313,37 @@ def fly_from(
     say: Say = quiet,
 ) -> FlightResult:
     """``gcs fly OUT`` (``--resume``, ``--start-late``) on the simulator's
-    vehicles in memory, as :func:`gcs.fleet_flight.fly_mission` runs it: the
-    flight's files in ``out``, the collector fed from the connection on (and
-    ``watch``, with every message), every frame in the tlog."""
+    vehicles in memory: the flight's files in ``out``, the missions uploaded
+    for a new flight, then :func:`gcs.fleet_flight.fly_connected` as ``gcs
+    fly`` runs it; ``watch`` gets every message the collector does."""
     options = FlightOptions(settle_s=settle_s, max_flight_s=max_flight_s)
+    with open_flight(fp, out, resume=resume) as files:
+        collect = files.feed
 
-    def feed(rec: Received) -> None:
-        files.feed(rec)
-        if watch is not None:
-            watch(rec)
+        def feed(rec: Received) -> None:
+            collect(rec)
+            if watch is not None:
+                watch(rec)
 
-    with (
-        open_flight(fp, out, resume=resume) as files,
-        join(
+        with join(
             fp,
             [sim.link()],
             clock=sim.clock,
             timeout_s=10.0,
             tap=files.tlog.write,
             on_message=feed,
-        ) as fleet,
-    ):
-        if not resume:
-            upload_missions(fleet, fp, on_message=feed)
-        if not resume or start_late:
-            verify_missions(fleet, fp, on_message=feed)
-        return fly(
-            fp,
-            fleet,
-            files.collector,
-            options,
-            resume=resume,
-            start_late=start_late,
-            flown=files.flown,
-            feed=feed,
-            say=say,
-        )
+        ) as fleet:
+            if not resume:
+                upload_missions(fleet, fp, on_message=feed)
+            return fly_connected(
+                fp,
+                fleet,
+                replace(files, feed=feed),
+                options,
+                resume=resume,
+                start_late=start_late,
+                say=say,
+            )
 
 
 def sampled(sim: MemorySim, fp: FlightPlan, after: dict[int, int]) -> set[SampleKey]:

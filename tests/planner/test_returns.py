@@ -179,11 +179,12 @@ def test_the_closing_check_is_every_pair_and_free_ways_keep_the_minimum(
     seed=st.integers(0, 10_000),
     shift_s=st.floats(-200.0, 400.0),
 )
-def test_the_batched_clearance_is_each_pairs_closest_approach(
+def test_the_delay_search_sees_each_pairs_closest_approach(
     n: int, seed: int, shift_s: float
 ) -> None:
-    """The delay search's kernel (all timed vehicles at once) gives what
-    closest_approach gives pair by pair, holds and knot counts mixed."""
+    """The delay search's clearance (the stagger's kernel on every pair of
+    segments) is what closest_approach gives pair by pair, holds and knot
+    counts mixed."""
     from planner.returns import _held, _Placed
 
     starts = _ring(n + 1, seed)
@@ -195,7 +196,7 @@ def test_the_batched_clearance_is_each_pairs_closest_approach(
         )
         for s in starts
     }
-    placed = _Placed.empty(n, 1 + max(len(w.times_s) for w in ways.values()))
+    placed = _Placed()
     trs = []
     for s in range(1, n + 1):
         tr = _held(ways[s], 3.5, float(rng.integers(0, 120)))
@@ -204,7 +205,13 @@ def test_the_batched_clearance_is_each_pairs_closest_approach(
     way = ways[n + 1].shifted(shift_s)
     pairs = [a.distance_m for t in trs if (a := closest_approach(way, t)) is not None]
     want = min(pairs, default=math.inf)
-    assert placed.clearance(way) == pytest.approx(want, rel=1e-9, abs=1e-9)
+    got = placed.against(ways[n + 1], 1e9)(shift_s)  # every pair: exact
+    assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
+    near = placed.against(ways[n + 1], SEP)(shift_s)  # exact under the reach
+    if want < SEP:
+        assert near == pytest.approx(want, rel=1e-9, abs=1e-9)
+    else:
+        assert near >= SEP
 
 
 def test_the_abort_energy_is_the_hold_the_way_and_the_landing() -> None:

@@ -13,13 +13,13 @@ from hypothesis import strategies as st
 import planner.separation as sep
 from planner.separation import (
     PLAN_MARGIN_M,
+    Knots,
     SafetyParams,
-    _closest_and_under,
-    _Knots,
     _near_pairs,
     _NearSegments,
     _Pieces,
     _staggered,
+    closest_and_under,
 )
 from tests.planner.test_separation_pruning import _fleet
 
@@ -28,7 +28,7 @@ _WHOLE = 10**12
 
 
 def _near(
-    pcs: _Pieces, kn: _Knots, reach_m: float, within_m: float
+    pcs: _Pieces, kn: Knots, reach_m: float, within_m: float
 ) -> tuple[np.ndarray, ...]:
     got = _NearSegments.find(pcs, kn, reach_m, within_m)
     return (got.owner_a, got.owner_b, got.knot_a, got.knot_b, got.lo_s, got.hi_s)
@@ -51,7 +51,7 @@ def test_any_block_size_gives_the_same_pairs_and_segments(
     reach_m = params.min_separation_m + PLAN_MARGIN_M + piece_m
     within_m = params.min_separation_m + PLAN_MARGIN_M
     pcs = _Pieces.cut(trs, piece_m) if piece_s is None else _Pieces.cut(trs, 5.0, 2.0)
-    kn = _Knots.of(trs)
+    kn = Knots.of(trs)
     mp = pytest.MonkeyPatch()
     try:
         mp.setattr(sep, "_BLOCK_PAIRS", _WHOLE)
@@ -62,9 +62,9 @@ def test_any_block_size_gives_the_same_pairs_and_segments(
         pairs = _near_pairs(pcs, reach_m, piece_s)
         near = _near(pcs, kn, reach_m, within_m)
         delays = _staggered(trs, params)
-        closest = _closest_and_under(trs, params.min_separation_m)
+        closest = closest_and_under(trs, params.min_separation_m)
         mp.setattr(sep, "_BLOCK_PAIRS", _WHOLE)
-        assert closest == _closest_and_under(trs, params.min_separation_m)
+        assert closest == closest_and_under(trs, params.min_separation_m)
     finally:
         mp.undo()
     for got, want in zip((*pairs, *near), (*whole_pairs, *whole_near), strict=True):
@@ -79,7 +79,7 @@ def test_no_near_pairs_gives_empty_arrays_of_the_usual_types() -> None:
     later, earlier = _near_pairs(pcs, 20.5)
     assert later.dtype == earlier.dtype == np.int64
     assert len(later) == 0
-    got = _NearSegments.find(pcs, _Knots.of(far), 20.5, 10.5)
+    got = _NearSegments.find(pcs, Knots.of(far), 20.5, 10.5)
     assert len(got.owner_a) == 0
     assert got.knot_a.dtype == np.int64
     assert got.lo_s.dtype == np.float64

@@ -13,9 +13,9 @@ from planner.separation import (
     SHIFT_STEP_S,
     SafetyParams,
     Trajectory,
-    _closest_and_under,
     _stagger,
     _staggered,
+    closest_and_under,
     closest_approach,
     deconflict,
     fleet_closest,
@@ -115,7 +115,7 @@ def test_the_pruned_closing_check_gives_the_brute_force_pairs(
         tr.shifted(delay_each_s * k) for k, tr in enumerate(_fleet(seed, n, spread_m))
     ]
     every = fleet_closest(trs)
-    closest, under = _closest_and_under(trs, 10.0)
+    closest, under = closest_and_under(trs, 10.0)
     if not every:
         assert closest is None
         return
@@ -138,7 +138,7 @@ def test_the_pruned_closing_check_gives_the_brute_force_pairs(
             )
             apart = np.linalg.norm(_at(a, got.time_s) - _at(b, got.time_s), axis=0)
             assert math.isclose(float(apart), ref.distance_m, abs_tol=1e-6)
-    baseline, _ = _closest_and_under(trs, None)
+    baseline, _ = closest_and_under(trs, None)
     assert baseline is not None
     assert math.isclose(baseline.distance_m, every[0].distance_m, abs_tol=1e-9)
 
