@@ -258,11 +258,15 @@ def fly(
     """
     t0 = fleet.clock()
     # A plan with separation rests on each vehicle flying its timeline.
-    expected = (
-        timeline_params(fp.record.timing, fp.firmware)
-        if fp.record.safety is not None
-        else ()
-    )
+    safety = fp.record.safety
+    expected = {
+        s: ()
+        if safety is None
+        else timeline_params(
+            fp.record.timing, fp.firmware, cruise_alt_m=safety.altitudes_m.get(s)
+        )
+        for s in fp.sysids
+    }
     flights = {
         s: VehicleFlight(
             sysid=s,
@@ -276,7 +280,7 @@ def fly(
             arm_timeout_s=options.arm_timeout_s,
             capacity_param=CAPACITY_PARAM.get(fp.firmware),
             disarm_param=DISARM_PARAM.get(fp.firmware),
-            expected_params=expected,
+            expected_params=expected[s],
             arm_lead_s=options.arm_lead_s,
             launch=fp.launch_points.get(s),
             home_tolerance_m=options.home_tolerance_m,

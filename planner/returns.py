@@ -8,7 +8,8 @@ and this module says, from the held positions, when each one leaves (pure):
 
 - **The way home** (:func:`return_trajectory`), as ArduCopter's RTL flies it
   and :func:`planner.separation.trajectory` plans a mission's end: a climb
-  in place to :data:`RTL_ALT_M` above the launch point when lower, straight
+  in place to :data:`RTL_ALT_M` above the launch point when lower (near it
+  less: :data:`RTL_CONE_SLOPE`), straight
   over the launch point at ``speed_m_s`` at the altitude held, the loiter,
   the landing; with ``land`` the landing where it holds.
 - **Order.** Nearest its launch point first. A vehicle whose way home passes
@@ -59,6 +60,7 @@ from planner.types import FloatArray
 
 __all__ = [
     "RTL_ALT_M",
+    "RTL_CONE_SLOPE",
     "Returns",
     "abort_energy_j",
     "return_trajectory",
@@ -69,6 +71,11 @@ RTL_ALT_M = 15.0
 """The least height above its launch point a vehicle returns at: ArduCopter's
 RTL_ALT default (1500 cm) and the embedded simulator's; the plan's layers are
 above it, so only a vehicle caught in its climb or its landing climbs first."""
+
+RTL_CONE_SLOPE = 3.0
+"""ArduCopter's RTL_CONE_SLOPE default (and the embedded simulator's): near
+its launch point an RTL climbs to at most this many metres per metre of its
+way home, so a vehicle straight over it does not climb at all."""
 
 Vec3 = tuple[float, float, float]
 
@@ -99,7 +106,10 @@ def return_trajectory(
     if land:
         bx, by, top = x, y, z
     else:
-        top = max(z, z0 + RTL_ALT_M)
+        # ArduCopter's cone: near its launch point it climbs no higher than
+        # RTL_CONE_SLOPE metres per metre of its way home (none straight over it)
+        reach = RTL_CONE_SLOPE * math.hypot(x0 - x, y0 - y)
+        top = max(z, z0 + min(RTL_ALT_M, reach))
         if top > z:
             t += (top - z) / timing.climb_m_s
             times.append(t)

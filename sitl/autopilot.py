@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -329,21 +330,88 @@ _AP_FLIGHT_PARAMS: dict[str, tuple[str, float]] = {
     "LAND_ALT_LOW": ("land_alt_low_m", 100.0),
     "RTL_ALT": ("rtl_alt_m", 100.0),
     "RTL_LOIT_TIME": ("rtl_loiter_s", 1000.0),
+    "RTL_SPEED": ("rtl_speed_m_s", 100.0),
+    "RTL_CLIMB_MIN": ("rtl_climb_min_m", 100.0),
+    "RTL_ALT_FINAL": ("rtl_final_alt_m", 100.0),
+    "RTL_CONE_SLOPE": ("rtl_cone_slope", 1.0),
     "DISARM_DELAY": ("disarm_delay_s", 1.0),
 }
 """ArduCopter's flight parameters (cm/s, cm, ms, s) -> the FlightParams field
 and the factor from its unit: the simulated copter flies what they say."""
+AP_RTL_CONE_SLOPE = 3.0
+"""ArduCopter's RTL_CONE_SLOPE default: near home an RTL climbs at most 3 m
+per metre of its way home (none straight over it)."""
 AP_ARMING_DELAY_S = 2.0
 """ArduCopter's ARM_DELAY_MS (Copter's config.h): its motors stay still for
 2 s after arming, so a takeoff (AUTO or GUIDED) starts no earlier."""
-_PX4_FLIGHT_PARAMS: dict[str, tuple[str, float]] = {
-    "COM_DISARM_PRFLT": ("disarm_delay_s", 1.0),
-    "COM_DISARM_LAND": ("landed_armed_s", 1.0),
-}
-"""PX4's, as :data:`_AP_FLIGHT_PARAMS` (COM_DISARM_PRFLT < 0 turns it off;
-COM_DISARM_LAND <= 0 leaves a landed vehicle armed)."""
+_PX4_FLIGHT_PARAMS: tuple[str, ...] = (
+    "MPC_XY_CRUISE",
+    "MPC_TKO_SPEED",
+    "MPC_Z_V_AUTO_UP",
+    "MPC_Z_VEL_MAX_UP",
+    "MPC_Z_V_AUTO_DN",
+    "MPC_Z_VEL_MAX_DN",
+    "MPC_LAND_SPEED",
+    "MPC_LAND_ALT1",
+    "MPC_LAND_ALT2",
+    "RTL_RETURN_ALT",
+    "RTL_DESCEND_ALT",
+    "RTL_LAND_DELAY",
+    "RTL_CONE_ANG",
+    "RTL_MIN_DIST",
+    "COM_DISARM_PRFLT",
+    "COM_DISARM_LAND",
+)
+"""PX4's flight parameters (m/s, m, s, degrees) the simulated copter flies
+by (:func:`px4_flight_values`)."""
 PX4_DISARM_LAND_S = 2.0
 """PX4's COM_DISARM_LAND default: a vehicle disarms 2 s after touchdown."""
+PX4_DESCEND_ALT_M = 500.0
+"""The simulator's RTL_DESCEND_ALT (PX4's highest; PX4's own default is
+30 m): a loiter over home stays at the height the vehicle came home at, as
+the plan's timeline has it. The other PX4 defaults are the flight model's
+(its speeds, landing and RTL), RTL_CONE_ANG and RTL_MIN_DIST PX4's."""
+
+
+def px4_flight_values(p: Mapping[str, float]) -> dict[str, Any]:
+    """The flight model's fields from PX4's parameters, as PX4 flies them:
+    FlightTaskAuto's takeoff (MPC_TKO_SPEED below MPC_LAND_ALT1, then
+    MPC_Z_V_AUTO_UP, both capped by MPC_Z_VEL_MAX_UP) and landing (the
+    descent speed MPC_Z_V_AUTO_DN, capped by MPC_Z_VEL_MAX_DN; between
+    MPC_LAND_ALT1 and MPC_LAND_ALT2 the speed interpolated from
+    MPC_Z_VEL_MAX_DN down to MPC_LAND_SPEED, and no faster than the descent;
+    ALT1 raised to ALT2 when below), the RTL's return height, descent,
+    delay (< 0: loiters without end) and cone, and the auto-disarms
+    (COM_DISARM_PRFLT < 0 off; COM_DISARM_LAND <= 0 never)."""
+    up_max, down_max = p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"]
+    descent = min(p["MPC_Z_V_AUTO_DN"], down_max)
+    land = min(p["MPC_LAND_SPEED"], down_max)
+    alt2 = p["MPC_LAND_ALT2"]
+    alt1 = max(p["MPC_LAND_ALT1"], alt2)
+    top = alt1
+    if down_max > descent and down_max > land:
+        top = alt2 + (alt1 - alt2) * max(descent - land, 0.0) / (down_max - land)
+    delay = p["RTL_LAND_DELAY"]
+    return {
+        "cruise_speed_m_s": p["MPC_XY_CRUISE"],
+        "climb_speed_m_s": min(p["MPC_Z_V_AUTO_UP"], up_max),
+        "takeoff_speed_m_s": min(p["MPC_TKO_SPEED"], up_max),
+        "takeoff_slow_m": alt1,
+        "descent_speed_m_s": descent,
+        "land_speed_m_s": land,
+        "land_alt_low_m": alt2,
+        "land_alt_high_m": top,
+        "rtl_alt_m": p["RTL_RETURN_ALT"],
+        "rtl_descend_alt_m": p["RTL_DESCEND_ALT"],
+        "rtl_loiter_s": math.inf if delay < 0 else delay,
+        "rtl_cone_deg": p["RTL_CONE_ANG"],
+        "rtl_min_dist_m": p["RTL_MIN_DIST"],
+        "rtl_item_is_mode": True,
+        "disarm_delay_s": max(p["COM_DISARM_PRFLT"], 0.0),
+        "landed_armed_s": (
+            p["COM_DISARM_LAND"] if p["COM_DISARM_LAND"] > 0 else math.inf
+        ),
+    }
 
 
 class SimVehicle:
@@ -821,7 +889,7 @@ class SimVehicle:
             self.params[name] = self._decode_param(name, msg.param_value)
             if name.startswith(("FENCE_", "GF_")):
                 self._rebuild_fence()
-            if name in self._flight_param_names:
+            if name in (_AP_FLIGHT_PARAMS if self.ardupilot else _PX4_FLIGHT_PARAMS):
                 self.flight = self._flight_params()
             return [self._param_value(index)]
         if kind == "PING" and msg.target_system == 0:
@@ -1255,25 +1323,20 @@ class SimVehicle:
 
     # -- parameters ----------------------------------------------------------
 
-    @property
-    def _flight_param_names(self) -> dict[str, tuple[str, float]]:
-        return _AP_FLIGHT_PARAMS if self.ardupilot else _PX4_FLIGHT_PARAMS
-
     def _flight_params(self) -> fm.FlightParams:
         """The flight model as its parameters say (ArduPilot: the speeds,
-        landing, RTL loiter and auto-disarm ArduCopter reads from WPNAV_*,
-        LAND_*, RTL_*, DISARM_DELAY; PX4: its auto-disarm, COM_DISARM_PRFLT)."""
-        values: dict[str, Any] = {
-            field_name: self.params[name] / scale
-            for name, (field_name, scale) in self._flight_param_names.items()
-        }
-        # ArduCopter constrains DISARM_DELAY to 0..127 s; both take < 0 as off
-        top = 127.0 if self.ardupilot else math.inf
-        values["disarm_delay_s"] = min(max(values["disarm_delay_s"], 0.0), top)
-        if not self.ardupilot and not values["landed_armed_s"] > 0:
-            values["landed_armed_s"] = math.inf  # Commander: no auto-disarm
+        landing, RTL and auto-disarm ArduCopter reads from WPNAV_*, LAND_*,
+        RTL_*, DISARM_DELAY; PX4: :func:`px4_flight_values`)."""
         if self.ardupilot:
+            values: dict[str, Any] = {
+                field_name: self.params[name] / scale
+                for name, (field_name, scale) in _AP_FLIGHT_PARAMS.items()
+            }
+            # ArduCopter constrains DISARM_DELAY to 0..127 s; < 0 is off
+            values["disarm_delay_s"] = min(max(values["disarm_delay_s"], 0.0), 127.0)
             values["arming_delay_s"] = AP_ARMING_DELAY_S
+        else:
+            values = px4_flight_values(self.params)
         try:
             return replace(self.config.flight, **values)
         except ValueError:
@@ -1289,6 +1352,7 @@ class SimVehicle:
                     name: round(getattr(flight, field_name) * scale, 6)
                     for name, (field_name, scale) in _AP_FLIGHT_PARAMS.items()
                 },
+                "RTL_CONE_SLOPE": AP_RTL_CONE_SLOPE,
                 "SYSID_THISMAV": float(self.config.sysid),
                 "BATT_CAPACITY": float(round(battery.capacity_mah)),
                 "BATT_ARM_VOLT": 0.0,
@@ -1300,11 +1364,23 @@ class SimVehicle:
                 "FENCE_RADIUS": 300.0,
                 "FENCE_MARGIN": 2.0,
             }
+        f = self.config.flight
         return {
-            **{
-                name: round(getattr(self.config.flight, field_name) * scale, 6)
-                for name, (field_name, scale) in _PX4_FLIGHT_PARAMS.items()
-            },
+            "MPC_XY_CRUISE": f.cruise_speed_m_s,
+            "MPC_TKO_SPEED": f.climb_speed_m_s,
+            "MPC_Z_V_AUTO_UP": f.climb_speed_m_s,
+            "MPC_Z_VEL_MAX_UP": f.climb_speed_m_s,
+            "MPC_Z_V_AUTO_DN": f.descent_speed_m_s,
+            "MPC_Z_VEL_MAX_DN": f.descent_speed_m_s,
+            "MPC_LAND_SPEED": f.land_speed_m_s,
+            "MPC_LAND_ALT1": f.land_alt_low_m,
+            "MPC_LAND_ALT2": f.land_alt_low_m,
+            "RTL_RETURN_ALT": f.rtl_alt_m,
+            "RTL_DESCEND_ALT": PX4_DESCEND_ALT_M,
+            "RTL_LAND_DELAY": f.rtl_loiter_s,
+            "RTL_CONE_ANG": 45.0,
+            "RTL_MIN_DIST": 10.0,
+            "COM_DISARM_PRFLT": f.disarm_delay_s,
             "COM_DISARM_LAND": PX4_DISARM_LAND_S,
             "MAV_SYS_ID": float(self.config.sysid),
             "BAT1_CAPACITY": float(round(battery.capacity_mah)),
@@ -1329,6 +1405,10 @@ class SimVehicle:
             "LAND_ALT_LOW",
             "RTL_ALT",
             "RTL_LOIT_TIME",
+            "RTL_SPEED",
+            "RTL_CLIMB_MIN",
+            "RTL_ALT_FINAL",
+            "RTL_CONE_ANG",
             "DISARM_DELAY",
         }
     )

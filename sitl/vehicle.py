@@ -159,6 +159,41 @@ class FlightParams:
     """How long a vehicle stays armed after a touchdown: 0 disarms at
     touchdown (ArduCopter); PX4 waits COM_DISARM_LAND (2 s), and never
     disarms (inf) when that is 0 or less."""
+    land_alt_high_m: float = 0.0
+    """PX4's landing slows linearly from :attr:`descent_speed_m_s` here to
+    :attr:`land_speed_m_s` at :attr:`land_alt_low_m` (here: MPC_LAND_ALT1,
+    or lower when MPC_Z_V_AUTO_DN caps the descent). Not above
+    ``land_alt_low_m`` (the default): one step there, as ArduCopter lands."""
+    takeoff_speed_m_s: float | None = None
+    """PX4's MPC_TKO_SPEED: a takeoff climbs this fast below
+    :attr:`takeoff_slow_m`, at :attr:`climb_speed_m_s` above (None: one
+    speed, as ArduCopter climbs)."""
+    takeoff_slow_m: float = 0.0
+    """Where a PX4 takeoff speeds up (MPC_LAND_ALT1)."""
+    rtl_speed_m_s: float = 0.0
+    """RTL's speed home (ArduCopter's RTL_SPEED); 0: the cruise speed. An RTL
+    drops a mission's DO_CHANGE_SPEED (both autopilots reset it)."""
+    rtl_climb_min_m: float = 0.0
+    """ArduCopter's RTL_CLIMB_MIN: an RTL climbs at least this much first."""
+    rtl_final_alt_m: float = 0.0
+    """ArduCopter's RTL_ALT_FINAL: an RTL ends hovering this high (0: lands)."""
+    rtl_descend_alt_m: float = math.inf
+    """PX4's RTL_DESCEND_ALT: with a loiter over home (RTL_LAND_DELAY not 0)
+    it descends to this height first (never climbs to it); inf: it loiters
+    at the height it came home at, as ArduCopter does."""
+    rtl_cone_slope: float = 0.0
+    """ArduCopter's RTL_CONE_SLOPE (off below 0.5): near home an RTL climbs
+    no higher than this many metres per metre of its way home."""
+    rtl_cone_deg: float = 0.0
+    """PX4's RTL_CONE_ANG (0: off): near home an RTL climbs less, to the
+    cone's height over its distance (out to :attr:`rtl_min_dist_m`), at
+    least twice the acceptance radius."""
+    rtl_min_dist_m: float = 0.0
+    """PX4's RTL_MIN_DIST: the cone's reach."""
+    rtl_item_is_mode: bool = False
+    """PX4: a mission's RETURN_TO_LAUNCH item switches the vehicle to its
+    RTL mode (commander's "switch to RTL which ends the mission"): the item
+    is never reported reached, and the mission never finishes."""
     battery: BatteryModel = field(default_factory=BatteryModel)
 
     def __post_init__(self) -> None:
@@ -176,17 +211,33 @@ class FlightParams:
             "acceptance_radius_m",
             "takeoff_alt_m",
             "rtl_alt_m",
-            "rtl_loiter_s",
             "land_alt_low_m",
+            "land_alt_high_m",
+            "takeoff_slow_m",
             "spool_up_s",
             "disarm_delay_s",
             "arming_delay_s",
+            "rtl_speed_m_s",
+            "rtl_climb_min_m",
+            "rtl_final_alt_m",
+            "rtl_cone_slope",
+            "rtl_cone_deg",
+            "rtl_min_dist_m",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0")
-        if not self.landed_armed_s >= 0:
-            raise ValueError("landed_armed_s must be a number >= 0 (inf: never)")
+        for name, inf in (
+            ("landed_armed_s", "never"),
+            ("rtl_loiter_s", "without end"),
+            ("rtl_descend_alt_m", "none"),
+        ):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be a number >= 0 (inf: {inf})")
+        if self.takeoff_speed_m_s is not None and not (
+            math.isfinite(self.takeoff_speed_m_s) and self.takeoff_speed_m_s > 0
+        ):
+            raise ValueError("takeoff_speed_m_s must be a finite number > 0")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -626,7 +677,7 @@ def set_mode(
     if state.landed:
         return replace(state, queue=()), events
     if mode is Mode.RTL:
-        return replace(state, queue=_rtl_queue(state, None, params)), events
+        return _start_rtl(state, None, params), events
     if mode is Mode.LAND:
         return replace(state, queue=(Land(),)), events
     if mode is Mode.TAKEOFF:
@@ -671,21 +722,57 @@ def set_current(
     ]
 
 
-def _rtl_queue(
-    state: VehicleState, seq: int | None, params: FlightParams
-) -> tuple[Activity, ...]:
-    alt = max(state.pos_enu[2], params.rtl_alt_m)
+def return_alt_m(state: VehicleState, params: FlightParams) -> float:
+    """The height an RTL from here goes home at: the return height
+    (ArduCopter's RTL_ALT, PX4's RTL_RETURN_ALT), or RTL_CLIMB_MIN more than
+    now, lowered near home by the autopilot's cone, never below the height
+    it is at, and capped by the altitude fence (ArduCopter's
+    ``compute_return_target``, PX4's return-altitude computation)."""
+    e, n, u = state.pos_enu
+    d = math.hypot(e, n)
+    least = u + params.rtl_climb_min_m
+    alt = max(params.rtl_alt_m, least)
+    if params.rtl_cone_slope >= 0.5:
+        alt = min(alt, max(d * params.rtl_cone_slope, least))
+    if params.rtl_cone_deg > 0:
+        acc = params.acceptance_radius_m
+        if d <= acc:
+            cone = 2.0 * d
+        elif d <= params.rtl_min_dist_m:
+            half = math.radians(min(max(params.rtl_cone_deg, 1.0), 89.0))
+            cone = max(min(d / math.tan(half), params.rtl_alt_m), 2.0 * acc)
+        else:
+            cone = params.rtl_alt_m
+        alt = min(alt, cone)
+    alt = max(alt, u)
     if state.rtl_ceiling_m is not None:
         alt = min(alt, state.rtl_ceiling_m)
-    loiter: tuple[Activity, ...] = ()
+    return alt
+
+
+def _start_rtl(
+    state: VehicleState, seq: int | None, params: FlightParams
+) -> VehicleState:
+    """An RTL from here: up to :func:`return_alt_m`, straight home, the
+    loiter (PX4: after descending to RTL_DESCEND_ALT), then the landing, or
+    ArduCopter's RTL_ALT_FINAL hover. Both autopilots fly it at their own
+    RTL speed, dropping a mission's DO_CHANGE_SPEED."""
+    alt = return_alt_m(state, params)
+    queue: list[Activity] = [Climb(target_u_m=alt), Goto(target_enu=(0.0, 0.0, alt))]
     if params.rtl_loiter_s > 0:
-        loiter = (Hold(duration_s=params.rtl_loiter_s),)
-    return (
-        Climb(target_u_m=alt),
-        Goto(target_enu=(0.0, 0.0, alt)),
-        *loiter,
-        Land(reach_seq=seq),
-    )
+        low = min(params.rtl_descend_alt_m, alt)
+        if low < alt - _EPS:
+            queue.append(Climb(target_u_m=low))
+        queue.append(Hold(duration_s=params.rtl_loiter_s))
+    if params.rtl_final_alt_m > 0:
+        queue += [
+            Climb(target_u_m=params.rtl_final_alt_m, reach_seq=seq),
+            Hold(duration_s=math.inf),
+        ]
+    else:
+        queue.append(Land(reach_seq=seq))
+    speed = params.rtl_speed_m_s if params.rtl_speed_m_s > 0 else None
+    return replace(state, queue=tuple(queue), speed_m_s=speed)
 
 
 def _target(state: VehicleState, item: PlanItem) -> Vec3:
@@ -764,7 +851,12 @@ def _begin_item(
         elif item.param2 == -2:
             state = replace(state, speed_m_s=None)
     elif cmd == CMD_NAV_RETURN_TO_LAUNCH:
-        queue = _rtl_queue(state, seq, params) if not state.landed else ()
+        if not state.landed and params.rtl_item_is_mode:
+            state = replace(state, mode=Mode.RTL, mission_running=False)
+            state = _start_rtl(state, None, params)
+        elif not state.landed:
+            state = _start_rtl(state, seq, params)
+        queue = state.queue if not state.landed else ()
     elif cmd == CMD_NAV_LAND:
         if state.landed:
             events.append(ItemReached(seq=seq, time_s=t))
@@ -873,16 +965,36 @@ def _margin_j(
     left = b.capacity_j - consumed_j
     if _returning(state):
         return left
-    descent_j = b.hover_j_per_s * (params.rtl_loiter_s + landing_s(u, params))
+    # a loiter without end (PX4's RTL_LAND_DELAY < 0) budgets none
+    loiter_s = params.rtl_loiter_s if math.isfinite(params.rtl_loiter_s) else 0.0
+    descent_j = b.hover_j_per_s * (loiter_s + landing_s(u, params))
     return left - b.move_j_per_m * math.hypot(e, n) - descent_j - b.reserve_j
+
+
+def _band(params: FlightParams) -> tuple[float, float, float] | None:
+    """PX4's slowing band of a landing: (bottom, top, speed gain per metre),
+    the speed ``land_speed + gain * (u - bottom)`` inside; None: a step."""
+    low, high = params.land_alt_low_m, params.land_alt_high_m
+    gain = (params.descent_speed_m_s - params.land_speed_m_s) / (high - low or 1.0)
+    if high <= low + _EPS or gain <= 0:
+        return None
+    return low, high, gain
 
 
 def landing_s(height_m: float, params: FlightParams) -> float:
     """How long a landing from ``height_m`` takes: the descent speed down to
-    LAND_ALT_LOW, LAND_SPEED below it."""
+    LAND_ALT_LOW (PX4: to MPC_LAND_ALT1, then slowing linearly to
+    MPC_LAND_ALT2), LAND_SPEED below it."""
     u = max(height_m, 0.0)
-    low = min(u, params.land_alt_low_m)
-    return (u - low) / params.descent_speed_m_s + low / params.land_speed_m_s
+    band = _band(params)
+    if band is None:
+        low = min(u, params.land_alt_low_m)
+        return (u - low) / params.descent_speed_m_s + low / params.land_speed_m_s
+    bottom, top, gain = band
+    ls = params.land_speed_m_s
+    above = max(u - top, 0.0) / params.descent_speed_m_s
+    inside = min(max(u - bottom, 0.0), top - bottom)
+    return above + math.log1p(gain * inside / ls) / gain + min(u, bottom) / ls
 
 
 def _goto_cut(
@@ -981,8 +1093,18 @@ def _advance(
     if isinstance(head, Climb):
         dz = head.target_u_m - u
         rate = params.climb_speed_m_s if dz > 0 else params.descent_speed_m_s
-        need = abs(dz) / rate
+        to = head.target_u_m
+        slow = params.takeoff_speed_m_s
+        if head.takeoff and slow is not None and u < params.takeoff_slow_m - _EPS:
+            # PX4: MPC_TKO_SPEED up to MPC_LAND_ALT1, then MPC_Z_V_AUTO_UP
+            rate, to = slow, min(to, params.takeoff_slow_m)
+        need = abs(to - u) / rate
         used = _air_cut(state, params, min(need, avail))
+        if need <= used and to < head.target_u_m:
+            at_slow = replace(
+                state, time_s=state.time_s + need, pos_enu=(e, n, to), landed=False
+            )
+            return _charge(at_slow, params, horizontal_m=0.0, hover_s=need), []
         if need <= used:
             done = replace(
                 state,
@@ -996,7 +1118,7 @@ def _advance(
             if head.reach_seq is not None:
                 evs.append(ItemReached(seq=head.reach_seq, time_s=done.time_s))
             return _charge(done, params, horizontal_m=0.0, hover_s=need), evs
-        vz = math.copysign(rate, dz)
+        vz = math.copysign(rate, to - u)
         climbing = replace(
             state,
             time_s=state.time_s + used,
@@ -1009,10 +1131,14 @@ def _advance(
         return _advance_goto(state, head, rest, avail, params)
     if isinstance(head, Hold):
         return _advance_hold(state, head, rest, t_end, params)
-    # Land: at the descent speed down to LAND_ALT_LOW, at LAND_SPEED below.
+    # Land: at the descent speed down to LAND_ALT_LOW, at LAND_SPEED below
+    # (PX4: slowing linearly through its band in between).
     low = params.land_alt_low_m
+    band = _band(params)
+    if band is not None and band[0] + _EPS < u <= band[1] + _EPS:
+        return _land_in_band(state, head, rest, avail, params, band)
     rate, floor = (
-        (params.descent_speed_m_s, low)
+        (params.descent_speed_m_s, low if band is None else band[1])
         if u > low + _EPS
         else (params.land_speed_m_s, 0.0)
     )
@@ -1046,6 +1172,36 @@ def _advance(
         time_s=state.time_s + used,
         pos_enu=(e, n, u + vz * used),
         vel_enu_m_s=(0.0, 0.0, vz),
+    )
+    return _charge(down, params, horizontal_m=0.0, hover_s=used), []
+
+
+def _land_in_band(
+    state: VehicleState,
+    head: Land,
+    rest: tuple[Activity, ...],
+    avail: float,
+    params: FlightParams,
+    band: tuple[float, float, float],
+) -> tuple[VehicleState, list[Event]]:
+    """A landing inside PX4's slowing band: the speed ``v = ls + g (u - bottom)``
+    falls with the height, so ``v(t) = v0 exp(-g t)``, exactly."""
+    e, n, u = state.pos_enu
+    bottom, _, gain = band
+    ls = params.land_speed_m_s
+    v0 = ls + gain * (u - bottom)
+    need = math.log(v0 / ls) / gain
+    used = _air_cut(state, params, min(need, avail))
+    if need <= used:
+        at_bottom = replace(state, time_s=state.time_s + need, pos_enu=(e, n, bottom))
+        return _charge(at_bottom, params, horizontal_m=0.0, hover_s=need), []
+    v = v0 * math.exp(-gain * used)
+    down = replace(
+        state,
+        time_s=state.time_s + used,
+        pos_enu=(e, n, bottom + (v - ls) / gain),
+        vel_enu_m_s=(0.0, 0.0, -v),
+        queue=(head, *rest),
     )
     return _charge(down, params, horizontal_m=0.0, hover_s=used), []
 

@@ -90,6 +90,9 @@ def test_upload_fly_locate_calibrate_then_predict_the_next_flight(
         assert upload["stdout"].count("items uploaded and verified") == 3
         fly = step(result, "fly", flight)
         assert "3 of 3 vehicles completed" in fly["stderr"], explain(fly)
+        # The real autopilot answers every parameter the plan's timeline
+        # rests on (WPNAV_SPEED, RTL_SPEED, RTL_ALT, ...), and holds them.
+        assert "assumed to fly the plan's timeline" not in fly["stderr"], explain(fly)
         rows = energy_rows(fly["stdout"])
         assert sorted(rows) == [1, 2, 3], explain(fly)
         assert all(flown > 0 for _, flown in rows.values())

@@ -169,7 +169,7 @@ def test_no_heartbeat_fails_after_its_timeout_and_other_senders_are_ignored() ->
 
 @pytest.fixture(scope="module")
 def plan6(tmp_path_factory: pytest.TempPathFactory) -> FlightPlan:
-    return _plan(tmp_path_factory.mktemp("plan") / "out")
+    return _plan(tmp_path_factory.mktemp("plan") / "out", "--speed", "10")
 
 
 CRUISE = FlightParams(climb_speed_m_s=20.0, descent_speed_m_s=20.0)
@@ -275,7 +275,7 @@ def test_measured_closest_approach_matches_the_simulators_truth(
     (20 m apart): the gcs's closest approach (from the reports it received)
     within half a metre of the simulator's (from its flight model); warnings
     said, the summary line given."""
-    base = memory_sim(plan6)
+    base = memory_sim(plan6, flight=CRUISE)
     frame = LocalFrame(plan6.home)
     vehicles = []
     for v in base.config.vehicles:
@@ -340,7 +340,9 @@ def test_rtl_cli_names_a_sysid_not_in_the_plan(
 
 @pytest.fixture(scope="module")
 def plan6_px4(tmp_path_factory: pytest.TempPathFactory) -> FlightPlan:
-    return _plan(tmp_path_factory.mktemp("plan") / "out", "--firmware", "px4")
+    return _plan(
+        tmp_path_factory.mktemp("plan") / "out", "--speed", "10", "--firmware", "px4"
+    )
 
 
 def _closest_during_abort(

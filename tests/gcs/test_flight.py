@@ -19,6 +19,7 @@ from gcs.flight import (
     WaypointInfo,
 )
 from gcs.journal import Sample, sample_to_line
+from planner.timing import Timing
 from planner.types import GeoPoint
 
 SYSID = 2
@@ -463,6 +464,31 @@ def test_early_rtl_is_a_failure_even_after_landing() -> None:
     assert f.phase is Phase.LANDED
     assert not f.ok
     assert f.state_text.startswith("landed: early RTL")
+
+
+def test_an_rtl_once_the_last_item_is_done_is_the_missions_own() -> None:
+    """PX4 switches to its RTL mode for the mission's RTL item, and the
+    heartbeat saying so may come before MISSION_CURRENT names the item: an
+    RTL once the last item before it was reached is the mission's. One on
+    the way to that item is early, as before."""
+    f = flight()
+    armed_and_started(f)
+    f.handle(heartbeat(armed=True, mode=3), 1.0)
+    f.handle(current(6), 1.0)
+    f.handle(reached(6), 4.0)
+    f.handle(heartbeat(armed=True, mode=6), 4.1)
+    f.handle(landed(2), 5.0)
+    f.handle(heartbeat(armed=False, mode=6), 9.0)
+    f.handle(landed(1), 9.0)
+    assert f.phase is Phase.LANDED
+    assert f.ok, f.cause
+    g = flight()
+    armed_and_started(g)
+    g.handle(heartbeat(armed=True, mode=3), 1.0)
+    g.handle(reached(5), 2.0)
+    g.handle(current(6), 2.0)
+    g.handle(heartbeat(armed=True, mode=6), 3.0)
+    assert g.cause == "early RTL at item 6"
 
 
 def test_link_loss_reported_then_restored_or_failed() -> None:
@@ -991,7 +1017,6 @@ def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> No
     at 5 m/s climbs: refused, naming the parameter and the flag; a parameter
     it does not answer for is warned about and the flight goes on."""
     from gcs.flight import timeline_params
-    from planner.timing import Timing
 
     timing = Timing(
         speed_m_s=10.0,
@@ -1004,7 +1029,7 @@ def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> No
         land_alt_low_m=10.0,
         rtl_loiter_s=5.0,
     )
-    expected = timeline_params(timing, "ardupilot")
+    expected = timeline_params(timing, "ardupilot")[1:6]
     assert [p.name for p in expected] == [
         "WPNAV_SPEED_UP",
         "WPNAV_SPEED_DN",
@@ -1012,7 +1037,6 @@ def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> No
         "LAND_ALT_LOW",
         "RTL_LOIT_TIME",
     ]
-    assert timeline_params(timing, "px4") == ()
 
     def preflight(answers: dict[str, float]) -> VehicleFlight:
         f = VehicleFlight(
@@ -1051,6 +1075,99 @@ def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> No
         "no LAND_ALT_LOW within 5 s; it is assumed to fly the plan's timeline",
         "no RTL_LOIT_TIME within 5 s; it is assumed to fly the plan's timeline",
     ]
+
+
+def _timing(**kw: float) -> Timing:
+    values: dict[str, Any] = {
+        "speed_m_s": 10.0,
+        "hover_s": 2.0,
+        "climb_m_s": 5.0,
+        "descent_m_s": 3.0,
+        "vehicles": (),
+        "spread_s": (),
+        "land_speed_m_s": 0.7,
+        "land_alt_low_m": 10.0,
+        "rtl_loiter_s": 5.0,
+    }
+    return Timing(**{**values, **kw})
+
+
+def test_the_timeline_parameters_of_both_autopilots_and_their_bounds() -> None:
+    """Every speed the plan's timeline is flown at, each autopilot by its own
+    names and units; the return height no higher than the cruise layer, and
+    PX4's descent before its RTL_LAND_DELAY no lower."""
+    from gcs.flight import timeline_params
+
+    ap = {p.name: p for p in timeline_params(_timing(), "ardupilot", cruise_alt_m=110)}
+    assert list(ap) == [
+        "WPNAV_SPEED",
+        "WPNAV_SPEED_UP",
+        "WPNAV_SPEED_DN",
+        "LAND_SPEED",
+        "LAND_ALT_LOW",
+        "RTL_LOIT_TIME",
+        "RTL_SPEED",
+        "RTL_ALT_FINAL",
+        "RTL_CLIMB_MIN",
+        "RTL_ALT",
+    ]
+    assert ap["WPNAV_SPEED"].problem(1000.0) is None
+    assert ap["WPNAV_SPEED"].problem(500.0) == (
+        "WPNAV_SPEED is 500 (5 m/s), the plan's timeline assumes 1000 (10 m/s): "
+        "re-plan with --speed 5, or set WPNAV_SPEED 1000"
+    )
+    assert ap["RTL_SPEED"].problem(0.0) is None  # 0: WPNAV_SPEED, checked itself
+    assert ap["RTL_SPEED"].problem(1000.0) is None
+    assert ap["RTL_SPEED"].problem(300.0) == (
+        "RTL_SPEED is 300 (3 m/s), the plan's timeline assumes 1000 (10 m/s): "
+        "re-plan with --speed 3, or set RTL_SPEED 1000, or set it 0 (it then "
+        "flies by WPNAV_SPEED)"
+    )
+    assert ap["RTL_ALT_FINAL"].problem(500.0) == (
+        "RTL_ALT_FINAL is 500 (5 m), the plan's timeline assumes 0 (0 m): "
+        "set RTL_ALT_FINAL 0"
+    )
+    assert ap["RTL_ALT"].problem(1500.0) is None
+    assert ap["RTL_ALT"].problem(11000.0) is None
+    assert ap["RTL_ALT"].problem(12000.0) == (
+        "RTL_ALT is 12000 (120 m), the plan's timeline needs at most 11000 "
+        "(110 m): set RTL_ALT 11000 or less"
+    )
+    px4 = {p.name: p for p in timeline_params(_timing(), "px4", cruise_alt_m=110)}
+    assert list(px4) == [
+        "MPC_XY_CRUISE",
+        "MPC_TKO_SPEED",
+        "MPC_Z_V_AUTO_UP",
+        "MPC_Z_V_AUTO_DN",
+        "MPC_LAND_SPEED",
+        "MPC_LAND_ALT1",
+        "MPC_LAND_ALT2",
+        "RTL_LAND_DELAY",
+        "MPC_Z_VEL_MAX_UP",
+        "MPC_Z_VEL_MAX_DN",
+        "RTL_RETURN_ALT",
+        "RTL_DESCEND_ALT",
+    ]
+    assert px4["MPC_TKO_SPEED"].problem(1.5) == (
+        "MPC_TKO_SPEED is 1.5 (1.5 m/s), the plan's timeline assumes 5 (5 m/s): "
+        "re-plan with --climb-speed 1.5, or set MPC_TKO_SPEED 5"
+    )
+    assert px4["MPC_LAND_ALT2"].problem(5.0) is not None  # PX4's own 5 m
+    assert px4["MPC_Z_VEL_MAX_UP"].problem(8.0) is None
+    assert px4["MPC_Z_VEL_MAX_UP"].problem(3.0) == (
+        "MPC_Z_VEL_MAX_UP is 3 (3 m/s), the plan's timeline needs at least 5 "
+        "(5 m/s): set MPC_Z_VEL_MAX_UP 5 or more"
+    )
+    assert px4["RTL_DESCEND_ALT"].problem(30.0) == (
+        "RTL_DESCEND_ALT is 30 (30 m), the plan's timeline needs at least 110 "
+        "(110 m): set RTL_DESCEND_ALT 110 or more, or re-plan with "
+        "--rtl-loiter-s 0 (and set RTL_LAND_DELAY 0)"
+    )
+    assert px4["RTL_RETURN_ALT"].problem(60.0) is None
+    # no loiter over home: PX4 lands straight from its return height
+    names = [p.name for p in timeline_params(_timing(rtl_loiter_s=0.0), "px4")]
+    assert "RTL_DESCEND_ALT" not in names
+    assert "RTL_RETURN_ALT" not in names  # no cruise height given
 
 
 def sys_status(prearm: bool | None) -> Any:

@@ -365,10 +365,11 @@ def test_after_a_reboot_the_streams_are_asked_for_again() -> None:
 
 
 def _plan(out: Path, *args: str) -> FlightPlan:
-    """small.csv for 6 vehicles that climb and descend as :data:`FAST` does
-    (the gcs checks the vehicles' WPNAV_SPEED_UP/DN against the plan)."""
+    """small.csv for 6 vehicles that fly, climb and descend as :data:`FAST`
+    does (the gcs checks the vehicles' WPNAV_SPEED, WPNAV_SPEED_UP/DN, or
+    PX4's, against the plan)."""
     small = str(MISSIONS / "small.csv")
-    speeds = ["--climb-speed", "20", "--descent-speed", "20"]
+    speeds = ["--speed", "40", "--climb-speed", "20", "--descent-speed", "20"]
     assert main(["plan", small, "--uavs", "6", "--out", str(out), *speeds, *args]) == 0
     return load_flight_plan(out)
 

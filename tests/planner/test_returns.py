@@ -10,7 +10,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.errors import InvalidScenarioError
-from planner.returns import RTL_ALT_M, return_trajectory, schedule_returns
+from planner.returns import (
+    RTL_ALT_M,
+    RTL_CONE_SLOPE,
+    return_trajectory,
+    schedule_returns,
+)
 from planner.separation import (
     AIRBORNE_ABOVE_M,
     PLAN_MARGIN_M,
@@ -69,6 +74,12 @@ def test_a_vehicle_below_rtl_alt_climbs_first_and_land_comes_straight_down() -> 
     low = return_trajectory(1, (50.0, 0.0, 6.0), (0.0, 0.0, 0.0), TIMING)
     assert low.points_enu[1].tolist() == pytest.approx([50.0, 0.0, RTL_ALT_M])
     assert low.times_s[1] == pytest.approx((RTL_ALT_M - 6.0) / 2.5)
+    # ArduCopter's cone: 3 m from its launch point it climbs to 9 m, not 15;
+    # straight over it, not at all
+    near = return_trajectory(1, (3.0, 0.0, 6.0), (0.0, 0.0, 0.0), TIMING)
+    assert near.points_enu[1].tolist() == pytest.approx([3.0, 0.0, 3 * RTL_CONE_SLOPE])
+    over = return_trajectory(1, (0.0, 0.0, 6.0), (0.0, 0.0, 0.0), TIMING)
+    assert over.points_enu[:, 2].max() == pytest.approx(6.0)
     down = return_trajectory(1, (50.0, 20.0, 40.0), (0.0, 0.0, 0.0), TIMING, land=True)
     assert {tuple(p[:2]) for p in down.points_enu.tolist()} == {(50.0, 20.0)}
     assert down.times_s[-1] == pytest.approx(30.0 / 1.5 + 8.0 / 0.5)

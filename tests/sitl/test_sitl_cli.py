@@ -93,7 +93,10 @@ def test_bad_flags(argv: tuple[str, ...]) -> None:
     ("argv", "says"),
     [
         (("--speed", "0"), "--speed must be a finite number > 0"),
-        (("--rtl-loiter-s", "-1"), "--rtl-loiter-s must be a finite number >= 0"),
+        (
+            ("--rtl-loiter-s", "-1"),
+            "--rtl-loiter-s must be a number >= 0 (inf: without end)",
+        ),
         (("--disarm-delay", "-1"), "--disarm-delay must be a finite number >= 0"),
         (("--battery-j", "0"), "--battery-j must be > 0"),
         (("--hover-j-per-s", "-3"), "--hover-j-per-s must be a finite number >= 0"),

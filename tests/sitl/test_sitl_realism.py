@@ -479,6 +479,60 @@ def test_the_flight_parameters_are_arducopters_and_the_copter_flies_them() -> No
     assert v.flight.descent_speed_m_s == 3.0
 
 
+def test_px4_flies_by_its_own_parameters() -> None:
+    """PX4's names, in its units (REAL32; RTL_CONE_ANG INT32), read the
+    flight model's values; the defaults fly the plan's timeline (both
+    landing heights at its slow height, RTL_DESCEND_ALT above any layer);
+    a PARAM_SET changes the flight as PX4 flies it."""
+    v = vehicle(autopilot="px4")
+
+    def read(name: str) -> Any:
+        (answer,) = v.handle(param_read(name), now_s=0)
+        return answer
+
+    values = {
+        name: read(name).param_value
+        for name in (
+            "MPC_XY_CRUISE",
+            "MPC_TKO_SPEED",
+            "MPC_Z_V_AUTO_UP",
+            "MPC_Z_V_AUTO_DN",
+            "MPC_LAND_SPEED",
+            "MPC_LAND_ALT1",
+            "MPC_LAND_ALT2",
+            "RTL_RETURN_ALT",
+            "RTL_DESCEND_ALT",
+            "RTL_LAND_DELAY",
+        )
+    }
+    assert values == {
+        "MPC_XY_CRUISE": 10.0,
+        "MPC_TKO_SPEED": 5.0,
+        "MPC_Z_V_AUTO_UP": 5.0,
+        "MPC_Z_V_AUTO_DN": 3.0,
+        "MPC_LAND_SPEED": 0.5,
+        "MPC_LAND_ALT1": 10.0,
+        "MPC_LAND_ALT2": 10.0,
+        "RTL_RETURN_ALT": 15.0,
+        "RTL_DESCEND_ALT": 500.0,
+        "RTL_LAND_DELAY": 5.0,
+    }
+    assert read("MPC_XY_CRUISE").param_type == mavlink2.MAV_PARAM_TYPE_REAL32
+    assert read("RTL_CONE_ANG").param_type == mavlink2.MAV_PARAM_TYPE_INT32
+    assert v.flight.rtl_item_is_mode
+    for name, value in (("MPC_LAND_ALT2", 5.0), ("MPC_XY_CRUISE", 6.0)):
+        v.handle(
+            msg_from(
+                mavlink2.MAVLink_param_set_message(
+                    1, 1, name.encode(), value, mavlink2.MAV_PARAM_TYPE_REAL32
+                )
+            ),
+            now_s=0,
+        )
+    assert v.flight.cruise_speed_m_s == 6.0
+    assert (v.flight.land_alt_low_m, v.flight.land_alt_high_m) == (5.0, 10.0)
+
+
 def test_sys_status_says_whether_the_pre_arm_checks_pass_as_ardupilot_does() -> None:
     bit = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
     booting = vehicle(boot_s=3.0)  # no position estimate yet
