@@ -159,9 +159,15 @@ At scale (module constants, chosen by measurement):
   each accepted solution's polished routes for the next ruin (20 % smaller
   Or-opt focus, the same time and maximum).
 - Above :data:`DENSE_LIMIT` (2 000) targets the distances are a
-  :class:`planner.triples.TripleDistances` (computed on demand, about 0.3 us
-  a pair, O(M) memory) and the neighbours come from a KD-tree on the triple
-  centroids; ruin and recreate read one row per reinserted target. At 10 000
+  :class:`planner.triples.TripleDistances` (computed on demand, about 0.1-0.3
+  us a pair, O(M) memory) and the neighbours come from a KD-tree on the triple
+  centroids; ruin and recreate read one row per reinserted target. The
+  search reads each distance as few times as it can: a route's block for
+  2-opt and Or-opt is assembled from the blocks kept before
+  (:class:`planner.triples.RouteBlocks`), the distances to the near targets
+  and along the routes are kept (``near_d``, ``leg_in``, ``leg_out``): the
+  same floats, so the same plans, the first descent at 10 000 targets / 80
+  groups 2.4 times faster (74.2 to 31.0 s of CPU with two rounds). At 10 000
   targets / 80 groups a plan peaks at 210-250 MiB (the dense matrix alone
   was 800 MB, and the old code allocated 1.7 GiB).
 
@@ -182,7 +188,12 @@ import numpy.typing as npt
 from planner.allocate import PERMUTATIONS
 from planner.stop import StopCriterion
 from planner.tours import improve_cycle
-from planner.triples import TripleDistances, home_bottleneck, home_transport
+from planner.triples import (
+    RouteBlocks,
+    TripleDistances,
+    home_bottleneck,
+    home_transport,
+)
 from planner.types import CYCLE_ROUNDS, EnergyModel, FloatArray
 
 __all__ = [
@@ -300,6 +311,8 @@ class _Search:
         self.e_p = energy.measure_j
         self.routes = [list(r) for r in routes]
         self.costs = [self.cost(r) for r in self.routes]
+        # computed on demand: the routes' blocks kept for their next Or-opt
+        self.blocks = RouteBlocks(d) if isinstance(d, TripleDistances) else None
         # None: the lexicographic (max, sum) objective; a number: the
         # penalised total (:meth:`penalised`) with this cap on a route's cost
         self.cap: float | None = None
@@ -375,11 +388,11 @@ class _Search:
             return False
         nodes = np.array([*r, self.home])
         cycle = np.concatenate([[n], np.arange(n)])
-        if isinstance(self.d, np.ndarray):  # read in place
+        if self.blocks is None:  # a dense matrix, read in place
+            assert isinstance(self.d, np.ndarray)
             t = improve_cycle(self.d, cycle, focus=focus, nodes=nodes)
         else:
-            sub = self.d[nodes[:, None], nodes[None, :]]
-            t = improve_cycle(sub, cycle, focus=focus)
+            t = improve_cycle(self.blocks.block(nodes), cycle, focus=focus)
         if np.array_equal(t, cycle):
             return False
         at = int(np.flatnonzero(t == n)[0])
@@ -644,15 +657,21 @@ class _Granular(_Search):
         energy: EnergyModel,
         routes: Sequence[Sequence[int]],
         near: IntArray,
+        near_d: FloatArray | None = None,
     ) -> None:
         super().__init__(d, energy, routes)
         self.near = near
+        # each target's distances to its near targets, read once (``d``'s own)
+        rows = np.arange(len(near), dtype=np.int64)[:, None]
+        self.near_d: FloatArray = d[rows, near] if near_d is None else near_d
         size = self.home + 1
         self.route_of = np.full(size, -1, dtype=np.int64)
         self.pos = np.zeros(size, dtype=np.int64)
         self.prev = np.zeros(size, dtype=np.int64)
         self.next = np.zeros(size, dtype=np.int64)
         self.pref = np.zeros(size)  # path length from home to the target
+        self.leg_in = np.zeros(size)  # the leg from the target's predecessor
+        self.leg_out = np.zeros(size)  # the leg to its successor
         self.total = np.zeros(len(self.routes))
         self.changed: set[int] = set()  # routes changed since the last search
         self.polished: dict[int, tuple[int, ...]] = {}  # route at its last intra
@@ -678,6 +697,8 @@ class _Granular(_Search):
             self.prev[x] = path[:-2]
             self.next[x] = path[2:]
             self.pref[x] = np.cumsum(legs)[:-1]
+            self.leg_in[x] = legs[:-1]
+            self.leg_out[x] = legs[1:]
             self.total[g] = float(legs.sum())
 
     def intra(self, g: int) -> bool:
@@ -736,7 +757,7 @@ class _Granular(_Search):
         rest = self._rest_max(a, b)
         X = xs[:, None]
         py, qy = self.prev[ys], self.next[ys]
-        d_xy = d[X, ys]
+        d_xy = self.near_d[xs]
         cost_a, cost_b = costs[a], costs[b]
         new_a = np.empty((5, *ys.shape))
         new_b = np.empty((5, *ys.shape))
@@ -764,16 +785,18 @@ class _Granular(_Search):
         new_a[1] = np.where(cnt_a > 0, e_mo * len_a + e_p * cnt_a, 0.0)
         new_b[1] = np.where(cnt_b > 0, e_mo * len_b + e_p * cnt_b, 0.0)
         # relocate x next to y (before it, or after it)
-        d_px_x, d_x_qx = d[px, xs], d[xs, qx]
+        d_px_x, d_x_qx = self.leg_in[xs], self.leg_out[xs]
         removal = d_px_x + d_x_qx - d[px, qx]
         new_a[2:4] = np.where(na > 1, cost_a - e_mo * removal - e_p, 0.0)[:, None]
-        new_b[2] = cost_b + e_mo * (d[py, X] + d_xy - d[py, ys]) + e_p
-        new_b[3] = cost_b + e_mo * (d_xy + d[X, qy] - d[ys, qy]) + e_p
+        d_py_y, d_y_qy = self.leg_in[ys], self.leg_out[ys]
+        d_py_x, d_x_qy = d[py, X], d[X, qy]
+        new_b[2] = cost_b + e_mo * (d_py_x + d_xy - d_py_y) + e_p
+        new_b[3] = cost_b + e_mo * (d_xy + d_x_qy - d_y_qy) + e_p
         # swap x and y
         out_x = (d_px_x + d_x_qx)[:, None]
-        out_y = d[py, ys] + d[ys, qy]
+        out_y = d_py_y + d_y_qy
         in_y = d[px[:, None], ys] + d[ys, qx[:, None]]
-        in_x = d[py, X] + d[X, qy]
+        in_x = d_py_x + d_x_qy
         new_a[4] = cost_a + e_mo * (in_y - out_x)
         new_b[4] = cost_b + e_mo * (in_x - out_y)
         new_max = np.maximum(np.maximum(new_a, new_b), rest)
@@ -1036,9 +1059,10 @@ def fair_routes(
     m = len(d) - 1
     if m >= GRANULAR_FROM:
         near = neighbour_lists(d)
+        near_d = d[np.arange(m, dtype=np.int64)[:, None], near]
 
         def make(routes: Sequence[Sequence[int]]) -> _Search:
-            return _Granular(d, energy, routes, near)
+            return _Granular(d, energy, routes, near, near_d)
     else:
 
         def make(routes: Sequence[Sequence[int]]) -> _Search:

@@ -28,6 +28,7 @@ from planner.allocate import PERMUTATIONS
 from planner.types import FloatArray
 
 __all__ = [
+    "RouteBlocks",
     "TripleDistances",
     "bottleneck",
     "home_bottleneck",
@@ -68,6 +69,9 @@ def home_transport(b: FloatArray) -> FloatArray:
 
 
 _FLAT = tuple(tuple(3 * k + int(p[k]) for k in range(3)) for p in PERMUTATIONS)
+_ROWWISE_FROM = 256
+"""From this many pairs at once :meth:`TripleDistances.pairs` computes the
+nine legs one by one (1.6 times faster at 1 250 pairs; slower at 100)."""
 PAIR_BLOCK = 1 << 16
 """Pairs :meth:`TripleDistances.pairs` computes at once (about 5 MB per
 temporary)."""
@@ -96,8 +100,9 @@ class TripleDistances:
         from_home = home_transport if metric == "transport" else home_bottleneck
         self.home_m = from_home(self.triples) + np.asarray(home_extra_m, dtype=float)
         self.shape = (len(self.triples) + 1, len(self.triples) + 1)
-        self._x = np.ascontiguousarray(self.triples[:, :, 0])
-        self._y = np.ascontiguousarray(self.triples[:, :, 1])
+        # (3, M): a target's k-th anchor coordinates in row k
+        self._xt = np.ascontiguousarray(self.triples[:, :, 0].T)
+        self._yt = np.ascontiguousarray(self.triples[:, :, 1].T)
 
     def __len__(self) -> int:
         return self.shape[0]
@@ -142,19 +147,110 @@ class TripleDistances:
         return out
 
     def _pairs(self, a: npt.NDArray[np.int64], b: npt.NDArray[np.int64]) -> FloatArray:
-        dx = self._x[a][:, :, None] - self._x[b][:, None, :]
-        dy = self._y[a][:, :, None] - self._y[b][:, None, :]
-        leg = np.sqrt(dx * dx + dy * dy).reshape(-1, 9)  # leg[:, 3k + l] = |a_k - b_l|
+        xa, xb = self._xt[:, a], self._xt[:, b]
+        ya, yb = self._yt[:, a], self._yt[:, b]
+        n = len(a)
+        if n >= _ROWWISE_FROM:  # leg by leg: contiguous rows, fewer temporaries
+            leg = np.empty((9, n))
+            for k in range(3):
+                for m in range(3):
+                    dx, dy = xa[k] - xb[m], ya[k] - yb[m]
+                    np.sqrt(dx * dx + dy * dy, out=leg[3 * k + m])
+        else:  # all nine at once: fewer calls
+            dx = xa[:, None, :] - xb[None, :, :]
+            dy = ya[:, None, :] - yb[None, :, :]
+            leg = np.sqrt(dx * dx + dy * dy).reshape(9, n)
+        # leg[3 k + m] = |a_k - b_m|; per bijection its three legs
+        best: FloatArray | None = None
+        for i, j, k in _FLAT:
+            if self.metric == "transport":
+                s = leg[i] + leg[j]
+                s += leg[k]
+            else:
+                s = np.maximum(leg[i], leg[j])
+                np.maximum(s, leg[k], out=s)
+            best = s if best is None else np.minimum(best, s, out=best)
+        assert best is not None
         if self.metric == "transport":
-            best = np.minimum.reduce(
-                [leg[:, i] + leg[:, j] + leg[:, k] for i, j, k in _FLAT]
-            )
             out: FloatArray = best / 3.0
             return out
-        worst: FloatArray = np.minimum.reduce(
-            [
-                np.maximum(np.maximum(leg[:, i], leg[:, j]), leg[:, k])
-                for i, j, k in _FLAT
-            ]
-        )
-        return worst
+        return best
+
+
+class RouteBlocks:
+    """The distance blocks of routes that change a few targets at a time.
+
+    :meth:`block` returns the ``(n+1, n+1)`` distances among a route's
+    targets and home (home last), as ``d[nodes][:, nodes]`` does, reading
+    again only what it has not kept: each target's distances from the last
+    block it was in. A move between routes changes a few targets of each,
+    so a route's new block is mostly copied from the old blocks its targets
+    come from (those holding at least :attr:`keep_from` of them), the rest
+    computed in one read per block pair and one for the others' rows. The
+    values are ``d``'s own (each pair evaluated in one orientation), so the
+    block is the one ``d`` gives. Routes longer than :attr:`max_targets` are
+    not kept (their block alone is large).
+    """
+
+    keep_from = 8
+    max_targets = 500
+
+    def __init__(self, d: TripleDistances) -> None:
+        self.d = d
+        m = len(d.triples)
+        self._where = np.full(m, -1, dtype=np.int64)  # block id of each target
+        self._at = np.zeros(m, dtype=np.int64)  # its index in that block
+        self._blocks: dict[int, FloatArray] = {}
+        self._refs: dict[int, int] = {}
+        self._next = 0
+
+    def block(self, nodes: npt.NDArray[np.int64]) -> FloatArray:
+        """The block of ``nodes`` (targets, then home)."""
+        t = np.asarray(nodes, dtype=np.int64)[:-1]
+        n = len(t)
+        if n > self.max_targets:
+            out: FloatArray = self.d[nodes[:, None], nodes[None, :]]
+            return out
+        out = np.empty((n + 1, n + 1))
+        out[n, :n] = out[:n, n] = self.d.home_m[t]
+        out[n, n] = 0.0
+        src = self._where[t]
+        ids, counts = np.unique(src, return_counts=True)
+        kept = [
+            int(b)
+            for b, c in zip(ids, counts, strict=True)
+            if b >= 0 and c >= self.keep_from
+        ]
+        parts = [np.flatnonzero(src == b) for b in kept]
+        for b, i in zip(kept, parts, strict=True):
+            j = self._at[t[i]]
+            out[np.ix_(i, i)] = self._blocks[b][np.ix_(j, j)]
+        for x in range(len(parts)):
+            for y in range(x + 1, len(parts)):
+                i, j = parts[x], parts[y]
+                cross = self.d[t[i][:, None], t[j][None, :]]
+                out[np.ix_(i, j)] = cross
+                out[np.ix_(j, i)] = cross.T
+        rest = np.flatnonzero(~np.isin(src, kept)) if kept else np.arange(n)
+        if len(rest):
+            rows = self.d[t[rest][:, None], t[None, :]]
+            out[rest, :n] = rows
+            out[:n, rest] = rows.T
+        self._keep(t, out)
+        return out
+
+    def _keep(self, t: npt.NDArray[np.int64], block: FloatArray) -> None:
+        """Remember ``block`` as where ``t``'s distances are; drop the blocks
+        no target reads from any more."""
+        bid = self._next
+        self._next += 1
+        old = self._where[t]
+        ids, counts = np.unique(old[old >= 0], return_counts=True)
+        for b, c in zip(ids, counts, strict=True):
+            self._refs[int(b)] -= int(c)
+            if self._refs[int(b)] == 0:
+                del self._refs[int(b)], self._blocks[int(b)]
+        self._where[t] = bid
+        self._at[t] = np.arange(len(t))
+        self._blocks[bid] = block
+        self._refs[bid] = len(t)

@@ -510,6 +510,71 @@ def test_a_vehicle_that_disarms_before_its_takeoff_is_armed_again_and_flies(
     assert len(samples) == sum(result.sent.values()) > 0
 
 
+PX4_OWN_TIMELINE = {
+    "MPC_XY_CRUISE": 5.0,
+    "MPC_TKO_SPEED": 1.5,
+    "MPC_Z_V_AUTO_UP": 3.0,
+    "MPC_Z_VEL_MAX_UP": 3.0,
+    "MPC_Z_V_AUTO_DN": 1.5,
+    "MPC_Z_VEL_MAX_DN": 1.5,
+    "MPC_LAND_SPEED": 0.7,
+    "MPC_LAND_ALT2": 5.0,
+    "RTL_DESCEND_ALT": 30.0,
+    "RTL_LAND_DELAY": 0.0,
+}
+"""PX4's own defaults for the parameters of the plan's timeline."""
+
+
+def test_a_px4_vehicle_on_px4s_own_defaults_is_refused_before_it_arms(
+    small_px4_plan: FlightPlan, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """PX4's defaults fly another timeline (5 m/s, a 1.5 m/s takeoff, a
+    landing slowing from 10 m to 5 m, no loiter): the gcs refuses the
+    vehicle in preflight, naming the first parameter off and how to set it
+    right, and it never arms; set as the plan says, it flies."""
+    fp = small_px4_plan
+
+    def param_set(name: str, value: float) -> Any:
+        mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        msg = mavlink2.MAVLink_param_set_message(
+            2, 1, name.encode(), value, mavlink2.MAV_PARAM_TYPE_REAL32
+        )
+        return mav.decode(bytearray(msg.pack(mav)))
+
+    sim = memory_sim(fp)
+    for name, value in PX4_OWN_TIMELINE.items():
+        sim.vehicle(2).handle(param_set(name, value), now_s=0.0)
+    result, _ = fly_in_memory(fp, sim)
+    capsys.readouterr()
+    assert result.flights[2].state_text == (
+        "failed: MPC_XY_CRUISE is 5 (5 m/s), the plan's timeline assumes 40 "
+        "(40 m/s): re-plan with --speed 5, or set MPC_XY_CRUISE 40"
+    )
+    assert not result.flights[2].airborne_seen
+    assert all(result.flights[s].ok for s in fp.sysids if s != 2)
+    sim = memory_sim(fp)
+    for name, value in PX4_OWN_TIMELINE.items():
+        sim.vehicle(2).handle(param_set(name, value), now_s=0.0)
+    # what the plan's timeline needs, named one by one as the gcs names them
+    plan_values = {
+        "MPC_XY_CRUISE": 40.0,
+        "MPC_TKO_SPEED": 20.0,
+        "MPC_Z_V_AUTO_UP": 20.0,
+        "MPC_Z_VEL_MAX_UP": 20.0,
+        "MPC_Z_V_AUTO_DN": 20.0,
+        "MPC_Z_VEL_MAX_DN": 20.0,
+        "MPC_LAND_SPEED": 0.5,
+        "MPC_LAND_ALT2": 10.0,
+        "RTL_DESCEND_ALT": 110.0,
+        "RTL_LAND_DELAY": 5.0,
+    }
+    for name, value in plan_values.items():
+        sim.vehicle(2).handle(param_set(name, value), now_s=0.0)
+    result, _ = fly_in_memory(fp, sim)
+    capsys.readouterr()
+    assert all(f.ok for f in result.flights.values())
+
+
 def test_a_vehicle_killed_mid_flight_is_reported_by_sysid(
     small_px4_plan: FlightPlan, capsys: pytest.CaptureFixture[str]
 ) -> None:

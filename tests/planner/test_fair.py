@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner.fair as fair_module
@@ -202,6 +202,59 @@ def test_distances_on_demand_in_blocks_equal_one_block(
         assert np.array_equal(lazy.pairs(a, b), whole)
     finally:
         triples_module.PAIR_BLOCK = saved
+
+
+@given(st.integers(2, 40), st.integers(0, 10_000))
+def test_both_kernels_of_the_distances_on_demand_give_the_same_floats(
+    m: int, seed: int
+) -> None:
+    """Leg by leg (many pairs) or all nine legs at once (few): bit for bit
+    the same distances, in both metrics."""
+    rng = np.random.default_rng(seed)
+    trip = rng.random((m, 3, 2)) * 5000
+    a = rng.integers(0, m, size=300)
+    b = rng.integers(0, m, size=300)
+    saved = triples_module._ROWWISE_FROM
+    for metric in ("transport", "bottleneck"):
+        lazy = TripleDistances(trip, np.zeros(m), metric=metric)
+        try:
+            triples_module._ROWWISE_FROM = 0
+            rowwise = lazy.pairs(a, b)
+            triples_module._ROWWISE_FROM = 10**9
+            at_once = lazy.pairs(a, b)
+        finally:
+            triples_module._ROWWISE_FROM = saved
+        assert np.array_equal(rowwise, at_once)
+
+
+@settings(max_examples=40)
+@given(st.integers(12, 60), st.integers(1, 5), st.integers(0, 10_000))
+def test_route_blocks_are_the_distances_among_the_routes_nodes(
+    m: int, groups: int, seed: int
+) -> None:
+    """A search's routes change a few targets at a time (moves between
+    routes, whole new routes): each block, assembled from the blocks kept
+    before, is ``d``'s block of those nodes, bit for bit."""
+    rng = np.random.default_rng(seed)
+    d = TripleDistances(rng.random((m, 3, 2)) * 5000, rng.random(m), metric="transport")
+    blocks = triples_module.RouteBlocks(d)
+    blocks.keep_from = 2  # small routes: keep from small blocks too
+    routes = [list(r) for r in np.array_split(rng.permutation(m), groups)]
+    for _ in range(12):
+        for r in routes:
+            nodes = np.array([*r, m], dtype=np.int64)
+            assert np.array_equal(
+                blocks.block(nodes), d[nodes[:, None], nodes[None, :]]
+            )
+        a, b = rng.integers(0, groups, size=2)
+        if routes[a] and rng.random() < 0.7:  # a move: a few targets change route
+            for _ in range(int(rng.integers(1, 4))):
+                if routes[a]:
+                    x = routes[a].pop(int(rng.integers(0, len(routes[a]))))
+                    routes[b].insert(int(rng.integers(0, len(routes[b]) + 1)), x)
+        else:  # a ruin: the routes dealt again
+            routes = [list(r) for r in np.array_split(rng.permutation(m), groups)]
+    assert len(blocks._blocks) <= 2 * groups + 1  # blocks no target reads are gone
 
 
 def test_distances_on_demand_refuse_an_unknown_metric() -> None:
