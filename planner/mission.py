@@ -5,6 +5,7 @@ The one place that turns a :class:`~planner.types.Plan` into mission items::
     seq 0  home placeholder, NAV_WAYPOINT frame 0 (AMSL)   ArduPilot only
     next   NAV_TAKEOFF to the flight altitude, frame 3 (relative), at home's lat/lon
     then   one NAV_WAYPOINT per measurement, frame 3, param1 = hover seconds
+           (PX4: param2 = PX4_ACCEPTANCE_M, param1 the hover plus its flying time)
     last   NAV_RETURN_TO_LAUNCH, frame 2 (MISSION)
 
 ArduPilot keeps home in mission slot 0 and overwrites whatever is uploaded there,
@@ -42,6 +43,7 @@ from planner.types import (
 
 __all__ = [
     "FIRMWARES",
+    "PX4_ACCEPTANCE_M",
     "MavAutopilot",
     "MavCmd",
     "MavFrame",
@@ -57,6 +59,15 @@ __all__ = [
 ]
 
 FIRMWARES: tuple[Firmware, ...] = ("ardupilot", "px4")
+PX4_ACCEPTANCE_M = 2.0
+"""The acceptance radius (param2) of a PX4 mission's measurement waypoints.
+PX4 starts a waypoint's hold once the vehicle is inside its acceptance
+radius, still flying in (``MissionBlock``; NAV_ACC_RAD, 10 m, when param2 is
+0, as QGroundControl writes it), where ArduCopter starts it at the waypoint.
+So a PX4 hold (param1) is the hover time plus this radius's flying time at
+the plan's speed: the vehicle hovers at the point as long as the plan says,
+and leaves it when the plan's timeline does. 2 m: ArduCopter's WPNAV_RADIUS
+default and the embedded simulator's."""
 
 
 class MavCmd(IntEnum):
@@ -192,13 +203,16 @@ def _mission(
             z_m=plan.params.altitude_m if altitude_m is None else altitude_m,
         )
     )
+    accept_m = PX4_ACCEPTANCE_M if firmware == "px4" else 0.0
+    lead_s = accept_m / plan.params.speed_m_s
     for point, hold in zip(route_geodetic(plan, route), holds, strict=True):
         items.append(
             MissionItem(
                 seq=len(items),
                 frame=MavFrame.GLOBAL_RELATIVE_ALT,
                 command=MavCmd.NAV_WAYPOINT,
-                param1=hold,
+                param1=hold + lead_s if hold > 0 else hold,
+                param2=accept_m,
                 param4=yaw,
                 x_e7=deg_to_e7(point.lat_deg),
                 y_e7=deg_to_e7(point.lon_deg),

@@ -359,6 +359,7 @@ _PX4_FLIGHT_PARAMS: tuple[str, ...] = (
     "RTL_LAND_DELAY",
     "RTL_CONE_ANG",
     "RTL_MIN_DIST",
+    "NAV_ACC_RAD",
     "COM_DISARM_PRFLT",
     "COM_DISARM_LAND",
 )
@@ -381,7 +382,8 @@ def px4_flight_values(p: Mapping[str, float]) -> dict[str, Any]:
     MPC_LAND_ALT1 and MPC_LAND_ALT2 the speed interpolated from
     MPC_Z_VEL_MAX_DN down to MPC_LAND_SPEED, and no faster than the descent;
     ALT1 raised to ALT2 when below), the RTL's return height, descent,
-    delay (< 0: loiters without end) and cone, and the auto-disarms
+    delay (< 0: loiters without end) and cone, NAV_ACC_RAD (a waypoint's
+    hold starts inside it), and the auto-disarms
     (COM_DISARM_PRFLT < 0 off; COM_DISARM_LAND <= 0 never)."""
     up_max, down_max = p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"]
     descent = min(p["MPC_Z_V_AUTO_DN"], down_max)
@@ -406,6 +408,7 @@ def px4_flight_values(p: Mapping[str, float]) -> dict[str, Any]:
         "rtl_loiter_s": math.inf if delay < 0 else delay,
         "rtl_cone_deg": p["RTL_CONE_ANG"],
         "rtl_min_dist_m": p["RTL_MIN_DIST"],
+        "nav_acc_rad_m": p["NAV_ACC_RAD"],
         "rtl_item_is_mode": True,
         "disarm_delay_s": max(p["COM_DISARM_PRFLT"], 0.0),
         "landed_armed_s": (
@@ -1380,6 +1383,7 @@ class SimVehicle:
             "RTL_LAND_DELAY": f.rtl_loiter_s,
             "RTL_CONE_ANG": 45.0,
             "RTL_MIN_DIST": 10.0,
+            "NAV_ACC_RAD": 10.0,
             "COM_DISARM_PRFLT": f.disarm_delay_s,
             "COM_DISARM_LAND": PX4_DISARM_LAND_S,
             "MAV_SYS_ID": float(self.config.sysid),

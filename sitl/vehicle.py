@@ -190,6 +190,12 @@ class FlightParams:
     least twice the acceptance radius."""
     rtl_min_dist_m: float = 0.0
     """PX4's RTL_MIN_DIST: the cone's reach."""
+    nav_acc_rad_m: float | None = None
+    """PX4's NAV_ACC_RAD: a waypoint's hold starts once the vehicle is within
+    its acceptance radius (param2, or this when param2 is 0), still flying
+    in, so it hovers at the point for the rest of the hold only (PX4's
+    ``MissionBlock``); it is also the radius of PX4's RTL cone. None: the
+    hold starts at the waypoint, as ArduCopter's does."""
     rtl_item_is_mode: bool = False
     """PX4: a mission's RETURN_TO_LAUNCH item switches the vehicle to its
     RTL mode (commander's "switch to RTL which ends the mission"): the item
@@ -234,6 +240,10 @@ class FlightParams:
         ):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be a number >= 0 (inf: {inf})")
+        if self.nav_acc_rad_m is not None and not (
+            math.isfinite(self.nav_acc_rad_m) and self.nav_acc_rad_m > 0
+        ):
+            raise ValueError("nav_acc_rad_m must be a finite number > 0")
         if self.takeoff_speed_m_s is not None and not (
             math.isfinite(self.takeoff_speed_m_s) and self.takeoff_speed_m_s > 0
         ):
@@ -735,7 +745,7 @@ def return_alt_m(state: VehicleState, params: FlightParams) -> float:
     if params.rtl_cone_slope >= 0.5:
         alt = min(alt, max(d * params.rtl_cone_slope, least))
     if params.rtl_cone_deg > 0:
-        acc = params.acceptance_radius_m
+        acc = params.nav_acc_rad_m or params.acceptance_radius_m
         if d <= acc:
             cone = 2.0 * d
         elif d <= params.rtl_min_dist_m:
@@ -773,6 +783,19 @@ def _start_rtl(
         queue.append(Land(reach_seq=seq))
     speed = params.rtl_speed_m_s if params.rtl_speed_m_s > 0 else None
     return replace(state, queue=tuple(queue), speed_m_s=speed)
+
+
+def _inside_s(
+    state: VehicleState, target: Vec3, radius_m: float, params: FlightParams
+) -> float:
+    """How long the straight flight from here to ``target`` is within
+    ``radius_m`` of it (horizontally, as PX4 accepts a waypoint)."""
+    e, n, u = state.pos_enu
+    dh = math.hypot(target[0] - e, target[1] - n)
+    du = target[2] - u
+    vrate = params.climb_speed_m_s if du > 0 else params.descent_speed_m_s
+    need = max(dh / _speed(state, params), abs(du) / vrate)
+    return need if dh <= radius_m else need * radius_m / dh
 
 
 def _target(state: VehicleState, item: PlanItem) -> Vec3:
@@ -819,6 +842,10 @@ def _begin_item(
             target = (target[0], target[1], lift)
             climb_first = (Climb(target_u_m=lift, takeoff=True),)
         hold_s = math.inf if cmd == CMD_NAV_LOITER_UNLIM else item.param1
+        if cmd == CMD_NAV_WAYPOINT and params.nav_acc_rad_m is not None:
+            # PX4: the hold began at its acceptance radius, on the way in
+            radius = item.param2 if item.param2 > 0 else params.nav_acc_rad_m
+            hold_s = max(hold_s - _inside_s(state, target, radius, params), 0.0)
         # ArduCopter reports an item reached when it is done (verify_nav_wp:
         # "Reached command #N" and MISSION_ITEM_REACHED once the hold time has
         # run out), so a hold's report comes at its end, not on arrival.

@@ -12,6 +12,7 @@ from gcs.commands import run as run_command
 from gcs.errors import UsageError
 from gcs.flight import WaypointInfo, load_flight_plan
 from gcs.plan_files import read_plan_file
+from planner.mission import PX4_ACCEPTANCE_M
 from planner.planfile import dump_record
 from planner.types import MeasurementWaypoint
 from tests.conftest import MISSIONS
@@ -62,8 +63,9 @@ def test_flight_plan_is_a_view_of_the_record(synced: Path) -> None:
     # --sync holds are what plan.json records, in the waypoints and missions
     padded = [w for w in fp.waypoints.values() if w.hold_s > record.timing.hover_s]
     assert padded
+    lead = PX4_ACCEPTANCE_M / fp.plan.params.speed_m_s  # PX4 holds from 2 m out
     for (sysid, seq), w in fp.waypoints.items():
-        assert fp.missions[sysid].items[seq].param1 == w.hold_s
+        assert fp.missions[sysid].items[seq].param1 == w.hold_s + lead
     extra = record.timing.extra_hover_j
     assert any(extra.values())
     # With the safety measures the planned energy is the separated flight's:

@@ -14,6 +14,7 @@ from planner.errors import InvalidScenarioError
 from planner.geo import LocalFrame
 from planner.io import read_scenario
 from planner.mission import (
+    PX4_ACCEPTANCE_M,
     MavCmd,
     MavFrame,
     build_missions,
@@ -127,12 +128,19 @@ def test_px4_mission_has_no_home_placeholder() -> None:
         assert (takeoff.seq, takeoff.command, takeoff.current) == (0, 22, 1)
         assert math.isnan(takeoff.param4)  # keep yaw: 0 would turn PX4 north
         for a, b in zip(ap.items[2:], px4.items[1:], strict=True):
-            assert (a.command, a.x_e7, a.y_e7, a.z_m, a.param1) == (
+            assert (a.command, a.x_e7, a.y_e7, a.z_m) == (
                 b.command,
                 b.x_e7,
                 b.y_e7,
                 b.z_m,
-                b.param1,
+            )
+        # PX4's hold starts at its acceptance radius, flying in: param2 set,
+        # and the hold longer by the radius's flying time at the plan's speed
+        for a, b in zip(ap.items[2:-1], px4.items[1:-1], strict=True):
+            assert (a.param1, a.param2) == (p.params.hover_s, 0.0)
+            assert b.param2 == PX4_ACCEPTANCE_M
+            assert b.param1 == pytest.approx(
+                p.params.hover_s + PX4_ACCEPTANCE_M / p.params.speed_m_s
             )
 
 

@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 
 from planner.errors import InvalidScenarioError
-from planner.mission import MavCmd, deg_to_e7, first_visit_seq, waypoint_map
+from planner.mission import (
+    PX4_ACCEPTANCE_M,
+    MavCmd,
+    deg_to_e7,
+    first_visit_seq,
+    waypoint_map,
+)
 from planner.planfile import (
     PlanRecord,
     dump_plan,
@@ -150,7 +156,10 @@ def test_record_waypoints_follow_the_missions(small_plan: Plan) -> None:
         for (sysid, seq), w in rec.waypoints.items():
             item = rec.mission(sysid).items[seq]
             assert item.command == MavCmd.NAV_WAYPOINT
-            assert item.param1 == w.hold_s
+            # PX4 holds from its acceptance radius on: the hold over the
+            # point is the waypoint's, param1 that plus the radius's flight
+            lead = PX4_ACCEPTANCE_M / small_plan.params.speed_m_s
+            assert item.param1 == w.hold_s + (lead if firmware == "px4" else 0.0)
             assert (item.x_e7, item.y_e7) == (
                 deg_to_e7(w.lat_deg),
                 deg_to_e7(w.lon_deg),

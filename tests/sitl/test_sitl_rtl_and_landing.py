@@ -1,4 +1,5 @@
-"""The simulated copter's RTL, takeoff and landing as each autopilot flies them.
+"""The simulated copter's RTL, takeoff, landing and holds as each autopilot
+flies them.
 
 ArduCopter (``ModeRTL``): the return height is RTL_ALT, or RTL_CLIMB_MIN more
 than now, lowered near home by RTL_CONE_SLOPE, never below the height it is
@@ -7,8 +8,8 @@ RTL_SPEED (0: WPNAV_SPEED), a mission's DO_CHANGE_SPEED dropped. PX4
 (FlightTaskAuto, ``RtlDirect``): the takeoff at MPC_TKO_SPEED below
 MPC_LAND_ALT1, the landing slowing linearly between MPC_LAND_ALT1 and
 MPC_LAND_ALT2, RTL_DESCEND_ALT before a non-zero RTL_LAND_DELAY, the cone of
-RTL_CONE_ANG, and a mission's RTL item switching to the RTL mode, never
-reported reached.
+RTL_CONE_ANG, a mission's RTL item switching to the RTL mode, never
+reported reached, and a waypoint's hold starting at its acceptance radius.
 """
 
 from __future__ import annotations
@@ -18,11 +19,13 @@ from dataclasses import replace
 
 import pytest
 
+from planner.mission import PX4_ACCEPTANCE_M
 from sitl.autopilot import px4_flight_values
 from sitl.modes import Mode
 from sitl.vehicle import (
     FlightParams,
     FlightPlan,
+    HoverSample,
     ItemReached,
     Landed,
     MissionComplete,
@@ -52,6 +55,7 @@ PX4_DEFAULTS = {
     "RTL_LAND_DELAY": 0.0,
     "RTL_CONE_ANG": 45.0,
     "RTL_MIN_DIST": 10.0,
+    "NAV_ACC_RAD": 10.0,
     "COM_DISARM_PRFLT": 10.0,
     "COM_DISARM_LAND": 2.0,
 }
@@ -195,16 +199,19 @@ def test_px4_return_height_and_its_cone() -> None:
     twice the distance within the acceptance radius, else the distance over
     tan(RTL_CONE_ANG), at least twice the radius; never lower than now."""
     params = px4()
-    acc = params.acceptance_radius_m  # the simulator's, for NAV_ACC_RAD
 
     def alt(e: float, u: float, p: FlightParams = params) -> float:
         return return_alt_m(airborne((e, 0.0, u), p, speed_m_s=None), p)
 
     assert alt(500.0, 20.0) == 60.0
     assert alt(500.0, 80.0) == 80.0
-    assert alt(1.5, 1.0) == pytest.approx(3.0)  # within the radius: 2 d
-    assert alt(8.0, 1.0) == pytest.approx(max(8.0 / math.tan(math.pi / 4), 2 * acc))
-    assert alt(8.0, 30.0) == 30.0
+    # PX4's defaults: NAV_ACC_RAD = RTL_MIN_DIST = 10 m, so 2 d inside, then 60 m
+    assert alt(8.0, 1.0) == pytest.approx(16.0)
+    assert alt(12.0, 1.0) == 60.0
+    wide = px4(NAV_ACC_RAD=2.0, RTL_MIN_DIST=20.0)
+    assert alt(1.5, 1.0, wide) == pytest.approx(3.0)  # within the radius: 2 d
+    assert alt(8.0, 1.0, wide) == pytest.approx(max(8.0 / math.tan(math.pi / 4), 4.0))
+    assert alt(8.0, 30.0, wide) == 30.0
     assert alt(8.0, 1.0, px4(RTL_CONE_ANG=0.0)) == 60.0
 
 
@@ -249,3 +256,45 @@ def test_arducopter_rtl_alt_final_hovers_instead_of_landing() -> None:
     assert not end.landed
     assert end.pos_enu == pytest.approx((0.0, 0.0, 5.0))
     assert 1 in [e.seq for e in events if isinstance(e, ItemReached)]
+
+
+def test_a_px4_hold_starts_at_the_acceptance_radius_flying_in() -> None:
+    """PX4's ``MissionBlock`` times a waypoint's hold from entering its
+    acceptance radius (param2, else NAV_ACC_RAD): with param2 0 and 10 m at
+    10 m/s, a 2 s hold hovers 1 s at the point (5 samples at 5 Hz, not 10).
+    A PX4 mission's waypoints carry param2 2 m and param1 the hover plus
+    0.2 s: it hovers the plan's 2 s there, and leaves when ArduCopter would."""
+
+    def hover(
+        params: FlightParams, hold_s: float, accept_m: float
+    ) -> tuple[int, float]:
+        p = plan(
+            PlanItem(seq=0, command=22, alt_m=50.0),
+            PlanItem(
+                seq=1,
+                command=16,
+                param1=hold_s,
+                param2=accept_m,
+                en_m=(0.0, 300.0),
+                alt_m=50.0,
+            ),
+            PlanItem(seq=2, command=16, en_m=(0.0, 600.0), alt_m=50.0),
+        )
+        state, _ = begin_mission(arm(VehicleState()), plan=p, first=None, params=params)
+        _, events, _ = fly(state, p, params, 80.0)
+        samples = sum(isinstance(e, HoverSample) and e.seq == 1 for e in events)
+        left = next(
+            e.time_s for e in events if isinstance(e, ItemReached) and e.seq == 1
+        )
+        return samples, left
+
+    ardupilot = replace(BASE, rssi_hz=5.0)
+    samples, left = hover(ardupilot, 2.0, 0.0)
+    arrive = 50.0 / ardupilot.climb_speed_m_s + 300.0 / 10.0
+    assert (samples, left) == (10, pytest.approx(arrive + 2.0))
+    params = replace(ardupilot, nav_acc_rad_m=10.0)
+    samples, left = hover(params, 2.0, 0.0)
+    assert (samples, left) == (5, pytest.approx(arrive + 1.0))
+    lead = PX4_ACCEPTANCE_M / 10.0
+    samples, left = hover(params, 2.0 + lead, PX4_ACCEPTANCE_M)
+    assert (samples, left) == (10, pytest.approx(arrive + 2.0))
