@@ -24,6 +24,7 @@ from gcs.errors import UsageError
 from gcs.fence import Fence, fleet_fences
 from gcs.map_png import plan_scene, render_png, route_colour
 from gcs.report import accuracy_rows, accuracy_summary, plan_table, predicted_bounds
+from gcs.timeline import fleet_timeline_params
 from planner.mission import deg_to_e7, route_geodetic
 from planner.missionfile import mission_to_plan, mission_to_wpl
 from planner.planfile import PlanRecord
@@ -124,7 +125,35 @@ def _safety_section(record: PlanRecord) -> list[str]:
             for s in record.sysids
         ),
     )
-    return [*lines, ""]
+    return [*lines, "", *_timeline_section(record)]
+
+
+def _timeline_section(record: PlanRecord) -> list[str]:
+    """report.md's list of the vehicle parameters the timeline rests on
+    (:func:`gcs.timeline.fleet_timeline_params`: what ``gcs fly`` checks)."""
+    sf = record.safety
+    assert sf is not None
+    wanted = fleet_timeline_params(record.timing, record.firmware, sf.altitudes_m)
+    more = {"equal": "", "at_least": " or more", "at_most": " or less"}
+    rows = (
+        [
+            p.name,
+            f"{p.value:g}{more[p.bound]}" + (" (or 0)" if p.zero_ok else ""),
+            f"{p.value * p.to_plan:g} {p.unit}",
+        ]
+        for p in wanted
+    )
+    name = "PX4" if record.firmware == "px4" else "ArduCopter"
+    return [
+        "## Vehicle parameters",
+        "",
+        f"The timeline above is flown only by a vehicle whose {name} "
+        "parameters say so (the missions set no speed); `gcs fly` reads them "
+        "before it arms and refuses a vehicle that holds other values.",
+        "",
+        *_md_table(["parameter", "value", "in the plan's units"], rows),
+        "",
+    ]
 
 
 OutputKind = Literal["plan", "waypoints", "geojson", "map", "report"]

@@ -38,7 +38,6 @@ from gcs.flight import (
     Phase,
     VehicleFlight,
     energy_text,
-    timeline_params,
 )
 from gcs.folder_lock import FolderLock, hold_folder
 from gcs.journal import JournalThread, open_journal, read_journal_keys
@@ -59,6 +58,7 @@ from gcs.session import (
     quiet,
     verify_missions,
 )
+from gcs.timeline import timeline_params
 from gcs.tlog import TlogWriter
 from gcs.tlog_samples import read_earlier_flight
 

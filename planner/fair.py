@@ -168,8 +168,8 @@ At scale (module constants, chosen by measurement):
   and along the routes are kept (``near_d``, ``leg_in``, ``leg_out``): the
   same floats, so the same plans, the first descent at 10 000 targets / 80
   groups 2.4 times faster (74.2 to 31.0 s of CPU with two rounds). At 10 000
-  targets / 80 groups a plan peaks at 210-250 MiB (the dense matrix alone
-  was 800 MB, and the old code allocated 1.7 GiB).
+  targets / 80 groups a plan peaks at 135-170 MiB (the ``xlarge`` sweep; the
+  dense matrix alone was 800 MB, and the old code allocated 1.7 GiB).
 
 ``stop`` is polled before every round and every local-search step, so a cut
 comes within one step; the caller (:func:`planner.solve.plan`) does the

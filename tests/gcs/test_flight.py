@@ -1016,7 +1016,7 @@ def test_a_vehicle_that_would_not_fly_the_plans_timeline_fails_preflight() -> No
     """ArduCopter's WPNAV_SPEED_UP at its default 250 cm/s under a plan timed
     at 5 m/s climbs: refused, naming the parameter and the flag; a parameter
     it does not answer for is warned about and the flight goes on."""
-    from gcs.flight import timeline_params
+    from gcs.timeline import timeline_params
 
     timing = Timing(
         speed_m_s=10.0,
@@ -1096,7 +1096,7 @@ def test_the_timeline_parameters_of_both_autopilots_and_their_bounds() -> None:
     """Every speed the plan's timeline is flown at, each autopilot by its own
     names and units; the return height no higher than the cruise layer, and
     PX4's descent before its RTL_LAND_DELAY no lower."""
-    from gcs.flight import timeline_params
+    from gcs.timeline import timeline_params
 
     ap = {p.name: p for p in timeline_params(_timing(), "ardupilot", cruise_alt_m=110)}
     assert list(ap) == [
@@ -1168,6 +1168,29 @@ def test_the_timeline_parameters_of_both_autopilots_and_their_bounds() -> None:
     names = [p.name for p in timeline_params(_timing(rtl_loiter_s=0.0), "px4")]
     assert "RTL_DESCEND_ALT" not in names
     assert "RTL_RETURN_ALT" not in names  # no cruise height given
+
+
+def test_the_fleets_timeline_parameters_take_the_tightest_bound() -> None:
+    """One list for a fleet (report.md): the return height no higher than
+    the lowest layer, PX4's RTL_DESCEND_ALT no lower than the highest."""
+    from gcs.timeline import fleet_timeline_params
+
+    layers = {1: 100.0, 2: 110.0, 3: 100.0}
+    px4 = {p.name: p for p in fleet_timeline_params(_timing(), "px4", layers)}
+    assert (px4["RTL_RETURN_ALT"].bound, px4["RTL_RETURN_ALT"].value) == (
+        "at_most",
+        100,
+    )
+    assert (px4["RTL_DESCEND_ALT"].bound, px4["RTL_DESCEND_ALT"].value) == (
+        "at_least",
+        110,
+    )
+    assert px4["MPC_XY_CRUISE"].value == 10.0
+    ap = {p.name: p for p in fleet_timeline_params(_timing(), "ardupilot", layers)}
+    assert ap["RTL_ALT"].value == 10000.0
+    assert "RTL_ALT" not in {
+        p.name for p in fleet_timeline_params(_timing(), "ardupilot", {})
+    }
 
 
 def sys_status(prearm: bool | None) -> Any:

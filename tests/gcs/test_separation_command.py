@@ -31,6 +31,11 @@ def test_plan_prints_and_records_the_closest_approach(
     report = (out / "report.md").read_text()
     assert "## Separation" in report
     assert "Closest planned approach" in report
+    # what `gcs fly` will check on each vehicle, in its own units
+    assert "## Vehicle parameters" in report
+    assert "| WPNAV_SPEED | 1000 | 10 m/s |" in report
+    assert "| RTL_SPEED | 1000 (or 0) | 10 m/s |" in report
+    assert "| RTL_ALT | 10000 or less | 100 m |" in report  # the lower layer
     # the world places every vehicle at its own launch point
     world = load_world((out / "world.json").read_text())
     launch = {p.sysid: p.position for p in world.launch}
