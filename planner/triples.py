@@ -241,7 +241,9 @@ class RouteBlocks:
 
     def _keep(self, t: npt.NDArray[np.int64], block: FloatArray) -> None:
         """Remember ``block`` as where ``t``'s distances are; drop the blocks
-        no target reads from any more."""
+        no target reads from any more (and keep none for no target)."""
+        if not len(t):
+            return
         bid = self._next
         self._next += 1
         old = self._where[t]

@@ -785,16 +785,27 @@ def _start_rtl(
     return replace(state, queue=tuple(queue), speed_m_s=speed)
 
 
-def _inside_s(
-    state: VehicleState, target: Vec3, radius_m: float, params: FlightParams
-) -> float:
-    """How long the straight flight from here to ``target`` is within
-    ``radius_m`` of it (horizontally, as PX4 accepts a waypoint)."""
-    e, n, u = state.pos_enu
-    dh = math.hypot(target[0] - e, target[1] - n)
-    du = target[2] - u
+def _goto_s(
+    state: VehicleState, start: Vec3, target: Vec3, params: FlightParams
+) -> tuple[float, float]:
+    """A straight flight from ``start`` to ``target``: (its time, its
+    horizontal length); the slower of the horizontal and the vertical part."""
+    dh = math.hypot(target[0] - start[0], target[1] - start[1])
+    du = target[2] - start[2]
     vrate = params.climb_speed_m_s if du > 0 else params.descent_speed_m_s
-    need = max(dh / _speed(state, params), abs(du) / vrate)
+    return max(dh / _speed(state, params), abs(du) / vrate), dh
+
+
+def _inside_s(
+    state: VehicleState,
+    start: Vec3,
+    target: Vec3,
+    radius_m: float,
+    params: FlightParams,
+) -> float:
+    """How long the straight flight from ``start`` to ``target`` is within
+    ``radius_m`` of it (horizontally, as PX4 accepts a waypoint)."""
+    need, dh = _goto_s(state, start, target, params)
     return need if dh <= radius_m else need * radius_m / dh
 
 
@@ -837,15 +848,18 @@ def _begin_item(
             events.append(ItemReached(seq=seq, time_s=t))
     elif cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM):
         target = _target(state, item)
+        start = state.pos_enu
         if state.landed:
             lift = target[2] if target[2] > 0 else params.takeoff_alt_m
             target = (target[0], target[1], lift)
             climb_first = (Climb(target_u_m=lift, takeoff=True),)
+            start = (start[0], start[1], lift)  # the leg starts after the climb
         hold_s = math.inf if cmd == CMD_NAV_LOITER_UNLIM else item.param1
         if cmd == CMD_NAV_WAYPOINT and params.nav_acc_rad_m is not None:
             # PX4: the hold began at its acceptance radius, on the way in
             radius = item.param2 if item.param2 > 0 else params.nav_acc_rad_m
-            hold_s = max(hold_s - _inside_s(state, target, radius, params), 0.0)
+            inside = _inside_s(state, start, target, radius, params)
+            hold_s = max(hold_s - inside, 0.0)
         # ArduCopter reports an item reached when it is done (verify_nav_wp:
         # "Reached command #N" and MISSION_ITEM_REACHED once the hold time has
         # run out), so a hold's report comes at its end, not on arrival.
@@ -1273,10 +1287,8 @@ def _advance_goto(
     e, n, u = state.pos_enu
     te, tn, tu = head.target_enu
     de, dn, du = te - e, tn - n, tu - u
-    dh = math.hypot(de, dn)
+    need, dh = _goto_s(state, state.pos_enu, head.target_enu, params)
     dist = math.sqrt(dh * dh + du * du)
-    vrate = params.climb_speed_m_s if du > 0 else params.descent_speed_m_s
-    need = max(dh / _speed(state, params), abs(du) / vrate)
     evs: list[Event] = []
     vertical = dh <= _EPS  # straight up or down: hover power, not e_mo
     frac = 1.0 if need <= avail else avail / need

@@ -59,6 +59,7 @@ from sitl.vehicle import FlightParams
 from tests.conftest import MISSIONS
 from tests.gcs.test_mission_client import survey
 from tests.memory_sim import MemorySim
+from tests.px4_defaults import PX4_DEFAULTS
 
 # Every loop below is bounded on the virtual clock; this guards the stepping itself.
 pytestmark = pytest.mark.timeout(60)
@@ -510,21 +511,6 @@ def test_a_vehicle_that_disarms_before_its_takeoff_is_armed_again_and_flies(
     assert len(samples) == sum(result.sent.values()) > 0
 
 
-PX4_OWN_TIMELINE = {
-    "MPC_XY_CRUISE": 5.0,
-    "MPC_TKO_SPEED": 1.5,
-    "MPC_Z_V_AUTO_UP": 3.0,
-    "MPC_Z_VEL_MAX_UP": 3.0,
-    "MPC_Z_V_AUTO_DN": 1.5,
-    "MPC_Z_VEL_MAX_DN": 1.5,
-    "MPC_LAND_SPEED": 0.7,
-    "MPC_LAND_ALT2": 5.0,
-    "RTL_DESCEND_ALT": 30.0,
-    "RTL_LAND_DELAY": 0.0,
-}
-"""PX4's own defaults for the parameters of the plan's timeline."""
-
-
 def test_a_px4_vehicle_on_px4s_own_defaults_is_refused_before_it_arms(
     small_px4_plan: FlightPlan, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -542,7 +528,7 @@ def test_a_px4_vehicle_on_px4s_own_defaults_is_refused_before_it_arms(
         return mav.decode(bytearray(msg.pack(mav)))
 
     sim = memory_sim(fp)
-    for name, value in PX4_OWN_TIMELINE.items():
+    for name, value in PX4_DEFAULTS.items():
         sim.vehicle(2).handle(param_set(name, value), now_s=0.0)
     result, _ = fly_in_memory(fp, sim)
     capsys.readouterr()
@@ -553,7 +539,7 @@ def test_a_px4_vehicle_on_px4s_own_defaults_is_refused_before_it_arms(
     assert not result.flights[2].airborne_seen
     assert all(result.flights[s].ok for s in fp.sysids if s != 2)
     sim = memory_sim(fp)
-    for name, value in PX4_OWN_TIMELINE.items():
+    for name, value in PX4_DEFAULTS.items():
         sim.vehicle(2).handle(param_set(name, value), now_s=0.0)
     # what the plan's timeline needs, named one by one as the gcs names them
     plan_values = {

@@ -254,7 +254,8 @@ def test_route_blocks_are_the_distances_among_the_routes_nodes(
                     routes[b].insert(int(rng.integers(0, len(routes[b]) + 1)), x)
         else:  # a ruin: the routes dealt again
             routes = [list(r) for r in np.array_split(rng.permutation(m), groups)]
-    assert len(blocks._blocks) <= 2 * groups + 1  # blocks no target reads are gone
+    # every target reads the last sweep's block of its route: the others are gone
+    assert len(blocks._blocks) <= groups
 
 
 def test_distances_on_demand_refuse_an_unknown_metric() -> None:
